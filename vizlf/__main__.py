@@ -1,0 +1,3 @@
+from vizlf.cli import main
+
+raise SystemExit(main())
