@@ -1,0 +1,101 @@
+"""Validation at public entry points.
+
+Every check names the argument it rejects, so that a message read out of
+context (a CLI error line, a log) still says what to fix.  Domain errors
+subclass :class:`ValueError`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+
+class VizlfError(ValueError):
+    """Base class of every error vizlf raises for bad input."""
+
+
+class SceneError(VizlfError):
+    """A scene file or scene setting is invalid (message names the key)."""
+
+
+class MeshError(VizlfError):
+    """A mesh cannot be read or fails the sanity checks."""
+
+
+class GeometryError(VizlfError):
+    """A geometric setting is degenerate (zero-area plane, zero vector...)."""
+
+
+class MemoryLimitError(VizlfError):
+    """A build would need more memory than the configured limit."""
+
+
+class FieldFileError(VizlfError):
+    """A stored field is missing, truncated, corrupted, stale or foreign."""
+
+
+def check_vector(name: str, value, size: int = 3, *, nonzero: bool = False,
+                 error=GeometryError) -> np.ndarray:
+    """Return ``value`` as a finite float64 vector of ``size`` components."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise error(f"{name}: expected {size} numbers, got {value!r}") from None
+    if arr.shape != (size,):
+        raise error(f"{name}: expected {size} numbers, got {value!r}")
+    if not np.all(np.isfinite(arr)):
+        raise error(f"{name}: expected finite numbers, got {value!r}")
+    if nonzero and not np.linalg.norm(arr) > 0.0:
+        raise error(f"{name}: expected a non-zero vector, got {value!r}")
+    return arr
+
+
+def check_positive(name: str, value, *, allow_zero: bool = False,
+                   error=GeometryError) -> float:
+    """Return ``value`` as a finite float that is > 0 (or >= 0)."""
+    if isinstance(value, bool):
+        raise error(f"{name}: expected a number, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise error(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(x) or x < 0.0 or (x == 0.0 and not allow_zero):
+        bound = "non-negative" if allow_zero else "positive"
+        raise error(f"{name}: expected a finite {bound} number, got {value!r}")
+    return x
+
+
+def check_int_tuple(name: str, value, size: int, *, minimum: int = 1,
+                    error=GeometryError) -> tuple[int, ...]:
+    """Return ``value`` as a tuple of ``size`` integers >= ``minimum``."""
+    ok = (isinstance(value, Sequence) and not isinstance(value, str)
+          and len(value) == size
+          and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                  and v >= minimum for v in value))
+    if not ok:
+        word = "positive" if minimum == 1 else f">= {minimum}"
+        raise error(f"{name}: expected {size} {word} integers, got {_show(value)}")
+    return tuple(int(v) for v in value)
+
+
+def check_points(name: str, value, *, error=GeometryError) -> np.ndarray:
+    """Return ``value`` as a finite float64 array of shape ``(n, 3)``."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 1 and arr.shape == (3,):
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise error(f"{name}: expected an (n, 3) array, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise error(f"{name}: contains NaN or inf")
+    return arr
+
+
+def _show(value) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, str):
+        return repr(value)
+    return str(value)
