@@ -1,0 +1,369 @@
+"""The application-state model of the viewer, independent of any GUI toolkit.
+
+One :class:`AppState` holds everything the linked views show: the scene, the
+current camera, which parameterization is active, the fixed slice indices
+``(u, v, s, t)``, the selected sample, the render mode and the method options.
+Views *observe* it (``state.events.<name>.connect(callback)``) and write back
+through it (``state.camera = ...``); a view never talks to another view.  The
+design follows napari's evented models (``napari/components/dims.py``): plain
+attributes, validated on assignment, one event per attribute, emitted only
+when the value actually changes, so that two views writing the same value to
+each other do not loop.
+
+Only numpy and the core geometry are used here: the model is tested without
+Qt, and the Qt widgets are thin adapters around it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from vizlf._validation import VizlfError
+from vizlf.camera import Camera
+
+#: Render modes of the render view (issue 5): full geometry, visibility-culled,
+#: visibility tracing, a light-field channel, a relit image, and the two error
+#: maps against the exact reference.
+MODES = ("full", "culled", "trace", "lightfield", "relit", "holes", "deltae")
+FILTERS = ("none", "uv", "st", "uvst")
+#: Channels the slice views can show.  ``cells`` is the visibility field's
+#: first cell id per sample (false colour); the rest are light-field channels.
+SLICE_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
+                  "coverage", "cells")
+#: Channels the render view can show in ``lightfield`` mode.
+RENDER_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
+                   "coverage")
+METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
+SLICE_LAYOUTS = ("single", "mosaic")
+
+
+class Signal:
+    """A list of callbacks called with the new value."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self._callbacks: list[Callable] = []
+
+    def connect(self, callback: Callable) -> Callable:
+        """Call ``callback(value)`` on every change; returns the callback so
+        that it can be used as a decorator."""
+        if callback not in self._callbacks:
+            self._callbacks.append(callback)
+        return callback
+
+    def disconnect(self, callback: Callable) -> None:
+        if callback in self._callbacks:
+            self._callbacks.remove(callback)
+
+    def emit(self, value) -> None:
+        # Iterate over a copy: a callback may connect or disconnect others.
+        for callback in list(self._callbacks):
+            callback(value)
+
+    def __len__(self) -> int:
+        return len(self._callbacks)
+
+
+class Events:
+    """One :class:`Signal` per field, plus ``changed`` emitted with the name
+    of every field that changed (for views that redraw on anything)."""
+
+    def __init__(self, names):
+        self.changed = Signal("changed")
+        for name in names:
+            setattr(self, name, Signal(name))
+
+
+@dataclass(frozen=True)
+class Options:
+    """Method options of the render view (immutable: assign a new one with
+    :meth:`AppState.set_options` so that observers see the change)."""
+
+    filter: str = "none"
+    ratio: int = 2
+    n_max: int = 1
+    temporal: int = 1
+    channel: str = "radiance"
+    method: str = "A0"
+    relight_filter: str = "none"
+    lights: tuple[int, ...] = ()
+
+
+def _choice(name, value, allowed):
+    if value not in allowed:
+        raise VizlfError(f"{name}: expected one of {', '.join(allowed)}, got {value!r}")
+    return value
+
+
+def _positive_int(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise VizlfError(f"{name}: expected a positive integer, got {value!r}")
+    return int(value)
+
+
+def check_options(options: Options, n_lights: int | None = None) -> Options:
+    """Validate every field of an :class:`Options`."""
+    _choice("filter", options.filter, FILTERS)
+    _choice("relight_filter", options.relight_filter, FILTERS)
+    _choice("channel", options.channel, RENDER_CHANNELS)
+    _choice("method", options.method, METHODS)
+    for key in ("ratio", "n_max", "temporal"):
+        _positive_int(key, getattr(options, key))
+    lights = tuple(int(i) for i in options.lights)
+    if n_lights is not None:
+        bad = [i for i in lights if not 0 <= i < n_lights]
+        if bad:
+            raise VizlfError(f"lights: index {bad[0]} out of range for {n_lights} "
+                             f"lights")
+    return options
+
+
+class AppState:
+    """Evented state of the viewer.
+
+    Attributes (each assignment is validated, then emits
+    ``events.<name>(new_value)`` and ``events.changed(name)`` if the value
+    changed):
+
+    ``scene``
+        the loaded scene (``parameterizations``, ``objects``, ``lights``,
+        ``camera_path``) or None.
+    ``camera``
+        the current :class:`~vizlf.camera.Camera`.
+    ``param_index``
+        index of the active parameterization.
+    ``slice_indices``
+        ``(iu, iv, is, it)``: the uv-image is shown at fixed ``(is, it)``,
+        the st-image at fixed ``(iu, iv)``.
+    ``selected``
+        ``(iu, iv, is, it)`` of the selected sample, or None.
+    ``selected_line``
+        ``(origin (3,), unit direction (3,))`` of the ray that selected it,
+        or None.
+    ``mode``
+        one of :data:`MODES`.
+    ``options``
+        :class:`Options`.
+    ``slice_channel``, ``slice_layout``
+        what the slice views show (:data:`SLICE_CHANNELS`,
+        :data:`SLICE_LAYOUTS`).
+    ``show_cells``
+        draw the non-empty cells in the scene view.
+    ``marked_cells``
+        global ids of the cells the current camera marks (written by the
+        render view), ``(k,)`` int array, or None.
+    ``stats``
+        dict of numbers shown by the stats panel (written by the render view).
+    """
+
+    _FIELDS = ("scene", "camera", "param_index", "slice_indices", "selected",
+               "selected_line", "mode", "options", "slice_channel", "slice_layout",
+               "show_cells", "marked_cells", "stats")
+
+    def __init__(self, scene=None, camera: Camera | None = None):
+        object.__setattr__(self, "events", Events(self._FIELDS))
+        self._values = {"scene": None, "camera": None, "param_index": 0,
+                        "slice_indices": (0, 0, 0, 0), "selected": None,
+                        "selected_line": None, "mode": "full", "options": Options(),
+                        "slice_channel": "cells", "slice_layout": "single",
+                        "show_cells": False, "marked_cells": None, "stats": {}}
+        if scene is not None:
+            self.set_scene(scene, camera)
+        elif camera is not None:
+            self.camera = camera
+
+    # -- generic evented attributes -------------------------------------
+    def __getattr__(self, name):
+        values = self.__dict__.get("_values")
+        if values is not None and name in values:
+            return values[name]
+        raise AttributeError(name)
+
+    def __setattr__(self, name, value):
+        if name == "_values":
+            object.__setattr__(self, name, value)
+        elif name == "param_index":
+            self.set_param_index(value)
+        else:
+            self.update(**{name: value})
+
+    def update(self, **values) -> None:
+        """Assign several fields as one transaction.
+
+        Fields are validated in argument order (later ones see the earlier
+        new values, e.g. slice indices are checked against a new scene's
+        shape); if any is invalid nothing changes.  Events are emitted only
+        after every value is stored, so an observer never sees a half-updated
+        state.
+        """
+        unknown = set(values) - set(self._FIELDS)
+        if unknown:
+            raise AttributeError(f"AppState has no field {sorted(unknown)[0]!r}")
+        old = dict(self._values)
+        changed = []
+        try:
+            for name, value in values.items():
+                value = getattr(self, f"_check_{name}", lambda v: v)(value)
+                if not _same(self._values[name], value):
+                    self._values[name] = value
+                    if name not in changed:
+                        changed.append(name)
+        except BaseException:
+            self._values = old
+            raise
+        for name in changed:
+            getattr(self.events, name).emit(self._values[name])
+        for name in changed:
+            self.events.changed.emit(name)
+
+    # -- validators -------------------------------------------------------
+    def _check_camera(self, camera):
+        if camera is not None and not isinstance(camera, Camera):
+            raise VizlfError(f"camera: expected a Camera, got {type(camera).__name__}")
+        return camera
+
+    def _check_param_index(self, index):
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) \
+                or index < 0:
+            raise VizlfError(f"param_index: expected a non-negative integer, "
+                             f"got {index!r}")
+        n = len(self.scene.parameterizations) if self.scene is not None else 1
+        if index >= n:
+            raise VizlfError(f"param_index: expected 0..{n - 1}, got {index}")
+        return int(index)
+
+    def _check_index4(self, name, value):
+        try:
+            idx = tuple(int(v) for v in value)
+        except (TypeError, ValueError):
+            raise VizlfError(f"{name}: expected 4 integers, got {value!r}") from None
+        if len(idx) != 4:
+            raise VizlfError(f"{name}: expected 4 integers, got {value!r}")
+        shape = self.shape
+        if shape is not None:
+            for i, n, axis in zip(idx, shape, "uvst"):
+                if not 0 <= i < n:
+                    raise VizlfError(f"{name}: {axis} index {i} out of range "
+                                     f"0..{n - 1}")
+        return idx
+
+    def _check_slice_indices(self, value):
+        return self._check_index4("slice_indices", value)
+
+    def _check_selected(self, value):
+        return None if value is None else self._check_index4("selected", value)
+
+    def _check_mode(self, value):
+        return _choice("mode", value, MODES)
+
+    def _check_options(self, value):
+        if not isinstance(value, Options):
+            raise VizlfError(f"options: expected Options, got {type(value).__name__}")
+        n_lights = len(self.scene.lights) if self.scene is not None else None
+        return check_options(value, n_lights)
+
+    def _check_slice_channel(self, value):
+        return _choice("slice_channel", value, SLICE_CHANNELS)
+
+    def _check_slice_layout(self, value):
+        return _choice("slice_layout", value, SLICE_LAYOUTS)
+
+    def _check_show_cells(self, value):
+        return bool(value)
+
+    # -- derived values and actions --------------------------------------
+    @property
+    def parameterization(self):
+        """The active :class:`~vizlf.twoplane.TwoPlane`, or None."""
+        if self.scene is None or not self.scene.parameterizations:
+            return None
+        return self.scene.parameterizations[self.param_index]
+
+    @property
+    def shape(self) -> tuple[int, int, int, int] | None:
+        tp = self.parameterization
+        return None if tp is None else tp.shape
+
+    def set_scene(self, scene, camera: Camera | None = None) -> None:
+        """Replace the scene; resets everything that depends on it.
+
+        Without ``camera`` the first camera of the scene's path is used.
+        All lights of the scene start enabled; slices start at the centre.
+        """
+        if camera is None:
+            cameras = list(scene.camera_path.cameras())
+            if not cameras:
+                raise VizlfError("scene: the camera path has no camera")
+            camera = cameras[0]
+        shape = scene.parameterizations[0].shape if scene.parameterizations else None
+        centre = tuple(n // 2 for n in shape) if shape else (0, 0, 0, 0)
+        options = Options(**{**self.options.__dict__,
+                             "lights": tuple(range(len(scene.lights)))})
+        self.update(scene=scene, param_index=0, camera=camera, selected=None,
+                    selected_line=None, slice_indices=centre, marked_cells=None,
+                    stats={}, options=options)
+
+    def set_options(self, **changes) -> None:
+        """Change some method options, e.g. ``state.set_options(filter="uv")``."""
+        unknown = set(changes) - set(Options.__dataclass_fields__)
+        if unknown:
+            raise VizlfError(f"options: unknown option {sorted(unknown)[0]!r}")
+        self.options = Options(**{**self.options.__dict__, **changes})
+
+    def set_param_index(self, index: int) -> None:
+        """Switch parameterization; the selection is cleared and the slice
+        indices are clamped to the new shape."""
+        index = self._check_param_index(index)
+        shape = self.scene.parameterizations[index].shape if self.scene else None
+        slices = self.slice_indices if shape is None else tuple(
+            min(i, n - 1) for i, n in zip(self.slice_indices, shape))
+        self.update(param_index=index, selected=None, selected_line=None,
+                    slice_indices=slices)
+
+    def select_pixel(self, row: float, col: float) -> bool:
+        """Select the sample of the active parameterization that the current
+        camera's ray through pixel ``(row, col)`` names (nearest sample of its
+        ``TwoPlane.line_coords``).
+
+        The slice indices jump to the sample.  Returns False (and clears the
+        selection) when the ray misses either rectangle.
+        """
+        tp = self.parameterization
+        if tp is None or self.camera is None:
+            return False
+        o, d = self.camera.pixel_rays(np.array([float(row)]), np.array([float(col)]))
+        coords, valid = tp.line_coords(o, d)
+        if not valid[0]:
+            self.update(selected=None, selected_line=None)
+            return False
+        idx = tuple(int(min(int(np.floor(c)), n - 1))
+                    for c, n in zip(coords[0], tp.shape))
+        self.update(selected_line=(o[0].copy(), d[0].copy()), selected=idx,
+                    slice_indices=idx)
+        return True
+
+    def camera_frames(self) -> list[Camera]:
+        """The scene's camera path (empty without a scene)."""
+        return [] if self.scene is None else list(self.scene.camera_path.cameras())
+
+
+def _same(a, b) -> bool:
+    if a is b:
+        return True
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray)
+                and a.shape == b.shape and bool(np.array_equal(a, b)))
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, Camera) or isinstance(b, Camera):
+        return (isinstance(a, Camera) and isinstance(b, Camera)
+                and a.to_dict() == b.to_dict())
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return False
