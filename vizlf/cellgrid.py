@@ -1,0 +1,321 @@
+"""Cell grids (thesis §3.2.1): uniform 3D grids whose cells list triangles.
+
+Each object has its own grid over its bounds (the thesis's choice); a single
+scene-wide grid is the alternative.  A triangle is listed in **every** cell it
+overlaps, decided by the exact separating-axis triangle/box test
+(Akenine-Möller 2001).  Cells are numbered globally across objects: grid
+``k`` owns ids ``base[k] .. base[k+1]-1`` and the local id of cell
+``(ix, iy, iz)`` is ``(ix * ny + iy) * nz + iz``.
+
+Triangles are named by *global triangle ids*: object ``k``'s triangle ``j`` is
+``tri_base[k] + j``.  That lets a scene-wide grid list triangles of several
+objects with the same machinery.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vizlf._validation import GeometryError, check_int_tuple
+
+# Boxes are inflated by this fraction of a cell so that a triangle touching a
+# face (in exact arithmetic) is listed in both cells despite rounding.
+_INFLATE = 1e-9
+# Pairs tested per vectorized batch (bounds temporary memory).
+_BATCH = 1 << 20
+
+
+def triangle_box_overlap(tri: np.ndarray, centre: np.ndarray, half: np.ndarray
+                         ) -> np.ndarray:
+    """Separating-axis test of triangles against axis-aligned boxes.
+
+    Parameters
+    ----------
+    tri : (m, 3, 3) float64, triangle vertices.
+    centre, half : (m, 3) or (3,) float64, box centres and half sizes.
+
+    Returns
+    -------
+    overlap : (m,) bool, closed sets: touching counts as overlapping.
+        Degenerate triangles (zero area) reduce to segment/point tests.
+    """
+    v = tri - np.asarray(centre)[..., None, :]
+    h = np.broadcast_to(np.asarray(half, dtype=np.float64), (len(v), 3))
+    # 1. the box's face normals: the triangle's bounds against the box.
+    ok = np.all(v.min(axis=1) <= h, axis=1) & np.all(v.max(axis=1) >= -h, axis=1)
+    e = np.stack([v[:, 1] - v[:, 0], v[:, 2] - v[:, 1], v[:, 0] - v[:, 2]], axis=1)
+    # 2. the triangle's normal.
+    n = np.cross(e[:, 0], e[:, 1])
+    r = np.einsum("ij,ij->i", h, np.abs(n))
+    ok &= np.abs(np.einsum("ij,ij->i", n, v[:, 0])) <= r
+    # 3. the nine cross products of box axes and triangle edges.
+    eye = np.eye(3)
+    for i in range(3):
+        for j in range(3):
+            a = np.cross(eye[j][None, :], e[:, i])
+            p = np.einsum("mkj,mj->mk", v, a)
+            rad = np.einsum("ij,ij->i", h, np.abs(a))
+            ok &= ~((p.min(axis=1) > rad) | (p.max(axis=1) < -rad))
+    return ok
+
+
+@dataclass(frozen=True, eq=False)
+class CellGrid:
+    """One uniform grid with its cell → triangles lists (CSR).
+
+    Attributes
+    ----------
+    origin, cell_size : (3,) float64, the grid's min corner and cell size.
+    resolution : (nx, ny, nz)
+    offsets : (n_cells + 1,) int64, CSR row pointer.
+    triangles : (nnz,) int64 global triangle ids, sorted within each cell.
+    """
+
+    origin: np.ndarray
+    cell_size: np.ndarray
+    resolution: tuple[int, int, int]
+    offsets: np.ndarray
+    triangles: np.ndarray
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.prod(self.resolution))
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Triangles per cell, (n_cells,)."""
+        return np.diff(self.offsets)
+
+    def local_index(self, ijk: np.ndarray) -> np.ndarray:
+        _, ny, nz = self.resolution
+        return (ijk[:, 0] * ny + ijk[:, 1]) * nz + ijk[:, 2]
+
+    def cell_ijk(self, local: np.ndarray) -> np.ndarray:
+        _, ny, nz = self.resolution
+        local = np.asarray(local, dtype=np.int64)
+        return np.stack([local // (ny * nz), (local // nz) % ny, local % nz], axis=1)
+
+    def cell_bounds(self, local: np.ndarray) -> np.ndarray:
+        """Boxes of cells, (n, 2, 3): min and max corners."""
+        lo = self.origin + self.cell_ijk(local) * self.cell_size
+        return np.stack([lo, lo + self.cell_size], axis=1)
+
+    def lists(self, local: int, tri: np.ndarray) -> np.ndarray:
+        """Whether cells ``local`` (n,) list global triangles ``tri`` (n,)."""
+        a, b = self.offsets[local], self.offsets[local + 1]
+        out = np.zeros(len(local), bool)
+        if len(self.triangles) == 0:
+            return out
+        # Cells are short lists; a vectorized binary search over each slice.
+        lo, hi = a.copy(), b.copy()
+        for _ in range(int(np.ceil(np.log2(max(int((b - a).max(initial=1)), 1)))) + 1):
+            mid = (lo + hi) // 2
+            live = lo < hi
+            midc = np.minimum(mid, len(self.triangles) - 1)
+            less = live & (self.triangles[midc] < tri)
+            lo = np.where(less, mid + 1, lo)
+            hi = np.where(live & ~less, mid, hi)
+        found = lo < b
+        out[found] = self.triangles[np.minimum(lo[found], len(self.triangles) - 1)] == tri[found]
+        return out
+
+
+def build_grid(tri_vertices: np.ndarray, tri_ids: np.ndarray, resolution,
+               bounds: np.ndarray | None = None) -> CellGrid:
+    """Build a grid over triangles.
+
+    Parameters
+    ----------
+    tri_vertices : (m, 3, 3) float64
+    tri_ids : (m,) int64 global triangle ids of those triangles.
+    resolution : (nx, ny, nz)
+    bounds : (2, 3) optional grid bounds (default: the triangles' bounds).
+    """
+    res = np.array(resolution, dtype=np.int64)
+    if bounds is None:
+        lo, hi = tri_vertices.reshape(-1, 3).min(0), tri_vertices.reshape(-1, 3).max(0)
+    else:
+        lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
+    ext = hi - lo
+    # A flat object (a quad) still needs cells of non-zero thickness.
+    ext = np.maximum(ext, 1e-6 * max(float(ext.max()), 1e-12))
+    pad = 1e-7 * ext
+    lo, ext = lo - pad, ext + 2 * pad
+    size = ext / res
+    half = 0.5 * size * (1 + _INFLATE)
+    tmin = np.floor((tri_vertices.min(axis=1) - lo) / size - _INFLATE).astype(np.int64)
+    tmax = np.floor((tri_vertices.max(axis=1) - lo) / size + _INFLATE).astype(np.int64)
+    tmin = np.clip(tmin, 0, res - 1)
+    tmax = np.clip(tmax, 0, res - 1)
+    span = tmax - tmin + 1
+    total = np.prod(span, axis=1)
+    cells_out, tris_out = [], []
+    ntri = len(tri_vertices)
+    start = 0
+    while start < ntri:
+        # Take as many triangles as fit in one batch of candidate pairs.
+        csum = np.cumsum(total[start:])
+        stop = start + max(1, int(np.searchsorted(csum, _BATCH, side="right")))
+        sl = slice(start, stop)
+        cnt = total[sl]
+        rep = np.repeat(np.arange(start, stop), cnt)
+        k = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        sp = span[rep]
+        ijk = tmin[rep] + np.stack([k // (sp[:, 1] * sp[:, 2]), (k // sp[:, 2]) % sp[:, 1],
+                                    k % sp[:, 2]], axis=1)
+        centre = lo + (ijk + 0.5) * size
+        keep = triangle_box_overlap(tri_vertices[rep], centre, half)
+        cells_out.append((ijk[keep, 0] * res[1] + ijk[keep, 1]) * res[2] + ijk[keep, 2])
+        tris_out.append(tri_ids[rep[keep]])
+        start = stop
+    cells = np.concatenate(cells_out) if cells_out else np.zeros(0, np.int64)
+    tris = np.concatenate(tris_out) if tris_out else np.zeros(0, np.int64)
+    order = np.lexsort((tris, cells))
+    cells, tris = cells[order], tris[order]
+    n_cells = int(np.prod(res))
+    offsets = np.zeros(n_cells + 1, np.int64)
+    np.cumsum(np.bincount(cells, minlength=n_cells), out=offsets[1:])
+    return CellGrid(lo, size, tuple(int(r) for r in res), offsets, tris.astype(np.int64))
+
+
+class SceneCells:
+    """The cell grids of a scene and the global cell numbering.
+
+    Parameters
+    ----------
+    meshes : sequence of :class:`vizlf.mesh.Mesh` or ``(vertices, faces)``
+    resolutions : one ``(nx, ny, nz)`` per mesh (object mode) or a single one
+        (scene mode).
+    mode : ``"object"`` (one grid per object, the thesis's choice) or
+        ``"scene"`` (one grid over everything).
+    """
+
+    def __init__(self, meshes, resolutions, mode: str = "object"):
+        if mode not in ("object", "scene"):
+            raise GeometryError(f"mode: expected 'object' or 'scene', got {mode!r}")
+        vf = [(np.asarray(m[0] if isinstance(m, tuple) else m.vertices, float),
+               np.asarray(m[1] if isinstance(m, tuple) else m.faces, np.int64))
+              for m in meshes]
+        if not vf:
+            raise GeometryError("meshes: expected at least one mesh")
+        self.mode = mode
+        self.n_objects = len(vf)
+        ntris = np.array([len(f) for _, f in vf], np.int64)
+        self.tri_base = np.concatenate([[0], np.cumsum(ntris)])
+        tris = [v[f] for v, f in vf]
+        if mode == "object":
+            if len(resolutions) != len(vf):
+                raise GeometryError(f"resolutions: expected {len(vf)} grids, one per "
+                                    f"object, got {len(resolutions)}")
+            res = [check_int_tuple(f"resolutions[{k}]", list(r), 3)
+                   for k, r in enumerate(resolutions)]
+            self.grids = [build_grid(t, self.tri_base[k] + np.arange(len(t)), r)
+                          for k, (t, r) in enumerate(zip(tris, res))]
+        else:
+            r = resolutions[0] if len(resolutions) and not np.isscalar(resolutions[0]) \
+                else resolutions
+            r = check_int_tuple("resolutions", list(r), 3)
+            allt = np.concatenate(tris)
+            self.grids = [build_grid(allt, np.arange(len(allt)), r)]
+        self.base = np.concatenate([[0], np.cumsum([g.n_cells for g in self.grids])])
+        self.nonempty_mask = np.concatenate([g.counts > 0 for g in self.grids])
+
+    @property
+    def n_cells(self) -> int:
+        return int(self.base[-1])
+
+    @property
+    def n_nonempty(self) -> int:
+        return int(self.nonempty_mask.sum())
+
+    @property
+    def per_object_nonempty(self) -> list[int]:
+        return [int((g.counts > 0).sum()) for g in self.grids]
+
+    def grid_of_cells(self, global_ids: np.ndarray) -> np.ndarray:
+        return np.searchsorted(self.base, global_ids, side="right") - 1
+
+    def cell_of_hits(self, object_ids, tri_ids, points) -> np.ndarray:
+        """Global cell of each ray hit; the cell always lists the hit triangle.
+
+        Parameters
+        ----------
+        object_ids, tri_ids : (n,) int, -1 for misses.
+        points : (n, 3) float64 hit points.
+
+        Returns
+        -------
+        cells : (n,) int64, -1 for misses.
+        """
+        obj = np.asarray(object_ids, np.int64)
+        tri = np.asarray(tri_ids, np.int64)
+        pts = np.asarray(points, np.float64)
+        out = np.full(len(obj), -1, np.int64)
+        hit = obj >= 0
+        gidx = np.where(hit, obj if self.mode == "object" else 0, -1)
+        for k, g in enumerate(self.grids):
+            sel = np.flatnonzero(gidx == k)
+            if len(sel) == 0:
+                continue
+            gtri = self.tri_base[obj[sel]] + tri[sel]
+            rel = (pts[sel] - g.origin) / g.cell_size
+            res = np.array(g.resolution)
+            ijk = np.clip(np.floor(rel).astype(np.int64), 0, res - 1)
+            local = g.local_index(ijk)
+            ok = g.lists(local, gtri)
+            # A hit on (or, after rounding, just past) a cell face: pick the
+            # nearest neighbouring cell that lists the triangle.
+            if not ok.all():
+                bad = np.flatnonzero(~ok)
+                offs = np.array([(i, j, l) for i in (0, -1, 1) for j in (0, -1, 1)
+                                 for l in (0, -1, 1)])[1:]
+                offs = offs[np.argsort(np.abs(offs).sum(1), kind="stable")]
+                for off in offs:
+                    if len(bad) == 0:
+                        break
+                    cand = np.clip(ijk[bad] + off, 0, res - 1)
+                    lc = g.local_index(cand)
+                    found = g.lists(lc, gtri[bad])
+                    local[bad[found]] = lc[found]
+                    bad = bad[~found]
+            out[sel] = self.base[k] + local
+        return out
+
+    def triangles_of_cells(self, global_ids) -> list[np.ndarray]:
+        """Unique triangles of a set of cells, split per object.
+
+        Parameters
+        ----------
+        global_ids : (m,) int global cell ids (duplicates and -1 ignored).
+
+        Returns
+        -------
+        list of ``n_objects`` sorted int64 arrays of *local* triangle ids.
+        """
+        ids = np.unique(np.asarray(global_ids, np.int64))
+        ids = ids[(ids >= 0) & (ids < self.n_cells)]
+        gk = self.grid_of_cells(ids)
+        parts = []
+        for k, g in enumerate(self.grids):
+            local = ids[gk == k] - self.base[k]
+            a, b = g.offsets[local], g.offsets[local + 1]
+            cnt = b - a
+            if cnt.sum() == 0:
+                continue
+            idx = np.repeat(a - np.cumsum(cnt) + cnt, cnt) + np.arange(int(cnt.sum()))
+            parts.append(g.triangles[idx])
+        allt = np.unique(np.concatenate(parts)) if parts else np.zeros(0, np.int64)
+        ob = np.searchsorted(self.tri_base, allt, side="right") - 1
+        return [allt[ob == k] - self.tri_base[k] for k in range(self.n_objects)]
+
+    def cell_bounds(self, global_ids) -> np.ndarray:
+        """World boxes of global cells, (m, 2, 3)."""
+        ids = np.asarray(global_ids, np.int64)
+        out = np.zeros((len(ids), 2, 3))
+        gk = self.grid_of_cells(ids)
+        for k, g in enumerate(self.grids):
+            sel = gk == k
+            out[sel] = g.cell_bounds(ids[sel] - self.base[k])
+        return out

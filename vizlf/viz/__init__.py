@@ -1,0 +1,1 @@
+"""Visualization layer: pyvista objects, VTK rendering and the views."""
