@@ -1,0 +1,475 @@
+"""Field files: chunked, compressed, checksummed, atomic zarr v3 directory stores.
+
+A field file holds named numeric arrays (cell ids, hit counts, colour, depth,
+normals...) plus the parameters and the hash of the scene inputs they were
+built from.  Layout, codecs and failure modes are described in
+``docs/storage.md``.
+
+Three layers of protection, so that bad data is never returned silently:
+
+- the root metadata identifies the file (``format``, ``format_version``,
+  ``kind``) and the inputs it was built from (``scene_hash``);
+- every chunk carries a CRC32C of its compressed bytes (zarr's ``crc32c``
+  codec), so a flipped bit inside a chunk file is caught before decoding;
+- every array carries a SHA-256 of its raw little-endian bytes, which catches
+  what a per-chunk checksum cannot: a chunk file that is valid but in the
+  wrong place (copied, swapped, left over from an older write), or a
+  missing chunk that zarr would otherwise fill with the fill value.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vizlf import __version__
+from vizlf._io import atomic_path
+from vizlf._validation import FieldFileError, VizlfError
+
+FORMAT = "vizlf-field"
+FORMAT_VERSION = 1
+
+# Blosc works best on chunks of a few hundred kB to a few MB; 1 MiB of raw
+# data keeps the per-chunk overhead of zarr's async I/O small.
+TARGET_CHUNK_BYTES = 1 << 20
+BLOSC_CNAME = "zstd"
+BLOSC_CLEVEL = 5
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ALLOWED_KINDS = "biuf"  # bool, signed, unsigned, float: no object dtypes, no pickle
+
+
+@dataclass(frozen=True)
+class ArrayReport:
+    """Size of one stored array."""
+
+    shape: tuple[int, ...]
+    dtype: str
+    chunks: tuple[int, ...]
+    raw_bytes: int
+    stored_bytes: int
+
+    @property
+    def ratio(self) -> float:
+        """Compression ratio raw / stored (stored includes the array's metadata)."""
+        return self.raw_bytes / self.stored_bytes if self.stored_bytes else 0.0
+
+
+@dataclass
+class StoreReport:
+    """What a save or load did: sizes per array, total, time and why.
+
+    ``stored_bytes`` is the sum of the sizes of every file in the store
+    (chunks and metadata); ``ratio`` is ``raw_bytes / stored_bytes``.
+    ``reason`` says, after :func:`load_or_build`, whether the file was reused
+    or why it was (re)built.
+    """
+
+    path: str
+    kind: str
+    operation: str  # "write" or "read"
+    seconds: float
+    arrays: dict[str, ArrayReport] = field(default_factory=dict)
+    stored_bytes: int = 0
+    reason: str = ""
+
+    @property
+    def raw_bytes(self) -> int:
+        return sum(a.raw_bytes for a in self.arrays.values())
+
+    @property
+    def ratio(self) -> float:
+        return self.raw_bytes / self.stored_bytes if self.stored_bytes else 0.0
+
+    def to_dict(self) -> dict:
+        """A JSON-able summary (for benchmark JSON files)."""
+        return {
+            "path": self.path, "kind": self.kind, "operation": self.operation,
+            "seconds": self.seconds, "raw_bytes": self.raw_bytes,
+            "stored_bytes": self.stored_bytes, "ratio": self.ratio, "reason": self.reason,
+            "arrays": {name: {"shape": list(a.shape), "dtype": a.dtype,
+                              "chunks": list(a.chunks), "raw_bytes": a.raw_bytes,
+                              "stored_bytes": a.stored_bytes, "ratio": a.ratio}
+                       for name, a in self.arrays.items()},
+        }
+
+    def summary(self) -> str:
+        """One line per array plus a total line, for the CLI."""
+        lines = [f"{name:>12}: {a.raw_bytes / 1e6:9.3f} MB raw -> "
+                 f"{a.stored_bytes / 1e6:9.3f} MB stored ({a.ratio:6.1f}:1)  "
+                 f"{'x'.join(map(str, a.shape))} {a.dtype}"
+                 for name, a in self.arrays.items()]
+        lines.append(f"{'total':>12}: {self.raw_bytes / 1e6:9.3f} MB raw -> "
+                     f"{self.stored_bytes / 1e6:9.3f} MB stored ({self.ratio:6.1f}:1)  "
+                     f"{self.operation} {self.seconds * 1e3:.0f} ms"
+                     + (f"  [{self.reason}]" if self.reason else ""))
+        return "\n".join(lines)
+
+
+def default_chunks(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
+    """Chunk shape matching field access: square tiles of (u, v) x whole (s, t, ...).
+
+    Axes from the third on are kept whole; the first two are split into equal
+    tiles so that a chunk holds about :data:`TARGET_CHUNK_BYTES` of raw data
+    (at least one sample).  A 1-D array is split along its only axis.
+    """
+    shape = tuple(int(n) for n in shape)
+    split = 1 if len(shape) == 1 else 2
+    inner = itemsize * int(np.prod(shape[split:], dtype=np.int64))
+    side = max(1, int((TARGET_CHUNK_BYTES / max(inner, 1)) ** (1.0 / split)))
+    chunks = []
+    for n in shape[:split]:
+        if n == 0:
+            chunks.append(1)
+            continue
+        tiles = -(-n // min(n, side))
+        # Equal tiles (16 -> 8+8 rather than 14+2) keep chunks alike in size.
+        chunks.append(-(-n // tiles))
+    return tuple(chunks) + tuple(max(1, n) for n in shape[split:])
+
+
+def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
+               scene_hash: str, chunks: dict[str, tuple] | None = None) -> StoreReport:
+    """Write a field file atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        Target directory (conventionally ``*.zarr``); replaced if it exists.
+    arrays : dict of str to ndarray
+        Named arrays of bool, integer or float dtype, at least one axis each.
+        Field arrays are indexed ``[iu, iv, is, it, ...]``.  Float arrays must
+        be finite.  Names are identifiers (``[A-Za-z_][A-Za-z0-9_]*``).
+    kind : str
+        What the file holds, e.g. ``"visibility"`` or ``"lightfield"``.
+    params : dict
+        Build parameters; must be JSON-able (tuples come back as lists).
+    scene_hash : str
+        Hash of the scene inputs the field was built from.
+    chunks : dict of str to tuple, optional
+        Chunk shape per array; :func:`default_chunks` for the others.
+
+    Returns
+    -------
+    StoreReport
+        Raw and stored bytes per array, compression ratio and write time.
+
+    Raises
+    ------
+    FieldFileError
+        Bad name, dtype, shape, non-finite floats, non-JSON params or chunks.
+        Nothing is left under ``path`` (nor beside it) when the write fails
+        or is interrupted.
+    """
+    t0 = time.perf_counter()
+    path = Path(path)
+    kind = _check_label(path, "kind", kind)
+    scene_hash = _check_label(path, "scene_hash", scene_hash)
+    data = _check_arrays(path, arrays)
+    chunks = dict(chunks or {})
+    unknown = sorted(set(chunks) - set(data))
+    if unknown:
+        raise FieldFileError(f"{path}: chunks given for unknown arrays {unknown}")
+    chunk_shapes = {name: _check_chunks(path, name, a, chunks.get(name))
+                    for name, a in data.items()}
+    meta = {name: {"shape": list(a.shape), "dtype": a.dtype.str,
+                   "chunks": list(chunk_shapes[name]), "sha256": _sha256(a)}
+            for name, a in data.items()}
+    attrs = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind,
+             "params": params, "scene_hash": scene_hash, "vizlf_version": __version__,
+             "arrays": meta}
+    try:
+        json.dumps(attrs, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise FieldFileError(f"{path}: params are not JSON-able ({exc})") from None
+
+    import zarr
+    from zarr.storage import LocalStore
+
+    with atomic_path(path, directory=True) as tmp:
+        group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3)
+        for name, a in data.items():
+            _write_array(group, name, a, chunk_shapes[name])
+        group.attrs.update(attrs)
+        _fsync_tree(tmp)
+    return _report(path, kind, "write", time.perf_counter() - t0, meta)
+
+
+def load_field(path, *, kind: str, scene_hash: str | None = None
+               ) -> tuple[dict[str, np.ndarray], dict, StoreReport]:
+    """Read and verify a field file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A directory written by :func:`save_field`.
+    kind : str
+        The kind expected (``"visibility"``, ``"lightfield"``...).
+    scene_hash : str, optional
+        When given, the file must have been built for these inputs.
+
+    Returns
+    -------
+    arrays : dict of str to ndarray
+        The arrays, bit-identical to what was saved (native little-endian).
+    params : dict
+        The build parameters as JSON values.
+    report : StoreReport
+        Sizes and read time.
+
+    Raises
+    ------
+    FieldFileError
+        One line naming the path and the reason: missing, not a vizlf field,
+        another format version, another kind, stale (other scene hash),
+        missing or truncated chunks, corrupted data (decode error or checksum
+        mismatch), wrong shape or dtype.  The exception's ``reason``
+        attribute is one of ``"missing"``, ``"foreign"``, ``"version"``,
+        ``"kind"``, ``"stale"``, ``"corrupt"``.
+    """
+    t0 = time.perf_counter()
+    path = Path(path)
+    if not path.is_dir():
+        what = "is not a directory" if path.exists() else "does not exist"
+        raise _fail("missing", f"{path}: field file {what}")
+    import zarr
+    from zarr.storage import LocalStore
+
+    if not (path / "zarr.json").is_file():
+        raise _fail("foreign", f"{path}: not a vizlf field (no zarr.json metadata)")
+    try:
+        group = zarr.open_group(LocalStore(path, read_only=True), mode="r",
+                                zarr_format=3, use_consolidated=False)
+        attrs = group.attrs.asdict()
+    except Exception as exc:  # any reader failure on foreign bytes is a bad file
+        raise _fail("foreign", f"{path}: not a vizlf field (unreadable metadata: "
+                               f"{_one_line(exc)})") from None
+    if attrs.get("format") != FORMAT:
+        found = attrs.get("format")
+        raise _fail("foreign", f"{path}: not a vizlf field (format "
+                               f"{'missing' if found is None else repr(found)})")
+    version = attrs.get("format_version")
+    if version != FORMAT_VERSION:
+        raise _fail("version", f"{path}: written by format version {version}, "
+                               f"this vizlf reads {FORMAT_VERSION}; rebuild it")
+    if attrs.get("kind") != kind:
+        raise _fail("kind", f"{path}: holds a {attrs.get('kind')!r} field, "
+                            f"expected {kind!r}")
+    stored_hash = attrs.get("scene_hash")
+    if scene_hash is not None and stored_hash != scene_hash:
+        raise _fail("stale", f"{path}: built for another scene or older inputs "
+                             f"(hash {_short(stored_hash)}, expected {_short(scene_hash)}), "
+                             f"rebuild it")
+    meta = attrs.get("arrays")
+    if not isinstance(meta, dict) or not meta or "params" not in attrs:
+        raise _fail("corrupt", f"{path}: corrupt metadata (no array list or params)")
+    arrays = {name: _read_array(path, group, name, m) for name, m in meta.items()}
+    report = _report(path, kind, "read", time.perf_counter() - t0, meta)
+    return arrays, attrs["params"], report
+
+
+def load_or_build(path, *, kind: str, scene_hash: str,
+                  build: Callable[[], tuple[dict, dict]], rebuild: bool = False,
+                  on_stale: str = "rebuild"
+                  ) -> tuple[dict[str, np.ndarray], dict, StoreReport, bool]:
+    """Reuse a valid field file or build (and save) a new one.
+
+    Parameters
+    ----------
+    path : str or Path
+        The field file.
+    kind, scene_hash : str
+        As for :func:`load_field`.
+    build : callable
+        ``build() -> (arrays, params)``; called only when needed.
+    rebuild : bool
+        Build even if a valid file exists.
+    on_stale : {"rebuild", "error"}
+        What to do with a file built for other inputs or by another format
+        version.  Missing, truncated and corrupted files are always rebuilt.
+
+    Returns
+    -------
+    arrays, params, report
+        As for :func:`load_field`; ``report.reason`` says "reused" or why the
+        field was built.
+    built : bool
+        Whether ``build`` was called.
+
+    Raises
+    ------
+    FieldFileError
+        Stale file with ``on_stale="error"``; a directory at ``path`` that is
+        not a vizlf field or holds another kind (it is never overwritten, it
+        may be someone else's data).
+    """
+    if on_stale not in ("rebuild", "error"):
+        raise VizlfError(f"on_stale: expected 'rebuild' or 'error', got {on_stale!r}")
+    if rebuild:
+        reason = "built: rebuild requested"
+    else:
+        try:
+            arrays, params, report = load_field(path, kind=kind, scene_hash=scene_hash)
+        except FieldFileError as exc:
+            why = getattr(exc, "reason", "corrupt")
+            if why in ("foreign", "kind") or (why in ("stale", "version")
+                                               and on_stale == "error"):
+                raise
+            reason = f"built: {exc}"
+        else:
+            report.reason = "reused"
+            return arrays, params, report, False
+    arrays, params = build()
+    report = save_field(path, arrays, kind=kind, params=params, scene_hash=scene_hash)
+    report.reason = reason
+    # Return what a later load would return: contiguous little-endian arrays
+    # and JSON-normalized params (tuples become lists).
+    return (_check_arrays(Path(path), arrays), json.loads(json.dumps(params)),
+            report, True)
+
+
+def _write_array(group, name: str, a: np.ndarray, chunks: tuple[int, ...]) -> None:
+    from zarr.codecs import BloscCodec, Crc32cCodec
+
+    # Byte shuffle groups the high (mostly constant) bytes of multi-byte
+    # values; for one-byte values only bit shuffle can regroup anything.
+    shuffle = "bitshuffle" if a.dtype.itemsize == 1 else "shuffle"
+    z = group.create_array(
+        name, shape=a.shape, dtype=a.dtype, chunks=chunks,
+        compressors=[BloscCodec(cname=BLOSC_CNAME, clevel=BLOSC_CLEVEL, shuffle=shuffle,
+                                typesize=a.dtype.itemsize),
+                     Crc32cCodec()],
+        fill_value=np.zeros((), a.dtype)[()],
+        # Every chunk gets a file, so a missing file always means damage.
+        config={"write_empty_chunks": True})
+    z[...] = a
+
+
+def _read_array(path: Path, group, name: str, m) -> np.ndarray:
+    try:
+        shape = tuple(int(n) for n in m["shape"])
+        dtype = np.dtype(m["dtype"])
+        digest = str(m["sha256"])
+    except (KeyError, TypeError, ValueError):
+        raise _fail("corrupt", f"{path}: corrupt metadata for array {name!r}") from None
+    try:
+        z = group[name]
+    except Exception as exc:  # zarr raises several types for a missing node
+        raise _fail("corrupt", f"{path}: array {name!r} is missing or has no "
+                               f"readable metadata ({_one_line(exc)})") from None
+    if tuple(z.shape) != shape or np.dtype(z.dtype).str != dtype.str:
+        raise _fail("corrupt", f"{path}: array {name!r} is {tuple(z.shape)} "
+                               f"{np.dtype(z.dtype).str}, metadata says {shape} {dtype.str}")
+    present, expected = z.nchunks_initialized, z.nchunks
+    if present != expected:
+        raise _fail("corrupt", f"{path}: array {name!r} has {expected - present} of "
+                               f"{expected} chunk files missing (truncated copy?)")
+    try:
+        a = np.ascontiguousarray(z[...])
+    except Exception as exc:  # decode failures come from blosc, crc32c or zarr
+        raise _fail("corrupt", f"{path}: array {name!r} is corrupted (cannot decode: "
+                               f"{_one_line(exc)})") from None
+    if a.shape != shape or a.dtype.str != dtype.str:
+        raise _fail("corrupt", f"{path}: array {name!r} decoded as {a.shape} "
+                               f"{a.dtype.str}, metadata says {shape} {dtype.str}")
+    if _sha256(a) != digest:
+        raise _fail("corrupt", f"{path}: array {name!r} is corrupted (checksum "
+                               f"mismatch: data differs from what was written)")
+    return a
+
+
+def _check_label(path: Path, name: str, value) -> str:
+    if not isinstance(value, str) or not value:
+        raise FieldFileError(f"{path}: {name} must be a non-empty string, got {value!r}")
+    return value
+
+
+def _check_arrays(path: Path, arrays) -> dict[str, np.ndarray]:
+    if not isinstance(arrays, dict) or not arrays:
+        raise FieldFileError(f"{path}: expected a non-empty dict of arrays")
+    out = {}
+    for name, value in arrays.items():
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise FieldFileError(f"{path}: array name {name!r} is not an identifier")
+        a = np.asarray(value)
+        if a.dtype.kind not in _ALLOWED_KINDS:
+            raise FieldFileError(f"{path}: array {name!r} has dtype {a.dtype}; "
+                                 f"only bool, integer and float arrays are stored")
+        if a.ndim == 0:
+            raise FieldFileError(f"{path}: array {name!r} is a scalar; "
+                                 f"store scalars in params")
+        if a.dtype.kind == "f" and not np.all(np.isfinite(a)):
+            raise FieldFileError(f"{path}: array {name!r} contains NaN or inf")
+        # Checksums and zarr's bytes codec both use little-endian order.
+        out[name] = np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("<"))
+    return out
+
+
+def _check_chunks(path: Path, name: str, a: np.ndarray, given) -> tuple[int, ...]:
+    if given is None:
+        return default_chunks(a.shape, a.dtype.itemsize)
+    ok = (isinstance(given, (tuple, list)) and len(given) == a.ndim
+          and all(isinstance(c, (int, np.integer)) and not isinstance(c, bool) and c >= 1
+                  for c in given))
+    if not ok:
+        raise FieldFileError(f"{path}: chunks for {name!r} must be {a.ndim} "
+                             f"positive integers, got {given!r}")
+    return tuple(int(c) for c in given)
+
+
+def _sha256(a: np.ndarray) -> str:
+    return hashlib.sha256(a.view(np.uint8).reshape(-1)).hexdigest()
+
+
+def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict
+            ) -> StoreReport:
+    arrays = {}
+    for name, m in meta.items():
+        shape = tuple(m["shape"])
+        arrays[name] = ArrayReport(
+            shape=shape, dtype=m["dtype"], chunks=tuple(m["chunks"]),
+            raw_bytes=int(np.prod(shape, dtype=np.int64)) * np.dtype(m["dtype"]).itemsize,
+            stored_bytes=_tree_size(path / name))
+    return StoreReport(path=str(path), kind=kind, operation=operation, seconds=seconds,
+                       arrays=arrays, stored_bytes=_tree_size(path))
+
+
+def _tree_size(root: Path) -> int:
+    return sum(os.path.getsize(os.path.join(d, f))
+               for d, _, files in os.walk(root) for f in files)
+
+
+def _fsync_tree(root: Path) -> None:
+    # The rename is atomic, but without fsync a crash soon after it could
+    # expose a directory whose files are still empty.
+    for d, _, files in os.walk(root):
+        for f in files:
+            fd = os.open(os.path.join(d, f), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+
+def _fail(reason: str, message: str) -> FieldFileError:
+    exc = FieldFileError(message)
+    exc.reason = reason
+    return exc
+
+
+def _short(digest) -> str:
+    return repr(digest[:12] + "...") if isinstance(digest, str) and len(digest) > 15 \
+        else repr(digest)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text[:200]}" if text else type(exc).__name__
