@@ -1,0 +1,230 @@
+"""Z-buffer rendering of only the marked cells' triangles (thesis Fig. 3.3, step 3).
+
+One ``vtkPolyData`` per object holds all its vertices and normals; each frame
+the list of visible triangles is swapped in as a new ``vtkCellArray`` built
+straight from numpy (no actor per cell).  A triangle listed in several marked
+cells is sent once.  Brute force is the same renderer with every triangle.
+
+Anti-aliasing is off so that every pixel is shaded from its centre, the
+sample the exact item buffer (:func:`vizlf.visibility.item_buffer`) uses.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+import pyvista as pv  # noqa: E402
+from vtkmodules.util import numpy_support  # noqa: E402
+from vtkmodules.vtkCommonCore import VTK_ID_TYPE, vtkPoints  # noqa: E402
+from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData  # noqa: E402
+from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper  # noqa: E402
+
+from vizlf.viz.convert import apply_camera  # noqa: E402
+
+PALETTE = ((0.85, 0.65, 0.40), (0.45, 0.65, 0.85), (0.55, 0.80, 0.45),
+           (0.85, 0.50, 0.55), (0.70, 0.60, 0.85), (0.85, 0.80, 0.45))
+
+
+def _triangle_cells(faces: np.ndarray) -> vtkCellArray:
+    """A vtkCellArray of triangles from an (F, 3) index array."""
+    conn = np.ascontiguousarray(faces, dtype=np.int64).ravel()
+    offsets = np.arange(0, conn.size + 1, 3, dtype=np.int64)
+    arr = vtkCellArray()
+    arr.SetData(numpy_support.numpy_to_vtk(offsets, deep=True, array_type=VTK_ID_TYPE),
+                numpy_support.numpy_to_vtk(conn, deep=True, array_type=VTK_ID_TYPE))
+    return arr
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One rendered frame.
+
+    Attributes
+    ----------
+    image : (rows, cols, 3) uint8
+    triangles : triangles sent to VTK.
+    ms_list : building the visible-triangle list and swapping it in.
+    ms_render : VTK render plus image read-back.
+    """
+
+    image: np.ndarray
+    triangles: int
+    ms_list: float
+    ms_render: float
+
+
+class CulledRenderer:
+    """Off-screen z-buffer renderer of a scene's objects.
+
+    Parameters
+    ----------
+    meshes : sequence of vizlf.mesh.Mesh (vertices, faces, vertex_normals).
+    scene_cells : vizlf.cellgrid.SceneCells over the same meshes.
+    size : (width, height) of the window.
+    colors : one RGB (0..1) per object (default: a fixed palette).
+    """
+
+    def __init__(self, meshes, scene_cells, size, colors=None,
+                 background=(1.0, 1.0, 1.0)):
+        self.meshes = list(meshes)
+        self.scene_cells = scene_cells
+        self.size = (int(size[0]), int(size[1]))
+        self.plotter = pv.Plotter(off_screen=True, window_size=list(self.size))
+        self.plotter.disable_anti_aliasing()
+        self.plotter.set_background(background)
+        self.polydata: list[vtkPolyData] = []
+        self._all = []
+        for k, mesh in enumerate(self.meshes):
+            pd = vtkPolyData()
+            pts = vtkPoints()
+            pts.SetData(numpy_support.numpy_to_vtk(
+                np.ascontiguousarray(mesh.vertices, dtype=np.float64), deep=True))
+            pd.SetPoints(pts)
+            normals = numpy_support.numpy_to_vtk(
+                np.ascontiguousarray(mesh.vertex_normals, dtype=np.float64), deep=True)
+            normals.SetName("Normals")
+            pd.GetPointData().SetNormals(normals)
+            self._all.append(_triangle_cells(mesh.faces))
+            pd.SetPolys(self._all[k])
+            mapper = vtkPolyDataMapper()
+            mapper.SetInputData(pd)
+            mapper.ScalarVisibilityOff()
+            actor = vtkActor()
+            actor.SetMapper(mapper)
+            color = colors[k] if colors is not None else PALETTE[k % len(PALETTE)]
+            actor.GetProperty().SetColor(*[float(c) for c in color])
+            actor.GetProperty().SetInterpolationToGouraud()
+            self.plotter.add_actor(actor, reset_camera=False, name=f"object{k}")
+            self.polydata.append(pd)
+        # pyvista reads images only from a plotter that has been shown once.
+        self.plotter.show(auto_close=False)
+        self._showing_all = True
+        self._frustum_name = "main-camera-frustum"
+
+    def close(self) -> None:
+        self.plotter.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    @property
+    def n_triangles(self) -> int:
+        return int(sum(len(m.faces) for m in self.meshes))
+
+    def drawn_faces(self) -> list[np.ndarray]:
+        """Per object, the (n, 3) vertex indices of the triangles in its
+        current vtkCellArray, read back from VTK."""
+        return [numpy_support.vtk_to_numpy(pd.GetPolys().GetConnectivityArray())
+                .reshape(-1, 3).astype(np.int64) for pd in self.polydata]
+
+    def triangles_of(self, marks: np.ndarray) -> list[np.ndarray]:
+        """Per object, the unique triangle ids of the marked cells."""
+        return self.scene_cells.triangles_of_cells(np.flatnonzero(marks))
+
+    def set_triangles(self, per_object) -> int:
+        """Swap in the given triangles (None = all); returns how many are drawn."""
+        if per_object is None:
+            if not self._showing_all:
+                for pd, cells in zip(self.polydata, self._all):
+                    pd.SetPolys(cells)
+                    pd.Modified()
+                self._showing_all = True
+            return self.n_triangles
+        total = 0
+        for pd, mesh, tris in zip(self.polydata, self.meshes, per_object):
+            tris = np.asarray(tris, dtype=np.int64)
+            pd.SetPolys(_triangle_cells(np.asarray(mesh.faces)[tris]))
+            pd.Modified()
+            total += len(tris)
+        self._showing_all = False
+        return total
+
+    def render(self, camera) -> np.ndarray:
+        """Render the current triangles from ``camera``; (rows, cols, 3) uint8."""
+        apply_camera(self.plotter, camera)
+        self.plotter.render()
+        return np.asarray(self.plotter.image)[..., :3].copy()
+
+    def frame(self, camera, marks: np.ndarray | None = None) -> FrameResult:
+        """Render the triangles of the marked cells (None = brute force), timed."""
+        t0 = time.perf_counter()
+        tris = None if marks is None else self.triangles_of(marks)
+        n = self.set_triangles(tris)
+        t1 = time.perf_counter()
+        image = self.render(camera)
+        t2 = time.perf_counter()
+        return FrameResult(image, n, 1e3 * (t1 - t0), 1e3 * (t2 - t1))
+
+    def side_view(self, main_camera, side_camera=None) -> np.ndarray:
+        """Render the current triangles from a second camera, with the main
+        camera's frustum drawn (thesis Figs. 3.9 and 3.11).
+
+        ``side_camera`` defaults to :func:`side_camera_for`.
+        """
+        lo, hi = self._bounds()
+        if side_camera is None:
+            side_camera = side_camera_for(main_camera, lo, hi, self.size)
+        depth = float(np.max(np.abs((_box_corners(lo, hi) - main_camera.position)
+                                    @ main_camera.forward)))
+        frustum = frustum_lines(main_camera, depth)
+        self.plotter.add_mesh(frustum, color="red", line_width=2, name=self._frustum_name,
+                              reset_camera=False, lighting=False)
+        try:
+            return self.render(side_camera)
+        finally:
+            self.plotter.remove_actor(self._frustum_name, reset_camera=False)
+
+    def _bounds(self):
+        allv = np.concatenate([np.asarray(m.vertices) for m in self.meshes])
+        return allv.min(axis=0), allv.max(axis=0)
+
+
+def _box_corners(lo, hi) -> np.ndarray:
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                     for z in (lo[2], hi[2])])
+
+
+def frustum_lines(camera, depth: float) -> pv.PolyData:
+    """The camera's view pyramid up to ``depth`` as line segments."""
+    corners = camera.frustum_corners(depth)
+    points = np.vstack([camera.position[None], corners])
+    lines = []
+    for i in range(4):
+        lines += [2, 0, i + 1]
+        lines += [2, i + 1, (i + 1) % 4 + 1]
+    return pv.PolyData(points, lines=np.array(lines))
+
+
+def side_camera_for(main_camera, lo, hi, size):
+    """A camera looking at the scene from the side of ``main_camera``.
+
+    It looks along the main camera's right vector (tilted down a little) at
+    the middle between the main camera and the scene, far enough back that
+    the scene box and the main camera position are in view.
+    """
+    from vizlf.camera import Camera
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    centre = 0.5 * (lo + hi)
+    target = 0.5 * (centre + main_camera.position)
+    view = main_camera.right - 0.35 * main_camera.up
+    view /= np.linalg.norm(view)
+    pts = np.vstack([_box_corners(lo, hi), main_camera.position[None]])
+    angle = 30.0
+    tan_half = np.tan(np.radians(angle) / 2) * min(1.0, size[0] / size[1])
+    up = main_camera.up
+    right = np.cross(view, up)
+    rel = pts - target
+    lateral = np.maximum(np.abs(rel @ right), np.abs(rel @ up))
+    dist = float(np.max(lateral / tan_half - rel @ view)) * 1.1
+    dist = max(dist, 1e-6 + float(np.linalg.norm(hi - lo)))
+    return Camera.create(target - dist * view, target, up, angle, size)
