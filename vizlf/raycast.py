@@ -125,6 +125,7 @@ class RayCaster:
     def __init__(self, meshes, *, threads: int | None = None, chunk: int = 32768):
         from embreex import mesh_construction, rtcore_scene
 
+        self._pool = None
         if len(meshes) == 0:
             raise GeometryError("meshes: expected at least one mesh")
         vfs = [_as_vf(m) for m in meshes]
@@ -212,7 +213,7 @@ class RayCaster:
         near = np.full(n, tnear / self.scale)
         far = np.full(n, min(tfar, 1e300) / self.scale)
         # Slab test against the padded box, in float64.
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             inv = np.where(np.abs(d) > _TINY, 1.0 / np.where(d == 0, 1.0, d), np.inf)
             t1 = (self._box_lo - ol) * inv
             t2 = (self._box_hi - ol) * inv
