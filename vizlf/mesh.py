@@ -1,0 +1,636 @@
+"""Triangle meshes: loading (through pymeshlab), procedural generators,
+processing (decimation, subdivision) and rigid transforms.
+
+Native mesh readers can crash on malformed files (pymeshlab's OFF reader
+accepts out-of-range indices and then corrupts its heap), so every pymeshlab
+call runs in a child process (``python -m vizlf.mesh _load ...``); arrays come
+back through a temporary ``.npz`` read with ``allow_pickle=False``, and a
+crash of the child becomes a :class:`MeshError`.  Results are cached under
+``$VIZLF_CACHE`` (default ``~/.cache/vizlf``), keyed by the source bytes, the
+processing parameters and :data:`CACHE_VERSION`, so the child's start-up cost
+(about half a second) is paid once per distinct mesh.
+
+All geometry is float64, faces are int32, counter-clockwise seen from outside.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vizlf._io import atomic_path
+from vizlf._validation import MeshError, check_int_tuple, check_positive, check_vector
+
+# Bump when loading, cleaning or processing changes what a cache entry holds.
+CACHE_VERSION = "mesh-1"
+
+# Sample meshes shipped inside installed packages: name -> (package, path).
+SAMPLES: dict[str, tuple[str, str]] = {
+    "bunny": ("pymeshlab", "tests/sample_meshes/bunny.obj"),
+    "cow": ("pymeshlab", "tests/sample_meshes/cow.obj"),
+    "airplane": ("pymeshlab", "tests/sample_meshes/airplane.obj"),
+    "bone": ("pymeshlab", "tests/sample_meshes/bone.ply"),
+    "face-scan": ("pymeshlab", "tests/sample_meshes/rangemaps/face000.ply"),
+    "nut": ("pyvista", "examples/nut.ply"),
+    "ant": ("pyvista", "examples/ant.ply"),
+    "pv-sphere": ("pyvista", "examples/sphere.ply"),
+    "pv-airplane": ("pyvista", "examples/airplane.ply"),
+}
+
+_CHILD_TIMEOUT_S = 1800
+
+
+@dataclass(frozen=True, eq=False)
+class Mesh:
+    """An indexed triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float64, finite.
+    faces : (F, 3) int32, indices into ``vertices``; ``F >= 1``.
+    name : label used in messages.
+
+    The arrays are stored read-only (the cached normals depend on them).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = "mesh"
+
+    def __post_init__(self):
+        v, f = _checked_arrays(self.vertices, self.faces, self.name)
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "faces", f)
+
+    @property
+    def n_triangles(self) -> int:
+        return len(self.faces)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @functools.cached_property
+    def bounds(self) -> np.ndarray:
+        """``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``, shape ``(2, 3)``."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    @functools.cached_property
+    def _face_cross(self) -> np.ndarray:
+        p = self.vertices[self.faces]
+        return np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+
+    @functools.cached_property
+    def face_normals(self) -> np.ndarray:
+        """Unit face normals, (F, 3); zero for degenerate triangles."""
+        return _safe_unit(self._face_cross)
+
+    @functools.cached_property
+    def vertex_normals(self) -> np.ndarray:
+        """Area-weighted unit vertex normals, (V, 3); zero where the weighted
+        sum vanishes (unreferenced vertex, cancelling faces)."""
+        c = self._face_cross  # |c| = 2 * area: area weighting for free
+        idx = self.faces.ravel()
+        acc = np.stack([np.bincount(idx, weights=np.repeat(c[:, k], 3),
+                                    minlength=self.n_vertices) for k in range(3)], axis=1)
+        return _safe_unit(acc)
+
+
+def _safe_unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    out = np.zeros_like(v)
+    np.divide(v, n, out=out, where=n > 0)
+    return out
+
+
+def _checked_arrays(vertices, faces, label: str) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        v = np.array(vertices, dtype=np.float64, order="C")
+        f_raw = np.asarray(faces)
+    except (TypeError, ValueError):
+        raise MeshError(f"{label}: vertices and faces must be numeric arrays") from None
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise MeshError(f"{label}: expected (V, 3) vertices, got shape {v.shape}")
+    if f_raw.size == 0:
+        raise MeshError(f"{label}: the mesh has no triangles")
+    if f_raw.ndim != 2 or f_raw.shape[1] != 3:
+        raise MeshError(f"{label}: expected (F, 3) triangle faces, got shape {f_raw.shape}")
+    if not np.issubdtype(f_raw.dtype, np.integer):
+        raise MeshError(f"{label}: faces must be integers, got {f_raw.dtype}")
+    if not np.all(np.isfinite(v)):
+        raise MeshError(f"{label}: vertex coordinates contain NaN or inf")
+    lo, hi = int(f_raw.min()), int(f_raw.max())
+    if lo < 0 or hi >= len(v):
+        raise MeshError(f"{label}: face index out of range [0, {len(v)}): "
+                        f"found {lo if lo < 0 else hi}")
+    f = np.array(f_raw, dtype=np.int32, order="C")
+    v.setflags(write=False)
+    f.setflags(write=False)
+    return v, f
+
+
+# --------------------------------------------------------------------------
+# Sources, cache, child process
+
+def sample_path(name: str) -> Path:
+    """Path of a bundled sample mesh (``"bunny"``, ``"cow"``, ... see
+    :data:`SAMPLES`) inside its installed package; the package is located
+    without being imported (pyvista must not be imported by the core)."""
+    if name not in SAMPLES:
+        raise MeshError(f"sample:{name}: unknown sample, expected one of "
+                        f"{', '.join(sorted(SAMPLES))}")
+    package, rel = SAMPLES[name]
+    spec = importlib.util.find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        raise MeshError(f"sample:{name}: package {package} is not installed")
+    path = Path(list(spec.submodule_search_locations)[0]) / rel
+    if not path.is_file():
+        raise MeshError(f"sample:{name}: {path} is missing from the {package} package")
+    return path
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("VIZLF_CACHE") or Path.home() / ".cache" / "vizlf")
+
+
+def _ops(decimate, subdivide, label) -> list:
+    ops = []
+    if decimate is not None:
+        if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) \
+                or decimate < 1:
+            raise MeshError(f"{label}: decimate: expected a positive integer, got {decimate!r}")
+        ops.append(["decimate", int(decimate)])
+    if isinstance(subdivide, bool) or not isinstance(subdivide, (int, np.integer)) \
+            or subdivide < 0:
+        raise MeshError(f"{label}: subdivide: expected a non-negative integer, "
+                        f"got {subdivide!r}")
+    if subdivide:
+        ops.append(["subdivide", int(subdivide)])
+    return ops
+
+
+def _cache_key(source_digest: str, ops: list) -> str:
+    blob = json.dumps({"source": source_digest, "ops": ops, "version": CACHE_VERSION},
+                      sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return data["vertices"], data["faces"]
+
+
+def _cached_run(key: str, source: str, arrays: bool, ops: list, label: str, use_cache: bool):
+    entry = cache_dir() / "meshes" / f"{key}.npz"
+    if use_cache and entry.is_file():
+        try:
+            v, f = _read_npz(entry)
+            return _checked_arrays(v, f, label)
+        except Exception:  # noqa: BLE001 - any damage means: rebuild the entry
+            pass
+    with tempfile.TemporaryDirectory(prefix="vizlf-mesh-") as tmp:
+        out = Path(tmp) / "out.npz"
+        _run_child(source, out, ops, arrays, label)
+        try:
+            v, f = _read_npz(out)
+        except (OSError, ValueError, KeyError) as exc:
+            raise MeshError(f"{label}: mesh reader produced no result ({exc})") from None
+        v, f = _checked_arrays(v, f, label)
+    if use_cache:
+        try:
+            with atomic_path(entry) as tmp_entry:
+                np.savez(tmp_entry, vertices=v, faces=f)
+        except OSError:
+            pass  # a read-only cache is not an error, only slower
+    return v, f
+
+
+def _run_child(source: str, out: Path, ops: list, arrays: bool, label: str) -> None:
+    cmd = [sys.executable, "-m", "vizlf.mesh", "_load", source, str(out), json.dumps(ops)]
+    if arrays:
+        cmd.append("--arrays")
+    env = dict(os.environ)
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, env=env,
+                              timeout=_CHILD_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise MeshError(f"{label}: mesh reader timed out after {_CHILD_TIMEOUT_S} s") from None
+    if proc.returncode == 0:
+        return
+    if proc.returncode < 0:
+        try:
+            sig = signal.Signals(-proc.returncode).name
+        except ValueError:
+            sig = f"signal {-proc.returncode}"
+        raise MeshError(f"{label}: mesh reader crashed ({sig}); the file is probably malformed")
+    lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
+    reason = lines[-1] if lines else f"mesh reader failed with exit code {proc.returncode}"
+    raise MeshError(f"{label}: {reason}")
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def load_mesh(path, *, decimate: int | None = None, subdivide: int = 0,
+              name: str | None = None, cache: bool = True) -> Mesh:
+    """Read a mesh file (any format pymeshlab reads), clean and check it.
+
+    Cleaning removes duplicate vertices and faces, null faces and
+    unreferenced vertices; polygons are triangulated by the reader.  Then the
+    optional processing runs: ``decimate`` to exactly that many triangles
+    (quadric edge collapse), then ``subdivide`` Loop iterations.
+
+    Parameters
+    ----------
+    path : str or Path, or ``"sample:NAME"`` (see :data:`SAMPLES`).
+    decimate : target triangle count, or None.
+    subdivide : number of Loop subdivision iterations.
+    name : the mesh's name (default: the file stem or sample name).
+    cache : use and fill the cache under :func:`cache_dir`.
+
+    Raises
+    ------
+    MeshError
+        One line naming the file and the reason: missing, unreadable,
+        malformed, no triangles, NaN coordinates, bad indices, reader crash.
+    """
+    label = str(path)
+    if label.startswith("sample:"):
+        file = sample_path(label[len("sample:"):])
+        default_name = label[len("sample:"):]
+    else:
+        file = Path(path)
+        default_name = file.stem
+        if not file.exists():
+            raise MeshError(f"{label}: file not found")
+        if not file.is_file():
+            raise MeshError(f"{label}: not a regular file")
+    ops = _ops(decimate, subdivide, label)
+    try:
+        digest = _file_digest(file)
+    except OSError as exc:
+        raise MeshError(f"{label}: cannot read file ({exc.strerror})") from None
+    v, f = _cached_run(_cache_key("file:" + digest, ops), str(file.resolve()), False, ops,
+                       label, cache)
+    return Mesh(v, f, name or default_name)
+
+
+def process(mesh: Mesh, *, decimate: int | None = None, subdivide: int = 0,
+            cache: bool = True) -> Mesh:
+    """Clean, decimate to exactly ``decimate`` triangles, then Loop-subdivide
+    ``subdivide`` times, through pymeshlab (in a child process, cached).
+    With no processing asked, ``mesh`` is returned unchanged."""
+    ops = _ops(decimate, subdivide, mesh.name)
+    if not ops:
+        return mesh
+    digest = hashlib.sha256(mesh.vertices.tobytes() + b"|" + mesh.faces.tobytes()).hexdigest()
+    with tempfile.TemporaryDirectory(prefix="vizlf-mesh-in-") as tmp:
+        src = Path(tmp) / "in.npz"
+        np.savez(src, vertices=mesh.vertices, faces=mesh.faces)
+        v, f = _cached_run(_cache_key("arrays:" + digest, ops), str(src), True, ops,
+                           mesh.name, cache)
+    return Mesh(v, f, mesh.name)
+
+
+# --------------------------------------------------------------------------
+# Child side (runs in a separate process; the only place importing pymeshlab)
+
+class _ChildError(Exception):
+    pass
+
+
+def _reader_reason(exc: Exception) -> str:
+    text = str(exc)
+    if "Error details:" in text:
+        return "cannot read mesh: " + text.split("Error details:")[-1].strip().splitlines()[0]
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return "cannot read mesh: " + (lines[-1] if lines else type(exc).__name__)
+
+
+def _clean(ms) -> None:
+    ms.meshing_remove_duplicate_vertices()
+    ms.meshing_remove_duplicate_faces()
+    ms.meshing_remove_null_faces()
+    ms.meshing_remove_unreferenced_vertices()
+
+
+def _decimate_exact(ms, target: int) -> None:
+    """Quadric edge collapse to exactly ``target`` triangles.
+
+    An interior collapse removes two triangles, a boundary one removes one, so
+    the filter may stop one short or one over; retry from the original with
+    nearby targets, and re-decimate an overshoot.
+    """
+    import pymeshlab
+
+    base = ms.current_mesh()
+    have = base.face_number()
+    if target > have:
+        raise _ChildError(f"cannot decimate to {target} triangles: the mesh has only {have}")
+    if target == have:
+        return
+    got = []
+    for offset in (0, 1, -1, 2, -2, 3, -3, 4):
+        trial = pymeshlab.MeshSet()
+        trial.add_mesh(base)
+        trial.meshing_decimation_quadric_edge_collapse(targetfacenum=target + offset,
+                                                       preservenormal=True)
+        if trial.current_mesh().face_number() > target:
+            trial.meshing_decimation_quadric_edge_collapse(targetfacenum=target,
+                                                           preservenormal=True)
+        count = trial.current_mesh().face_number()
+        got.append(count)
+        if count == target:
+            ms.add_mesh(trial.current_mesh())
+            ms.meshing_remove_unreferenced_vertices()
+            return
+    raise _ChildError(f"cannot decimate to exactly {target} triangles "
+                      f"(quadric edge collapse gave {sorted(set(got))})")
+
+
+def _child_pipeline(source: str, ops: list, arrays: bool):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    if arrays:
+        with np.load(source, allow_pickle=False) as data:
+            ms.add_mesh(pymeshlab.Mesh(vertex_matrix=data["vertices"],
+                                       face_matrix=data["faces"]))
+    else:
+        try:
+            ms.load_new_mesh(source)
+        except pymeshlab.PyMeshLabException as exc:
+            raise _ChildError(_reader_reason(exc)) from None
+    m = ms.current_mesh()
+    v, f = m.vertex_matrix(), m.face_matrix()
+    # Check before any filter touches the mesh: bad indices corrupt memory.
+    if f.size and (f.min() < 0 or f.max() >= len(v)):
+        raise _ChildError(f"face index out of range [0, {len(v)}): found "
+                          f"{int(f.min()) if f.min() < 0 else int(f.max())}")
+    if not np.all(np.isfinite(v)):
+        raise _ChildError("vertex coordinates contain NaN or inf")
+    if f.size == 0:
+        raise _ChildError("the mesh has no triangles")
+    _clean(ms)
+    for op, value in ops:
+        if op == "decimate":
+            _decimate_exact(ms, value)
+        elif op == "subdivide":
+            ms.meshing_surface_subdivision_loop(iterations=value,
+                                                threshold=pymeshlab.PercentageValue(0))
+            ms.meshing_remove_unreferenced_vertices()
+        else:
+            raise _ChildError(f"unknown processing step {op!r}")
+    m = ms.current_mesh()
+    return np.ascontiguousarray(m.vertex_matrix(), np.float64), \
+        np.ascontiguousarray(m.face_matrix(), np.int32)
+
+
+def _child_main(argv: list[str]) -> None:
+    # os._exit everywhere: the native library's destructors may crash after a
+    # bad file, and that must not turn a clean answer into a failure.
+    try:
+        source, out, ops_json, *flags = argv
+        v, f = _child_pipeline(source, json.loads(ops_json), "--arrays" in flags)
+        with open(out, "wb") as fh:
+            np.savez(fh, vertices=v, faces=f)
+    except _ChildError as exc:
+        sys.stderr.write(f"{exc}\n")
+        sys.stderr.flush()
+        os._exit(3)
+    except Exception as exc:  # noqa: BLE001 - reported to the parent as one line
+        sys.stderr.write(f"mesh processing failed: {type(exc).__name__}: "
+                         f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''}\n")
+        sys.stderr.flush()
+        os._exit(4)
+    sys.stdout.flush()
+    os._exit(0)
+
+
+# --------------------------------------------------------------------------
+# Transforms
+
+def rotation_matrix(degrees) -> np.ndarray:
+    """Rotation by ``(rx, ry, rz)`` degrees about x, then y, then z: ``Rz Ry Rx``."""
+    rx, ry, rz = np.radians(check_vector("rotate", degrees, error=MeshError))
+    cx, sx, cy, sy, cz, sz = (math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry),
+                              math.cos(rz), math.sin(rz))
+    mx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    my = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    mz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return mz @ my @ mx
+
+
+def transform(mesh: Mesh, *, translate=(0.0, 0.0, 0.0), rotate=(0.0, 0.0, 0.0),
+              scale: float = 1.0, name: str | None = None) -> Mesh:
+    """Scale uniformly, rotate (:func:`rotation_matrix`), then translate."""
+    t = check_vector("translate", translate, error=MeshError)
+    s = check_positive("scale", scale, error=MeshError)
+    r = rotation_matrix(rotate)
+    v = (mesh.vertices * s) @ r.T + t
+    return Mesh(v, mesh.faces, name or mesh.name)
+
+
+def merge(meshes: list[Mesh], name: str = "merged") -> Mesh:
+    """One mesh holding all triangles of ``meshes`` (indices offset)."""
+    if not meshes:
+        raise MeshError(f"{name}: nothing to merge")
+    offsets = np.cumsum([0] + [m.n_vertices for m in meshes[:-1]])
+    v = np.concatenate([m.vertices for m in meshes])
+    f = np.concatenate([m.faces.astype(np.int64) + o for m, o in zip(meshes, offsets)])
+    return Mesh(v, f, name)
+
+
+# --------------------------------------------------------------------------
+# Procedural generators (pure numpy).  Argument errors start with the
+# argument's name, so a caller can prefix its own key path.
+
+def _check_int(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise MeshError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_range(name, value, *, allow_zero=False):
+    ok = isinstance(value, (list, tuple)) and len(value) == 2
+    if ok:
+        try:
+            lo = check_positive(name, value[0], allow_zero=allow_zero, error=MeshError)
+            hi = check_positive(name, value[1], allow_zero=allow_zero, error=MeshError)
+        except MeshError:
+            ok = False
+        else:
+            ok = lo <= hi
+    if not ok:
+        word = "non-negative" if allow_zero else "positive"
+        raise MeshError(f"{name}: expected [min, max] of {word} numbers with min <= max, "
+                        f"got {value!r}")
+    return lo, hi
+
+
+def _grid_faces(na: int, nb: int) -> np.ndarray:
+    """Two triangles per cell of an ``na x nb`` vertex grid periodic in both
+    directions (vertex ``(i, j)`` is ``i * nb + j``)."""
+    i, j = np.meshgrid(np.arange(na), np.arange(nb), indexing="ij")
+    a = i * nb + j
+    b = ((i + 1) % na) * nb + j
+    c = ((i + 1) % na) * nb + (j + 1) % nb
+    d = i * nb + (j + 1) % nb
+    return np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3),
+                           np.stack([a, c, d], -1).reshape(-1, 3)])
+
+
+def sphere(*, radius: float = 1.0, resolution: int = 32, name: str = "sphere") -> Mesh:
+    """A closed UV sphere centred at the origin, poles on the y axis.
+
+    ``resolution`` segments around the pole axis and ``max(2, resolution // 2)``
+    rings from pole to pole.
+    """
+    radius = check_positive("radius", radius, error=MeshError)
+    n_around = _check_int("resolution", resolution, 3)
+    n_rings = max(2, n_around // 2)
+    theta = np.pi * np.arange(1, n_rings) / n_rings            # from the +y pole
+    phi = 2 * np.pi * np.arange(n_around) / n_around
+    th, ph = np.meshgrid(theta, phi, indexing="ij")
+    ring = np.stack([np.sin(th) * np.sin(ph), np.cos(th), np.sin(th) * np.cos(ph)], -1)
+    v = np.concatenate([[[0, 1, 0]], ring.reshape(-1, 3), [[0, -1, 0]]]) * radius
+    top, bottom = 0, len(v) - 1
+    k = np.arange(n_around)
+    nxt = (k + 1) % n_around
+    first = 1 + k
+    last = 1 + (n_rings - 2) * n_around + k
+    faces = [np.stack([np.full(n_around, top), first, 1 + nxt], -1),
+             np.stack([np.full(n_around, bottom), last - k + nxt, last], -1)]
+    for r in range(n_rings - 2):
+        a = 1 + r * n_around + k
+        b = 1 + r * n_around + nxt
+        c = a + n_around
+        d = b + n_around
+        faces += [np.stack([a, c, d], -1), np.stack([a, d, b], -1)]
+    return Mesh(v, np.concatenate(faces), name)
+
+
+def torus_knot(*, p: int = 2, q: int = 3, R: float = 1.0, r: float = 0.4,
+               tube: float = 0.15, resolution=(256, 16), name: str = "torus-knot") -> Mesh:
+    """A closed tube of radius ``tube`` around the (p, q) torus knot.
+
+    The centre line winds ``p`` times around the y axis and ``q`` times around
+    the torus core circle of radius ``R`` (tube radius ``r < R``):
+    ``((R + r cos q t) cos p t, r sin q t, (R + r cos q t) sin p t)``.
+    ``resolution = (along, around)`` vertices along the curve and around the tube.
+    """
+    p = _check_int("p", p, 1)
+    q = _check_int("q", q, 1)
+    if math.gcd(p, q) != 1:
+        raise MeshError(f"q: expected p and q to be coprime (a knot, not a link), "
+                        f"got p={p}, q={q}")
+    R = check_positive("R", R, error=MeshError)
+    r = check_positive("r", r, error=MeshError)
+    if r >= R:
+        raise MeshError(f"r: expected less than R={R}, got {r}")
+    tube = check_positive("tube", tube, error=MeshError)
+    n_along, n_around = check_int_tuple("resolution", resolution, 2, minimum=3,
+                                        error=MeshError)
+    t = 2 * np.pi * np.arange(n_along) / n_along
+    rho = R + r * np.cos(q * t)
+    c = np.stack([rho * np.cos(p * t), r * np.sin(q * t), rho * np.sin(p * t)], -1)
+    drho = -r * q * np.sin(q * t)
+    tangent = np.stack([drho * np.cos(p * t) - p * rho * np.sin(p * t),
+                        r * q * np.cos(q * t),
+                        drho * np.sin(p * t) + p * rho * np.cos(p * t)], -1)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    # The offset from the core circle lies in the (radial, y) plane, while the
+    # tangent always has an azimuthal part >= p (R - r): never parallel.
+    w = c - R * np.stack([np.cos(p * t), np.zeros_like(t), np.sin(p * t)], -1)
+    n = w - np.sum(w * tangent, axis=1, keepdims=True) * tangent
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    b = np.cross(tangent, n)
+    a = 2 * np.pi * np.arange(n_around) / n_around
+    v = (c[:, None, :] + tube * (np.cos(a)[None, :, None] * n[:, None, :]
+                                 + np.sin(a)[None, :, None] * b[:, None, :]))
+    # (n, b, tangent) is right-handed, so this winding faces outwards.
+    return Mesh(v.reshape(-1, 3), _grid_faces(n_along, n_around)[:, ::-1], name)
+
+
+_BOX_FACES = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+                       [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+
+
+def box(*, size=1.0, name: str = "box") -> Mesh:
+    """A closed axis-aligned box centred at the origin; ``size`` is one edge
+    length or ``[sx, sy, sz]``."""
+    if isinstance(size, (list, tuple, np.ndarray)):
+        s = check_vector("size", size, error=MeshError)
+        if np.any(s <= 0):
+            raise MeshError(f"size: expected 3 positive numbers, got {list(size)!r}")
+    else:
+        s = np.full(3, check_positive("size", size, error=MeshError))
+    corners = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                        [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.float64)
+    return Mesh((corners - 0.5) * s, _BOX_FACES, name)
+
+
+def city(*, seed: int = 0, blocks=(8, 8), height=(0.5, 3.0), footprint=(0.5, 0.9),
+         spacing: float = 1.0, ground: bool = True, name: str = "city") -> Mesh:
+    """Boxes on a ground plane: one building per block of a ``blocks`` grid
+    on the xz plane (``spacing`` apart, centred at the origin), each with a
+    random footprint (fraction of ``spacing`` per side, drawn from
+    ``footprint``) and height (from ``height``), standing on ``y = 0``.
+    Deterministic for a given ``seed``.
+    """
+    seed = _check_int("seed", seed, 0)
+    nx, nz = check_int_tuple("blocks", blocks, 2, error=MeshError)
+    h_lo, h_hi = _check_range("height", height)
+    f_lo, f_hi = _check_range("footprint", footprint)
+    if f_hi > 1:
+        raise MeshError(f"footprint: expected fractions of the spacing <= 1, got {footprint!r}")
+    spacing = check_positive("spacing", spacing, error=MeshError)
+    if not isinstance(ground, bool):
+        raise MeshError(f"ground: expected true or false, got {ground!r}")
+    rng = np.random.default_rng(seed)
+    n = nx * nz
+    fx = rng.uniform(f_lo, f_hi, n) * spacing
+    fz = rng.uniform(f_lo, f_hi, n) * spacing
+    h = rng.uniform(h_lo, h_hi, n)
+    ix, iz = np.meshgrid(np.arange(nx), np.arange(nz), indexing="ij")
+    cx = (ix.ravel() - (nx - 1) / 2) * spacing
+    cz = (iz.ravel() - (nz - 1) / 2) * spacing
+    unit = box(size=1.0)
+    v = (unit.vertices[None] * np.stack([fx, h, fz], -1)[:, None, :]
+         + np.stack([cx, h / 2, cz], -1)[:, None, :]).reshape(-1, 3)
+    f = (unit.faces[None] + 8 * np.arange(n)[:, None, None]).reshape(-1, 3)
+    if ground:
+        gx, gz = nx * spacing / 2, nz * spacing / 2
+        base = len(v)
+        v = np.concatenate([v, [[-gx, 0, -gz], [gx, 0, -gz], [gx, 0, gz], [-gx, 0, gz]]])
+        f = np.concatenate([f, [[base, base + 2, base + 1], [base, base + 3, base + 2]]])
+    return Mesh(v, f, name)
+
+
+GENERATORS = {"sphere": sphere, "torus-knot": torus_knot, "box": box, "city": city}
+
+
+if __name__ == "__main__":
+    if len(sys.argv) >= 2 and sys.argv[1] == "_load":
+        _child_main(sys.argv[2:])
+    sys.stderr.write("usage: python -m vizlf.mesh _load SOURCE OUT.npz OPS_JSON [--arrays]\n")
+    raise SystemExit(2)
