@@ -14,6 +14,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vizlf._validation import GeometryError, check_points
 
@@ -60,56 +61,149 @@ def _unit_rows(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
-def _as_vf(mesh) -> tuple[np.ndarray, np.ndarray]:
+def _as_vf(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     if isinstance(mesh, tuple):
-        v, f = mesh
-    else:
-        v, f = mesh.vertices, mesh.faces
-    return np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+        return np.asarray(mesh[0], np.float64), np.asarray(mesh[1], np.int64), None
+    return (np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
+            getattr(mesh, "vertex_normals", None))
 
 
 class _Geometry:
-    """Per-object float64 data for refinement and normals."""
+    """All objects' float64 triangles, concatenated, for refinement and normals."""
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray, vertex_normals=None):
-        self.vertices = vertices
-        self.faces = faces
-        tri = vertices[faces]
-        self.p0 = tri[:, 0]
-        self.face_normals, _ = _unit_rows(np.cross(tri[:, 1] - tri[:, 0],
-                                                   tri[:, 2] - tri[:, 0]))
-        if vertex_normals is None:
-            acc = np.zeros_like(vertices)
-            area_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    def __init__(self, meshes):
+        parts = [_as_vf(m) for m in meshes]
+        self.vertices = [v for v, _, _ in parts]
+        self.faces = [f for _, f, _ in parts]
+        vbase = np.concatenate([[0], np.cumsum([len(v) for v in self.vertices])])
+        self.tri_base = np.concatenate([[0], np.cumsum([len(f) for f in self.faces])])
+        allv = np.concatenate(self.vertices)
+        allf = np.concatenate([f + vbase[k] for k, f in enumerate(self.faces)])
+        tri = allv[allf]
+        area_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        fn, _ = _unit_rows(area_n)
+        vnorms = []
+        for k, (v, f, vn) in enumerate(parts):
+            if vn is None:
+                acc = np.zeros_like(v)
+                for j in range(3):
+                    np.add.at(acc, f[:, j], area_n[self.tri_base[k]:self.tri_base[k + 1]])
+                vn, _ = _unit_rows(acc)
+            vnorms.append(np.asarray(vn, np.float64))
+        self.all_faces = np.ascontiguousarray(allf)
+        self.p0 = np.ascontiguousarray(tri[:, 0])
+        self.face_normals = np.ascontiguousarray(fn)
+        self.vertex_normals = np.ascontiguousarray(np.concatenate(vnorms))
+
+
+@njit(cache=True, nogil=True)
+def _clip_kernel(o, d, centre, scale, lo, hi, near, far, u_dir, start, o32, d32, l32):
+    """Unit directions; clip to the box; float32 rays in the unit-box frame.
+
+    Dead rays (zero direction, missing the box) get an origin outside the box
+    pointing away and zero length, so Embree reports a miss for them.
+    """
+    for i in range(o.shape[0]):
+        dn = np.sqrt(d[i, 0] ** 2 + d[i, 1] ** 2 + d[i, 2] ** 2)
+        alive = dn > _TINY
+        t_in, t_out = near, far
+        for k in range(3):
+            u_dir[i, k] = d[i, k] / dn if alive else 0.0
+        for k in range(3):
+            ol = (o[i, k] - centre[k]) / scale
+            if abs(u_dir[i, k]) > _TINY:
+                t1 = (lo[k] - ol) / u_dir[i, k]
+                t2 = (hi[k] - ol) / u_dir[i, k]
+                if t1 > t2:
+                    t1, t2 = t2, t1
+                t_in = max(t_in, t1)
+                t_out = min(t_out, t2)
+            elif ol < lo[k] or ol > hi[k]:
+                alive = False
+        if not alive or t_in > t_out:
+            start[i] = 0.0
             for k in range(3):
-                np.add.at(acc, faces[:, k], area_n)
-            vertex_normals, _ = _unit_rows(acc)
-        self.vertex_normals = np.asarray(vertex_normals, dtype=np.float64)
-
-
-def _finish(geoms, origins, dirs, hit, t, obj, tri, bary) -> Hits:
-    """Shared tail of both engines: points, normals, placeholders."""
-    n = len(t)
-    point = np.zeros((n, 3))
-    gn = np.zeros((n, 3))
-    sn = np.zeros((n, 3))
-    for k, g in enumerate(geoms):
-        sel = np.flatnonzero(hit & (obj == k))
-        if len(sel) == 0:
+                o32[i, k] = 2.0 * hi[k] - lo[k] if k == 0 else 0.0
+                d32[i, k] = 1.0 if k == 0 else 0.0
+            l32[i] = 0.0
             continue
-        f = tri[sel]
-        gn[sel] = g.face_normals[f]
-        vn = g.vertex_normals[g.faces[f]]
-        u, v = bary[sel, 0:1], bary[sel, 1:2]
-        s, ok = _unit_rows((1 - u - v) * vn[:, 0] + u * vn[:, 1] + v * vn[:, 2])
-        s[~ok] = gn[sel][~ok]
-        sn[sel] = s
-    point[hit] = origins[hit] + t[hit, None] * dirs[hit]
-    t = np.where(hit, t, -1.0)
-    obj = np.where(hit, obj, -1).astype(np.int32)
-    tri = np.where(hit, tri, -1).astype(np.int32)
-    bary = np.where(hit[:, None], bary, 0.0)
-    return Hits(hit, t, obj, tri, point, gn, sn, bary)
+        # Starting a little before the box entry keeps hits on the box
+        # boundary; nothing lies between that start and the box.
+        s = t_in - 1e-3 if t_in > near else t_in
+        start[i] = s
+        for k in range(3):
+            o32[i, k] = (o[i, k] - centre[k]) / scale + s * u_dir[i, k]
+            d32[i, k] = u_dir[i, k]
+        l32[i] = min(t_out - s, 3.0e38)
+
+
+@njit(cache=True, nogil=True)
+def _gather_kernel(o, u_dir, start, geom, prim, tfar, bu, bv, scale, tnear, tlimit,
+                   tri_base, faces, p0, fnorm, vnorm,
+                   hit, t, obj, tri, point, gn, sn, bary):
+    """Hit records: float64 plane-refined distance, points, normals."""
+    for i in range(o.shape[0]):
+        g = geom[i]
+        ok = g >= 0
+        if ok:
+            gt = tri_base[g] + prim[i]
+            te = (start[i] + tfar[i]) * scale
+            denom = 0.0
+            num = 0.0
+            for k in range(3):
+                denom += u_dir[i, k] * fnorm[gt, k]
+                num += (p0[gt, k] - o[i, k]) * fnorm[gt, k]
+            # Grazing hits keep the engine's distance: the plane distance is
+            # ill-conditioned there.
+            if abs(denom) > 1e-6:
+                tr = num / denom
+                if abs(tr - te) <= 1e-3 * scale:
+                    te = tr
+            ok = te >= tnear and te <= tlimit
+        hit[i] = ok
+        if not ok:
+            t[i] = -1.0
+            obj[i] = -1
+            tri[i] = -1
+            for k in range(3):
+                point[i, k] = 0.0
+                gn[i, k] = 0.0
+                sn[i, k] = 0.0
+            bary[i, 0] = 0.0
+            bary[i, 1] = 0.0
+            continue
+        t[i] = te
+        obj[i] = g
+        tri[i] = prim[i]
+        bary[i, 0] = bu[i]
+        bary[i, 1] = bv[i]
+        w0 = 1.0 - bu[i] - bv[i]
+        nn = 0.0
+        for k in range(3):
+            point[i, k] = o[i, k] + te * u_dir[i, k]
+            gn[i, k] = fnorm[gt, k]
+            s = (w0 * vnorm[faces[gt, 0], k] + bu[i] * vnorm[faces[gt, 1], k]
+                 + bv[i] * vnorm[faces[gt, 2], k])
+            sn[i, k] = s
+            nn += s * s
+        nn = np.sqrt(nn)
+        for k in range(3):
+            sn[i, k] = sn[i, k] / nn if nn > _TINY else gn[i, k]
+
+
+def _empty_hits(n: int) -> tuple:
+    return (np.zeros(n, np.bool_), np.zeros(n), np.zeros(n, np.int32),
+            np.zeros(n, np.int32), np.zeros((n, 3)), np.zeros((n, 3)),
+            np.zeros((n, 3)), np.zeros((n, 2)))
+
+
+def _check_rays(origins, directions) -> tuple[np.ndarray, np.ndarray]:
+    o = np.ascontiguousarray(check_points("origins", origins))
+    d = np.ascontiguousarray(check_points("directions", directions))
+    if len(o) != len(d):
+        raise GeometryError(f"directions: expected {len(o)} rows to match "
+                            f"origins, got {len(d)}")
+    return o, d
 
 
 class RayCaster:
@@ -118,7 +212,8 @@ class RayCaster:
     Parameters
     ----------
     meshes : sequence of :class:`vizlf.mesh.Mesh` or ``(vertices, faces)``
-    threads : worker threads (default: all cores); Embree releases the GIL.
+    threads : worker threads (default: all cores); Embree and the numba
+        kernels release the GIL.
     chunk : rays per Embree call.
     """
 
@@ -128,11 +223,8 @@ class RayCaster:
         self._pool = None
         if len(meshes) == 0:
             raise GeometryError("meshes: expected at least one mesh")
-        vfs = [_as_vf(m) for m in meshes]
-        self._geoms = [_Geometry(v, f, getattr(m, "vertex_normals", None)
-                                 if not isinstance(m, tuple) else None)
-                       for (v, f), m in zip(vfs, meshes)]
-        allv = np.concatenate([v for v, _ in vfs])
+        self._geom = _Geometry(meshes)
+        allv = np.concatenate(self._geom.vertices)
         self.lo, self.hi = allv.min(axis=0), allv.max(axis=0)
         self.centre = 0.5 * (self.lo + self.hi)
         self.scale = float(max(np.linalg.norm(self.hi - self.lo), 1e-30))
@@ -143,7 +235,7 @@ class RayCaster:
         self._box_hi = (self.hi + pad - self.centre) / self.scale
         self._scene = rtcore_scene.EmbreeScene()
         self._keep = []
-        for v, f in vfs:
+        for v, f in zip(self._geom.vertices, self._geom.faces):
             vl = np.ascontiguousarray((v - self.centre) / self.scale, dtype=np.float32)
             fl = np.ascontiguousarray(f, dtype=np.int32)
             self._keep.append((vl, fl, mesh_construction.TriangleMesh(self._scene, vl, fl)))
@@ -153,7 +245,7 @@ class RayCaster:
 
     @property
     def n_triangles(self) -> list[int]:
-        return [len(g.faces) for g in self._geoms]
+        return [len(f) for f in self._geom.faces]
 
     def close(self) -> None:
         if self._pool is not None:
@@ -163,32 +255,30 @@ class RayCaster:
     def __del__(self):
         self.close()
 
-    def run_raw(self, origins32: np.ndarray, dirs32: np.ndarray,
-                dists32: np.ndarray | None = None) -> dict:
-        """Cast float32 rays in the unit-box frame, chunked over the pool.
-
-        This is the bare embreex call (used by the ray-cast benchmark as the
-        baseline); it returns embreex's dictionary of arrays.
-        """
-        n = len(origins32)
-        bounds = list(range(0, n, self.chunk)) + [n]
-        pieces = [(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
-
-        def one(ab):
-            a, b = ab
-            d = None if dists32 is None else dists32[a:b].copy()
-            return self._scene.run(origins32[a:b], dirs32[a:b], dists=d, output=1)
-
+    def _map(self, fn, n: int) -> None:
+        pieces = [(a, min(a + self.chunk, n)) for a in range(0, n, self.chunk)]
         if self._pool is None or len(pieces) <= 1:
-            results = [one(p) for p in pieces]
+            for p in pieces:
+                fn(*p)
         else:
-            results = list(self._pool.map(one, pieces))
-        if not results:
-            return {"u": np.zeros(0, np.float32), "v": np.zeros(0, np.float32),
-                    "tfar": np.zeros(0, np.float32), "primID": np.zeros(0, np.int32),
-                    "geomID": np.zeros(0, np.int32)}
-        return {k: np.concatenate([r[k] for r in results])
-                for k in ("u", "v", "tfar", "primID", "geomID")}
+            for _ in self._pool.map(lambda p: fn(*p), pieces):
+                pass
+
+    def run_raw(self, origins32: np.ndarray, dirs32: np.ndarray) -> dict:
+        """The bare embreex call, chunked over the pool (the benchmark's
+        baseline): float32 rays in the unit-box frame, embreex's outputs."""
+        n = len(origins32)
+        out = {"u": np.zeros(n, np.float32), "v": np.zeros(n, np.float32),
+               "tfar": np.zeros(n, np.float32), "primID": np.zeros(n, np.int32),
+               "geomID": np.zeros(n, np.int32)}
+
+        def one(a, b):
+            r = self._scene.run(origins32[a:b], dirs32[a:b], output=1)
+            for k in out:
+                out[k][a:b] = r[k]
+
+        self._map(one, n)
+        return out
 
     def cast(self, origins, directions, tnear: float = 0.0, tfar: float = np.inf
              ) -> Hits:
@@ -203,71 +293,28 @@ class RayCaster:
         -------
         Hits
         """
-        o = check_points("origins", origins)
-        d, ok = _unit_rows(check_points("directions", directions))
-        if len(o) != len(d):
-            raise GeometryError(f"directions: expected {len(o)} rows to match "
-                                f"origins, got {len(d)}")
+        o, d = _check_rays(origins, directions)
         n = len(o)
-        ol = (o - self.centre) / self.scale
-        near = np.full(n, tnear / self.scale)
-        far = np.full(n, min(tfar, 1e300) / self.scale)
-        # Slab test against the padded box, in float64.
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            inv = np.where(np.abs(d) > _TINY, 1.0 / np.where(d == 0, 1.0, d), np.inf)
-            t1 = (self._box_lo - ol) * inv
-            t2 = (self._box_hi - ol) * inv
-        tmin = np.where(np.isfinite(inv), np.minimum(t1, t2), -np.inf)
-        tmax = np.where(np.isfinite(inv), np.maximum(t1, t2), np.inf)
-        # An axis-parallel ray outside the slab of that axis misses.
-        outside = ~np.isfinite(inv) & ((ol < self._box_lo) | (ol > self._box_hi))
-        t_in = np.maximum(tmin.max(axis=1), near)
-        t_out = np.minimum(tmax.min(axis=1), far)
-        live = ok & ~outside.any(axis=1) & (t_in <= t_out)
-        # Starting the Embree ray a little before the box entry keeps a hit
-        # on the box boundary; nothing lies between the backed-off start and
-        # the box, so no false hit can come from it.
-        back = np.where(t_in > near, 1e-3, 0.0)
-        start = np.where(live, t_in - back, 0.0)
-        length = np.where(live, t_out - start, 0.0)
-        sel = np.flatnonzero(live)
-        o32 = np.ascontiguousarray(ol[sel] + start[sel, None] * d[sel], dtype=np.float32)
-        d32 = np.ascontiguousarray(d[sel], dtype=np.float32)
-        l32 = np.ascontiguousarray(np.minimum(length[sel], 3.0e38), dtype=np.float32)
-        raw = self.run_raw(o32, d32, l32)
+        g = self._geom
+        near, far = tnear / self.scale, min(tfar, 1e300) / self.scale
+        u_dir = np.empty((n, 3))
+        start = np.empty(n)
+        out = _empty_hits(n)
 
-        hit = np.zeros(n, bool)
-        obj = np.full(n, -1, np.int64)
-        tri = np.full(n, -1, np.int64)
-        t = np.zeros(n)
-        bary = np.zeros((n, 2))
-        hs = raw["geomID"] >= 0
-        idx = sel[hs]
-        hit[idx] = True
-        obj[idx] = raw["geomID"][hs]
-        tri[idx] = raw["primID"][hs]
-        t[idx] = (start[idx] + raw["tfar"][hs].astype(np.float64)) * self.scale
-        bary[idx, 0] = raw["u"][hs]
-        bary[idx, 1] = raw["v"][hs]
-        self._refine(o, d, hit, obj, tri, t)
-        hit &= (t >= tnear) & (t <= tfar)
-        return _finish(self._geoms, o, d, hit, t, obj, tri, bary)
+        def one(a, b):
+            o32 = np.empty((b - a, 3), np.float32)
+            d32 = np.empty((b - a, 3), np.float32)
+            l32 = np.empty(b - a, np.float32)
+            _clip_kernel(o[a:b], d[a:b], self.centre, self.scale, self._box_lo,
+                         self._box_hi, near, far, u_dir[a:b], start[a:b], o32, d32, l32)
+            r = self._scene.run(o32, d32, dists=l32, output=1)
+            _gather_kernel(o[a:b], u_dir[a:b], start[a:b], r["geomID"], r["primID"],
+                           r["tfar"], r["u"], r["v"], self.scale, tnear, tfar,
+                           g.tri_base, g.all_faces, g.p0, g.face_normals, g.vertex_normals,
+                           *[x[a:b] for x in out])
 
-    def _refine(self, o, d, hit, obj, tri, t) -> None:
-        """Replace Embree's float32 distance by the float64 plane distance."""
-        for k, g in enumerate(self._geoms):
-            sel = np.flatnonzero(hit & (obj == k))
-            if len(sel) == 0:
-                continue
-            nrm = g.face_normals[tri[sel]]
-            denom = np.einsum("ij,ij->i", d[sel], nrm)
-            num = np.einsum("ij,ij->i", g.p0[tri[sel]] - o[sel], nrm)
-            # Grazing hits keep Embree's value: the plane distance is
-            # ill-conditioned there.
-            good = np.abs(denom) > 1e-6
-            tr = np.where(good, num / np.where(good, denom, 1.0), t[sel])
-            close = np.abs(tr - t[sel]) <= 1e-3 * self.scale
-            t[sel] = np.where(good & close, tr, t[sel])
+        self._map(one, n)
+        return Hits(*out)
 
 
 def reference_cast(meshes, origins, directions, tnear: float = 0.0,
@@ -276,17 +323,16 @@ def reference_cast(meshes, origins, directions, tnear: float = 0.0,
 
     Same contract as :meth:`RayCaster.cast`.  Cost is rays x triangles.
     """
-    o = check_points("origins", origins)
-    d, ok = _unit_rows(check_points("directions", directions))
-    geoms = [_Geometry(*_as_vf(m), getattr(m, "vertex_normals", None)
-                       if not isinstance(m, tuple) else None) for m in meshes]
+    o, d = _check_rays(origins, directions)
+    d, ok = _unit_rows(d)
+    g = _Geometry(meshes)
     n = len(o)
     best_t = np.full(n, np.inf)
-    obj = np.full(n, -1, np.int64)
-    tri = np.full(n, -1, np.int64)
-    bary = np.zeros((n, 2))
-    for k, g in enumerate(geoms):
-        tv = g.vertices[g.faces]
+    geom = np.full(n, -1, np.int32)
+    prim = np.full(n, -1, np.int32)
+    bu, bv = np.zeros(n), np.zeros(n)
+    for k, (v, f) in enumerate(zip(g.vertices, g.faces)):
+        tv = v[f]
         p0, e1, e2 = tv[:, 0], tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]
         for a in range(0, n, block):
             b = min(a + block, n)
@@ -298,19 +344,21 @@ def reference_cast(meshes, origins, directions, tnear: float = 0.0,
             tvec = oo - p0[None]
             u = np.einsum("ijk,ijk->ij", tvec, pv) * inv
             qv = np.cross(tvec, e1[None])
-            v = np.einsum("ijk,ik->ij", qv, d[a:b]) * inv
+            w = np.einsum("ijk,ik->ij", qv, d[a:b]) * inv
             tt = np.einsum("ijk,jk->ij", qv, e2) * inv
-            valid = good & (u >= 0) & (v >= 0) & (u + v <= 1) & (tt >= tnear) & (tt <= tfar)
+            valid = good & (u >= 0) & (w >= 0) & (u + w <= 1) & (tt >= tnear) & (tt <= tfar)
             tt = np.where(valid, tt, np.inf)
             j = np.argmin(tt, axis=1)
-            tj = tt[np.arange(b - a), j]
-            better = (tj < best_t[a:b]) & ok[a:b]
-            rows = np.flatnonzero(better) + a
-            best_t[rows] = tj[better]
-            obj[rows] = k
-            tri[rows] = j[better]
-            bary[rows, 0] = u[np.flatnonzero(better), j[better]]
-            bary[rows, 1] = v[np.flatnonzero(better), j[better]]
-    hit = np.isfinite(best_t)
-    t = np.where(hit, best_t, 0.0)
-    return _finish(geoms, o, d, hit, t, obj, tri, bary)
+            rows = np.arange(b - a)
+            better = (tt[rows, j] < best_t[a:b]) & ok[a:b]
+            r = rows[better]
+            best_t[r + a] = tt[r, j[better]]
+            geom[r + a] = k
+            prim[r + a] = j[better]
+            bu[r + a] = u[r, j[better]]
+            bv[r + a] = w[r, j[better]]
+    out = _empty_hits(n)
+    _gather_kernel(o, d, np.where(np.isfinite(best_t), best_t, 0.0), geom, prim,
+                   np.zeros(n), bu, bv, 1.0, tnear, tfar, g.tri_base, g.all_faces,
+                   g.p0, g.face_normals, g.vertex_normals, *out)
+    return Hits(*out)
