@@ -125,3 +125,16 @@ def test_engines_agree_property(origin, direction):
     assert np.all(np.isfinite(a.point))
     if a.hit[0] and b.hit[0]:
         assert abs(a.t[0] - b.t[0]) < 1e-6
+
+
+def test_benchmark_rows_compare_both_engines_on_same_rays():
+    from vizlf.raycast import benchmark
+
+    rng = np.random.default_rng(2)
+    o, d = random_rays(rng, 5000, (0, 0, 0))
+    rows = benchmark([icosphere()], o, d, repeats=2, threads=2)
+    assert {(r["engine"], r["threads"]) for r in rows} == {
+        ("embreex", 1), ("vizlf", 1), ("embreex", 2), ("vizlf", 2)}
+    for r in rows:
+        assert r["rays"] == 5000 and r["rays_per_s"] > 0 and np.isfinite(r["median_s"])
+    assert all(np.isfinite(r["overhead"]) for r in rows if r["engine"] == "vizlf")

@@ -362,3 +362,49 @@ def reference_cast(meshes, origins, directions, tnear: float = 0.0,
                    np.zeros(n), bu, bv, 1.0, tnear, tfar, g.tri_base, g.all_faces,
                    g.p0, g.face_normals, g.vertex_normals, *out)
     return Hits(*out)
+
+
+def benchmark(meshes, origins, directions, *, repeats: int = 5,
+              threads: int | None = None) -> list[dict]:
+    """Rays/s of :meth:`RayCaster.cast` against bare embreex on the same rays.
+
+    The bare call is what a user of embreex would write after normalizing the
+    scene to a unit box: float32 rays from the original origins, one
+    ``scene.run`` per chunk.  Each configuration is timed ``repeats`` times;
+    the median is reported.
+
+    Returns
+    -------
+    rows : list of dicts with ``engine``, ``threads``, ``rays``, ``median_s``,
+        ``rays_per_s`` and, for the wrapper, ``overhead`` (its time over the
+        bare call's with the same threads).
+    """
+    import statistics
+    import time
+
+    o, d = _check_rays(origins, directions)
+    rows = []
+    for nthreads in sorted({1, threads or os.cpu_count() or 1}):
+        caster = RayCaster(meshes, threads=nthreads)
+        du, _ = _unit_rows(d)
+        o32 = np.ascontiguousarray((o - caster.centre) / caster.scale, dtype=np.float32)
+        d32 = np.ascontiguousarray(du, dtype=np.float32)
+        caster.cast(o[:8], d[:8])  # compile the kernels outside the timing
+        timings = {"embreex": [], "vizlf": []}
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            caster.run_raw(o32, d32)
+            timings["embreex"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            caster.cast(o, d)
+            timings["vizlf"].append(time.perf_counter() - t0)
+        bare = statistics.median(timings["embreex"])
+        for engine, ts in timings.items():
+            med = statistics.median(ts)
+            row = {"engine": engine, "threads": nthreads, "rays": len(o),
+                   "median_s": med, "rays_per_s": len(o) / max(med, 1e-12)}
+            if engine == "vizlf":
+                row["overhead"] = med / max(bare, 1e-12)
+            rows.append(row)
+        caster.close()
+    return rows
