@@ -1,0 +1,633 @@
+"""Relighting of extended light fields (thesis ch. 4, Table 4.1).
+
+Every method renders one camera view from a :class:`~vizlf.lightfield.LightField`
+in four stages, each timed:
+
+1. **resample** — the camera's rays inside the projected overlap of the two
+   rectangles, their continuous ``(u, v, s, t)`` and the filter's neighbours
+   (``none``, ``uv``, ``st``, ``uvst``: 1, 4, 4 or 16 samples).
+2. **intersection** (§4.2.5) — each neighbour's stored hit is re-measured
+   along the *query* ray from its uv-plane point (its distance to the uv plane
+   divided by ``q . n_uv``), and those distances are interpolated with the
+   filter's weights over the accepted neighbours; the point is the query
+   ray's uv point plus that distance along the ray.  Empty neighbours are
+   never accepted (their weight is dropped and the others renormalized).
+   With ``depth_threshold`` set, neighbours whose distance differs from the
+   *reference* neighbour's (the non-empty neighbour of largest weight) by
+   more than the threshold are rejected too (the silhouette heuristic the
+   thesis suggested).  A pixel is object where the interpolated coverage
+   (alpha) is at least 1/2; elsewhere it shows the background.
+3. **normal** (§4.2.7) — A1.x: the stored normals of the accepted neighbours
+   averaged with the same weights; A2.x: approximated from four neighbouring
+   intersection points (the 2×2 st neighbours of each uv neighbour, each the
+   sample's own stored hit), ``N = normalize((P11 - P00) x (P01 - P10))``
+   with ``Pab`` at ``(s_a, t_b)``; a rejected or empty neighbour's point is
+   replaced by the query's own estimated point.  With a bilinear uv filter
+   the four uv neighbours' normals are averaged with the uv weights.
+   Normals always face the viewer.  Fallback when the average or the cross
+   product vanishes (coincident or collinear points, |N| below 1e-12 of the
+   product of the diagonals' lengths): the normal of the reference
+   neighbour (A1.x), then ``-q`` (the surface faces the viewer).
+4. **shading** — eq. 4.1 / 4.2 with :func:`vizlf.shading.shade`, the very
+   function the ray-traced reference uses:
+
+   * A0: the resampled radiance, no shading.
+   * A1.1 / A2.1: stored radiance plus the new lights on a fixed neutral
+     grey (eq. 4.2, no global ambient).
+   * A1.2 / A2.2: stored ``kd`` with the object's ``ka, ks, e`` (looked up
+     by the stored object id), all lights new, eq. 4.1 with global ambient.
+   * A1.3 / A2.3: stored radiance minus the capture lights' contribution
+     (object material, estimated point and normal), plus the new lights.
+
+Options (:class:`RelightOptions`): ``depth_threshold`` (world units),
+``after_lighting`` (shade every accepted neighbour at its own distance
+along the query ray and with its own normal/kd/radiance, then interpolate
+the colours), ``highlights_only`` (no diffuse term).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from vizlf._validation import VizlfError
+from vizlf.lightfield import (METHODS, NEUTRAL, LightField, View, blend, check_filter,
+                              scatter, view_of)
+from vizlf.shading import Light, Material, ShadingTerms, shade
+
+_ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
+_SPECIFIED = ("A1.2", "A2.2")         # stored kd, all lights new (eq. 4.1)
+_REMOVING = ("A1.3", "A2.3")          # subtract capture lights, add new ones
+_STORED_NORMAL = ("A1.1", "A1.2", "A1.3")
+
+
+@dataclass(frozen=True)
+class RelightOptions:
+    """Variants the thesis proposed but did not build.
+
+    depth_threshold : float or None
+        Reject neighbours whose distance along the query ray differs from the
+        reference neighbour's by more than this (world units).
+    after_lighting : bool
+        Interpolate colours after shading each neighbour instead of
+        interpolating geometry before shading.
+    highlights_only : bool
+        Drop the diffuse term of the new lights (add highlights only).
+    """
+
+    depth_threshold: float | None = None
+    after_lighting: bool = False
+    highlights_only: bool = False
+
+    def label(self) -> str:
+        parts = []
+        if self.depth_threshold is not None:
+            parts.append(f"thr={self.depth_threshold:g}")
+        if self.after_lighting:
+            parts.append("after")
+        if self.highlights_only:
+            parts.append("highlights")
+        return "+".join(parts) or "-"
+
+
+@dataclass(frozen=True, eq=False)
+class Illumination:
+    """What the scene says about surfaces and lights beyond the field.
+
+    materials : per-object materials (index = stored object id).
+    ambient : global ambient ``I_a`` (linear RGB).
+    capture_lights : the lights the radiance was captured with.
+    background : linear RGB.
+    neutral : the fixed grey of A1.1 / A2.1.
+    """
+
+    materials: tuple[Material, ...]
+    ambient: np.ndarray
+    capture_lights: tuple[Light, ...]
+    background: np.ndarray
+    neutral: Material = NEUTRAL
+
+    @classmethod
+    def from_scene(cls, scene, neutral: Material | None = None) -> "Illumination":
+        from vizlf.lightfield import plan_from_scene
+        if neutral is None:
+            try:
+                neutral = plan_from_scene(scene).neutral
+            except VizlfError:
+                neutral = NEUTRAL
+        return cls(tuple(o.material for o in scene.objects),
+                   np.asarray(scene.ambient, float).reshape(3),
+                   tuple(lt for lt in scene.lights if lt.role == "capture"),
+                   np.asarray(scene.background, float).reshape(3), neutral)
+
+
+@dataclass(eq=False)
+class RelightResult:
+    """One rendered view.
+
+    image : (rows, cols, 3) float64 linear RGB (not clipped).
+    mask : (rows, cols) bool, object pixels (None for A0 without a coverage,
+        depth or object channel).
+    point, normal : (rows, cols, 3) float64 estimated intersection and unit
+        normal (zeros off the object; None when not computed).
+    inside : (rows, cols) bool, the projected overlap.
+    timings : seconds per stage: ``rays``, ``resample``, ``intersection``,
+        ``normal``, ``shading``, ``total``.
+    """
+
+    image: np.ndarray
+    mask: np.ndarray | None
+    point: np.ndarray | None
+    normal: np.ndarray | None
+    inside: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------
+# Kernels
+# --------------------------------------------------------------------------
+
+@numba.njit(parallel=True, cache=True)
+def _intersect_kernel(qn, idx, w, z, empty, alpha, thr, wacc, delta, occ, ref):
+    n, M = idx.shape
+    for i in numba.prange(n):
+        best = -1
+        bw = -1.0
+        o = 0.0
+        for j in range(M):
+            r = idx[i, j]
+            if not empty[r]:
+                o += w[i, j] * alpha[r]
+                if w[i, j] > bw:
+                    bw = w[i, j]
+                    best = j
+        occ[i] = o
+        for j in range(M):
+            wacc[i, j] = 0.0
+        if best < 0:
+            ref[i] = -1
+            delta[i] = 0.0
+            continue
+        ref[i] = idx[i, best]
+        dref = z[idx[i, best]] / qn[i]
+        s = 0.0
+        acc = 0.0
+        for j in range(M):
+            r = idx[i, j]
+            if empty[r]:
+                continue
+            dj = z[r] / qn[i]
+            if thr >= 0.0 and abs(dj - dref) > thr:
+                continue
+            wacc[i, j] = w[i, j]
+            s += w[i, j]
+            acc += w[i, j] * dj
+        if s > 0.0:
+            for j in range(M):
+                wacc[i, j] /= s
+            delta[i] = acc / s
+        else:
+            # Only zero-weight neighbours are non-empty (a border clamp):
+            # the reference alone decides.
+            wacc[i, best] = 1.0
+            delta[i] = dref
+
+
+@numba.njit(cache=True, inline="always")
+def _bil(a, n):
+    x = a - 0.5
+    i0 = math.floor(x)
+    f = x - i0
+    i1 = i0 + 1
+    i0 = min(max(i0, 0), n - 1)
+    i1 = min(max(i1, 0), n - 1)
+    return i0, i1, f
+
+
+@numba.njit(parallel=True, cache=True)
+def _approx_normal_kernel(coords, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
+                          thr, P, q, out):
+    n = coords.shape[0]
+    for i in numba.prange(n):
+        if uv_bil:
+            u0, u1, fu = _bil(coords[i, 0], nu)
+            v0, v1, fv = _bil(coords[i, 1], nv)
+        else:
+            u0 = min(max(math.floor(coords[i, 0]), 0), nu - 1)
+            v0 = min(max(math.floor(coords[i, 1]), 0), nv - 1)
+            u1, v1, fu, fv = u0, v0, 0.0, 0.0
+        s0, s1, _fs = _bil(coords[i, 2], ns)
+        t0, t1, _ft = _bil(coords[i, 3], nt)
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        for a in range(4 if uv_bil else 1):
+            iu = u1 if a >= 2 else u0
+            iv = v1 if a % 2 == 1 else v0
+            wuv = 1.0
+            if uv_bil:
+                wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
+                if wuv == 0.0:
+                    continue
+            base = (iu * nv + iv) * ns
+            pts = np.empty((4, 3))
+            for b in range(4):
+                is_ = s1 if b >= 2 else s0
+                it = t1 if b % 2 == 1 else t0
+                r = (base + is_) * nt + it
+                use = not empty[r]
+                if use and thr >= 0.0 and abs(z[r] / qn[i] - delta[i]) > thr:
+                    use = False
+                for c in range(3):
+                    pts[b, c] = points[r, c] if use else P[i, c]
+            # b: 0 = P00, 1 = P01, 2 = P10, 3 = P11.
+            d1x = pts[3, 0] - pts[0, 0]
+            d1y = pts[3, 1] - pts[0, 1]
+            d1z = pts[3, 2] - pts[0, 2]
+            d2x = pts[1, 0] - pts[2, 0]
+            d2y = pts[1, 1] - pts[2, 1]
+            d2z = pts[1, 2] - pts[2, 2]
+            cx = d1y * d2z - d1z * d2y
+            cy = d1z * d2x - d1x * d2z
+            cz = d1x * d2y - d1y * d2x
+            cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+            scale = math.sqrt((d1x * d1x + d1y * d1y + d1z * d1z)
+                              * (d2x * d2x + d2y * d2y + d2z * d2z))
+            if not (cn > 1e-12 * scale and cn > 0.0):
+                continue
+            if cx * q[i, 0] + cy * q[i, 1] + cz * q[i, 2] > 0.0:
+                cn = -cn
+            ax += wuv * cx / cn
+            ay += wuv * cy / cn
+            az += wuv * cz / cn
+        an = math.sqrt(ax * ax + ay * ay + az * az)
+        if an > 1e-12:
+            out[i, 0] = ax / an
+            out[i, 1] = ay / an
+            out[i, 2] = az / an
+        else:
+            out[i, 0] = -q[i, 0]
+            out[i, 1] = -q[i, 1]
+            out[i, 2] = -q[i, 2]
+
+
+def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
+    """Stage 2: estimated intersection of every inside ray.
+
+    Returns
+    -------
+    wacc : (m, M) accepted, renormalized weights.
+    delta : (m,) distance from the ray's uv point along the ray.
+    occ : (m,) interpolated coverage.
+    ref : (m,) flat index of the reference neighbour (-1: all empty).
+    point : (m, 3) estimated intersection.
+    """
+    lf.require("depth")
+    idx, w = view.neighbours(lf.shape, filter)
+    n_uv = lf.twoplane.uv.normal
+    qn = view.direction @ n_uv
+    m, M = idx.shape
+    wacc = np.empty((m, M))
+    delta = np.empty(m)
+    occ = np.empty(m)
+    ref = np.empty(m, np.int64)
+    thr = -1.0 if depth_threshold is None else float(depth_threshold)
+    if m:
+        _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), lf.alpha(), thr,
+                          wacc, delta, occ, ref)
+    # Rays crossing both rectangles have |q . n| above twoplane.PARALLEL_EPS,
+    # so these divisions are finite.
+    t_uv = ((lf.twoplane.uv.centre - view.origin) @ n_uv) / np.where(qn != 0, qn, 1.0)
+    point = view.origin + (t_uv + delta)[:, None] * view.direction
+    return wacc, delta, occ, ref, point, qn, t_uv
+
+
+def _orient(n: np.ndarray, q: np.ndarray) -> np.ndarray:
+    flip = np.einsum("ij,ij->i", n, q) > 0
+    return np.where(flip[:, None], -n, n)
+
+
+def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
+    """Stage 3 for A1.x: weighted mean of the accepted stored normals, facing
+    the viewer; fallbacks as in the module docstring."""
+    normals = lf.normals()
+    n = blend(normals, idx, wacc)
+    length = np.linalg.norm(n, axis=1)
+    ok = length > 1e-12
+    n = np.where(ok[:, None], n / np.where(ok, length, 1.0)[:, None],
+                 normals[np.maximum(ref, 0)])
+    length = np.linalg.norm(n, axis=1)
+    n = np.where((length > 1e-12)[:, None], n / np.maximum(length, 1e-300)[:, None], -q)
+    return _orient(n, q)
+
+
+def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
+                         depth_threshold=None) -> np.ndarray:
+    """Stage 3 for A2.x: normals from the diagonals' cross product."""
+    mode = check_filter(filter)
+    out = np.empty((len(coords), 3))
+    thr = -1.0 if depth_threshold is None else float(depth_threshold)
+    if len(coords):
+        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, mode in (1, 3),
+                              lf.hit_points(), lf.empty(), lf.plane_distance(),
+                              np.ascontiguousarray(qn), np.ascontiguousarray(delta), thr,
+                              np.ascontiguousarray(point), np.ascontiguousarray(q), out)
+    return out
+
+
+# --------------------------------------------------------------------------
+# Methods
+# --------------------------------------------------------------------------
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise VizlfError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+
+
+def _view(lf, camera_or_view):
+    if isinstance(camera_or_view, View):
+        return camera_or_view
+    return view_of(lf.twoplane, camera_or_view)
+
+
+def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination | None = None,
+            *, filter: str = "none", options: RelightOptions = RelightOptions()
+            ) -> RelightResult:
+    """Render one view with a method of Table 4.1 (dispatch by name).
+
+    Parameters
+    ----------
+    method : ``A0``, ``A1.1``, ``A1.2``, ``A1.3``, ``A2.1``, ``A2.2``, ``A2.3``.
+    lf : LightField with the method's channels.
+    camera : Camera (or a precomputed :class:`~vizlf.lightfield.View`).
+    lights : the new lights.
+    illum : materials, ambient and capture lights (all but A0 and A1.1/A2.1
+        need it; those two only read its ``neutral``).
+    filter : resampling filter.
+    options : RelightOptions.
+    """
+    _check_method(method)
+    check_filter(filter)
+    t0 = time.perf_counter()
+    view = _view(lf, camera)
+    timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
+    t1 = time.perf_counter()
+    idx, w = view.neighbours(lf.shape, filter)
+    bg = lf.background
+    rows, cols = view.shape
+    inside = view.inside.reshape(rows, cols)
+
+    if method == "A0":
+        lf.require("radiance", method=method)
+        rgb = blend(lf.colour_linear("radiance"), idx, w)
+        mask = None
+        try:
+            occ = blend(lf.alpha()[:, None], idx, w)[:, 0]
+            mask = scatter(view, occ >= 0.5, False)
+        except VizlfError:
+            pass
+        timings["resample"] = time.perf_counter() - t1
+        timings.update(intersection=0.0, normal=0.0, shading=0.0)
+        timings["total"] = time.perf_counter() - t0
+        return RelightResult(scatter(view, rgb, bg), mask, None, None, inside, timings)
+
+    need = {"A1.1": ("radiance", "depth", "normal"), "A1.2": ("kd", "depth", "normal", "object"),
+            "A1.3": ("radiance", "depth", "normal", "object"), "A2.1": ("radiance", "depth"),
+            "A2.2": ("kd", "depth", "object"), "A2.3": ("radiance", "depth", "object")}
+    lf.require(*need[method], method=method)
+    if illum is None:
+        if method not in _ADDITIVE:
+            raise VizlfError(f"{method}: needs the scene's materials and lights "
+                             f"(an Illumination)")
+        illum = Illumination((), np.zeros(3), (), bg)
+    timings["resample"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    thr = options.depth_threshold
+    wacc, delta, occ, ref, point, qn, t_uv = intersect(lf, view, filter, thr)
+    obj = (occ >= 0.5) & (ref >= 0)
+    sel = np.flatnonzero(obj)
+    q = view.direction[sel]
+    P = point[sel]
+    idx_o, wacc_o, ref_o = idx[sel], wacc[sel], ref[sel]
+    timings["intersection"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    if method in _STORED_NORMAL:
+        N = stored_normals(lf, idx_o, wacc_o, ref_o, q)
+    else:
+        N = approximated_normals(lf, view.coords[sel], filter, qn[sel], delta[sel], P, q, thr)
+    timings["normal"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    lights = list(lights)
+    if options.after_lighting:
+        col = _shade_after(method, lf, illum, lights, options, idx_o, wacc_o, q,
+                           view.origin[sel], t_uv[sel], qn[sel], N)
+    else:
+        col = _shade_pixels(method, lf, illum, lights, options, idx, w, sel, idx_o,
+                            wacc_o, ref_o, P, N, q)
+    timings["shading"] = time.perf_counter() - t1
+
+    m = len(view.sel)
+    full = np.broadcast_to(bg, (m, 3)).copy()
+    full[sel] = col
+    pts = np.zeros((m, 3))
+    pts[sel] = P
+    nrm = np.zeros((m, 3))
+    nrm[sel] = N
+    res = RelightResult(scatter(view, full, bg), scatter(view, obj, False),
+                        scatter(view, pts, 0.0), scatter(view, nrm, 0.0), inside, timings)
+    timings["total"] = time.perf_counter() - t0
+    return res
+
+
+def _terms(materials, lights, ambient, options):
+    return ShadingTerms.needed(materials, lights, ambient, diffuse=not options.highlights_only)
+
+
+def _surface(method, lf, illum, idx, wacc, ref):
+    """Materials, material index and per-point kd of the shaded points."""
+    if method in _ADDITIVE:
+        return [illum.neutral], np.zeros(len(idx), np.int64), None
+    mats = list(illum.materials)
+    objs = lf.objects()[np.maximum(ref, 0)].astype(np.int64)
+    if len(mats) == 0 or (len(objs) and objs.max() >= len(mats)):
+        raise VizlfError(f"{method}: the light field's object ids exceed the "
+                         f"{len(mats)} materials given")
+    objs = np.maximum(objs, 0)
+    kd = blend(lf.colour_linear("kd"), idx, wacc) if method in _SPECIFIED else None
+    return mats, objs, kd
+
+
+def _shade_pixels(method, lf, illum, lights, options, idx_all, w_all, sel, idx, wacc,
+                  ref, P, N, q):
+    V = -q
+    mats, mi, kd = _surface(method, lf, illum, idx, wacc, ref)
+    zero = np.zeros(3)
+    if method in _SPECIFIED:
+        return shade(P, N, V, mats, mi, lights, illum.ambient, kd=kd,
+                     terms=_terms(mats, lights, illum.ambient, options))
+    # A1.1/A2.1 add to the radiance as A0 resamples it (the stored prefilter
+    # already blends silhouettes with the background).
+    radiance = blend(lf.colour_linear("radiance"), idx_all[sel], w_all[sel])
+    added = shade(P, N, V, mats, mi, lights, zero, terms=_terms(mats, lights, None, options))
+    if method in _ADDITIVE:
+        return radiance + added
+    captured = shade(P, N, V, mats, mi, illum.capture_lights, zero,
+                     terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
+    return radiance - captured + added
+
+
+def _shade_after(method, lf, illum, lights, options, idx, wacc, q, origin, t_uv, qn, N):
+    """Interpolate after lighting: one shading per accepted neighbour."""
+    rows, cols = np.nonzero(wacc > 0)
+    r = idx[rows, cols]
+    ww = wacc[rows, cols]
+    dist = lf.plane_distance()[r] / qn[rows]
+    P = origin[rows] + (t_uv[rows] + dist)[:, None] * q[rows]
+    V = -q[rows]
+    if method in _STORED_NORMAL:
+        Ni = _orient(lf.normals()[r].astype(np.float64), q[rows])
+    else:
+        Ni = N[rows]
+    zero = np.zeros(3)
+    if method in _ADDITIVE:
+        mats, mi, kd = [illum.neutral], np.zeros(len(r), np.int64), None
+    else:
+        mats = list(illum.materials)
+        mi = lf.objects()[r].astype(np.int64)
+        kd = lf.colour_linear("kd")[r].astype(np.float64) if method in _SPECIFIED else None
+    if method in _SPECIFIED:
+        c = shade(P, Ni, V, mats, mi, lights, illum.ambient, kd=kd,
+                  terms=_terms(mats, lights, illum.ambient, options))
+    else:
+        c = lf.colour_linear("radiance")[r].astype(np.float64) + shade(
+            P, Ni, V, mats, mi, lights, zero, terms=_terms(mats, lights, None, options))
+        if method in _REMOVING:
+            c -= shade(P, Ni, V, mats, mi, illum.capture_lights, zero,
+                       terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
+    out = np.zeros((len(idx), 3))
+    for ch in range(3):
+        out[:, ch] = np.bincount(rows, weights=ww * c[:, ch], minlength=len(idx))
+    return out
+
+
+def relight_a0(lf, camera, *, filter="none") -> RelightResult:
+    """A0: plain light field rendering (resampled radiance)."""
+    return relight("A0", lf, camera, filter=filter)
+
+
+def relight_a1_1(lf, camera, lights, illum=None, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A1.1: stored radiance + new lights on neutral grey, stored normals."""
+    return relight("A1.1", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a1_2(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A1.2: stored kd, stored normals, all lights new (eq. 4.1)."""
+    return relight("A1.2", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a1_3(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A1.3: radiance minus the capture lights, plus new lights; stored normals."""
+    return relight("A1.3", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a2_1(lf, camera, lights, illum=None, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A2.1: as A1.1 with normals approximated from the depths."""
+    return relight("A2.1", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a2_2(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A2.2: as A1.2 with normals approximated from the depths."""
+    return relight("A2.2", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a2_3(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A2.3: as A1.3 with normals approximated from the depths."""
+    return relight("A2.3", lf, camera, lights, illum, filter=filter, options=options)
+
+
+# --------------------------------------------------------------------------
+# Ground truth
+# --------------------------------------------------------------------------
+
+def reference_lights(method: str, illum: Illumination, lights) -> tuple[list, np.ndarray]:
+    """Lights and global ambient of the exact image a method approximates.
+
+    A0 shows the capture; A1.1/A2.1 add the new lights to it; the other
+    methods replace the capture lights by the new ones.
+    """
+    _check_method(method)
+    lights = list(lights)
+    if method == "A0":
+        return list(illum.capture_lights), illum.ambient
+    if method in _ADDITIVE:
+        return list(illum.capture_lights) + lights, illum.ambient
+    return lights, illum.ambient
+
+
+def reference_render(caster, camera, illum: Illumination, lights, *, inside=None,
+                     ambient=None) -> RelightResult:
+    """The view ray-traced directly through Embree, shaded by the same
+    :func:`~vizlf.shading.shade` (true shading normals facing the viewer,
+    per-object materials).  ``inside`` (rows, cols) restricts it to the
+    light field's projected overlap (background elsewhere)."""
+    t0 = time.perf_counter()
+    o, d, shape = camera.rays(1)
+    t1 = time.perf_counter()
+    keep = np.ones(len(o), bool) if inside is None else np.asarray(inside).reshape(-1)
+    sel = np.flatnonzero(keep)
+    hits = caster.cast(o[sel], d[sel])
+    t_cast = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    h = np.flatnonzero(hits.hit)
+    q = d[sel][h]
+    N = _orient(hits.shading_normal[h], q)
+    amb = illum.ambient if ambient is None else ambient
+    col = shade(hits.point[h], N, -q, illum.materials, hits.object_id[h], lights, amb)
+    t_shade = time.perf_counter() - t1
+    n = len(o)
+    img = np.broadcast_to(illum.background, (n, 3)).copy()
+    mask = np.zeros(n, bool)
+    pts = np.zeros((n, 3))
+    nrm = np.zeros((n, 3))
+    rows = sel[h]
+    img[rows] = col
+    mask[rows] = True
+    pts[rows] = hits.point[h]
+    nrm[rows] = N
+    r, c = shape
+    return RelightResult(img.reshape(r, c, 3), mask.reshape(r, c), pts.reshape(r, c, 3),
+                         nrm.reshape(r, c, 3), keep.reshape(r, c),
+                         {"rays": t1 - t0, "cast": t_cast, "shading": t_shade,
+                          "total": time.perf_counter() - t0})
+
+
+def extra_lights(lights, n: int, centre, radius: float) -> list[Light]:
+    """``n`` new lights: the given ones first, completed with white point
+    lights on a golden-angle spiral at 3 radii around ``centre`` (each of
+    intensity ``0.8 / n`` so that the total stays comparable)."""
+    lights = list(lights)[:n]
+    golden = math.pi * (3.0 - math.sqrt(5.0))
+    k = len(lights)
+    extra = []
+    for i in range(n - k):
+        y = 1.0 - 2.0 * (i + 0.5) / max(n - k, 1) * 0.8 - 0.1
+        rr = math.sqrt(max(0.0, 1.0 - y * y))
+        th = golden * i
+        dirv = np.array([rr * math.cos(th), y, abs(rr * math.sin(th)) + 0.3])
+        dirv /= np.linalg.norm(dirv)
+        extra.append(Light("point", np.full(3, 0.8 / n), np.asarray(centre) + 3.0 * radius
+                           * dirv, np.zeros(3), np.zeros(3), name=f"extra{i}"))
+    return lights + extra
