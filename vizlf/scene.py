@@ -20,6 +20,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
@@ -30,8 +31,10 @@ from vizlf.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.twoplane import Rectangle, TwoPlane
 
-RELIGHTING_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3",
-                      "A3.1", "A3.2", "A3.3")
+# Kept equal to vizlf.lightfield.METHODS / CHANNELS (a test checks it) rather
+# than imported: that module pulls in numba, too slow for loading a scene.
+RELIGHTING_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
+LIGHTFIELD_CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
 VISIBILITY_FILTERS = ("none", "uv", "st", "uvst")
 KELVIN_RANGE = (1667.0, 25000.0)  # validity of the Kang 2002 CCT -> xy fit
 
@@ -111,39 +114,15 @@ class CameraPath:
         return cams
 
 
-@dataclass(frozen=True)
-class VisibilityParams:
-    """Parameters of the visibility field (thesis ch. 3)."""
-
-    nmax: int = 1
-    supersampling: tuple[int, int] = (3, 3)  # (sub_uv, sub_st)
-    filters: tuple[str, ...] = ("none",)
-    ratio: int = 1
-    memory_limit_mib: float = 2048.0
-
-
-@dataclass(frozen=True)
-class LightFieldParams:
-    """Parameters of the extended light field (thesis ch. 4)."""
-
-    methods: tuple[str, ...] = ("A0",)
-    prefilter: int = 1
-    hdr: bool = False
-    channels: tuple[str, ...] | None = None
-
-
-@dataclass(frozen=True)
-class Fields:
-    """Which fields the scene builds (``None``: not built) and how."""
-
-    visibility: VisibilityParams | None = None
-    lightfield: LightFieldParams | None = None
-
-
 @dataclass(frozen=True, eq=False)
 class Scene:
     """A validated scene.  ``hash`` (sha256 hex) changes with any input value
-    or mesh byte; stored fields use it to detect that they are stale."""
+    or mesh byte; stored fields use it to detect that they are stale.
+
+    ``fields`` maps ``"visibility"`` and/or ``"lightfield"`` (the fields the
+    scene builds) to read-only mappings of their validated parameters, with
+    the defaults filled in (see ``docs/scene-format.md``).
+    """
 
     path: Path
     name: str
@@ -155,7 +134,7 @@ class Scene:
     ambient: np.ndarray
     background: np.ndarray
     camera_path: CameraPath
-    fields: Fields
+    fields: Mapping[str, Mapping]
     hash: str
 
     @property
@@ -636,32 +615,54 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
     return path
 
 
-def _read_fields(r: _Reader, data) -> Fields:
+def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
     f = r.table(data.get("fields", {}), "fields", ("visibility", "lightfield"))
-    vis = lf = None
+    out = {}
     if "visibility" in f:
-        v = r.table(f["visibility"], "fields.visibility",
+        k = "fields.visibility"
+        v = r.table(f["visibility"], k,
                     ("nmax", "supersampling", "filters", "ratio", "memory_limit_mib"))
-        vis = VisibilityParams(
-            nmax=r.integer(v.get("nmax", 1), "fields.visibility.nmax"),
-            supersampling=r.ints(v.get("supersampling", [3, 3]),
-                                 "fields.visibility.supersampling", 2),
-            filters=r.strings(v.get("filters", ["none"]), "fields.visibility.filters",
-                              VISIBILITY_FILTERS),
-            ratio=r.integer(v.get("ratio", 1), "fields.visibility.ratio"),
-            memory_limit_mib=r.positive(v.get("memory_limit_mib", 2048),
-                                        "fields.visibility.memory_limit_mib"))
+        out["visibility"] = MappingProxyType({
+            "nmax": r.integer(v.get("nmax", 1), f"{k}.nmax"),
+            "supersampling": r.ints(v.get("supersampling", [3, 3]), f"{k}.supersampling", 2),
+            "filters": r.strings(v.get("filters", ["none"]), f"{k}.filters",
+                                 VISIBILITY_FILTERS),
+            "ratio": r.integer(v.get("ratio", 1), f"{k}.ratio"),
+            "memory_limit_mib": r.positive(v.get("memory_limit_mib", 2048),
+                                           f"{k}.memory_limit_mib")})
     if "lightfield" in f:
-        v = r.table(f["lightfield"], "fields.lightfield",
-                    ("methods", "prefilter", "hdr", "channels"))
-        lf = LightFieldParams(
-            methods=r.strings(v.get("methods", ["A0"]), "fields.lightfield.methods",
-                              RELIGHTING_METHODS),
-            prefilter=r.integer(v.get("prefilter", 1), "fields.lightfield.prefilter"),
-            hdr=r.boolean(v.get("hdr", False), "fields.lightfield.hdr"),
-            channels=r.strings(v["channels"], "fields.lightfield.channels")
-            if "channels" in v else None)
-    return Fields(vis, lf)
+        k = "fields.lightfield"
+        v = r.table(f["lightfield"], k, ("methods", "prefilter", "hdr", "parameterization",
+                                         "extra_channels", "depth_tolerance", "neutral"))
+        lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
+                                   RELIGHTING_METHODS),
+              "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
+              "hdr": r.boolean(v.get("hdr", False), f"{k}.hdr"),
+              "parameterization": _read_parameterization_ref(
+                  r, v.get("parameterization", 0), f"{k}.parameterization", parameterizations)}
+        if "extra_channels" in v:
+            lf["extra_channels"] = r.strings(v["extra_channels"], f"{k}.extra_channels",
+                                             LIGHTFIELD_CHANNELS)
+        if "depth_tolerance" in v:
+            lf["depth_tolerance"] = r.positive(v["depth_tolerance"], f"{k}.depth_tolerance")
+        if "neutral" in v:
+            m = _read_material(r, v["neutral"], f"{k}.neutral")
+            lf["neutral"] = MappingProxyType({"color": m.color.tolist(), "ka": m.ka,
+                                              "kd": m.kd, "ks": m.ks, "e": m.e})
+        out["lightfield"] = MappingProxyType(lf)
+    return MappingProxyType(out)
+
+
+def _read_parameterization_ref(r: _Reader, value, key, parameterizations):
+    names = [tp.name for tp in parameterizations]
+    if isinstance(value, str):
+        if value not in names:
+            raise r.error(key, f"expected one of {', '.join(names)}, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < len(names):
+        raise r.error(key, f"expected a name or an index in [0, {len(names)}), "
+                      f"got {_show_value(value)}")
+    return value
 
 
 # --------------------------------------------------------------------------
@@ -706,7 +707,7 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     ambient = r.rgb(data.get("ambient", [0.0, 0.0, 0.0]), "ambient")
     background = r.rgb(data.get("background", [0.0, 0.0, 0.0]), "background")
     camera_path = _read_camera_path(r, data, bounds)
-    fields = _read_fields(r, data)
+    fields = _read_fields(r, data, parameterizations)
     digest = hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode())
     for o in objects:
         digest.update(o.mesh.vertices.tobytes())

@@ -1,0 +1,66 @@
+"""The ``vizlf`` command line.
+
+Subcommands are discovered, not listed: every module ``cmd_<name>.py`` of
+this package defines ``register(subparsers)`` adding ``vizlf <name>``, and
+every ``bench_<name>.py`` adds ``vizlf bench <name>`` (see
+:mod:`vizlf.cli.cmd_bench`).  Handlers are set with
+``parser.set_defaults(func=handler)`` and return an exit code.  Command
+modules import pyvista/Qt only inside their handlers.
+
+Errors: a :class:`~vizlf._validation.VizlfError` prints one line
+``vizlf: error: <message>`` on stderr and exits 2; Ctrl-C exits 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+from vizlf import __version__
+from vizlf._validation import VizlfError
+
+
+def discover(prefix: str) -> list:
+    """The modules of this package named ``<prefix><name>``, sorted by name."""
+    names = sorted(m.name for m in pkgutil.iter_modules(__path__)
+                   if m.name.startswith(prefix) and len(m.name) > len(prefix))
+    return [importlib.import_module(f"{__name__}.{n}") for n in names]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vizlf",
+        description="Two-plane light fields: visibility fields and relighting "
+                    "(Blais 1998), measured.  Without a command: a summary of "
+                    "the default scene (vizlf info).")
+    parser.add_argument("--version", action="version", version=f"vizlf {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module in discover("cmd_"):
+        module.register(sub)
+    return parser
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        parser = build_parser()
+        try:
+            args = parser.parse_args(argv)
+            if getattr(args, "func", None) is None:
+                args = parser.parse_args(argv + ["info"])
+        except SystemExit as exc:  # --help, --version, usage errors (2)
+            return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+        return int(args.func(args) or 0)
+    except VizlfError as exc:
+        print(f"vizlf: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("vizlf: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,120 @@
+"""Helpers shared by the subcommands: scene argument, ``--set`` overrides,
+sizes, progress bars."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import tomllib
+from pathlib import Path
+
+import vizlf
+from vizlf._validation import SceneError, VizlfError
+
+SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
+
+
+def bundled_scenes() -> list[str]:
+    """Names of the scenes in ``data/scenes``."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
+
+
+def resolve_scene(name_or_path: str) -> Path:
+    """A bundled scene name (``turtles``) or a path to a ``.toml`` file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or len(p.parts) > 1 or p.is_file():
+        if not p.is_file():
+            raise SceneError(f"{name_or_path}: scene file not found")
+        return p
+    bundled = SCENES_DIR / f"{name_or_path}.toml"
+    if not bundled.is_file():
+        raise SceneError(f"{name_or_path}: no such bundled scene (expected one of "
+                         f"{', '.join(bundled_scenes())}, or a path to a .toml file)")
+    return bundled
+
+
+def add_scene_argument(parser: argparse.ArgumentParser) -> None:
+    """Optional positional ``SCENE`` (default ``default``) and repeatable
+    ``--set KEY=VALUE``."""
+    parser.add_argument("scene", nargs="?", default="default", metavar="SCENE",
+                        help="bundled scene name (%(default)s, " + ", ".join(
+                            n for n in bundled_scenes() if n != "default")
+                        + ") or path to a scene .toml")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a scene value, e.g. --set objects[0].decimate=2000 "
+                             "--set 'parameterizations[0].uv.resolution=[8, 8]' "
+                             "(VALUE is TOML; repeatable)")
+
+
+def parse_overrides(items) -> dict:
+    """``["a.b=[1, 2]", "name=x"]`` -> ``{"a.b": [1, 2], "name": "x"}``.
+
+    Values are parsed as TOML; one that is not valid TOML is taken as a
+    string, so ``--set name=foo`` works without quotes.
+    """
+    from vizlf.scene import parse_key
+
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise SceneError(f"--set {item}: expected KEY=VALUE")
+        parse_key(key)
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()
+        out[key] = value
+    return out
+
+
+def load_scene_args(args):
+    """The :class:`vizlf.scene.Scene` named by ``args.scene`` with
+    ``args.overrides`` applied."""
+    from vizlf.scene import load_scene
+
+    return load_scene(resolve_scene(args.scene), parse_overrides(args.overrides))
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"512x384"`` -> ``(512, 384)`` (width, height)."""
+    w, sep, h = str(text).lower().partition("x")
+    try:
+        size = (int(w), int(h))
+    except ValueError:
+        size = None
+    if not sep or size is None or min(size) < 1:
+        raise VizlfError(f"size: expected WIDTHxHEIGHT with positive integers, got {text!r}")
+    return size
+
+
+def size_arg(text: str) -> tuple[int, int]:
+    """:func:`parse_size` for ``argparse`` (``type=size_arg``): the message
+    survives as the usage error."""
+    try:
+        return parse_size(text)
+    except VizlfError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+@contextlib.contextmanager
+def progress(desc: str, unit: str = "it", disable: bool | None = None):
+    """A tqdm bar on stderr, yielding the ``progress(done, total)`` callback
+    that core functions take.  ``disable=None`` hides it when stderr is not a
+    terminal."""
+    from tqdm import tqdm
+
+    bar = tqdm(desc=desc, unit=unit, disable=disable, leave=False, dynamic_ncols=True)
+
+    def callback(done, total):
+        if total is not None and bar.total != total:
+            bar.total = total
+            bar.refresh()
+        bar.update(done - bar.n)
+
+    try:
+        yield callback
+    finally:
+        bar.close()
