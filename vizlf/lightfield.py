@@ -840,14 +840,75 @@ class View:
         return self._nb[filter]
 
 
+@numba.njit(parallel=True, cache=True)
+def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, coords, dirs,
+                          valid):
+    # planes[k] = centre (3), normal (3), corner (3), axis_a * na / width (3),
+    # axis_b * nb / height (3), na, nb for k = 0 (uv) and 1 (st).
+    for i in numba.prange(H):
+        y = (1.0 - 2.0 * (i + 0.5) / H) * hy
+        for j in range(W):
+            x = (2.0 * (j + 0.5) / W - 1.0) * hx
+            p = i * W + j
+            dx = fwd[0] + x * right[0] + y * up[0]
+            dy = fwd[1] + x * right[1] + y * up[1]
+            dz = fwd[2] + x * right[2] + y * up[2]
+            nd = math.sqrt(dx * dx + dy * dy + dz * dz)
+            dx /= nd
+            dy /= nd
+            dz /= nd
+            dirs[p, 0] = dx
+            dirs[p, 1] = dy
+            dirs[p, 2] = dz
+            ok = True
+            for k in range(2):
+                pl = planes[k]
+                den = dx * pl[3] + dy * pl[4] + dz * pl[5]
+                if not abs(den) > eps:
+                    ok = False
+                    break
+                t = ((pl[0] - pos[0]) * pl[3] + (pl[1] - pos[1]) * pl[4]
+                     + (pl[2] - pos[2]) * pl[5]) / den
+                rx = pos[0] + t * dx - pl[6]
+                ry = pos[1] + t * dy - pl[7]
+                rz = pos[2] + t * dz - pl[8]
+                a = rx * pl[9] + ry * pl[10] + rz * pl[11]
+                b = rx * pl[12] + ry * pl[13] + rz * pl[14]
+                if not (0.0 <= a < pl[15] and 0.0 <= b < pl[16]):
+                    ok = False
+                    break
+                coords[p, 2 * k] = a
+                coords[p, 2 * k + 1] = b
+            valid[p] = ok
+
+
 def view_of(twoplane: TwoPlane, camera) -> View:
     """Resampling rays of ``camera`` inside the projected overlap of the
-    two rectangles (``TwoPlane.line_coords`` on ``Camera.rays(1)``)."""
+    two rectangles.
+
+    The same rays and coordinates as ``TwoPlane.line_coords`` on
+    ``Camera.rays(1)`` (a test checks it), computed in one compiled pass:
+    the numpy version costs more than a whole A0 frame at 512x512.
+    """
+    from vizlf.twoplane import PARALLEL_EPS
+
     t0 = time.perf_counter()
-    o, d, shape = camera.rays(1)
-    coords, valid = twoplane.line_coords(o, d)
+    W, H = camera.size
+    hx, hy = camera._half_extent()
+    planes = np.zeros((2, 17))
+    for k, r in enumerate((twoplane.uv, twoplane.st)):
+        na, nb = r.resolution
+        planes[k] = np.concatenate([r.centre, r.normal, r.corner,
+                                    r.axis_a * (na / r.width), r.axis_b * (nb / r.height),
+                                    [na, nb]])
+    coords = np.zeros((W * H, 4))
+    dirs = np.empty((W * H, 3))
+    valid = np.empty(W * H, np.bool_)
+    _camera_coords_kernel(W, H, camera.position, camera.forward, camera.right, camera.up,
+                          hx, hy, planes, PARALLEL_EPS, coords, dirs, valid)
     sel = np.flatnonzero(valid)
-    return View(shape, valid, sel, coords[sel], o[sel], d[sel],
+    return View((H, W), valid, sel, coords[sel],
+                np.broadcast_to(camera.position, (len(sel), 3)), dirs[sel],
                 time.perf_counter() - t0)
 
 
