@@ -1,0 +1,257 @@
+"""Pages generated from the code at build time (a small Sphinx extension).
+
+``builder-inited`` writes three include files under ``docs/generated/``:
+
+``cli.inc``
+    ``vizlf --help`` and the help of every subcommand, taken from the argparse
+    parser of :mod:`vizlf.cli` (``format_help()``, never a copy).
+``api.inc``
+    An ``autosummary`` of every public module of the package, grouped by
+    layer, found by walking the package.
+``readme-commands.inc``
+    The shell blocks of the README (the two commands a newcomer runs), so
+    that the getting-started page shows exactly what the README says.
+``scenes.inc``
+    The bundled scenes of ``data/scenes/`` with the comment block that opens
+    each file.
+``scene-format.inc``
+    A toctree entry for ``docs/scene-format.md`` when it exists.
+``results.inc``
+    A toctree of the results pages present in ``docs/`` (written by the other
+    parts of the project), in a fixed reading order.
+
+Each file is rewritten only when its text changes, so an unchanged build
+stays incremental.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pkgutil
+import re
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent.parent
+GENERATED = DOCS / "generated"
+
+#: Pages the site's own toctrees already hold (stem paths relative to docs/).
+OWN_PAGES = {"index", "getting-started", "api", "architecture", "scene-format"}
+OWN_DIRS = {"user-guide", "auto_examples", "gallery", "gen_modules", "generated",
+            "_build", "_ext", "_templates"}
+#: Reading order of the results pages; anything else found comes after them.
+RESULTS_ORDER = ("results-visibility", "results-relighting", "storage",
+                 "accuracy-vs-time", "reliability")
+
+LAYERS = (
+    ("Core", "numpy + Embree; never imports pyvista, VTK or Qt.", ""),
+    ("Visualization", "pyvista / VTK objects and views.", "viz"),
+    ("Application", "the Qt application (PySide6 + pyvistaqt).", "app"),
+    ("Command line", "the ``vizlf`` command.", "cli"),
+)
+
+
+def write_if_changed(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+
+
+# -- CLI ----------------------------------------------------------------------
+
+def find_parser(cli) -> argparse.ArgumentParser:
+    """The top-level parser of :mod:`vizlf.cli`, from its parser factory."""
+    for name in ("build_parser", "make_parser", "get_parser", "create_parser"):
+        factory = getattr(cli, name, None)
+        if callable(factory):
+            return factory()
+    parser = getattr(cli, "parser", None)
+    if isinstance(parser, argparse.ArgumentParser):
+        return parser
+    raise RuntimeError("vizlf.cli exposes no parser factory (build_parser()); the "
+                       "CLI reference cannot be generated from --help")
+
+
+def subcommands(parser: argparse.ArgumentParser):
+    """``(name, parser)`` of each direct subcommand, in registration order."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            yield from action.choices.items()
+
+
+def walk_commands(parser, path=()):
+    """Every parser of the command tree, depth first: ``(path, parser)``."""
+    yield path, parser
+    for name, sub in subcommands(parser):
+        yield from walk_commands(sub, path + (name,))
+
+
+def literal(text: str) -> str:
+    body = "\n".join(("   " + line).rstrip() for line in text.rstrip().splitlines())
+    return f".. code-block:: text\n\n{body}\n"
+
+
+def cli_reference() -> str:
+    try:
+        cli = importlib.import_module("vizlf.cli")
+    except ImportError as exc:
+        return (".. note::\n\n   The command-line package ``vizlf.cli`` could not be "
+                f"imported when these pages were built ({exc}).\n")
+    # argparse wraps help to $COLUMNS: fix it so the page does not depend on
+    # the terminal of whoever builds the docs.
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "90"
+    try:
+        parser = find_parser(cli)
+        out = []
+        for path, p in walk_commands(parser):
+            title = " ".join(("vizlf",) + path)
+            out.append(f".. _cli-{'-'.join(path) or 'vizlf'}:\n")
+            underline = "-" if len(path) <= 1 else "~"
+            out.append(f"``{title}``\n{underline * (len(title) + 4)}\n")
+            out.append(literal(p.format_help()))
+        return "\n".join(out)
+    finally:
+        if old is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = old
+
+
+# -- API ----------------------------------------------------------------------
+
+def public_modules() -> list[str]:
+    """Every importable public module of ``vizlf`` (no ``_private`` part,
+    no ``__main__``, not the CLI's per-command modules)."""
+    import vizlf
+
+    names = []
+    for info in pkgutil.walk_packages(vizlf.__path__, "vizlf."):
+        parts = info.name.split(".")
+        if any(p.startswith("_") for p in parts[1:]):
+            continue
+        if len(parts) > 2 and parts[1] == "cli":
+            continue  # the CLI reference documents the commands
+        names.append(info.name)
+    return sorted(names)
+
+
+def module_stub(name: str) -> str:
+    title = f"``{name}``"
+    return (f"{title}\n{'=' * len(title)}\n\n.. automodule:: {name}\n"
+            "   :members:\n   :show-inheritance:\n")
+
+
+def api_reference() -> str:
+    """Write one stub page per module under ``gen_modules/`` and return the
+    reST of the API index: per layer a summary table and a hidden toctree."""
+    modules = public_modules()
+    for name in modules:
+        write_if_changed(DOCS / "gen_modules" / f"{name}.rst", module_stub(name))
+    for old in (DOCS / "gen_modules").glob("*.rst"):
+        if old.stem not in modules:
+            old.unlink()
+    subs = {layer[2] for layer in LAYERS if layer[2]}
+    out = []
+    for title, blurb, sub in LAYERS:
+        if sub:
+            group = [m for m in modules if m == f"vizlf.{sub}"
+                     or m.startswith(f"vizlf.{sub}.")]
+        else:
+            group = [m for m in modules if m.split(".")[1] not in subs]
+        if not group:
+            continue
+        out.append(f"{title}\n{'-' * len(title)}\n\n{blurb}\n")
+        out.append(".. autosummary::\n\n" + "\n".join(f"   {m}" for m in group) + "\n")
+        out.append(".. toctree::\n   :hidden:\n\n"
+                   + "\n".join(f"   /gen_modules/{m}" for m in group) + "\n")
+    return "\n".join(out)
+
+
+# -- results pages ------------------------------------------------------------
+
+def results_pages() -> list[str]:
+    """Doc names of the Markdown / reST pages in docs/ that the site's own
+    toctrees do not hold, in :data:`RESULTS_ORDER` then alphabetical order."""
+    found = []
+    for path in sorted(DOCS.rglob("*")):
+        if path.suffix not in (".md", ".rst") or not path.is_file():
+            continue
+        rel = path.relative_to(DOCS)
+        if rel.parts[0] in OWN_DIRS or rel.parts[0].startswith("."):
+            continue
+        stem = rel.with_suffix("").as_posix()
+        if stem in OWN_PAGES:
+            continue
+        found.append(stem)
+    # A directory with an index page brings its own toctree for the rest.
+    dirs_with_index = {Path(s).parent.as_posix() for s in found
+                       if Path(s).name == "index" and "/" in s}
+    found = [s for s in found if "/" not in s or Path(s).name == "index"
+             or Path(s).parent.as_posix() not in dirs_with_index]
+
+    def key(stem: str):
+        head = stem.split("/")[0]
+        rank = RESULTS_ORDER.index(head) if head in RESULTS_ORDER else len(RESULTS_ORDER)
+        return rank, stem
+    return sorted(found, key=key)
+
+
+def results_toctree() -> str:
+    pages = results_pages()
+    if not pages:
+        return ("No results page was present when this site was built.\n")
+    return (".. toctree::\n   :maxdepth: 1\n\n"
+            + "\n".join(f"   /{p}" for p in pages) + "\n")
+
+
+def scene_format_toctree() -> str:
+    if (DOCS / "scene-format.md").exists():
+        return ".. toctree::\n   :maxdepth: 2\n\n   /scene-format\n"
+    return (".. note::\n\n   The key-by-key reference ``docs/scene-format.md`` was not "
+            "present when these pages were built.\n")
+
+
+def readme_commands(readme: Path = DOCS.parent / "README.md") -> str:
+    """The README's shell code blocks as reST code blocks."""
+    if not readme.exists():
+        return ".. note::\n\n   ``README.md`` was not present when these pages were built.\n"
+    fence = re.compile(r"^```(sh|bash|shell|console)?[^\n]*\n(.*?)^```", re.M | re.S)
+    blocks = [m.group(2) for m in fence.finditer(readme.read_text())
+              if m.group(1) is not None]
+    if not blocks:
+        return ".. note::\n\n   The README holds no shell code block.\n"
+    return "\n".join(".. code-block:: bash\n\n"
+                     + "\n".join(("   " + line).rstrip() for line in b.rstrip().splitlines())
+                     + "\n" for b in blocks)
+
+
+def bundled_scenes(folder: Path = DOCS.parent / "data" / "scenes") -> str:
+    """A definition list: each bundled scene and its opening comment."""
+    out = []
+    for path in sorted(folder.glob("*.toml")):
+        lines = []
+        for line in path.read_text().splitlines():
+            if not line.startswith("#"):
+                break
+            lines.append(line.lstrip("#").strip())
+        text = " ".join(x for x in lines if x) or "(no description)"
+        # Comments are plain text, not reST: escape the inline markup.
+        text = re.sub(r"([\\*`|_])", r"\\\1", text)
+        out.append(f"``{path.stem}``\n   {text}\n")
+    return "\n".join(out) if out else "No bundled scene was found.\n"
+
+
+def generate(app=None) -> None:
+    write_if_changed(GENERATED / "scenes.inc", bundled_scenes())
+    write_if_changed(GENERATED / "readme-commands.inc", readme_commands())
+    write_if_changed(GENERATED / "cli.inc", cli_reference())
+    write_if_changed(GENERATED / "api.inc", api_reference())
+    write_if_changed(GENERATED / "results.inc", results_toctree())
+    write_if_changed(GENERATED / "scene-format.inc", scene_format_toctree())
+
+
+def setup(app):
+    app.connect("builder-inited", generate)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
