@@ -37,7 +37,7 @@ def _save(path, arrays=None, **kw):
 
 
 def _chunk_files(path: Path, name: str) -> list[Path]:
-    return sorted(p for p in (path / name / "c").rglob("*") if p.is_file())
+    return sorted((path / name).glob("c.*"))
 
 
 def _no_strays(parent: Path, name: str) -> bool:
@@ -294,11 +294,11 @@ def test_interrupted_save_leaves_nothing(tmp_path, monkeypatch, error):
     real = store._write_array
     calls = []
 
-    def write_then_fail(group, name, a, chunks):
+    def write_then_fail(group, name, *args):
         calls.append(name)
         if len(calls) == 3:
             raise error
-        real(group, name, a, chunks)
+        real(group, name, *args)
 
     monkeypatch.setattr(store, "_write_array", write_then_fail)
     with pytest.raises(type(error)):
