@@ -331,14 +331,17 @@ def _clean(ms) -> None:
     ms.meshing_remove_duplicate_faces()
     ms.meshing_remove_null_faces()
     ms.meshing_remove_unreferenced_vertices()
+    ms.current_mesh().compact()
 
 
 def _decimate_exact(ms, target: int) -> None:
     """Quadric edge collapse to exactly ``target`` triangles.
 
-    An interior collapse removes two triangles, a boundary one removes one, so
-    the filter may stop one short or one over; retry from the original with
-    nearby targets, and re-decimate an overshoot.
+    The filter may stop a triangle or two away from the target: retry from
+    the original with nearby targets and re-decimate an overshoot.  Interior
+    collapses remove two triangles, and pymeshlab's results keep the parity
+    of the input; an odd target one short is completed by splitting a
+    boundary edge at its midpoint (one more triangle, same surface).
     """
     import pymeshlab
 
@@ -348,7 +351,7 @@ def _decimate_exact(ms, target: int) -> None:
         raise _ChildError(f"cannot decimate to {target} triangles: the mesh has only {have}")
     if target == have:
         return
-    got = []
+    got = {}
     for offset in (0, 1, -1, 2, -2, 3, -3, 4):
         trial = pymeshlab.MeshSet()
         trial.add_mesh(base)
@@ -357,14 +360,44 @@ def _decimate_exact(ms, target: int) -> None:
         if trial.current_mesh().face_number() > target:
             trial.meshing_decimation_quadric_edge_collapse(targetfacenum=target,
                                                            preservenormal=True)
-        count = trial.current_mesh().face_number()
-        got.append(count)
-        if count == target:
-            ms.add_mesh(trial.current_mesh())
-            ms.meshing_remove_unreferenced_vertices()
-            return
-    raise _ChildError(f"cannot decimate to exactly {target} triangles "
-                      f"(quadric edge collapse gave {sorted(set(got))})")
+        trial.meshing_remove_unreferenced_vertices()
+        m = trial.current_mesh()
+        m.compact()
+        got.setdefault(m.face_number(), (m.vertex_matrix().copy(), m.face_matrix().copy()))
+        if target in got:
+            break
+    if target not in got and target - 1 in got:
+        split = _split_boundary_edge(*got[target - 1])
+        if split is not None:
+            got[target] = split
+    if target not in got:
+        raise _ChildError(f"cannot decimate to exactly {target} triangles "
+                          f"(quadric edge collapse gave {sorted(got)})")
+    v, f = got[target]
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f))
+
+
+def _split_boundary_edge(v: np.ndarray, f: np.ndarray):
+    """Split the longest boundary edge at its midpoint: its triangle
+    ``(a, b, c)`` becomes ``(a, m, c), (m, b, c)``.  None on a closed mesh."""
+    f = np.asarray(f, dtype=np.int64)
+    n = len(v)
+    directed = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    fwd = directed[:, 0] * n + directed[:, 1]
+    rev = directed[:, 1] * n + directed[:, 0]
+    boundary = np.flatnonzero(~np.isin(fwd, rev))
+    if len(boundary) == 0:
+        return None
+    lengths = np.linalg.norm(v[directed[boundary, 0]] - v[directed[boundary, 1]], axis=1)
+    e = boundary[np.argmax(lengths)]
+    tri, k = e % len(f), e // len(f)
+    a, b, c = f[tri, k], f[tri, (k + 1) % 3], f[tri, (k + 2) % 3]
+    m = n
+    v = np.concatenate([v, 0.5 * (v[a] + v[b])[None]])
+    f = f.copy()
+    f[tri] = (a, m, c)
+    f = np.concatenate([f, [[m, b, c]]])
+    return v, f.astype(np.int32)
 
 
 def _child_pipeline(source: str, ops: list, arrays: bool):
@@ -401,6 +434,7 @@ def _child_pipeline(source: str, ops: list, arrays: bool):
         else:
             raise _ChildError(f"unknown processing step {op!r}")
     m = ms.current_mesh()
+    m.compact()
     return np.ascontiguousarray(m.vertex_matrix(), np.float64), \
         np.ascontiguousarray(m.face_matrix(), np.int32)
 
