@@ -1,0 +1,621 @@
+"""The viewer's main window: linked views around one AppState.
+
+Layout: scene view | render view on top, side view | uv/st slices below,
+controls and the stats panel in a dock on the right, a progress bar with a
+cancel button in the status bar.  Every widget writes to the
+:class:`~vizlf.appstate.AppState` and redraws from its events; no widget
+talks to another.  Field builds run on a worker thread (``QThreadPool``) and
+never block the event loop; rendering (VTK) stays on the GUI thread.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("QT_API", "pyside6")
+# The off-screen renderers (vizlf.viz.culling) must use GLX windows here, not
+# EGL: an EGL context created before the Qt widgets are shown breaks Qt's
+# own OpenGL contexts ("QOpenGLWidget: Failed to make context current").
+os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkXOpenGLRenderWindow"
+
+from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
+from pyvistaqt import QtInteractor  # noqa: E402
+
+from vizlf import _io  # noqa: E402
+from vizlf._validation import VizlfError  # noqa: E402
+from vizlf.appstate import (FILTERS, METHODS, MODES, RENDER_CHANNELS,  # noqa: E402
+                            SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
+from vizlf.viz.channels import field_channel_rgb  # noqa: E402
+from vizlf.viz.convert import apply_camera, camera_from_vtk  # noqa: E402
+from vizlf.viz.views import ImageView, SceneView, SideView, SliceView, mesh_polydata  # noqa: E402
+from vizlf.viz.workbench import STAT_KEYS, BuildCancelled, Workbench  # noqa: E402
+
+#: Modes that need the visibility field / the light field.
+_NEEDS_VISIBILITY = ("culled", "holes")
+_NEEDS_LIGHTFIELD = ("lightfield", "relit", "deltae")
+
+
+class _BuildSignals(QtCore.QObject):
+    progress = QtCore.Signal(int, int)
+    done = QtCore.Signal(str)
+    failed = QtCore.Signal(str)
+    cancelled = QtCore.Signal()
+
+
+class BuildJob(QtCore.QRunnable):
+    """Runs ``work(progress)`` on a pool thread; ``cancel()`` makes the next
+    progress call raise :class:`BuildCancelled`."""
+
+    def __init__(self, name: str, work):
+        super().__init__()
+        self.name = name
+        self.work = work
+        self.signals = _BuildSignals()
+        self._cancel = False
+        self.setAutoDelete(False)
+
+    def cancel(self) -> None:
+        self._cancel = True
+
+    def _progress(self, done: int, total: int) -> None:
+        if self._cancel:
+            raise BuildCancelled(self.name)
+        self.signals.progress.emit(int(done), int(total))
+
+    def run(self) -> None:
+        try:
+            self.work(self._progress)
+        except BuildCancelled:
+            self.signals.cancelled.emit()
+        except Exception as exc:  # reported in the status bar, never lost
+            self.signals.failed.emit(f"{self.name}: {exc}")
+        else:
+            self.signals.done.emit(self.name)
+
+
+def _interactor(parent) -> QtInteractor:
+    # off_screen=False explicitly: the test suite sets pyvista.OFF_SCREEN.
+    qi = QtInteractor(parent, off_screen=False, auto_update=False)
+    qi.setMinimumSize(220, 200)
+    return qi
+
+
+class MainWindow(QtWidgets.QMainWindow):
+    """The viewer.
+
+    Parameters
+    ----------
+    scene : vizlf.scene.Scene
+    state : AppState, optional (a new one otherwise).
+    """
+
+    def __init__(self, scene, state: AppState | None = None, parent=None):
+        super().__init__(parent)
+        self.setWindowTitle("vizlf")
+        self.state = state or AppState()
+        self.pool = QtCore.QThreadPool(self)
+        self.pool.setMaxThreadCount(1)
+        self.job: BuildJob | None = None
+        self.workbench: Workbench | None = None
+        self.last_result = None
+        self.render_count = 0
+        self._render_pending = False
+        self._side_placed = False
+        self._press = None
+        self._build_ui()
+        self.load(scene)
+
+    # -- construction --------------------------------------------------
+    def _build_ui(self) -> None:
+        central = QtWidgets.QWidget(self)
+        grid = QtWidgets.QGridLayout(central)
+        grid.setContentsMargins(2, 2, 2, 2)
+        self.scene_plotter = _interactor(central)
+        self.render_plotter = _interactor(central)
+        self.side_plotter = _interactor(central)
+        slices = QtWidgets.QWidget(central)
+        sl = QtWidgets.QHBoxLayout(slices)
+        sl.setContentsMargins(0, 0, 0, 0)
+        self.uv_plotter = _interactor(slices)
+        self.st_plotter = _interactor(slices)
+        sl.addWidget(self.uv_plotter)
+        sl.addWidget(self.st_plotter)
+        for (r, c), (title, w) in {(0, 0): ("Scene", self.scene_plotter),
+                                   (0, 1): ("Render", self.render_plotter),
+                                   (1, 0): ("Side view", self.side_plotter),
+                                   (1, 1): ("Slices", slices)}.items():
+            box = QtWidgets.QGroupBox(title, central)
+            lay = QtWidgets.QVBoxLayout(box)
+            lay.setContentsMargins(2, 2, 2, 2)
+            lay.addWidget(w)
+            grid.addWidget(box, r, c)
+        self.setCentralWidget(central)
+        self.plotters = {"scene": self.scene_plotter, "render": self.render_plotter,
+                         "side": self.side_plotter, "uv": self.uv_plotter,
+                         "st": self.st_plotter}
+        self.image_view = ImageView(self.render_plotter)
+        self.side_view = None
+        self._build_dock()
+        self._build_menus()
+        self._build_status()
+        self._connect_render_view()
+
+    def _combo(self, items, on_change) -> QtWidgets.QComboBox:
+        box = QtWidgets.QComboBox()
+        box.addItems(list(items))
+        box.currentTextChanged.connect(on_change)
+        return box
+
+    def _spin(self, lo, hi, on_change) -> QtWidgets.QSpinBox:
+        box = QtWidgets.QSpinBox()
+        box.setRange(lo, hi)
+        box.valueChanged.connect(on_change)
+        return box
+
+    def _build_dock(self) -> None:
+        st = self.state
+        panel = QtWidgets.QWidget()
+        form = QtWidgets.QFormLayout(panel)
+        self.mode_box = self._combo(MODES, lambda v: setattr(st, "mode", v))
+        self.filter_box = self._combo(FILTERS, lambda v: st.set_options(filter=v))
+        self.ratio_spin = self._spin(1, 32, lambda v: st.set_options(ratio=v))
+        self.nmax_spin = self._spin(1, 16, lambda v: st.set_options(n_max=v))
+        self.temporal_spin = self._spin(1, 32, lambda v: st.set_options(temporal=v))
+        self.channel_box = self._combo(RENDER_CHANNELS,
+                                       lambda v: st.set_options(channel=v))
+        self.method_box = self._combo(METHODS, lambda v: st.set_options(method=v))
+        self.frame_spin = self._spin(0, 0, self._on_frame)
+        self.use_scene_cam = QtWidgets.QPushButton("Render from scene-view camera")
+        self.use_scene_cam.clicked.connect(self._take_scene_camera)
+        self.show_cells_box = QtWidgets.QCheckBox("show non-empty cells")
+        self.show_cells_box.toggled.connect(lambda v: setattr(st, "show_cells", v))
+        self.slice_channel_box = self._combo(SLICE_CHANNELS,
+                                             lambda v: setattr(st, "slice_channel", v))
+        self.layout_box = self._combo(SLICE_LAYOUTS,
+                                      lambda v: setattr(st, "slice_layout", v))
+        self.index_sliders = []
+        for k, axis in enumerate("uvst"):
+            s = QtWidgets.QSlider(QtCore.Qt.Horizontal)
+            s.valueChanged.connect(lambda v, k=k: self._on_slider(k, v))
+            self.index_sliders.append(s)
+        self.st_res_spin = self._spin(1, 512, lambda _v: None)
+        self.uv_res_spin = self._spin(1, 512, lambda _v: None)
+        self.apply_res = QtWidgets.QPushButton("Rebuild at this resolution")
+        self.apply_res.clicked.connect(self._apply_resolution)
+        for label, w in (("mode", self.mode_box), ("filter", self.filter_box),
+                         ("ratio 1:", self.ratio_spin), ("n_max", self.nmax_spin),
+                         ("temporal frames", self.temporal_spin),
+                         ("channel", self.channel_box), ("method", self.method_box),
+                         ("camera frame", self.frame_spin), ("", self.use_scene_cam),
+                         ("", self.show_cells_box),
+                         ("slice channel", self.slice_channel_box),
+                         ("slice layout", self.layout_box),
+                         *[(f"{a} index", s) for a, s in zip("uvst", self.index_sliders)],
+                         ("uv resolution", self.uv_res_spin),
+                         ("st resolution", self.st_res_spin), ("", self.apply_res)):
+            form.addRow(label, w)
+        self.stats_table = QtWidgets.QTableWidget(len(STAT_KEYS), 2)
+        self.stats_table.setHorizontalHeaderLabels(["stat", "value"])
+        self.stats_table.verticalHeader().setVisible(False)
+        for i, (_, label) in enumerate(STAT_KEYS):
+            self.stats_table.setItem(i, 0, QtWidgets.QTableWidgetItem(label))
+            self.stats_table.setItem(i, 1, QtWidgets.QTableWidgetItem(""))
+        self.stats_table.horizontalHeader().setStretchLastSection(True)
+        form.addRow(self.stats_table)
+        dock = QtWidgets.QDockWidget("Controls and stats", self)
+        scroll = QtWidgets.QScrollArea()
+        scroll.setWidget(panel)
+        scroll.setWidgetResizable(True)
+        dock.setWidget(scroll)
+        self.addDockWidget(QtCore.Qt.RightDockWidgetArea, dock)
+
+    def _build_menus(self) -> None:
+        menu = self.menuBar().addMenu("&File")
+        for text, slot in (("&Open scene...", self._open_dialog),
+                           ("Export &render PNG...", lambda: self._export_dialog("render")),
+                           ("Export uv &slice PNG...", lambda: self._export_dialog("uv")),
+                           ("Export s&t slice PNG...", lambda: self._export_dialog("st")),
+                           ("Export stats &CSV...", lambda: self._export_dialog("csv")),
+                           ("Export stats &JSON...", lambda: self._export_dialog("json")),
+                           ("&Quit", self.close)):
+            menu.addAction(text).triggered.connect(slot)
+
+    def _build_status(self) -> None:
+        self.progress = QtWidgets.QProgressBar()
+        self.progress.setMaximumWidth(240)
+        self.progress.setVisible(False)
+        self.cancel_button = QtWidgets.QPushButton("Cancel")
+        self.cancel_button.setVisible(False)
+        self.cancel_button.clicked.connect(self.cancel_build)
+        self.statusBar().addPermanentWidget(self.progress)
+        self.statusBar().addPermanentWidget(self.cancel_button)
+
+    def _connect_render_view(self) -> None:
+        iren = self.render_plotter.iren.interactor
+        style = iren.GetInteractorStyle()
+        style.AddObserver("StartInteractionEvent", lambda *_: self._preview(True))
+        style.AddObserver("EndInteractionEvent", lambda *_: self._camera_from_render())
+        iren.AddObserver("LeftButtonPressEvent", self._on_press, 10.0)
+        iren.AddObserver("LeftButtonReleaseEvent", self._on_release, 10.0)
+
+    # -- scene ---------------------------------------------------------------
+    def load(self, scene) -> None:
+        """Show a new scene: new workbench, views reset, fields rebuilt."""
+        self.cancel_build(wait=True)
+        st = self.state
+        for view in (getattr(self, "scene_view", None), getattr(self, "uv_view", None),
+                     getattr(self, "st_view", None)):
+            if view is not None:
+                view.disconnect()
+        if self.workbench is not None:
+            self.workbench.close()
+        self.workbench = Workbench(scene)
+        st.set_scene(scene)
+        for p in self.plotters.values():
+            p.clear()
+        wb = self.workbench
+        self.scene_view = SceneView(self.scene_plotter, st, wb.cells)
+        self.uv_view = SliceView(self.uv_plotter, st, "uv", self._channel)
+        self.st_view = SliceView(self.st_plotter, st, "st", self._channel)
+        self.side_view = SideView(self.side_plotter, wb.meshes, wb.colors)
+        self._side_placed = False
+        self._setup_render_scene(scene)
+        self._sync_widgets()
+        self._connect_state_once()
+        self.schedule_render()
+        self.ensure_fields()
+
+    def _setup_render_scene(self, scene) -> None:
+        """Mesh actors in the render view, visible only while dragging (a live
+        preview; the computed image is shown otherwise)."""
+        self.preview_actors = []
+        for k, (mesh, color) in enumerate(zip(self.workbench.meshes,
+                                              self.workbench.colors)):
+            actor = self.render_plotter.add_mesh(mesh_polydata(mesh), color=color,
+                                                 name=f"preview{k}", reset_camera=False)
+            actor.SetVisibility(False)
+            self.preview_actors.append(actor)
+        self.render_plotter.set_background(tuple(np.clip(scene.background, 0, 1)))
+        self.image_view.pad = np.round(255 * np.clip(scene.background, 0, 1)).astype(np.uint8)
+        apply_camera(self.render_plotter, self.state.camera, set_size=False)
+
+    def _connect_state_once(self) -> None:
+        if getattr(self, "_state_connected", False):
+            return
+        self._state_connected = True
+        ev = self.state.events
+        ev.camera.connect(self._on_camera)
+        for name in ("mode", "options", "param_index"):
+            getattr(ev, name).connect(lambda _v: self._on_render_inputs())
+        ev.stats.connect(self._show_stats)
+        for name in ("mode", "options", "slice_channel", "slice_layout",
+                     "slice_indices", "show_cells"):
+            getattr(ev, name).connect(lambda _v: self._sync_widgets())
+
+    def _channel(self, name):
+        wb, st = self.workbench, self.state
+        vis = wb.visibility_fields(st.options.n_max)
+        return field_channel_rgb(name, lightfield=wb.lightfield(st.param_index),
+                                 visibility=None if vis is None else vis[st.param_index])
+
+    def _sync_widgets(self) -> None:
+        """Widgets show the state's values (signals blocked: no echo)."""
+        st, opt = self.state, self.state.options
+        shape = st.shape or (1, 1, 1, 1)
+        pairs = [(self.mode_box, st.mode), (self.filter_box, opt.filter),
+                 (self.channel_box, opt.channel), (self.method_box, opt.method),
+                 (self.slice_channel_box, st.slice_channel),
+                 (self.layout_box, st.slice_layout)]
+        for box, value in pairs:
+            box.blockSignals(True)
+            box.setCurrentText(value)
+            box.blockSignals(False)
+        for spin, value in ((self.ratio_spin, opt.ratio), (self.nmax_spin, opt.n_max),
+                            (self.temporal_spin, opt.temporal)):
+            spin.blockSignals(True)
+            spin.setValue(value)
+            spin.blockSignals(False)
+        for s, n, i in zip(self.index_sliders, shape, st.slice_indices):
+            s.blockSignals(True)
+            s.setRange(0, n - 1)
+            s.setValue(i)
+            s.blockSignals(False)
+        n_frames = len(st.camera_frames())
+        self.frame_spin.blockSignals(True)
+        self.frame_spin.setRange(0, max(n_frames - 1, 0))
+        self.frame_spin.blockSignals(False)
+        self.show_cells_box.blockSignals(True)
+        self.show_cells_box.setChecked(st.show_cells)
+        self.show_cells_box.blockSignals(False)
+        tp = st.parameterization
+        if tp is not None:
+            for spin, res in ((self.uv_res_spin, tp.uv.resolution[0]),
+                              (self.st_res_spin, tp.st.resolution[0])):
+                spin.blockSignals(True)
+                spin.setValue(res)
+                spin.blockSignals(False)
+
+    # -- widget -> state -------------------------------------------------
+    def _on_slider(self, k: int, value: int) -> None:
+        idx = list(self.state.slice_indices)
+        idx[k] = value
+        self.state.slice_indices = tuple(idx)
+
+    def _on_frame(self, k: int) -> None:
+        frames = self.state.camera_frames()
+        if 0 <= k < len(frames):
+            self.state.camera = frames[k]
+
+    def _take_scene_camera(self) -> None:
+        self.state.camera = camera_from_vtk(self.scene_plotter, size=self.state.camera.size)
+
+    def _camera_from_render(self) -> None:
+        self._preview(False)
+        self.state.camera = camera_from_vtk(self.render_plotter,
+                                            size=self.state.camera.size)
+
+    def _preview(self, on: bool) -> None:
+        for actor in self.preview_actors:
+            actor.SetVisibility(on)
+        ren = self.render_plotter.renderer
+        if on:
+            ren.TexturedBackgroundOff()
+        elif self.image_view.image is not None:
+            ren.TexturedBackgroundOn()
+
+    def _on_press(self, obj, _event) -> None:
+        self._press = obj.GetEventPosition()
+
+    def _on_release(self, obj, _event) -> None:
+        pos = obj.GetEventPosition()
+        if self._press is not None and max(abs(pos[0] - self._press[0]),
+                                           abs(pos[1] - self._press[1])) <= 2:
+            self.click_render(*pos)
+        self._press = None
+
+    def click_render(self, x: float, y: float) -> bool:
+        """A click at display position ``(x, y)`` of the render view (pixels
+        from the bottom-left) selects the sample of that pixel's ray."""
+        pix = self.image_view.display_to_pixel(x, y)
+        return pix is not None and self.state.select_pixel(*pix)
+
+    def _apply_resolution(self) -> None:
+        """Reload the scene with the new plane resolutions (a rebuild)."""
+        from vizlf.scene import load_scene
+
+        st = self.state
+        i = st.param_index
+        uv, sres = self.uv_res_spin.value(), self.st_res_spin.value()
+        overrides = {f"parameterizations[{i}].uv.resolution": [uv, uv],
+                     f"parameterizations[{i}].st.resolution": [sres, sres]}
+        try:
+            scene = load_scene(st.scene.path, overrides)
+        except VizlfError as exc:
+            self.statusBar().showMessage(str(exc))
+            return
+        camera = st.camera
+        self.load(scene)
+        st.camera = camera
+
+    # -- state -> views --------------------------------------------------
+    def _on_camera(self, camera) -> None:
+        apply_camera(self.render_plotter, camera, set_size=False)
+        self.schedule_render()
+
+    def _on_render_inputs(self) -> None:
+        self.schedule_render()
+        self.ensure_fields()
+
+    def schedule_render(self) -> None:
+        """Render once the current burst of state changes is over."""
+        if not self._render_pending:
+            self._render_pending = True
+            QtCore.QTimer.singleShot(0, self.render_now)
+
+    def render_now(self) -> None:
+        self._render_pending = False
+        if self.workbench is None:
+            return
+        try:
+            result = self.workbench.render(self.state)
+        except VizlfError as exc:
+            self.statusBar().showMessage(str(exc))
+            return
+        self.last_result = result
+        self.render_count += 1
+        self.image_view.show(result.image)
+        self.render_plotter.add_text(result.message, position="upper_left", font_size=9,
+                                     color="white", name="render-message")
+        self.render_plotter.render()
+        marked = None if result.marks is None else np.flatnonzero(result.marks)
+        self.state.update(marked_cells=marked, stats=result.stats)
+        cam = self.state.camera
+        side_cam = None if self._side_placed else self.workbench.side_camera(cam)
+        self.side_view.show(cam, result.triangles, side_cam)
+        self._side_placed = True
+        self.side_plotter.render()
+        for p in (self.scene_plotter, self.uv_plotter, self.st_plotter):
+            p.render()
+
+    def _show_stats(self, stats: dict) -> None:
+        for i, (key, _) in enumerate(STAT_KEYS):
+            v = stats.get(key, "")
+            text = f"{v:.2f}" if isinstance(v, float) else str(v)
+            self.stats_table.item(i, 1).setText(text)
+
+    # -- builds --------------------------------------------------------------
+    def missing_fields(self) -> list[str]:
+        """Fields the current mode or slice channel needs and the cache lacks."""
+        st, wb = self.state, self.workbench
+        need = []
+        if (st.mode in _NEEDS_VISIBILITY or st.slice_channel == "cells") and \
+                wb.visibility_fields(st.options.n_max) is None:
+            need.append("visibility")
+        if (st.mode in _NEEDS_LIGHTFIELD or st.slice_channel != "cells") and \
+                wb.lightfield(st.param_index) is None:
+            need.append("lightfield")
+        return need
+
+    def ensure_fields(self) -> None:
+        """Start a worker build of the missing fields (one job at a time)."""
+        if self.job is not None:
+            return
+        need = self.missing_fields()
+        if not need:
+            return
+        wb, st = self.workbench, self.state
+        n_max, param = st.options.n_max, st.param_index
+
+        def work(progress):
+            for name in need:
+                if name == "visibility":
+                    wb.build_visibility(n_max, progress)
+                else:
+                    wb.build_lightfield(param, progress)
+
+        self.start_job(BuildJob(" + ".join(need), work))
+
+    def start_job(self, job: BuildJob) -> None:
+        self.job = job
+        job.signals.progress.connect(self._on_progress)
+        job.signals.done.connect(self._on_job_done)
+        job.signals.failed.connect(self._on_job_failed)
+        job.signals.cancelled.connect(self._on_job_cancelled)
+        self.progress.setRange(0, 0)
+        self.progress.setVisible(True)
+        self.cancel_button.setVisible(True)
+        self.statusBar().showMessage(f"building {job.name}...")
+        self.pool.start(job)
+
+    def cancel_build(self, wait: bool = False) -> None:
+        """Cancel the running build (at its next progress call)."""
+        if self.job is not None:
+            self.job.cancel()
+        if wait:
+            self.pool.waitForDone()
+            QtCore.QCoreApplication.processEvents()
+
+    def _on_progress(self, done: int, total: int) -> None:
+        self.progress.setRange(0, max(total, 1))
+        self.progress.setValue(done)
+
+    def _end_job(self, message: str) -> None:
+        self.job = None
+        self.progress.setVisible(False)
+        self.cancel_button.setVisible(False)
+        self.statusBar().showMessage(message)
+
+    def _on_job_done(self, name: str) -> None:
+        self._end_job(f"built {name}")
+        self.uv_view.refresh()
+        self.st_view.refresh()
+        self.schedule_render()
+        self.ensure_fields()
+
+    def _on_job_failed(self, message: str) -> None:
+        self._end_job(message)
+
+    def _on_job_cancelled(self) -> None:
+        self._end_job("build cancelled")
+
+    def is_idle(self) -> bool:
+        """No build running and no render pending."""
+        return self.job is None and not self._render_pending
+
+    # -- files ---------------------------------------------------------------
+    def _open_dialog(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open scene", "",
+                                                        "Scenes (*.toml)")
+        if path:
+            self.open_scene(path)
+
+    def open_scene(self, path) -> None:
+        from vizlf.scene import load_scene
+
+        try:
+            scene = load_scene(path)
+        except VizlfError as exc:
+            self.statusBar().showMessage(str(exc))
+            return
+        self.load(scene)
+
+    def _export_dialog(self, what: str) -> None:
+        filt = {"csv": "CSV (*.csv)", "json": "JSON (*.json)"}.get(what, "PNG (*.png)")
+        path, _ = QtWidgets.QFileDialog.getSaveFileName(self, f"Export {what}", "", filt)
+        if path:
+            self.export(what, path)
+
+    def export(self, what: str, path) -> Path:
+        """Write the render image (``render``), a slice (``uv``/``st``,
+        upscaled so that samples are visible), or the stats (``csv``,
+        ``json``) atomically to ``path``."""
+        path = Path(path)
+        if what == "json":
+            _io.atomic_write_json(path, _jsonable(self.state.stats))
+        elif what == "csv":
+            buf = io.StringIO()
+            w = csv.writer(buf)
+            w.writerow(["stat", "value"])
+            for key, _ in STAT_KEYS:
+                if key in self.state.stats:
+                    w.writerow([key, self.state.stats[key]])
+            _io.atomic_write_text(path, buf.getvalue())
+        elif what == "render":
+            write_png(path, self.image_view.image)
+        elif what in ("uv", "st"):
+            view = self.uv_view if what == "uv" else self.st_view
+            if view.image is None:
+                raise VizlfError(f"{what} slice: nothing to export (channel not built)")
+            # Slices are [a, b] with b up: turn into a screenshot-order image.
+            img = np.flipud(np.swapaxes(view.image, 0, 1))
+            scale = max(1, 256 // max(img.shape[:2]))
+            write_png(path, np.repeat(np.repeat(img, scale, 0), scale, 1))
+        else:
+            raise VizlfError(f"export: expected render, uv, st, csv or json, got {what!r}")
+        return path
+
+    def snapshot(self) -> np.ndarray:
+        """The whole window as an (h, w, 3) uint8 image."""
+        for p in self.plotters.values():
+            p.render()
+        img = self.grab().toImage().convertToFormat(QtGui.QImage.Format.Format_RGB888)
+        w, h = img.width(), img.height()
+        arr = np.frombuffer(img.constBits(), np.uint8, count=img.sizeInBytes())
+        return arr.reshape(h, img.bytesPerLine())[:, :3 * w].reshape(h, w, 3).copy()
+
+    # -- shutdown ------------------------------------------------------------
+    def closeEvent(self, event) -> None:
+        self.cancel_build(wait=True)
+        for p in self.plotters.values():
+            p.close()
+        if self.workbench is not None:
+            self.workbench.close()
+            self.workbench = None
+        super().closeEvent(event)
+
+
+def write_png(path, image: np.ndarray) -> None:
+    """Write an (h, w, 3) uint8 image as PNG, atomically."""
+    from PIL import Image
+
+    if image is None:
+        raise VizlfError("export: no image to write yet")
+    with _io.atomic_path(path) as tmp:
+        Image.fromarray(np.ascontiguousarray(image[..., :3], dtype=np.uint8)).save(
+            tmp, format="PNG")
+
+
+def _jsonable(stats: dict) -> dict:
+    out = {}
+    for k, v in stats.items():
+        if isinstance(v, (np.integer,)):
+            v = int(v)
+        elif isinstance(v, (np.floating, float)):
+            v = float(v) if np.isfinite(v) else None
+        out[k] = v
+    return out

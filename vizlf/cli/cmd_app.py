@@ -1,0 +1,31 @@
+"""``vizlf app [SCENE]``: the Qt viewer (linked scene, render, side and slice
+views)."""
+
+from __future__ import annotations
+
+from vizlf.cli._common import add_scene_argument, load_scene_args
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "app", help="open the Qt viewer on a scene",
+        description="Open the viewer: scene view (meshes, uv/st planes and grids, "
+                    "camera frustum, lights, cells), render view (full, culled, "
+                    "tracing, light field, relit, hole and ΔE maps), side view, "
+                    "uv/st slices and stats.  Needs a display (see 'vizlf snapshot' "
+                    "for headless use).")
+    add_scene_argument(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from vizlf.app.xvfb import have_display
+    from vizlf._validation import VizlfError
+
+    scene = load_scene_args(args)
+    if not have_display():
+        raise VizlfError("app: no X display (DISPLAY is unset); use 'vizlf snapshot "
+                         "SCENE --out FILE.png' to render the window headless")
+    from vizlf.app.main import run_app
+
+    return run_app(scene)

@@ -1,0 +1,297 @@
+"""The per-scene machinery behind the viewer's render, side and stats views.
+
+A :class:`Workbench` owns what is expensive to make once per scene (the
+Embree caster, the cell grids, the off-screen culled renderer) and caches the
+fields it builds (visibility fields per ``(n_max, supersampling)``, light
+fields per method set), so that switching modes or options back and forth
+never rebuilds.  :meth:`Workbench.render` turns an
+:class:`~vizlf.appstate.AppState` into a :class:`RenderResult` (image, marked
+cells, triangles sent, stats) by calling the visibility and relighting
+modules; nothing here reimplements them.
+
+Builds take a ``progress(done, total)`` callback; raising
+:class:`BuildCancelled` from it cancels the build (the app's cancel button).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vizlf.viz.channels import heat_rgb, resampled_rgb
+from vizlf.viz.culling import CulledRenderer, side_camera_for
+
+HOLE_COLOR = np.array([230, 20, 20], np.uint8)
+
+
+class BuildCancelled(Exception):
+    """Raised from a progress callback to abandon a build."""
+
+
+@dataclass
+class RenderResult:
+    """One frame of the render view.
+
+    Attributes
+    ----------
+    image : (rows, cols, 3) uint8, the camera's size.
+    marks : (n_cells,) bool marked cells, or None (full geometry, light
+        field modes).
+    triangles : per object, local ids of the triangles sent; None = all.
+    stats : numbers for the stats panel (see :data:`STAT_KEYS`).
+    message : why the image is empty (a field not built yet), or "".
+    """
+
+    image: np.ndarray
+    marks: np.ndarray | None = None
+    triangles: list | None = None
+    stats: dict = field(default_factory=dict)
+    message: str = ""
+
+
+#: Stats keys in display order, with labels.
+STAT_KEYS = (("mode", "mode"), ("triangles", "triangles sent"),
+             ("triangles_total", "triangles in scene"),
+             ("cells_marked", "cells marked"), ("cells_nonempty", "cells non-empty"),
+             ("cells_pct", "% of non-empty cells"), ("holes_pct", "hole pixels %"),
+             ("missed_cells", "missed visible cells"),
+             ("ms_lookup", "ms lookup + mark"), ("ms_list", "ms triangle list"),
+             ("ms_render", "ms render"), ("ms_total", "ms total"),
+             ("ms_brute", "ms brute force"), ("ms_trace", "ms visibility tracing"),
+             ("time_pct", "% of brute force"), ("ms_reference", "ms ray-traced reference"),
+             ("deltaE_mean", "ΔE mean"), ("deltaE_p95", "ΔE p95"))
+
+
+class Workbench:
+    """Caster, cells, renderer and field caches of one scene.
+
+    Parameters
+    ----------
+    scene : vizlf.scene.Scene
+    """
+
+    def __init__(self, scene):
+        from vizlf.raycast import RayCaster
+
+        self.scene = scene
+        self.meshes = list(scene.meshes)
+        self.colors = [np.clip(np.asarray(o.material.color, float), 0, 1)
+                       for o in scene.objects]
+        self.caster = RayCaster(self.meshes)
+        self.cells = scene.build_cells()
+        size = scene.camera_path.size
+        self.renderer = CulledRenderer(self.meshes, self.cells, size, colors=self.colors,
+                                       background=tuple(np.clip(scene.background, 0, 1)))
+        self._visibility: dict[tuple, list] = {}
+        self._lightfields: dict[tuple, object] = {}
+        self._ring = None
+        self._ring_key = None
+        self._illum = None
+        self._lock = threading.Lock()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    @property
+    def n_triangles(self) -> int:
+        return self.renderer.n_triangles
+
+    # -- fields ----------------------------------------------------------
+    def _vis_params(self):
+        p = self.scene.fields.get("visibility") or {}
+        sub = p.get("supersampling", (3, 3))
+        return tuple(int(s) for s in sub)
+
+    def visibility_fields(self, n_max: int):
+        """The cached visibility fields for ``n_max`` (a field built with a
+        larger ``n_max`` is truncated, not rebuilt), or None."""
+        sub = self._vis_params()
+        with self._lock:
+            have = [(k[0], v) for k, v in self._visibility.items() if k[1] == sub
+                    and k[0] >= n_max]
+        if not have:
+            return None
+        nmax, fields = min(have, key=lambda kv: kv[0])
+        return fields if nmax == n_max else [f.truncated(n_max) for f in fields]
+
+    def build_visibility(self, n_max: int, progress=None, batch_rays: int = 81 * 256):
+        """Build (and cache) the visibility fields of every parameterization.
+
+        Safe to call from a worker thread; ``progress`` may raise
+        :class:`BuildCancelled`.  A small ``batch_rays`` gives frequent
+        progress calls, so that cancelling is quick.
+        """
+        from vizlf.visibility import build_visibility
+
+        cached = self.visibility_fields(n_max)
+        if cached is not None:
+            return cached
+        sub = self._vis_params()
+        fields = build_visibility(self.caster, self.cells, self.scene.parameterizations,
+                                  nmax=n_max, sub_uv=sub[0], sub_st=sub[1],
+                                  progress=progress, batch_rays=batch_rays)
+        with self._lock:
+            self._visibility[(n_max, sub)] = fields
+        return fields
+
+    def lightfield(self, param_index: int = 0):
+        """The cached light field of a parameterization, or None."""
+        with self._lock:
+            return self._lightfields.get((param_index,))
+
+    def build_lightfield(self, param_index: int = 0, progress=None):
+        """Build (and cache) a light field with every channel the viewer can
+        show (radiance, kd, depth, normal, coverage, object)."""
+        from vizlf.lightfield import build_lightfield, plan_from_scene
+
+        cached = self.lightfield(param_index)
+        if cached is not None:
+            return cached
+        plan = plan_from_scene(self.scene, methods=_VIEWER_METHODS,
+                               parameterization=param_index)
+        lf = build_lightfield(plan, self.meshes, caster=self.caster, progress=progress)
+        with self._lock:
+            self._lightfields[(param_index,)] = lf
+        return lf
+
+    # -- rendering ---------------------------------------------------------
+    def render(self, state) -> RenderResult:
+        """The render view's image, marks and stats for the state's camera,
+        mode and options."""
+        cam, mode, opt = state.camera, state.mode, state.options
+        base = {"mode": mode, "triangles_total": self.n_triangles,
+                "cells_nonempty": self.cells.n_nonempty}
+        if mode == "full":
+            fr = self.renderer.frame(cam, None)
+            return RenderResult(fr.image, None, None, {
+                **base, "triangles": fr.triangles, "ms_list": fr.ms_list,
+                "ms_render": fr.ms_render, "ms_total": fr.ms_list + fr.ms_render})
+        if mode in ("culled", "trace", "holes"):
+            return self._render_culled(cam, mode, opt, base)
+        if mode == "lightfield":
+            return self._render_lightfield(state, base)
+        return self._render_relit(state, base)
+
+    def _marks(self, cam, mode, opt):
+        from vizlf.visibility import MarkRing, mark_field, trace_marks
+
+        t0 = time.perf_counter()
+        if mode == "trace":
+            fm = trace_marks(self.caster, self.cells, cam, ratio=opt.ratio)
+        else:
+            fields = self.visibility_fields(opt.n_max)
+            if fields is None:
+                return None, 0.0
+            fm = mark_field(fields, cam, self.cells.n_cells, ratio=opt.ratio,
+                            filter=opt.filter)
+        marks = fm.marks
+        if mode != "trace" and opt.temporal > 1:
+            key = (opt.temporal, opt.filter, opt.ratio, opt.n_max)
+            if key != self._ring_key:
+                self._ring, self._ring_key = MarkRing(self.cells.n_cells, opt.temporal), key
+            marks = self._ring.push(marks)
+        return marks, 1e3 * (time.perf_counter() - t0)
+
+    def _render_culled(self, cam, mode, opt, base) -> RenderResult:
+        from vizlf.metrics import hole_pixels
+        from vizlf.visibility import item_buffer, trace_marks
+
+        marks, ms_lookup = self._marks(cam, mode, opt)
+        if marks is None:
+            return self._empty(cam, base, f"visibility field (n_max={opt.n_max}) not "
+                                          f"built yet")
+        fr = self.renderer.frame(cam, marks)
+        image = fr.image
+        ib = item_buffer(self.caster, self.cells, cam)
+        holes, holes_pct = hole_pixels(ib.cell, marks)
+        if mode == "holes":
+            image = image.copy()
+            image[holes] = HOLE_COLOR
+        visible = ib.visible_cells(self.cells.n_cells)
+        brute = self.renderer.frame(cam, None)
+        t0 = time.perf_counter()
+        tm = trace_marks(self.caster, self.cells, cam, ratio=opt.ratio)
+        ms_trace_marks = 1e3 * (time.perf_counter() - t0)
+        tr = self.renderer.frame(cam, tm.marks)
+        n_marked = int(np.count_nonzero(marks))
+        ms_total = ms_lookup + fr.ms_list + fr.ms_render
+        ms_brute = brute.ms_list + brute.ms_render
+        triangles = self.cells.triangles_of_cells(np.flatnonzero(marks))
+        return RenderResult(image, marks, triangles, {
+            **base, "triangles": fr.triangles, "cells_marked": n_marked,
+            "cells_pct": 100.0 * n_marked / max(self.cells.n_nonempty, 1),
+            "holes_pct": holes_pct,
+            "missed_cells": int(np.count_nonzero(visible & ~marks)),
+            "ms_lookup": ms_lookup, "ms_list": fr.ms_list, "ms_render": fr.ms_render,
+            "ms_total": ms_total, "ms_brute": ms_brute,
+            "ms_trace": ms_trace_marks + tr.ms_list + tr.ms_render,
+            "time_pct": 100.0 * ms_total / max(ms_brute, 1e-9)})
+
+    def _empty(self, cam, base, message) -> RenderResult:
+        bg = np.round(255 * np.clip(self.scene.background, 0, 1)).astype(np.uint8)
+        image = np.broadcast_to(bg, (cam.height, cam.width, 3)).copy()
+        return RenderResult(image, None, None, dict(base), message)
+
+    def _render_lightfield(self, state, base) -> RenderResult:
+        from vizlf.lightfield import resample_channel, scatter, view_of
+
+        cam, opt = state.camera, state.options
+        lf = self.lightfield(state.param_index)
+        if lf is None:
+            return self._empty(cam, base, "light field not built yet")
+        t0 = time.perf_counter()
+        view = view_of(lf.twoplane, cam)
+        stored = opt.channel.split("_")[0]
+        values, valid = resample_channel(lf, view, stored, opt.filter)
+        rgb = resampled_rgb(opt.channel, values, valid)
+        bg = np.round(255 * np.clip(self.scene.background, 0, 1)).astype(np.uint8)
+        image = scatter(view, rgb, bg).astype(np.uint8)
+        ms = 1e3 * (time.perf_counter() - t0)
+        return RenderResult(image, None, None, {**base, "ms_lookup": ms, "ms_total": ms})
+
+    def _render_relit(self, state, base) -> RenderResult:
+        """``relit``: a relighting method of Table 4.1 with the selected new
+        lights; ``deltae``: its CIEDE2000 map against the Embree-traced
+        reference of the same view (same lights, materials, equations)."""
+        from vizlf.lightfield import view_of
+        from vizlf.metrics import delta_e_2000
+        from vizlf.relighting import (Illumination, reference_lights, reference_render,
+                                      relight)
+        from vizlf.shading import encode_srgb8
+
+        cam, opt = state.camera, state.options
+        lf = self.lightfield(state.param_index)
+        if lf is None:
+            return self._empty(cam, base, "light field not built yet")
+        if self._illum is None:
+            self._illum = Illumination.from_scene(self.scene)
+        lights = [self.scene.lights[i] for i in opt.lights
+                  if self.scene.lights[i].role == "new"]
+        view = view_of(lf.twoplane, cam)
+        rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.relight_filter)
+        ref_lights, ambient = reference_lights(opt.method, self._illum, lights)
+        ref = reference_render(self.caster, cam, self._illum, ref_lights, view=view,
+                               ambient=ambient)
+        mask = ref.mask | (rr.mask if rr.mask is not None else ref.mask)
+        de = delta_e_2000(rr.image, ref.image, mask & rr.inside)
+        if state.mode == "deltae":
+            image = heat_rgb(de.per_pixel, mask & rr.inside, hi=max(10.0, de.p95))
+        else:
+            image = encode_srgb8(np.clip(rr.image, 0.0, 1.0))
+        ms = 1e3 * rr.timings.get("total", 0.0)
+        return RenderResult(image, None, None, {
+            **base, "ms_total": ms, "ms_render": ms,
+            "ms_reference": 1e3 * ref.timings.get("total", 0.0),
+            "deltaE_mean": de.mean, "deltaE_p95": de.p95})
+
+    def side_camera(self, main_camera):
+        """The default side camera for ``main_camera`` (culling's choice)."""
+        b = self.scene.bounds
+        return side_camera_for(main_camera, b[0], b[1], main_camera.size)
+
+
+#: Methods whose channels together give every slice the viewer shows.
+_VIEWER_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
