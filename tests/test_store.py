@@ -411,3 +411,24 @@ def test_load_or_build_rejects_bad_mode(tmp_path):
         load_or_build(tmp_path / "f.zarr", kind="visibility", scene_hash=HASH,
                       build=Builder(), on_stale="ignore")
 
+
+
+def test_shuffle_is_the_best_of_three_on_the_first_chunk(tmp_path):
+    from numcodecs import Blosc
+
+    rng = np.random.default_rng(3)
+    arrays = {
+        "mask": rng.random((64, 64, 16)) > 0.97,                      # sparse bits
+        "ids": np.repeat(rng.integers(0, 1 << 20, 4096, dtype=np.int32), 64
+                         ).reshape(64, 64, 64),                      # runs of ids
+        "smooth": np.cumsum(rng.normal(size=(64, 64, 64)), axis=2).astype(np.float32),
+    }
+    report = _save(tmp_path / "f.zarr", arrays)
+    for name, a in arrays.items():
+        chunks = report.arrays[name].chunks
+        first = np.ascontiguousarray(a[tuple(slice(0, c) for c in chunks)])
+        sizes = [len(Blosc(cname="zstd", clevel=store.BLOSC_CLEVEL, shuffle=k,
+                           blocksize=first.nbytes).encode(first)) for k in range(3)]
+        assert report.arrays[name].shuffle == store.SHUFFLES[int(np.argmin(sizes))], name
+    assert report.arrays["mask"].shuffle == "bitshuffle"
+    assert report.arrays["smooth"].shuffle != "noshuffle"

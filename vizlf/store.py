@@ -409,9 +409,6 @@ def _read_array(path: Path, group, name: str, m) -> np.ndarray:
     except Exception as exc:  # decode failures come from blosc, crc32c or zarr
         raise _fail("corrupt", f"{path}: array {name!r} is corrupted (cannot decode: "
                                f"{_one_line(exc)})") from None
-    if a.shape != shape or a.dtype.str != dtype.str:
-        raise _fail("corrupt", f"{path}: array {name!r} decoded as {a.shape} "
-                               f"{a.dtype.str}, metadata says {shape} {dtype.str}")
     if _sha256(a) != digest:
         raise _fail("corrupt", f"{path}: array {name!r} is corrupted (checksum "
                                f"mismatch: data differs from what was written)")
