@@ -575,3 +575,97 @@ def load_visibility(path, parameterizations: Sequence[TwoPlane], scene_hash: str
         fields.append(VisibilityField(p, cells, counts, int(params["sub_uv"]),
                                       int(params["sub_st"])))
     return fields
+
+
+# --------------------------------------------------------------------------
+# A scene's visibility field, reused from its file or built.
+
+DEFAULTS = {"nmax": 1, "supersampling": (3, 3), "filters": ("none",), "ratio": 1,
+            "memory_limit_mib": 2048.0}
+
+
+def scene_settings(scene) -> dict:
+    """The scene's ``[fields.visibility]`` values, defaults filled in."""
+    return {**DEFAULTS, **dict(scene.fields.get("visibility", {}))}
+
+
+def default_field_path(scene):
+    """``<vizlf cache>/fields/<scene name>-visibility.zarr``."""
+    from vizlf.mesh import cache_dir
+    return cache_dir() / "fields" / f"{scene.name}-visibility.zarr"
+
+
+def field_hash(scene_hash: str, nmax: int, sub_uv: int, sub_st: int) -> str:
+    """The inputs of a field: the scene and the build settings."""
+    import hashlib
+    text = f"{scene_hash}|visibility|nmax={nmax}|sub={sub_uv}x{sub_st}"
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class SceneField:
+    """A scene's fields and how they were obtained.
+
+    Attributes
+    ----------
+    fields : list of VisibilityField, one per parameterization.
+    report : vizlf.store.StoreReport of the read or the write (sizes, ratio).
+    built : whether the field was built now (else reused from the file).
+    build_seconds : build time (0 when reused).
+    estimate : BuildEstimate of a build with these settings.
+    path : the field file.
+    """
+
+    fields: list
+    report: object
+    built: bool
+    build_seconds: float
+    estimate: BuildEstimate
+    path: object
+
+    @property
+    def rays_per_second(self) -> float:
+        return self.estimate.rays / self.build_seconds if self.build_seconds > 0 else 0.0
+
+
+def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
+                     path=None, rebuild: bool = False,
+                     progress: Callable[[int, int], None] | None = None) -> SceneField:
+    """Load the scene's visibility field from ``path``, or build and save it.
+
+    A file built for other inputs (scene, nmax, supersampling) is stale and
+    rebuilt; a truncated or corrupted one too.  The scene's
+    ``memory_limit_mib`` bounds the build.
+    """
+    import time
+    from pathlib import Path
+
+    from vizlf import store
+
+    cfg = scene_settings(scene)
+    nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
+    sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
+    params = list(scene.parameterizations)
+    path = Path(path) if path is not None else default_field_path(scene)
+    est = estimate_build(params, nmax, sub_uv, sub_st)
+    timing = {"seconds": 0.0}
+
+    def build():
+        t0 = time.perf_counter()
+        fields = build_visibility(caster, scene_cells, params, nmax=nmax, sub_uv=sub_uv,
+                                  sub_st=sub_st,
+                                  memory_limit=float(cfg["memory_limit_mib"]) * 2**20,
+                                  progress=progress)
+        timing["seconds"] = time.perf_counter() - t0
+        arrays = {}
+        for i, f in enumerate(fields):
+            arrays[f"cells_{i}"] = f.cells
+            arrays[f"counts_{i}"] = f.counts
+        return arrays, field_params(fields)
+
+    arrays, _, report, built = store.load_or_build(
+        path, kind=KIND, scene_hash=field_hash(scene.hash, nmax, sub_uv, sub_st),
+        build=build, rebuild=rebuild)
+    fields = [VisibilityField(p, arrays[f"cells_{i}"], arrays[f"counts_{i}"], sub_uv, sub_st)
+              for i, p in enumerate(params)]
+    return SceneField(fields, report, built, timing["seconds"], est, path)

@@ -15,6 +15,7 @@ import os
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
@@ -39,6 +40,14 @@ def _triangle_cells(faces: np.ndarray) -> vtkCellArray:
     arr.SetData(numpy_support.numpy_to_vtk(offsets, deep=True, array_type=VTK_ID_TYPE),
                 numpy_support.numpy_to_vtk(conn, deep=True, array_type=VTK_ID_TYPE))
     return arr
+
+
+@numba.njit(cache=True, nogil=True)
+def _flag_triangles(offsets, triangles, local_cells, flags):
+    """Flag the triangles listed by the given cells of one grid (CSR)."""
+    for c in local_cells:
+        for i in range(offsets[c], offsets[c + 1]):
+            flags[triangles[i]] = True
 
 
 @dataclass(frozen=True)
@@ -104,6 +113,7 @@ class CulledRenderer:
             self.polydata.append(pd)
         # pyvista reads images only from a plotter that has been shown once.
         self.plotter.show(auto_close=False)
+        self._flags = np.zeros(int(scene_cells.tri_base[-1]), dtype=bool)
         self._showing_all = True
         self._frustum_name = "main-camera-frustum"
 
@@ -127,14 +137,28 @@ class CulledRenderer:
                 .reshape(-1, 3).astype(np.int64) for pd in self.polydata]
 
     def triangles_of(self, marks: np.ndarray) -> list[np.ndarray]:
-        """Per object, the unique triangle ids of the marked cells."""
-        return self.scene_cells.triangles_of_cells(np.flatnonzero(marks))
+        """Per object, the sorted unique triangle ids of the marked cells.
+
+        Same answer as ``scene_cells.triangles_of_cells``, computed with one
+        flag per triangle instead of a sort: this runs every frame.
+        """
+        sc = self.scene_cells
+        for k, grid in enumerate(sc.grids):
+            local = np.flatnonzero(marks[sc.base[k]:sc.base[k + 1]])
+            _flag_triangles(grid.offsets, grid.triangles, local, self._flags)
+        out = [np.flatnonzero(self._flags[sc.tri_base[k]:sc.tri_base[k + 1]])
+               for k in range(len(self.meshes))]
+        self._flags[:] = False
+        return out
 
     def set_triangles(self, per_object) -> int:
         """Swap in the given triangles (None = all); returns how many are drawn."""
         if per_object is None:
             if not self._showing_all:
                 for pd, cells in zip(self.polydata, self._all):
+                    # VTK decides to rebuild index buffers from the cell
+                    # array's own time stamp, older than the last build.
+                    cells.Modified()
                     pd.SetPolys(cells)
                     pd.Modified()
                 self._showing_all = True

@@ -1,0 +1,229 @@
+"""``vizlf render``: one image of a scene, by one of several modes.
+
+Geometry modes (z-buffer of the scene's triangles, :mod:`vizlf.viz.culling`):
+``full`` (all triangles), ``culled`` (the visibility field's marked cells),
+``trace`` (cells hit by rays cast at 1:ratio).  They can also write a side
+view (only the triangles sent, seen from a second camera, with the main
+camera's frustum) and a hole map (pixels whose visible cell was not marked,
+in red over the full render).
+
+Modes are entries of :data:`MODES`: ``name -> handler(job) -> RenderOutput``;
+a new mode adds one handler and one entry.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from vizlf._validation import VizlfError
+from vizlf.cli._common import add_scene_argument, load_scene_args, progress, size_arg
+
+
+@dataclass
+class RenderJob:
+    """What a mode handler gets: the parsed arguments, the scene, the camera,
+    and lazily built shared resources."""
+
+    args: object
+    scene: object
+    camera: object
+
+    @cached_property
+    def cells(self):
+        return self.scene.build_cells()
+
+    @cached_property
+    def caster(self):
+        from vizlf.raycast import RayCaster
+        return RayCaster(self.scene.meshes)
+
+    @cached_property
+    def renderer(self):
+        from vizlf.viz.culling import CulledRenderer
+        return CulledRenderer(self.scene.meshes, self.cells, self.camera.size,
+                              colors=[o.material.color for o in self.scene.objects],
+                              background=tuple(self.scene.background))
+
+    def close(self) -> None:
+        if "renderer" in self.__dict__:
+            self.renderer.close()
+
+
+@dataclass
+class RenderOutput:
+    """A mode's result: the image, JSON-able stats, and for geometry modes the
+    rendered cells (enables --side-out and --holes-out)."""
+
+    image: np.ndarray
+    stats: dict
+    marks: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def _geometry(job: RenderJob, lookup) -> RenderOutput:
+    """Render the cells chosen by ``lookup(job) -> (marks, stats)`` and
+    compare them with the exact item buffer."""
+    from vizlf import visibility as V
+    from vizlf.metrics import hole_pixels, set_metrics
+
+    t0 = time.perf_counter()
+    marks, stats = lookup(job)
+    ms_lookup = 1e3 * (time.perf_counter() - t0)
+    fr = job.renderer.frame(job.camera, marks)
+    ib = V.item_buffer(job.caster, job.cells, job.camera)
+    s = set_metrics(ib.visible_cells(job.cells.n_cells), marks)
+    holes, pct = hole_pixels(ib.cell, marks)
+    stats.update({"cells": int(marks.sum()),
+                  "cells_pct": 100.0 * int(marks.sum()) / max(job.cells.n_nonempty, 1),
+                  "cells_nonempty": job.cells.n_nonempty, "triangles": fr.triangles,
+                  "triangles_total": job.renderer.n_triangles,
+                  "visible_cells": s["exact"], "missed_cells": s["missed"],
+                  "overdraw_cells": s["overdraw"], "holes_pct": pct,
+                  "ms_lookup": ms_lookup, "ms_list": fr.ms_list,
+                  "ms_render": fr.ms_render})
+    return RenderOutput(fr.image, stats, marks, {"holes": holes})
+
+
+def _full(job: RenderJob) -> RenderOutput:
+    return _geometry(job, lambda j: (j.cells.nonempty_mask.copy(), {}))
+
+
+def _culled(job: RenderJob) -> RenderOutput:
+    from vizlf import visibility as V
+
+    cfg = V.scene_settings(job.scene)
+    filt = job.args.filter or cfg["filters"][0]
+    ratio = job.args.ratio or int(cfg["ratio"])
+    nmax = job.args.nmax or int(cfg["nmax"])
+    with progress("building visibility field", "samples") as cb:
+        sf = V.scene_visibility(job.scene, job.caster, job.cells,
+                                nmax=max(nmax, int(cfg["nmax"])), path=job.args.field,
+                                progress=cb)
+
+    def lookup(j):
+        fm = V.mark_field(sf.fields, j.camera, j.cells.n_cells, ratio=ratio, filter=filt,
+                          nmax=nmax)
+        return fm.marks, {"filter": filt, "ratio": ratio, "nmax": nmax,
+                          "coverage": fm.covered / fm.rays}
+    return _geometry(job, lookup)
+
+
+def _trace(job: RenderJob) -> RenderOutput:
+    from vizlf import visibility as V
+
+    ratio = job.args.ratio or int(V.scene_settings(job.scene)["ratio"])
+
+    def lookup(j):
+        return V.trace_marks(j.caster, j.cells, j.camera, ratio=ratio).marks, \
+            {"ratio": ratio}
+    return _geometry(job, lookup)
+
+
+MODES = {"full": _full, "culled": _culled, "trace": _trace}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "render", help="render one view (full, culled by the field, traced...)",
+        description="Render one frame of the camera path (--frame) or a camera file "
+                    "(--camera: JSON with position, focal_point, view_up, view_angle).")
+    add_scene_argument(p)
+    p.add_argument("--mode", choices=list(MODES), default="full",
+                   help="what to render (default %(default)s)")
+    p.add_argument("--filter", default=None, choices=("none", "uv", "st", "uvst"),
+                   help="culled: resampling filter (default: the scene's first)")
+    p.add_argument("--ratio", type=int, default=None, metavar="R",
+                   help="culled/trace: one ray per RxR pixels (default: the scene's)")
+    p.add_argument("--nmax", type=int, default=None, metavar="N",
+                   help="culled: cells per sample used (default: the scene's)")
+    p.add_argument("--field", default=None, metavar="PATH",
+                   help="visibility field file (default: in the vizlf cache)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--frame", type=int, default=None, metavar="K",
+                       help="frame K (from 0) of the camera path (default 0)")
+    where.add_argument("--camera", default=None, metavar="FILE.json", help="camera file")
+    p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
+                   help="image size (default: the camera path's or the camera file's)")
+    p.add_argument("--out", required=True, metavar="IMAGE.png", help="the image")
+    p.add_argument("--json", default=None, metavar="FILE", help="write the stats here")
+    p.add_argument("--side-out", default=None, metavar="IMAGE.png",
+                   help="geometry modes: side view of the triangles sent")
+    p.add_argument("--holes-out", default=None, metavar="IMAGE.png",
+                   help="geometry modes: hole pixels in red over the full render")
+    p.set_defaults(func=run)
+
+
+def camera_of(args, scene):
+    """The camera named by ``--frame`` or ``--camera``, sized by ``--size``."""
+    from vizlf.camera import Camera
+
+    if args.camera is not None:
+        path = Path(args.camera)
+        if not path.is_file():
+            raise VizlfError(f"--camera {path}: camera file not found")
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise VizlfError(f"--camera {path}: not a JSON camera file ({exc})") from None
+        if not isinstance(data, dict):
+            raise VizlfError(f"--camera {path}: expected a JSON object")
+        return Camera.from_dict(data, size=args.size, name=str(path))
+    cams = scene.cameras()
+    k = 0 if args.frame is None else args.frame
+    if not 0 <= k < len(cams):
+        raise VizlfError(f"--frame: expected 0 .. {len(cams) - 1}, got {k}")
+    return cams[k] if args.size is None else cams[k].with_size(args.size)
+
+
+def save_png(path, image: np.ndarray) -> None:
+    """Write an (h, w, 3) uint8 image atomically."""
+    from PIL import Image
+
+    from vizlf._io import atomic_path
+    with atomic_path(path) as tmp:
+        Image.fromarray(np.ascontiguousarray(image)).save(tmp, format="PNG")
+
+
+def hole_map(full_image: np.ndarray, holes: np.ndarray) -> np.ndarray:
+    """Hole pixels in pure red over a (dimmed) full render."""
+    out = (0.6 * full_image.astype(np.float64)).astype(np.uint8)
+    out[holes] = (255, 0, 0)
+    return out
+
+
+def run(args) -> int:
+    from vizlf._io import atomic_write_json
+
+    scene = load_scene_args(args)
+    camera = camera_of(args, scene)
+    job = RenderJob(args, scene, camera)
+    try:
+        result = MODES[args.mode](job)
+        if (args.side_out or args.holes_out) and result.marks is None:
+            raise VizlfError(f"--side-out/--holes-out: only for geometry modes, "
+                             f"not {args.mode}")
+        save_png(args.out, result.image)
+        print(f"wrote {args.out}")
+        if args.side_out:
+            save_png(args.side_out, job.renderer.side_view(camera))
+            print(f"wrote {args.side_out}")
+        if args.holes_out:
+            job.renderer.set_triangles(None)
+            full = job.renderer.render(camera)
+            save_png(args.holes_out, hole_map(full, result.extra["holes"]))
+            print(f"wrote {args.holes_out}")
+    finally:
+        job.close()
+    stats = {"mode": args.mode, "scene": scene.name, "camera": camera.to_dict(),
+             **result.stats}
+    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                   for k, v in stats.items() if k != "camera"))
+    if args.json:
+        atomic_write_json(args.json, stats)
+    return 0
