@@ -432,3 +432,46 @@ def test_shuffle_is_the_best_of_three_on_the_first_chunk(tmp_path):
         assert report.arrays[name].shuffle == store.SHUFFLES[int(np.argmin(sizes))], name
     assert report.arrays["mask"].shuffle == "bitshuffle"
     assert report.arrays["smooth"].shuffle != "noshuffle"
+
+
+_SIGINT_SCRIPT = """
+import os, signal, sys
+import numpy as np
+from zarr.codecs import blosc
+from vizlf import store
+
+real = blosc.BloscCodec._encode_single
+encoded = []
+
+async def encode_and_interrupt(self, *args, **kwargs):
+    # A real SIGINT, sent while zarr's loop thread encodes the first chunk
+    # and the main thread waits for it.
+    if not encoded:
+        os.kill(os.getpid(), signal.SIGINT)
+    encoded.append(1)
+    return await real(self, *args, **kwargs)
+
+blosc.BloscCodec._encode_single = encode_and_interrupt
+arrays = {"a": np.arange(4 * 4 * 8 * 8, dtype=np.int32).reshape(4, 4, 8, 8),
+          "b": np.ones((4, 4, 8, 8), np.float32)}
+try:
+    store.save_field(sys.argv[1], arrays, kind="visibility", params={}, scene_hash="h",
+                     chunks={"a": (1, 1, 8, 8), "b": (1, 1, 8, 8)})
+except KeyboardInterrupt:
+    print(len(encoded))
+    sys.exit(130)
+"""
+
+
+def test_real_sigint_during_a_chunk_write_leaves_nothing(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.run([sys.executable, "-c", _SIGINT_SCRIPT, str(out / "f.zarr")],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 130, proc.stderr
+    # The interrupt waited for array "a" (16 chunks) and stopped before "b".
+    assert proc.stdout.split() == ["16"]
+    assert list(out.iterdir()) == []

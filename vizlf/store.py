@@ -19,10 +19,13 @@ Three layers of protection, so that bad data is never returned silently:
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -202,10 +205,11 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
     import zarr
     from zarr.storage import LocalStore
 
-    with atomic_path(path, directory=True) as tmp:
+    with atomic_path(path, directory=True) as tmp, _sigint_between_arrays() as checkpoint:
         group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3)
         for name, a in data.items():
             _write_array(group, name, a, chunk_shapes[name], meta[name]["shuffle"])
+            checkpoint()
         group.attrs.update(attrs)
     return _report(path, kind, "write", time.perf_counter() - t0, meta)
 
@@ -475,6 +479,45 @@ def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict
 def _tree_size(root: Path) -> int:
     return sum(os.path.getsize(os.path.join(d, f))
                for d, _, files in os.walk(root) for f in files)
+
+
+@contextlib.contextmanager
+def _sigint_between_arrays():
+    """Hold SIGINT while zarr writes an array; act on it between arrays.
+
+    zarr writes chunks on its own event-loop thread.  A KeyboardInterrupt
+    raised while the main thread waits for it would not stop those writes,
+    so they could recreate files in the temporary directory after it was
+    removed.  Holding the signal until the array is written (then acting as
+    the previous handler would) lets the cleanup run last.  Only the main
+    thread can set handlers; elsewhere this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: None
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN or previous is None:
+        yield lambda: None
+        return
+    pending: list[int] = []
+
+    def hold(signum, frame):
+        pending.append(signum)
+
+    def checkpoint():
+        if pending:
+            pending.clear()
+            if callable(previous):
+                previous(signal.SIGINT, None)  # default_int_handler raises here
+            else:  # SIG_DFL
+                raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, hold)
+    try:
+        yield checkpoint
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    checkpoint()
 
 
 def _fail(reason: str, message: str) -> FieldFileError:
