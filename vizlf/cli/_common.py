@@ -106,7 +106,7 @@ def progress(desc: str, unit: str = "it", disable: bool | None = None):
     terminal."""
     from tqdm import tqdm
 
-    bar = tqdm(desc=desc, unit=unit, disable=disable, leave=False, dynamic_ncols=True)
+    bar = tqdm(desc=desc, unit=unit, disable=disable, dynamic_ncols=True)
 
     def callback(done, total):
         if total is not None and bar.total != total:
