@@ -72,6 +72,9 @@ def _geometry(job: RenderJob, lookup) -> RenderOutput:
     from vizlf import visibility as V
     from vizlf.metrics import hole_pixels, set_metrics
 
+    # Build the shared resources, load the compiled kernels and the shaders
+    # before timing.
+    job.renderer.frame(job.camera, lookup(job)[0])
     t0 = time.perf_counter()
     marks, stats = lookup(job)
     ms_lookup = 1e3 * (time.perf_counter() - t0)

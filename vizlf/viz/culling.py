@@ -229,26 +229,26 @@ def frustum_lines(camera, depth: float) -> pv.PolyData:
 
 
 def side_camera_for(main_camera, lo, hi, size):
-    """A camera looking at the scene from the side of ``main_camera``.
+    """A camera looking at the scene box from the side of ``main_camera``.
 
-    It looks along the main camera's right vector (tilted down a little) at
-    the middle between the main camera and the scene, far enough back that
-    the scene box and the main camera position are in view.
+    It looks along the main camera's right vector, tilted down a little, at
+    the box centre, from far enough that the whole box fits with a margin;
+    the main camera's frustum then enters the view from one side.
     """
     from vizlf.camera import Camera
 
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     centre = 0.5 * (lo + hi)
-    target = 0.5 * (centre + main_camera.position)
-    view = main_camera.right - 0.35 * main_camera.up
+    view = main_camera.right - 0.4 * main_camera.up
     view /= np.linalg.norm(view)
-    pts = np.vstack([_box_corners(lo, hi), main_camera.position[None]])
-    angle = 30.0
-    tan_half = np.tan(np.radians(angle) / 2) * min(1.0, size[0] / size[1])
     up = main_camera.up
     right = np.cross(view, up)
-    rel = pts - target
+    right /= np.linalg.norm(right)
+    up = np.cross(right, view)
+    angle = 30.0
+    tan_half = np.tan(np.radians(angle) / 2) * min(1.0, size[0] / size[1])
+    rel = _box_corners(lo, hi) - centre
     lateral = np.maximum(np.abs(rel @ right), np.abs(rel @ up))
-    dist = float(np.max(lateral / tan_half - rel @ view)) * 1.1
+    dist = 1.3 * float(np.max(lateral / tan_half - rel @ view))
     dist = max(dist, 1e-6 + float(np.linalg.norm(hi - lo)))
-    return Camera.create(target - dist * view, target, up, angle, size)
+    return Camera.create(centre - dist * view, centre, up, angle, size)
