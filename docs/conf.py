@@ -39,6 +39,8 @@ ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(DOCS / "_ext"))
 
+from vizlf_gallery import PyvistaScraper  # noqa: E402
+
 QUICK = os.environ.get("VIZLF_DOCS_QUICK", "") not in ("", "0")
 
 project = "vizlf"
@@ -94,7 +96,8 @@ sphinx_gallery_conf = {
     "examples_dirs": "gallery",
     "gallery_dirs": "auto_examples",
     "filename_pattern": r"/plot_",
-    "image_scrapers": ("pyvista", "matplotlib"),
+    # PyVista's scraper, minus the plotters vizlf objects own (vizlf_gallery).
+    "image_scrapers": (PyvistaScraper(), "matplotlib"),
     "within_subsection_order": "FileNameSortKey",
     "plot_gallery": "False" if QUICK else "True",
     "download_all_examples": False,

@@ -1,10 +1,12 @@
 """Every teaching-gallery script runs (quick mode) and produces real images.
 
 Each ``docs/gallery/plot_*.py`` runs in its own process, as sphinx-gallery
-runs it (``pyvista.BUILDING_GALLERY`` on, off-screen, Agg backend).  At the
-end the images it left are collected the way sphinx-gallery's scrapers do
-(every open matplotlib figure, every pyvista plotter through pyvista's own
-``generate_images``) and saved as PNGs; the test then reads them back and
+runs it: split into code blocks by sphinx-gallery's own parser, executed in
+one namespace with ``pyvista.BUILDING_GALLERY`` on, off-screen, Agg backend.
+After each block the images it left are collected the way the docs' scrapers
+do (every open matplotlib figure; every pyvista plotter through pyvista's own
+``generate_images``, which also closes them, minus the plotters vizlf objects
+own, see ``docs/_ext/vizlf_gallery.py``) and saved as PNGs; the test then reads them back and
 requires each to be non-blank: more than a handful of distinct colours and
 a spread of values, so that an empty plot, a black render or a figure with
 only axes fails.
@@ -33,7 +35,8 @@ MIN_STD = 8.0
 
 
 def run_script(script: Path, outdir: Path) -> list[Path]:
-    """Execute ``script`` here and save the images it left (child side)."""
+    """Execute ``script`` here, code block by code block as sphinx-gallery
+    does, and save the images each block leaves (child side)."""
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
     import matplotlib
 
@@ -41,23 +44,32 @@ def run_script(script: Path, outdir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
     import pyvista as pv
     from pyvista.plotting.utilities.sphinx_gallery import generate_images
+    from sphinx_gallery.py_source_parser import split_code_and_text_blocks
+
+    sys.path.insert(0, str(ROOT / "docs" / "_ext"))
+    from vizlf_gallery import hidden_library_plotters
 
     pv.OFF_SCREEN = True
     pv.BUILDING_GALLERY = True
     plt.show = lambda *a, **k: None  # sphinx-gallery replaces show() too
-    import runpy
-
     os.chdir(script.parent)
     sys.path.insert(0, str(script.parent))
-    runpy.run_path(str(script), run_name="__main__")
     outdir.mkdir(parents=True, exist_ok=True)
+    namespace = {"__name__": "__main__", "__file__": str(script)}
+    _, blocks = split_code_and_text_blocks(script)
     saved = []
-    for num in plt.get_fignums():
-        path = outdir / f"{script.stem}_mpl{num:02d}.png"
-        plt.figure(num).savefig(path, dpi=60)
-        saved.append(path)
-    names = (str(outdir / f"{script.stem}_pv{i:02d}.png") for i in range(1000))
-    saved += [Path(p) for p in generate_images(names)]
+    for k, block in enumerate(blocks):
+        if block.type != "code":
+            continue
+        exec(compile(block.content, f"{script.name}:{block.lineno}", "exec"), namespace)
+        for num in plt.get_fignums():
+            path = outdir / f"{script.stem}_b{k:02d}_mpl{num:02d}.png"
+            plt.figure(num).savefig(path, dpi=60)
+            saved.append(path)
+        plt.close("all")
+        names = (str(outdir / f"{script.stem}_b{k:02d}_pv{i:02d}.png") for i in range(1000))
+        with hidden_library_plotters(namespace):
+            saved += [Path(p) for p in generate_images(names)]
     return saved
 
 
