@@ -370,7 +370,7 @@ def test_store_round_trip_and_rejections(tmp_path):
     with pytest.raises(FieldFileError, match="expected .*int32"):
         V.load_visibility(path, [small], scene_hash="abc123")
     # Flip bytes in the largest chunk file.
-    chunk = max((p for p in path.rglob("*") if p.is_file() and "c" in p.parts),
+    chunk = max((p for p in path.rglob("*") if p.is_file() and p.name != "zarr.json"),
                 key=lambda p: p.stat().st_size)
     data = bytearray(chunk.read_bytes())
     data[len(data) // 2] ^= 0xFF
