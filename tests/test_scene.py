@@ -206,7 +206,7 @@ neutral = { color = [0.5, 0.5, 0.5], ks = 0.6 }
     assert vis["filters"] == ("uv", "uvst") and vis["memory_limit_mib"] == 2048
     assert lf["methods"] == ("A0", "A2.2") and lf["hdr"] is True and lf["prefilter"] == 1
     assert lf["parameterization"] == 0 and lf["extra_channels"] == ("normal",)
-    assert lf["neutral"]["ks"] == 0.6 and lf["neutral"]["kd"] == 0.7
+    assert dict(lf["neutral"]) == {"color": [0.5, 0.5, 0.5], "ks": 0.6}
     with pytest.raises(TypeError):
         s.fields["lightfield"]["hdr"] = False
 

@@ -646,9 +646,11 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         if "depth_tolerance" in v:
             lf["depth_tolerance"] = r.positive(v["depth_tolerance"], f"{k}.depth_tolerance")
         if "neutral" in v:
+            # Only the keys given: the light field module owns the defaults.
             m = _read_material(r, v["neutral"], f"{k}.neutral")
-            lf["neutral"] = MappingProxyType({"color": m.color.tolist(), "ka": m.ka,
-                                              "kd": m.kd, "ks": m.ks, "e": m.e})
+            given = {"color" if key == "kelvin" else key for key in v["neutral"]}
+            lf["neutral"] = MappingProxyType({key: m.color.tolist() if key == "color"
+                                              else getattr(m, key) for key in sorted(given)})
         out["lightfield"] = MappingProxyType(lf)
     return MappingProxyType(out)
 
