@@ -25,7 +25,7 @@ in four stages, each timed:
    replaced by the query's own estimated point.  With a bilinear uv filter
    the four uv neighbours' normals are averaged with the uv weights.
    Normals always face the viewer.  Fallback when the average or the cross
-   product vanishes (coincident or collinear points, |N| below 1e-12 of the
+   product vanishes (coincident or collinear points, |N| below 1e-9 of the
    product of the diagonals' lengths): the normal of the reference
    neighbour (A1.x), then ``-q`` (the surface faces the viewer).
 4. **shading** — eq. 4.1 / 4.2 with :func:`vizlf.shading.shade`, the very
@@ -208,6 +208,63 @@ def _bil(a, n):
     return i0, i1, f
 
 
+@numba.njit(cache=True, inline="always")
+def _corner(base, is_, it, nt, points, empty, z, qn, delta, thr, P, i):
+    r = (base + is_) * nt + it
+    if empty[r] or (thr >= 0.0 and abs(z[r] / qn[i] - delta[i]) > thr):
+        return P[i, 0], P[i, 1], P[i, 2]
+    return points[r, 0], points[r, 1], points[r, 2]
+
+
+@numba.njit(cache=True)
+def _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2, qx, qy, qz):
+    # a = P00, b = P01, c = P10, e = P11.
+    d1x = e0 - a0
+    d1y = e1 - a1
+    d1z = e2 - a2
+    d2x = b0 - c0
+    d2y = b1 - c1
+    d2z = b2 - c2
+    cx = d1y * d2z - d1z * d2y
+    cy = d1z * d2x - d1x * d2z
+    cz = d1x * d2y - d1y * d2x
+    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = math.sqrt((d1x * d1x + d1y * d1y + d1z * d1z)
+                      * (d2x * d2x + d2y * d2y + d2z * d2z))
+    if not (cn > 1e-9 * scale and cn > 0.0):
+        return -qx, -qy, -qz, False
+    if cx * qx + cy * qy + cz * qz > 0.0:
+        cn = -cn
+    return cx / cn, cy / cn, cz / cn, True
+
+
+def diagonal_normals(p00, p01, p10, p11, q) -> tuple[np.ndarray, np.ndarray]:
+    """``normalize((P11 - P00) x (P01 - P10))`` turned to face ``-q``.
+
+    Parameters
+    ----------
+    p00, p01, p10, p11 : (n, 3) float arrays, the four intersection points.
+    q : (n, 3) unit query ray directions.
+
+    Returns
+    -------
+    normals : (n, 3) float64 unit vectors; ``-q`` where the product vanishes.
+    ok : (n,) bool, False where the points are coincident or collinear
+        (``|cross| <= 1e-9 |d1| |d2|``) and the fallback was used.
+    """
+    arrs = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 3)
+            for a in (p00, p01, p10, p11, q)]
+    n = len(arrs[0])
+    out = np.empty((n, 3))
+    ok = np.empty(n, bool)
+    for i in range(n):
+        x, y, z, good = _diag_normal(*arrs[0][i], *arrs[1][i], *arrs[2][i], *arrs[3][i],
+                                     *arrs[4][i])
+        out[i] = (x, y, z)
+        ok[i] = good
+    return out, ok
+
+
 @numba.njit(parallel=True, cache=True)
 def _approx_normal_kernel(coords, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
                           thr, P, q, out):
@@ -234,36 +291,17 @@ def _approx_normal_kernel(coords, nu, nv, ns, nt, uv_bil, points, empty, z, qn, 
                 if wuv == 0.0:
                     continue
             base = (iu * nv + iv) * ns
-            pts = np.empty((4, 3))
-            for b in range(4):
-                is_ = s1 if b >= 2 else s0
-                it = t1 if b % 2 == 1 else t0
-                r = (base + is_) * nt + it
-                use = not empty[r]
-                if use and thr >= 0.0 and abs(z[r] / qn[i] - delta[i]) > thr:
-                    use = False
-                for c in range(3):
-                    pts[b, c] = points[r, c] if use else P[i, c]
-            # b: 0 = P00, 1 = P01, 2 = P10, 3 = P11.
-            d1x = pts[3, 0] - pts[0, 0]
-            d1y = pts[3, 1] - pts[0, 1]
-            d1z = pts[3, 2] - pts[0, 2]
-            d2x = pts[1, 0] - pts[2, 0]
-            d2y = pts[1, 1] - pts[2, 1]
-            d2z = pts[1, 2] - pts[2, 2]
-            cx = d1y * d2z - d1z * d2y
-            cy = d1z * d2x - d1x * d2z
-            cz = d1x * d2y - d1y * d2x
-            cn = math.sqrt(cx * cx + cy * cy + cz * cz)
-            scale = math.sqrt((d1x * d1x + d1y * d1y + d1z * d1z)
-                              * (d2x * d2x + d2y * d2y + d2z * d2z))
-            if not (cn > 1e-12 * scale and cn > 0.0):
-                continue
-            if cx * q[i, 0] + cy * q[i, 1] + cz * q[i, 2] > 0.0:
-                cn = -cn
-            ax += wuv * cx / cn
-            ay += wuv * cy / cn
-            az += wuv * cz / cn
+            # P00 (s0, t0), P01 (s0, t1), P10 (s1, t0), P11 (s1, t1).
+            a0, a1, a2 = _corner(base, s0, t0, nt, points, empty, z, qn, delta, thr, P, i)
+            b0, b1, b2 = _corner(base, s0, t1, nt, points, empty, z, qn, delta, thr, P, i)
+            c0, c1, c2 = _corner(base, s1, t0, nt, points, empty, z, qn, delta, thr, P, i)
+            e0, e1, e2 = _corner(base, s1, t1, nt, points, empty, z, qn, delta, thr, P, i)
+            nx, ny, nz, ok = _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2,
+                                          q[i, 0], q[i, 1], q[i, 2])
+            if ok:
+                ax += wuv * nx
+                ay += wuv * ny
+                az += wuv * nz
         an = math.sqrt(ax * ax + ay * ay + az * az)
         if an > 1e-12:
             out[i, 0] = ax / an
@@ -577,27 +615,36 @@ def reference_lights(method: str, illum: Illumination, lights) -> tuple[list, np
     return lights, illum.ambient
 
 
-def reference_render(caster, camera, illum: Illumination, lights, *, inside=None,
-                     ambient=None) -> RelightResult:
+def reference_render(caster, camera, illum: Illumination, lights, *,
+                     view: View | None = None, ambient=None) -> RelightResult:
     """The view ray-traced directly through Embree, shaded by the same
     :func:`~vizlf.shading.shade` (true shading normals facing the viewer,
-    per-object materials).  ``inside`` (rows, cols) restricts it to the
-    light field's projected overlap (background elsewhere)."""
+    per-object materials).
+
+    With ``view`` (the light field's :class:`~vizlf.lightfield.View` of this
+    camera) only its rays are cast, so the reference covers the same
+    projected overlap with the same rays (background elsewhere); without it,
+    every pixel of ``camera.rays(1)``.
+    """
     t0 = time.perf_counter()
-    o, d, shape = camera.rays(1)
+    if view is None:
+        o, d, shape = camera.rays(1)
+        keep = np.ones(len(o), bool)
+        sel = np.arange(len(o))
+    else:
+        shape, keep, sel, o, d = view.shape, view.inside, view.sel, view.origin, \
+            view.direction
     t1 = time.perf_counter()
-    keep = np.ones(len(o), bool) if inside is None else np.asarray(inside).reshape(-1)
-    sel = np.flatnonzero(keep)
-    hits = caster.cast(o[sel], d[sel])
+    hits = caster.cast(o, d)
     t_cast = time.perf_counter() - t1
     t1 = time.perf_counter()
     h = np.flatnonzero(hits.hit)
-    q = d[sel][h]
+    q = d[h]
     N = _orient(hits.shading_normal[h], q)
     amb = illum.ambient if ambient is None else ambient
     col = shade(hits.point[h], N, -q, illum.materials, hits.object_id[h], lights, amb)
     t_shade = time.perf_counter() - t1
-    n = len(o)
+    n = shape[0] * shape[1]
     img = np.broadcast_to(illum.background, (n, 3)).copy()
     mask = np.zeros(n, bool)
     pts = np.zeros((n, 3))
@@ -610,7 +657,8 @@ def reference_render(caster, camera, illum: Illumination, lights, *, inside=None
     r, c = shape
     return RelightResult(img.reshape(r, c, 3), mask.reshape(r, c), pts.reshape(r, c, 3),
                          nrm.reshape(r, c, 3), keep.reshape(r, c),
-                         {"rays": t1 - t0, "cast": t_cast, "shading": t_shade,
+                         {"rays": t1 - t0 - t_cast if view is None else 0.0,
+                          "cast": t_cast, "shading": t_shade,
                           "total": time.perf_counter() - t0})
 
 

@@ -1,0 +1,332 @@
+"""Relighting methods against direct Embree ray tracing of the same view."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vizlf._validation import VizlfError
+from vizlf.camera import Camera
+from vizlf.lightfield import LightField, build_lightfield, plan_lightfield, view_of
+from vizlf.mesh import Mesh, sphere
+from vizlf.metrics import (angular_error_deg, delta_e_2000, relative_point_error,
+                           silhouette_band)
+from vizlf.raycast import RayCaster
+from vizlf.relighting import (Illumination, RelightOptions, diagonal_normals,
+                              reference_lights, reference_render, relight, relight_a0,
+                              relight_a1_1, relight_a1_2, relight_a1_3, relight_a2_1,
+                              relight_a2_2, relight_a2_3)
+from vizlf.shading import Light, Material, ShadingTerms, decode_srgb8, shade
+from vizlf.twoplane import Rectangle, TwoPlane
+
+ALL = ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]
+MAT = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.4, e=20.0)
+CAPTURE = (Light("point", np.array([0.9, 0.9, 0.9]), np.array([2.0, 2.0, 5.0]), np.zeros(3),
+                 np.array([0.05, 0.05, 0.05]), role="capture"),)
+NEW = [Light("point", np.array([1.0, 0.8, 0.6]), np.array([0.5, 0.5, 2.0]), np.zeros(3),
+             np.array([0.02, 0.02, 0.02]), attenuation=(0.5, 0.0, 0.2)),
+       Light("spot", np.array([0.3, 0.4, 1.0]), np.array([-2.0, 0.0, 3.0]),
+             np.array([2.0, 0.0, -3.0]), np.zeros(3), cutoff=40.0, spot_exponent=5.0)]
+AMBIENT = np.array([0.01, 0.01, 0.02])
+BG = np.array([0.05, 0.05, 0.1])
+
+
+def quad(x0, x1, y0, y1, z, name="quad"):
+    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
+    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
+
+
+def parameterization(uv_res=(4, 4), st_res=(16, 16), st_size=3.0, st_z=0.5):
+    st_ = Rectangle.create((0, 0, st_z), (0, 0, 1), (0, 1, 0), st_size, st_size, st_res)
+    uv = Rectangle.create((0, 0, 6.0), (0, 0, 1), (0, 1, 0), 8.0, 8.0, uv_res)
+    return TwoPlane(uv, st_, "test")
+
+
+def illum(n_objects=1):
+    return Illumination((MAT,) * n_objects, AMBIENT, CAPTURE, BG)
+
+
+def field(meshes, tp, methods=ALL, **kw):
+    p = plan_lightfield(tp, [MAT] * len(meshes), CAPTURE, methods=methods, ambient=AMBIENT,
+                        background=BG, **kw)
+    return build_lightfield(p, meshes)
+
+
+CAM = Camera.create((0.2, 0.1, 9.0), (0, 0, 0), size=(40, 40), view_angle=12)
+
+
+@pytest.fixture(scope="module")
+def plane():
+    meshes = [quad(-4, 4, -4, 4, 0.0)]
+    return field(meshes, parameterization()), RayCaster(meshes)
+
+
+@pytest.fixture(scope="module")
+def ball():
+    meshes = [sphere(radius=1.0, resolution=48)]
+    tp = TwoPlane.facing(meshes[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(8, 8), st_resolution=(24, 24))
+    return field(meshes, tp, prefilter=2), RayCaster(meshes)
+
+
+def compare(lf, caster, method, filt="none", options=RelightOptions(), cam=CAM,
+            lights=NEW, n_objects=1):
+    il = illum(n_objects)
+    res = relight(method, lf, cam, lights, il, filter=filt, options=options)
+    L, amb = reference_lights(method, il, lights)
+    ref = reference_render(caster, cam, il, L, view=view_of(lf.twoplane, cam))
+    return res, ref
+
+
+def assert_finite(res):
+    for a in (res.image, res.point, res.normal):
+        if a is not None:
+            assert np.all(np.isfinite(a))
+
+
+@pytest.mark.parametrize("method", ["A1.2", "A2.2"])
+@pytest.mark.parametrize("filt", ["none", "uv", "st", "uvst"])
+def test_a_plane_is_relit_exactly(plane, method, filt):
+    lf, caster = plane
+    res, ref = compare(lf, caster, method, filt)
+    assert res.mask.all() and ref.mask.all()
+    pe = relative_point_error(res.point, ref.point, 8.0, res.mask)
+    ne = angular_error_deg(res.normal, ref.normal, res.mask)
+    de = delta_e_2000(res.image, ref.image, res.mask)
+    assert pe.p95 < 1e-6
+    assert ne.p95 < 1e-3
+    # Only the 8-bit sRGB quantization of the stored kd remains.
+    assert de.mean < 0.3 and de.p95 < 0.5
+
+
+def test_removing_the_capture_lights_matches_the_new_lighting():
+    # A matte surface: the captured radiance does not depend on the view, so
+    # removing the capture lights is exact up to the 8-bit radiance.
+    matte = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.0)
+    meshes = [quad(-4, 4, -4, 4, 0.0)]
+    p = plan_lightfield(parameterization(), [matte], CAPTURE, methods=["A1.3", "A2.3"],
+                        ambient=AMBIENT, background=BG)
+    lf = build_lightfield(p, meshes)
+    il = Illumination((matte,), AMBIENT, CAPTURE, BG)
+    ref = reference_render(RayCaster(meshes), CAM, il, NEW, view=view_of(lf.twoplane, CAM))
+    for method in ("A1.3", "A2.3"):
+        res = relight(method, lf, CAM, NEW, il, filter="uvst")
+        de = delta_e_2000(res.image, ref.image, res.mask)
+        assert de.mean < 0.3 and de.p95 < 0.5
+
+
+def test_a1_1_adds_the_new_lights_to_the_stored_radiance_on_neutral_grey(plane):
+    lf, caster = plane
+    il = illum()
+    res = relight_a1_1(lf, CAM, NEW, il)
+    ref = reference_render(caster, CAM, il, NEW, view=view_of(lf.twoplane, CAM))
+    m = res.mask
+    radiance = relight_a0(lf, CAM).image[m]
+    added = shade(ref.point[m], ref.normal[m], -view_of(lf.twoplane, CAM).direction,
+                  [il.neutral], np.zeros(m.sum(), int), NEW, (0, 0, 0))
+    np.testing.assert_allclose(res.image[m], radiance + added, atol=1e-9)
+    hl = relight_a1_1(lf, CAM, NEW, il, options=RelightOptions(highlights_only=True))
+    spec = shade(ref.point[m], ref.normal[m], -view_of(lf.twoplane, CAM).direction,
+                 [il.neutral], np.zeros(m.sum(), int), NEW, (0, 0, 0),
+                 terms=ShadingTerms(diffuse=False))
+    np.testing.assert_allclose(hl.image[m], radiance + spec, atol=1e-9)
+
+
+def test_a0_returns_the_stored_radiance(plane):
+    lf, _ = plane
+    res = relight_a0(lf, CAM, filter="none")
+    o, d, _ = CAM.rays(1)
+    coords, valid = lf.twoplane.line_coords(o, d)
+    i = np.floor(coords[valid]).astype(int)
+    stored = decode_srgb8(lf.channels["radiance"][i[:, 0], i[:, 1], i[:, 2], i[:, 3]])
+    np.testing.assert_allclose(res.image.reshape(-1, 3)[valid], stored, atol=1e-6)
+    np.testing.assert_array_equal(res.image.reshape(-1, 3)[~valid],
+                                  np.broadcast_to(BG, ((~valid).sum(), 3)))
+
+
+def test_interpolating_after_lighting_agrees_on_a_plane(plane):
+    lf, _ = plane
+    for method in ("A1.2", "A2.1", "A1.3"):
+        before = relight(method, lf, CAM, NEW, illum(), filter="uvst")
+        after = relight(method, lf, CAM, NEW, illum(), filter="uvst",
+                        options=RelightOptions(after_lighting=True))
+        np.testing.assert_allclose(after.image, before.image, atol=2e-6)
+
+
+def test_sphere_relighting_is_close_to_ray_tracing(ball):
+    lf, caster = ball
+    cam = Camera.create((0.3, 0.4, 5.0), (0, 0, 0), size=(64, 64), view_angle=30)
+    point_err = {}
+    for method in ("A1.2", "A2.2"):
+        for filt in ("none", "uvst"):
+            res, ref = compare(lf, caster, method, filt, cam=cam)
+            # The silhouette moves by about one st sample (a ring of ~2 px).
+            assert (res.mask ^ ref.mask).sum() < 0.12 * ref.mask.sum()
+            _, interior = silhouette_band(ref.mask, 3)
+            interior &= res.mask
+            ne = angular_error_deg(res.normal, ref.normal, interior)
+            pe = relative_point_error(res.point, ref.point, 2 * np.sqrt(3), interior)
+            de = delta_e_2000(res.image, ref.image, interior)
+            assert ne.mean < 4.0 and pe.mean < 0.008 and de.mean < 2.5, (method, filt)
+            point_err[method, filt] = pe.mean
+    # Quadrilinear interpolation of the depths beats the nearest sample.
+    assert point_err["A1.2", "uvst"] < 0.9 * point_err["A1.2", "none"]
+
+
+def test_depth_threshold_keeps_points_on_their_surface():
+    near = quad(-4, 0.0, -4, 4, 0.0, "near")
+    far = quad(-9, 9, -9, 9, -2.0, "far")
+    tp = parameterization(st_res=(12, 12))
+    lf = field([near, far], tp, methods=["A2.2"])
+    caster = RayCaster([near, far])
+    cam = Camera.create((0.0, 0.0, 9.0), (0, 0, 0), size=(80, 80), view_angle=12)
+    errs = {}
+    for thr in (None, 0.5):
+        res, ref = compare(lf, caster, "A2.2", "uvst", RelightOptions(depth_threshold=thr),
+                           cam=cam, n_objects=2)
+        both = res.mask & ref.mask
+        errs[thr] = relative_point_error(res.point, ref.point, 1.0, both)
+        assert_finite(res)
+    # Without rejection the edge pixels interpolate between the two quads
+    # (up to 2 units apart); with it every point stays on a surface.
+    assert errs[None].per_pixel.max() > 0.3
+    assert errs[0.5].per_pixel.max() < 1e-5
+
+
+def test_every_method_filter_and_option_is_finite_at_silhouettes(ball):
+    lf, caster = ball
+    cam = Camera.create((1.0, -0.5, 4.0), (0, 0, 0), size=(32, 32), view_angle=35)
+    fns = {"A0": lambda **k: relight_a0(lf, cam, filter=k["filter"]),
+           "A1.1": lambda **k: relight_a1_1(lf, cam, NEW, illum(), **k),
+           "A1.2": lambda **k: relight_a1_2(lf, cam, NEW, illum(), **k),
+           "A1.3": lambda **k: relight_a1_3(lf, cam, NEW, illum(), **k),
+           "A2.1": lambda **k: relight_a2_1(lf, cam, NEW, illum(), **k),
+           "A2.2": lambda **k: relight_a2_2(lf, cam, NEW, illum(), **k),
+           "A2.3": lambda **k: relight_a2_3(lf, cam, NEW, illum(), **k)}
+    opts = [RelightOptions(), RelightOptions(0.05, True, True)]
+    for name, fn in fns.items():
+        for filt in ("none", "uv", "st", "uvst"):
+            for o in opts[: 1 if name == "A0" else 2]:
+                res = fn(filter=filt) if name == "A0" else fn(filter=filt, options=o)
+                assert_finite(res)
+                assert res.mask is None or res.mask.any()
+
+
+def test_lights_at_the_surface_and_inside_the_object_stay_finite(ball):
+    lf, _ = ball
+    cam = Camera.create((0.0, 0.0, 5.0), (0, 0, 0), size=(24, 24), view_angle=30)
+    for method in ("A1.1", "A2.2"):
+        # A light exactly at one pixel's estimated intersection (d = 0) and
+        # one at the centre of the sphere (behind every outward normal).
+        p = relight(method, lf, cam, NEW, illum(), filter="uvst").point[12, 12]
+        on_surface = Light("point", np.ones(3), p, np.zeros(3), np.zeros(3),
+                           attenuation=(0.0, 0.0, 1.0))
+        inside = Light("point", np.ones(3), np.zeros(3), np.zeros(3), np.zeros(3),
+                       attenuation=(0.0, 1.0, 0.0))
+        res = relight(method, lf, cam, [on_surface, inside], illum(), filter="uvst")
+        assert_finite(res)
+        # d = 0: L = N and f_att = 1 / ATTENUATION_FLOOR, large but finite.
+        assert res.image[12, 12].min() > 1e4
+        dark = relight(method, lf, cam, [inside], illum(), filter="uvst")
+        base = relight(method, lf, cam, [], illum(), filter="uvst")
+        np.testing.assert_allclose(dark.image, base.image)
+
+
+def test_coincident_points_fall_back_to_facing_the_viewer():
+    tp = parameterization(uv_res=(2, 2), st_res=(8, 8))
+    shape = tp.shape
+    # Depth 0 everywhere: every hit lies on the uv plane, at the sample's uv
+    # centre, so the four st neighbours of a uv sample coincide.
+    lf = LightField(tp, {"kd": np.full(shape + (3,), 128, np.uint8),
+                         "depth": np.zeros(shape, np.float32),
+                         "object": np.zeros(shape, np.int16)},
+                    {"background": BG.tolist()})
+    for filt in ("none", "uvst"):
+        res = relight_a2_2(lf, CAM, NEW, illum(), filter=filt)
+        m = res.mask
+        assert m.any()
+        d = view_of(tp, CAM).direction
+        full = np.zeros((m.size, 3))
+        full[view_of(tp, CAM).sel] = -d
+        np.testing.assert_allclose(res.normal[m], full.reshape(m.shape + (3,))[m])
+        assert_finite(res)
+
+
+vec = st.tuples(*[st.floats(-10, 10)] * 3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=st.lists(vec, min_size=4, max_size=4), q=vec.filter(lambda v: np.linalg.norm(v) > 1e-3),
+       degenerate=st.sampled_from(["none", "coincident", "collinear"]),
+       t=st.lists(st.integers(-3, 3), min_size=4, max_size=4),
+       axis=st.integers(0, 2))
+def test_diagonal_normals_are_unit_facing_and_defined_when_degenerate(p, q, degenerate, t,
+                                                                      axis):
+    P = np.array(p, float)
+    if degenerate == "coincident":
+        P[:] = P[0]
+    elif degenerate == "collinear":
+        # Points on an axis-parallel line: the cross product is exactly 0.
+        P = np.repeat(P[:1], 4, axis=0)
+        P[:, axis] += 0.5 * np.array(t)
+    q = np.asarray(q, float)[None] / np.linalg.norm(q)
+    n, ok = diagonal_normals(P[0:1], P[1:2], P[2:3], P[3:4], q)
+    assert np.all(np.isfinite(n))
+    np.testing.assert_allclose(np.linalg.norm(n), 1.0)
+    if degenerate != "none":
+        assert not ok[0]
+        np.testing.assert_allclose(n, -q)
+    elif ok[0]:
+        assert n[0] @ q[0] <= 1e-12
+        d1, d2 = P[3] - P[0], P[1] - P[2]
+        assert abs(n[0] @ d1) <= 1e-9 * np.linalg.norm(d1) + 1e-12
+        assert abs(n[0] @ d2) <= 1e-9 * np.linalg.norm(d2) + 1e-12
+
+
+def test_rays_parallel_to_the_planes_show_the_background(plane):
+    lf, _ = plane
+    grazing = Camera.create((-20.0, 0.0, 3.0), (20.0, 0.0, 3.0), view_up=(0, 0, 1),
+                            view_angle=0.01, size=(8, 8))
+    for method in ALL:
+        res = relight(method, lf, grazing, NEW, illum(), filter="uvst")
+        assert not res.inside.any()
+        np.testing.assert_array_equal(res.image, np.broadcast_to(BG, res.image.shape))
+        assert res.mask is None or not res.mask.any()
+
+
+def test_hdr_fields_near_the_float16_limit_stay_finite():
+    meshes = [quad(-4, 4, -4, 4, 0.0)]
+    blaze = (Light("directional", np.full(3, 1e7), np.zeros(3), np.array([0, 0, -1.0]),
+                   np.zeros(3), role="capture"),)
+    p = plan_lightfield(parameterization(), [MAT], blaze, methods=["A0", "A1.1", "A2.3"],
+                        hdr=True, background=BG)
+    lf = build_lightfield(p, meshes)
+    il = Illumination((MAT,), np.zeros(3), blaze, BG)
+    for method in ("A0", "A1.1", "A2.3"):
+        res = relight(method, lf, CAM, NEW + list(blaze), il, filter="uvst")
+        assert_finite(res)
+        assert res.image.max() >= 6.5e4
+
+
+def test_errors_name_what_is_missing(plane):
+    lf, _ = plane
+    only = field([quad(-4, 4, -4, 4, 0.0)], parameterization(), methods=["A0"])
+    with pytest.raises(VizlfError, match="A1.2: the light field has no kd, depth, normal, "
+                                         "object channel"):
+        relight_a1_2(only, CAM, NEW, illum())
+    with pytest.raises(VizlfError, match="method: expected one of A0, A1.1"):
+        relight("A3.1", lf, CAM, NEW, illum())
+    with pytest.raises(VizlfError, match="filter: expected one of none, uv, st, uvst"):
+        relight("A1.2", lf, CAM, NEW, illum(), filter="cubic")
+    with pytest.raises(VizlfError, match="A1.2: needs the scene's materials"):
+        relight("A1.2", lf, CAM, NEW, None)
+    with pytest.raises(VizlfError, match="object ids exceed the 0 materials"):
+        relight("A1.2", lf, CAM, NEW, Illumination((), AMBIENT, CAPTURE, BG))
+
+
+def test_reference_lights_per_method():
+    il = illum()
+    assert reference_lights("A0", il, NEW)[0] == list(CAPTURE)
+    assert reference_lights("A2.1", il, NEW)[0] == list(CAPTURE) + NEW
+    for m in ("A1.2", "A1.3", "A2.2", "A2.3"):
+        assert reference_lights(m, il, NEW)[0] == NEW
