@@ -508,3 +508,12 @@ def test_turtles_full_resolution():
     assert s.n_triangles == 231060
     cells = s.build_cells()
     assert cells.n_cells == 10368
+
+
+def test_cheap_checks_come_before_loading_meshes(tmp_path, monkeypatch):
+    def no_load(*a, **k):
+        raise AssertionError("the mesh was loaded before the object was validated")
+    monkeypatch.setattr(M, "load_mesh", no_load)
+    with pytest.raises(SceneError, match=r"objects\[0\]\.grid: expected 3 positive integers"):
+        load_text(tmp_path, MINIMAL, {"objects[0]": {"mesh": "sample:bunny", "decimate": 500,
+                                                     "grid": [1, 2]}})

@@ -393,25 +393,29 @@ def _read_objects(r: _Reader, data, memo: dict) -> tuple[SceneObject, ...]:
         r.table(obj, key, _OBJECT_KEYS)
         if ("mesh" in obj) == ("generator" in obj):
             raise r.error(key, "expected exactly one of mesh or generator")
+        # Every cheap check first: a typo must not wait for a decimation.
         decimate = r.integer(obj["decimate"], f"{key}.decimate") if "decimate" in obj else None
         subdivide = r.integer(obj.get("subdivide", 0), f"{key}.subdivide", minimum=0)
+        if "mesh" in obj and "params" in obj:
+            raise r.error(f"{key}.params", "only a generator takes params")
+        name = r.string(obj["name"], f"{key}.name") if "name" in obj else None
+        centre = r.boolean(obj.get("centre", False), f"{key}.centre")
+        translate = r.vector(obj.get("translate", [0, 0, 0]), f"{key}.translate")
+        rotate = r.vector(obj.get("rotate", [0, 0, 0]), f"{key}.rotate")
+        scale = r.positive(obj.get("scale", 1.0), f"{key}.scale")
+        grid = r.ints(obj.get("grid", [8, 8, 8]), f"{key}.grid", 3)
+        material = _read_material(r, obj.get("material", {}), f"{key}.material")
         if "mesh" in obj:
-            if "params" in obj:
-                raise r.error(f"{key}.params", "only a generator takes params")
             mesh = _load_source(r, r.string(obj["mesh"], f"{key}.mesh"), f"{key}.mesh",
                                 decimate, subdivide, memo)
         else:
             mesh = _generate(r, obj, key, decimate, subdivide, memo)
-        name = r.string(obj.get("name", mesh.name), f"{key}.name")
-        if r.boolean(obj.get("centre", False), f"{key}.centre"):
+        name = name or mesh.name
+        if centre:
             mesh = meshlib.Mesh(mesh.vertices - mesh.bounds.mean(axis=0), mesh.faces, name)
-        mesh = meshlib.transform(
-            mesh, translate=r.vector(obj.get("translate", [0, 0, 0]), f"{key}.translate"),
-            rotate=r.vector(obj.get("rotate", [0, 0, 0]), f"{key}.rotate"),
-            scale=r.positive(obj.get("scale", 1.0), f"{key}.scale"), name=name)
-        grid = r.ints(obj.get("grid", [8, 8, 8]), f"{key}.grid", 3)
-        out.append(SceneObject(name, mesh, _read_material(r, obj.get("material", {}),
-                                                           f"{key}.material"), grid))
+        mesh = meshlib.transform(mesh, translate=translate, rotate=rotate, scale=scale,
+                                 name=name)
+        out.append(SceneObject(name, mesh, material, grid))
     names = [o.name for o in out]
     for i, n in enumerate(names):
         if n in names[:i]:
