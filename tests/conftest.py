@@ -46,3 +46,78 @@ def qapp(xvfb_display):
 
     app = QApplication.instance() or QApplication(["vizlf-tests"])
     yield app
+    app.processEvents()
+    # Let go of the X server before a private Xvfb is stopped.
+    app.shutdown()
+
+
+TINY_SCENE = """
+name = "tiny"
+ambient = [0.05, 0.05, 0.05]
+background = [0.1, 0.1, 0.12]
+
+[[objects]]
+name = "ball"
+generator = "sphere"
+params = { radius = 0.5, resolution = 12 }
+translate = [0.3, 0.0, 0.5]
+grid = [4, 4, 4]
+material = { color = [0.2, 0.5, 0.9], ks = 0.4, e = 30 }
+
+[[objects]]
+name = "block"
+generator = "box"
+params = { size = [0.8, 1.0, 0.6] }
+translate = [-0.4, 0.0, -0.4]
+grid = [3, 3, 3]
+material = { color = [0.8, 0.3, 0.2] }
+
+[[parameterizations]]
+name = "front"
+facing = [0.0, 0.0, 1.0]
+up = [0.0, 1.0, 0.0]
+uv = { resolution = [4, 4], distance = 8.0, scale = 8.0 }
+st = { resolution = [8, 8] }
+
+[[lights]]
+name = "key"
+role = "capture"
+kind = "point"
+position = [3.0, 4.0, 5.0]
+color = [1.0, 1.0, 1.0]
+
+[[lights]]
+name = "added"
+role = "new"
+kind = "point"
+position = [-3.0, 1.0, 4.0]
+color = [1.0, 0.8, 0.6]
+
+[camera_path]
+size = [96, 80]
+view_angle = 30.0
+frames = 3
+orbit = { radius = 5.0, elevation = [5.0, 10.0], azimuth = [-10.0, 10.0] }
+
+[fields.visibility]
+nmax = 2
+supersampling = [2, 2]
+
+[fields.lightfield]
+methods = ["A0", "A1.1"]
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_scene_path(tmp_path_factory):
+    """A two-object scene small enough to build every field in a second."""
+    path = tmp_path_factory.mktemp("scenes") / "tiny.toml"
+    path.write_text(TINY_SCENE)
+    return path
+
+
+@pytest.fixture(scope="session")
+def tiny_scene(tiny_scene_path):
+    from vizlf.scene import load_scene
+
+    return load_scene(tiny_scene_path)

@@ -47,11 +47,13 @@ def run_app(scene) -> int:
 
 
 def snapshot(scene, out, size=(1500, 950), mode: str | None = None,
-             select_centre: bool = True, timeout: float = 600.0) -> tuple[int, int]:
+             select_centre: bool = True, timeout: float = 600.0,
+             announce=None) -> tuple[int, int]:
     """Render the whole window offscreen and write it to ``out`` (PNG).
 
     Uses the current X display, or a private Xvfb started for the call and
-    always stopped.  Waits until every field the view needs is built.  With
+    always stopped (``announce(display)`` is told when one is started).
+    Waits until every field the view needs is built.  With
     ``select_centre`` the centre pixel of the render view is selected, so the
     scene view shows its line and bundle and the slices mark it.
 
@@ -62,7 +64,8 @@ def snapshot(scene, out, size=(1500, 950), mode: str | None = None,
     if mode is not None and mode not in MODES:
         raise VizlfError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     width, height = size
-    with virtual_display(size=(max(1920, width + 64), max(1200, height + 64))):
+    with virtual_display(size=(max(1920, width + 64), max(1200, height + 64)),
+                         announce=announce):
         from vizlf.app.window import MainWindow, write_png
 
         app = _application()

@@ -512,6 +512,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _on_job_done(self, name: str) -> None:
         self._end_job(f"built {name}")
+        if self.workbench is None:  # finished while the window was closing
+            return
         self.uv_view.refresh()
         self.st_view.refresh()
         self.schedule_render()
@@ -591,6 +593,7 @@ class MainWindow(QtWidgets.QMainWindow):
     # -- shutdown ------------------------------------------------------------
     def closeEvent(self, event) -> None:
         self.cancel_build(wait=True)
+        self.job = None
         for p in self.plotters.values():
             p.close()
         if self.workbench is not None:

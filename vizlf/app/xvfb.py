@@ -79,17 +79,20 @@ def stop_xvfb(proc: subprocess.Popen) -> None:
 
 
 @contextlib.contextmanager
-def virtual_display(size=(1920, 1200)):
+def virtual_display(size=(1920, 1200), announce=None):
     """Make sure ``DISPLAY`` points at an X server for the ``with`` block.
 
     Uses the existing display when there is one; otherwise starts Xvfb, sets
     ``DISPLAY`` (and ``QT_QPA_PLATFORM=xcb``) and restores both afterwards.
-    Yields the display name.
+    Yields the display name; ``announce(display)`` is called when a server
+    was started.
     """
     if have_display():
         yield os.environ["DISPLAY"]
         return
     proc, display = start_xvfb(size)
+    if announce is not None:
+        announce(display)
     saved = {k: os.environ.get(k) for k in ("DISPLAY", "QT_QPA_PLATFORM")}
     os.environ["DISPLAY"] = display
     os.environ["QT_QPA_PLATFORM"] = "xcb"

@@ -27,10 +27,14 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    import sys
+
     from vizlf.app.main import snapshot
 
     scene = load_scene_args(args)
     w, h = snapshot(scene, args.out, args.size, mode=args.mode,
-                    select_centre=not args.no_select)
+                    select_centre=not args.no_select,
+                    announce=lambda d: print(f"vizlf: no display, started Xvfb on {d}",
+                                             file=sys.stderr))
     print(f"wrote {args.out} ({w}x{h})")
     return 0

@@ -23,7 +23,7 @@ import numpy as np
 import pyvista as pv
 
 from vizlf.viz.convert import apply_camera
-from vizlf.viz.culling import frustum_lines
+from vizlf.viz.culling import frustum_lines, side_camera_for
 
 #: Colours of the fixed elements (RGB 0..1).
 UV_COLOR = (0.20, 0.45, 0.85)
@@ -228,6 +228,10 @@ class SceneView:
             pts.append(cam.position[None])
         pts = np.vstack(pts)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
+        if cam is not None:
+            # Look from beside the current camera, as the side view does.
+            apply_camera(self.plotter, side_camera_for(cam, lo, hi, cam.size),
+                         set_size=False)
         self.plotter.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
 
     def draw_planes(self) -> None:

@@ -117,12 +117,16 @@ class Workbench:
         nmax, fields = min(have, key=lambda kv: kv[0])
         return fields if nmax == n_max else [f.truncated(n_max) for f in fields]
 
-    def build_visibility(self, n_max: int, progress=None, batch_rays: int = 81 * 256):
+    #: Rays per caster call of the visibility build: small enough that the
+    #: progress callback (and so cancelling) comes often.
+    batch_rays = 81 * 256
+
+    def build_visibility(self, n_max: int, progress=None):
         """Build (and cache) the visibility fields of every parameterization.
 
         Safe to call from a worker thread; ``progress`` may raise
         :class:`BuildCancelled`.  A small ``batch_rays`` gives frequent
-        progress calls, so that cancelling is quick.
+        progress calls (see :attr:`batch_rays`), so that cancelling is quick.
         """
         from vizlf.visibility import build_visibility
 
@@ -132,7 +136,7 @@ class Workbench:
         sub = self._vis_params()
         fields = build_visibility(self.caster, self.cells, self.scene.parameterizations,
                                   nmax=n_max, sub_uv=sub[0], sub_st=sub[1],
-                                  progress=progress, batch_rays=batch_rays)
+                                  progress=progress, batch_rays=self.batch_rays)
         with self._lock:
             self._visibility[(n_max, sub)] = fields
         return fields
