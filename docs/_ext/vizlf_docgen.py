@@ -171,14 +171,14 @@ def api_reference() -> str:
 
 # -- results pages ------------------------------------------------------------
 
-def results_pages() -> list[str]:
-    """Doc names of the Markdown / reST pages in docs/ that the site's own
+def results_pages(docs: Path = DOCS) -> list[str]:
+    """Doc names of the Markdown / reST pages in ``docs`` that the site's own
     toctrees do not hold, in :data:`RESULTS_ORDER` then alphabetical order."""
     found = []
-    for path in sorted(DOCS.rglob("*")):
+    for path in sorted(docs.rglob("*")):
         if path.suffix not in (".md", ".rst") or not path.is_file():
             continue
-        rel = path.relative_to(DOCS)
+        rel = path.relative_to(docs)
         if rel.parts[0] in OWN_DIRS or rel.parts[0].startswith("."):
             continue
         stem = rel.with_suffix("").as_posix()
@@ -198,8 +198,8 @@ def results_pages() -> list[str]:
     return sorted(found, key=key)
 
 
-def results_toctree() -> str:
-    pages = results_pages()
+def results_toctree(docs: Path = DOCS) -> str:
+    pages = results_pages(docs)
     if not pages:
         return ("No results page was present when this site was built.\n")
     return (".. toctree::\n   :maxdepth: 1\n\n"
