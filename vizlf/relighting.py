@@ -662,20 +662,67 @@ def reference_render(caster, camera, illum: Illumination, lights, *,
                           "total": time.perf_counter() - t0})
 
 
-def extra_lights(lights, n: int, centre, radius: float) -> list[Light]:
-    """``n`` new lights: the given ones first, completed with white point
-    lights on a golden-angle spiral at 3 radii around ``centre`` (each of
-    intensity ``0.8 / n`` so that the total stays comparable)."""
+def extra_lights(lights, n: int, centre, radius: float, toward) -> list[Light]:
+    """``n`` new lights: the first ``n`` given ones, completed with white
+    point lights on a golden-angle spiral over the hemisphere facing
+    ``toward`` (the viewers' side), at 3 radii from ``centre``, each of
+    intensity ``0.8 / n``.  Deterministic, so benchmarks are repeatable."""
     lights = list(lights)[:n]
+    w = np.asarray(toward, float)
+    w = w / np.linalg.norm(w)
+    a = np.cross(w, [0.0, 1.0, 0.0] if abs(w[1]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(w, a)
     golden = math.pi * (3.0 - math.sqrt(5.0))
-    k = len(lights)
-    extra = []
-    for i in range(n - k):
-        y = 1.0 - 2.0 * (i + 0.5) / max(n - k, 1) * 0.8 - 0.1
-        rr = math.sqrt(max(0.0, 1.0 - y * y))
+    k = n - len(lights)
+    for i in range(k):
+        h = 0.35 + 0.55 * (i + 0.5) / k  # height over the hemisphere, 20..65 deg
+        rho = math.sqrt(1.0 - h * h)
         th = golden * i
-        dirv = np.array([rr * math.cos(th), y, abs(rr * math.sin(th)) + 0.3])
-        dirv /= np.linalg.norm(dirv)
-        extra.append(Light("point", np.full(3, 0.8 / n), np.asarray(centre) + 3.0 * radius
-                           * dirv, np.zeros(3), np.zeros(3), name=f"extra{i}"))
-    return lights + extra
+        d = h * w + rho * (math.cos(th) * a + math.sin(th) * b)
+        lights.append(Light("point", np.full(3, 0.8 / n), np.asarray(centre, float)
+                            + 3.0 * radius * d, np.zeros(3), np.zeros(3), name=f"extra{i}"))
+    return lights
+
+
+def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: float, *,
+                         band_px: int = 2) -> dict:
+    """Image-space errors of a rendered view against its ray-traced reference.
+
+    Colour errors (CIEDE2000, PSNR on the displayed sRGB values) are taken
+    over the object pixels of either image; normal and point errors over the
+    pixels that are object in both.  ``_band``/``_interior`` variants split
+    them by the reference's silhouette band (``band_px`` pixels each side).
+    Coverage mismatch counts pixels that are object in one image only.
+    """
+    from vizlf.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000, psnr,
+                               relative_point_error, silhouette_band)
+    from vizlf.shading import encode_srgb8
+
+    mine = ref.mask if res.mask is None else res.mask
+    union = mine | ref.mask
+    both = mine & ref.mask
+    band, interior = silhouette_band(ref.mask, band_px)
+    out = {}
+    de = delta_e_2000(res.image, ref.image, union)
+    out.update(deltaE_mean=de.mean, deltaE_p95=de.p95)
+    for name, m in (("band", band & union), ("interior", interior & union)):
+        out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else 0.0
+    a = encode_srgb8(res.image) / 255.0
+    b = encode_srgb8(ref.image) / 255.0
+    out["psnr"] = psnr(a, b, union)
+    if res.normal is not None:
+        ne = angular_error_deg(res.normal, ref.normal, both)
+        pe = relative_point_error(res.point, ref.point, scene_size, both)
+        out.update(normal_err_mean=ne.mean, normal_err_p95=ne.p95,
+                   point_err_mean=pe.mean, point_err_p95=pe.p95)
+        for name, m in (("band", band & both), ("interior", interior & both)):
+            out[f"normal_err_mean_{name}"] = float(ne.per_pixel[m].mean()) if m.any() else 0.0
+            out[f"point_err_mean_{name}"] = float(pe.per_pixel[m].mean()) if m.any() else 0.0
+    else:
+        out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
+                   point_err_p95=None)
+    count, frac = coverage_mismatch(mine, ref.mask)
+    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac,
+               object_pixels=int(ref.mask.sum()))
+    return out

@@ -116,9 +116,10 @@ class ShadingTerms:
         )
 
     def describe(self) -> str:
-        on = [name for name in ("global_ambient", "ambient", "diffuse", "specular",
-                                "attenuation", "spot") if getattr(self, name)]
-        return ", ".join(on) if on else "none"
+        names = ("global_ambient", "ambient", "diffuse", "specular", "attenuation", "spot")
+        on = [n for n in names if getattr(self, n)]
+        off = [n for n in names if not getattr(self, n)]
+        return (", ".join(on) or "nothing") + (f" (skipped: {', '.join(off)})" if off else "")
 
 
 def _pack_lights(lights, terms: ShadingTerms):

@@ -1,0 +1,130 @@
+"""Shared pieces of the light-field commands (``plan``, ``render --mode
+lightfield|relight``, ``bench relight``): field loading with a progress bar,
+light sets, relighting options."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def add_relight_options(p, *, method_default="A1.2") -> None:
+    p.add_argument("--method", default=method_default, metavar="M",
+                   help="relight: A0, A1.1, A1.2, A1.3, A2.1, A2.2, A2.3 "
+                        "(default %(default)s)")
+    p.add_argument("--channel", default="color", metavar="C",
+                   help="lightfield/relight: color, kd, depth, coverage, normal_x|y|z, "
+                        "point_x|y|z (default %(default)s)")
+    p.add_argument("--n-lights", type=int, default=None, metavar="N",
+                   help="relight: number of new lights (the scene's, completed with "
+                        "generated ones; default: the scene's)")
+    p.add_argument("--depth-threshold", type=float, default=None, metavar="REL",
+                   help="relight: reject neighbours whose depth differs by more than REL "
+                        "times the scene diagonal")
+    p.add_argument("--after-lighting", action="store_true",
+                   help="relight: interpolate colours after lighting")
+    p.add_argument("--highlights-only", action="store_true",
+                   help="relight: no diffuse term for the new lights")
+    p.add_argument("--lf-field", default=None, metavar="PATH",
+                   help="light field file (default: in the vizlf cache)")
+    p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
+
+
+def load_lightfield(scene, methods=None, *, path=None, rebuild=False):
+    """The scene's light field for ``methods`` (the scene's own by default),
+    built with a progress bar when needed."""
+    from vizlf.cli._common import progress
+    from vizlf.lightfield import plan_from_scene, scene_lightfield
+
+    plan = plan_from_scene(scene, methods)
+    with progress(f"{scene.name}: light field", "samples") as cb:
+        lf, report, built = scene_lightfield(scene, plan, path=path, rebuild=rebuild,
+                                             progress=cb)
+    return lf, plan, report, built
+
+
+def lights_for(scene, n=None):
+    """The scene's new lights, or ``n`` of them completed with generated ones."""
+    from vizlf.lightfield import scene_bounds
+    from vizlf.relighting import extra_lights
+
+    new = scene.new_lights()
+    if n is None:
+        return new
+    lo, hi = scene_bounds(scene)
+    toward = scene.parameterizations[0].uv.normal
+    return extra_lights(new, int(n), 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo)),
+                        toward)
+
+
+def options_of(args, scene):
+    from vizlf.lightfield import scene_size
+    from vizlf.relighting import RelightOptions
+
+    thr = None if args.depth_threshold is None else args.depth_threshold * scene_size(scene)
+    return RelightOptions(thr, bool(args.after_lighting), bool(args.highlights_only))
+
+
+def render_lightfield(job):
+    """``render --mode lightfield``: a stored channel, no relighting."""
+    return _render(job, relight=False)
+
+
+def render_relight(job):
+    """``render --mode relight``: a relit view and its errors against the
+    ray-traced reference."""
+    return _render(job, relight=True)
+
+
+def _render(job, *, relight: bool):
+    import time
+
+    from vizlf.cli.cmd_render import RenderOutput
+    from vizlf.lightfield import channel_image, display_image, scene_bounds, scene_size, view_of
+    from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
+                                  reference_render)
+    from vizlf.relighting import relight as run_method
+
+    args, scene, camera = job.args, job.scene, job.camera
+    method = args.method if relight else "A0"
+    filt = args.filter or "none"
+    methods = None if not relight else sorted({method, *plan_methods(scene)})
+    lf, plan, report, built = load_lightfield(scene, methods, path=args.lf_field,
+                                              rebuild=args.rebuild)
+    bounds = scene_bounds(scene)
+    stats = {"method": method, "filter": filt, "channel": args.channel,
+             "field_built": built, "field_mb": report.stored_bytes / 1e6,
+             "field_ratio": report.ratio}
+    view = view_of(lf.twoplane, camera)
+    if not relight:
+        t0 = time.perf_counter()
+        img = channel_image(lf, view, args.channel, filt, bounds)
+        stats["ms_total"] = 1e3 * (time.perf_counter() - t0)
+        return RenderOutput(img, stats)
+    illum = Illumination.from_scene(scene)
+    lights = lights_for(scene, args.n_lights)
+    opts = options_of(args, scene)
+    run_method(method, lf, view, lights, illum, filter=filt, options=opts)  # warm-up
+    res = run_method(method, lf, camera, lights, illum, filter=filt, options=opts)
+    L, _ = reference_lights(method, illum, lights)
+    ref = reference_render(job.caster, camera, illum, L, view=view)
+    stats.update({f"ms_{k}": 1e3 * v for k, v in res.timings.items()})
+    stats["ms_reference"] = 1e3 * ref.timings["total"]
+    stats["lights"] = len(lights)
+    stats.update({k: v for k, v in compare_to_reference(res, ref, scene_size(scene)).items()
+                  if v is not None})
+    ch = args.channel
+    m = res.mask.reshape(-1)[view.sel]
+    if ch == "color":
+        values = res.image.reshape(-1, 3)[view.sel]
+        img = display_image("color", values, np.ones(len(values), bool), view, lf.background)
+    elif ch.startswith(("normal_", "point_")):
+        src = res.normal if ch.startswith("normal_") else res.point
+        img = display_image(ch, src.reshape(-1, 3)[view.sel], m, view, lf.background, bounds)
+    else:
+        img = channel_image(lf, view, ch, filt, bounds)
+    return RenderOutput(img, stats)
+
+
+def plan_methods(scene):
+    lf = scene.fields.get("lightfield") or {}
+    return list(lf.get("methods", ["A0"]))
