@@ -128,7 +128,18 @@ def _trace(job: RenderJob) -> RenderOutput:
     return _geometry(job, lookup)
 
 
-MODES = {"full": _full, "culled": _culled, "trace": _trace}
+def _lightfield(job: RenderJob) -> RenderOutput:
+    from vizlf.cli._relight import render_lightfield
+    return render_lightfield(job)
+
+
+def _relight(job: RenderJob) -> RenderOutput:
+    from vizlf.cli._relight import render_relight
+    return render_relight(job)
+
+
+MODES = {"full": _full, "culled": _culled, "trace": _trace, "lightfield": _lightfield,
+         "relight": _relight}
 
 
 def register(subparsers) -> None:
@@ -147,6 +158,8 @@ def register(subparsers) -> None:
                    help="culled: cells per sample used (default: the scene's)")
     p.add_argument("--field", default=None, metavar="PATH",
                    help="visibility field file (default: in the vizlf cache)")
+    from vizlf.cli._relight import add_relight_options
+    add_relight_options(p)
     where = p.add_mutually_exclusive_group()
     where.add_argument("--frame", type=int, default=None, metavar="K",
                        help="frame K (from 0) of the camera path (default 0)")
