@@ -230,3 +230,52 @@ def test_bench_command_needs_qualifying_frames(tiny, capsys):
     assert main(args) == 2
     assert "use --all-frames" in capsys.readouterr().err
     assert main(args + ["--all-frames", "--frames", "1"]) == 0
+
+
+@pytest.mark.parametrize("flag, match", [
+    (["--temporal", "0"], "--temporal: expected a positive number of frames, got 0"),
+    (["--repeats", "0"], "--repeats: expected a positive number, got 0"),
+    (["--frames", "0"], "--frames: expected a positive number, got 0"),
+])
+def test_bench_command_rejects_bad_counts(tiny, capsys, flag, match):
+    assert main(["bench", "visibility", str(tiny)] + flag) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_bench_temporal_keeps_more_cells(tiny, tmp_path):
+    rows = {}
+    for n in (1, 3):
+        js = tmp_path / f"t{n}.json"
+        assert main(["bench", "visibility", str(tiny), "--temporal", str(n), "--repeats",
+                     "2", "--filters", "none", "--json", str(js)]) == 0
+        rows[n] = json.loads(js.read_text())["rows"]
+    for a, b in zip(rows[1][1:], rows[3][1:]):
+        assert b["temporal"] == 3
+        # The union of the last 3 frames holds each frame's own cells.
+        assert all(x <= y for x, y in zip(a["per_frame"]["cells"], b["per_frame"]["cells"]))
+        assert b["holes_pct"] <= a["holes_pct"]
+
+
+def test_render_command_bad_camera_files(tiny, tmp_path, capsys):
+    out = tmp_path / "c.png"
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    assert main(["render", str(tiny), "--camera", str(bad), "--out", str(out)]) == 2
+    assert "not a JSON camera file" in capsys.readouterr().err
+    bad.write_text("[1, 2]")
+    assert main(["render", str(tiny), "--camera", str(bad), "--out", str(out)]) == 2
+    assert "expected a JSON object" in capsys.readouterr().err
+
+
+def test_render_side_view_needs_a_geometry_mode(tiny, tmp_path, capsys, monkeypatch):
+    from vizlf.cli import cmd_render
+
+    def flat(job):
+        return cmd_render.RenderOutput(np.zeros((48, 64, 3), np.uint8), {})
+    # Modes are looked up at parse time: register the stand-in before main().
+    monkeypatch.setitem(cmd_render.MODES, "flat", flat)
+    out = tmp_path / "f.png"
+    assert main(["render", str(tiny), "--mode", "flat", "--out", str(out)]) == 0
+    assert main(["render", str(tiny), "--mode", "flat", "--out", str(out),
+                 "--side-out", str(tmp_path / "s.png")]) == 2
+    assert "only for geometry modes, not flat" in capsys.readouterr().err

@@ -59,6 +59,8 @@ def register(subparsers) -> None:
                    help="keep the marks of the last N frames (default 1)")
     p.add_argument("--trace-ratios", type=_int_list, default=None, metavar="R,..",
                    help="ratios of the visibility-tracing baseline (default: --ratio)")
+    p.add_argument("--repeats", type=int, default=1, metavar="K",
+                   help="time every stage K times per frame, keep the median (default 1)")
     p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
                    help="image size (default: the camera path's)")
     p.add_argument("--all-frames", action="store_true",
@@ -99,6 +101,8 @@ def run(args) -> int:
     ratio = args.ratio or int(cfg["ratio"])
     nmaxes = args.nmax or [int(cfg["nmax"])]
     trace_ratios = args.trace_ratios or [ratio]
+    if args.repeats < 1:
+        raise VizlfError(f"--repeats: expected a positive number, got {args.repeats}")
     if args.temporal < 1:
         raise VizlfError(f"--temporal: expected a positive number of frames, "
                          f"got {args.temporal}")
@@ -119,7 +123,8 @@ def run(args) -> int:
           f"compression {sf.report.ratio:.1f}:1")
     result = measure(scene, cells, caster, sf.fields, [cameras[i] for i in frames],
                      filters=filters, ratio=ratio, nmaxes=nmaxes, temporal=args.temporal,
-                     trace_ratios=trace_ratios)
+                     trace_ratios=trace_ratios, repeats=args.repeats)
+    result["repeats"] = args.repeats
     result["frames"] = len(frames)
     result["frame_indices"] = frames
     result["path_frames"] = len(cameras)
@@ -142,8 +147,10 @@ def run(args) -> int:
 
 
 def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, temporal,
-            trace_ratios) -> dict:
-    """Run every method on every camera; returns the JSON-able results."""
+            trace_ratios, repeats: int = 1) -> dict:
+    """Run every method on every camera; returns the JSON-able results.
+
+    Each frame's stage times are medians over ``repeats`` runs."""
     from vizlf import visibility as V
     from vizlf.metrics import hole_pixels, set_metrics
     from vizlf.viz.culling import CulledRenderer
@@ -151,26 +158,13 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
     n_cells, nonempty = cells.n_cells, cells.n_nonempty
     colors = [o.material.color for o in scene.objects]
     size = cameras[0].size
-    exact = []
     with CulledRenderer(scene.meshes, cells, size, colors=colors,
                         background=tuple(scene.background)) as renderer:
         # Warm-up: shader compilation, the compiled lookup, Embree's first call.
         renderer.frame(cameras[0])
+        renderer.frame(cameras[0], cells.nonempty_mask)
         V.mark_field(fields, cameras[0], n_cells, ratio=ratio, filter="uvst")
         V.trace_marks(caster, cells, cameras[0], ratio=max(trace_ratios))
-
-        brute = _Row("brute", None, None, None, None)
-        coverage = []
-        with progress("brute force and exact reference", "frames") as cb:
-            for i, cam in enumerate(cameras):
-                ib = V.item_buffer(caster, cells, cam)
-                visible = ib.visible_cells(n_cells)
-                exact.append((ib, visible))
-                fm = V.mark_field(fields, cam, n_cells, ratio=ratio)
-                coverage.append(fm.covered / fm.rays)
-                fr = renderer.frame(cam)
-                brute.add(cells.nonempty_mask, fr, 0.0, ib, visible)
-                cb(i + 1, len(cameras))
 
         def field_method(filt, nmax):
             return lambda cam: V.mark_field(fields, cam, n_cells, ratio=ratio, filter=filt,
@@ -179,22 +173,35 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
         def trace_method(r):
             return lambda cam: V.trace_marks(caster, cells, cam, ratio=r).marks
 
+        brute = _Row("brute", None, None, None, None)
         methods = [(_Row("field", f, ratio, k, temporal), field_method(f, k))
                    for k in nmaxes for f in filters]
         methods += [(_Row("trace", None, r, None, temporal), trace_method(r))
                     for r in trace_ratios]
-        with progress("methods", "frames") as cb:
-            done = 0
-            for row, lookup in methods:
-                ring = V.MarkRing(n_cells, temporal)
-                for cam, (ib, visible) in zip(cameras, exact):
+        rings = [V.MarkRing(n_cells, temporal) for _ in methods]
+        coverage = []
+        # Frame by frame, every method in turn: load changes on a shared
+        # machine then hit all methods alike.
+        with progress("frames", "frames") as cb:
+            for i, cam in enumerate(cameras):
+                ib = V.item_buffer(caster, cells, cam)
+                visible = ib.visible_cells(n_cells)
+                fm = V.mark_field(fields, cam, n_cells, ratio=ratio)
+                coverage.append(fm.covered / fm.rays)
+                brute.add(cells.nonempty_mask, _frame(renderer, cam, None, repeats), 0.0,
+                          ib, visible)
+                for (row, lookup), ring in zip(methods, rings):
+                    times = []
+                    for _ in range(repeats):
+                        t0 = time.perf_counter()
+                        frame_marks = lookup(cam)
+                        times.append(time.perf_counter() - t0)
                     t0 = time.perf_counter()
-                    marks = ring.push(lookup(cam))
-                    ms_lookup = 1e3 * (time.perf_counter() - t0)
-                    fr = renderer.frame(cam, marks)
-                    row.add(marks, fr, ms_lookup, ib, visible)
-                    done += 1
-                    cb(done, len(methods) * len(cameras))
+                    marks = ring.push(frame_marks)
+                    ms_lookup = 1e3 * (float(np.median(times)) + time.perf_counter() - t0)
+                    row.add(marks, _frame(renderer, cam, marks, repeats), ms_lookup, ib,
+                            visible)
+                cb(i + 1, len(cameras))
     brute_ms = float(np.median(brute.ms_total))
     rows = [brute.summary(nonempty, brute_ms, hole_pixels, set_metrics)]
     rows += [row.summary(nonempty, brute_ms, hole_pixels, set_metrics) for row, _ in methods]
@@ -202,6 +209,14 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
             "cells_total": int(n_cells), "cells_nonempty": int(nonempty),
             "parameterizations": [list(f.parameterization.shape) for f in fields],
             "coverage": [float(c) for c in coverage], "rows": rows}
+
+
+def _frame(renderer, camera, marks, repeats: int):
+    """Render ``repeats`` times; the per-stage medians, the last image."""
+    runs = [renderer.frame(camera, marks) for _ in range(repeats)]
+    return type(runs[-1])(runs[-1].image, runs[-1].triangles,
+                          float(np.median([r.ms_list for r in runs])),
+                          float(np.median([r.ms_render for r in runs])))
 
 
 class _Row:
@@ -264,7 +279,8 @@ def format_table(result: dict) -> str:
                 f"{r['ms_list']:.1f}", f"{r['ms_render']:.1f}", f"{r['ms_total']:.1f}",
                 f"{r['time_pct']:.1f}%")
         lines.append("  ".join(f"{str(v):>9}" for v in vals))
-    lines.append("counts: means over frames; times: medians over frames")
+    lines.append(f"counts: means over frames; times: medians over frames (each the "
+                 f"median of {result.get('repeats', 1)} runs)")
     return "\n".join(lines)
 
 
@@ -285,7 +301,7 @@ def plot(result: dict, path) -> None:
     from vizlf._io import atomic_path
 
     x = result["frame_indices"]
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.5))
+    fig, axes = plt.subplots(1, 3, figsize=(18, 4.8))
     for r in result["rows"]:
         style = "k-" if r["method"] == "brute" else ("--" if r["method"] == "trace" else "-")
         pf = r["per_frame"]
@@ -299,10 +315,11 @@ def plot(result: dict, path) -> None:
     axes[1].set(title="ms per frame (total)", xlabel="camera path frame", ylabel="ms")
     axes[2].set(title="hole pixels", xlabel="camera path frame", ylabel="% object pixels")
     axes[1].set_ylim(bottom=0)
-    axes[0].legend(fontsize=7, ncol=2)
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="center right", fontsize=8)
     fig.suptitle(f"{result['scene']}: {result['triangles']:,} triangles, "
                  f"{result['size'][0]}x{result['size'][1]}")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
     plt.close(fig)

@@ -71,6 +71,12 @@ class FrameResult:
 class CulledRenderer:
     """Off-screen z-buffer renderer of a scene's objects.
 
+    Each object has two actors in the same renderer, sharing its vertex and
+    normal arrays: a *brute-force* actor whose polydata always holds every
+    triangle (VTK keeps its buffers from frame to frame, the fair baseline),
+    and a *culled* actor whose triangle list is swapped every frame.  Only
+    one of the two sets is visible at a time.
+
     Parameters
     ----------
     meshes : sequence of vizlf.mesh.Mesh (vertices, faces, vertex_normals).
@@ -87,34 +93,37 @@ class CulledRenderer:
         self.plotter = pv.Plotter(off_screen=True, window_size=list(self.size))
         self.plotter.disable_anti_aliasing()
         self.plotter.set_background(background)
-        self.polydata: list[vtkPolyData] = []
-        self._all = []
+        self.polydata: list[vtkPolyData] = []  # the culled actors' inputs
+        self._brute_actors, self._culled_actors = [], []
         for k, mesh in enumerate(self.meshes):
-            pd = vtkPolyData()
             pts = vtkPoints()
             pts.SetData(numpy_support.numpy_to_vtk(
                 np.ascontiguousarray(mesh.vertices, dtype=np.float64), deep=True))
-            pd.SetPoints(pts)
             normals = numpy_support.numpy_to_vtk(
                 np.ascontiguousarray(mesh.vertex_normals, dtype=np.float64), deep=True)
             normals.SetName("Normals")
-            pd.GetPointData().SetNormals(normals)
-            self._all.append(_triangle_cells(mesh.faces))
-            pd.SetPolys(self._all[k])
-            mapper = vtkPolyDataMapper()
-            mapper.SetInputData(pd)
-            mapper.ScalarVisibilityOff()
-            actor = vtkActor()
-            actor.SetMapper(mapper)
             color = colors[k] if colors is not None else PALETTE[k % len(PALETTE)]
-            actor.GetProperty().SetColor(*[float(c) for c in color])
-            actor.GetProperty().SetInterpolationToGouraud()
-            self.plotter.add_actor(actor, reset_camera=False, name=f"object{k}")
+            for kind, actors, cells in (
+                    ("brute", self._brute_actors, _triangle_cells(mesh.faces)),
+                    ("culled", self._culled_actors, vtkCellArray())):
+                pd = vtkPolyData()
+                pd.SetPoints(pts)
+                pd.GetPointData().SetNormals(normals)
+                pd.SetPolys(cells)
+                mapper = vtkPolyDataMapper()
+                mapper.SetInputData(pd)
+                mapper.ScalarVisibilityOff()
+                actor = vtkActor()
+                actor.SetMapper(mapper)
+                actor.GetProperty().SetColor(*[float(c) for c in color])
+                actor.GetProperty().SetInterpolationToGouraud()
+                self.plotter.add_actor(actor, reset_camera=False, name=f"{kind}{k}")
+                actors.append(actor)
             self.polydata.append(pd)
         # pyvista reads images only from a plotter that has been shown once.
         self.plotter.show(auto_close=False)
         self._flags = np.zeros(int(scene_cells.tri_base[-1]), dtype=bool)
-        self._showing_all = True
+        self._show(brute=True)
         self._frustum_name = "main-camera-frustum"
 
     def close(self) -> None:
@@ -130,9 +139,16 @@ class CulledRenderer:
     def n_triangles(self) -> int:
         return int(sum(len(m.faces) for m in self.meshes))
 
+    def _show(self, brute: bool) -> None:
+        for a in self._brute_actors:
+            a.SetVisibility(brute)
+        for a in self._culled_actors:
+            a.SetVisibility(not brute)
+        self._brute = brute
+
     def drawn_faces(self) -> list[np.ndarray]:
-        """Per object, the (n, 3) vertex indices of the triangles in its
-        current vtkCellArray, read back from VTK."""
+        """Per object, the (n, 3) vertex indices of the triangles in the
+        culled actor's current vtkCellArray, read back from VTK."""
         return [numpy_support.vtk_to_numpy(pd.GetPolys().GetConnectivityArray())
                 .reshape(-1, 3).astype(np.int64) for pd in self.polydata]
 
@@ -152,16 +168,11 @@ class CulledRenderer:
         return out
 
     def set_triangles(self, per_object) -> int:
-        """Swap in the given triangles (None = all); returns how many are drawn."""
+        """Draw the given triangles (per object ids) with the culled actors,
+        or everything with the brute-force actors (None); returns how many
+        triangles are drawn."""
         if per_object is None:
-            if not self._showing_all:
-                for pd, cells in zip(self.polydata, self._all):
-                    # VTK decides to rebuild index buffers from the cell
-                    # array's own time stamp, older than the last build.
-                    cells.Modified()
-                    pd.SetPolys(cells)
-                    pd.Modified()
-                self._showing_all = True
+            self._show(brute=True)
             return self.n_triangles
         total = 0
         for pd, mesh, tris in zip(self.polydata, self.meshes, per_object):
@@ -169,7 +180,7 @@ class CulledRenderer:
             pd.SetPolys(_triangle_cells(np.asarray(mesh.faces)[tris]))
             pd.Modified()
             total += len(tris)
-        self._showing_all = False
+        self._show(brute=False)
         return total
 
     def render(self, camera) -> np.ndarray:
