@@ -676,13 +676,18 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     key = hashlib.sha256((scene_hash + json.dumps(plan.params(), sort_keys=True)
                           ).encode()).hexdigest()[:32]
 
+    seconds = {"build": 0.0}
+
     def build():
         lf = build_lightfield(plan, meshes, progress=progress)
+        seconds["build"] = lf.build_seconds
         return lf.channels, lf.params
 
     arrays, params, report, built = load_or_build(path, kind="lightfield", scene_hash=key,
                                                   build=build, rebuild=rebuild)
-    return LightField(twoplane_from_dict(params["twoplane"]), arrays, params), report, built
+    lf = LightField(twoplane_from_dict(params["twoplane"]), arrays, params)
+    lf.build_seconds = seconds["build"]
+    return lf, report, built
 
 
 # --------------------------------------------------------------------------

@@ -1,0 +1,212 @@
+"""``vizlf bench relight SCENE``: relighting error and speed against ray tracing.
+
+For every frame of the scene's camera path (or ``--frames`` of them, evenly
+spaced), every method, filter, light count and option set: render the view
+from the light field, ray-trace the same view through Embree with the same
+lights, materials and shading function, and compare.  Times are medians
+over frames (after one warm-up render per configuration); errors are means
+over frames.  The reference time includes the same ray generation as the
+light-field render (its ``ms_rays`` stage).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+from vizlf._io import atomic_write_json
+from vizlf._validation import VizlfError
+from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
+
+STAGES = ("rays", "resample", "intersection", "normal", "shading")
+ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
+          "point_err_mean", "point_err_p95", "deltaE_mean_band", "deltaE_mean_interior",
+          "normal_err_mean_band", "normal_err_mean_interior", "point_err_mean_band",
+          "point_err_mean_interior", "coverage_mismatch_frac")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "relight", help="relighting methods: error and ms per frame vs ray tracing",
+        description=__doc__.split("\n\n", 1)[1])
+    add_scene_argument(p)
+    p.add_argument("--methods", default=None, metavar="M1,M2",
+                   help="methods (default: the scene's fields.lightfield.methods)")
+    p.add_argument("--filters", default="none,uvst", metavar="F1,F2",
+                   help="resampling filters (default %(default)s)")
+    p.add_argument("--lights", default=None, metavar="N1,N2",
+                   help="numbers of new lights (default: the scene's count); the scene's "
+                        "lights are completed with generated ones")
+    p.add_argument("--options", default="-", metavar="O1,O2",
+                   help="option sets: '-' (none), 'thr=REL' (depth threshold, times the "
+                        "scene diagonal), 'after' (interpolate after lighting), "
+                        "'highlights'; combine with '+', e.g. -,thr=0.02+after")
+    p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
+                   help="image size (default: the camera path's)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="use N evenly spaced frames of the camera path (default: all)")
+    p.add_argument("--json", default=None, metavar="FILE", help="write the rows as JSON")
+    p.add_argument("--lf-field", default=None, metavar="PATH",
+                   help="light field file (default: in the vizlf cache)")
+    p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
+    p.set_defaults(func=run)
+
+
+def _list(text, name, convert=str):
+    items = [t.strip() for t in str(text).split(",") if t.strip()]
+    if not items:
+        raise VizlfError(f"--{name}: expected a comma-separated list, got {text!r}")
+    try:
+        return [convert(t) for t in items]
+    except ValueError:
+        raise VizlfError(f"--{name}: cannot read {text!r}") from None
+
+
+def parse_options(text: str, scene_size: float):
+    """``'-'``, ``'thr=0.02+after'``... -> (label, RelightOptions)."""
+    from vizlf.relighting import RelightOptions
+
+    out = []
+    for item in _list(text, "options"):
+        thr, after, hl = None, False, False
+        for part in item.split("+"):
+            if part == "-":
+                continue
+            if part.startswith("thr="):
+                try:
+                    thr = float(part[4:]) * scene_size
+                except ValueError:
+                    raise VizlfError(f"--options: bad threshold in {item!r}") from None
+                if not thr > 0:
+                    raise VizlfError(f"--options: threshold must be positive in {item!r}")
+            elif part == "after":
+                after = True
+            elif part == "highlights":
+                hl = True
+            else:
+                raise VizlfError(f"--options: unknown option {part!r} (expected -, thr=REL, "
+                                 f"after, highlights)")
+        out.append((item, RelightOptions(thr, after, hl)))
+    return out
+
+
+def run(args) -> int:
+    from vizlf.cli._relight import lights_for, load_lightfield
+    from vizlf.lightfield import METHODS, check_filter, scene_size, view_of
+    from vizlf.raycast import RayCaster
+    from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
+                                  reference_render, relight)
+
+    scene = load_scene_args(args)
+    methods = _list(args.methods, "methods") if args.methods else \
+        list(scene.fields.get("lightfield", {}).get("methods", ["A0"]))
+    for m in methods:
+        if m not in METHODS:
+            raise VizlfError(f"--methods: unknown method {m!r}, expected {', '.join(METHODS)}")
+    filters = _list(args.filters, "filters")
+    for f in filters:
+        check_filter(f)
+    counts = _list(args.lights, "lights", int) if args.lights else [len(scene.new_lights())]
+    if any(n < 0 for n in counts):
+        raise VizlfError("--lights: expected non-negative integers")
+    size = scene_size(scene)
+    option_sets = parse_options(args.options, size)
+    cams = scene.cameras()
+    if args.frames is not None:
+        if args.frames < 1:
+            raise VizlfError("--frames: expected a positive integer")
+        pick = np.unique(np.linspace(0, len(cams) - 1, min(args.frames, len(cams)))
+                         .round().astype(int))
+        cams = [cams[i] for i in pick]
+    if args.size is not None:
+        cams = [c.with_size(args.size) for c in cams]
+
+    field_methods = sorted(set(methods) | set(scene.fields.get("lightfield", {})
+                                              .get("methods", [])))
+    t0 = time.perf_counter()
+    lf, plan, report, built = load_lightfield(scene, field_methods, path=args.lf_field,
+                                              rebuild=args.rebuild)
+    load_s = time.perf_counter() - t0
+    illum = Illumination.from_scene(scene)
+    caster = RayCaster(scene.meshes)
+    views = [view_of(lf.twoplane, c) for c in cams]
+    refs = {}
+
+    def reference(k, lights, key):
+        if (k, key) not in refs:
+            ref = reference_render(caster, cams[k], illum, lights, view=views[k])
+            refs[k, key] = (ref, 1e3 * (ref.timings["total"] + views[k].seconds))
+        return refs[k, key]
+
+    # Warm the reference path (Embree scene, compiled shading) before timing.
+    reference_render(caster, cams[0], illum, illum.capture_lights, view=views[0])
+    rows = []
+    for method in methods:
+        for filt in filters:
+            for n in ([0] if method == "A0" else counts):
+                lights = lights_for(scene, n) if method != "A0" else []
+                L, _ = reference_lights(method, illum, lights)
+                key = tuple(id(x) for x in L)
+                for label, opts in (option_sets[:1] if method == "A0" else option_sets):
+                    relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
+                    per = []
+                    for k, cam in enumerate(cams):
+                        res = relight(method, lf, cam, lights, illum, filter=filt,
+                                      options=opts)
+                        ref, ms_ref = reference(k, L, key)
+                        err = compare_to_reference(res, ref, size)
+                        per.append((res.timings, ms_ref, err))
+                    rows.append(_row(method, filt, n, label, per))
+    _print(scene, lf, plan, report, built, load_s, cams, rows)
+    if args.json:
+        atomic_write_json(args.json, {
+            "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),
+            "field": {"channels": list(plan.channels), "shape": list(plan.shape),
+                      "raw_mb": report.raw_bytes / 1e6, "stored_mb": report.stored_bytes / 1e6,
+                      "ratio": report.ratio, "built": built,
+                      "build_s": lf.build_seconds if built else None},
+            "rows": rows})
+    return 0
+
+
+def _row(method, filt, n, label, per) -> dict:
+    med = statistics.median
+    row = {"method": method, "filter": filt, "lights": n, "options": label}
+    for name in ERRORS:
+        vals = [e[name] for _, _, e in per if e.get(name) is not None]
+        row[name] = float(np.mean(vals)) if vals else None
+    row["ms_total"] = med(1e3 * t["total"] for t, _, _ in per)
+    row["ms_reference"] = med(ms for _, ms, _ in per)
+    for s in STAGES:
+        row[f"ms_{s}"] = med(1e3 * t.get(s, 0.0) for t, _, _ in per)
+    row["speedup"] = row["ms_reference"] / max(row["ms_total"], 1e-9)
+    row["frames"] = len(per)
+    return row
+
+
+def _fmt(v, spec):
+    return format(v, spec) if v is not None else "-"
+
+
+def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
+    w, h = cams[0].size
+    what = f"built in {lf.build_seconds:.1f} s" if built else f"reused ({load_s:.2f} s)"
+    print(f"scene {scene.name}: light field {'x'.join(map(str, plan.shape))}, channels "
+          f"{', '.join(plan.channels)}; {what}; {report.raw_bytes / 1e6:.3f} MB raw -> "
+          f"{report.stored_bytes / 1e6:.3f} MB stored ({report.ratio:.1f}:1)")
+    print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means")
+    head = (f"{'method':<6} {'filter':<5} {'L':>2} {'options':<12} {'dE':>6} {'dE95':>6} "
+            f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} "
+            f"{'ms':>7} {'ref ms':>7} {'x ref':>6}  rays/resample/isect/normal/shade ms")
+    print(head)
+    for r in rows:
+        pe = None if r["point_err_mean"] is None else 100 * r["point_err_mean"]
+        stages = "/".join(f"{r[f'ms_{s}']:.1f}" for s in STAGES)
+        print(f"{r['method']:<6} {r['filter']:<5} {r['lights']:>2} {r['options']:<12} "
+              f"{_fmt(r['deltaE_mean'], '6.2f')} {_fmt(r['deltaE_p95'], '6.2f')} "
+              f"{_fmt(r['psnr'], '6.2f')} {_fmt(r['normal_err_mean'], '6.2f')} "
+              f"{_fmt(r['normal_err_p95'], '6.2f')} {_fmt(pe, '7.3f')} "
+              f"{100 * r['coverage_mismatch_frac']:6.2f} {r['ms_total']:7.1f} "
+              f"{r['ms_reference']:7.1f} {r['speedup']:6.2f}  {stages}")
