@@ -69,6 +69,9 @@ exact = [item_buffer(caster, cells, c).cell for c in cameras]
 # object pixels whose visible cell was not marked; the frame time is
 # marking + triangle list + z-buffer render, against drawing everything
 # (the dashed line: the culled frame only pays when it is below it).
+# This scene is small, so a frame is mostly fixed cost and the times are
+# close and noisy; the holes are not.  Culling pays on scenes with many
+# hidden triangles — the results pages measure it on the thesis's scenes.
 
 renderer = CulledRenderer(base.meshes, cells, SIZE)
 brute_ms = float(np.mean([median_ms(lambda: renderer.frame(c))[0] for c in cameras]))
@@ -97,7 +100,7 @@ for st in ST_VIS:
                          float(np.mean(pct))))
 renderer.close()
 
-print(f"brute force: {brute_ms:.1f} ms per frame")
+print(f"brute force: {base.n_triangles} triangles, {brute_ms:.1f} ms per frame")
 print(f"{'st':>4s} {'filter':>6s} {'build s':>8s} {'frame ms':>9s} {'cells %':>8s} "
       f"{'holes %':>8s}")
 for st, filt, b, ms, h, pc in vis_rows:
