@@ -20,14 +20,19 @@ id, padding last.  ``counts`` : same shape, uint16 hits per cell (0 = empty).
 
 from __future__ import annotations
 
+import hashlib
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numba
 import numpy as np
 
-from vizlf._validation import MemoryLimitError, VizlfError
+from vizlf import store
+from vizlf._validation import FieldFileError, MemoryLimitError, VizlfError
+from vizlf.mesh import cache_dir
 from vizlf.twoplane import PARALLEL_EPS, TwoPlane, intersect_plane
 
 FILTERS = ("none", "uv", "st", "uvst")
@@ -537,27 +542,18 @@ def field_params(fields: Sequence[VisibilityField]) -> dict:
                                   for f in fields]}
 
 
-def save_visibility(path, fields: Sequence[VisibilityField], scene_hash: str):
-    """Save fields with :func:`vizlf.store.save_field`; returns its report."""
-    from vizlf import store
+def field_arrays(fields: Sequence[VisibilityField]) -> dict[str, np.ndarray]:
+    """The arrays stored for a set of fields: ``cells_<i>``, ``counts_<i>``."""
     arrays = {}
     for i, f in enumerate(fields):
         arrays[f"cells_{i}"] = f.cells
         arrays[f"counts_{i}"] = f.counts
-    return store.save_field(path, arrays, kind=KIND, params=field_params(fields),
-                            scene_hash=scene_hash)
+    return arrays
 
 
-def load_visibility(path, parameterizations: Sequence[TwoPlane], scene_hash: str
-                    ) -> list[VisibilityField]:
-    """Load fields saved by :func:`save_visibility` for these parameterizations.
-
-    Raises FieldFileError if the file is missing, corrupted, stale (another
-    scene hash) or does not match the parameterizations.
-    """
-    from vizlf import store
-    from vizlf._validation import FieldFileError
-    arrays, params, _ = store.load_field(path, kind=KIND, scene_hash=scene_hash)
+def fields_from_arrays(path, arrays: dict, params: dict,
+                       parameterizations: Sequence[TwoPlane]) -> list[VisibilityField]:
+    """Rebuild fields from stored arrays, checking they fit the parameterizations."""
     stored = params.get("parameterizations", [])
     if len(stored) != len(parameterizations):
         raise FieldFileError(f"{path}: holds {len(stored)} parameterizations, the scene "
@@ -567,7 +563,7 @@ def load_visibility(path, parameterizations: Sequence[TwoPlane], scene_hash: str
         cells, counts = arrays.get(f"cells_{i}"), arrays.get(f"counts_{i}")
         if cells is None or counts is None:
             raise FieldFileError(f"{path}: missing the arrays of parameterization {i}")
-        if (cells.shape[:4] != p.shape or cells.shape != counts.shape
+        if (cells.ndim != 5 or cells.shape[:4] != p.shape or cells.shape != counts.shape
                 or cells.dtype != np.int32 or counts.dtype != np.uint16):
             raise FieldFileError(f"{path}: arrays of parameterization {i} have shape "
                                  f"{cells.shape} {cells.dtype}, expected {p.shape} + "
@@ -575,6 +571,23 @@ def load_visibility(path, parameterizations: Sequence[TwoPlane], scene_hash: str
         fields.append(VisibilityField(p, cells, counts, int(params["sub_uv"]),
                                       int(params["sub_st"])))
     return fields
+
+
+def save_visibility(path, fields: Sequence[VisibilityField], scene_hash: str):
+    """Save fields with :func:`vizlf.store.save_field`; returns its report."""
+    return store.save_field(path, field_arrays(fields), kind=KIND,
+                            params=field_params(fields), scene_hash=scene_hash)
+
+
+def load_visibility(path, parameterizations: Sequence[TwoPlane], scene_hash: str
+                    ) -> list[VisibilityField]:
+    """Load fields saved by :func:`save_visibility` for these parameterizations.
+
+    Raises FieldFileError if the file is missing, corrupted, stale (another
+    scene hash) or does not match the parameterizations.
+    """
+    arrays, params, _ = store.load_field(path, kind=KIND, scene_hash=scene_hash)
+    return fields_from_arrays(path, arrays, params, parameterizations)
 
 
 # --------------------------------------------------------------------------
@@ -589,15 +602,13 @@ def scene_settings(scene) -> dict:
     return {**DEFAULTS, **dict(scene.fields.get("visibility", {}))}
 
 
-def default_field_path(scene):
+def default_field_path(scene) -> Path:
     """``<vizlf cache>/fields/<scene name>-visibility.zarr``."""
-    from vizlf.mesh import cache_dir
     return cache_dir() / "fields" / f"{scene.name}-visibility.zarr"
 
 
 def field_hash(scene_hash: str, nmax: int, sub_uv: int, sub_st: int) -> str:
     """The inputs of a field: the scene and the build settings."""
-    import hashlib
     text = f"{scene_hash}|visibility|nmax={nmax}|sub={sub_uv}x{sub_st}"
     return hashlib.sha256(text.encode()).hexdigest()
 
@@ -637,11 +648,6 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     rebuilt; a truncated or corrupted one too.  The scene's
     ``memory_limit_mib`` bounds the build.
     """
-    import time
-    from pathlib import Path
-
-    from vizlf import store
-
     cfg = scene_settings(scene)
     nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
     sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
@@ -657,15 +663,10 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                                   memory_limit=float(cfg["memory_limit_mib"]) * 2**20,
                                   progress=progress)
         timing["seconds"] = time.perf_counter() - t0
-        arrays = {}
-        for i, f in enumerate(fields):
-            arrays[f"cells_{i}"] = f.cells
-            arrays[f"counts_{i}"] = f.counts
-        return arrays, field_params(fields)
+        return field_arrays(fields), field_params(fields)
 
-    arrays, _, report, built = store.load_or_build(
+    arrays, stored_params, report, built = store.load_or_build(
         path, kind=KIND, scene_hash=field_hash(scene.hash, nmax, sub_uv, sub_st),
         build=build, rebuild=rebuild)
-    fields = [VisibilityField(p, arrays[f"cells_{i}"], arrays[f"counts_{i}"], sub_uv, sub_st)
-              for i, p in enumerate(params)]
+    fields = fields_from_arrays(path, arrays, stored_params, params)
     return SceneField(fields, report, built, timing["seconds"], est, path)
