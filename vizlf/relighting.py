@@ -25,7 +25,7 @@ in four stages, each timed:
    replaced by the query's own estimated point.  With a bilinear uv filter
    the four uv neighbours' normals are averaged with the uv weights.
    Normals always face the viewer.  Fallback when the average or the cross
-   product vanishes (coincident or collinear points, |N| below 1e-9 of the
+   product vanishes (coincident or collinear points, ``|N|`` below 1e-9 of the
    product of the diagonals' lengths): the normal of the reference
    neighbour (A1.x), then ``-q`` (the surface faces the viewer).
 4. **shading** — eq. 4.1 / 4.2 with :func:`vizlf.shading.shade`, the very
@@ -129,6 +129,8 @@ class Illumination:
 class RelightResult:
     """One rendered view.
 
+    Attributes
+    ----------
     image : (rows, cols, 3) float64 linear RGB (not clipped).
     mask : (rows, cols) bool, object pixels (None for A0 without a coverage,
         depth or object channel).
