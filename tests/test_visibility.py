@@ -19,6 +19,7 @@ from vizlf import visibility as V
 from vizlf._validation import FieldFileError, MemoryLimitError
 from vizlf.camera import Camera
 from vizlf.cellgrid import SceneCells
+from vizlf.metrics import hole_pixels
 from vizlf.raycast import RayCaster, reference_cast
 from vizlf.twoplane import Rectangle, TwoPlane
 
@@ -220,6 +221,11 @@ def test_full_resolution_tracing_is_exact():
     exact = V.item_buffer(caster, cells, FRONT_CAMERA)
     trace = V.trace_marks(caster, cells, FRONT_CAMERA, ratio=1)
     assert np.array_equal(trace.marks, exact.visible_cells(cells.n_cells))
+    holes, pct = hole_pixels(exact.cell, trace.marks)
+    assert pct == 0.0 and not holes.any()
+    # ... while a coarser tracing leaves holes on this scene.
+    assert hole_pixels(exact.cell, V.trace_marks(caster, cells, FRONT_CAMERA,
+                                                 ratio=8).marks)[1] > 0
     assert trace.covered == exact.object_pixels > 0
     # Both spheres show, and some of the far sphere's cells are hidden.
     assert exact.visible_cells(cells.n_cells)[cells.base[1]:].any()

@@ -266,7 +266,9 @@ def format_table(result: dict) -> str:
             f"{result['cells_nonempty']:,} non-empty cells of {result['cells_total']:,}, "
             f"{result['frames']} frames ({result['frames_qualified']} of "
             f"{result['path_frames']} path frames qualify), "
-            f"{result['size'][0]}x{result['size'][1]}")
+            f"{result['size'][0]}x{result['size'][1]}; resampling rays inside the "
+            f"parameterization: {100 * float(np.mean(result['coverage'])):.1f}% "
+            f"(min {100 * float(np.min(result['coverage'])):.1f}%)")
     cols = ("method", "filter", "nmax", "ratio", "cells", "% cells", "triangles", "missed",
             "holes %", "overdraw", "ms look", "ms list", "ms rend", "ms total", "% time")
     lines = [head, "  ".join(f"{c:>9}" for c in cols)]
@@ -318,7 +320,9 @@ def plot(result: dict, path) -> None:
     handles, labels = axes[1].get_legend_handles_labels()
     fig.legend(handles, labels, loc="center right", fontsize=8)
     fig.suptitle(f"{result['scene']}: {result['triangles']:,} triangles, "
-                 f"{result['size'][0]}x{result['size'][1]}")
+                 f"{result['size'][0]}x{result['size'][1]}; resampling rays inside the "
+            f"parameterization: {100 * float(np.mean(result['coverage'])):.1f}% "
+            f"(min {100 * float(np.min(result['coverage'])):.1f}%)")
     fig.tight_layout(rect=(0, 0, 0.86, 1))
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
