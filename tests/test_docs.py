@@ -119,11 +119,17 @@ def test_results_pages_found_in_reading_order(tmp_path):
     (tmp_path / "accuracy-vs-time").mkdir()
     (tmp_path / "accuracy-vs-time" / "index.md").write_text("# x\n")
     (tmp_path / "accuracy-vs-time" / "turtles.md").write_text("# x\n")
+    (tmp_path / "accuracy-vs-time" / "cows").mkdir()
+    (tmp_path / "accuracy-vs-time" / "cows" / "report.md").write_text("# x\n")
+    (tmp_path / "results-visibility").mkdir()
+    (tmp_path / "results-visibility" / "frames.md").write_text("# x\n")
+    (tmp_path / ".work").mkdir()
+    (tmp_path / ".work" / "hidden.md").write_text("# x\n")
     (tmp_path / "user-guide").mkdir()
     (tmp_path / "user-guide" / "cli.rst").write_text("x\n")
     assert vizlf_docgen.results_pages(tmp_path) == [
-        "results-visibility", "results-relighting", "storage",
-        "accuracy-vs-time/index", "reliability", "zeta-notes"]
+        "results-visibility", "results-visibility/frames", "results-relighting",
+        "storage", "accuracy-vs-time/index", "reliability", "zeta-notes"]
     toc = vizlf_docgen.results_toctree(tmp_path)
     assert "   /results-visibility\n" in toc and "turtles" not in toc
 

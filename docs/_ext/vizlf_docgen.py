@@ -175,21 +175,27 @@ def results_pages(docs: Path = DOCS) -> list[str]:
     """Doc names of the Markdown / reST pages in ``docs`` that the site's own
     toctrees do not hold, in :data:`RESULTS_ORDER` then alphabetical order."""
     found = []
-    for path in sorted(docs.rglob("*")):
-        if path.suffix not in (".md", ".rst") or not path.is_file():
-            continue
-        rel = path.relative_to(docs)
-        if rel.parts[0] in OWN_DIRS or rel.parts[0].startswith("."):
-            continue
-        stem = rel.with_suffix("").as_posix()
-        if stem in OWN_PAGES:
-            continue
-        found.append(stem)
-    # A directory with an index page brings its own toctree for the rest.
-    dirs_with_index = {Path(s).parent.as_posix() for s in found
+    for top, dirs, files in os.walk(docs):
+        rel_top = Path(top).relative_to(docs)
+        # Prune the site's own folders and hidden ones (field stores, caches).
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".")
+                         and not (rel_top == Path(".") and d in OWN_DIRS))
+        for name in sorted(files):
+            path = Path(top) / name
+            if path.suffix not in (".md", ".rst"):
+                continue
+            stem = path.relative_to(docs).with_suffix("").as_posix()
+            if stem not in OWN_PAGES:
+                found.append(stem)
+    # A directory with an index page brings its own toctree for everything
+    # below it.
+    dirs_with_index = {Path(s).parent for s in found
                        if Path(s).name == "index" and "/" in s}
-    found = [s for s in found if "/" not in s or Path(s).name == "index"
-             or Path(s).parent.as_posix() not in dirs_with_index]
+
+    def covered(stem: str) -> bool:
+        own_dir = Path(stem).parent if Path(stem).name == "index" else None
+        return any(p in dirs_with_index and p != own_dir for p in Path(stem).parents)
+    found = [s for s in found if not covered(s)]
 
     def key(stem: str):
         head = stem.split("/")[0]
