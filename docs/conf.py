@@ -10,8 +10,9 @@ go stale:
 
 * ``generated/cli.inc``: the text of ``vizlf --help`` and of every
   ``vizlf <command> --help``, read from the parser of :mod:`vizlf.cli`;
-* ``generated/api.inc``: the list of modules for the API reference, found by
-  walking the package (a module added later appears without editing a page);
+* ``generated/api.inc`` and ``gen_modules/*.rst``: the API reference, one
+  page per module found by walking the package (a module added later
+  appears without editing a page);
 * ``generated/results.inc``: the toctree of the results pages the other
   parts of the project write (``docs/results-*.md``, ``docs/storage.md``,
   ``docs/accuracy-vs-time/``, ``docs/reliability.md``, ...), listing only
@@ -50,7 +51,6 @@ release = "0.1.0"
 
 extensions = [
     "sphinx.ext.autodoc",
-    "sphinx.ext.autosummary",
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
     "myst_parser",
@@ -79,8 +79,6 @@ napoleon_use_rtype = False
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
 autodoc_default_options = {"members": True, "show-inheritance": True}
-# The module pages are written by vizlf_docgen; autosummary only draws tables.
-autosummary_generate = False
 
 html_theme = "alabaster"
 html_title = "vizlf"

@@ -6,8 +6,9 @@
     ``vizlf --help`` and the help of every subcommand, taken from the argparse
     parser of :mod:`vizlf.cli` (``format_help()``, never a copy).
 ``api.inc``
-    An ``autosummary`` of every public module of the package, grouped by
-    layer, found by walking the package.
+    A table of every public module of the package (first paragraph of its
+    docstring), grouped by layer, found by walking the package; one
+    ``automodule`` page per module under ``docs/gen_modules/``.
 ``readme-commands.inc``
     The shell blocks of the README (the two commands a newcomer runs), so
     that the getting-started page shows exactly what the README says.
@@ -143,6 +144,14 @@ def module_stub(name: str) -> str:
             "   :members:\n   :show-inheritance:\n")
 
 
+def summary(module: str) -> str:
+    """The first paragraph of a module's docstring, on one line (autosummary
+    would cut it at the first full stop, "thesis ch." included)."""
+    doc = importlib.import_module(module).__doc__ or ""
+    para = doc.strip().split("\n\n")[0]
+    return " ".join(para.split()) or "(no docstring)"
+
+
 def api_reference() -> str:
     """Write one stub page per module under ``gen_modules/`` and return the
     reST of the API index: per layer a summary table and a hidden toctree."""
@@ -163,7 +172,8 @@ def api_reference() -> str:
         if not group:
             continue
         out.append(f"{title}\n{'-' * len(title)}\n\n{blurb}\n")
-        out.append(".. autosummary::\n\n" + "\n".join(f"   {m}" for m in group) + "\n")
+        rows = "".join(f"   * - :mod:`{m}`\n     - {summary(m)}\n" for m in group)
+        out.append(".. list-table::\n   :widths: 28 72\n\n" + rows)
         out.append(".. toctree::\n   :hidden:\n\n"
                    + "\n".join(f"   /gen_modules/{m}" for m in group) + "\n")
     return "\n".join(out)
