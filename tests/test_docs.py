@@ -114,7 +114,7 @@ def test_gallery_pages_list_the_scripts(built):
 def test_results_pages_found_in_reading_order(tmp_path):
     for name in ("storage.md", "results-relighting.md", "zeta-notes.md",
                  "results-visibility.md", "reliability.md", "architecture.md",
-                 "scene-format.md", "index.rst"):
+                 "scene-format.md", "index.rst", "sg_execution_times.rst"):
         (tmp_path / name).write_text("# x\n")
     (tmp_path / "accuracy-vs-time").mkdir()
     (tmp_path / "accuracy-vs-time" / "index.md").write_text("# x\n")

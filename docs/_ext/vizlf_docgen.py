@@ -38,7 +38,8 @@ DOCS = Path(__file__).resolve().parent.parent
 GENERATED = DOCS / "generated"
 
 #: Pages the site's own toctrees already hold (stem paths relative to docs/).
-OWN_PAGES = {"index", "getting-started", "api", "architecture", "scene-format"}
+OWN_PAGES = {"index", "getting-started", "api", "architecture", "scene-format",
+             "sg_execution_times"}  # the last one is sphinx-gallery's (orphan) page
 OWN_DIRS = {"user-guide", "auto_examples", "gallery", "gen_modules", "generated",
             "_build", "_ext", "_templates"}
 #: Reading order of the results pages; anything else found comes after them.
