@@ -87,7 +87,6 @@ def test_update_is_a_transaction():
     ("options", Options(filter="xy"), r"filter: expected one of none, uv, st, uvst"),
     ("options", Options(channel="rgb"), r"channel: expected one of radiance"),
     ("options", Options(method="A9"), r"method: expected one of A0"),
-    ("options", Options(relight_filter="q"), r"relight_filter: expected one of"),
     ("options", Options(ratio=0), r"ratio: expected a positive integer, got 0"),
     ("options", Options(n_max=True), r"n_max: expected a positive integer"),
     ("options", Options(lights=(0, 5)), r"lights: index 5 out of range for 2 lights"),

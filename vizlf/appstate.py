@@ -80,7 +80,13 @@ class Events:
 @dataclass(frozen=True)
 class Options:
     """Method options of the render view (immutable: assign a new one with
-    :meth:`AppState.set_options` so that observers see the change)."""
+    :meth:`AppState.set_options` so that observers see the change).
+
+    ``filter`` is the thesis's postfilter in every mode: the union of the
+    neighbours' cells for the visibility field, interpolation over the same
+    neighbours for light fields.  ``lights`` indexes ``scene.lights``; the
+    relit modes add the selected lights whose role is ``new``.
+    """
 
     filter: str = "none"
     ratio: int = 2
@@ -88,7 +94,6 @@ class Options:
     temporal: int = 1
     channel: str = "radiance"
     method: str = "A0"
-    relight_filter: str = "none"
     lights: tuple[int, ...] = ()
 
 
@@ -107,7 +112,6 @@ def _positive_int(name, value):
 def check_options(options: Options, n_lights: int | None = None) -> Options:
     """Validate every field of an :class:`Options`."""
     _choice("filter", options.filter, FILTERS)
-    _choice("relight_filter", options.relight_filter, FILTERS)
     _choice("channel", options.channel, RENDER_CHANNELS)
     _choice("method", options.method, METHODS)
     for key in ("ratio", "n_max", "temporal"):

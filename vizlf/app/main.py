@@ -46,14 +46,17 @@ def run_app(scene) -> int:
     return int(app.exec())
 
 
-def snapshot(scene, out, size=(1500, 950), mode: str | None = None,
-             select_centre: bool = True, timeout: float = 600.0,
-             announce=None) -> tuple[int, int]:
+def snapshot(scene, out, size=(1500, 950), *, mode: str | None = None,
+             options: dict | None = None, slice_channel: str | None = None,
+             slice_layout: str | None = None, select_centre: bool = True,
+             timeout: float = 600.0, announce=None) -> tuple[int, int]:
     """Render the whole window offscreen and write it to ``out`` (PNG).
 
     Uses the current X display, or a private Xvfb started for the call and
     always stopped (``announce(display)`` is told when one is started).
-    Waits until every field the view needs is built.  With
+    ``mode``, ``options`` (:class:`~vizlf.appstate.Options` fields),
+    ``slice_channel`` and ``slice_layout`` are set on the state first.
+    Waits until every field the views need is built.  With
     ``select_centre`` the centre pixel of the render view is selected, so the
     scene view shows its line and bundle and the slices mark it.
 
@@ -73,12 +76,16 @@ def snapshot(scene, out, size=(1500, 950), mode: str | None = None,
         try:
             window.resize(width, height)
             window.show()
+            state = window.state
+            changes = {k: v for k, v in (("mode", mode), ("slice_channel", slice_channel),
+                                         ("slice_layout", slice_layout)) if v is not None}
+            state.update(**changes)
+            if options:
+                state.set_options(**options)
             wait_idle(app, window, timeout)
-            if mode is not None:
-                window.state.mode = mode
             if select_centre:
-                cam = window.state.camera
-                window.state.select_pixel(cam.height / 2, cam.width / 2)
+                cam = state.camera
+                state.select_pixel(cam.height / 2, cam.width / 2)
             wait_idle(app, window, timeout)
             image = window.snapshot()
             write_png(out, image)

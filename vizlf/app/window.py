@@ -102,6 +102,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pool.setMaxThreadCount(1)
         self.job: BuildJob | None = None
         self.workbench: Workbench | None = None
+        self._workbenches: dict[str, Workbench] = {}
         self.last_result = None
         self.render_count = 0
         self._render_pending = False
@@ -169,6 +170,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self.channel_box = self._combo(RENDER_CHANNELS,
                                        lambda v: st.set_options(channel=v))
         self.method_box = self._combo(METHODS, lambda v: st.set_options(method=v))
+        self.param_box = QtWidgets.QComboBox()
+        self.param_box.currentIndexChanged.connect(self._on_param)
+        self.lights_list = QtWidgets.QListWidget()
+        self.lights_list.setMaximumHeight(90)
+        self.lights_list.itemChanged.connect(self._on_lights)
         self.frame_spin = self._spin(0, 0, self._on_frame)
         self.use_scene_cam = QtWidgets.QPushButton("Render from scene-view camera")
         self.use_scene_cam.clicked.connect(self._take_scene_camera)
@@ -191,6 +197,8 @@ class MainWindow(QtWidgets.QMainWindow):
                          ("ratio 1:", self.ratio_spin), ("n_max", self.nmax_spin),
                          ("temporal frames", self.temporal_spin),
                          ("channel", self.channel_box), ("method", self.method_box),
+                         ("lights", self.lights_list),
+                         ("parameterization", self.param_box),
                          ("camera frame", self.frame_spin), ("", self.use_scene_cam),
                          ("", self.show_cells_box),
                          ("slice channel", self.slice_channel_box),
@@ -240,8 +248,21 @@ class MainWindow(QtWidgets.QMainWindow):
         style = iren.GetInteractorStyle()
         style.AddObserver("StartInteractionEvent", lambda *_: self._preview(True))
         style.AddObserver("EndInteractionEvent", lambda *_: self._camera_from_render())
+        self.render_plotter.installEventFilter(self)
         iren.AddObserver("LeftButtonPressEvent", self._on_press, 10.0)
         iren.AddObserver("LeftButtonReleaseEvent", self._on_release, 10.0)
+
+    def eventFilter(self, obj, event) -> bool:
+        # The letterboxed image depends on the render view's aspect.
+        if obj is self.render_plotter and event.type() == QtCore.QEvent.Resize \
+                and self.image_view.image is not None:
+            QtCore.QTimer.singleShot(0, self._reletterbox)
+        return super().eventFilter(obj, event)
+
+    def _reletterbox(self) -> None:
+        if self.image_view.image is not None and self.workbench is not None:
+            self.image_view.show(self.image_view.image)
+            self.render_plotter.render()
 
     # -- scene ---------------------------------------------------------------
     def load(self, scene) -> None:
@@ -252,9 +273,11 @@ class MainWindow(QtWidgets.QMainWindow):
                      getattr(self, "st_view", None)):
             if view is not None:
                 view.disconnect()
-        if self.workbench is not None:
-            self.workbench.close()
-        self.workbench = Workbench(scene)
+        # One workbench per scene version: going back to a resolution reuses
+        # its cells, renderer and built fields.
+        self.workbench = self._workbenches.get(scene.hash)
+        if self.workbench is None:
+            self.workbench = self._workbenches[scene.hash] = Workbench(scene)
         st.set_scene(scene)
         for p in self.plotters.values():
             p.clear()
@@ -280,8 +303,8 @@ class MainWindow(QtWidgets.QMainWindow):
                                                  name=f"preview{k}", reset_camera=False)
             actor.SetVisibility(False)
             self.preview_actors.append(actor)
-        self.render_plotter.set_background(tuple(np.clip(scene.background, 0, 1)))
-        self.image_view.pad = np.round(255 * np.clip(scene.background, 0, 1)).astype(np.uint8)
+        self.render_plotter.set_background(tuple(self.workbench.background / 255.0))
+        self.image_view.pad = self.workbench.background
         apply_camera(self.render_plotter, self.state.camera, set_size=False)
 
     def _connect_state_once(self) -> None:
@@ -294,7 +317,7 @@ class MainWindow(QtWidgets.QMainWindow):
             getattr(ev, name).connect(lambda _v: self._on_render_inputs())
         ev.stats.connect(self._show_stats)
         for name in ("mode", "options", "slice_channel", "slice_layout",
-                     "slice_indices", "show_cells"):
+                     "slice_indices", "show_cells", "param_index"):
             getattr(ev, name).connect(lambda _v: self._sync_widgets())
 
     def _channel(self, name):
@@ -332,6 +355,25 @@ class MainWindow(QtWidgets.QMainWindow):
         self.show_cells_box.blockSignals(True)
         self.show_cells_box.setChecked(st.show_cells)
         self.show_cells_box.blockSignals(False)
+        self.param_box.blockSignals(True)
+        names = [tp.name for tp in st.scene.parameterizations] if st.scene else []
+        if [self.param_box.itemText(i) for i in range(self.param_box.count())] != names:
+            self.param_box.clear()
+            self.param_box.addItems(names)
+        self.param_box.setCurrentIndex(st.param_index)
+        self.param_box.blockSignals(False)
+        self.lights_list.blockSignals(True)
+        lights = st.scene.lights if st.scene else ()
+        if self.lights_list.count() != len(lights):
+            self.lights_list.clear()
+            for light in lights:
+                item = QtWidgets.QListWidgetItem(f"{light.name} ({light.role}, {light.kind})")
+                item.setFlags(item.flags() | QtCore.Qt.ItemIsUserCheckable)
+                self.lights_list.addItem(item)
+        for i in range(self.lights_list.count()):
+            self.lights_list.item(i).setCheckState(
+                QtCore.Qt.Checked if i in opt.lights else QtCore.Qt.Unchecked)
+        self.lights_list.blockSignals(False)
         tp = st.parameterization
         if tp is not None:
             for spin, res in ((self.uv_res_spin, tp.uv.resolution[0]),
@@ -345,6 +387,15 @@ class MainWindow(QtWidgets.QMainWindow):
         idx = list(self.state.slice_indices)
         idx[k] = value
         self.state.slice_indices = tuple(idx)
+
+    def _on_param(self, index: int) -> None:
+        if index >= 0:
+            self.state.param_index = index
+
+    def _on_lights(self, _item) -> None:
+        checked = tuple(i for i in range(self.lights_list.count())
+                        if self.lights_list.item(i).checkState() == QtCore.Qt.Checked)
+        self.state.set_options(lights=checked)
 
     def _on_frame(self, k: int) -> None:
         frames = self.state.camera_frames()
@@ -443,10 +494,12 @@ class MainWindow(QtWidgets.QMainWindow):
             p.render()
 
     def _show_stats(self, stats: dict) -> None:
+        # Only the numbers the current mode measures are listed.
         for i, (key, _) in enumerate(STAT_KEYS):
             v = stats.get(key, "")
             text = f"{v:.2f}" if isinstance(v, float) else str(v)
             self.stats_table.item(i, 1).setText(text)
+            self.stats_table.setRowHidden(i, key not in stats)
 
     # -- builds --------------------------------------------------------------
     def missing_fields(self) -> list[str]:
@@ -596,9 +649,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self.job = None
         for p in self.plotters.values():
             p.close()
-        if self.workbench is not None:
-            self.workbench.close()
-            self.workbench = None
+        for wb in self._workbenches.values():
+            wb.close()
+        self._workbenches.clear()
+        self.workbench = None
         super().closeEvent(event)
 
 

@@ -431,10 +431,12 @@ class SliceView:
                                   name="slice-marker", reset_camera=False)
         self.plotter.add_text(f"{title} [{st.slice_channel}]", position="upper_left",
                               font_size=9, color="black", name="slice-text")
-        extent = img.shape[:2]
-        if extent != self._extent:
-            self._extent = extent
-            self._fit(*extent)
+        # Refit when the image or the viewport changes shape (not on every
+        # index change, so that a user's zoom survives slider moves).
+        key = (img.shape[:2], tuple(self.plotter.window_size))
+        if key != self._extent:
+            self._extent = key
+            self._fit(*img.shape[:2])
 
     def _fit(self, na, nb) -> None:
         cam = self.plotter.camera

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vizlf.shading import encode_srgb8
 from vizlf.viz.channels import heat_rgb, resampled_rgb
 from vizlf.viz.culling import CulledRenderer, side_camera_for
 
@@ -80,11 +81,14 @@ class Workbench:
         self.meshes = list(scene.meshes)
         self.colors = [np.clip(np.asarray(o.material.color, float), 0, 1)
                        for o in scene.objects]
+        # The scene's background is linear RGB, like the light fields' (which
+        # store it sRGB-encoded): every mode shows it encoded.
+        self.background = encode_srgb8(np.clip(np.asarray(scene.background, float), 0, 1))
         self.caster = RayCaster(self.meshes)
         self.cells = scene.build_cells()
         size = scene.camera_path.size
         self.renderer = CulledRenderer(self.meshes, self.cells, size, colors=self.colors,
-                                       background=tuple(np.clip(scene.background, 0, 1)))
+                                       background=tuple(self.background / 255.0))
         self._visibility: dict[tuple, list] = {}
         self._lightfields: dict[tuple, object] = {}
         self._ring = None
@@ -235,8 +239,7 @@ class Workbench:
             "time_pct": 100.0 * ms_total / max(ms_brute, 1e-9)})
 
     def _empty(self, cam, base, message) -> RenderResult:
-        bg = np.round(255 * np.clip(self.scene.background, 0, 1)).astype(np.uint8)
-        image = np.broadcast_to(bg, (cam.height, cam.width, 3)).copy()
+        image = np.broadcast_to(self.background, (cam.height, cam.width, 3)).copy()
         return RenderResult(image, None, None, dict(base), message)
 
     def _render_lightfield(self, state, base) -> RenderResult:
@@ -251,8 +254,7 @@ class Workbench:
         stored = opt.channel.split("_")[0]
         values, valid = resample_channel(lf, view, stored, opt.filter)
         rgb = resampled_rgb(opt.channel, values, valid)
-        bg = np.round(255 * np.clip(self.scene.background, 0, 1)).astype(np.uint8)
-        image = scatter(view, rgb, bg).astype(np.uint8)
+        image = scatter(view, rgb, self.background).astype(np.uint8)
         ms = 1e3 * (time.perf_counter() - t0)
         return RenderResult(image, None, None, {**base, "ms_lookup": ms, "ms_total": ms})
 
@@ -264,8 +266,6 @@ class Workbench:
         from vizlf.metrics import delta_e_2000
         from vizlf.relighting import (Illumination, reference_lights, reference_render,
                                       relight)
-        from vizlf.shading import encode_srgb8
-
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
         if lf is None:
@@ -275,7 +275,7 @@ class Workbench:
         lights = [self.scene.lights[i] for i in opt.lights
                   if self.scene.lights[i].role == "new"]
         view = view_of(lf.twoplane, cam)
-        rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.relight_filter)
+        rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter)
         ref_lights, ambient = reference_lights(opt.method, self._illum, lights)
         ref = reference_render(self.caster, cam, self._illum, ref_lights, view=view,
                                ambient=ambient)

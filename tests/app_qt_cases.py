@@ -1,0 +1,250 @@
+"""Qt cases of the viewer (pytest-qt), run by ``test_app.py`` in a clean
+child process (see there why).  Running this file directly also works:
+``python -m pytest tests/app_qt_cases.py``.
+"""
+
+import json
+import os
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.qt
+
+
+@pytest.fixture(scope="module")
+def main_window(qapp, tiny_scene, xvfb_display):
+    """One window for the module (each test resets it: see ``window``)."""
+    from PySide6.QtTest import QTest
+
+    from vizlf.app.window import MainWindow
+
+    w = MainWindow(tiny_scene)
+    w.resize(1100, 760)
+    w.show()
+    assert QTest.qWaitForWindowExposed(w)
+    yield w
+    w.close()
+
+
+@pytest.fixture
+def window(main_window, tiny_scene):
+    """The module's window back at the tiny scene with default settings; its
+    field caches are kept (so tests do not rebuild what earlier ones built)."""
+    from vizlf.appstate import Options
+    from vizlf.viz.workbench import Workbench
+
+    w = main_window
+    w.state.update(mode="full", slice_channel="cells", slice_layout="single",
+                   show_cells=False, options=Options())
+    w.load(tiny_scene)
+    w.workbench.batch_rays = Workbench.batch_rays
+    _idle(w)
+    return w
+
+
+def _idle(window):
+    from PySide6.QtWidgets import QApplication
+
+    from vizlf.app.main import wait_idle
+    wait_idle(QApplication.instance(), window, timeout=120, settle=0.1)
+
+
+def _panels(window):
+    _idle(window)
+    return {name: np.asarray(p.screenshot(return_img=True))
+            for name, p in window.plotters.items()}
+
+
+def _changed(before, after):
+    return {k for k in before if before[k].shape != after[k].shape
+            or np.abs(before[k].astype(int) - after[k].astype(int)).max() > 0}
+
+
+def test_every_panel_renders_something(window):
+    panels = _panels(window)
+    for name, img in panels.items():
+        background = img[0, 0]
+        assert img.std() > 0, name
+        assert np.any(np.any(img != background, axis=-1)), name
+    assert window.render_count >= 1
+    assert window.state.stats["triangles"] == window.state.scene.n_triangles
+    assert window.stats_table.item(1, 1).text() == str(window.state.scene.n_triangles)
+
+
+def test_mode_change_updates_render_side_and_stats_only(window):
+    before = _panels(window)
+    window.mode_box.setCurrentText("culled")
+    assert window.state.mode == "culled"
+    after = _panels(window)
+    assert _changed(before, after) == {"render", "side", "scene"}
+    # The scene view changed because the marked cells are now highlighted.
+    assert "scene-marked" in window.scene_plotter.actors
+    assert window.state.stats["cells_marked"] > 0
+    before = after
+    window.mode_box.setCurrentText("lightfield")
+    after = _panels(window)
+    assert "render" in _changed(before, after)
+    assert not {"uv", "st"} & _changed(before, after)
+
+
+def test_slider_moves_only_its_slice(window):
+    before = _panels(window)
+    s_slider = window.index_sliders[2]
+    s_slider.setValue((s_slider.value() + 3) % (s_slider.maximum() + 1))
+    assert window.state.slice_indices[2] == s_slider.value()
+    after = _panels(window)
+    assert _changed(before, after) == {"uv"}
+
+
+def test_clicking_a_render_pixel_selects_its_sample(window):
+    before = _panels(window)
+    w, h = window.render_plotter.window_size
+    assert window.click_render(w / 2, h / 2)
+    sel = window.state.selected
+    assert sel is not None and window.state.slice_indices == sel
+    assert [s.value() for s in window.index_sliders] == list(sel)
+    assert "scene-selected-bundle" in window.scene_plotter.actors
+    after = _panels(window)
+    assert {"scene", "uv", "st"} <= _changed(before, after)
+    assert "render" not in _changed(before, after)
+
+
+def test_camera_frame_change_updates_render_side_and_stats(window):
+    before = _panels(window)
+    stats_before = dict(window.state.stats)
+    window.frame_spin.setValue(2)
+    after = _panels(window)
+    assert {"render", "side", "scene"} <= _changed(before, after)
+    assert not {"uv", "st"} & _changed(before, after)
+    assert window.state.stats["ms_render"] != stats_before["ms_render"]
+
+
+def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot):
+    wb = window.workbench
+    wb.batch_rays = 4  # one sample per caster call: many progress calls
+    window.mode_box.setCurrentText("culled")
+    _idle(window)
+    window.nmax_spin.setValue(6)
+    assert window.job is not None and window.cancel_button.isVisible()
+    ticks = []
+    timer_done = threading.Event()
+
+    def tick():
+        ticks.append(time.monotonic())
+        timer_done.set()
+
+    from PySide6.QtCore import QTimer
+    QTimer.singleShot(0, tick)
+    qtbot.waitUntil(timer_done.is_set, timeout=5000)
+    window.cancel_button.click()
+    qtbot.waitUntil(lambda: window.job is None, timeout=60000)
+    assert window.statusBar().currentMessage() == "build cancelled"
+    assert wb.visibility_fields(6) is None
+    assert not window.cancel_button.isVisible()
+    # Asking again rebuilds to completion and the cache serves it afterwards.
+    wb.batch_rays = 81 * 256
+    window.ensure_fields()
+    qtbot.waitUntil(lambda: window.job is None, timeout=60000)
+    assert wb.visibility_fields(6) is not None
+
+
+def test_exports(window, tmp_path):
+    window.mode_box.setCurrentText("culled")
+    _idle(window)
+    png = window.export("render", tmp_path / "render.png")
+    from PIL import Image
+
+    assert np.asarray(Image.open(png)).shape[:2] == window.image_view.image.shape[:2]
+    window.export("uv", tmp_path / "uv.png")
+    stats = json.loads(window.export("json", tmp_path / "stats.json").read_text())
+    assert stats["cells_marked"] == window.state.stats["cells_marked"]
+    rows = (tmp_path / "stats.csv")
+    window.export("csv", rows)
+    assert rows.read_text().splitlines()[0] == "stat,value"
+    from vizlf._validation import VizlfError
+    with pytest.raises(VizlfError, match="export: expected render, uv, st, csv or json"):
+        window.export("gif", tmp_path / "x.gif")
+
+
+def test_closing_leaves_no_threads_or_processes(qtbot, tiny_scene, xvfb_display):
+    from vizlf.app.window import MainWindow
+
+    def children():
+        out = []
+        for d in Path("/proc").iterdir():
+            if d.name.isdigit():
+                try:
+                    fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+                    cmd = (d / "cmdline").read_bytes()
+                except OSError:
+                    continue
+                if int(fields[1]) == os.getpid() and b"Xvfb" not in cmd:
+                    out.append(int(d.name))
+        return out
+
+    w = MainWindow(tiny_scene)
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    w.nmax_spin.setValue(7)
+    w.close()
+    assert w.job is None or w.pool.activeThreadCount() == 0
+    assert w.pool.activeThreadCount() == 0
+    assert children() == []
+
+
+def test_dragging_the_render_view_moves_the_camera(window):
+    from vizlf.viz.convert import camera_from_vtk
+
+    before = _panels(window)
+    style = window.render_plotter.iren.interactor.GetInteractorStyle()
+    style.InvokeEvent("StartInteractionEvent")
+    assert all(a.GetVisibility() for a in window.preview_actors)
+    window.render_plotter.camera.Azimuth(25.0)
+    style.InvokeEvent("EndInteractionEvent")
+    assert not any(a.GetVisibility() for a in window.preview_actors)
+    expected = camera_from_vtk(window.render_plotter, size=window.state.camera.size)
+    np.testing.assert_allclose(window.state.camera.position, expected.position)
+    after = _panels(window)
+    assert {"render", "side", "scene"} <= _changed(before, after)
+
+
+def test_scene_view_camera_can_become_the_render_camera(window):
+    cam = window.scene_plotter.camera
+    window.use_scene_cam.click()
+    np.testing.assert_allclose(window.state.camera.position, cam.position)
+    np.testing.assert_allclose(window.state.camera.focal_point, cam.focal_point)
+
+
+def test_resolution_change_rebuilds_and_going_back_reuses_the_cache(window, qtbot):
+    first = window.workbench
+    window.st_res_spin.setValue(4)
+    window.apply_res.click()
+    assert window.state.shape == (4, 4, 4, 4)
+    assert window.workbench is not first
+    _idle(window)
+    assert window.uv_view.image.shape[:2] == (4, 4)
+    assert window.workbench.visibility_fields(window.state.options.n_max) is not None
+    window.st_res_spin.setValue(8)
+    window.apply_res.click()
+    assert window.workbench is first and window.job is None
+    assert window.state.shape == (4, 4, 8, 8)
+
+
+def test_unchecking_a_new_light_changes_the_relit_image(window):
+    window.mode_box.setCurrentText("relit")
+    window.method_box.setCurrentText("A1.1")
+    before = _panels(window)
+    de_before = window.state.stats["deltaE_mean"]
+    names = [window.lights_list.item(i).text() for i in range(window.lights_list.count())]
+    new = next(i for i, n in enumerate(names) if "(new," in n)
+    from PySide6.QtCore import Qt
+    window.lights_list.item(new).setCheckState(Qt.Unchecked)
+    assert new not in window.state.options.lights
+    after = _panels(window)
+    assert _changed(before, after) == {"render"}
+    assert window.state.stats["deltaE_mean"] != de_before
