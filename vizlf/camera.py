@@ -129,7 +129,8 @@ class Camera:
         """
         rel = np.asarray(points, dtype=np.float64) - self.position
         z = rel @ self.forward
-        valid = z > 1e-12 * (1.0 + np.abs(rel).max(initial=0.0))
+        # Per point: one far point must not invalidate the near ones.
+        valid = z > 1e-12 * (1.0 + np.abs(rel).max(axis=1, initial=0.0))
         zs = np.where(valid, z, 1.0)
         hx, hy = self._half_extent()
         x = (rel @ self.right) / zs / hx

@@ -49,7 +49,11 @@ def triangle_box_overlap(tri: np.ndarray, centre: np.ndarray, half: np.ndarray
     # 2. the triangle's normal.
     n = np.cross(e[:, 0], e[:, 1])
     r = np.einsum("ij,ij->i", h, np.abs(n))
-    ok &= np.abs(np.einsum("ij,ij->i", n, v[:, 0])) <= r
+    # For a sliver the normal is rounding noise and so is the test: skip it
+    # (the edge axes below still separate a segment from the box).
+    scale = np.linalg.norm(e[:, 0], axis=1) * np.linalg.norm(e[:, 1], axis=1)
+    sliver = np.linalg.norm(n, axis=1) <= 1e-12 * scale
+    ok &= sliver | (np.abs(np.einsum("ij,ij->i", n, v[:, 0])) <= r)
     # 3. the nine cross products of box axes and triangle edges.
     eye = np.eye(3)
     for i in range(3):

@@ -54,6 +54,10 @@ class Hits:
 
 
 def _unit_rows(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    # Divide by the largest component first: norms of huge or denormal
+    # vectors would overflow or underflow.
+    m = np.abs(v).max(axis=1, keepdims=True)
+    v = np.divide(v, m, out=np.zeros_like(v, dtype=np.float64), where=m > 0)
     n = np.linalg.norm(v, axis=1)
     ok = n > _TINY
     out = np.zeros_like(v)
@@ -104,11 +108,16 @@ def _clip_kernel(o, d, centre, scale, lo, hi, near, far, u_dir, start, o32, d32,
     pointing away and zero length, so Embree reports a miss for them.
     """
     for i in range(o.shape[0]):
-        dn = np.sqrt(d[i, 0] ** 2 + d[i, 1] ** 2 + d[i, 2] ** 2)
-        alive = dn > _TINY
+        m = max(abs(d[i, 0]), abs(d[i, 1]), abs(d[i, 2]))
+        alive = m > 0.0
+        dn = 0.0
+        for k in range(3):
+            u_dir[i, k] = d[i, k] / m if alive else 0.0
+            dn += u_dir[i, k] ** 2
+        dn = np.sqrt(dn)
         t_in, t_out = near, far
         for k in range(3):
-            u_dir[i, k] = d[i, k] / dn if alive else 0.0
+            u_dir[i, k] = u_dir[i, k] / dn if alive else 0.0
         for k in range(3):
             ol = (o[i, k] - centre[k]) / scale
             if abs(u_dir[i, k]) > _TINY:
@@ -346,7 +355,11 @@ def reference_cast(meshes, origins, directions, tnear: float = 0.0,
             qv = np.cross(tvec, e1[None])
             w = np.einsum("ijk,ik->ij", qv, d[a:b]) * inv
             tt = np.einsum("ijk,jk->ij", qv, e2) * inv
-            valid = good & (u >= 0) & (w >= 0) & (u + w <= 1) & (tt >= tnear) & (tt <= tfar)
+            # A ray through a shared edge or vertex must hit one of the
+            # triangles: accept barycentrics a rounding error outside.
+            eps = 1e-12
+            valid = (good & (u >= -eps) & (w >= -eps) & (u + w <= 1 + eps)
+                     & (tt >= tnear) & (tt <= tfar))
             tt = np.where(valid, tt, np.inf)
             j = np.argmin(tt, axis=1)
             rows = np.arange(b - a)

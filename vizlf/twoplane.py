@@ -119,6 +119,18 @@ class Rectangle:
                 & (coords[:, 1] >= 0) & (coords[:, 1] < nb))
 
 
+def rescale_directions(directions: np.ndarray) -> np.ndarray:
+    """Directions divided by their largest absolute component, (n, 3).
+
+    A line does not depend on the length of its direction vector; rescaling
+    first keeps denormal and huge (> 1e154) lengths from underflowing or
+    overflowing in norms and dot products.  Zero rows stay zero.
+    """
+    d = np.asarray(directions, dtype=np.float64)
+    m = np.abs(d).max(axis=1, keepdims=True)
+    return np.divide(d, m, out=np.zeros_like(d), where=m > 0)
+
+
 def intersect_plane(origins: np.ndarray, directions: np.ndarray,
                     centre: np.ndarray, normal: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
@@ -219,7 +231,7 @@ class TwoPlane:
             parallel to either plane.
         """
         o = np.asarray(origins, dtype=np.float64)
-        d = np.asarray(directions, dtype=np.float64)
+        d = rescale_directions(directions)
         with np.errstate(all="ignore"):
             t_uv, ok_uv = intersect_plane(o, d, self.uv.centre, self.uv.normal)
             t_st, ok_st = intersect_plane(o, d, self.st.centre, self.st.normal)
