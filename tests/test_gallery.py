@@ -82,6 +82,9 @@ def image_stats(path: Path) -> tuple[int, float]:
     return colours, float(rgb.std())
 
 
+# Each script is a few seconds (numba compiles on a cold cache); the seven
+# together pass a minute on a loaded machine.
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.stem for s in SCRIPTS])
 def test_gallery_script_makes_images(script, tmp_path):
     env = dict(os.environ, VIZLF_GALLERY_QUICK="1", MPLBACKEND="Agg",
