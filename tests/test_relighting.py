@@ -330,3 +330,21 @@ def test_reference_lights_per_method():
     assert reference_lights("A2.1", il, NEW)[0] == list(CAPTURE) + NEW
     for m in ("A1.2", "A1.3", "A2.2", "A2.3"):
         assert reference_lights(m, il, NEW)[0] == NEW
+
+
+def test_fused_and_staged_paths_agree(ball):
+    lf, _ = ball
+    cam = Camera.create((0.6, 0.2, 4.5), (0, 0, 0), size=(48, 48), view_angle=35)
+    for method in ALL[1:]:
+        for filt in ("none", "uv", "st", "uvst"):
+            for thr in (None, 0.05):
+                o = RelightOptions(depth_threshold=thr)
+                a = relight(method, lf, cam, NEW, illum(), filter=filt, options=o)
+                b = relight(method, lf, cam, NEW, illum(), filter=filt, options=o,
+                            staged=True)
+                np.testing.assert_array_equal(a.mask, b.mask)
+                np.testing.assert_allclose(a.point, b.point, atol=1e-9)
+                np.testing.assert_allclose(a.normal, b.normal, atol=1e-9)
+                np.testing.assert_allclose(a.image, b.image, atol=1e-9)
+    assert set(b.timings) >= {"resample", "intersection", "normal", "shading"}
+    assert "geometry" in a.timings

@@ -586,6 +586,17 @@ class LightField:
             return a.astype(np.float32)
         return self._cached(("lin", channel), make)
 
+    def radiance_alpha(self) -> np.ndarray:
+        """(N, 4) float32 linear radiance and coverage, resampled together by
+        A0 (one pass gives the image and its object mask)."""
+        def make():
+            out = np.empty((self.colour_linear("radiance").shape[0], 4), np.float32)
+            out[:, :3] = self.colour_linear("radiance")
+            out[:, 3] = self.alpha() if {"depth", "object", "coverage"} & set(self.channels) \
+                else 1.0
+            return out
+        return self._cached("radiance_alpha", make)
+
     def empty(self) -> np.ndarray:
         """(N,) bool, samples whose lines all missed (or whose front surface is
         unknown), from the depth, object or coverage channel."""
@@ -727,31 +738,86 @@ def _axis(a, n, bilinear):
     return i, i, 0.0
 
 
+@numba.njit(cache=True, inline="always")
+def pixel_neighbours(c, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
+    """Fill ``idx``/``w`` (length >= 16) with one ray's neighbours; returns M."""
+    u0, u1, fu = _axis(c[0], nu, uv_bil)
+    v0, v1, fv = _axis(c[1], nv, uv_bil)
+    s0, s1, fs = _axis(c[2], ns, st_bil)
+    t0, t1, ft = _axis(c[3], nt, st_bil)
+    m_st = 4 if st_bil else 1
+    j = 0
+    for a in range(4 if uv_bil else 1):
+        iu = u1 if a >= 2 else u0
+        iv = v1 if a % 2 == 1 else v0
+        wuv = 1.0
+        if uv_bil:
+            wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
+        for b in range(m_st):
+            is_ = s1 if b >= 2 else s0
+            it = t1 if b % 2 == 1 else t0
+            wst = 1.0
+            if st_bil:
+                wst = (fs if b >= 2 else 1.0 - fs) * (ft if b % 2 == 1 else 1.0 - ft)
+            idx[j] = ((iu * nv + iv) * ns + is_) * nt + it
+            w[j] = wuv * wst
+            j += 1
+    return j
+
+
+#: Pixels per parallel chunk of the fused kernels (each chunk owns one row
+#: of scratch neighbours, so no per-pixel allocation).
+CHUNK = 64
+
+
 @numba.njit(parallel=True, cache=True)
 def _neighbours_kernel(coords, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     n = coords.shape[0]
-    m_st = 4 if st_bil else 1
     for i in numba.prange(n):
-        u0, u1, fu = _axis(coords[i, 0], nu, uv_bil)
-        v0, v1, fv = _axis(coords[i, 1], nv, uv_bil)
-        s0, s1, fs = _axis(coords[i, 2], ns, st_bil)
-        t0, t1, ft = _axis(coords[i, 3], nt, st_bil)
-        j = 0
-        for a in range(4 if uv_bil else 1):
-            iu = u1 if a >= 2 else u0
-            iv = v1 if a % 2 == 1 else v0
-            wuv = 1.0
-            if uv_bil:
-                wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
-            for b in range(m_st):
-                is_ = s1 if b >= 2 else s0
-                it = t1 if b % 2 == 1 else t0
-                wst = 1.0
-                if st_bil:
-                    wst = (fs if b >= 2 else 1.0 - fs) * (ft if b % 2 == 1 else 1.0 - ft)
-                idx[i, j] = ((iu * nv + iv) * ns + is_) * nt + it
-                w[i, j] = wuv * wst
-                j += 1
+        pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx[i], w[i])
+
+
+@numba.njit(parallel=True, cache=True)
+def _resample_kernel(coords, nu, nv, ns, nt, uv_bil, st_bil, values, out):
+    n = coords.shape[0]
+    C = values.shape[1]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    sidx = np.empty((n_chunks, 16), np.int64)
+    sw = np.empty((n_chunks, 16))
+    for ch in numba.prange(n_chunks):
+        idx = sidx[ch]
+        w = sw[ch]
+        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            M = pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            for c in range(C):
+                out[i, c] = 0.0
+            for j in range(M):
+                if w[j] != 0.0:
+                    for c in range(C):
+                        out[i, c] += w[j] * values[idx[j], c]
+
+
+def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.ndarray:
+    """Resample per-sample rows at continuous coordinates in one pass
+    (same result as :func:`blend` of :func:`neighbours`, without the
+    ``(n, M)`` index and weight arrays).
+
+    Parameters
+    ----------
+    values : (N, C) float array, one row per sample (C order of ``shape``).
+    coords : (n, 4) continuous coordinates.
+
+    Returns
+    -------
+    (n, C) float64.
+    """
+    mode = check_filter(filter)
+    out = np.empty((len(coords), values.shape[1]))
+    if len(coords):
+        _resample_kernel(np.ascontiguousarray(coords, dtype=np.float64),
+                         *[int(x) for x in shape], mode in (1, 3), mode in (2, 3),
+                         values, out)
+    return out
 
 
 def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.ndarray]:
@@ -845,46 +911,73 @@ class View:
         return self._nb[filter]
 
 
+@numba.njit(cache=True, inline="always")
+def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, eps):
+    """Camera.pixel_rays + TwoPlane.line_coords of pixel (i, j), scalar."""
+    y = (1.0 - 2.0 * (i + 0.5) / H) * hy
+    x = (2.0 * (j + 0.5) / W - 1.0) * hx
+    dx = fwd[0] + x * right[0] + y * up[0]
+    dy = fwd[1] + x * right[1] + y * up[1]
+    dz = fwd[2] + x * right[2] + y * up[2]
+    nd = math.sqrt(dx * dx + dy * dy + dz * dz)
+    dx /= nd
+    dy /= nd
+    dz /= nd
+    # uv plane (k = 0), then st (k = 1); unrolled so that nothing is
+    # allocated per pixel.
+    ok0, a0, b0 = _plane_coords(planes[0], pos, dx, dy, dz, eps)
+    if not ok0:
+        return False, 0.0, 0.0, 0.0, 0.0, dx, dy, dz
+    ok1, a1, b1 = _plane_coords(planes[1], pos, dx, dy, dz, eps)
+    return ok1, a0, b0, a1, b1, dx, dy, dz
+
+
+@numba.njit(cache=True, inline="always")
+def _plane_coords(pl, pos, dx, dy, dz, eps):
+    den = dx * pl[3] + dy * pl[4] + dz * pl[5]
+    if not abs(den) > eps:
+        return False, 0.0, 0.0
+    t = ((pl[0] - pos[0]) * pl[3] + (pl[1] - pos[1]) * pl[4]
+         + (pl[2] - pos[2]) * pl[5]) / den
+    rx = pos[0] + t * dx - pl[6]
+    ry = pos[1] + t * dy - pl[7]
+    rz = pos[2] + t * dz - pl[8]
+    a = rx * pl[9] + ry * pl[10] + rz * pl[11]
+    b = rx * pl[12] + ry * pl[13] + rz * pl[14]
+    return (0.0 <= a < pl[15] and 0.0 <= b < pl[16]), a, b
+
+
 @numba.njit(parallel=True, cache=True)
-def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, coords, dirs,
-                          valid):
+def _camera_count_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid, counts):
     # planes[k] = centre (3), normal (3), corner (3), axis_a * na / width (3),
     # axis_b * nb / height (3), na, nb for k = 0 (uv) and 1 (st).
     for i in numba.prange(H):
-        y = (1.0 - 2.0 * (i + 0.5) / H) * hy
+        cnt = 0
         for j in range(W):
-            x = (2.0 * (j + 0.5) / W - 1.0) * hx
-            p = i * W + j
-            dx = fwd[0] + x * right[0] + y * up[0]
-            dy = fwd[1] + x * right[1] + y * up[1]
-            dz = fwd[2] + x * right[2] + y * up[2]
-            nd = math.sqrt(dx * dx + dy * dy + dz * dz)
-            dx /= nd
-            dy /= nd
-            dz /= nd
-            dirs[p, 0] = dx
-            dirs[p, 1] = dy
-            dirs[p, 2] = dz
-            ok = True
-            for k in range(2):
-                pl = planes[k]
-                den = dx * pl[3] + dy * pl[4] + dz * pl[5]
-                if not abs(den) > eps:
-                    ok = False
-                    break
-                t = ((pl[0] - pos[0]) * pl[3] + (pl[1] - pos[1]) * pl[4]
-                     + (pl[2] - pos[2]) * pl[5]) / den
-                rx = pos[0] + t * dx - pl[6]
-                ry = pos[1] + t * dy - pl[7]
-                rz = pos[2] + t * dz - pl[8]
-                a = rx * pl[9] + ry * pl[10] + rz * pl[11]
-                b = rx * pl[12] + ry * pl[13] + rz * pl[14]
-                if not (0.0 <= a < pl[15] and 0.0 <= b < pl[16]):
-                    ok = False
-                    break
-                coords[p, 2 * k] = a
-                coords[p, 2 * k + 1] = b
-            valid[p] = ok
+            ok = _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, eps)[0]
+            valid[i * W + j] = ok
+            cnt += ok
+        counts[i] = cnt
+
+
+@numba.njit(parallel=True, cache=True)
+def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid, start,
+                          coords, dirs):
+    for i in numba.prange(H):
+        k = start[i]
+        for j in range(W):
+            if not valid[i * W + j]:
+                continue
+            _ok, a0, b0, a1, b1, dx, dy, dz = _pixel_ray(i, j, W, H, pos, fwd, right, up,
+                                                          hx, hy, planes, eps)
+            coords[k, 0] = a0
+            coords[k, 1] = b0
+            coords[k, 2] = a1
+            coords[k, 3] = b1
+            dirs[k, 0] = dx
+            dirs[k, 1] = dy
+            dirs[k, 2] = dz
+            k += 1
 
 
 def view_of(twoplane: TwoPlane, camera) -> View:
@@ -906,14 +999,21 @@ def view_of(twoplane: TwoPlane, camera) -> View:
         planes[k] = np.concatenate([r.centre, r.normal, r.corner,
                                     r.axis_a * (na / r.width), r.axis_b * (nb / r.height),
                                     [na, nb]])
-    coords = np.zeros((W * H, 4))
-    dirs = np.empty((W * H, 3))
+    # Two passes (count, then write compacted) instead of full-image arrays
+    # and a gather: only the rays inside the overlap are ever stored.
+    cam = (W, H, camera.position, camera.forward, camera.right, camera.up, hx, hy, planes,
+           PARALLEL_EPS)
     valid = np.empty(W * H, np.bool_)
-    _camera_coords_kernel(W, H, camera.position, camera.forward, camera.right, camera.up,
-                          hx, hy, planes, PARALLEL_EPS, coords, dirs, valid)
+    counts = np.empty(H, np.int64)
+    _camera_count_kernel(*cam, valid, counts)
+    start = np.zeros(H, np.int64)
+    np.cumsum(counts[:-1], out=start[1:])
+    m = int(counts.sum())
+    coords = np.empty((m, 4))
+    dirs = np.empty((m, 3))
+    _camera_coords_kernel(*cam, valid, start, coords, dirs)
     sel = np.flatnonzero(valid)
-    return View((H, W), valid, sel, coords[sel],
-                np.broadcast_to(camera.position, (len(sel), 3)), dirs[sel],
+    return View((H, W), valid, sel, coords, np.broadcast_to(camera.position, (m, 3)), dirs,
                 time.perf_counter() - t0)
 
 
@@ -944,13 +1044,13 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
     values : (m, C) float64 at the view's inside rays.
     valid : (m,) bool.
     """
-    idx, w = view.neighbours(lf.shape, filter)
+    ones = np.ones(len(view.sel), bool)
     if channel in ("radiance", "kd"):
-        return blend(lf.colour_linear(channel), idx, w), np.ones(len(idx), bool)
+        return resample(lf.colour_linear(channel), view.coords, lf.shape, filter), ones
     if channel == "coverage":
         lf.require("coverage")
-        a = lf.alpha()[:, None]
-        return blend(a, idx, w), np.ones(len(idx), bool)
+        return resample(lf.alpha()[:, None], view.coords, lf.shape, filter), ones
+    idx, w = view.neighbours(lf.shape, filter)
     empty = lf.empty()
     occ = blend(lf.alpha()[:, None], idx, w)[:, 0]
     wn = np.where(empty[idx], 0.0, w)

@@ -55,8 +55,8 @@ import numba
 import numpy as np
 
 from vizlf._validation import VizlfError
-from vizlf.lightfield import (METHODS, NEUTRAL, LightField, View, blend, check_filter,
-                              scatter, view_of)
+from vizlf.lightfield import (CHUNK, METHODS, NEUTRAL, LightField, View, blend, check_filter,
+                              pixel_neighbours, resample, scatter, view_of)
 from vizlf.shading import Light, Material, ShadingTerms, shade
 
 _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
@@ -153,50 +153,54 @@ class RelightResult:
 # Kernels
 # --------------------------------------------------------------------------
 
+@numba.njit(cache=True, inline="always")
+def _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc):
+    """One ray's stage 2: fills ``wacc[:M]``; returns (reference sample or
+    -1, distance along the ray from its uv point, interpolated coverage)."""
+    best = -1
+    bw = -1.0
+    occ = 0.0
+    for j in range(M):
+        wacc[j] = 0.0
+        r = idx[j]
+        if not empty[r]:
+            occ += w[j] * alpha[r]
+            if w[j] > bw:
+                bw = w[j]
+                best = j
+    if best < 0:
+        return -1, 0.0, occ
+    dref = z[idx[best]] / qn
+    s = 0.0
+    acc = 0.0
+    for j in range(M):
+        r = idx[j]
+        if empty[r]:
+            continue
+        dj = z[r] / qn
+        if thr >= 0.0 and abs(dj - dref) > thr:
+            continue
+        wacc[j] = w[j]
+        s += w[j]
+        acc += w[j] * dj
+    if s > 0.0:
+        for j in range(M):
+            wacc[j] /= s
+        return idx[best], acc / s, occ
+    # Only zero-weight neighbours are non-empty (a border clamp): the
+    # reference alone decides.
+    wacc[best] = 1.0
+    return idx[best], dref, occ
+
+
 @numba.njit(parallel=True, cache=True)
 def _intersect_kernel(qn, idx, w, z, empty, alpha, thr, wacc, delta, occ, ref):
     n, M = idx.shape
     for i in numba.prange(n):
-        best = -1
-        bw = -1.0
-        o = 0.0
-        for j in range(M):
-            r = idx[i, j]
-            if not empty[r]:
-                o += w[i, j] * alpha[r]
-                if w[i, j] > bw:
-                    bw = w[i, j]
-                    best = j
+        r, d, o = _pixel_intersect(qn[i], idx[i], w[i], M, z, empty, alpha, thr, wacc[i])
+        ref[i] = r
+        delta[i] = d
         occ[i] = o
-        for j in range(M):
-            wacc[i, j] = 0.0
-        if best < 0:
-            ref[i] = -1
-            delta[i] = 0.0
-            continue
-        ref[i] = idx[i, best]
-        dref = z[idx[i, best]] / qn[i]
-        s = 0.0
-        acc = 0.0
-        for j in range(M):
-            r = idx[i, j]
-            if empty[r]:
-                continue
-            dj = z[r] / qn[i]
-            if thr >= 0.0 and abs(dj - dref) > thr:
-                continue
-            wacc[i, j] = w[i, j]
-            s += w[i, j]
-            acc += w[i, j] * dj
-        if s > 0.0:
-            for j in range(M):
-                wacc[i, j] /= s
-            delta[i] = acc / s
-        else:
-            # Only zero-weight neighbours are non-empty (a border clamp):
-            # the reference alone decides.
-            wacc[i, best] = 1.0
-            delta[i] = dref
 
 
 @numba.njit(cache=True, inline="always")
@@ -211,10 +215,9 @@ def _bil(a, n):
 
 
 @numba.njit(cache=True, inline="always")
-def _corner(base, is_, it, nt, points, empty, z, qn, delta, thr, P, i):
-    r = (base + is_) * nt + it
-    if empty[r] or (thr >= 0.0 and abs(z[r] / qn[i] - delta[i]) > thr):
-        return P[i, 0], P[i, 1], P[i, 2]
+def _corner(r, points, empty, z, qn, delta, thr, px, py, pz):
+    if empty[r] or (thr >= 0.0 and abs(z[r] / qn - delta) > thr):
+        return px, py, pz
     return points[r, 0], points[r, 1], points[r, 2]
 
 
@@ -267,52 +270,163 @@ def diagonal_normals(p00, p01, p10, p11, q) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
+@numba.njit(cache=True, inline="always")
+def _pixel_approx_normal(c, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta, thr,
+                         px, py, pz, qx, qy, qz):
+    """One ray's stage 3 for A2.x (see the module docstring)."""
+    if uv_bil:
+        u0, u1, fu = _bil(c[0], nu)
+        v0, v1, fv = _bil(c[1], nv)
+    else:
+        u0 = min(max(math.floor(c[0]), 0), nu - 1)
+        v0 = min(max(math.floor(c[1]), 0), nv - 1)
+        u1, v1, fu, fv = u0, v0, 0.0, 0.0
+    s0, s1, _fs = _bil(c[2], ns)
+    t0, t1, _ft = _bil(c[3], nt)
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for a in range(4 if uv_bil else 1):
+        iu = u1 if a >= 2 else u0
+        iv = v1 if a % 2 == 1 else v0
+        wuv = 1.0
+        if uv_bil:
+            wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
+            if wuv == 0.0:
+                continue
+        base = (iu * nv + iv) * ns
+        # P00 (s0, t0), P01 (s0, t1), P10 (s1, t0), P11 (s1, t1).
+        a0, a1, a2 = _corner((base + s0) * nt + t0, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        b0, b1, b2 = _corner((base + s0) * nt + t1, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        c0, c1, c2 = _corner((base + s1) * nt + t0, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        e0, e1, e2 = _corner((base + s1) * nt + t1, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        nx, ny, nz, ok = _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2,
+                                      qx, qy, qz)
+        if ok:
+            ax += wuv * nx
+            ay += wuv * ny
+            az += wuv * nz
+    an = math.sqrt(ax * ax + ay * ay + az * az)
+    if an > 1e-12:
+        return ax / an, ay / an, az / an
+    return -qx, -qy, -qz
+
+
 @numba.njit(parallel=True, cache=True)
 def _approx_normal_kernel(coords, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
                           thr, P, q, out):
-    n = coords.shape[0]
+    for i in numba.prange(coords.shape[0]):
+        x, y, zz = _pixel_approx_normal(coords[i], nu, nv, ns, nt, uv_bil, points, empty, z,
+                                        qn[i], delta[i], thr, P[i, 0], P[i, 1], P[i, 2],
+                                        q[i, 0], q[i, 1], q[i, 2])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = zz
+
+
+@numba.njit(cache=True, inline="always")
+def _pixel_stored_normal(idx, wacc, M, ref, normals, qx, qy, qz):
+    """One ray's stage 3 for A1.x: the accepted neighbours' weighted mean,
+    else the reference's normal, else ``-q``; turned to face the viewer."""
+    nx = 0.0
+    ny = 0.0
+    nz = 0.0
+    for j in range(M):
+        if wacc[j] != 0.0:
+            r = idx[j]
+            nx += wacc[j] * normals[r, 0]
+            ny += wacc[j] * normals[r, 1]
+            nz += wacc[j] * normals[r, 2]
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not nn > 1e-12:
+        nx = normals[ref, 0]
+        ny = normals[ref, 1]
+        nz = normals[ref, 2]
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not nn > 1e-12:
+        return -qx, -qy, -qz
+    if nx * qx + ny * qy + nz * qz > 0.0:
+        nn = -nn
+    return nx / nn, ny / nn, nz / nn
+
+
+@numba.njit(parallel=True, cache=True)
+def _stored_normal_kernel(idx, wacc, ref, normals, q, out):
+    n, M = idx.shape
     for i in numba.prange(n):
-        if uv_bil:
-            u0, u1, fu = _bil(coords[i, 0], nu)
-            v0, v1, fv = _bil(coords[i, 1], nv)
-        else:
-            u0 = min(max(math.floor(coords[i, 0]), 0), nu - 1)
-            v0 = min(max(math.floor(coords[i, 1]), 0), nv - 1)
-            u1, v1, fu, fv = u0, v0, 0.0, 0.0
-        s0, s1, _fs = _bil(coords[i, 2], ns)
-        t0, t1, _ft = _bil(coords[i, 3], nt)
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for a in range(4 if uv_bil else 1):
-            iu = u1 if a >= 2 else u0
-            iv = v1 if a % 2 == 1 else v0
-            wuv = 1.0
-            if uv_bil:
-                wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
-                if wuv == 0.0:
-                    continue
-            base = (iu * nv + iv) * ns
-            # P00 (s0, t0), P01 (s0, t1), P10 (s1, t0), P11 (s1, t1).
-            a0, a1, a2 = _corner(base, s0, t0, nt, points, empty, z, qn, delta, thr, P, i)
-            b0, b1, b2 = _corner(base, s0, t1, nt, points, empty, z, qn, delta, thr, P, i)
-            c0, c1, c2 = _corner(base, s1, t0, nt, points, empty, z, qn, delta, thr, P, i)
-            e0, e1, e2 = _corner(base, s1, t1, nt, points, empty, z, qn, delta, thr, P, i)
-            nx, ny, nz, ok = _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2,
-                                          q[i, 0], q[i, 1], q[i, 2])
-            if ok:
-                ax += wuv * nx
-                ay += wuv * ny
-                az += wuv * nz
-        an = math.sqrt(ax * ax + ay * ay + az * az)
-        if an > 1e-12:
-            out[i, 0] = ax / an
-            out[i, 1] = ay / an
-            out[i, 2] = az / an
-        else:
-            out[i, 0] = -q[i, 0]
-            out[i, 1] = -q[i, 1]
-            out[i, 2] = -q[i, 2]
+        x, y, z = _pixel_stored_normal(idx[i], wacc[i], M, ref[i], normals,
+                                       q[i, 0], q[i, 1], q[i, 2])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = z
+
+
+@numba.njit(parallel=True, cache=True)
+def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, alpha, thr,
+                    c_uv, n_uv, normal_mode, normals, points, want_kd, kd, want_rad, rad,
+                    objects, want_obj, obj_out, point_out, normal_out, kd_out, rad_out,
+                    objid_out):
+    # The fused stages 1-3 of one ray per iteration, on per-chunk scratch
+    # rows (no (n, 16) arrays); same per-ray functions as the staged path.
+    n = coords.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    sidx = np.empty((n_chunks, 16), np.int64)
+    sw = np.empty((n_chunks, 16))
+    swacc = np.empty((n_chunks, 16))
+    for ch in numba.prange(n_chunks):
+        idx = sidx[ch]
+        w = sw[ch]
+        wacc = swacc[ch]
+        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            M = pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            qx = q[i, 0]
+            qy = q[i, 1]
+            qz = q[i, 2]
+            qn = qx * n_uv[0] + qy * n_uv[1] + qz * n_uv[2]
+            ref, delta, occ = _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc)
+            ok = occ >= 0.5 and ref >= 0
+            obj_out[i] = ok
+            if not ok:
+                continue
+            t = ((c_uv[0] - pos[0]) * n_uv[0] + (c_uv[1] - pos[1]) * n_uv[1]
+                 + (c_uv[2] - pos[2]) * n_uv[2]) / qn + delta
+            px = pos[0] + t * qx
+            py = pos[1] + t * qy
+            pz = pos[2] + t * qz
+            point_out[i, 0] = px
+            point_out[i, 1] = py
+            point_out[i, 2] = pz
+            if normal_mode == 1:
+                a, b, c = _pixel_stored_normal(idx, wacc, M, ref, normals, qx, qy, qz)
+            elif normal_mode == 2:
+                a, b, c = _pixel_approx_normal(coords[i], nu, nv, ns, nt, uv_bil, points,
+                                               empty, z, qn, delta, thr, px, py, pz,
+                                               qx, qy, qz)
+            else:
+                a, b, c = -qx, -qy, -qz
+            normal_out[i, 0] = a
+            normal_out[i, 1] = b
+            normal_out[i, 2] = c
+            if want_kd:
+                for k in range(3):
+                    acc = 0.0
+                    for j in range(M):
+                        if wacc[j] != 0.0:
+                            acc += wacc[j] * kd[idx[j], k]
+                    kd_out[i, k] = acc
+            if want_rad:
+                for k in range(3):
+                    acc = 0.0
+                    for j in range(M):
+                        if w[j] != 0.0:
+                            acc += w[j] * rad[idx[j], k]
+                    rad_out[i, k] = acc
+            if want_obj:
+                objid_out[i] = objects[ref]
 
 
 def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
@@ -354,15 +468,11 @@ def _orient(n: np.ndarray, q: np.ndarray) -> np.ndarray:
 def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
     """Stage 3 for A1.x: weighted mean of the accepted stored normals, facing
     the viewer; fallbacks as in the module docstring."""
-    normals = lf.normals()
-    n = blend(normals, idx, wacc)
-    length = np.linalg.norm(n, axis=1)
-    ok = length > 1e-12
-    n = np.where(ok[:, None], n / np.where(ok, length, 1.0)[:, None],
-                 normals[np.maximum(ref, 0)])
-    length = np.linalg.norm(n, axis=1)
-    n = np.where((length > 1e-12)[:, None], n / np.maximum(length, 1e-300)[:, None], -q)
-    return _orient(n, q)
+    out = np.empty((len(idx), 3))
+    if len(idx):
+        _stored_normal_kernel(idx, wacc, np.maximum(ref, 0), lf.normals(),
+                              np.ascontiguousarray(q), out)
+    return out
 
 
 def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
@@ -395,8 +505,8 @@ def _view(lf, camera_or_view):
 
 
 def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination | None = None,
-            *, filter: str = "none", options: RelightOptions = RelightOptions()
-            ) -> RelightResult:
+            *, filter: str = "none", options: RelightOptions = RelightOptions(),
+            staged: bool = False) -> RelightResult:
     """Render one view with a method of Table 4.1 (dispatch by name).
 
     Parameters
@@ -409,31 +519,31 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
         need it; those two only read its ``neutral``).
     filter : resampling filter.
     options : RelightOptions.
+    staged : run stages 1-3 one after the other over all rays (timed
+        separately: ``resample``, ``intersection``, ``normal``) instead of
+        fused per ray (timed together as ``geometry``).  Same result; the
+        staged path is the profile, the fused one the fast path.
+        Interpolating after lighting always runs staged.
     """
     _check_method(method)
     check_filter(filter)
     t0 = time.perf_counter()
     view = _view(lf, camera)
     timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
-    t1 = time.perf_counter()
-    idx, w = view.neighbours(lf.shape, filter)
     bg = lf.background
     rows, cols = view.shape
     inside = view.inside.reshape(rows, cols)
 
     if method == "A0":
         lf.require("radiance", method=method)
-        rgb = blend(lf.colour_linear("radiance"), idx, w)
-        mask = None
-        try:
-            occ = blend(lf.alpha()[:, None], idx, w)[:, 0]
-            mask = scatter(view, occ >= 0.5, False)
-        except VizlfError:
-            pass
+        t1 = time.perf_counter()
+        rgba = resample(lf.radiance_alpha(), view.coords, lf.shape, filter)
         timings["resample"] = time.perf_counter() - t1
-        timings.update(intersection=0.0, normal=0.0, shading=0.0)
+        mask = (scatter(view, rgba[:, 3] >= 0.5, False)
+                if {"depth", "object", "coverage"} & set(lf.channels) else None)
+        image = scatter(view, rgba[:, :3], bg)
         timings["total"] = time.perf_counter() - t0
-        return RelightResult(scatter(view, rgb, bg), mask, None, None, inside, timings)
+        return RelightResult(image, mask, None, None, inside, timings)
 
     need = {"A1.1": ("radiance", "depth", "normal"), "A1.2": ("kd", "depth", "normal", "object"),
             "A1.3": ("radiance", "depth", "normal", "object"), "A2.1": ("radiance", "depth"),
@@ -444,86 +554,133 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
             raise VizlfError(f"{method}: needs the scene's materials and lights "
                              f"(an Illumination)")
         illum = Illumination((), np.zeros(3), (), bg)
-    timings["resample"] = time.perf_counter() - t1
+    if method not in _ADDITIVE and int(lf.objects().max(initial=-1)) >= len(illum.materials):
+        raise VizlfError(f"{method}: the light field's object ids exceed the "
+                         f"{len(illum.materials)} materials given")
 
+    lights = list(lights)
+    if staged or options.after_lighting:
+        sel, P, N, kd, rad, objid, extra = _staged(method, lf, view, filter, options,
+                                                   timings)
+    else:
+        t1 = time.perf_counter()
+        sel, P, N, kd, rad, objid = _fused(method, lf, view, filter, options.depth_threshold)
+        timings["geometry"] = time.perf_counter() - t1
+    q = view.direction[sel]
+
+    t1 = time.perf_counter()
+    if options.after_lighting:
+        col = _shade_after(method, lf, illum, lights, options, *extra, q, N)
+    else:
+        col = _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid)
+    timings["shading"] = time.perf_counter() - t1
+
+    n = rows * cols
+    pix = view.sel[sel]
+    image = np.empty((n, 3))
+    image[:] = bg
+    image[pix] = col
+    mask = np.zeros(n, bool)
+    mask[pix] = True
+    pts = np.zeros((n, 3))
+    pts[pix] = P
+    nrm = np.zeros((n, 3))
+    nrm[pix] = N
+    res = RelightResult(image.reshape(rows, cols, 3), mask.reshape(rows, cols),
+                        pts.reshape(rows, cols, 3), nrm.reshape(rows, cols, 3), inside,
+                        timings)
+    timings["total"] = time.perf_counter() - t0
+    return res
+
+
+_DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3))}
+
+
+def _fused(method, lf, view, filter, thr):
+    """Stages 1-3 in one compiled pass; returns the object rays' data."""
+    mode = check_filter(filter)
+    m = len(view.sel)
+    normal_mode = 1 if method in _STORED_NORMAL else 2
+    want_kd = method in _SPECIFIED
+    want_rad = not want_kd
+    want_obj = method not in _ADDITIVE
+    obj = np.empty(m, np.bool_)
+    point = np.empty((m, 3))
+    normal = np.empty((m, 3))
+    kd = np.empty((m if want_kd else 1, 3))
+    rad = np.empty((m if want_rad else 1, 3))
+    objid = np.empty(m if want_obj else 1, np.int16)
+    if m:
+        tp = lf.twoplane
+        _relight_kernel(
+            view.coords, np.ascontiguousarray(view.direction), np.asarray(view.origin[0]),
+            *lf.shape, mode in (1, 3), mode in (2, 3), lf.plane_distance(), lf.empty(),
+            lf.alpha(), -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal,
+            normal_mode, lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
+            lf.hit_points() if normal_mode == 2 else _DUMMY3[np.float64],
+            want_kd, lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
+            want_rad, lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
+            lf.objects() if want_obj else np.zeros(1, np.int16), want_obj,
+            obj, point, normal, kd, rad, objid)
+    sel = np.flatnonzero(obj)
+    return (sel, point[sel], normal[sel], kd[sel] if want_kd else None,
+            rad[sel] if want_rad else None,
+            objid[sel].astype(np.int64) if want_obj else np.zeros(len(sel), np.int64))
+
+
+def _staged(method, lf, view, filter, options, timings):
+    """Stages 1-3 one at a time over all rays (timed separately)."""
+    t1 = time.perf_counter()
+    idx, w = view.neighbours(lf.shape, filter)
+    timings["resample"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     thr = options.depth_threshold
     wacc, delta, occ, ref, point, qn, t_uv = intersect(lf, view, filter, thr)
-    obj = (occ >= 0.5) & (ref >= 0)
-    sel = np.flatnonzero(obj)
+    sel = np.flatnonzero((occ >= 0.5) & (ref >= 0))
     q = view.direction[sel]
     P = point[sel]
     idx_o, wacc_o, ref_o = idx[sel], wacc[sel], ref[sel]
     timings["intersection"] = time.perf_counter() - t1
-
     t1 = time.perf_counter()
     if method in _STORED_NORMAL:
         N = stored_normals(lf, idx_o, wacc_o, ref_o, q)
     else:
         N = approximated_normals(lf, view.coords[sel], filter, qn[sel], delta[sel], P, q, thr)
     timings["normal"] = time.perf_counter() - t1
-
-    t1 = time.perf_counter()
-    lights = list(lights)
-    if options.after_lighting:
-        col = _shade_after(method, lf, illum, lights, options, idx_o, wacc_o, q,
-                           view.origin[sel], t_uv[sel], qn[sel], N)
-    else:
-        col = _shade_pixels(method, lf, illum, lights, options, idx, w, sel, idx_o,
-                            wacc_o, ref_o, P, N, q)
-    timings["shading"] = time.perf_counter() - t1
-
-    m = len(view.sel)
-    full = np.broadcast_to(bg, (m, 3)).copy()
-    full[sel] = col
-    pts = np.zeros((m, 3))
-    pts[sel] = P
-    nrm = np.zeros((m, 3))
-    nrm[sel] = N
-    res = RelightResult(scatter(view, full, bg), scatter(view, obj, False),
-                        scatter(view, pts, 0.0), scatter(view, nrm, 0.0), inside, timings)
-    timings["total"] = time.perf_counter() - t0
-    return res
+    kd = blend(lf.colour_linear("kd"), idx_o, wacc_o) if method in _SPECIFIED else None
+    rad = (blend(lf.colour_linear("radiance"), idx_o, w[sel])
+           if method not in _SPECIFIED else None)
+    objid = (lf.objects()[ref_o].astype(np.int64) if method not in _ADDITIVE
+             else np.zeros(len(sel), np.int64))
+    extra = (idx_o, wacc_o, np.asarray(view.origin)[sel], t_uv[sel], qn[sel])
+    return sel, P, N, kd, rad, objid, extra
 
 
 def _terms(materials, lights, ambient, options):
     return ShadingTerms.needed(materials, lights, ambient, diffuse=not options.highlights_only)
 
 
-def _surface(method, lf, illum, idx, wacc, ref):
-    """Materials, material index and per-point kd of the shaded points."""
-    if method in _ADDITIVE:
-        return [illum.neutral], np.zeros(len(idx), np.int64), None
-    mats = list(illum.materials)
-    objs = lf.objects()[np.maximum(ref, 0)].astype(np.int64)
-    if len(mats) == 0 or (len(objs) and objs.max() >= len(mats)):
-        raise VizlfError(f"{method}: the light field's object ids exceed the "
-                         f"{len(mats)} materials given")
-    objs = np.maximum(objs, 0)
-    kd = blend(lf.colour_linear("kd"), idx, wacc) if method in _SPECIFIED else None
-    return mats, objs, kd
-
-
-def _shade_pixels(method, lf, illum, lights, options, idx_all, w_all, sel, idx, wacc,
-                  ref, P, N, q):
+def _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid):
     V = -q
-    mats, mi, kd = _surface(method, lf, illum, idx, wacc, ref)
     zero = np.zeros(3)
     if method in _SPECIFIED:
-        return shade(P, N, V, mats, mi, lights, illum.ambient, kd=kd,
+        mats = list(illum.materials)
+        return shade(P, N, V, mats, objid, lights, illum.ambient, kd=kd,
                      terms=_terms(mats, lights, illum.ambient, options))
     # A1.1/A2.1 add to the radiance as A0 resamples it (the stored prefilter
     # already blends silhouettes with the background).
-    radiance = blend(lf.colour_linear("radiance"), idx_all[sel], w_all[sel])
-    added = shade(P, N, V, mats, mi, lights, zero, terms=_terms(mats, lights, None, options))
     if method in _ADDITIVE:
-        return radiance + added
-    captured = shade(P, N, V, mats, mi, illum.capture_lights, zero,
+        mats = [illum.neutral]
+        return rad + shade(P, N, V, mats, np.zeros(len(P), np.int64), lights, zero,
+                           terms=_terms(mats, lights, None, options))
+    mats = list(illum.materials)
+    added = shade(P, N, V, mats, objid, lights, zero, terms=_terms(mats, lights, None, options))
+    captured = shade(P, N, V, mats, objid, illum.capture_lights, zero,
                      terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
-    return radiance - captured + added
+    return rad - captured + added
 
 
-def _shade_after(method, lf, illum, lights, options, idx, wacc, q, origin, t_uv, qn, N):
+def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn, q, N):
     """Interpolate after lighting: one shading per accepted neighbour."""
     rows, cols = np.nonzero(wacc > 0)
     r = idx[rows, cols]

@@ -20,7 +20,7 @@ from vizlf._io import atomic_write_json
 from vizlf._validation import VizlfError
 from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
 
-STAGES = ("rays", "resample", "intersection", "normal", "shading")
+STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
           "point_err_mean", "point_err_p95", "deltaE_mean_band", "deltaE_mean_interior",
           "normal_err_mean_band", "normal_err_mean_interior", "point_err_mean_band",
@@ -155,9 +155,16 @@ def run(args) -> int:
                     for k, cam in enumerate(cams):
                         res = relight(method, lf, cam, lights, illum, filter=filt,
                                       options=opts)
+                        # The stage profile comes from the staged path (same
+                        # result, each stage over all rays before the next).
+                        prof = res.timings if method == "A0" else relight(
+                            method, lf, cam, lights, illum, filter=filt, options=opts,
+                            staged=True).timings
                         ref, ms_ref = reference(k, L, key)
                         err = compare_to_reference(res, ref, size)
-                        per.append((res.timings, ms_ref, err))
+                        per.append(({**prof, "total": res.timings["total"],
+                                     "geometry": res.timings.get("geometry", 0.0)},
+                                    ms_ref, err))
                     rows.append(_row(method, filt, n, label, per))
     _print(scene, lf, plan, report, built, load_s, cams, rows)
     if args.json:
@@ -199,11 +206,13 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
     print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means")
     head = (f"{'method':<6} {'filter':<5} {'L':>2} {'options':<12} {'dE':>6} {'dE95':>6} "
             f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} "
-            f"{'ms':>7} {'ref ms':>7} {'x ref':>6}  rays/resample/isect/normal/shade ms")
+            f"{'ms':>7} {'ref ms':>7} {'x ref':>6}  staged rays/resample/isect/normal/shade"
+            f" | fused geometry ms")
     print(head)
     for r in rows:
         pe = None if r["point_err_mean"] is None else 100 * r["point_err_mean"]
-        stages = "/".join(f"{r[f'ms_{s}']:.1f}" for s in STAGES)
+        stages = "/".join(f"{r[f'ms_{s}']:.1f}" for s in STAGES[:-1]) + \
+            f" | {r['ms_geometry']:.1f}"
         print(f"{r['method']:<6} {r['filter']:<5} {r['lights']:>2} {r['options']:<12} "
               f"{_fmt(r['deltaE_mean'], '6.2f')} {_fmt(r['deltaE_p95'], '6.2f')} "
               f"{_fmt(r['psnr'], '6.2f')} {_fmt(r['normal_err_mean'], '6.2f')} "
