@@ -1,0 +1,125 @@
+"""``vizlf report``: the default sweeps of some scenes and a Markdown page
+over them (plots, Pareto and budget tables, the thesis's numbers beside
+ours).  ``--quick`` is small enough for tests; ``--full`` is what
+``docs/accuracy-vs-time/`` holds.  Like ``vizlf sweep``, it resumes: run it
+again after an interruption and only the missing points are measured.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from vizlf.cli._common import size_arg
+
+# (name, technique, {param: values}); the first value of each is the baseline.
+# A scene gets the visibility sweeps if it declares [fields.visibility], the
+# light field and relighting sweeps if it declares [fields.lightfield].
+QUICK = {
+    "visibility": [("resolution", {"uv": [4, 8], "st": [8], "filter": ["none", "uvst"]})],
+    "lightfield": [("resolution", {"uv": [4, 8], "st": [8], "filter": ["none", "uvst"]})],
+    "relight": [("methods", {"uv": [4], "st": [8], "method": ["A1.2", "A2.2"],
+                             "lights": [1, 2]})],
+}
+FULL = {
+    "visibility": [
+        ("resolution", {"uv": [16, 8, 32], "st": [16, 32], "nmax": [1, 5],
+                        "filter": ["none", "uvst"]}),
+        ("render", {"nmax": [1, 5], "filter": ["none", "uv", "st", "uvst"],
+                    "ratio": [3, 1, 10]}),
+        ("cells", {"grid": [12, 6, 24], "sub": [3, 1, 2]}),
+        ("temporal", {"filter": ["none", "uvst"], "temporal": [1, 2, 4]}),
+    ],
+    "lightfield": [
+        ("resolution", {"uv": [24, 12, 48], "st": [48, 24, 96],
+                        "filter": ["none", "uvst"]}),
+        ("prefilter", {"prefilter": [1, 2, 3], "filter": ["none", "uvst"]}),
+    ],
+    "relight": [
+        ("methods", {"method": ["A1.2", "A2.2", "A1.1", "A2.1"], "filter": ["none", "uvst"],
+                     "lights": [2, 1, 4, 8]}),
+        ("threshold", {"method": ["A2.2", "A1.2"], "filter": ["uvst"],
+                       "depth_threshold": [None, 0.05, 0.2]}),
+        ("resolution", {"method": ["A2.2"], "uv": [24, 12, 48], "st": [48, 24, 96],
+                        "filter": ["uvst"]}),
+    ],
+}
+MODES = {"quick": {"sweeps": QUICK, "frames": 2, "size": (64, 64)},
+         "full": {"sweeps": FULL, "frames": 4, "size": (256, 256)}}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "report", help="default sweeps of scenes and a Markdown report page",
+        description="Run the default sweeps (vizlf sweep) of each scene -- visibility "
+                    "sweeps for scenes with [fields.visibility], light field and "
+                    "relighting sweeps for scenes with [fields.lightfield] -- and write "
+                    "DIR/index.md with the plots, Pareto and budget tables and the "
+                    "thesis's figures beside ours.  Resumable.")
+    p.add_argument("scenes", nargs="+", metavar="SCENE",
+                   help="bundled scene names or paths to scene .toml files")
+    p.add_argument("--out", required=True, metavar="DIR")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--quick", dest="mode", action="store_const", const="quick",
+                      help="tiny sweeps (2 frames, 64x64; for tests)")
+    mode.add_argument("--full", dest="mode", action="store_const", const="full",
+                      help="the documentation's sweeps (4 frames, 256x256; the default)")
+    p.add_argument("--frames", type=int, default=None, metavar="N",
+                   help="frames per point (default: the mode's)")
+    p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
+                   help="image size (default: the mode's)")
+    p.add_argument("--only", default=None, metavar="TECHNIQUE,..",
+                   help="restrict to these techniques (visibility, lightfield, relight)")
+    p.set_defaults(func=run, mode="full")
+
+
+def techniques_of(scene) -> list[str]:
+    """The techniques a scene's default sweeps cover."""
+    out = []
+    if "visibility" in scene.fields:
+        out.append("visibility")
+    if "lightfield" in scene.fields:
+        out += ["lightfield", "relight"]
+    return out
+
+
+def run(args) -> int:
+    from vizlf import sweep as S
+    from vizlf.cli._common import resolve_scene
+    from vizlf.cli.cmd_sweep import summary, sweep
+    from vizlf.report import write_report
+    from vizlf.scene import load_scene
+
+    mode = MODES[args.mode]
+    frames = args.frames or mode["frames"]
+    size = args.size or mode["size"]
+    only = None if args.only is None else {t.strip() for t in args.only.split(",")}
+    if only is not None:
+        for t in only:
+            S.technique(t)
+    out = Path(args.out)
+    entries = []
+    for name in args.scenes:
+        path = resolve_scene(name)
+        scene = load_scene(path)
+        for tname in techniques_of(scene):
+            if only is not None and tname not in only:
+                continue
+            tech = S.technique(tname)
+            for sname, grid in mode["sweeps"][tname]:
+                d = out / scene.name / f"{tname}-{sname}"
+                result = sweep(path, {}, tech, grid, d, frames=frames, size=size)
+                print(summary(result))
+                entries.append({"scene": scene.name, "dir": d, "result": result,
+                                "title": f"{tname}: {sname}"})
+    page = write_report(out / "index.md", entries, intro=_intro(args.mode, frames, size))
+    print(f"wrote {page}")
+    return 0
+
+
+def _intro(mode: str, frames: int, size) -> str:
+    import os
+    return (f"Generated by `vizlf report --{mode}` ({frames} camera-path frames per point, "
+            f"{size[0]}x{size[1]} images, on a machine with {os.cpu_count()} cores shared "
+            f"with other jobs).  Every point is measured like `vizlf bench`: counts are "
+            f"means over the frames, times medians; the brute-force renderer and the "
+            f"Embree reference run in the same measurement.")

@@ -1,0 +1,282 @@
+"""``vizlf sweep``: measure a cartesian product of parameter values (issue 6).
+
+Each point is measured by the benchmark function of the technique
+(:func:`vizlf.cli.bench_visibility.measure`, the relighting benchmark's
+``measure``), on the same camera frames as ``vizlf bench``; the sweep
+engine, its resumable storage and the plots are in :mod:`vizlf.sweep` and
+:mod:`vizlf.sweepplots`.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+from vizlf._validation import VizlfError
+from vizlf.cli._common import add_scene_argument, size_arg
+
+
+def register(subparsers) -> None:
+    from vizlf.sweep import TECHNIQUES
+
+    lines = []
+    for t in TECHNIQUES.values():
+        lines.append(f"{t.name}: " + "; ".join(f"{p.name} ({p.help})"
+                                               for p in t.params.values()))
+    p = subparsers.add_parser(
+        "sweep", help="accuracy against cost over a grid of parameter values",
+        description="Measure every combination of the given parameter values like the "
+                    "benchmark commands (same camera frames, medians over frames) and "
+                    "write results.csv, results.json and PNG plots (accuracy vs frame "
+                    "time and vs build time/memory with the Pareto front, one plot per "
+                    "parameter).  Resumable: run the same command again after an "
+                    "interruption and only the missing points are measured.  "
+                    "Parameters -- " + " | ".join(lines))
+    add_scene_argument(p)
+    p.add_argument("--technique", required=True, choices=sorted(TECHNIQUES))
+    p.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,..",
+                   help="a swept parameter and its values (repeatable); the first value "
+                        "is the baseline of the one-parameter plots")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
+    p.add_argument("--frames", type=int, default=4, metavar="N",
+                   help="camera path frames per point, spread over the qualifying ones "
+                        "(default %(default)s)")
+    p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
+                   help="image size (default: the camera path's)")
+    p.add_argument("--restart", action="store_true",
+                   help="discard the finished points of DIR and start again")
+    p.add_argument("--no-plots", action="store_true", help="only the CSV and JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from vizlf import sweep as S
+    from vizlf.cli._common import parse_overrides, resolve_scene
+
+    tech = S.technique(args.technique)
+    grid = S.parse_grid(tech, args.param)
+    out = Path(args.out)
+    if args.restart:
+        for name in ("points", "sweep.json", "results.csv", "results.json"):
+            target = out / name
+            if target.is_dir():
+                shutil.rmtree(target)
+            elif target.exists():
+                target.unlink()
+    result = sweep(resolve_scene(args.scene), parse_overrides(args.overrides), tech, grid,
+                   out, frames=args.frames, size=args.size, plots=not args.no_plots)
+    print(summary(result))
+    print(f"wrote {out / 'results.csv'} and {out / 'results.json'}")
+    return 0
+
+
+def sweep(scene_path, overrides, tech, grid, out, *, frames, size, plots=True,
+          progress=None, baseline=None) -> dict:
+    """Run (or continue) one sweep into ``out`` with a progress bar; returns
+    ``results.json``.  ``progress(done, total)`` replaces the bar."""
+    from vizlf import sweep as S
+
+    measure = make_measure(tech, scene_path, overrides, frames=frames, size=size,
+                           workdir=Path(out) / ".work")
+    try:
+        if progress is None:
+            with _bar(f"sweep {measure.scene_name} {tech.name}") as cb:
+                result = S.run_sweep(tech, grid, measure, out, meta=measure.meta,
+                                     baseline=baseline, progress=cb)
+        else:
+            result = S.run_sweep(tech, grid, measure, out, meta=measure.meta,
+                                 baseline=baseline, progress=progress)
+    finally:
+        measure.close()
+    if plots:
+        from vizlf.sweepplots import plot_all
+        plot_all(result, out)
+    return result
+
+
+class _bar:
+    """A tqdm bar that starts at the points already finished, so that its
+    rate and remaining-time estimate count only the points measured now."""
+
+    def __init__(self, desc: str):
+        self.desc = desc
+        self.bar = None
+
+    def __enter__(self):
+        return self.update
+
+    def update(self, done: int, total: int) -> None:
+        from tqdm import tqdm
+        if self.bar is None:
+            self.bar = tqdm(desc=self.desc, unit="point", total=total, initial=done,
+                            dynamic_ncols=True)
+            return
+        self.bar.update(done - self.bar.n)
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+        return False
+
+
+def summary(result: dict) -> str:
+    """The Pareto points and the budget choices, as text."""
+    from vizlf import sweep as S
+
+    tech = S.technique(result["technique"])
+    by_id = {r["id"]: r for r in result["points"]}
+    e, f, b = tech.error, tech.frame, tech.build
+    lines = [f"{result['meta'].get('scene')} {tech.name}: {len(result['points'])} points; "
+             f"Pareto front of {e} against {f}:"]
+    for pid in result["pareto_frame"]:
+        v = by_id[pid]["values"]
+        lines.append(f"  {v[f]:9.2f} ms  {e}={v[e]:.4g}  build {v.get(b) or 0:.2f} s  "
+                     f"{by_id[pid]['label']}")
+    for budget, pid in result["budgets"].items():
+        lines.append(f"best within {float(budget):g} ms: "
+                     + (f"{by_id[pid]['label']} ({e}={by_id[pid]['values'][e]:.4g})"
+                        if pid else "none"))
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------
+# Measurement adapters: one point -> the benchmark function's numbers.
+
+def make_measure(tech, scene_path, overrides, *, frames, size, workdir):
+    """The ``measure(params) -> dict`` adapter of a technique."""
+    if tech.name == "visibility":
+        return VisibilityMeasure(tech, scene_path, overrides, frames=frames, size=size,
+                                 workdir=workdir)
+    return LightFieldMeasure(tech, scene_path, overrides, frames=frames, size=size,
+                             workdir=workdir)
+
+
+class _Measure:
+    """What every adapter shares: the base scene, the benchmark frames, the
+    fixed settings (``meta``) and a cache of the current point's build."""
+
+    def __init__(self, tech, scene_path, overrides, *, frames, size, workdir):
+        from vizlf.cli.bench_visibility import select_frames
+        from vizlf.scene import load_scene
+
+        if frames is not None and frames < 1:
+            raise VizlfError(f"--frames: expected a positive number, got {frames}")
+        self.tech = tech
+        self.path = Path(scene_path)
+        self.overrides = dict(overrides or {})
+        self.base = load_scene(self.path, self.overrides)
+        cams = self.base.cameras()
+        if size is not None:
+            cams = [c.with_size(tuple(size)) for c in cams]
+        self.frames, _ = select_frames(cams, self.base.parameterizations, all_frames=False,
+                                       n=frames)
+        self.size = list(cams[0].size)
+        self.workdir = Path(workdir)
+        self.key = None
+        self.built: dict = {}
+        self.warm = False
+        self.meta = {"scene": self.base.name, "scene_file": str(self.path),
+                     "scene_hash": self.base.hash, "overrides": self.overrides,
+                     "frames": len(self.frames), "frame_indices": self.frames,
+                     "size": self.size}
+
+    @property
+    def scene_name(self) -> str:
+        return self.base.name
+
+    def scene_for(self, params):
+        from vizlf.scene import load_scene
+        from vizlf.sweep import scene_overrides
+        return load_scene(self.path, {**self.overrides,
+                                      **scene_overrides(self.base, self.tech, params)})
+
+    def cameras(self, scene):
+        cams = scene.cameras()
+        return [cams[i].with_size(tuple(self.size)) for i in self.frames]
+
+    def __call__(self, params: dict) -> dict:
+        from vizlf.sweep import build_key
+        key = build_key(self.tech, params)
+        if key != self.key:
+            self.built = {}
+            self.key = None
+            self.built = self.prepare(params)
+            self.key = key
+        return self.measure(params)
+
+    def close(self) -> None:
+        shutil.rmtree(self.workdir, ignore_errors=True)
+
+
+def _one_sample(tp):
+    """``tp`` with one sample on each plane (for warm-up builds)."""
+    import dataclasses
+
+    return dataclasses.replace(tp, uv=dataclasses.replace(tp.uv, resolution=(1, 1)),
+                               st=dataclasses.replace(tp.st, resolution=(1, 1)))
+
+
+class VisibilityMeasure(_Measure):
+    """A visibility point: build the field of its scene (once per build
+    key, timed), then :func:`vizlf.cli.bench_visibility.measure` with its
+    filter, nmax, ratio and temporal n (tracing at the same ratio)."""
+
+    def prepare(self, params):
+        from vizlf import visibility as V
+        from vizlf.raycast import RayCaster
+
+        scene = self.scene_for(params)
+        t0 = time.perf_counter()
+        cells = scene.build_cells()
+        cells_s = time.perf_counter() - t0
+        caster = RayCaster(scene.meshes)
+        if not self.warm:
+            # A one-sample build first, so that no point's build time holds the
+            # compilation of the build's kernels or Embree's first call.
+            cfg = V.scene_settings(scene)
+            V.build_visibility(caster, cells, [_one_sample(scene.parameterizations[0])],
+                               nmax=int(cfg["nmax"]), sub_uv=int(cfg["supersampling"][0]),
+                               sub_st=int(cfg["supersampling"][1]))
+            self.warm = True
+        sf = V.scene_visibility(scene, caster, cells, path=self.workdir / "visibility.zarr",
+                                rebuild=True)
+        return {"scene": scene, "cells": cells, "caster": caster, "sf": sf,
+                "cameras": self.cameras(scene), "cells_s": cells_s}
+
+    def measure(self, params):
+        from vizlf import visibility as V
+        from vizlf.cli.bench_visibility import measure
+
+        b = self.built
+        cfg = V.scene_settings(b["scene"])
+        ratio = params.get("ratio", int(cfg["ratio"]))
+        filt = params.get("filter", cfg["filters"][0])
+        res = measure(b["scene"], b["cells"], b["caster"], b["sf"].fields, b["cameras"],
+                      filters=[filt], ratio=ratio, nmaxes=[b["sf"].fields[0].nmax],
+                      temporal=params.get("temporal", 1), trace_ratios=[ratio])
+        rows = {r["method"]: r for r in res["rows"]}
+        field, brute, trace = rows["field"], rows["brute"], rows["trace"]
+        sf = b["sf"]
+        return {"build_s": sf.build_seconds, "cells_s": b["cells_s"],
+                "rays": float(sf.estimate.rays), "field_mib": sf.report.raw_bytes / 2**20,
+                "disk_mib": sf.report.stored_bytes / 2**20,
+                **{k: field[k] for k in ("ms_lookup", "ms_list", "ms_render", "ms_total",
+                                         "time_pct", "holes_pct", "missed_cells",
+                                         "overdraw_cells", "cells", "cells_pct",
+                                         "triangles")},
+                "ms_brute": brute["ms_total"], "ms_trace": trace["ms_total"],
+                "trace_holes_pct": trace["holes_pct"]}
+
+
+class LightFieldMeasure(_Measure):
+    """A light field (A0) or relighting point, measured by the relighting
+    benchmark's function."""
+
+    def prepare(self, params):
+        raise VizlfError("sweeps of light fields and relighting need the relighting "
+                         "benchmark's measure function (vizlf bench relight), which is "
+                         "not available yet")
+
+    def measure(self, params):  # pragma: no cover - prepare refuses first
+        raise AssertionError("unreachable")

@@ -1,0 +1,216 @@
+"""The accuracy-vs-time report: a Markdown page over finished sweeps, with
+their plots, Pareto and budget tables, one-knob effects and, where the
+thesis gives numbers, the thesis's figures beside ours.
+
+The page only reads ``results.json`` files (:mod:`vizlf.sweep`); running
+the sweeps is the job of ``vizlf report`` (:mod:`vizlf.cli.cmd_report`).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from vizlf import sweep as S
+from vizlf._io import atomic_write_text
+
+# Thesis Tables 3.1 (cars, 60,064 triangles, 1,364 cells, uv 12x12, st 48x48,
+# one cell per sample, brute force 457 ms) and 3.2 (bunny, 235 cells).
+THESIS_TABLE_3_1 = {"none": (231.4, 17.0, 142.0, 31.1), "uv": (283.8, 20.8, 181.0, 39.6),
+                    "st": (251.6, 18.4, 194.0, 42.4), "uvst": (341.4, 25.0, 385.0, 84.2)}
+THESIS_TABLE_3_2 = {"none": (91.2, 38.8), "uv": (104.9, 44.6), "st": (91.3, 38.9),
+                    "uvst": (104.5, 44.5)}
+THESIS_NOTES = {
+    "turtles": "Thesis (§3.5, turtles: 6 x 38,510 = 231,060 triangles, 12³ cells per turtle, "
+               "10,368 cells of which 4,680 non-empty, uv 16x16, st 16x16): brute force "
+               "3.3 s per frame on the 1998 SGI; typically fewer than 800 of the 4,680 "
+               "non-empty cells marked (< 20 %); a speed-up when resampling at 1:3 even "
+               "with uv+st postfiltering, none at full image resolution.  Holes were only "
+               "shown in figures (3.6-3.8), never counted.",
+    "knot": "Thesis (§4.6, knot: uv 24x24, st 48x48, radiance under about ten lights, "
+            "relit with A1.2 and A2.2, Figs. 4.9-4.14): no error figures; render time "
+            "linear in the number of new lights, approximated normals a constant extra "
+            "cost (Fig. 4.15).  The thesis's sphere field (15x15x30x30) took 2.025 MB.",
+}
+
+
+def _fmt(v, digits: int = 3) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        if v != 0 and (abs(v) >= 1e4 or abs(v) < 1e-3):
+            return f"{v:.3g}"
+        return f"{v:.{digits}g}" if abs(v) < 10 else f"{v:.1f}"
+    return str(v)
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence]) -> list[str]:
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(_fmt(c) if not isinstance(c, str) else c for c in r) + " |"
+            for r in rows]
+    return out + [""]
+
+
+def _varying(result: Mapping) -> list[str]:
+    return [k for k, v in result["grid"].items() if len(v) > 1]
+
+
+def _plabel(r: Mapping, names) -> str:
+    return " ".join(f"{k}={S.format_value(r['params'][k])}" for k in names) or "–"
+
+
+def pareto_table(result: Mapping) -> list[str]:
+    """The Pareto front of headline error against ms per frame."""
+    tech = S.technique(result["technique"])
+    by_id = {r["id"]: r for r in result["points"]}
+    cols = (tech.error, *tech.accuracy_extra, tech.frame, tech.build, tech.disk)
+    rows = [[_plabel(by_id[i], _varying(result)), *(by_id[i]["values"].get(c) for c in cols)]
+            for i in result["pareto_frame"]]
+    return _table(["point", *(f"{c} ({tech.metric(c).unit})" for c in cols)], rows)
+
+
+def budget_table(result: Mapping) -> list[str]:
+    """The most accurate point within 10, 30 and 100 ms per frame."""
+    tech = S.technique(result["technique"])
+    by_id = {r["id"]: r for r in result["points"]}
+    rows = []
+    for b, pid in result["budgets"].items():
+        r = by_id.get(pid) if pid else None
+        rows.append([f"≤ {float(b):g} ms", _plabel(r, _varying(result)) if r else
+                     "nothing this fast", r["values"][tech.error] if r else None,
+                     r["values"][tech.frame] if r else None])
+    return _table(["budget", "best point", tech.error, tech.frame], rows)
+
+
+def effects_table(result: Mapping) -> list[str]:
+    """One knob at a time from the baseline: what it buys and costs."""
+    tech = S.technique(result["technique"])
+    eff = S.knob_effects(tech, result["points"], result["grid"], result["baseline"])
+    rows = [[f"{e['param']} {S.format_value(e['from'])} → {S.format_value(e['to'])}",
+             e["error"], e["error_gain"], e["ms_added"], e["gain_per_ms"], e["build_s_added"]]
+            for e in eff]
+    return _table(["knob (others at baseline)", tech.error,
+                   f"{tech.error} removed", "ms/frame added",
+                   "removed per ms", "build s added"], rows)
+
+
+def best_knob(result: Mapping) -> dict | None:
+    """The one-knob change that removes the most error per added ms of frame
+    time (only changes that remove error and add time count)."""
+    tech = S.technique(result["technique"])
+    eff = [e for e in S.knob_effects(tech, result["points"], result["grid"],
+                                     result["baseline"])
+           if e["gain_per_ms"] is not None and e["error_gain"] > 0]
+    return max(eff, key=lambda e: e["gain_per_ms"]) if eff else None
+
+
+def thesis_visibility_table(result: Mapping) -> list[str]:
+    """Cells % and time % per filter (one cell per sample at the baseline
+    otherwise), beside the thesis's Tables 3.1 and 3.2."""
+    base = dict(result["baseline"])
+    if "filter" not in result["grid"]:
+        return []
+    if "nmax" in base:
+        if 1 not in result["grid"]["nmax"]:
+            return []
+        base["nmax"] = 1
+    recs = {r["params"]["filter"]: r for r in S.one_at_a_time(result["points"], "filter", base)}
+    rows = []
+    for f in ("none", "uv", "st", "uvst"):
+        t1, t2, r = THESIS_TABLE_3_1[f], THESIS_TABLE_3_2[f], recs.get(f)
+        v = r["values"] if r else {}
+        rows.append([f, t1[1], t1[3], t2[1], v.get("cells_pct"), v.get("time_pct"),
+                     v.get("holes_pct")])
+    return (["Per filter, one cell per sample (ours: the other parameters at the "
+             "baseline):", ""]
+            + _table(["filter", "thesis cars % cells", "thesis cars % time",
+                      "thesis bunny % cells", "ours % cells", "ours % time",
+                      "ours holes %"], rows))
+
+
+def thesis_lights_table(result: Mapping) -> list[str]:
+    """ms per frame against the number of lights (thesis Fig. 4.15 claims
+    linear growth), per method, the others at the baseline."""
+    if "lights" not in result["grid"]:
+        return []
+    out = []
+    methods = result["grid"].get("method", [result["baseline"].get("method")])
+    for m in methods:
+        base = {**result["baseline"], **({"method": m} if "method" in result["grid"] else {})}
+        recs = sorted(S.one_at_a_time(result["points"], "lights", base),
+                      key=lambda r: r["params"]["lights"])
+        if len(recs) >= 2:
+            n0, n1 = recs[0]["params"]["lights"], recs[-1]["params"]["lights"]
+            slope = (recs[-1]["values"]["ms_total"] - recs[0]["values"]["ms_total"]) / (n1 - n0)
+            out.append([m or "–", "  ".join(f"{r['params']['lights']}: "
+                                              f"{_fmt(r['values']['ms_total'])}"
+                                              for r in recs), slope])
+    if not out:
+        return []
+    return (["Render time against the number of new lights (thesis Fig. 4.15: linear, "
+             "approximated normals a constant extra):", ""]
+            + _table(["method", "ms per frame by number of lights", "ms per added light"],
+                     out))
+
+
+def section(result: Mapping, rel_dir: str, title: str) -> list[str]:
+    """The Markdown of one sweep; plots are referenced relative to the page."""
+    tech = S.technique(result["technique"])
+    m = result["meta"]
+    grid = ", ".join(f"{k} ∈ {{{', '.join(S.format_value(v) for v in vs)}}}"
+                     for k, vs in result["grid"].items())
+    base = " ".join(f"{k}={S.format_value(v)}" for k, v in result["baseline"].items())
+    lines = [f"### {title}", "",
+             f"{len(result['points'])} points: {grid}; baseline {base}; "
+             f"{m.get('frames')} frames at {m['size'][0]}x{m['size'][1]}.  "
+             f"Headline accuracy: {tech.metric(tech.error).label} "
+             f"({tech.metric(tech.error).unit}, lower is better).  "
+             f"[results.csv]({rel_dir}/results.csv) · [results.json]({rel_dir}/results.json)",
+             "", f"![accuracy vs frame time]({rel_dir}/pareto_frame.png)", "",
+             "Pareto front (no other point is both faster and more accurate):", ""]
+    lines += pareto_table(result)
+    lines += budget_table(result)
+    k = best_knob(result)
+    if k:
+        lines += [f"Most accuracy per millisecond from the baseline: **{k['param']} "
+                  f"{S.format_value(k['from'])} → {S.format_value(k['to'])}** "
+                  f"({_fmt(k['error_gain'])} {tech.metric(tech.error).unit} of "
+                  f"{tech.error} removed for {_fmt(k['ms_added'])} ms).", ""]
+    eff = effects_table(result)
+    if len(eff) > 3:
+        lines += eff
+    if tech.name == "visibility":
+        lines += thesis_visibility_table(result)
+    else:
+        lines += thesis_lights_table(result)
+    lines += [f"![accuracy vs build time and memory]({rel_dir}/pareto_build.png)", ""]
+    for name in _varying(result):
+        lines += [f"![{name} swept]({rel_dir}/param_{name}.png)", ""]
+    return lines
+
+
+def write_report(path, entries: Sequence[Mapping], *, title: str = "Accuracy against time",
+                 intro: str = "") -> Path:
+    """Write the Markdown page ``path``.
+
+    entries : dicts with ``scene``, ``title``, ``dir`` (the sweep
+        directory) and ``result`` (its ``results.json`` content), in page
+        order.
+    """
+    path = Path(path)
+    lines = [f"# {title}", ""]
+    if intro:
+        lines += [intro, ""]
+    scenes: dict[str, list] = {}
+    for e in entries:
+        scenes.setdefault(e["scene"], []).append(e)
+    for scene, items in scenes.items():
+        lines += [f"## {scene}", ""]
+        if scene in THESIS_NOTES:
+            lines += [f"> {THESIS_NOTES[scene]}", ""]
+        for e in items:
+            rel = os.path.relpath(Path(e["dir"]), path.parent).replace(os.sep, "/")
+            lines += section(e["result"], rel, e["title"])
+    atomic_write_text(path, "\n".join(lines).rstrip() + "\n")
+    return path
