@@ -39,8 +39,8 @@ setup_apt() {
     fi
     log "installing system packages: ${missing[*]}"
     "${sudo[@]}" apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends \
-        "${missing[@]}"
+    "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+        --no-install-recommends "${missing[@]}"
 }
 
 setup_venv() {
@@ -53,7 +53,7 @@ setup_venv() {
     local want
     want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
     if [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ]; then
-        log "installing vizlf and its dependencies into $VENV (first time: a few minutes)"
+        log "installing vizlf and its dependencies into $VENV (a few minutes the first time)"
         "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e '.[test]'
         printf '%s\n' "$want" > "$STAMP"
     fi
