@@ -54,7 +54,10 @@ setup_venv() {
     want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
     if [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ]; then
         log "installing vizlf and its dependencies into $VENV (a few minutes the first time)"
-        "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e '.[test]'
+        # Build-backend chatter goes to a log; shown only if the install fails.
+        "$VENV/bin/python" -m pip install --disable-pip-version-check -e '.[test]' \
+            > "$VENV/pip-install.log" 2>&1 \
+            || { tail -n 40 "$VENV/pip-install.log" >&2; log "pip install failed (log: $VENV/pip-install.log)"; exit 1; }
         printf '%s\n' "$want" > "$STAMP"
     fi
 }
