@@ -97,6 +97,16 @@ def test_missing_file_and_directory(tmp_path):
         M.load_mesh(tmp_path)
 
 
+def test_unreadable_file(tmp_path, monkeypatch):
+    path = write(tmp_path / "locked.obj", "v 0 0 0\n")
+
+    def denied(p):
+        raise PermissionError(13, "Permission denied")
+    monkeypatch.setattr(M, "_file_digest", denied)
+    with pytest.raises(MeshError, match=r"locked\.obj: cannot read file \(Permission denied\)"):
+        M.load_mesh(path)
+
+
 def test_quads_are_triangulated_and_duplicates_removed(tmp_path):
     path = write(tmp_path / "quad.obj", "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 0\n"
                                         "f 1 2 3 4\nf 1 2 3 4\n")

@@ -313,6 +313,8 @@ ERRORS = [
     ({"scene_grid": [4, 4]}, r"scene_grid: expected 3 positive integers"),
     ({"camera_path.view_angle": 180}, r"camera_path\.view_angle: expected a number in "
                                       r"\(0, 180\), got 180"),
+    ({"camera_path.view_angle": "wide"}, r"camera_path\.view_angle: expected a finite number, "
+                                         r"got 'wide'"),
     ({"camera_path.frames": 0}, r"camera_path\.frames: expected an integer >= 1"),
     ({"camera_path.orbit.elevation": [10, 95]}, r"camera_path\.orbit\.elevation\[1\]: "
                                                 r"expected a number in \[-89\.9, 89\.9\]"),
@@ -366,7 +368,17 @@ ERRORS = [
     ({"objects": []}, r"objects: expected at least one \[\[objects\]\] table"),
     ({"camera_path.keyframes": [{"position": [0, 0, 1], "focal_point": [0, 0, 0]}]},
      r"camera_path\.keyframes: give either orbit or keyframes, not both"),
+    ({"camera_path": {"keyframes": []}}, r"camera_path\.keyframes: expected at least one "
+                                         r"keyframe"),
+    ({"camera_path": {"frames": 3, "keyframes": [{"position": [0, 0, 5],
+                                                  "focal_point": [0, 0, 0]}]}},
+     r"camera_path\.frames: one keyframe gives one frame, got 3"),
+    ({"camera_path": {"keyframes": [{"position": [0, 0, 5], "focal_point": [0, 0, 0],
+                                     "fov": 3}]}},
+     r"camera_path\.keyframes\[0\]\.fov: unknown key"),
     # geometry checks of the library, prefixed with the file
+    ({"camera_path": {"keyframes": [{"position": [0, 0, 5], "focal_point": [0, 0, 5]}]}},
+     r"^s\.toml: camera_path\.keyframes\[0\]\.focal_point: must differ from the position"),
     ({"parameterizations[0].up": [0, 0, 2]}, r"parameterizations\[0\]\.up: must not be "
                                              r"parallel to facing"),
     ({"parameterizations[0]": {"uv": {"centre": [0, 0, 9], "normal": [0, 0, 1],

@@ -427,12 +427,10 @@ def _child_pipeline(source: str, ops: list, arrays: bool):
     for op, value in ops:
         if op == "decimate":
             _decimate_exact(ms, value)
-        elif op == "subdivide":
+        else:  # "subdivide", the only other step _ops produces
             ms.meshing_surface_subdivision_loop(iterations=value,
                                                 threshold=pymeshlab.PercentageValue(0))
             ms.meshing_remove_unreferenced_vertices()
-        else:
-            raise _ChildError(f"unknown processing step {op!r}")
     m = ms.current_mesh()
     m.compact()
     return np.ascontiguousarray(m.vertex_matrix(), np.float64), \
