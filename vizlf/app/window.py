@@ -173,7 +173,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.param_box = QtWidgets.QComboBox()
         self.param_box.currentIndexChanged.connect(self._on_param)
         self.lights_list = QtWidgets.QListWidget()
-        self.lights_list.setMaximumHeight(90)
+        self.lights_list.setMaximumHeight(64)
         self.lights_list.itemChanged.connect(self._on_lights)
         self.frame_spin = self._spin(0, 0, self._on_frame)
         self.use_scene_cam = QtWidgets.QPushButton("Render from scene-view camera")

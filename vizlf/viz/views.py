@@ -23,7 +23,7 @@ import numpy as np
 import pyvista as pv
 
 from vizlf.viz.convert import apply_camera
-from vizlf.viz.culling import frustum_lines, side_camera_for
+from vizlf.viz.culling import frustum_lines
 
 #: Colours of the fixed elements (RGB 0..1).
 UV_COLOR = (0.20, 0.45, 0.85)
@@ -209,7 +209,8 @@ class SceneView:
             self._add(f"scene-light{k}", pv.Cube(center=p, x_length=0.04 * size,
                                                  y_length=0.04 * size,
                                                  z_length=0.04 * size),
-                      color=light_color(light), lighting=False)
+                      color=light_color(light), lighting=False, show_edges=True,
+                      edge_color="black")
         self.draw_planes()
         self.draw_camera()
         self.draw_cells()
@@ -229,10 +230,15 @@ class SceneView:
         pts = np.vstack(pts)
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         if cam is not None:
-            # Look from beside the current camera, as the side view does.
-            apply_camera(self.plotter, side_camera_for(cam, lo, hi, cam.size),
-                         set_size=False)
+            # A raised three-quarter view from the current camera's right: its
+            # frustum and the planes are seen obliquely, not edge-on.
+            eye_dir = cam.right + 0.8 * cam.up - 0.25 * cam.forward
+            target = 0.5 * (lo + hi)
+            dist = float(np.linalg.norm(hi - lo))
+            self.plotter.camera_position = [tuple(target + dist * eye_dir), tuple(target),
+                                            tuple(cam.up)]
         self.plotter.reset_camera(bounds=(lo[0], hi[0], lo[1], hi[1], lo[2], hi[2]))
+        self.plotter.camera.zoom(0.85)
 
     def draw_planes(self) -> None:
         tp = self.state.parameterization

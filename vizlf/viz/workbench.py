@@ -215,11 +215,13 @@ class Workbench:
         image = fr.image
         ib = item_buffer(self.caster, self.cells, cam)
         holes, holes_pct = hole_pixels(ib.cell, marks)
-        if mode == "holes":
-            image = image.copy()
-            image[holes] = HOLE_COLOR
         visible = ib.visible_cells(self.cells.n_cells)
         brute = self.renderer.frame(cam, None)
+        if mode == "holes":
+            # As the thesis's future work asks: missed pixels in red over the
+            # full (exact) render.
+            image = brute.image.copy()
+            image[holes] = HOLE_COLOR
         t0 = time.perf_counter()
         tm = trace_marks(self.caster, self.cells, cam, ratio=opt.ratio)
         ms_trace_marks = 1e3 * (time.perf_counter() - t0)
