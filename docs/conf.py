@@ -60,7 +60,8 @@ extensions = [
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build", "generated/*.inc", "gallery/README.txt",
+# Hidden folders hold the results pages' working files (field stores).
+exclude_patterns = ["_build", ".*", "**/.*", "generated/*.inc", "gallery/README.txt",
                     "auto_examples/*.ipynb", "auto_examples/*.py",
                     "auto_examples/*.zip", "auto_examples/*.md5"]
 
@@ -70,8 +71,8 @@ myst_enable_extensions = ["colon_fence", "dollarmath", "deflist"]
 myst_heading_anchors = 3
 
 # The docstrings are numpydoc.  ``Attributes`` sections become ``:ivar:``
-# fields: as separate attribute entries they would duplicate the dataclass
-# fields autodoc already documents.
+# fields: as attribute entries their shape-and-dtype "types" would become
+# cross-references, and names like ``shape`` are ambiguous across modules.
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
 napoleon_use_ivar = True
