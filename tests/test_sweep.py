@@ -394,3 +394,47 @@ def test_sweep_command_user_errors(occluder_path, tmp_path, capsys):
     assert "vizlf: error: --param uv: expected N or NxM" in capsys.readouterr().err
     assert main(base + ["--param", "uv=2", "--frames", "0"]) == 2
     assert "--frames: expected a positive number, got 0" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------
+# The relighting measurement (bench relight itself)
+
+LIGHTS = """
+[[lights]]
+name = "key"
+role = "capture"
+kind = "point"
+position = [3.0, 4.0, 5.0]
+
+[[lights]]
+name = "added"
+role = "new"
+kind = "point"
+position = [-3.0, 1.0, 4.0]
+
+[fields.lightfield]
+methods = ["A0"]
+"""
+
+
+def test_relight_sweep_measures_through_bench_relight(tmp_path):
+    from vizlf.cli.cmd_sweep import sweep
+
+    path = tmp_path / "lf.toml"
+    path.write_text(OCCLUDER + LIGHTS)
+    rl = S.technique("relight")
+    res = sweep(path, {}, rl, {"method": ["A2.2", "A1.2"], "uv": [4], "st": [8]},
+                tmp_path / "rl", frames=1, size=(32, 32), plots=False,
+                progress=lambda d, t: None)
+    by = {r["params"]["method"]: r["values"] for r in res["points"]}
+    for v in by.values():
+        for k in ("build_s", "field_mib", "disk_mib", "ms_total", "ms_reference", "deltaE_mean",
+                  "psnr", "normal_err_mean", "point_err_mean", "coverage_mismatch_pct"):
+            assert v[k] is not None and math.isfinite(v[k]), k
+    # A1.2 stores normals, A2.2 does not: each field holds only its method's channels.
+    assert by["A1.2"]["field_mib"] > by["A2.2"]["field_mib"]
+    lf = sweep(path, {}, S.technique("lightfield"), {"filter": ["none"], "uv": [4], "st": [8]},
+               tmp_path / "lf", frames=1, size=(32, 32), plots=False,
+               progress=lambda d, t: None)
+    v = lf["points"][0]["values"]
+    assert v["deltaE_mean"] is not None and v["normal_err_mean"] is None  # A0: no normals

@@ -35,13 +35,16 @@ THESIS_NOTES = {
 }
 
 
-def _fmt(v, digits: int = 3) -> str:
+def _fmt(v) -> str:
     if v is None:
         return "–"
     if isinstance(v, float):
-        if v != 0 and (abs(v) >= 1e4 or abs(v) < 1e-3):
+        a = abs(v)
+        if a == 0:
+            return "0"
+        if a >= 1e4 or a < 1e-3:
             return f"{v:.3g}"
-        return f"{v:.{digits}g}" if abs(v) < 10 else f"{v:.1f}"
+        return f"{v:.1f}" if a >= 10 else (f"{v:.2f}" if a >= 1 else f"{v:.3g}")
     return str(v)
 
 

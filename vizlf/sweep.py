@@ -151,15 +151,15 @@ _RELIGHT_PARAMS = {
     "method": ParamSpec("method", "choice", True, "relighting method (Table 4.1); the "
                         "field holds only the channels it needs", _METHODS),
     "depth_threshold": ParamSpec("depth_threshold", "float_or_none", False,
-                                 "reject neighbours farther than this along the ray "
-                                 "(world units; none = off)"),
+                                 "reject neighbours whose depth differs by more than "
+                                 "this times the scene diagonal (none = off)"),
     "lights": ParamSpec("lights", "int", False, "number of new lights"),
 }
 _LF_METRICS = (
     Metric("build_s", "cost", "s", "field build time"),
-    Metric("rays", "cost", "rays", "rays cast to build the field"),
     Metric("field_mib", "cost", "MiB", "field size in memory"),
     Metric("disk_mib", "cost", "MiB", "field size on disk (compressed)"),
+    Metric("ms_rays", "cost", "ms", "camera rays"),
     Metric("ms_resample", "cost", "ms", "resample"),
     Metric("ms_intersection", "cost", "ms", "intersection"),
     Metric("ms_normal", "cost", "ms", "normal"),
@@ -168,13 +168,16 @@ _LF_METRICS = (
     Metric("ms_reference", "cost", "ms", "Embree ray-traced reference ms per frame"),
     Metric("deltaE_mean", "accuracy", "ΔE00", "CIEDE2000 mean"),
     Metric("deltaE_p95", "accuracy", "ΔE00", "CIEDE2000 95th percentile"),
+    Metric("deltaE_mean_band", "accuracy", "ΔE00", "CIEDE2000 mean, silhouette band"),
+    Metric("deltaE_mean_interior", "accuracy", "ΔE00", "CIEDE2000 mean, interior"),
     Metric("psnr", "accuracy", "dB", "PSNR", higher_is_better=True),
     Metric("normal_err_mean", "accuracy", "deg", "normal error mean"),
     Metric("normal_err_p95", "accuracy", "deg", "normal error 95th percentile"),
-    Metric("point_err_mean", "accuracy", "rel.", "intersection error / scene size"),
+    Metric("point_err_mean", "accuracy", "of scene size", "intersection error mean"),
+    Metric("point_err_p95", "accuracy", "of scene size", "intersection error 95th pct."),
     Metric("coverage_mismatch_pct", "accuracy", "% of pixels", "coverage mismatch"),
 )
-_LF_STAGES = ("ms_resample", "ms_intersection", "ms_normal", "ms_shading")
+_LF_STAGES = ("ms_rays", "ms_resample", "ms_intersection", "ms_normal", "ms_shading")
 
 TECHNIQUES: dict[str, Technique] = {
     "visibility": Technique("visibility", _VIS_PARAMS, _VIS_METRICS, "holes_pct", "ms_total",
@@ -357,6 +360,9 @@ def scene_overrides(scene, tech: Technique, params: Mapping) -> dict:
             out["fields.lightfield.prefilter"] = v
         elif k == "method":
             out["fields.lightfield.methods"] = [v]
+    if tech.name == "lightfield":
+        # Plain light field rendering: the field holds A0's channels only.
+        out["fields.lightfield.methods"] = ["A0"]
     return out
 
 

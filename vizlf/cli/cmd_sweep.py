@@ -157,7 +157,6 @@ class _Measure:
     fixed settings (``meta``) and a cache of the current point's build."""
 
     def __init__(self, tech, scene_path, overrides, *, frames, size, workdir):
-        from vizlf.cli.bench_visibility import select_frames
         from vizlf.scene import load_scene
 
         if frames is not None and frames < 1:
@@ -169,8 +168,7 @@ class _Measure:
         cams = self.base.cameras()
         if size is not None:
             cams = [c.with_size(tuple(size)) for c in cams]
-        self.frames, _ = select_frames(cams, self.base.parameterizations, all_frames=False,
-                                       n=frames)
+        self.n_frames = frames
         self.size = list(cams[0].size)
         self.workdir = Path(workdir)
         self.key = None
@@ -178,8 +176,7 @@ class _Measure:
         self.warm = False
         self.meta = {"scene": self.base.name, "scene_file": str(self.path),
                      "scene_hash": self.base.hash, "overrides": self.overrides,
-                     "frames": len(self.frames), "frame_indices": self.frames,
-                     "size": self.size}
+                     "size": self.size, **self.frames_meta(cams)}
 
     @property
     def scene_name(self) -> str:
@@ -190,6 +187,15 @@ class _Measure:
         from vizlf.sweep import scene_overrides
         return load_scene(self.path, {**self.overrides,
                                       **scene_overrides(self.base, self.tech, params)})
+
+    def frames_meta(self, cams) -> dict:
+        """The frames a point is measured on: those of ``vizlf bench
+        visibility`` (views where st projects inside uv)."""
+        from vizlf.cli.bench_visibility import select_frames
+
+        self.frames, _ = select_frames(cams, self.base.parameterizations, all_frames=False,
+                                       n=self.n_frames)
+        return {"frames": len(self.frames), "frame_indices": self.frames}
 
     def cameras(self, scene):
         cams = scene.cameras()
@@ -270,13 +276,80 @@ class VisibilityMeasure(_Measure):
 
 
 class LightFieldMeasure(_Measure):
-    """A light field (A0) or relighting point, measured by the relighting
-    benchmark's function."""
+    """A light field (A0) or relighting point, measured by ``vizlf bench
+    relight`` itself: its parser and handler run with the point's method,
+    filter, light count and depth threshold, the point's scene overrides as
+    ``--set`` and ``--json``, and the row is read back.  The field is built
+    (``--rebuild``, timed by the benchmark) once per build key and reused
+    from its file for the other points of the key.
+
+    The relighting benchmark keeps its measurement inside its command
+    handler; a ``measure()`` function there would let this adapter call it
+    without going through the command line.
+    """
+
+    def frames_meta(self, cams) -> dict:
+        # bench relight takes --frames N evenly spaced frames of the whole path.
+        return {"frames": min(self.n_frames, len(cams)) if self.n_frames else len(cams)}
 
     def prepare(self, params):
-        raise VizlfError("sweeps of light fields and relighting need the relighting "
-                         "benchmark's measure function (vizlf bench relight), which is "
-                         "not available yet")
+        return {"field": None}
 
-    def measure(self, params):  # pragma: no cover - prepare refuses first
-        raise AssertionError("unreachable")
+    def measure(self, params):
+        from vizlf.sweep import scene_overrides
+
+        ov = {**self.overrides, **scene_overrides(self.base, self.tech, params)}
+        if not self.warm:
+            # A one-sample build first, so that no point's build time holds the
+            # compilation of the build's kernels.
+            tiny = {k: v for k, v in scene_overrides(
+                self.base, self.tech, {"uv": [1, 1], "st": [1, 1]}).items()}
+            self._bench(params, {**ov, **tiny}, "warm-up.zarr", rebuild=True)
+            self.warm = True
+        first = self.built["field"] is None
+        data = self._bench(params, ov, "lightfield.zarr", rebuild=first)
+        if first:
+            self.built["field"] = data["field"]
+        f, row = self.built["field"], data["rows"][0]
+        stages = ("ms_rays", "ms_resample", "ms_intersection", "ms_normal", "ms_shading",
+                  "ms_total", "ms_reference")
+        acc = ("deltaE_mean", "deltaE_p95", "deltaE_mean_band", "deltaE_mean_interior",
+               "psnr", "normal_err_mean", "normal_err_p95", "point_err_mean",
+               "point_err_p95")
+        cov = row.get("coverage_mismatch_frac")
+        return {"build_s": f.get("build_s"), "field_mib": f["raw_mb"] * 1e6 / 2**20,
+                "disk_mib": f["stored_mb"] * 1e6 / 2**20,
+                **{k: row.get(k) for k in stages + acc},
+                "coverage_mismatch_pct": None if cov is None else 100.0 * cov}
+
+    def _bench(self, params, overrides, field_name, *, rebuild):
+        import argparse
+        import contextlib
+        import io
+        import json
+
+        from vizlf.cli import bench_relight
+
+        parser = argparse.ArgumentParser(prog="vizlf bench")
+        bench_relight.register(parser.add_subparsers())
+        method = params.get("method", "A0") if self.tech.name == "relight" else "A0"
+        thr = params.get("depth_threshold")
+        out = self.workdir / "bench-relight.json"
+        argv = ["relight", str(self.path), "--methods", method,
+                "--filters", params.get("filter", "none"),
+                "--options", "-" if thr is None else f"thr={thr!r}",
+                "--size", f"{self.size[0]}x{self.size[1]}", "--json", str(out),
+                "--lf-field", str(self.workdir / field_name)]
+        if self.n_frames:
+            argv += ["--frames", str(self.n_frames)]
+        if "lights" in params:
+            argv += ["--lights", str(params["lights"])]
+        for k, v in overrides.items():
+            argv += ["--set", f"{k}={json.dumps(v)}"]
+        if rebuild:
+            argv.append("--rebuild")
+        args = parser.parse_args(argv)
+        self.workdir.mkdir(parents=True, exist_ok=True)
+        with contextlib.redirect_stdout(io.StringIO()):
+            args.func(args)
+        return json.loads(out.read_text(encoding="utf-8"))
