@@ -42,7 +42,7 @@ import numba
 import numpy as np
 
 from vizlf._validation import SceneError, VizlfError, check_positive
-from vizlf.shading import (FLOAT16_MAX, Light, Material, ShadingTerms, decode_lut,
+from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
 from vizlf.twoplane import Rectangle, TwoPlane
 
@@ -70,7 +70,7 @@ DEPTH_EMPTY = float(np.finfo(np.float32).max)
 #: The thesis's fixed neutral grey (A1.1, A2.1): colour 0.5 grey, with a
 #: highlight so that added lights show.  A scene overrides it with
 #: ``[fields.lightfield.neutral]``.
-NEUTRAL = Material(color=np.array([0.5, 0.5, 0.5]), ka=0.1, kd=0.7, ks=0.5, e=30.0,)
+NEUTRAL = Material(color=np.array([0.5, 0.5, 0.5]), ka=0.1, kd=0.7, ks=0.5, e=30.0)
 
 # Rays per Embree call of the build (bounds the memory of one chunk).
 _BUILD_CHUNK_RAYS = 1 << 20
@@ -903,6 +903,7 @@ class View:
     origin: np.ndarray
     direction: np.ndarray
     seconds: float = 0.0
+    cpu_seconds: float = 0.0
     _nb: dict = field(default_factory=dict)
 
     def neighbours(self, shape, filter: str):
@@ -991,6 +992,7 @@ def view_of(twoplane: TwoPlane, camera) -> View:
     from vizlf.twoplane import PARALLEL_EPS
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     W, H = camera.size
     hx, hy = camera._half_extent()
     planes = np.zeros((2, 17))
@@ -1014,7 +1016,7 @@ def view_of(twoplane: TwoPlane, camera) -> View:
     _camera_coords_kernel(*cam, valid, start, coords, dirs)
     sel = np.flatnonzero(valid)
     return View((H, W), valid, sel, coords, np.broadcast_to(camera.position, (m, 3)), dirs,
-                time.perf_counter() - t0)
+                time.perf_counter() - t0, time.process_time() - c0)
 
 
 def scatter(view: View, values: np.ndarray, fill) -> np.ndarray:
@@ -1073,12 +1075,6 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
         obj = lf.objects()[idx[np.arange(len(idx)), best]]
         return obj[:, None].astype(np.float64), obj >= 0
     raise VizlfError(f"channel: expected one of {', '.join(CHANNELS)}, got {channel!r}")
-
-
-def clip_hdr(x: np.ndarray) -> np.ndarray:
-    """Finite, non-negative linear RGB (float16-safe range)."""
-    return np.clip(np.nan_to_num(x, nan=0.0, posinf=FLOAT16_MAX, neginf=0.0), 0.0,
-                   FLOAT16_MAX)
 
 
 def default_lightfield_path(scene, plan: LightFieldPlan):

@@ -136,9 +136,12 @@ def run(args) -> int:
 
     def reference(k, lights, key):
         if (k, key) not in refs:
+            c0 = time.process_time()
             ref = reference_render(caster, cams[k], illum, lights, view=views[k])
-            refs[k, key] = (ref, 1e3 * (ref.timings["total"] + views[k].seconds))
-        return refs[k, key]
+            cpu = 1e3 * (time.process_time() - c0)
+            refs[k, key] = (ref, 1e3 * (ref.timings["total"] + views[k].seconds),
+                            cpu + 1e3 * views[k].cpu_seconds)
+        return refs[k, key][:2]
 
     # Warm the reference path (Embree scene, compiled shading) before timing.
     reference_render(caster, cams[0], illum, illum.capture_lights, view=views[0])
@@ -153,8 +156,10 @@ def run(args) -> int:
                     relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
                     per = []
                     for k, cam in enumerate(cams):
+                        c0 = time.process_time()
                         res = relight(method, lf, cam, lights, illum, filter=filt,
                                       options=opts)
+                        cpu = 1e3 * (time.process_time() - c0)
                         # The stage profile comes from the staged path (same
                         # result, each stage over all rays before the next).
                         prof = res.timings if method == "A0" else relight(
@@ -163,7 +168,8 @@ def run(args) -> int:
                         ref, ms_ref = reference(k, L, key)
                         err = compare_to_reference(res, ref, size)
                         per.append(({**prof, "total": res.timings["total"],
-                                     "geometry": res.timings.get("geometry", 0.0)},
+                                     "geometry": res.timings.get("geometry", 0.0),
+                                     "cpu": cpu, "cpu_reference": refs[k, key][2]},
                                     ms_ref, err))
                     rows.append(_row(method, filt, n, label, per))
     _print(scene, lf, plan, report, built, load_s, cams, rows)
@@ -189,6 +195,10 @@ def _row(method, filt, n, label, per) -> dict:
     for s in STAGES:
         row[f"ms_{s}"] = med(1e3 * t.get(s, 0.0) for t, _, _ in per)
     row["speedup"] = row["ms_reference"] / max(row["ms_total"], 1e-9)
+    # CPU time of the process (all threads): the work done, less sensitive
+    # than wall time to other processes sharing the cores.
+    row["cpu_ms_total"] = med(t["cpu"] for t, _, _ in per)
+    row["cpu_ms_reference"] = med(t["cpu_reference"] for t, _, _ in per)
     row["frames"] = len(per)
     return row
 
@@ -206,7 +216,7 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
     print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means")
     head = (f"{'method':<6} {'filter':<5} {'L':>2} {'options':<12} {'dE':>6} {'dE95':>6} "
             f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} "
-            f"{'ms':>7} {'ref ms':>7} {'x ref':>6}  staged rays/resample/isect/normal/shade"
+            f"{'ms':>7} {'ref ms':>7} {'x ref':>6} {'cpu':>6} {'refcpu':>6}  staged rays/resample/isect/normal/shade"
             f" | fused geometry ms")
     print(head)
     for r in rows:
@@ -218,4 +228,5 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
               f"{_fmt(r['psnr'], '6.2f')} {_fmt(r['normal_err_mean'], '6.2f')} "
               f"{_fmt(r['normal_err_p95'], '6.2f')} {_fmt(pe, '7.3f')} "
               f"{100 * r['coverage_mismatch_frac']:6.2f} {r['ms_total']:7.1f} "
-              f"{r['ms_reference']:7.1f} {r['speedup']:6.2f}  {stages}")
+              f"{r['ms_reference']:7.1f} {r['speedup']:6.2f} {r['cpu_ms_total']:6.1f} "
+              f"{r['cpu_ms_reference']:6.1f}  {stages}")

@@ -1,0 +1,172 @@
+"""Figures of docs/results-relighting.md (run from the repository root).
+
+    .venv/bin/python docs/results-relighting/make_figures.py
+
+Reads the bench JSON files written beside this script (see the page for the
+commands) for the timing plot; renders every other figure itself: each
+light-field image beside the same view ray-traced through Embree with the
+same lights, materials and shading function, and the per-pixel CIEDE2000
+map between them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from vizlf.cli._common import resolve_scene  # noqa: E402
+from vizlf.cli._relight import load_lightfield  # noqa: E402
+from vizlf.lightfield import channel_image, scene_size, view_of  # noqa: E402
+from vizlf.metrics import delta_e_2000  # noqa: E402
+from vizlf.raycast import RayCaster  # noqa: E402
+from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,  # noqa: E402
+                              reference_render, relight)
+from vizlf.scene import load_scene  # noqa: E402
+from vizlf.shading import encode_srgb8  # noqa: E402
+
+OUT = Path(__file__).resolve().parent
+DE_MAX = 20.0
+
+
+def setup(name, methods, frame):
+    scene = load_scene(resolve_scene(name))
+    lf, plan, report, built = load_lightfield(scene, methods)
+    cam = scene.cameras()[frame]
+    return scene, lf, report, cam, RayCaster(scene.meshes), Illumination.from_scene(scene)
+
+
+def render_pair(scene, lf, cam, caster, illum, method, filt, lights):
+    res = relight(method, lf, cam, lights, illum, filter=filt)
+    L, _ = reference_lights(method, illum, lights)
+    ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam))
+    err = compare_to_reference(res, ref, scene_size(scene))
+    return res, ref, err
+
+
+def panel_row(axes, res, ref, err, label):
+    union = ref.mask | (ref.mask if res.mask is None else res.mask)
+    de = delta_e_2000(res.image, ref.image, union)
+    axes[0].imshow(encode_srgb8(res.image))
+    axes[0].set_title(label, fontsize=9)
+    axes[1].imshow(encode_srgb8(ref.image))
+    axes[1].set_title("Embree reference", fontsize=9)
+    im = axes[2].imshow(de.per_pixel, cmap="inferno", vmin=0, vmax=DE_MAX)
+    axes[2].set_title(f"ΔE00 mean {err['deltaE_mean']:.2f}, p95 {err['deltaE_p95']:.1f}",
+                      fontsize=9)
+    for a in axes:
+        a.set_axis_off()
+    return im
+
+
+def grid(rows, path, title):
+    fig, axes = plt.subplots(len(rows), 3, figsize=(9.6, 3.2 * len(rows)), squeeze=False)
+    im = None
+    for ax, (res, ref, err, label) in zip(axes, rows):
+        im = panel_row(ax, res, ref, err, label)
+    fig.colorbar(im, ax=axes[:, 2].tolist(), shrink=0.8, label="CIEDE2000")
+    fig.suptitle(title, fontsize=11)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+def sphere_figures():
+    scene, lf, report, cam, caster, illum = setup("sphere", None, 18)
+    new = scene.new_lights()
+    rows = []
+    for n in (1, 2, 3):
+        res, ref, err = render_pair(scene, lf, cam, caster, illum, "A1.1", "none", new[:n])
+        names = ", ".join(lt.name for lt in new[:n])
+        rows.append((res, ref, err, f"A1.1, no interpolation: + {names}"))
+    grid(rows, OUT / "sphere-a11-lights.png",
+         "Sphere 15x15x30x30, stored radiance + 1, 2, 3 new point lights (A1.1)")
+    # Fig. 4.5: depth image (bright = near) beside the exact distance.
+    view = view_of(lf.twoplane, cam)
+    depth = channel_image(lf, view, "depth", "none")
+    ref = reference_render(caster, cam, illum, [], view=view)
+    dist = np.linalg.norm(ref.point - cam.position, axis=-1)
+    exact = np.zeros(dist.shape)
+    if ref.mask.any():
+        lo, hi = dist[ref.mask].min(), dist[ref.mask].max()
+        exact[ref.mask] = 0.15 + 0.85 * (hi - dist[ref.mask]) / max(hi - lo, 1e-12)
+    fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.4))
+    axes[0].imshow(depth)
+    axes[0].set_title("light field depth (no interpolation)", fontsize=9)
+    axes[1].imshow(exact, cmap="gray", vmin=0, vmax=1)
+    axes[1].set_title("Embree distance", fontsize=9)
+    for a in axes:
+        a.set_axis_off()
+    fig.suptitle("Sphere: depth image, bright = near (Fig. 4.5)", fontsize=11)
+    fig.savefig(OUT / "sphere-depth.png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    print(f"wrote {OUT / 'sphere-depth.png'}")
+    return report
+
+
+def knot_figures():
+    scene, lf, report, cam, caster, illum = setup(
+        "knot", ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"], 18)
+    new = scene.new_lights()
+    for method, fig_no in (("A0", "4.9/4.10"), ("A1.2", "4.11/4.12"), ("A2.2", "4.13/4.14")):
+        rows = []
+        for filt, word in (("none", "no interpolation"), ("uvst", "uv+st interpolation")):
+            res, ref, err = render_pair(scene, lf, cam, caster, illum, method, filt, new)
+            rows.append((res, ref, err, f"{method}, {word}"))
+        what = "no relighting" if method == "A0" else f"{method}, {len(new)} new lights"
+        grid(rows, OUT / f"knot-{method.replace('.', '')}.png",
+             f"Knot 24x24x48x48: {what} (Figs. {fig_no})")
+    return report
+
+
+def timing_plot():
+    data = json.loads((OUT / "knot-lights.json").read_text())
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    styles = {"A1.2": "o-", "A2.2": "s-"}
+    for method in ("A1.2", "A2.2"):
+        for filt, alpha in (("none", 0.55), ("uvst", 1.0)):
+            rows = sorted((r for r in data["rows"] if r["method"] == method
+                           and r["filter"] == filt), key=lambda r: r["lights"])
+            if not rows:
+                continue
+            x = [r["lights"] for r in rows]
+            y = [r["ms_total"] for r in rows]
+            slope = np.polyfit(x, y, 1)[0] if len(x) > 1 else 0.0
+            ax.plot(x, y, styles[method], alpha=alpha,
+                    label=f"{method} {filt} (+{slope:.1f} ms/light)")
+    ref = sorted({(r["lights"], r["ms_reference"]) for r in data["rows"]
+                  if r["method"] == "A2.2" and r["filter"] == "uvst"})
+    if ref:
+        ax.plot([a for a, _ in ref], [b for _, b in ref], "k--",
+                label="Embree reference (same view, lights)")
+    ax.set_xlabel("number of new lights")
+    ax.set_ylabel("ms per frame (median over frames)")
+    w, h = data["size"]
+    ax.set_title(f"Knot, {w}x{h}: render time vs lights (Fig. 4.15)", fontsize=10)
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.savefig(OUT / "knot-time-vs-lights.png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    print(f"wrote {OUT / 'knot-time-vs-lights.png'}")
+
+
+if __name__ == "__main__":
+    import sys
+
+    which = set(sys.argv[1:]) or {"sphere", "knot", "timing"}
+    if "sphere" in which:
+        r = sphere_figures()
+        print(f"sphere field: {r.raw_bytes / 1e6:.3f} MB raw, {r.stored_bytes / 1e6:.3f} MB "
+              f"stored ({r.ratio:.1f}:1)")
+    if "knot" in which:
+        r = knot_figures()
+        print(f"knot field: {r.raw_bytes / 1e6:.3f} MB raw, {r.stored_bytes / 1e6:.3f} MB "
+              f"stored ({r.ratio:.1f}:1)")
+    if "timing" in which:
+        timing_plot()
