@@ -15,6 +15,8 @@
 ``scenes.inc``
     The bundled scenes of ``data/scenes/`` with the comment block that opens
     each file.
+``app-window.inc``
+    A screenshot of the viewer (``vizlf snapshot``) for the app page.
 ``scene-format.inc``
     A toctree entry for ``docs/scene-format.md`` when it exists.
 ``results.inc``
@@ -260,7 +262,39 @@ def bundled_scenes(folder: Path = DOCS.parent / "data" / "scenes") -> str:
     return "\n".join(out) if out else "No bundled scene was found.\n"
 
 
+def app_screenshot(quick: bool, logger=None) -> str:
+    """The viewer window as the app page's picture.
+
+    A full build renders it with ``vizlf snapshot`` (off-screen, Xvfb started
+    by the command) whenever the app or viz sources are newer than the PNG;
+    a quick build only shows a PNG left by an earlier full build.
+    """
+    png = GENERATED / "app-window.png"
+    sources = [p for d in ("app", "viz") for p in (DOCS.parent / "vizlf" / d).glob("*.py")]
+    stale = not png.exists() or any(p.stat().st_mtime > png.stat().st_mtime for p in sources)
+    if stale and not quick:
+        import subprocess
+        import sys
+
+        proc = subprocess.run([sys.executable, "-m", "vizlf", "snapshot", "default",
+                               "--out", str(png), "--size", "1500x950"],
+                              capture_output=True, text=True, timeout=600)
+        if proc.returncode != 0 and logger is not None:
+            logger.warning("vizlf snapshot failed: %s", proc.stderr.strip()[-500:])
+    if not png.exists():
+        return (".. note::\n\n   A picture of the window is rendered by the full "
+                "documentation build (``vizlf snapshot``).\n")
+    return (".. figure:: /generated/app-window.png\n   :width: 100%\n   :alt: the viewer window\n\n"
+            "   The window on the default scene, rendered off-screen by ``vizlf snapshot``\n"
+            "   when these pages were built.\n")
+
+
 def generate(app=None) -> None:
+    from sphinx.util import logging
+
+    quick = bool(app and app.config.sphinx_gallery_conf.get("plot_gallery") == "False")
+    write_if_changed(GENERATED / "app-window.inc",
+                     app_screenshot(quick, logging.getLogger(__name__)))
     write_if_changed(GENERATED / "scenes.inc", bundled_scenes())
     write_if_changed(GENERATED / "readme-commands.inc", readme_commands())
     write_if_changed(GENERATED / "cli.inc", cli_reference())
