@@ -248,3 +248,23 @@ def test_unchecking_a_new_light_changes_the_relit_image(window):
     after = _panels(window)
     assert _changed(before, after) == {"render"}
     assert window.state.stats["deltaE_mean"] != de_before
+
+
+def test_export_without_content_is_an_error(window, tmp_path):
+    from vizlf._validation import VizlfError
+    from vizlf.app.window import write_png
+
+    window.state.slice_channel = "coverage"  # not built at prefilter 1
+    _idle(window)
+    assert window.uv_view.image is None
+    with pytest.raises(VizlfError, match="uv slice: nothing to export"):
+        window.export("uv", tmp_path / "uv.png")
+    with pytest.raises(VizlfError, match="export: no image to write yet"):
+        write_png(tmp_path / "none.png", None)
+
+
+def test_open_scene_reports_errors_and_loads_scenes(window, tiny_scene_path, tmp_path):
+    window.open_scene(tmp_path / "missing.toml")
+    assert "scene file not found" in window.statusBar().currentMessage()
+    window.open_scene(tiny_scene_path)
+    assert window.state.scene.hash == window.workbench.scene.hash

@@ -49,8 +49,8 @@ def test_snapshot_command_starts_and_stops_its_own_xvfb(tmp_path, tiny_scene_pat
     assert f"wrote {out} (900x600)" in r.stdout
     m = re.search(r"started Xvfb on :(\d+)", r.stderr)
     assert m, r.stderr[-2000:]
-    # Xvfb removes its lock file when it exits: nothing is left running.
-    assert not Path(f"/tmp/.X{m.group(1)}-lock").exists()
+    # Xvfb removes its socket when it exits: nothing is left running.
+    assert not Path(f"/tmp/.X11-unix/X{m.group(1)}").exists()
     from PIL import Image
 
     img = np.asarray(Image.open(out).convert("RGB"))
@@ -76,3 +76,63 @@ def test_apps_entry_point_help():
     r = subprocess.run([sys.executable, str(ROOT / "apps" / "vizlf_app.py"), "--help"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "open the viewer" in r.stdout.lower()
+
+
+def test_snapshot_rejects_an_unknown_mode_before_starting_anything(tmp_path):
+    from vizlf._validation import VizlfError
+    from vizlf.app.main import snapshot
+
+    with pytest.raises(VizlfError, match="mode: expected one of full, culled"):
+        snapshot(None, tmp_path / "x.png", mode="wire")
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_wait_idle_gives_up_on_a_busy_window():
+    from vizlf._validation import VizlfError
+    from vizlf.app.main import wait_idle
+
+    class Busy:
+        def is_idle(self):
+            return False
+
+    class App:
+        def processEvents(self):
+            pass
+
+    with pytest.raises(VizlfError, match="snapshot: the window was still busy after 0 s"):
+        wait_idle(App(), Busy(), timeout=0.05)
+
+
+def test_xvfb_missing_or_silent_is_reported(monkeypatch, tmp_path):
+    from vizlf._validation import VizlfError
+    from vizlf.app import xvfb
+
+    monkeypatch.setattr(xvfb.shutil, "which", lambda name: None)
+    with pytest.raises(VizlfError, match="no X display and Xvfb is not installed"):
+        xvfb.start_xvfb()
+    # A server that never reports its display number is stopped, not leaked.
+    fake = tmp_path / "Xvfb"
+    fake.write_text("#!/bin/sh\necho $$ > \"$(dirname \"$0\")/pid\"\nexec sleep 30\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(xvfb.shutil, "which", lambda name: str(fake))
+    monkeypatch.setattr(xvfb, "_START_TIMEOUT_S", 0.5)
+    with pytest.raises(VizlfError, match="Xvfb did not start within 0 s"):
+        xvfb.start_xvfb()
+    pid = int((tmp_path / "pid").read_text())
+    assert not Path(f"/proc/{pid}").exists() or \
+        Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+
+
+def test_virtual_display_restores_the_environment(monkeypatch):
+    from vizlf.app import xvfb
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.setenv("QT_QPA_PLATFORM", "offscreen")
+    with xvfb.virtual_display(size=(320, 240)) as display:
+        assert os.environ["DISPLAY"] == display and xvfb.have_display()
+        assert os.environ["QT_QPA_PLATFORM"] == "xcb"
+        socket = Path(f"/tmp/.X11-unix/X{display[1:]}")
+        assert socket.exists()
+    assert "DISPLAY" not in os.environ
+    assert os.environ["QT_QPA_PLATFORM"] == "offscreen"
+    assert not socket.exists()

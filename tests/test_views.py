@@ -289,3 +289,37 @@ def test_render_view_image(verify_image_cache, tiny_scene, bench):
     view.show(r.image)
     assert view.image.shape == (80, 96, 3)
     pl.show()
+
+
+def test_bad_view_arguments_are_rejected(tiny_scene, bench):
+    from vizlf._validation import VizlfError
+    from vizlf.viz.channels import resampled_rgb
+
+    state = AppState(tiny_scene)
+    with pytest.raises(VizlfError, match="which: expected 'uv' or 'st', got 'xy'"):
+        SliceView(pv.Plotter(off_screen=True), state, "xy", lambda name: None)
+    with pytest.raises(VizlfError, match="channel: unknown display channel 'alpha'"):
+        field_channel_rgb("alpha", lightfield=bench.lightfield(0))
+    with pytest.raises(VizlfError, match="channel: unknown display channel 'object'"):
+        resampled_rgb("object", np.zeros((2, 1)), np.ones(2, bool))
+
+
+def test_slice_click_selects_the_sample_under_it(tiny_scene, bench):
+    state = AppState(tiny_scene)
+    vis = bench.visibility_fields(2)
+    pl = pv.Plotter(off_screen=True, window_size=(200, 200))
+    view = SliceView(pl, state, "st", lambda name: field_channel_rgb(name, visibility=vis[0]))
+    pl.render()
+    # The display position of the centre of st sample (5, 2).
+    ren = pl.renderer
+    ren.SetWorldPoint(5.5, 2.5, 0.0, 1.0)
+    ren.WorldToDisplay()
+    x, y, _ = ren.GetDisplayPoint()
+    iu, iv, _, _ = state.slice_indices
+    assert view.select_at(x, y)
+    assert state.selected == (iu, iv, 5, 2) == state.slice_indices
+    assert not view.select_at(1, 1)  # the margin outside the image
+    state.slice_layout = "mosaic"
+    assert not view.select_at(x, y)
+    view.disconnect()
+    pl.close()

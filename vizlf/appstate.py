@@ -17,7 +17,7 @@ Qt, and the Qt widgets are thin adapters around it.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -304,8 +304,7 @@ class AppState:
             camera = cameras[0]
         shape = scene.parameterizations[0].shape if scene.parameterizations else None
         centre = tuple(n // 2 for n in shape) if shape else (0, 0, 0, 0)
-        options = Options(**{**self.options.__dict__,
-                             "lights": tuple(range(len(scene.lights)))})
+        options = replace(self.options, lights=tuple(range(len(scene.lights))))
         self.update(scene=scene, param_index=0, camera=camera, selected=None,
                     selected_line=None, slice_indices=centre, marked_cells=None,
                     stats={}, options=options)
@@ -315,7 +314,7 @@ class AppState:
         unknown = set(changes) - set(Options.__dataclass_fields__)
         if unknown:
             raise VizlfError(f"options: unknown option {sorted(unknown)[0]!r}")
-        self.options = Options(**{**self.options.__dict__, **changes})
+        self.options = replace(self.options, **changes)
 
     def set_param_index(self, index: int) -> None:
         """Switch parameterization; the selection is cleared and the slice

@@ -250,7 +250,13 @@ class MainWindow(QtWidgets.QMainWindow):
         style.AddObserver("EndInteractionEvent", lambda *_: self._camera_from_render())
         self.render_plotter.installEventFilter(self)
         iren.AddObserver("LeftButtonPressEvent", self._on_press, 10.0)
-        iren.AddObserver("LeftButtonReleaseEvent", self._on_release, 10.0)
+        iren.AddObserver("LeftButtonReleaseEvent",
+                         lambda obj, _e: self._on_release(obj, self.click_render), 10.0)
+        for which, plotter in (("uv", self.uv_plotter), ("st", self.st_plotter)):
+            iren = plotter.iren.interactor
+            iren.AddObserver("LeftButtonPressEvent", self._on_press, 10.0)
+            iren.AddObserver("LeftButtonReleaseEvent", lambda obj, _e, w=which:
+                             self._on_release(obj, self._slice_view(w).select_at), 10.0)
 
     def eventFilter(self, obj, event) -> bool:
         # The letterboxed image depends on the render view's aspect.
@@ -422,12 +428,16 @@ class MainWindow(QtWidgets.QMainWindow):
     def _on_press(self, obj, _event) -> None:
         self._press = obj.GetEventPosition()
 
-    def _on_release(self, obj, _event) -> None:
+    def _on_release(self, obj, on_click) -> None:
+        """A press and release within 2 pixels is a click, not a drag."""
         pos = obj.GetEventPosition()
         if self._press is not None and max(abs(pos[0] - self._press[0]),
                                            abs(pos[1] - self._press[1])) <= 2:
-            self.click_render(*pos)
+            on_click(*pos)
         self._press = None
+
+    def _slice_view(self, which: str) -> SliceView:
+        return self.uv_view if which == "uv" else self.st_view
 
     def click_render(self, x: float, y: float) -> bool:
         """A click at display position ``(x, y)`` of the render view (pixels

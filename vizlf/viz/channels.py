@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from vizlf._validation import VizlfError
 from vizlf.shading import encode_srgb8
 
 #: What :func:`field_channel_rgb` can show, and which field each comes from.
@@ -95,7 +96,7 @@ def field_channel_rgb(name: str, lightfield=None, visibility=None):
         if "coverage" not in ch:
             return None
         return scalar_to_rgb(ch["coverage"], None, lo=0.0, hi=255.0)
-    raise ValueError(f"channel: unknown display channel {name!r}")
+    raise VizlfError(f"channel: unknown display channel {name!r}")
 
 
 def _empty(lightfield) -> np.ndarray:
@@ -124,7 +125,7 @@ def resampled_rgb(name: str, values: np.ndarray, valid: np.ndarray) -> np.ndarra
         return scalar_to_rgb(values[:, "xyz".index(name[-1])], valid, lo=-1.0, hi=1.0)
     if name == "coverage":
         return scalar_to_rgb(values[:, 0], valid, lo=0.0, hi=1.0)
-    raise ValueError(f"channel: unknown display channel {name!r}")
+    raise VizlfError(f"channel: unknown display channel {name!r}")
 
 
 def heat_rgb(values: np.ndarray, valid: np.ndarray, hi: float) -> np.ndarray:

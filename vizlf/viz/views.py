@@ -22,6 +22,8 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 
+from vizlf._validation import VizlfError
+from vizlf.twoplane import intersect_plane
 from vizlf.viz.convert import apply_camera
 from vizlf.viz.culling import frustum_lines
 
@@ -135,8 +137,6 @@ def line_polydata(tp, origin, direction) -> pv.PolyData:
 
 
 def _segments_to_st(tp, origins, directions) -> pv.PolyData:
-    from vizlf.twoplane import intersect_plane
-
     t_uv, _ = intersect_plane(origins, directions, tp.uv.centre, tp.uv.normal)
     t_st, _ = intersect_plane(origins, directions, tp.st.centre, tp.st.normal)
     a = origins + t_uv[:, None] * directions
@@ -372,7 +372,7 @@ class SliceView:
 
     def __init__(self, plotter, state, which: str, channels):
         if which not in ("uv", "st"):
-            raise ValueError(f"which: expected 'uv' or 'st', got {which!r}")
+            raise VizlfError(f"which: expected 'uv' or 'st', got {which!r}")
         self.plotter, self.state, self.which, self.channels = plotter, state, which, \
             channels
         self.image = None  # what is displayed, (rows, cols, 3) uint8, [a, b] order
@@ -455,6 +455,18 @@ class SliceView:
     def _aspect_h_over_w(self) -> float:
         w, h = self.plotter.window_size
         return h / w if w else 1.0
+
+    def select_at(self, x: float, y: float) -> bool:
+        """A click at display ``(x, y)`` on a single slice selects that
+        sample (with the slice's fixed indices); False off the image or in
+        mosaic layout."""
+        ab = self.sample_at(x, y) if self.state.slice_layout == "single" else None
+        if ab is None:
+            return False
+        iu, iv, is_, it = self.state.slice_indices
+        idx = (ab[0], ab[1], is_, it) if self.which == "uv" else (iu, iv, ab[0], ab[1])
+        self.state.update(selected=idx, selected_line=None, slice_indices=idx)
+        return True
 
     def sample_at(self, x: float, y: float) -> tuple[int, int] | None:
         """The ``(a, b)`` sample under display position ``(x, y)`` (pixels
