@@ -369,11 +369,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self.param_box.setCurrentIndex(st.param_index)
         self.param_box.blockSignals(False)
         self.lights_list.blockSignals(True)
-        lights = st.scene.lights if st.scene else ()
-        if self.lights_list.count() != len(lights):
+        labels = [f"{lt.name} ({lt.role}, {lt.kind})"
+                  for lt in (st.scene.lights if st.scene else ())]
+        if [self.lights_list.item(i).text() for i in range(self.lights_list.count())] \
+                != labels:
             self.lights_list.clear()
-            for light in lights:
-                item = QtWidgets.QListWidgetItem(f"{light.name} ({light.role}, {light.kind})")
+            for label in labels:
+                item = QtWidgets.QListWidgetItem(label)
                 item.setFlags(item.flags() | QtCore.Qt.ItemIsUserCheckable)
                 self.lights_list.addItem(item)
         for i in range(self.lights_list.count()):
