@@ -3,19 +3,25 @@
 A light field over a two-plane parameterization holds, per sample
 ``[iu, iv, is, it]``, only the channels its plan asks for:
 
-``radiance``  (…, 3) RGB shaded at capture by eq. 4.1 with the capture
-              lights; 8-bit sRGB (colour-science's encoding), or float16
-              linear when the scene asks for high dynamic range.  Misses
-              take the background.  Prefiltered: the mean over the sample's
-              k×k (uv) × k×k (st) lines.
-``kd``        (…, 3) diffuse coefficient ``kd * color`` of the surface (cast
-              without illumination), same encoding as ``radiance``.
-``depth``     (…) float32 signed distance from the uv plane along the
-              sample's centre line (positive toward st).  Empty samples hold
-              :data:`DEPTH_EMPTY`; never inf/NaN.
-``normal``    (…, 3) int8, unit normal facing the uv side times 127.
-``coverage``  (…) uint8, 255 × the fraction of the sample's lines that hit.
-``object``    (…) int16, object index, -1 for an empty sample.
+``radiance``
+    (…, 3) RGB shaded at capture by eq. 4.1 with the capture
+    lights; 8-bit sRGB (colour-science's encoding), or float16
+    linear when the scene asks for high dynamic range.  Misses
+    take the background.  Prefiltered: the mean over the sample's
+    k×k (uv) × k×k (st) lines.
+``kd``
+    (…, 3) diffuse coefficient ``kd * color`` of the surface (cast
+    without illumination), same encoding as ``radiance``.
+``depth``
+    (…) float32 signed distance from the uv plane along the
+    sample's centre line (positive toward st).  Empty samples hold
+    :data:`DEPTH_EMPTY`; never inf/NaN.
+``normal``
+    (…, 3) int8, unit normal facing the uv side times 127.
+``coverage``
+    (…) uint8, 255 × the fraction of the sample's lines that hit.
+``object``
+    (…) int16, object index, -1 for an empty sample.
 
 Samples whose lines hit different surfaces
 ------------------------------------------
