@@ -282,11 +282,23 @@ def app_screenshot(quick: bool, logger=None) -> str:
         if proc.returncode != 0 and logger is not None:
             logger.warning("vizlf snapshot failed: %s", proc.stderr.strip()[-500:])
     if not png.exists():
-        return (".. note::\n\n   A picture of the window is rendered by the full "
+        text = (".. note::\n\n   A picture of the window is rendered by the full "
                 "documentation build (``vizlf snapshot``).\n")
-    return (".. figure:: /generated/app-window.png\n   :width: 100%\n   :alt: the viewer window\n\n"
-            "   The window on the default scene, rendered off-screen by ``vizlf snapshot``\n"
-            "   when these pages were built.\n")
+    else:
+        text = (".. figure:: /generated/app-window.png\n   :width: 100%\n"
+                "   :alt: the viewer window\n\n"
+                "   The window on the default scene, rendered off-screen by\n"
+                "   ``vizlf snapshot`` when these pages were built.\n")
+    shots = sorted((DOCS / "screenshots").glob("*.png"))
+    if shots:
+        readme = (DOCS / "screenshots" / "README.md").exists()
+        text += ("\nThe screenshots committed in ``docs/screenshots/``"
+                 + (" (:doc:`/screenshots/README` gives the command behind each)"
+                    if readme else "") + ":\n")
+        for shot in shots:
+            text += (f"\n.. figure:: /screenshots/{shot.name}\n   :width: 100%\n"
+                     f"   :alt: {shot.stem}\n\n   ``{shot.name}``\n")
+    return text
 
 
 def generate(app=None) -> None:
