@@ -67,7 +67,7 @@ def pareto_table(result: Mapping) -> list[str]:
     """The Pareto front of headline error against ms per frame."""
     tech = S.technique(result["technique"])
     by_id = {r["id"]: r for r in result["points"]}
-    cols = (tech.error, *tech.accuracy_extra, tech.frame, tech.build, tech.disk)
+    cols = (tech.error, *tech.accuracy_extra, tech.frame, "rel_pct", tech.build, tech.disk)
     rows = [[_plabel(by_id[i], _varying(result)), *(by_id[i]["values"].get(c) for c in cols)]
             for i in result["pareto_frame"]]
     return _table(["point", *(f"{c} ({tech.metric(c).unit})" for c in cols)], rows)

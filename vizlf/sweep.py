@@ -81,6 +81,9 @@ class Technique:
     error : the headline accuracy metric (lower is better) of the plots.
     frame : the ms-per-frame column; ``stages`` its parts.
     build, memory, disk : the precomputation cost columns.
+    accuracy_extra : secondary accuracy columns drawn in the one-parameter plots.
+    reference : the ms per frame of the baseline renderer (brute force, ray
+        tracing) measured in the same run.
     """
 
     name: str
@@ -93,6 +96,7 @@ class Technique:
     memory: str
     disk: str
     accuracy_extra: tuple[str, ...] = field(default=())
+    reference: str | None = None  # ms per frame of the baseline renderer
 
     def metric(self, name: str) -> Metric:
         for m in self.metrics:
@@ -131,6 +135,8 @@ _VIS_METRICS = (
     Metric("ms_brute", "cost", "ms", "brute force ms per frame"),
     Metric("time_pct", "cost", "%", "% of brute force time"),
     Metric("ms_trace", "cost", "ms", "visibility tracing ms per frame (same ratio)"),
+    Metric("rel_pct", "cost", "% of brute force", "frame time against brute force "
+           "(same run)"),
     Metric("holes_pct", "accuracy", "% of object pixels", "hole pixels"),
     Metric("missed_cells", "accuracy", "cells", "missed visible cells per frame"),
     Metric("overdraw_cells", "accuracy", "cells", "marked hidden cells per frame"),
@@ -166,6 +172,8 @@ _LF_METRICS = (
     Metric("ms_shading", "cost", "ms", "shading"),
     Metric("ms_total", "cost", "ms", "ms per frame"),
     Metric("ms_reference", "cost", "ms", "Embree ray-traced reference ms per frame"),
+    Metric("rel_pct", "cost", "% of ray tracing", "frame time against the ray-traced "
+           "reference (same run)"),
     Metric("deltaE_mean", "accuracy", "ΔE00", "CIEDE2000 mean"),
     Metric("deltaE_p95", "accuracy", "ΔE00", "CIEDE2000 95th percentile"),
     Metric("deltaE_mean_band", "accuracy", "ΔE00", "CIEDE2000 mean, silhouette band"),
@@ -182,13 +190,13 @@ _LF_STAGES = ("ms_rays", "ms_resample", "ms_intersection", "ms_normal", "ms_shad
 TECHNIQUES: dict[str, Technique] = {
     "visibility": Technique("visibility", _VIS_PARAMS, _VIS_METRICS, "holes_pct", "ms_total",
                             ("ms_lookup", "ms_list", "ms_render"), "build_s", "field_mib",
-                            "disk_mib", ("missed_cells", "overdraw_cells")),
+                            "disk_mib", ("missed_cells", "overdraw_cells"), "ms_brute"),
     "lightfield": Technique("lightfield", _LF_PARAMS, _LF_METRICS, "deltaE_mean", "ms_total",
                             _LF_STAGES, "build_s", "field_mib", "disk_mib",
-                            ("deltaE_p95", "psnr")),
+                            ("deltaE_p95", "psnr"), "ms_reference"),
     "relight": Technique("relight", _RELIGHT_PARAMS, _LF_METRICS, "deltaE_mean", "ms_total",
                          _LF_STAGES, "build_s", "field_mib", "disk_mib",
-                         ("deltaE_p95", "normal_err_mean")),
+                         ("deltaE_p95", "normal_err_mean"), "ms_reference"),
 }
 
 
@@ -472,10 +480,19 @@ def run_sweep(tech: Technique, grid: Mapping[str, list],
     return write_results(out, tech, grid, [recs[i] for i in ids], full_meta, base)
 
 
+def relative_time(tech: Technique, values: Mapping) -> float | None:
+    """Frame time in % of the reference renderer measured in the same run:
+    steadier than milliseconds on a shared machine, whose load moves both."""
+    f, ref = values.get(tech.frame), values.get(tech.reference) if tech.reference else None
+    return 100.0 * f / ref if f is not None and ref else None
+
+
 def write_results(out_dir, tech: Technique, grid: Mapping[str, list], records: list,
                   meta: Mapping, baseline: Mapping) -> dict:
     """Write ``results.csv`` and ``results.json`` atomically; returns the latter."""
     out = Path(out_dir)
+    for r in records:
+        r["values"]["rel_pct"] = relative_time(tech, r["values"])
     atomic_write_text(out / "results.csv", to_csv(tech, grid, records))
     front = pareto_ids(tech, records, tech.frame)
     result = {"meta": dict(meta), "technique": tech.name,
@@ -486,6 +503,7 @@ def write_results(out_dir, tech: Technique, grid: Mapping[str, list], records: l
                           for m in tech.metrics},
               "points": records,
               "pareto_frame": front,
+              "pareto_relative": pareto_ids(tech, records, "rel_pct"),
               "pareto_build": pareto_ids(tech, records, tech.build),
               "pareto_memory": pareto_ids(tech, records, tech.memory),
               "budgets": {str(b): (r["id"] if r else None)

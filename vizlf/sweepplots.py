@@ -151,20 +151,29 @@ def _title(result: Mapping, what: str) -> str:
 
 
 def plot_frame_pareto(result: Mapping, path) -> Path:
-    """Headline error against ms per frame, Pareto front marked, every point
-    labelled by the parameters that vary."""
+    """Headline error against ms per frame (left) and against the frame time
+    in % of the reference renderer of the same run (right), Pareto fronts
+    marked, every point labelled by the parameters that vary."""
     plt = _plt()
     tech = S.technique(result["technique"])
-    fig, ax = plt.subplots(figsize=(11, 7))
-    _scatter_front(ax, result, tech, tech.frame, tech.error, result["pareto_frame"],
-                   label_all=len(result["points"]) <= 60)
+    fig, axes = plt.subplots(1, 2, figsize=(18, 7.5))
+    many = len(result["points"]) > 40
+    _scatter_front(axes[0], result, tech, tech.frame, tech.error, result["pareto_frame"],
+                   label_all=not many)
+    ax = axes[0]
     lo, hi = ax.get_xlim()
     for b in S.BUDGETS_MS:
         if lo < b < hi:
             ax.axvline(b, color="0.6", ls=":", lw=0.8)
             ax.text(b, 0.0, f" {b:g} ms budget", transform=ax.get_xaxis_transform(),
                     fontsize=7, color="0.4", va="bottom", rotation=90)
-    ax.set_title(_title(result, "accuracy vs frame time"), fontsize=10)
+    ax.set_title("vs ms per frame (medians over frames)", fontsize=9)
+    _scatter_front(axes[1], result, tech, "rel_pct", tech.error,
+                   result.get("pareto_relative", []), label_all=not many)
+    axes[1].set_title(f"vs frame time in {tech.metric('rel_pct').unit}, measured in the "
+                      f"same run (steadier under machine load)", fontsize=9)
+    fig.suptitle(_title(result, "accuracy vs frame time")
+                 + ("" if not many else " — Pareto points labelled"), fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -237,8 +246,15 @@ def plot_param(result: Mapping, name: str, path) -> Path:
     tot = [r["values"].get(tech.frame) if r else None for r in rows]
     ax.plot([x for x, t in zip(xs, tot) if t is not None], [t for t in tot if t is not None],
             "k_", ms=18, mew=2, label="median total")
+    if tech.reference:
+        ref = [(x, r["values"].get(tech.reference)) for x, r in zip(xs, rows) if r]
+        ref = [(x, y) for x, y in ref if y is not None]
+        if ref:
+            ax.plot(*zip(*ref), "x--", color="0.3", lw=0.8,
+                    label=tech.metric(tech.reference).label)
+    ax.set_ylim(0, 1.45 * max(ax.get_ylim()[1], 1e-9))
     ax.set_ylabel("ms per frame (medians)")
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize=7, loc="upper left", ncol=2)
     ax.set_title("frame time by stage", fontsize=9)
 
     ax = axes[2]
@@ -250,6 +266,8 @@ def plot_param(result: Mapping, name: str, path) -> Path:
     twin = ax.twinx()
     twin.bar([x + w / 2 for x in xs], ds, w, color=_PALETTE[7], label="on disk (MiB)")
     twin.set_ylabel("field on disk (MiB)")
+    ax.set_ylim(0, 1.3 * max(max(bs), 1e-9))
+    twin.set_ylim(0, 1.3 * max(max(ds), 1e-9))
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = twin.get_legend_handles_labels()
     ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
