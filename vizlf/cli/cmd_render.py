@@ -66,19 +66,20 @@ class RenderOutput:
     extra: dict = field(default_factory=dict)
 
 
-def _geometry(job: RenderJob, lookup) -> RenderOutput:
-    """Render the cells chosen by ``lookup(job) -> (marks, stats)`` and
+def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
+    """Render the cells chosen by ``lookup(job) -> (marks, stats)`` (or, with
+    ``brute``, every triangle through the static brute-force actors) and
     compare them with the exact item buffer."""
     from vizlf import visibility as V
     from vizlf.metrics import hole_pixels, set_metrics
 
     # Build the shared resources, load the compiled kernels and the shaders
     # before timing.
-    job.renderer.frame(job.camera, lookup(job)[0])
+    job.renderer.frame(job.camera, None if brute else lookup(job)[0])
     t0 = time.perf_counter()
     marks, stats = lookup(job)
     ms_lookup = 1e3 * (time.perf_counter() - t0)
-    fr = job.renderer.frame(job.camera, marks)
+    fr = job.renderer.frame(job.camera, None if brute else marks)
     ib = V.item_buffer(job.caster, job.cells, job.camera)
     s = set_metrics(ib.visible_cells(job.cells.n_cells), marks)
     holes, pct = hole_pixels(ib.cell, marks)
@@ -94,7 +95,7 @@ def _geometry(job: RenderJob, lookup) -> RenderOutput:
 
 
 def _full(job: RenderJob) -> RenderOutput:
-    return _geometry(job, lambda j: (j.cells.nonempty_mask.copy(), {}))
+    return _geometry(job, lambda j: (j.cells.nonempty_mask.copy(), {}), brute=True)
 
 
 def _culled(job: RenderJob) -> RenderOutput:
