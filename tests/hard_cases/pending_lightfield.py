@@ -14,6 +14,7 @@ Run with ``pytest tests/hard_cases/pending_lightfield.py``.
 """
 
 import numpy as np
+import pytest
 
 from vizlf.camera import Camera
 from vizlf.lightfield import view_of
@@ -29,3 +30,25 @@ def test_camera_looking_away_from_the_field_sees_nothing():
     res = relight("A2.2", lf, away, [light(1.0)], illum, filter="uvst")
     assert not res.mask.any()
     assert np.all(res.image == 0.0)
+
+
+# BUG lightfield-2 -- ``build_lightfield`` has no memory limit: a plan of
+# 1000x1000 uv x 1000x1000 st (A0: 2,794 GiB of radiance, as
+# ``plan.total_bytes`` already knows) goes straight to ``np.zeros`` and
+# fails with numpy's MemoryError (or, for sizes that fit in virtual memory
+# but not in RAM, starts swapping).  Expected: as for the visibility field,
+# a ``memory_limit`` (scene key, e.g. ``fields.lightfield.memory_limit_mib``)
+# checked before allocating, raising MemoryLimitError with the estimate.
+
+def test_lightfield_build_is_refused_before_allocating():
+    from vizlf._validation import MemoryLimitError
+    from vizlf.lightfield import build_lightfield, plan_lightfield
+    from vizlf.shading import Material
+
+    from .conftest import analytic_meshes, front_twoplane
+
+    tp = front_twoplane(uv_res=(1000, 1000), st_res=(1000, 1000))
+    mat = Material(np.ones(3))
+    plan = plan_lightfield(tp, [mat, mat], [], methods=["A0"])
+    with pytest.raises(MemoryLimitError, match="GiB|MiB"):
+        build_lightfield(plan, list(analytic_meshes(1.0)))

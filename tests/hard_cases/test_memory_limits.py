@@ -1,0 +1,76 @@
+"""Resolutions needing more memory than configured are refused before
+anything is allocated, with the estimate in the message.
+
+The limit is ``[fields.visibility] memory_limit_mib`` in a scene (default
+2048) or ``memory_limit=`` (bytes) of ``build_visibility``.  The light
+field build has no limit yet (bug lightfield-2, pending_lightfield.py);
+sample counts beyond int64 are bug twoplane-2 (pending_twoplane.py).
+"""
+
+from __future__ import annotations
+
+import re
+import tracemalloc
+
+import pytest
+
+from vizlf import visibility as V
+from vizlf._validation import MemoryLimitError
+
+from .conftest import assert_one_line_error, front_twoplane, run_cli
+
+
+class NoCaster:
+    """Fails the test if the build gets as far as casting a ray."""
+
+    def cast(self, o, d):
+        raise AssertionError("the build started casting")
+
+
+@pytest.mark.parametrize("res", [(64, 64), (1000, 1000), (2**15, 2**15)])
+def test_visibility_build_is_refused_before_allocating(res):
+    tp = front_twoplane(uv_res=res, st_res=res)
+    est = V.estimate_build([tp], 5, 3, 3)
+    limit = est.total_bytes // 2
+    tracemalloc.start()
+    try:
+        with pytest.raises(MemoryLimitError) as info:
+            V.build_visibility(NoCaster(), None, [tp], nmax=5, memory_limit=limit)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 1 << 20  # nothing field-sized was allocated
+    msg = str(info.value)
+    mib = float(re.search(r"needs about ([\d.]+) MiB", msg).group(1))
+    assert mib == pytest.approx(est.total_bytes / 2**20, rel=1e-3, abs=0.1)
+    assert f"{est.samples:,} samples" in msg and "above the limit of" in msg
+
+
+def test_estimate_counts_samples_rays_and_bytes():
+    tp = front_twoplane(uv_res=(16, 16), st_res=(16, 16))
+    est = V.estimate_build([tp, tp], 5, 3, 3)
+    assert est.samples == 2 * 16 ** 4 and est.rays == est.samples * 81
+    assert est.field_bytes == est.samples * 5 * 6
+
+
+def test_scene_limit_is_applied(small_scene_path):
+    from vizlf.raycast import RayCaster
+    from vizlf.scene import load_scene
+
+    scene = load_scene(small_scene_path, {"fields.visibility.memory_limit_mib": 1e-3,
+                                          "parameterizations[0].uv.resolution": [40, 40]})
+    with pytest.raises(MemoryLimitError, match=r"needs about [\d.]+ MiB .* above the "
+                                               r"limit of 0\.0 MiB"):
+        V.scene_visibility(scene, RayCaster(scene.meshes), scene.build_cells(),
+                           path=small_scene_path.parent / "never.zarr")
+    assert not (small_scene_path.parent / "never.zarr").exists()
+
+
+def test_cli_build_is_refused_in_one_line(small_scene_path, tmp_path):
+    out = tmp_path / "big.zarr"
+    proc = run_cli(["build", small_scene_path, "--out", out,
+                    "--set", "fields.visibility.memory_limit_mib=1",
+                    "--set", "parameterizations[0].uv.resolution=[200, 200]",
+                    "--set", "parameterizations[0].st.resolution=[200, 200]"])
+    assert_one_line_error(proc, "visibility build needs about", "MiB", "above the limit")
+    assert not out.exists()
