@@ -348,3 +348,24 @@ def test_fused_and_staged_paths_agree(ball):
                 np.testing.assert_allclose(a.image, b.image, atol=1e-9)
     assert set(b.timings) >= {"resample", "intersection", "normal", "shading"}
     assert "geometry" in a.timings
+
+
+def test_per_sample_approximated_normals_of_a_plane_and_a_sphere(plane, ball):
+    from vizlf.relighting import sample_normals_approx
+
+    lf, _ = plane
+    n = sample_normals_approx(lf)
+    # float32 depths: the points are exact to ~1e-7 relative.
+    np.testing.assert_allclose(np.abs(n), np.tile([0, 0, 1.0], (len(n), 1)), atol=1e-4)
+    lf, _ = ball
+    assert np.all(np.isfinite(sample_normals_approx(lf, 0.05)))
+    n = sample_normals_approx(lf)
+    full = ~lf.empty()
+    P = lf.hit_points()
+    good = full & (np.linalg.norm(n, axis=1) > 0)
+    assert good.sum() > 0.9 * full.sum()
+    # On the unit sphere the normal is the point itself (up to orientation).
+    cos = np.abs(np.einsum("ij,ij->i", n[good], P[good] / np.linalg.norm(P[good], axis=1,
+                                                                          keepdims=True)))
+    assert np.median(cos) > 0.99
+    assert np.all(n[~full] == 0) and np.all(np.isfinite(n))

@@ -42,7 +42,9 @@ in four stages, each timed:
 Options (:class:`RelightOptions`): ``depth_threshold`` (world units),
 ``after_lighting`` (shade every accepted neighbour at its own distance
 along the query ray and with its own normal/kd/radiance, then interpolate
-the colours), ``highlights_only`` (no diffuse term).
+the colours; for A2.x each neighbour's normal is approximated from its own
+diagonal st neighbours, :func:`sample_normals_approx`), ``highlights_only``
+(no diffuse term).
 """
 
 from __future__ import annotations
@@ -429,6 +431,49 @@ def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, al
                 objid_out[i] = objects[ref]
 
 
+def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
+    """Per-sample approximated normals (A2.x interpolated after lighting).
+
+    Each sample's normal is the diagonal cross product of the hit points of
+    its four diagonal st neighbours ``(s -+ 1, t -+ 1)`` at the same uv
+    (clamped at the border); a neighbour that is empty, or whose distance to
+    the uv plane differs from the sample's by more than ``depth_threshold``,
+    is replaced by the sample's own point.  Where the product vanishes (or
+    the sample is empty) the normal is 0, which shading treats as facing the
+    viewer.  Cached per threshold.
+
+    Returns
+    -------
+    (N, 3) float32, not oriented (shading turns it to the viewer).
+    """
+    def make():
+        nu, nv, ns, nt = lf.shape
+        P = lf.hit_points().reshape(nu, nv, ns, nt, 3)
+        z = lf.plane_distance().reshape(nu, nv, ns, nt)
+        empty = lf.empty().reshape(nu, nv, ns, nt)
+        si = np.arange(ns)
+        ti = np.arange(nt)
+
+        def corner(ds, dt):
+            a = np.clip(si + ds, 0, ns - 1)[:, None]
+            b = np.clip(ti + dt, 0, nt - 1)[None, :]
+            Q = P[:, :, a, b]
+            bad = empty[:, :, a, b]
+            if depth_threshold is not None:
+                bad = bad | (np.abs(z[:, :, a, b] - z) > depth_threshold)
+            return np.where(bad[..., None], P, Q)
+
+        d1 = corner(1, 1) - corner(-1, -1)
+        d2 = corner(-1, 1) - corner(1, -1)
+        c = np.cross(d1, d2)
+        cn = np.linalg.norm(c, axis=-1)
+        scale = np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1)
+        ok = (cn > 1e-9 * scale) & (cn > 0) & ~empty
+        out = np.where(ok[..., None], c / np.where(ok, cn, 1.0)[..., None], 0.0)
+        return out.reshape(-1, 3).astype(np.float32)
+    return lf._cached(("approx_normals", depth_threshold), make)
+
+
 def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
     """Stage 2: estimated intersection of every inside ray.
 
@@ -570,7 +615,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
 
     t1 = time.perf_counter()
     if options.after_lighting:
-        col = _shade_after(method, lf, illum, lights, options, *extra, q, N)
+        col = _shade_after(method, lf, illum, lights, options, *extra, q)
     else:
         col = _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid)
     timings["shading"] = time.perf_counter() - t1
@@ -680,7 +725,7 @@ def _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid):
     return rad - captured + added
 
 
-def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn, q, N):
+def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn, q):
     """Interpolate after lighting: one shading per accepted neighbour."""
     rows, cols = np.nonzero(wacc > 0)
     r = idx[rows, cols]
@@ -688,10 +733,9 @@ def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn
     dist = lf.plane_distance()[r] / qn[rows]
     P = origin[rows] + (t_uv[rows] + dist)[:, None] * q[rows]
     V = -q[rows]
-    if method in _STORED_NORMAL:
-        Ni = _orient(lf.normals()[r].astype(np.float64), q[rows])
-    else:
-        Ni = N[rows]
+    normals = lf.normals() if method in _STORED_NORMAL else \
+        sample_normals_approx(lf, options.depth_threshold)
+    Ni = _orient(normals[r].astype(np.float64), q[rows])
     zero = np.zeros(3)
     if method in _ADDITIVE:
         mats, mi, kd = [illum.neutral], np.zeros(len(r), np.int64), None

@@ -124,6 +124,26 @@ def knot_figures():
     return report
 
 
+def options_figure():
+    from vizlf.relighting import RelightOptions
+
+    scene, lf, report, cam, caster, illum = setup(
+        "knot", ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"], 18)
+    new = scene.new_lights()
+    thr = 0.02 * scene_size(scene)
+    rows = []
+    for label, opts in (("A2.2 uvst", RelightOptions()),
+                        ("A2.2 uvst, depth threshold 2%", RelightOptions(depth_threshold=thr)),
+                        ("A2.2 uvst, interpolate after lighting",
+                         RelightOptions(after_lighting=True)),
+                        ("A2.2 uvst, threshold + after", RelightOptions(thr, True))):
+        res = relight("A2.2", lf, cam, new, illum, filter="uvst", options=opts)
+        L, _ = reference_lights("A2.2", illum, new)
+        ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam))
+        rows.append((res, ref, compare_to_reference(res, ref, scene_size(scene)), label))
+    grid(rows, OUT / "knot-options.png", "Knot: the silhouette options the thesis proposed")
+
+
 def timing_plot():
     data = json.loads((OUT / "knot-lights.json").read_text())
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
@@ -159,7 +179,7 @@ def timing_plot():
 if __name__ == "__main__":
     import sys
 
-    which = set(sys.argv[1:]) or {"sphere", "knot", "timing"}
+    which = set(sys.argv[1:]) or {"sphere", "knot", "options", "timing"}
     if "sphere" in which:
         r = sphere_figures()
         print(f"sphere field: {r.raw_bytes / 1e6:.3f} MB raw, {r.stored_bytes / 1e6:.3f} MB "
@@ -168,5 +188,7 @@ if __name__ == "__main__":
         r = knot_figures()
         print(f"knot field: {r.raw_bytes / 1e6:.3f} MB raw, {r.stored_bytes / 1e6:.3f} MB "
               f"stored ({r.ratio:.1f}:1)")
+    if "options" in which:
+        options_figure()
     if "timing" in which:
         timing_plot()
