@@ -31,8 +31,8 @@ def test_page_tables_follow_the_results(fake_result, tmp_path):
         assert f"| uv={r['params']['uv'][0]} filter={r['params']['filter']} |" in text
     # Budgets: the fake frame time is 1 + n and its holes 100 / n, n = uv * (2 if
     # uvst); within 10 ms, n = 8 is best, first reached by uv=4 uvst in grid order.
-    assert "| ≤ 10 ms | uv=4 filter=uvst | 12.5 | 9.00 |" in text
-    assert "| ≤ 100 ms | uv=8 filter=uvst |" in text
+    assert "| ≤ 10 ms | measured | uv=4 filter=uvst | 12.5 | 9.00 |" in text
+    assert "| ≤ 100 ms | measured | uv=8 filter=uvst |" in text
     # Images are linked relative to the page and exist once plotted.
     from vizlf.sweepplots import plot_all
     plot_all(res, d)

@@ -67,23 +67,27 @@ def pareto_table(result: Mapping) -> list[str]:
     """The Pareto front of headline error against ms per frame."""
     tech = S.technique(result["technique"])
     by_id = {r["id"]: r for r in result["points"]}
-    cols = (tech.error, *tech.accuracy_extra, tech.frame, "rel_pct", tech.build, tech.disk)
+    cols = (tech.error, *tech.accuracy_extra, tech.frame, "rel_pct", "ms_norm", tech.build,
+            tech.disk)
     rows = [[_plabel(by_id[i], _varying(result)), *(by_id[i]["values"].get(c) for c in cols)]
             for i in result["pareto_frame"]]
     return _table(["point", *(f"{c} ({tech.metric(c).unit})" for c in cols)], rows)
 
 
 def budget_table(result: Mapping) -> list[str]:
-    """The most accurate point within 10, 30 and 100 ms per frame."""
+    """The most accurate point within 10, 30 and 100 ms per frame, by the
+    measured and by the load-normalized frame time."""
     tech = S.technique(result["technique"])
     by_id = {r["id"]: r for r in result["points"]}
     rows = []
-    for b, pid in result["budgets"].items():
-        r = by_id.get(pid) if pid else None
-        rows.append([f"≤ {float(b):g} ms", _plabel(r, _varying(result)) if r else
-                     "nothing this fast", r["values"][tech.error] if r else None,
-                     r["values"][tech.frame] if r else None])
-    return _table(["budget", "best point", tech.error, tech.frame], rows)
+    for key, cost in (("budgets", tech.frame), ("budgets_normalized", "ms_norm")):
+        for b, pid in result.get(key, {}).items():
+            r = by_id.get(pid) if pid else None
+            rows.append([f"≤ {float(b):g} ms", "measured" if cost == tech.frame else
+                         "load-normalized", _plabel(r, _varying(result)) if r else
+                         "nothing this fast", r["values"][tech.error] if r else None,
+                         r["values"][cost] if r else None])
+    return _table(["budget", "frame time", "best point", tech.error, "ms"], rows)
 
 
 def effects_table(result: Mapping) -> list[str]:

@@ -137,6 +137,7 @@ _VIS_METRICS = (
     Metric("ms_trace", "cost", "ms", "visibility tracing ms per frame (same ratio)"),
     Metric("rel_pct", "cost", "% of brute force", "frame time against brute force "
            "(same run)"),
+    Metric("ms_norm", "cost", "ms", "ms per frame, load-normalized"),
     Metric("holes_pct", "accuracy", "% of object pixels", "hole pixels"),
     Metric("missed_cells", "accuracy", "cells", "missed visible cells per frame"),
     Metric("overdraw_cells", "accuracy", "cells", "marked hidden cells per frame"),
@@ -174,6 +175,7 @@ _LF_METRICS = (
     Metric("ms_reference", "cost", "ms", "Embree ray-traced reference ms per frame"),
     Metric("rel_pct", "cost", "% of ray tracing", "frame time against the ray-traced "
            "reference (same run)"),
+    Metric("ms_norm", "cost", "ms", "ms per frame, load-normalized"),
     Metric("deltaE_mean", "accuracy", "ΔE00", "CIEDE2000 mean"),
     Metric("deltaE_p95", "accuracy", "ΔE00", "CIEDE2000 95th percentile"),
     Metric("deltaE_mean_band", "accuracy", "ΔE00", "CIEDE2000 mean, silhouette band"),
@@ -493,6 +495,16 @@ def write_results(out_dir, tech: Technique, grid: Mapping[str, list], records: l
     out = Path(out_dir)
     for r in records:
         r["values"]["rel_pct"] = relative_time(tech, r["values"])
+    # Every point renders the reference's same workload (same frames, size and
+    # scene), so its fastest measurement is the least disturbed by the load of
+    # the machine; scaling each point's same-run ratio by it gives a frame time
+    # that the load of the moment moves much less than raw milliseconds.
+    refs = [r["values"].get(tech.reference) for r in records] if tech.reference else []
+    refs = [v for v in refs if v]
+    quiet = min(refs) if refs else None
+    for r in records:
+        rel = r["values"]["rel_pct"]
+        r["values"]["ms_norm"] = None if rel is None or quiet is None else rel * quiet / 100.0
     atomic_write_text(out / "results.csv", to_csv(tech, grid, records))
     front = pareto_ids(tech, records, tech.frame)
     result = {"meta": dict(meta), "technique": tech.name,
@@ -506,11 +518,16 @@ def write_results(out_dir, tech: Technique, grid: Mapping[str, list], records: l
               "pareto_relative": pareto_ids(tech, records, "rel_pct"),
               "pareto_build": pareto_ids(tech, records, tech.build),
               "pareto_memory": pareto_ids(tech, records, tech.memory),
-              "budgets": {str(b): (r["id"] if r else None)
-                          for b, r in ((b, best_within(tech, records, b))
-                                       for b in BUDGETS_MS)}}
+              "reference_quiet_ms": quiet,
+              "budgets": _budgets(tech, records, tech.frame),
+              "budgets_normalized": _budgets(tech, records, "ms_norm")}
     atomic_write_json(out / "results.json", result)
     return result
+
+
+def _budgets(tech: Technique, records: list, cost: str) -> dict:
+    return {str(b): (r["id"] if r else None)
+            for b, r in ((b, best_within(tech, records, b, cost=cost)) for b in BUDGETS_MS)}
 
 
 def to_csv(tech: Technique, grid: Mapping[str, list], records: list) -> str:
@@ -567,16 +584,18 @@ def pareto_ids(tech: Technique, records: list, cost: str, error: str | None = No
 
 
 def best_within(tech: Technique, records: list, budget_ms: float,
-                error: str | None = None) -> dict | None:
-    """The most accurate record whose frame time is within ``budget_ms``
-    (ties: the faster one); None if none is."""
+                error: str | None = None, cost: str | None = None) -> dict | None:
+    """The most accurate record whose frame time (``cost``, default the
+    technique's ms per frame) is within ``budget_ms`` (ties: the faster
+    one); None if none is."""
     error = error or tech.error
+    cost = cost or tech.frame
     sign = -1.0 if tech.metric(error).higher_is_better else 1.0
-    ok = [r for r in records if _value(r, tech.frame) is not None
-          and _value(r, error) is not None and _value(r, tech.frame) <= budget_ms]
+    ok = [r for r in records if _value(r, cost) is not None
+          and _value(r, error) is not None and _value(r, cost) <= budget_ms]
     if not ok:
         return None
-    return min(ok, key=lambda r: (sign * _value(r, error), _value(r, tech.frame)))
+    return min(ok, key=lambda r: (sign * _value(r, error), _value(r, cost)))
 
 
 def one_at_a_time(records: list, name: str, baseline: Mapping) -> list[dict]:

@@ -160,22 +160,31 @@ def plot_frame_pareto(result: Mapping, path) -> Path:
     many = len(result["points"]) > 40
     _scatter_front(axes[0], result, tech, tech.frame, tech.error, result["pareto_frame"],
                    label_all=not many)
-    ax = axes[0]
+    _budget_lines(axes[0])
+    axes[0].set_title("vs ms per frame as measured (medians over frames)", fontsize=9)
+    _scatter_front(axes[1], result, tech, "ms_norm", tech.error,
+                   result.get("pareto_relative", []), label_all=not many)
+    _budget_lines(axes[1])
+    quiet = result.get("reference_quiet_ms")
+    if quiet:
+        axes[1].secondary_xaxis("top", functions=(lambda m: 100.0 * m / quiet,
+                                                  lambda p: p * quiet / 100.0)
+                                ).set_xlabel(tech.metric("rel_pct").unit, fontsize=8)
+        axes[1].set_title(f"vs load-normalized ms: % of the reference renderer in the same "
+                          f"run x its fastest run ({quiet:.1f} ms)", fontsize=9)
+    fig.suptitle(_title(result, "accuracy vs frame time")
+                 + ("" if not many else " — Pareto points labelled"), fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _budget_lines(ax) -> None:
     lo, hi = ax.get_xlim()
     for b in S.BUDGETS_MS:
         if lo < b < hi:
             ax.axvline(b, color="0.6", ls=":", lw=0.8)
             ax.text(b, 0.0, f" {b:g} ms budget", transform=ax.get_xaxis_transform(),
                     fontsize=7, color="0.4", va="bottom", rotation=90)
-    ax.set_title("vs ms per frame (medians over frames)", fontsize=9)
-    _scatter_front(axes[1], result, tech, "rel_pct", tech.error,
-                   result.get("pareto_relative", []), label_all=not many)
-    axes[1].set_title(f"vs frame time in {tech.metric('rel_pct').unit}, measured in the "
-                      f"same run (steadier under machine load)", fontsize=9)
-    fig.suptitle(_title(result, "accuracy vs frame time")
-                 + ("" if not many else " — Pareto points labelled"), fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
 
 
 def plot_build_pareto(result: Mapping, path) -> Path:
