@@ -1,0 +1,130 @@
+"""Interrupting a build (SIGINT, SIGTERM) never leaves a half-written file
+under the final name, and the next run resumes (reuses a valid file) or
+rebuilds.
+
+The real CLI (``python -m vizlf build``) runs in a child process.  The
+signal arrives either at a chosen point (the child sends it to itself from
+a patched function: inside the ray casting of the build, or after the
+first array of the field file was written into the temporary directory),
+or from outside after a delay.  ``vizlf sweep`` does not exist yet; when it
+does, it gets the same tests.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from vizlf import store
+from vizlf import visibility as V
+
+from .conftest import ROOT, run_cli
+
+DRIVER = r"""
+import os, signal, sys
+sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
+if where == "write":
+    import vizlf.store as mod
+    name = "_write_array"
+else:
+    import vizlf.visibility as mod
+    name = "top_cells"
+orig = getattr(mod, name)
+def patched(*a, **k):
+    out = orig(*a, **k)
+    os.kill(os.getpid(), sig)
+    time.sleep(5)
+    return out
+import time
+setattr(mod, name, patched)
+from vizlf.cli import main
+sys.exit(main(sys.argv[3:]))
+"""
+
+
+def child(args, *, sig=None, where=None, popen=False):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
+                                     if env.get("PYTHONPATH") else "")
+    cmd = ([sys.executable, "-c", DRIVER, sig, where] if sig else
+           [sys.executable, "-m", "vizlf"]) + [str(a) for a in args]
+    if popen:
+        return subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+    return subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True,
+                          timeout=180)
+
+
+def valid_or_absent(path) -> str:
+    """'absent' or 'valid'; fails on anything half-written."""
+    if not path.exists():
+        return "absent"
+    store.load_field(path, kind=V.KIND)  # raises FieldFileError if damaged
+    return "valid"
+
+
+def build_args(scene, out, *extra):
+    return ["build", scene, "--out", out, *extra]
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("where", ["cast", "write"])
+def test_interrupted_first_build_leaves_nothing_under_the_final_name(
+        small_scene_path, tmp_path, sig, where):
+    out = tmp_path / "f.zarr"
+    proc = child(build_args(small_scene_path, out), sig=sig, where=where)
+    if sig == "SIGINT":
+        assert proc.returncode == 130 and "vizlf: interrupted" in proc.stderr
+        assert "Traceback" not in proc.stderr
+        # The temporary directory was removed on the way out.
+        assert list(tmp_path.iterdir()) == []
+    else:
+        assert proc.returncode == -signal.SIGTERM
+    assert valid_or_absent(out) == "absent"
+    again = run_cli(build_args(small_scene_path, out))
+    assert again.returncode == 0, again.stderr
+    assert "built in" in again.stdout and valid_or_absent(out) == "valid"
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_interrupted_rebuild_keeps_the_previous_valid_file(small_scene_path, tmp_path, sig):
+    out = tmp_path / "f.zarr"
+    assert run_cli(build_args(small_scene_path, out)).returncode == 0
+    before = store.load_field(out, kind=V.KIND)[0]
+    proc = child(build_args(small_scene_path, out, "--rebuild"), sig=sig, where="write")
+    assert proc.returncode in (130, -signal.SIGTERM)
+    after = store.load_field(out, kind=V.KIND)[0]
+    assert after.keys() == before.keys()
+    for k in before:
+        assert (after[k] == before[k]).all()
+    again = run_cli(build_args(small_scene_path, out))
+    assert again.returncode == 0 and "reused" in again.stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("delay", [0.5, 2.0, 3.5])
+def test_signal_at_any_time_leaves_a_valid_file_or_none(small_scene_path, tmp_path, sig,
+                                                        delay):
+    """An outside signal after ``delay`` seconds (import, scene, build or
+    write, whichever is running then)."""
+    out = tmp_path / "f.zarr"
+    p = child(build_args(small_scene_path, out, "--set",
+                         "parameterizations[0].st.resolution=[24, 24]"), popen=True)
+    time.sleep(delay)
+    p.send_signal(sig)
+    try:
+        p.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.communicate()
+        pytest.fail("the build did not stop on the signal")
+    assert valid_or_absent(out) in ("absent", "valid")
+    again = run_cli(build_args(small_scene_path, out, "--set",
+                               "parameterizations[0].st.resolution=[24, 24]"))
+    assert again.returncode == 0, again.stderr
+    assert valid_or_absent(out) == "valid"
