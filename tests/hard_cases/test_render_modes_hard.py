@@ -1,0 +1,167 @@
+"""Every render mode, from the bundled camera paths and from hard cameras
+(on each plane, behind the uv plane, grazing the st plane), produces finite
+images.
+
+Bundled scenes are reduced with overrides (small meshes, 2x2 uv x 6x6 st,
+16x12 images, 3 frames) so the sweep runs in seconds.  Modes: visibility
+marks with each filter at 1:1 and 1:4, visibility tracing, the exact item
+buffer, the z-buffer renders (full, culled, trace) and, for the light field,
+A0 and every relighting method with filters ``none`` and ``uvst``, plus
+the Embree reference; then each mode of ``vizlf render`` through the CLI.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+
+import numpy as np
+import pytest
+
+from vizlf import visibility as V
+from vizlf.camera import Camera
+from vizlf.cli._common import SCENES_DIR, bundled_scenes
+from vizlf.lightfield import METHODS, build_lightfield, plan_from_scene
+from vizlf.raycast import RayCaster
+from vizlf.relighting import Illumination, reference_render, relight
+from vizlf.scene import load_scene
+
+from .conftest import finite
+
+SCENES = bundled_scenes()
+COMMON = {"parameterizations[0].uv.resolution": [2, 2],
+          "parameterizations[0].st.resolution": [6, 6],
+          "camera_path.size": [16, 12], "camera_path.frames": 3,
+          "fields.visibility.supersampling": [1, 1],
+          "fields.lightfield.prefilter": 1}
+SHRINK = {
+    "turtles": {f"objects[{i}].decimate": 300 for i in range(6)},
+    "bunny-hd": {"objects[0].decimate": 300, "objects[0].subdivide": 0},
+    "city": {"objects[0].params.blocks": [3, 3]},
+    "knot": {"objects[0].params.resolution": [48, 8]},
+    "sphere": {"objects[0].params.resolution": 12},
+    "default": {"objects[0].params.resolution": [48, 8]},
+}
+
+
+@functools.cache
+def reduced(name):
+    path = SCENES_DIR / f"{name}.toml"
+    overrides = dict(COMMON)
+    overrides.update(SHRINK.get(name, {}))
+    scene = load_scene(path, overrides)
+    caster = RayCaster(scene.meshes, threads=2)
+    cells = scene.build_cells()
+    (field,) = V.build_visibility(caster, cells, scene.parameterizations[:1], nmax=2,
+                                  sub_uv=1, sub_st=1)
+    plan = plan_from_scene(scene, list(METHODS))
+    lf = build_lightfield(plan, scene.meshes, caster=caster)
+    return scene, caster, cells, field, lf
+
+
+def hard_cameras(scene):
+    tp = scene.parameterizations[0]
+    st_c, uv_c, n = tp.st.centre, tp.uv.centre, tp.st.normal
+    size = (16, 12)
+    side = tp.st.axis_a * tp.st.width
+    return {
+        "on-st": Camera.create(st_c + 0.1 * side, st_c - n, tp.st.axis_b, size=size),
+        "on-uv": Camera.create(uv_c, st_c, tp.st.axis_b, size=size),
+        "behind-uv": Camera.create(uv_c + 0.2 * (uv_c - st_c), st_c, tp.st.axis_b,
+                                   size=size),
+        "grazing-st": Camera.create(st_c - 2 * side + 1e-9 * n, st_c + 1e-9 * n,
+                                    tp.st.axis_b, size=size),
+    }
+
+
+def all_cameras(name):
+    scene = reduced(name)[0]
+    cams = {f"path{k}": c for k, c in enumerate(scene.cameras())}
+    cams.update(hard_cameras(scene))
+    return cams
+
+
+CAMERA_NAMES = ["path0", "path1", "path2", "on-st", "on-uv", "behind-uv", "grazing-st"]
+
+
+@pytest.mark.parametrize("name", SCENES)
+@pytest.mark.parametrize("cam", CAMERA_NAMES)
+def test_visibility_modes(name, cam):
+    scene, caster, cells, field, _ = reduced(name)
+    camera = all_cameras(name)[cam]
+    for filt in V.FILTERS:
+        for ratio in (1, 4):
+            fm = V.mark_field([field], camera, cells.n_cells, ratio=ratio, filter=filt)
+            assert fm.covered <= fm.rays
+            assert not (fm.marks & ~cells.nonempty_mask).any()
+    tm = V.trace_marks(caster, cells, camera, ratio=4)
+    assert not (tm.marks & ~cells.nonempty_mask).any()
+    ib = V.item_buffer(caster, cells, camera)
+    assert ib.cell.shape == (12, 16)
+
+
+@pytest.mark.parametrize("name", SCENES)
+@pytest.mark.parametrize("cam", CAMERA_NAMES)
+def test_light_field_modes(name, cam):
+    scene, caster, _, _, lf = reduced(name)
+    camera = all_cameras(name)[cam]
+    illum = Illumination.from_scene(scene)
+    lights = scene.new_lights() or scene.capture_lights()
+    for method in METHODS:
+        for filt in ("none", "uvst"):
+            res = relight(method, lf, camera, lights, illum, filter=filt)
+            assert res.image.shape == (12, 16, 3)
+            assert finite(res.image)
+            for extra in (res.point, res.normal):
+                assert extra is None or finite(extra)
+    ref = reference_render(caster, camera, illum, lights)
+    assert finite(ref.image, ref.point, ref.normal)
+
+
+@pytest.fixture(scope="module")
+def renderers():
+    from vizlf.viz.culling import CulledRenderer
+
+    made = {}
+    yield lambda name: made.setdefault(
+        name, CulledRenderer(reduced(name)[0].meshes, reduced(name)[2], (16, 12)))
+    for r in made.values():
+        r.close()
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_zbuffer_modes(name, renderers):
+    scene, caster, cells, field, _ = reduced(name)
+    r = renderers(name)
+    for cam, camera in all_cameras(name).items():
+        full = r.frame(camera, None)
+        culled = r.frame(camera, V.mark_field([field], camera, cells.n_cells,
+                                              filter="uvst").marks)
+        traced = r.frame(camera, V.trace_marks(caster, cells, camera, ratio=2).marks)
+        for fr in (full, culled, traced):
+            assert fr.image.shape == (12, 16, 3) and fr.image.dtype == np.uint8
+        assert culled.triangles <= full.triangles and traced.triangles <= full.triangles
+
+
+@pytest.mark.parametrize("mode", ["full", "culled", "trace", "lightfield", "relight"])
+@pytest.mark.parametrize("cam", ["on-st", "grazing-st", "behind-uv"])
+def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
+    from PIL import Image
+
+    from vizlf.cli import main
+    from vizlf.cli.cmd_render import MODES
+
+    assert mode in MODES
+    camera = hard_cameras(reduced("default")[0])[cam]
+    cam_file = tmp_path / "cam.json"
+    cam_file.write_text(json.dumps(camera.to_dict()))
+    out = tmp_path / "out.png"
+    args = ["render", "default", "--mode", mode, "--camera", str(cam_file),
+            "--out", str(out), "--json", str(tmp_path / "stats.json")]
+    for k, v in {**COMMON, **SHRINK["default"]}.items():
+        args += ["--set", f"{k}={json.dumps(v)}"]
+    assert main(args) == 0
+    img = np.asarray(Image.open(out))
+    assert img.shape[:2] == (12, 16)
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert stats["mode"] == mode
