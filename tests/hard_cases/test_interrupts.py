@@ -6,8 +6,9 @@ The real CLI (``python -m vizlf build``) runs in a child process.  The
 signal arrives either at a chosen point (the child sends it to itself from
 a patched function: inside the ray casting of the build, or after the
 first array of the field file was written into the temporary directory),
-or from outside after a delay.  ``vizlf sweep`` does not exist yet; when it
-does, it gets the same tests.
+or from outside after a delay.  The same holds for ``vizlf sweep``: after
+an interruption every file under the sweep directory is complete, and the
+next run measures only the missing points (finished ones are untouched).
 """
 
 from __future__ import annotations
@@ -31,12 +32,21 @@ sig, where = getattr(signal, sys.argv[1]), sys.argv[2]
 if where == "write":
     import vizlf.store as mod
     name = "_write_array"
+elif where == "sweep-point":
+    import vizlf.sweep as mod
+    name = "atomic_write_json"
 else:
     import vizlf.visibility as mod
     name = "top_cells"
 orig = getattr(mod, name)
+calls = []
 def patched(*a, **k):
     out = orig(*a, **k)
+    calls.append(a[0] if a else None)
+    # The sweep writes sweep.json first, then one file per point: stop
+    # after the second point.
+    if where == "sweep-point" and sum("points" in str(c) for c in calls) < 2:
+        return out
     os.kill(os.getpid(), sig)
     time.sleep(5)
     return out
@@ -128,3 +138,55 @@ def test_signal_at_any_time_leaves_a_valid_file_or_none(small_scene_path, tmp_pa
                                "parameterizations[0].st.resolution=[24, 24]"))
     assert again.returncode == 0, again.stderr
     assert valid_or_absent(out) == "valid"
+
+
+SWEEP = ["--technique", "visibility", "--param", "nmax=1,2", "--param", "filter=none,uv",
+         "--frames", "1", "--size", "16x12", "--no-plots"]
+
+
+def sweep_files(out):
+    """Every file under the sweep directory, all complete JSON/CSV."""
+    import json
+
+    files = {}
+    for p in sorted(out.rglob("*")):
+        if p.is_file() and not p.name.startswith("."):
+            if p.suffix == ".json":
+                json.loads(p.read_text())  # a half-written file fails here
+            files[p.relative_to(out)] = (p.stat().st_mtime_ns, p.read_bytes())
+    return files
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_interrupted_sweep_keeps_finished_points_and_resumes(small_scene_path, tmp_path,
+                                                            sig):
+    out = tmp_path / "sweep"
+    args = ["sweep", small_scene_path, "--out", out, *SWEEP]
+    proc = child(args, sig=sig, where="sweep-point")
+    assert proc.returncode in (130, -signal.SIGTERM), proc.stderr
+    assert "Traceback" not in proc.stderr
+    before = sweep_files(out)
+    points = [k for k in before if k.parts[0] == "points"]
+    assert len(points) == 2
+    again = run_cli(args)
+    assert again.returncode == 0, again.stderr
+    after = sweep_files(out)
+    assert len([k for k in after if k.parts[0] == "points"]) == 4
+    for k in points:
+        assert after[k] == before[k]  # finished points are not recomputed
+
+
+@pytest.mark.parametrize("delay", [1.0, 2.5])
+def test_sweep_signal_at_any_time_leaves_only_complete_files(small_scene_path, tmp_path,
+                                                            delay):
+    out = tmp_path / "sweep"
+    args = ["sweep", small_scene_path, "--out", out, *SWEEP]
+    p = child(args, popen=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGTERM)
+    p.communicate(timeout=120)
+    if out.exists():
+        sweep_files(out)
+    again = run_cli(args)
+    assert again.returncode == 0, again.stderr
+    assert len([k for k in sweep_files(out) if k.parts[0] == "points"]) == 4
