@@ -224,7 +224,8 @@ class Fake:
         n = p["uv"][0] * (2 if p["filter"] == "uvst" else 1)
         return {"ms_total": 1.0 + n, "holes_pct": 100.0 / n, "build_s": 0.1 * n,
                 "field_mib": n / 8, "disk_mib": n / 32, "ms_lookup": 0.5, "ms_list": 0.2,
-                "ms_render": 0.3 + n, "missed_cells": 10.0 / n, "cells_pct": None}
+                "ms_render": 0.3 + n, "missed_cells": 10.0 / n, "cells_pct": None,
+                "ms_brute": 20.0}
 
 
 GRID = {"uv": [4, 2, 8], "filter": ["none", "uvst"]}
@@ -245,6 +246,27 @@ def test_run_sweep_writes_one_finite_row_per_point(tmp_path):
     assert on_disk["pareto_frame"] == res["pareto_frame"]
     assert on_disk["baseline"] == {"uv": [4, 4], "filter": "none"}
     assert on_disk["budgets"]["10.0"] is not None
+    # Same-run ratio against brute force, and its load-normalized ms: with a
+    # brute force time equal everywhere, the normalized time is the measured one.
+    for r in res["points"]:
+        v = r["values"]
+        assert v["rel_pct"] == pytest.approx(100 * v["ms_total"] / 20.0)
+        assert v["ms_norm"] == pytest.approx(v["ms_total"])
+    assert on_disk["budgets_normalized"] == on_disk["budgets"]
+
+
+def test_load_normalized_time_uses_the_quiet_reference(tmp_path):
+    def loaded(p):
+        # The machine is twice as loaded while uv=8 is measured: both its
+        # frame and its brute-force times double, its ratio does not.
+        load = 2.0 if p["uv"] == [8, 8] else 1.0
+        return {"ms_total": 10.0 * load, "ms_brute": 40.0 * load, "holes_pct": 1.0}
+    res = S.run_sweep(VIS, {"uv": [4, 8], "filter": ["none"]}, loaded, tmp_path, meta=META)
+    assert res["reference_quiet_ms"] == 40.0
+    assert [r["values"]["ms_norm"] for r in res["points"]] == [10.0, 10.0]
+    again = S.write_results(tmp_path, VIS, res["grid"], res["points"], res["meta"],
+                            res["baseline"], reference_ms=20.0)
+    assert [r["values"]["ms_norm"] for r in again["points"]] == [5.0, 5.0]
 
 
 def test_interrupted_sweep_resumes_without_recomputing(tmp_path):

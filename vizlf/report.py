@@ -35,6 +35,12 @@ THESIS_NOTES = {
 }
 
 
+# Frame-time differences between points are read on the load-normalized
+# time: raw milliseconds on a shared machine move more with its load than
+# with the parameters.
+FRAME_COST = "ms_norm"
+
+
 def _fmt(v) -> str:
     if v is None:
         return "–"
@@ -93,12 +99,13 @@ def budget_table(result: Mapping) -> list[str]:
 def effects_table(result: Mapping) -> list[str]:
     """One knob at a time from the baseline: what it buys and costs."""
     tech = S.technique(result["technique"])
-    eff = S.knob_effects(tech, result["points"], result["grid"], result["baseline"])
+    eff = S.knob_effects(tech, result["points"], result["grid"], result["baseline"],
+                         cost=FRAME_COST)
     rows = [[f"{e['param']} {S.format_value(e['from'])} → {S.format_value(e['to'])}",
              e["error"], e["error_gain"], e["ms_added"], e["gain_per_ms"], e["build_s_added"]]
             for e in eff]
     return _table(["knob (others at baseline)", tech.error,
-                   f"{tech.error} removed", "ms/frame added",
+                   f"{tech.error} removed", "ms/frame added (load-normalized)",
                    "removed per ms", "build s added"], rows)
 
 
@@ -107,7 +114,7 @@ def best_knob(result: Mapping) -> dict | None:
     time (only changes that remove error and add time count)."""
     tech = S.technique(result["technique"])
     eff = [e for e in S.knob_effects(tech, result["points"], result["grid"],
-                                     result["baseline"])
+                                     result["baseline"], cost=FRAME_COST)
            if e["gain_per_ms"] is not None and e["error_gain"] > 0]
     return max(eff, key=lambda e: e["gain_per_ms"]) if eff else None
 
@@ -182,8 +189,8 @@ def section(result: Mapping, rel_dir: str, title: str) -> list[str]:
     if k:
         lines += [f"Most accuracy per millisecond from the baseline: **{k['param']} "
                   f"{S.format_value(k['from'])} → {S.format_value(k['to'])}** "
-                  f"({_fmt(k['error_gain'])} {tech.metric(tech.error).unit} of "
-                  f"{tech.error} removed for {_fmt(k['ms_added'])} ms).", ""]
+                  f"({tech.error} {_fmt(k['error_gain'])} lower for "
+                  f"{_fmt(k['ms_added'])} load-normalized ms more).", ""]
     eff = effects_table(result)
     if len(eff) > 3:
         lines += eff

@@ -490,8 +490,14 @@ def relative_time(tech: Technique, values: Mapping) -> float | None:
 
 
 def write_results(out_dir, tech: Technique, grid: Mapping[str, list], records: list,
-                  meta: Mapping, baseline: Mapping) -> dict:
-    """Write ``results.csv`` and ``results.json`` atomically; returns the latter."""
+                  meta: Mapping, baseline: Mapping, *, reference_ms: float | None = None
+                  ) -> dict:
+    """Write ``results.csv`` and ``results.json`` atomically; returns the latter.
+
+    ``reference_ms`` is the quiet reference time of the load-normalized
+    frame times (default: the fastest reference run among ``records``; a
+    report passes the fastest over all its sweeps of the same scene).
+    """
     out = Path(out_dir)
     for r in records:
         r["values"]["rel_pct"] = relative_time(tech, r["values"])
@@ -501,7 +507,7 @@ def write_results(out_dir, tech: Technique, grid: Mapping[str, list], records: l
     # that the load of the moment moves much less than raw milliseconds.
     refs = [r["values"].get(tech.reference) for r in records] if tech.reference else []
     refs = [v for v in refs if v]
-    quiet = min(refs) if refs else None
+    quiet = reference_ms if reference_ms is not None else (min(refs) if refs else None)
     for r in records:
         rel = r["values"]["rel_pct"]
         r["values"]["ms_norm"] = None if rel is None or quiet is None else rel * quiet / 100.0
@@ -607,15 +613,18 @@ def one_at_a_time(records: list, name: str, baseline: Mapping) -> list[dict]:
 
 
 def knob_effects(tech: Technique, records: list, grid: Mapping[str, list],
-                 baseline: Mapping, error: str | None = None) -> list[dict]:
+                 baseline: Mapping, error: str | None = None, cost: str | None = None
+                 ) -> list[dict]:
     """For each parameter and each of its non-baseline values, holding the
     others at the baseline: the change of error and of frame and build time.
 
     ``gain_per_ms`` is the error removed per added millisecond of frame time
     (positive = the knob buys accuracy; only defined when the frame gets
-    slower by more than 0.05 ms).
+    slower by more than 0.05 ms).  ``cost`` is the frame time column
+    (default the technique's measured ms per frame).
     """
     error = error or tech.error
+    cost = cost or tech.frame
     sign = -1.0 if tech.metric(error).higher_is_better else 1.0
     by_id = {point_id(r["params"]): r for r in records}
     base = by_id.get(point_id(baseline))
@@ -630,10 +639,12 @@ def knob_effects(tech: Technique, records: list, grid: Mapping[str, list],
             if r is None:
                 continue
             de = sign * (_value(base, error) - _value(r, error))
-            dms = _value(r, tech.frame) - _value(base, tech.frame)
+            if _value(r, cost) is None or _value(base, cost) is None:
+                continue
+            dms = _value(r, cost) - _value(base, cost)
             dbuild = (_value(r, tech.build) or 0.0) - (_value(base, tech.build) or 0.0)
             rows.append({"param": name, "from": baseline[name], "to": v,
-                         "error": _value(r, error), "error_gain": de, "ms": _value(r, tech.frame),
+                         "error": _value(r, error), "error_gain": de, "ms": _value(r, cost),
                          "ms_added": dms, "build_s_added": dbuild,
                          "gain_per_ms": de / dms if dms > 0.05 else None})
     return rows

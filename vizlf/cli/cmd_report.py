@@ -105,15 +105,39 @@ def run(args) -> int:
             if only is not None and tname not in only:
                 continue
             tech = S.technique(tname)
+            mine = []
             for sname, grid in mode["sweeps"][tname]:
                 d = out / scene.name / f"{tname}-{sname}"
                 result = sweep(path, {}, tech, grid, d, frames=frames, size=size)
-                print(summary(result))
-                entries.append({"scene": scene.name, "dir": d, "result": result,
-                                "title": f"{tname}: {sname}"})
+                mine.append({"scene": scene.name, "dir": d, "result": result,
+                             "title": f"{tname}: {sname}"})
+            _same_quiet_reference(tech, mine)
+            for e in mine:
+                print(summary(e["result"]))
+            entries += mine
     page = write_report(out / "index.md", entries, intro=_intro(args.mode, frames, size))
     print(f"wrote {page}")
     return 0
+
+
+def _same_quiet_reference(tech, entries) -> None:
+    """Normalize every sweep of a scene and technique by the same quiet
+    reference time: the fastest reference run over all of them (the
+    reference renders the same frames in each)."""
+    from vizlf import sweep as S
+    from vizlf.sweepplots import plot_all
+
+    refs = [r["values"].get(tech.reference) for e in entries for r in e["result"]["points"]]
+    refs = [v for v in refs if v]
+    if not refs:
+        return
+    quiet = min(refs)
+    for e in entries:
+        res = e["result"]
+        if res.get("reference_quiet_ms") != quiet:
+            e["result"] = S.write_results(e["dir"], tech, res["grid"], res["points"],
+                                          res["meta"], res["baseline"], reference_ms=quiet)
+            plot_all(e["result"], e["dir"])
 
 
 def _intro(mode: str, frames: int, size) -> str:

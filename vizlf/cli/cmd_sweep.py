@@ -133,10 +133,11 @@ def summary(result: dict) -> str:
         v = by_id[pid]["values"]
         lines.append(f"  {v[f]:9.2f} ms  {e}={v[e]:.4g}  build {v.get(b) or 0:.2f} s  "
                      f"{by_id[pid]['label']}")
-    for budget, pid in result["budgets"].items():
-        lines.append(f"best within {float(budget):g} ms: "
-                     + (f"{by_id[pid]['label']} ({e}={by_id[pid]['values'][e]:.4g})"
-                        if pid else "none"))
+    for key, how in (("budgets", "measured"), ("budgets_normalized", "load-normalized")):
+        for budget, pid in result.get(key, {}).items():
+            lines.append(f"best within {float(budget):g} ms ({how}): "
+                         + (f"{by_id[pid]['label']} ({e}={by_id[pid]['values'][e]:.4g})"
+                            if pid else "none"))
     return "\n".join(lines)
 
 
