@@ -22,7 +22,7 @@ os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 import pyvista as pv  # noqa: E402
 from vtkmodules.util import numpy_support  # noqa: E402
-from vtkmodules.vtkCommonCore import VTK_ID_TYPE, vtkPoints  # noqa: E402
+from vtkmodules.vtkCommonCore import VTK_INT, vtkPoints  # noqa: E402
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData  # noqa: E402
 from vtkmodules.vtkRenderingCore import vtkActor, vtkPolyDataMapper  # noqa: E402
 
@@ -32,13 +32,14 @@ PALETTE = ((0.85, 0.65, 0.40), (0.45, 0.65, 0.85), (0.55, 0.80, 0.45),
            (0.85, 0.50, 0.55), (0.70, 0.60, 0.85), (0.85, 0.80, 0.45))
 
 
-def _triangle_cells(faces: np.ndarray) -> vtkCellArray:
-    """A vtkCellArray of triangles from an (F, 3) index array."""
-    conn = np.ascontiguousarray(faces, dtype=np.int64).ravel()
-    offsets = np.arange(0, conn.size + 1, 3, dtype=np.int64)
+def _triangle_cells(conn: np.ndarray, offsets: np.ndarray) -> vtkCellArray:
+    """A vtkCellArray of triangles sharing the memory of two int32 arrays:
+    ``conn`` (3n,) vertex indices and ``offsets`` (n + 1,) = 0, 3, 6...
+
+    32-bit storage, no copy: the caller keeps both arrays alive."""
     arr = vtkCellArray()
-    arr.SetData(numpy_support.numpy_to_vtk(offsets, deep=True, array_type=VTK_ID_TYPE),
-                numpy_support.numpy_to_vtk(conn, deep=True, array_type=VTK_ID_TYPE))
+    arr.SetData(numpy_support.numpy_to_vtk(offsets, deep=False, array_type=VTK_INT),
+                numpy_support.numpy_to_vtk(conn, deep=False, array_type=VTK_INT))
     return arr
 
 
@@ -95,6 +96,11 @@ class CulledRenderer:
         self.plotter.set_background(background)
         self.polydata: list[vtkPolyData] = []  # the culled actors' inputs
         self._brute_actors, self._culled_actors = [], []
+        # Per object: its faces as one int32 index array, the offsets of its
+        # largest cell array, and the arrays VTK currently reads (kept alive).
+        self._faces = [np.ascontiguousarray(m.faces, dtype=np.int32) for m in self.meshes]
+        self._offsets = [np.arange(0, 3 * len(f) + 1, 3, dtype=np.int32) for f in self._faces]
+        self._in_use = [None] * len(self.meshes)
         for k, mesh in enumerate(self.meshes):
             pts = vtkPoints()
             pts.SetData(numpy_support.numpy_to_vtk(
@@ -104,7 +110,8 @@ class CulledRenderer:
             normals.SetName("Normals")
             color = colors[k] if colors is not None else PALETTE[k % len(PALETTE)]
             for kind, actors, cells in (
-                    ("brute", self._brute_actors, _triangle_cells(mesh.faces)),
+                    ("brute", self._brute_actors,
+                     _triangle_cells(self._faces[k].ravel(), self._offsets[k])),
                     ("culled", self._culled_actors, vtkCellArray())):
                 pd = vtkPolyData()
                 pd.SetPoints(pts)
@@ -175,9 +182,11 @@ class CulledRenderer:
             self._show(brute=True)
             return self.n_triangles
         total = 0
-        for pd, mesh, tris in zip(self.polydata, self.meshes, per_object):
-            tris = np.asarray(tris, dtype=np.int64)
-            pd.SetPolys(_triangle_cells(np.asarray(mesh.faces)[tris]))
+        for k, (pd, tris) in enumerate(zip(self.polydata, per_object)):
+            conn = self._faces[k][np.asarray(tris, dtype=np.int64)].ravel()
+            offsets = self._offsets[k][:len(tris) + 1]
+            self._in_use[k] = (conn, offsets)
+            pd.SetPolys(_triangle_cells(conn, offsets))
             pd.Modified()
             total += len(tris)
         self._show(brute=False)
