@@ -369,3 +369,14 @@ def test_per_sample_approximated_normals_of_a_plane_and_a_sphere(plane, ball):
                                                                           keepdims=True)))
     assert np.median(cos) > 0.99
     assert np.all(n[~full] == 0) and np.all(np.isfinite(n))
+
+
+def test_a0_from_a_camera_equals_a0_from_its_view(ball):
+    lf, _ = ball
+    cam = Camera.create((0.6, 0.2, 4.5), (0, 0, 0), size=(40, 30), view_angle=35)
+    for filt in ("none", "uv", "st", "uvst"):
+        fast = relight_a0(lf, cam, filter=filt)
+        staged = relight_a0(lf, view_of(lf.twoplane, cam), filter=filt)
+        np.testing.assert_array_equal(fast.inside, staged.inside)
+        np.testing.assert_allclose(fast.image, staged.image, atol=1e-6)
+        np.testing.assert_array_equal(fast.mask, staged.mask)

@@ -987,18 +987,36 @@ def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid,
             k += 1
 
 
-def view_of(twoplane: TwoPlane, camera) -> View:
-    """Resampling rays of ``camera`` inside the projected overlap of the
-    two rectangles.
+@numba.njit(parallel=True, cache=True)
+def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, nu, nv, ns, nt, uv_bil,
+                  st_bil, values, bg, image, valid):
+    # A0 in one pass per pixel: ray, coordinates, neighbours, weighted sum,
+    # background outside the overlap; nothing but the image is stored.
+    C = values.shape[1]
+    for i in numba.prange(H):
+        idx = np.empty(16, np.int64)
+        w = np.empty(16)
+        for j in range(W):
+            p = i * W + j
+            ok, a0, b0, a1, b1, _x, _y, _z = _pixel_ray(i, j, W, H, pos, fwd, right, up,
+                                                        hx, hy, planes, eps)
+            valid[p] = ok
+            if not ok:
+                for c in range(C):
+                    image[p, c] = bg[c]
+                continue
+            M = pixel_neighbours((a0, b0, a1, b1), nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            for c in range(C):
+                acc = 0.0
+                for k in range(M):
+                    if w[k] != 0.0:
+                        acc += w[k] * values[idx[k], c]
+                image[p, c] = acc
 
-    The same rays and coordinates as ``TwoPlane.line_coords`` on
-    ``Camera.rays(1)`` (a test checks it), computed in one compiled pass:
-    the numpy version costs more than a whole A0 frame at 512x512.
-    """
+
+def _camera_planes(twoplane: TwoPlane, camera):
     from vizlf.twoplane import PARALLEL_EPS
 
-    t0 = time.perf_counter()
-    c0 = time.process_time()
     W, H = camera.size
     hx, hy = camera._half_extent()
     planes = np.zeros((2, 17))
@@ -1007,10 +1025,52 @@ def view_of(twoplane: TwoPlane, camera) -> View:
         planes[k] = np.concatenate([r.centre, r.normal, r.corner,
                                     r.axis_a * (na / r.width), r.axis_b * (nb / r.height),
                                     [na, nb]])
+    return (W, H, camera.position, camera.forward, camera.right, camera.up, hx, hy, planes,
+            PARALLEL_EPS)
+
+
+def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, background
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Resample per-sample rows along every pixel ray of ``camera`` in one
+    compiled pass (A0's fast path: the same rays as :func:`view_of`, the
+    same weights as :func:`resample`).
+
+    Parameters
+    ----------
+    values : (N, C) float array, one row per sample.
+    background : (C,) value outside the projected overlap.
+
+    Returns
+    -------
+    image : (rows, cols, C) float64.
+    inside : (rows, cols) bool, the projected overlap.
+    """
+    mode = check_filter(filter)
+    W, H = camera.size
+    C = values.shape[1]
+    image = np.empty((W * H, C))
+    valid = np.empty(W * H, np.bool_)
+    bg = np.zeros(C)
+    bg[:] = np.asarray(background, float).reshape(-1)[:C]
+    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, mode in (1, 3),
+                  mode in (2, 3), values, bg, image, valid)
+    return image.reshape(H, W, C), valid.reshape(H, W)
+
+
+def view_of(twoplane: TwoPlane, camera) -> View:
+    """Resampling rays of ``camera`` inside the projected overlap of the
+    two rectangles.
+
+    The same rays and coordinates as ``TwoPlane.line_coords`` on
+    ``Camera.rays(1)`` (a test checks it), computed in one compiled pass:
+    the numpy version costs more than a whole A0 frame at 512x512.
+    """
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    W, H = camera.size
     # Two passes (count, then write compacted) instead of full-image arrays
     # and a gather: only the rays inside the overlap are ever stored.
-    cam = (W, H, camera.position, camera.forward, camera.right, camera.up, hx, hy, planes,
-           PARALLEL_EPS)
+    cam = _camera_planes(twoplane, camera)
     valid = np.empty(W * H, np.bool_)
     counts = np.empty(H, np.int64)
     _camera_count_kernel(*cam, valid, counts)

@@ -58,7 +58,8 @@ import numpy as np
 
 from vizlf._validation import VizlfError
 from vizlf.lightfield import (CHUNK, METHODS, NEUTRAL, LightField, View, blend, check_filter,
-                              pixel_neighbours, resample, scatter, view_of)
+                              pixel_neighbours, render_samples, resample, scatter,
+                              view_of)
 from vizlf.shading import Light, Material, ShadingTerms, shade
 
 _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
@@ -573,6 +574,8 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     _check_method(method)
     check_filter(filter)
     t0 = time.perf_counter()
+    if method == "A0" and not isinstance(camera, View):
+        return _a0_image(lf, camera, filter, t0)
     view = _view(lf, camera)
     timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
     bg = lf.background
@@ -636,6 +639,19 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
                         timings)
     timings["total"] = time.perf_counter() - t0
     return res
+
+
+def _a0_image(lf, camera, filter, t0):
+    """A0 from a camera: one compiled pass per pixel (no ray arrays)."""
+    lf.require("radiance", method="A0")
+    with_mask = bool({"depth", "object", "coverage"} & set(lf.channels))
+    values = lf.radiance_alpha() if with_mask else lf.colour_linear("radiance")
+    bg = np.concatenate([lf.background, [0.0]])
+    img, inside = render_samples(lf.twoplane, camera, values, filter, bg)
+    mask = img[..., 3] >= 0.5 if with_mask else None
+    elapsed = time.perf_counter() - t0
+    return RelightResult(img[..., :3], mask, None, None, inside,
+                         {"rays": 0.0, "resample": elapsed, "total": elapsed})
 
 
 _DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3))}

@@ -39,14 +39,18 @@ def register(subparsers) -> None:
     p.add_argument("--lights", default=None, metavar="N1,N2",
                    help="numbers of new lights (default: the scene's count); the scene's "
                         "lights are completed with generated ones")
-    p.add_argument("--options", default="-", metavar="O1,O2",
-                   help="option sets: '-' (none), 'thr=REL' (depth threshold, times the "
+    p.add_argument("--options", default="none", metavar="O1,O2",
+                   help="option sets: 'none', 'thr=REL' (depth threshold, times the "
                         "scene diagonal), 'after' (interpolate after lighting), "
-                        "'highlights'; combine with '+', e.g. -,thr=0.02+after")
+                        "'highlights'; combine with '+', e.g. none,thr=0.02+after")
     p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
                    help="image size (default: the camera path's)")
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="use N evenly spaced frames of the camera path (default: all)")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="threads of the compiled kernels and of Embree (default: all "
+                        "cores); 1 makes CPU time a clean measure of work on a busy "
+                        "machine")
     p.add_argument("--json", default=None, metavar="FILE", help="write the rows as JSON")
     p.add_argument("--lf-field", default=None, metavar="PATH",
                    help="light field file (default: in the vizlf cache)")
@@ -72,7 +76,7 @@ def parse_options(text: str, scene_size: float):
     for item in _list(text, "options"):
         thr, after, hl = None, False, False
         for part in item.split("+"):
-            if part == "-":
+            if part in ("-", "none"):
                 continue
             if part.startswith("thr="):
                 try:
@@ -130,7 +134,13 @@ def run(args) -> int:
                                               rebuild=args.rebuild)
     load_s = time.perf_counter() - t0
     illum = Illumination.from_scene(scene)
-    caster = RayCaster(scene.meshes)
+    if args.threads is not None:
+        import numba
+        if not 1 <= args.threads <= numba.config.NUMBA_NUM_THREADS:
+            raise VizlfError(f"--threads: expected 1 .. {numba.config.NUMBA_NUM_THREADS}, "
+                             f"got {args.threads}")
+        numba.set_num_threads(args.threads)
+    caster = RayCaster(scene.meshes, threads=args.threads)
     views = [view_of(lf.twoplane, c) for c in cams]
     refs = {}
 
@@ -143,8 +153,6 @@ def run(args) -> int:
                             cpu + 1e3 * views[k].cpu_seconds)
         return refs[k, key][:2]
 
-    # Warm the reference path (Embree scene, compiled shading) before timing.
-    reference_render(caster, cams[0], illum, illum.capture_lights, view=views[0])
     rows = []
     for method in methods:
         for filt in filters:
@@ -153,7 +161,12 @@ def run(args) -> int:
                 L, _ = reference_lights(method, illum, lights)
                 key = tuple(id(x) for x in L)
                 for label, opts in (option_sets[:1] if method == "A0" else option_sets):
+                    # Warm-up: compiled kernels, field caches, Embree, page faults.
                     relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
+                    relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
+                            staged=True)
+                    if (0, key) not in refs:
+                        reference_render(caster, cams[0], illum, L, view=views[0])
                     per = []
                     for k, cam in enumerate(cams):
                         c0 = time.process_time()
@@ -176,6 +189,7 @@ def run(args) -> int:
     if args.json:
         atomic_write_json(args.json, {
             "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),
+            "threads": args.threads,
             "field": {"channels": list(plan.channels), "shape": list(plan.shape),
                       "raw_mb": report.raw_bytes / 1e6, "stored_mb": report.stored_bytes / 1e6,
                       "ratio": report.ratio, "built": built,
@@ -213,7 +227,8 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
     print(f"scene {scene.name}: light field {'x'.join(map(str, plan.shape))}, channels "
           f"{', '.join(plan.channels)}; {what}; {report.raw_bytes / 1e6:.3f} MB raw -> "
           f"{report.stored_bytes / 1e6:.3f} MB stored ({report.ratio:.1f}:1)")
-    print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means")
+    print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means; "
+          f"cpu = process CPU ms (all threads)")
     head = (f"{'method':<6} {'filter':<5} {'L':>2} {'options':<12} {'dE':>6} {'dE95':>6} "
             f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} "
             f"{'ms':>7} {'ref ms':>7} {'x ref':>6} {'cpu':>6} {'refcpu':>6}  staged rays/resample/isect/normal/shade"
