@@ -105,3 +105,14 @@ def test_report_rejects_unknown_technique(tmp_path, capsys):
     assert main(["report", str(scene), "--out", str(tmp_path), "--only", "shadows"]) == 2
     assert "technique: expected one of visibility, lightfield, relight, got 'shadows'" in \
         capsys.readouterr().err
+
+
+def test_size_table_uses_the_thesis_sample_layout(tmp_path):
+    lf = S.technique("lightfield")
+    grid = {"uv": [15, 4], "st": [30]}
+    res = S.run_sweep(lf, grid, lambda p: {"ms_total": 1.0, "deltaE_mean": 1.0,
+                                           "field_mib": 1.0, "disk_mib": 0.5},
+                      tmp_path, meta=META)
+    lines = R.thesis_size_table(res)
+    # The thesis's sphere: 15x15x30x30 samples of 10 bytes = 2.025 MB.
+    assert "| 15 x 30 | 2.02 | 1.05 | 0.524 |" in lines

@@ -168,6 +168,36 @@ def thesis_lights_table(result: Mapping) -> list[str]:
                      out))
 
 
+THESIS_SAMPLE_BYTES = 10  # Fig. 4.2: r, g, b (8 bits each), float depth, 3 x 8-bit normal
+
+
+def thesis_size_table(result: Mapping) -> list[str]:
+    """Field sizes against the thesis's sample layout (Fig. 4.2, 10 bytes a
+    sample: 15x15x30x30 gives its 2.025 MB sphere), for sweeps of uv and st."""
+    if not {"uv", "st"} <= set(result["grid"]):
+        return []
+    base = result["baseline"]
+    rows = []
+    for uv in result["grid"]["uv"]:
+        for st in result["grid"]["st"]:
+            rec = [r for r in S.one_at_a_time(result["points"], "st", {**base, "uv": uv})
+                   if r["params"]["st"] == st]
+            if not rec:
+                continue
+            v = rec[0]["values"]
+            n = uv[0] * uv[1] * st[0] * st[1]
+            rows.append([f"{S.format_value(uv)} x {S.format_value(st)}",
+                         THESIS_SAMPLE_BYTES * n / 1e6, v["field_mib"] * 2**20 / 1e6,
+                         v["disk_mib"] * 2**20 / 1e6])
+    if not rows:
+        return []
+    return (["Field sizes (MB = 10⁶ bytes) against the thesis's layout of 10 bytes a "
+             "sample (Fig. 4.2; its 15x15x30x30 sphere: 2.025 MB); ours hold only the "
+             "channels the method needs:", ""]
+            + _table(["uv x st", "thesis layout MB", "ours in memory MB",
+                      "ours on disk MB"], rows))
+
+
 def section(result: Mapping, rel_dir: str, title: str) -> list[str]:
     """The Markdown of one sweep; plots are referenced relative to the page."""
     tech = S.technique(result["technique"])
@@ -198,6 +228,7 @@ def section(result: Mapping, rel_dir: str, title: str) -> list[str]:
         lines += thesis_visibility_table(result)
     else:
         lines += thesis_lights_table(result)
+        lines += thesis_size_table(result)
     lines += [f"![accuracy vs build time and memory]({rel_dir}/pareto_build.png)", ""]
     for name in _varying(result):
         lines += [f"![{name} swept]({rel_dir}/param_{name}.png)", ""]
