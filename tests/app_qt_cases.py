@@ -268,3 +268,23 @@ def test_open_scene_reports_errors_and_loads_scenes(window, tiny_scene_path, tmp
     assert "scene file not found" in window.statusBar().currentMessage()
     window.open_scene(tiny_scene_path)
     assert window.state.scene.hash == window.workbench.scene.hash
+
+
+def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_display):
+    from PySide6.QtCore import QTimer
+
+    from vizlf.app.main import run_app
+    from vizlf.app.window import MainWindow
+
+    before = {id(w) for w in qapp.topLevelWidgets()}
+    seen = []
+
+    def check_and_quit():
+        seen.extend(w for w in qapp.topLevelWidgets()
+                    if isinstance(w, MainWindow) and id(w) not in before and w.isVisible())
+        qapp.quit()
+
+    QTimer.singleShot(1500, check_and_quit)
+    assert run_app(tiny_scene) == 0
+    assert len(seen) == 1 and seen[0].state.scene is tiny_scene
+    seen[0].close()
