@@ -1215,6 +1215,9 @@ def channel_image(lf: LightField, view: View, channel: str, filter: str = "none"
                   bounds=None) -> np.ndarray:
     """Show a stored channel from any camera (no relighting): ``color`` is
     A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
+    if channel not in DISPLAY_CHANNELS:
+        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+                         f"got {channel!r}")
     if channel == "color":
         values, valid = resample_channel(lf, view, "radiance", filter)
         return display_image(channel, values, valid, view, lf.background, bounds)

@@ -1,0 +1,154 @@
+"""`vizlf plan`, `vizlf render --mode lightfield|relight`, `vizlf bench relight`,
+and the light-field error paths not reached through the core tests."""
+
+import json
+
+import numpy as np
+import pytest
+
+from vizlf._validation import SceneError, VizlfError
+from vizlf.cli import main
+from vizlf.lightfield import (LightField, build_lightfield, display_image, plan_lightfield,
+                              resample_channel, select_parameterization, view_of)
+from vizlf.mesh import sphere
+from vizlf.shading import Light, Material
+from vizlf.twoplane import TwoPlane
+
+SMALL = ["--set", "parameterizations[0].uv.resolution=[4, 4]",
+         "--set", "parameterizations[0].st.resolution=[12, 12]"]
+
+
+@pytest.fixture(autouse=True)
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("VIZLF_CACHE", str(tmp_path / "cache"))
+
+
+def test_plan_prints_channels_rays_memory_and_terms(capsys):
+    assert main(["plan", "sphere"]) == 0
+    out = capsys.readouterr().out
+    assert "15x15 uv x 30x30 st = 202500 samples" in out
+    assert "rays to cast: 202500" in out
+    assert "normal    int8 x3" in out
+    assert "skipped: ambient, attenuation, spot" in out  # the capture light
+    assert main(["plan", "sphere", "--methods", "A1.1"]) == 0
+    out = capsys.readouterr().out
+    assert "total" in out and "2.025 MB" in out
+    assert main(["plan", "sphere", "--methods", "A2.2"]) == 0
+    assert "normal" not in capsys.readouterr().out.split("channels:")[1].split("capture")[0]
+
+
+def test_plan_reports_bad_methods_in_one_line(capsys):
+    assert main(["plan", "sphere", "--methods", "A9"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("vizlf: error: lightfield.methods: unknown method 'A9'")
+
+
+def test_render_relight_writes_an_image_and_errors(tmp_path, capsys):
+    out, js = tmp_path / "r.png", tmp_path / "r.json"
+    assert main(["render", "sphere", *SMALL, "--mode", "relight", "--method", "A2.2",
+                 "--filter", "uvst", "--size", "48x40", "--out", str(out),
+                 "--json", str(js)]) == 0
+    stats = json.loads(js.read_text())
+    assert out.is_file() and stats["method"] == "A2.2" and stats["lights"] == 3
+    for key in ("deltaE_mean", "psnr", "normal_err_mean", "ms_total", "ms_reference",
+                "coverage_mismatch"):
+        assert np.isfinite(stats[key])
+    from PIL import Image
+    assert np.asarray(Image.open(out)).shape == (40, 48, 3)
+    assert main(["render", "sphere", *SMALL, "--mode", "relight", "--method", "A1.1",
+                 "--channel", "normal_z", "--n-lights", "2", "--depth-threshold", "0.05",
+                 "--after-lighting", "--size", "32x32", "--out", str(out)]) == 0
+
+
+def test_render_lightfield_channels(tmp_path, capsys):
+    from PIL import Image
+    for ch in ("color", "depth", "kd", "normal_x", "point_y"):
+        out = tmp_path / f"{ch}.png"
+        assert main(["render", "sphere", *SMALL, "--mode", "lightfield", "--channel", ch,
+                     "--size", "32x32", "--out", str(out)]) == 0
+        img = np.asarray(Image.open(out))
+        assert img.shape == (32, 32, 3) and img.max() > 0
+    assert main(["render", "sphere", *SMALL, "--mode", "lightfield", "--channel", "alpha",
+                 "--size", "32x32", "--out", str(tmp_path / "x.png")]) == 2
+    assert "channel: expected one of color, kd, depth" in capsys.readouterr().err
+
+
+def test_bench_relight_rows(tmp_path, capsys):
+    js = tmp_path / "b.json"
+    assert main(["bench", "relight", "sphere", *SMALL, "--methods", "A0,A1.2,A2.1",
+                 "--filters", "none,uvst", "--lights", "1,2", "--options", "none,thr=0.05",
+                 "--frames", "1", "--size", "32x32", "--threads", "1",
+                 "--json", str(js)]) == 0
+    data = json.loads(js.read_text())
+    rows = data["rows"]
+    # A0: one row per filter; the others: filters x light counts x option sets.
+    assert len(rows) == 2 + 2 * 2 * 2 * 2
+    for r in rows:
+        for key in ("method", "filter", "lights", "deltaE_mean", "deltaE_p95", "psnr",
+                    "normal_err_mean", "normal_err_p95", "ms_total", "ms_reference"):
+            assert key in r
+        assert r["ms_total"] > 0 and r["ms_reference"] > 0
+    a12 = [r for r in rows if r["method"] == "A1.2"]
+    assert all(r["normal_err_mean"] is not None for r in a12)
+    assert all(r["ms_resample"] > 0 and r["ms_shading"] > 0 for r in a12)
+    assert "A2.1" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--methods", "A9"], "--methods: unknown method 'A9'"),
+    (["--methods", ","], "--methods: expected a comma-separated list"),
+    (["--lights", "-1"], "--lights: expected non-negative integers"),
+    (["--lights", "two"], "--lights: cannot read 'two'"),
+    (["--filters", "cubic"], "filter: expected one of none, uv, st, uvst"),
+    (["--options", "fast"], "--options: unknown option 'fast'"),
+    (["--options", "thr=x"], "--options: bad threshold in 'thr=x'"),
+    (["--options", "thr=0"], "--options: threshold must be positive in 'thr=0'"),
+    (["--frames", "0"], "--frames: expected a positive integer"),
+    (["--threads", "999"], "--threads: expected 1 .. "),
+])
+def test_bench_relight_rejects_bad_arguments(argv, message, capsys):
+    assert main(["bench", "relight", "sphere", *SMALL, "--size", "8x8", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def _tiny():
+    m = sphere(radius=1.0, resolution=16)
+    tp = TwoPlane.facing(m.bounds, (0, 0, 1), uv_distance=5, uv_resolution=(2, 2),
+                         st_resolution=(6, 6))
+    lt = Light("point", np.ones(3), np.array([0, 0, 4.0]), np.zeros(3), np.zeros(3),
+               role="capture")
+    return m, tp, Material(np.ones(3)), lt
+
+
+def test_light_field_error_paths():
+    m, tp, mat, lt = _tiny()
+    p = plan_lightfield(tp, [mat], [lt], methods=["A0"])
+    with pytest.raises(VizlfError, match=r"meshes: expected 1 \(one per material\), got 2"):
+        build_lightfield(p, [m, m])
+    lf = build_lightfield(p, [m])
+    with pytest.raises(VizlfError, match="no depth, object or coverage channel: emptiness"):
+        lf.empty()
+    with pytest.raises(VizlfError, match="A1.2: the light field has no kd, depth, normal"):
+        lf.require("kd", "depth", "normal", method="A1.2")
+    from vizlf.camera import Camera
+    view = view_of(tp, Camera.create((0, 0, 4.0), (0, 0, 0), size=(8, 8)))
+    lf2 = build_lightfield(plan_lightfield(tp, [mat], [lt], methods=["A1.1"]), [m])
+    with pytest.raises(VizlfError, match="channel: expected one of radiance, kd"):
+        resample_channel(lf2, view, "alpha")
+    with pytest.raises(VizlfError, match="channel: expected one of color, kd"):
+        display_image("alpha", np.zeros((0, 3)), np.zeros(0, bool), view, np.zeros(3))
+    assert isinstance(lf2, LightField)
+
+
+def test_parameterization_selection_errors():
+    class S:
+        parameterizations = ()
+
+    with pytest.raises(SceneError, match="parameterizations: the scene defines none"):
+        select_parameterization(S(), 0)
+    S.parameterizations = (_tiny()[1],)
+    with pytest.raises(SceneError, match="no parameterization named 'side'"):
+        select_parameterization(S(), "side")
+    with pytest.raises(SceneError, match=r"index 3 out of range \(the scene has 1\)"):
+        select_parameterization(S(), 3)
+    assert select_parameterization(S(), "2pp") is S.parameterizations[0]
