@@ -39,9 +39,12 @@ SLICE_BACKGROUND = (0.92, 0.92, 0.92)
 
 
 # -- scene elements -------------------------------------------------------
-def mesh_polydata(mesh) -> pv.PolyData:
-    """A :class:`vizlf.mesh.Mesh` as a triangle ``pv.PolyData``."""
+def mesh_polydata(mesh, triangles=None) -> pv.PolyData:
+    """A :class:`vizlf.mesh.Mesh` as a triangle ``pv.PolyData``; with
+    ``triangles`` (local ids) only those triangles."""
     faces = np.asarray(mesh.faces, dtype=np.int64)
+    if triangles is not None:
+        faces = faces[np.asarray(triangles, dtype=np.int64)]
     cells = np.hstack([np.full((len(faces), 1), 3, np.int64), faces]).ravel()
     return pv.PolyData(np.asarray(mesh.vertices, dtype=np.float64), cells)
 
@@ -147,12 +150,6 @@ def _segments_to_st(tp, origins, directions) -> pv.PolyData:
     return pv.PolyData(np.vstack([a, b]), lines=lines)
 
 
-def scene_bounds(scene) -> np.ndarray:
-    """(2, 3) bounds of the scene's meshes."""
-    allb = np.array([o.mesh.bounds for o in scene.objects])
-    return np.stack([allb[:, 0].min(axis=0), allb[:, 1].max(axis=0)])
-
-
 class SceneView:
     """The 3D overview (view 1), kept in sync with an AppState.
 
@@ -202,7 +199,7 @@ class SceneView:
             color = np.clip(np.asarray(obj.material.color, float), 0, 1)
             self._add(f"scene-mesh{k}", mesh_polydata(obj.mesh), color=color,
                       smooth_shading=True)
-        bounds = scene_bounds(scene)
+        bounds = scene.bounds
         size = float(np.linalg.norm(bounds[1] - bounds[0]))
         pos = light_positions(scene.lights, bounds)
         for k, (light, p) in enumerate(zip(scene.lights, pos)):
@@ -221,7 +218,7 @@ class SceneView:
         """Fit the meshes, the st rectangle and the current camera (the
         uv rectangle is huge and far away: fitting it would hide the rest)."""
         scene, cam = self.state.scene, self.state.camera
-        pts = [scene_bounds(scene)]
+        pts = [scene.bounds]
         tp = self.state.parameterization
         if tp is not None:
             pts.append(tp.st.corners())
@@ -257,8 +254,8 @@ class SceneView:
         cam = self.state.camera
         if cam is None:
             return
-        self._add("scene-frustum", camera_frustum_polydata(cam, scene_bounds(
-            self.state.scene)), color=FRUSTUM_COLOR, line_width=2, lighting=False)
+        self._add("scene-frustum", camera_frustum_polydata(cam, self.state.scene.bounds),
+                  color=FRUSTUM_COLOR, line_width=2, lighting=False)
 
     def draw_cells(self) -> None:
         cells = self.scene_cells
@@ -563,15 +560,11 @@ class SideView:
         the frustum; with ``side_camera`` also place the side camera."""
         self.triangles = per_object
         for k, mesh in enumerate(self.meshes):
-            faces = np.asarray(mesh.faces)
-            if per_object is not None:
-                faces = faces[np.asarray(per_object[k], dtype=np.int64)]
+            pd = mesh_polydata(mesh, None if per_object is None else per_object[k])
             name = f"side-mesh{k}"
-            if len(faces) == 0:
+            if pd.n_cells == 0:
                 self.plotter.remove_actor(name, reset_camera=False, render=False)
                 continue
-            cells = np.hstack([np.full((len(faces), 1), 3, np.int64), faces]).ravel()
-            pd = pv.PolyData(np.asarray(mesh.vertices), cells)
             self.plotter.add_mesh(pd, color=self.colors[k], name=name,
                                   reset_camera=False, smooth_shading=False)
         self.plotter.add_mesh(camera_frustum_polydata(main_camera, self.bounds),
