@@ -129,3 +129,12 @@ def test_camera_file_with_unknown_or_missing_keys():
         Camera.from_dict({"position": [0, 0, 5], "focal_point": [0, 0, 0], "fov": 3})
     with pytest.raises(GeometryError, match="missing key 'focal_point'"):
         Camera.from_dict({"position": [0, 0, 5]})
+
+
+def test_validity_of_a_point_does_not_depend_on_the_batch():
+    """Bug camera-1 (fixed): the in-front threshold is per point."""
+    cam = Camera.create((0, 0, 5), (0, 0, 0), size=(8, 8))
+    pts = np.array([[1e300, -1e300, -1e300], [1e-310, 0, 0]])
+    _, alone = cam.project(pts[1:])
+    _, together = cam.project(pts)
+    assert alone[0] and together[1]

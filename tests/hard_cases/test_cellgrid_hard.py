@@ -102,8 +102,8 @@ def test_misses_are_minus_one():
 
 
 @settings(deadline=None, max_examples=80)
-@given(seed=st.integers(0, 2**31 - 1), kind=st.sampled_from(["general", "collinear",
-                                                              "point", "tiny", "huge"]))
+@given(seed=st.integers(0, 2**31 - 1),
+       kind=st.sampled_from(["general", "collinear", "sliver", "point", "tiny", "huge"]))
 def test_overlap_is_conservative_against_point_sampling(seed, kind):
     """If any sampled point of the triangle lies in the (closed) box, the
     separating-axis test must say overlap -- also for zero-area triangles."""
@@ -112,9 +112,12 @@ def test_overlap_is_conservative_against_point_sampling(seed, kind):
     p0 = rng.uniform(-1, 1, 3)
     if kind == "collinear":
         # Exactly collinear (shared y and z): the normal is exactly zero.
-        # Collinear up to rounding is bug cellgrid-1 (pending_cellgrid.py).
         tri = np.tile(p0, (3, 1))
         tri[:, 0] = rng.uniform(-1, 1, 3)
+    elif kind == "sliver":
+        # Collinear up to rounding (bug cellgrid-1, fixed).
+        tri = np.stack([p0, p0 + rng.uniform(-1, 1, 3), p0])
+        tri[2] = tri[0] + 0.37 * (tri[1] - tri[0])
     elif kind == "point":
         tri = np.stack([p0, p0, p0])
     else:
@@ -174,3 +177,16 @@ def test_triangles_of_cells_ignores_out_of_range_ids():
     cells = SceneCells(list(analytic_meshes(1.0)), [(2, 2, 2), (2, 2, 2)])
     tris = cells.triangles_of_cells([-1, -7, cells.n_cells, cells.n_cells + 100])
     assert all(len(t) == 0 for t in tris)
+
+
+def test_sliver_triangle_inside_the_box_overlaps():
+    """Bug cellgrid-1 (fixed): the normal axis of a sliver compared two
+    rounding residues and separated a triangle lying inside the box."""
+    rng = np.random.default_rng(1180)
+    p0 = rng.uniform(-1, 1, 3)
+    tri = np.stack([p0, p0 + rng.uniform(-1, 1, 3), p0])
+    tri[2] = tri[0] + 0.37 * (tri[1] - tri[0])
+    centre, half = rng.uniform(-0.5, 0.5, 3), rng.uniform(0.05, 0.8, 3)
+    samples = rng.dirichlet(np.ones(3), 400) @ tri
+    assert np.all(np.abs(samples - centre) <= half, axis=1).sum() > 300
+    assert triangle_box_overlap(tri[None], centre[None], half[None])[0]

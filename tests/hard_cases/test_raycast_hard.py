@@ -5,8 +5,8 @@ Defined results: misses are ``t = -1``, ids -1, zero vectors; every field of
 ``t`` within 1e-6 of the scene size for rays that are not exactly on a
 silhouette, at scene scales 1e-4..1e4 and from origins 1e6 scene sizes
 away; rays exactly through interior edges and vertices of a surface always
-hit (watertight); an origin on the surface hits at t = 0; directions
-shorter than ``raycast._TINY`` (1e-300) count as zero and miss.
+hit in both engines (watertight); an origin on the surface hits at t = 0;
+a zero direction misses, any other (denormal to 1e300 long) is a direction.
 """
 
 from __future__ import annotations
@@ -93,11 +93,11 @@ def test_rays_through_interior_edges_and_vertices_always_hit(scale):
     o = np.broadcast_to(np.array([0.13, -0.21, 3.0]) * scale, targets.shape).copy()
     d = targets - o
     a = RayCaster([mesh], threads=1).cast(o, d)
-    # Embree is watertight; the numpy reference is not at every scale
-    # (pending_raycast.py, bug raycast-2).
-    assert a.hit.all()
-    np.testing.assert_allclose(a.t, np.linalg.norm(d, axis=1), rtol=1e-9)
-    np.testing.assert_allclose(a.point, targets, atol=1e-9 * scale)
+    b = reference_cast([mesh], o, d)  # bug raycast-2 (fixed): watertight too
+    for h in (a, b):
+        assert h.hit.all()
+        np.testing.assert_allclose(h.t, np.linalg.norm(d, axis=1), rtol=1e-9)
+        np.testing.assert_allclose(h.point, targets, atol=1e-9 * scale)
 
 
 @pytest.mark.parametrize("scale", SCALES)
@@ -130,14 +130,25 @@ def test_grazing_rays_are_finite(scale):
         assert np.all(h.t[~h.hit] == -1.0)
 
 
-def test_zero_and_tiny_directions_miss_with_finite_placeholders():
-    o = np.array([[0.0, 0.0, 5.0]] * 3)
-    d = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -1e-301], [0.0, 0.0, -5e-324]])
+def test_zero_direction_misses_with_finite_placeholders():
+    o = np.array([[0.0, 0.0, 5.0]])
+    d = np.zeros((1, 3))
     for h in (caster(1.0).cast(o, d), reference_cast(analytic_meshes(1.0), o, d)):
         assert not h.hit.any()
         assert np.all(h.t == -1.0) and np.all(h.object_id == -1) and np.all(h.tri_id == -1)
         assert np.all(h.point == 0.0) and np.all(h.geom_normal == 0.0)
         assert all_finite(h)
+
+
+@pytest.mark.parametrize("k", [5e-324, 1e-301, 1e-160, 1e160, 1e300])
+def test_direction_length_does_not_matter(k):
+    """Bug raycast-1 (fixed): huge and denormal directions hit like unit
+    ones, in both engines."""
+    o = np.array([[0.0, 0.0, 5.0], [0.0, 0.0, 5.0]])
+    d = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, -k]])
+    for h in (caster(1.0).cast(o, d), reference_cast(analytic_meshes(1.0), o, d)):
+        assert h.hit.all() and all_finite(h)
+        np.testing.assert_allclose(h.t[1], h.t[0], rtol=1e-12)
 
 
 def test_degenerate_triangle_never_hits_and_stays_finite():

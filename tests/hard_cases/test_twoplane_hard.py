@@ -63,11 +63,11 @@ def test_uv_plane_a_million_units_away(c):
 @settings(deadline=None, max_examples=60)
 @given(ox=st.floats(-1e3, 1e3), oy=st.floats(-1e3, 1e3), oz=st.floats(-1e3, 1e3),
        dx=st.floats(-1, 1), dy=st.floats(-1, 1), dz=st.floats(-1, 1),
-       k=st.sampled_from([1e-150, 1e-6, 1.0, 1e6, 1e150]))
+       k=st.sampled_from([1e-310, 1e-300, 1e-150, 1e-6, 1.0, 1e6, 1e150, 1e300]))
 def test_any_line_gives_finite_coordinates_and_scale_free_validity(ox, oy, oz, dx, dy,
                                                                    dz, k):
-    """Directions of any length whose squares stay normal floats (the
-    pending case ``pending_twoplane.py`` covers denormal and 1e300 lengths)."""
+    """A line does not depend on the length of its direction vector, from
+    denormal to 1e300 (bug twoplane-1, fixed)."""
     tp = front_twoplane()
     o = np.array([[ox, oy, oz]])
     d = np.array([[dx, dy, dz]])
@@ -83,13 +83,16 @@ def test_any_line_gives_finite_coordinates_and_scale_free_validity(ox, oy, oz, d
         np.testing.assert_allclose(coords, ref, rtol=1e-9, atol=1e-9)
 
 
-def test_zero_and_non_finite_directions_are_invalid():
+def test_zero_directions_are_invalid_and_denormal_ones_are_lines():
     tp = front_twoplane()
-    o = np.array([[0.1, 0.1, 5.0]] * 3)
-    d = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 5e-324], [1e-320, 0.0, 0.0]])
+    o = np.array([[0.1, 0.1, 5.0]] * 4)
+    d = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -5e-324], [1e-320, 0.0, 0.0],
+                  [0.0, 0.0, -1e300]])
     coords, valid = tp.line_coords(o, d)
-    assert not valid[0] and not valid[2]
     assert finite(coords)
+    assert not valid[0] and not valid[2]  # zero; parallel to both planes
+    assert valid[1] and valid[3]
+    np.testing.assert_allclose(coords[1], coords[3])
 
 
 @pytest.mark.parametrize("tilt", [1e-9, 1e-11])
