@@ -2,8 +2,9 @@
 
 One ``vtkPolyData`` per object holds all its vertices and normals; each frame
 the list of visible triangles is swapped in as a new ``vtkCellArray`` built
-straight from numpy (no actor per cell).  A triangle listed in several marked
-cells is sent once.  Brute force is the same renderer with every triangle.
+straight from numpy (no actor per cell, no copy).  A triangle listed in
+several marked cells is sent once.  Brute force is the same renderer and
+window with a second, static actor per object holding every triangle.
 
 Anti-aliasing is off so that every pixel is shaded from its centre, the
 sample the exact item buffer (:func:`vizlf.visibility.item_buffer`) uses.
