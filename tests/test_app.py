@@ -11,6 +11,7 @@ import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -136,3 +137,27 @@ def test_virtual_display_restores_the_environment(monkeypatch):
     assert "DISPLAY" not in os.environ
     assert os.environ["QT_QPA_PLATFORM"] == "offscreen"
     assert not socket.exists()
+
+
+def test_xvfb_dies_with_a_killed_parent():
+    code = ("import time; from vizlf.app.xvfb import start_xvfb; p, d = start_xvfb(); "
+            "print(p.pid, d, flush=True); time.sleep(60)")
+    parent = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE,
+                              text=True)
+    pid, display = parent.stdout.readline().split()
+    assert Path(f"/tmp/.X11-unix/X{display[1:]}").exists()
+    parent.kill()
+    parent.wait()
+    socket, stat = Path(f"/tmp/.X11-unix/X{display[1:]}"), Path(f"/proc/{pid}/stat")
+
+    def gone():
+        try:
+            dead = stat.read_text().rsplit(")", 1)[1].split()[0] in "ZX"
+        except (OSError, IndexError):
+            dead = True
+        return dead and not socket.exists()
+
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and not gone():
+        time.sleep(0.05)
+    assert gone()

@@ -8,9 +8,12 @@ display is available and always stops it, even on errors.
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import os
 import select
 import shutil
+import signal
 import subprocess
 
 from vizlf._validation import VizlfError
@@ -25,6 +28,18 @@ def have_display() -> bool:
         return bool(display)
     number = display[1:].split(".")[0]
     return os.path.exists(f"/tmp/.X11-unix/X{number}")
+
+
+def _parent_death_signal():
+    """A ``preexec_fn`` asking Linux to SIGTERM the child when we die, even by
+    SIGKILL (``prctl(PR_SET_PDEATHSIG)``); None where unavailable.  libc is
+    loaded here, before the fork, so the child only makes one call."""
+    try:
+        prctl = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").prctl
+    except (OSError, AttributeError):
+        return None
+    pr_set_pdeathsig = 1
+    return lambda: prctl(pr_set_pdeathsig, int(signal.SIGTERM))
 
 
 def start_xvfb(size=(1920, 1200)) -> tuple[subprocess.Popen, str]:
@@ -46,6 +61,8 @@ def start_xvfb(size=(1920, 1200)) -> tuple[subprocess.Popen, str]:
             [exe, "-displayfd", str(write_fd), "-screen", "0", f"{width}x{height}x24",
              "-nolisten", "tcp", "-noreset"],
             pass_fds=(write_fd,), stdin=subprocess.DEVNULL,
+            # Never outlive us, even if we are killed before stopping it.
+            preexec_fn=_parent_death_signal(),
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             # Its own session: a Ctrl-C meant for us must not kill the server
             # before we have closed our windows on it.
