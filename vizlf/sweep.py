@@ -49,6 +49,8 @@ class SweepError(VizlfError):
 class ParamSpec:
     """One sweepable parameter.
 
+    Attributes
+    ----------
     kind : how values are parsed: ``int``, ``res2`` (``16`` or ``16x8``),
         ``res3`` (``12`` or ``12x12x8``), ``float_or_none``, or ``choice``.
     build : True when the value changes what is precomputed (the field is
@@ -78,6 +80,8 @@ class Metric:
 class Technique:
     """What a technique sweeps and measures.
 
+    Attributes
+    ----------
     error : the headline accuracy metric (lower is better) of the plots.
     frame : the ms-per-frame column; ``stages`` its parts.
     build, memory, disk : the precomputation cost columns.
