@@ -235,6 +235,35 @@ def section(result: Mapping, rel_dir: str, title: str) -> list[str]:
     return lines
 
 
+def pooled_summary(items: Sequence[Mapping]) -> list[str]:
+    """Every sweep of one scene and technique pooled: the Pareto front of
+    the headline error against the load-normalized frame time and the best
+    setting within each budget.  Parameters a sweep did not vary are at the
+    scene's own values."""
+    tech = S.technique(items[0]["result"]["technique"])
+    recs = []
+    for e in items:
+        name = e["title"].split(": ", 1)[-1]
+        for r in e["result"]["points"]:
+            recs.append({**r, "id": f"{name}/{r['id']}", "label": f"{name}: {r['label']}"})
+    by_id = {r["id"]: r for r in recs}
+    front = S.pareto_ids(tech, recs, FRAME_COST)
+    rows = [[by_id[i]["label"], by_id[i]["values"][tech.error], by_id[i]["values"][FRAME_COST],
+             by_id[i]["values"].get("rel_pct")] for i in front]
+    lines = [f"### {tech.name}: all sweeps pooled", "",
+             f"{len(recs)} measured points; unswept parameters at the scene's values.  "
+             f"Pareto front of {tech.error} against the load-normalized ms per frame:", ""]
+    lines += _table(["sweep: point", tech.error, "ms (load-normalized)", "rel_pct"], rows)
+    brows = []
+    for b in S.BUDGETS_MS:
+        r = S.best_within(tech, recs, b, cost=FRAME_COST)
+        brows.append([f"≤ {b:g} ms", r["label"] if r else "nothing this fast",
+                      r["values"][tech.error] if r else None,
+                      r["values"][FRAME_COST] if r else None])
+    return lines + _table(["budget (load-normalized)", "best setting", tech.error, "ms"],
+                          brows)
+
+
 def write_report(path, entries: Sequence[Mapping], *, title: str = "Accuracy against time",
                  intro: str = "") -> Path:
     """Write the Markdown page ``path``.
@@ -254,6 +283,12 @@ def write_report(path, entries: Sequence[Mapping], *, title: str = "Accuracy aga
         lines += [f"## {scene}", ""]
         if scene in THESIS_NOTES:
             lines += [f"> {THESIS_NOTES[scene]}", ""]
+        techs: dict[str, list] = {}
+        for e in items:
+            techs.setdefault(e["result"]["technique"], []).append(e)
+        for group in techs.values():
+            if len(group) > 1:
+                lines += pooled_summary(group)
         for e in items:
             rel = os.path.relpath(Path(e["dir"]), path.parent).replace(os.sep, "/")
             lines += section(e["result"], rel, e["title"])

@@ -255,6 +255,10 @@ def plot_param(result: Mapping, name: str, path) -> Path:
     tot = [r["values"].get(tech.frame) if r else None for r in rows]
     ax.plot([x for x, t in zip(xs, tot) if t is not None], [t for t in tot if t is not None],
             "k_", ms=18, mew=2, label="median total")
+    norm = [(x, r["values"].get("ms_norm")) for x, r in zip(xs, rows) if r]
+    norm = [(x, y) for x, y in norm if y is not None]
+    if norm:
+        ax.plot(*zip(*norm), "D", color="k", mfc="w", ms=6, label="load-normalized total")
     if tech.reference:
         ref = [(x, r["values"].get(tech.reference)) for x, r in zip(xs, rows) if r]
         ref = [(x, y) for x, y in ref if y is not None]
