@@ -146,10 +146,24 @@ class RelightResult:
 
     image: np.ndarray
     mask: np.ndarray | None
-    point: np.ndarray | None
-    normal: np.ndarray | None
+    _point: object
+    _normal: object
     inside: np.ndarray
     timings: dict = field(default_factory=dict)
+
+    # Point and normal images are scattered on first use (metrics, channel
+    # images): a render that only shows colour does not pay for them.
+    @property
+    def point(self) -> np.ndarray | None:
+        if callable(self._point):
+            self._point = self._point()
+        return self._point
+
+    @property
+    def normal(self) -> np.ndarray | None:
+        if callable(self._normal):
+            self._normal = self._normal()
+        return self._normal
 
 
 # --------------------------------------------------------------------------
@@ -630,13 +644,9 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     image[pix] = col
     mask = np.zeros(n, bool)
     mask[pix] = True
-    pts = np.zeros((n, 3))
-    pts[pix] = P
-    nrm = np.zeros((n, 3))
-    nrm[pix] = N
     res = RelightResult(image.reshape(rows, cols, 3), mask.reshape(rows, cols),
-                        pts.reshape(rows, cols, 3), nrm.reshape(rows, cols, 3), inside,
-                        timings)
+                        _lazy_image(pix, P, (rows, cols)), _lazy_image(pix, N, (rows, cols)),
+                        inside, timings)
     timings["total"] = time.perf_counter() - t0
     return res
 
@@ -652,6 +662,14 @@ def _a0_image(lf, camera, filter, t0):
     elapsed = time.perf_counter() - t0
     return RelightResult(img[..., :3], mask, None, None, inside,
                          {"rays": 0.0, "resample": elapsed, "total": elapsed})
+
+
+def _lazy_image(pix, values, shape):
+    def make():
+        img = np.zeros((shape[0] * shape[1], 3))
+        img[pix] = values
+        return img.reshape(shape + (3,))
+    return make
 
 
 _DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3))}
@@ -864,18 +882,16 @@ def reference_render(caster, camera, illum: Illumination, lights, *,
     col = shade(hits.point[h], N, -q, illum.materials, hits.object_id[h], lights, amb)
     t_shade = time.perf_counter() - t1
     n = shape[0] * shape[1]
-    img = np.broadcast_to(illum.background, (n, 3)).copy()
+    img = np.empty((n, 3))
+    img[:] = illum.background
     mask = np.zeros(n, bool)
-    pts = np.zeros((n, 3))
-    nrm = np.zeros((n, 3))
     rows = sel[h]
     img[rows] = col
     mask[rows] = True
-    pts[rows] = hits.point[h]
-    nrm[rows] = N
     r, c = shape
-    return RelightResult(img.reshape(r, c, 3), mask.reshape(r, c), pts.reshape(r, c, 3),
-                         nrm.reshape(r, c, 3), keep.reshape(r, c),
+    return RelightResult(img.reshape(r, c, 3), mask.reshape(r, c),
+                         _lazy_image(rows, hits.point[h], shape), _lazy_image(rows, N, shape),
+                         keep.reshape(r, c),
                          {"rays": t1 - t0 - t_cast if view is None else 0.0,
                           "cast": t_cast, "shading": t_shade,
                           "total": time.perf_counter() - t0})

@@ -154,6 +154,23 @@ def _pack_lights(lights, terms: ShadingTerms):
     return kind, colour, pos, direc, amb, att, cos_cut, spot_exp
 
 
+@numba.njit(cache=True, inline="always")
+def _power(x, e):
+    # Integral exponents (the usual case: 20, 40...) by squaring, a few
+    # multiplications instead of a libm pow; others (and huge ones) by pow.
+    n = int(e)
+    if n == e and 0 <= n <= 1024:
+        r = 1.0
+        b = x
+        while n:
+            if n & 1:
+                r *= b
+            b *= b
+            n >>= 1
+        return r
+    return x ** e
+
+
 @numba.njit(parallel=True, cache=True, fastmath=False)
 def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, direc,
                   amb, att, cos_cut, spot_exp, gamb, t_amb, t_diff, t_spec, t_att,
@@ -235,7 +252,7 @@ def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, dire
                     if ca < cos_cut[l]:
                         continue
                     if spot_exp[l] != 0.0:
-                        f *= max(ca, 0.0) ** spot_exp[l]
+                        f *= _power(max(ca, 0.0), spot_exp[l])
             ndl = nx * lx + ny * ly + nz * lz
             if ndl <= 0.0:
                 continue
@@ -254,7 +271,7 @@ def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, dire
                 if hn > 1e-12:
                     ndh = (nx * hx + ny * hy + nz * hz) / hn
                     if ndh > 0.0:
-                        sp = ks * ndh ** ex
+                        sp = ks * _power(ndh, ex)
                         s0 += sp
                         s1 += sp
                         s2 += sp

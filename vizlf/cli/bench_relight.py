@@ -97,6 +97,12 @@ def parse_options(text: str, scene_size: float):
 
 
 def run(args) -> int:
+    import os
+
+    # OpenMP workers that spin after a parallel region would bill their
+    # waiting to whatever is measured next (the reference after a render);
+    # must be set before the first compiled parallel call.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from vizlf.cli._relight import lights_for, load_lightfield
     from vizlf.lightfield import METHODS, check_filter, scene_size, view_of
     from vizlf.raycast import RayCaster
