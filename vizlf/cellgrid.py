@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from vizlf._validation import GeometryError, check_int_tuple
 
@@ -105,25 +106,6 @@ class CellGrid:
         """Boxes of cells, (n, 2, 3): min and max corners."""
         lo = self.origin + self.cell_ijk(local) * self.cell_size
         return np.stack([lo, lo + self.cell_size], axis=1)
-
-    def lists(self, local: int, tri: np.ndarray) -> np.ndarray:
-        """Whether cells ``local`` (n,) list global triangles ``tri`` (n,)."""
-        a, b = self.offsets[local], self.offsets[local + 1]
-        out = np.zeros(len(local), bool)
-        if len(self.triangles) == 0:
-            return out
-        # Cells are short lists; a vectorized binary search over each slice.
-        lo, hi = a.copy(), b.copy()
-        for _ in range(int(np.ceil(np.log2(max(int((b - a).max(initial=1)), 1)))) + 1):
-            mid = (lo + hi) // 2
-            live = lo < hi
-            midc = np.minimum(mid, len(self.triangles) - 1)
-            less = live & (self.triangles[midc] < tri)
-            lo = np.where(less, mid + 1, lo)
-            hi = np.where(live & ~less, mid, hi)
-        found = lo < b
-        out[found] = self.triangles[np.minimum(lo[found], len(self.triangles) - 1)] == tri[found]
-        return out
 
 
 def build_grid(tri_vertices: np.ndarray, tri_ids: np.ndarray, resolution,
@@ -224,6 +206,17 @@ class SceneCells:
             allt = np.concatenate(tris)
             self.grids = [build_grid(allt, np.arange(len(allt)), r)]
         self.base = np.concatenate([[0], np.cumsum([g.n_cells for g in self.grids])])
+        # All grids in flat arrays for the compiled hit -> cell lookup.
+        self._packed = (
+            np.array([g.origin for g in self.grids]),
+            np.array([g.cell_size for g in self.grids]),
+            np.array([g.resolution for g in self.grids], np.int64),
+            self.base.astype(np.int64),
+            np.concatenate([g.offsets for g in self.grids]),
+            np.concatenate([[0], np.cumsum([g.n_cells + 1 for g in self.grids])]),
+            np.concatenate([g.triangles for g in self.grids]),
+            np.concatenate([[0], np.cumsum([len(g.triangles) for g in self.grids])]),
+        )
         self.nonempty_mask = np.concatenate([g.counts > 0 for g in self.grids])
 
     @property
@@ -244,6 +237,10 @@ class SceneCells:
     def cell_of_hits(self, object_ids, tri_ids, points) -> np.ndarray:
         """Global cell of each ray hit; the cell always lists the hit triangle.
 
+        A hit on (or, after rounding, just past) a cell face may fall in a
+        neighbour that does not list its triangle: then the nearest of the 26
+        neighbours that does is taken.
+
         Parameters
         ----------
         object_ids, tri_ids : (n,) int, -1 for misses.
@@ -253,38 +250,12 @@ class SceneCells:
         -------
         cells : (n,) int64, -1 for misses.
         """
-        obj = np.asarray(object_ids, np.int64)
-        tri = np.asarray(tri_ids, np.int64)
-        pts = np.asarray(points, np.float64)
-        out = np.full(len(obj), -1, np.int64)
-        hit = obj >= 0
-        gidx = np.where(hit, obj if self.mode == "object" else 0, -1)
-        for k, g in enumerate(self.grids):
-            sel = np.flatnonzero(gidx == k)
-            if len(sel) == 0:
-                continue
-            gtri = self.tri_base[obj[sel]] + tri[sel]
-            rel = (pts[sel] - g.origin) / g.cell_size
-            res = np.array(g.resolution)
-            ijk = np.clip(np.floor(rel).astype(np.int64), 0, res - 1)
-            local = g.local_index(ijk)
-            ok = g.lists(local, gtri)
-            # A hit on (or, after rounding, just past) a cell face: pick the
-            # nearest neighbouring cell that lists the triangle.
-            if not ok.all():
-                bad = np.flatnonzero(~ok)
-                offs = np.array([(i, j, l) for i in (0, -1, 1) for j in (0, -1, 1)
-                                 for l in (0, -1, 1)])[1:]
-                offs = offs[np.argsort(np.abs(offs).sum(1), kind="stable")]
-                for off in offs:
-                    if len(bad) == 0:
-                        break
-                    cand = np.clip(ijk[bad] + off, 0, res - 1)
-                    lc = g.local_index(cand)
-                    found = g.lists(lc, gtri[bad])
-                    local[bad[found]] = lc[found]
-                    bad = bad[~found]
-            out[sel] = self.base[k] + local
+        obj = np.ascontiguousarray(object_ids, np.int64)
+        tri = np.ascontiguousarray(tri_ids, np.int64)
+        pts = np.ascontiguousarray(points, np.float64)
+        out = np.empty(len(obj), np.int64)
+        _cell_of_hits_kernel(obj, tri, pts, self.mode == "scene", self.tri_base,
+                             *self._packed, out)
         return out
 
     def triangles_of_cells(self, global_ids) -> list[np.ndarray]:
@@ -323,3 +294,50 @@ class SceneCells:
             sel = gk == k
             out[sel] = g.cell_bounds(ids[sel] - self.base[k])
         return out
+
+
+@njit(cache=True, nogil=True)
+def _listed(tris, lo, hi, t):
+    """Binary search of ``t`` in the sorted slice ``tris[lo:hi]``."""
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tris[mid] < t:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo < end and tris[lo] == t
+
+
+@njit(cache=True, nogil=True)
+def _cell_of_hits_kernel(obj, tri, pts, scene_mode, tri_base, origin, size, res, base,
+                         offsets, off_ptr, tris, tri_ptr, out):
+    steps = (0, -1, 1)
+    for i in range(len(obj)):
+        if obj[i] < 0:
+            out[i] = -1
+            continue
+        g = 0 if scene_mode else obj[i]
+        gt = tri_base[obj[i]] + tri[i]
+        ny, nz = res[g, 1], res[g, 2]
+        ijk = np.empty(3, np.int64)
+        for k in range(3):
+            c = int(np.floor((pts[i, k] - origin[g, k]) / size[g, k]))
+            ijk[k] = min(max(c, 0), res[g, k] - 1)
+        first = (ijk[0] * ny + ijk[1]) * nz + ijk[2]
+        found = -1
+        for dist in range(4):
+            for a in steps:
+                for b in steps:
+                    for c in steps:
+                        if found >= 0 or abs(a) + abs(b) + abs(c) != dist:
+                            continue
+                        x = min(max(ijk[0] + a, 0), res[g, 0] - 1)
+                        y = min(max(ijk[1] + b, 0), ny - 1)
+                        z = min(max(ijk[2] + c, 0), nz - 1)
+                        local = (x * ny + y) * nz + z
+                        lo = tri_ptr[g] + offsets[off_ptr[g] + local]
+                        hi = tri_ptr[g] + offsets[off_ptr[g] + local + 1]
+                        if lo < hi and _listed(tris, lo, hi, gt):
+                            found = local
+        out[i] = base[g] + (found if found >= 0 else first)

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from vizlf._validation import (GeometryError, check_int_tuple, check_points,
                                check_positive, check_vector)
@@ -255,17 +256,13 @@ class TwoPlane:
         origins : (n, 3) float64, points on the uv plane.
         directions : (n, 3) float64 unit vectors from the uv to the st point.
         """
-        coords = np.asarray(coords, dtype=np.float64)
-        p_uv = self.uv.to_points(coords[:, :2])
-        p_st = self.st.to_points(coords[:, 2:])
-        d = p_st - p_uv
-        n = np.linalg.norm(d, axis=1, keepdims=True)
-        # The planes never coincide (checked at construction), but a uv and an
-        # st point can: fall back to the st normal rather than divide by zero.
-        bad = n[:, 0] <= 0
-        d[bad] = -self.st.normal
-        n[bad] = 1.0
-        return p_uv, d / n
+        coords = np.ascontiguousarray(coords, dtype=np.float64).reshape(-1, 4)
+        frames = np.array([[r.corner, r.axis_a * r.sample_size[0],
+                            r.axis_b * r.sample_size[1]] for r in (self.uv, self.st)])
+        origins = np.empty((len(coords), 3))
+        directions = np.empty((len(coords), 3))
+        _lines_kernel(coords, frames, -self.st.normal, origins, directions)
+        return origins, directions
 
     def sample_lines(self, indices, sub_uv: int = 3, sub_st: int = 3
                      ) -> tuple[np.ndarray, np.ndarray]:
@@ -324,6 +321,25 @@ class TwoPlane:
         origins = np.repeat(camera.position[None], 4, axis=0)
         _, valid = self.line_coords(origins, corners - camera.position)
         return bool(np.all(valid))
+
+
+@njit(cache=True, nogil=True)
+def _lines_kernel(coords, frames, fallback, origins, directions):
+    """uv points and unit directions to the st points of continuous coords;
+    ``frames[p]`` is a plane's corner and its two sample-sized axes."""
+    for i in range(coords.shape[0]):
+        n2 = 0.0
+        for k in range(3):
+            pu = frames[0, 0, k] + coords[i, 0] * frames[0, 1, k] + coords[i, 1] * frames[0, 2, k]
+            ps = frames[1, 0, k] + coords[i, 2] * frames[1, 1, k] + coords[i, 3] * frames[1, 2, k]
+            origins[i, k] = pu
+            directions[i, k] = ps - pu
+            n2 += (ps - pu) ** 2
+        n = np.sqrt(n2)
+        for k in range(3):
+            # The planes never coincide (checked at construction), but a uv
+            # and an st point can: fall back to the st normal.
+            directions[i, k] = directions[i, k] / n if n > 0 else fallback[k]
 
 
 def check_lines(origins, directions):
