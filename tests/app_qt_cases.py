@@ -6,7 +6,6 @@ child process (see there why).  Running this file directly also works:
 import json
 import os
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -123,24 +122,36 @@ def test_camera_frame_change_updates_render_side_and_stats(window):
     assert window.state.stats["ms_render"] != stats_before["ms_render"]
 
 
-def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot):
+def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
+                                                              monkeypatch):
+    from PySide6.QtCore import QTimer
+
     wb = window.workbench
-    wb.batch_rays = 4  # one sample per caster call: many progress calls
     window.mode_box.setCurrentText("culled")
     _idle(window)
+    # Hold the worker inside the real build's first progress call until the
+    # test lets it go: the build is provably still running meanwhile.
+    gate, in_build = threading.Event(), threading.Event()
+    build = wb.build_visibility
+
+    def gated_build(n_max, progress=None):
+        def gated(done, total):
+            in_build.set()
+            gate.wait(30)
+            progress(done, total)
+        return build(n_max, gated)
+
+    monkeypatch.setattr(wb, "build_visibility", gated_build)
+    wb.batch_rays = 16  # one sample per caster call
     window.nmax_spin.setValue(6)
     assert window.job is not None and window.cancel_button.isVisible()
+    qtbot.waitUntil(in_build.is_set, timeout=30000)
     ticks = []
-    timer_done = threading.Event()
-
-    def tick():
-        ticks.append(time.monotonic())
-        timer_done.set()
-
-    from PySide6.QtCore import QTimer
-    QTimer.singleShot(0, tick)
-    qtbot.waitUntil(timer_done.is_set, timeout=5000)
+    QTimer.singleShot(0, lambda: ticks.append(window.pool.activeThreadCount()))
+    qtbot.waitUntil(lambda: bool(ticks), timeout=5000)
+    assert ticks == [1]  # the event loop ran while the worker was busy
     window.cancel_button.click()
+    gate.set()
     qtbot.waitUntil(lambda: window.job is None, timeout=60000)
     assert window.statusBar().currentMessage() == "build cancelled"
     assert wb.visibility_fields(6) is None
@@ -149,6 +160,7 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot):
     wb.batch_rays = 81 * 256
     window.ensure_fields()
     qtbot.waitUntil(lambda: window.job is None, timeout=60000)
+    assert window.statusBar().currentMessage() == "built visibility"
     assert wb.visibility_fields(6) is not None
 
 
