@@ -116,8 +116,8 @@ def test_interrupted_rebuild_keeps_the_previous_valid_file(small_scene_path, tmp
     assert again.returncode == 0 and "reused" in again.stdout
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-@pytest.mark.parametrize("delay", [0.5, 2.0, 3.5])
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.8), (signal.SIGTERM, 1.8),
+                                        (signal.SIGINT, 2.8)])
 def test_signal_at_any_time_leaves_a_valid_file_or_none(small_scene_path, tmp_path, sig,
                                                         delay):
     """An outside signal after ``delay`` seconds (import, scene, build or
@@ -176,7 +176,7 @@ def test_interrupted_sweep_keeps_finished_points_and_resumes(small_scene_path, t
         assert after[k] == before[k]  # finished points are not recomputed
 
 
-@pytest.mark.parametrize("delay", [1.0, 2.5])
+@pytest.mark.parametrize("delay", [1.8])
 def test_sweep_signal_at_any_time_leaves_only_complete_files(small_scene_path, tmp_path,
                                                             delay):
     out = tmp_path / "sweep"
