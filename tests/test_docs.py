@@ -119,6 +119,7 @@ def test_results_pages_found_in_reading_order(tmp_path):
     (tmp_path / "accuracy-vs-time").mkdir()
     (tmp_path / "accuracy-vs-time" / "index.md").write_text("# x\n")
     (tmp_path / "accuracy-vs-time" / "turtles.md").write_text("# x\n")
+    (tmp_path / "accuracy-vs-time" / "README.md").write_text("# x\n")
     (tmp_path / "accuracy-vs-time" / "cows").mkdir()
     (tmp_path / "accuracy-vs-time" / "cows" / "report.md").write_text("# x\n")
     (tmp_path / "results-visibility").mkdir()
@@ -129,9 +130,12 @@ def test_results_pages_found_in_reading_order(tmp_path):
     (tmp_path / "user-guide" / "cli.rst").write_text("x\n")
     assert vizlf_docgen.results_pages(tmp_path) == [
         "results-visibility", "results-visibility/frames", "results-relighting",
-        "storage", "accuracy-vs-time/index", "reliability", "zeta-notes"]
+        "storage", "accuracy-vs-time/index", "accuracy-vs-time/README",
+        "accuracy-vs-time/turtles", "accuracy-vs-time/cows/report", "reliability",
+        "zeta-notes"]
     toc = vizlf_docgen.results_toctree(tmp_path)
-    assert "   /results-visibility\n" in toc and "turtles" not in toc
+    assert "   /results-visibility\n" in toc and "   /accuracy-vs-time/cows/report\n" in toc
+    assert ".work" not in toc and "user-guide" not in toc
 
 
 def test_no_results_page_gives_a_sentence_not_a_toctree(tmp_path):

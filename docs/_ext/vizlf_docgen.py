@@ -186,7 +186,8 @@ def api_reference() -> str:
 
 def results_pages(docs: Path = DOCS) -> list[str]:
     """Doc names of the Markdown / reST pages in ``docs`` that the site's own
-    toctrees do not hold, in :data:`RESULTS_ORDER` then alphabetical order."""
+    toctrees do not hold, in :data:`RESULTS_ORDER`, then folder by folder
+    (index and README first), then alphabetical order."""
     found = []
     for top, dirs, files in os.walk(docs):
         rel_top = Path(top).relative_to(docs)
@@ -200,20 +201,17 @@ def results_pages(docs: Path = DOCS) -> list[str]:
             stem = path.relative_to(docs).with_suffix("").as_posix()
             if stem not in OWN_PAGES:
                 found.append(stem)
-    # A directory with an index page brings its own toctree for everything
-    # below it.
-    dirs_with_index = {Path(s).parent for s in found
-                       if Path(s).name == "index" and "/" in s}
-
-    def covered(stem: str) -> bool:
-        own_dir = Path(stem).parent if Path(stem).name == "index" else None
-        return any(p in dirs_with_index and p != own_dir for p in Path(stem).parents)
-    found = [s for s in found if not covered(s)]
+    # Every page is listed, even below a folder's index: the pages link each
+    # other with plain Markdown links, which do not put them in a toctree, and
+    # a page in no toctree is a warning.  (A page also listed by its own
+    # folder's toctree is only an info message.)
 
     def key(stem: str):
-        head = stem.split("/")[0]
+        p = Path(stem)
+        head = p.parts[0]
         rank = RESULTS_ORDER.index(head) if head in RESULTS_ORDER else len(RESULTS_ORDER)
-        return rank, stem
+        first = {"index": 0, "readme": 1}.get(p.name.lower(), 2)
+        return rank, p.parent.as_posix(), first, stem
     return sorted(found, key=key)
 
 
