@@ -405,6 +405,13 @@ def test_sweep_command_writes_results_and_plots(occluder_path, tmp_path, capsys)
     assert code == 2
     assert "holds a sweep with other settings (frame_indices, frames differ)" in \
         capsys.readouterr().err
+    code = main(["sweep", str(occluder_path), "--technique", "visibility", "--param",
+                 "uv=2", "--out", str(out), "--frames", "2", "--size", "32x32", "--restart",
+                 "--no-plots"])
+    assert code == 0
+    assert len(read_csv(out / "results.csv")) == 1
+    assert len(list((out / "points").glob("*.json"))) == 1  # the old points are gone
+    assert json.loads((out / "sweep.json").read_text())["frames"] == 2
 
 
 def test_sweep_command_user_errors(occluder_path, tmp_path, capsys):

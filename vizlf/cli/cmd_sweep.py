@@ -18,21 +18,24 @@ from vizlf.cli._common import add_scene_argument, size_arg
 
 
 def register(subparsers) -> None:
+    import argparse
+
     from vizlf.sweep import TECHNIQUES
 
-    lines = []
+    lines = ["parameters (NAME=V1,V2,...):"]
     for t in TECHNIQUES.values():
-        lines.append(f"{t.name}: " + "; ".join(f"{p.name} ({p.help})"
-                                               for p in t.params.values()))
+        lines.append(f"  {t.name}:")
+        lines += [f"    {p.name:<16}{p.help}" + (f": {', '.join(p.choices)}" if p.choices else "")
+                  for p in t.params.values()]
     p = subparsers.add_parser(
         "sweep", help="accuracy against cost over a grid of parameter values",
-        description="Measure every combination of the given parameter values like the "
-                    "benchmark commands (same camera frames, medians over frames) and "
-                    "write results.csv, results.json and PNG plots (accuracy vs frame "
-                    "time and vs build time/memory with the Pareto front, one plot per "
-                    "parameter).  Resumable: run the same command again after an "
-                    "interruption and only the missing points are measured.  "
-                    "Parameters -- " + " | ".join(lines))
+        formatter_class=argparse.RawDescriptionHelpFormatter, epilog="\n".join(lines),
+        description="Measure every combination of the given parameter values like the\n"
+                    "benchmark commands (same camera frames, medians over frames) and write\n"
+                    "results.csv, results.json and PNG plots: accuracy vs frame time and vs\n"
+                    "build time/memory with the Pareto front, one plot per parameter.\n"
+                    "Resumable: run the same command again after an interruption and only\n"
+                    "the missing points are measured.")
     add_scene_argument(p)
     p.add_argument("--technique", required=True, choices=sorted(TECHNIQUES))
     p.add_argument("--param", action="append", default=[], metavar="NAME=V1,V2,..",
@@ -40,7 +43,9 @@ def register(subparsers) -> None:
                         "is the baseline of the one-parameter plots")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
     p.add_argument("--frames", type=int, default=4, metavar="N",
-                   help="camera path frames per point, spread over the qualifying ones "
+                   help="camera path frames per point, chosen as the technique's bench "
+                        "command does: visibility spreads them over the views where st "
+                        "projects inside uv, light fields over the whole path "
                         "(default %(default)s)")
     p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
                    help="image size (default: the camera path's)")
@@ -206,8 +211,9 @@ class _Measure:
         from vizlf.sweep import build_key
         key = build_key(self.tech, params)
         if key != self.key:
-            self.built = {}
-            self.key = None
+            # Forget the old build first: if preparing the new one fails, a
+            # later call must not measure the old field under the new key.
+            self.key, self.built = None, {}
             self.built = self.prepare(params)
             self.key = key
         return self.measure(params)
@@ -303,8 +309,7 @@ class LightFieldMeasure(_Measure):
         if not self.warm:
             # A one-sample build first, so that no point's build time holds the
             # compilation of the build's kernels.
-            tiny = {k: v for k, v in scene_overrides(
-                self.base, self.tech, {"uv": [1, 1], "st": [1, 1]}).items()}
+            tiny = scene_overrides(self.base, self.tech, {"uv": [1, 1], "st": [1, 1]})
             self._bench(params, {**ov, **tiny}, "warm-up.zarr", rebuild=True)
             self.warm = True
         first = self.built["field"] is None
