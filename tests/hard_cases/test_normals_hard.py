@@ -170,3 +170,13 @@ def test_intersection_kernel_with_only_empty_neighbours_is_background():
     assert empty.any()
     assert np.all(delta[empty] == 0.0) and np.all(occ[empty] == 0.0)
     assert finite(wacc, delta, occ, point, qn, t_uv)
+
+
+@pytest.mark.parametrize("method", ("A0",) + METHODS)
+@pytest.mark.parametrize("filt", FILTERS)
+def test_one_pixel_images(method, filt):
+    lf, illum = field(1.0, "steps")
+    res = relight(method, lf, camera(1.0, size=(1, 1)), [light(1.0)], illum, filter=filt)
+    assert res.image.shape == (1, 1, 3) and finite(res.image)
+    if method != "A0":
+        assert res.mask[0, 0] and finite(res.point, res.normal)

@@ -165,3 +165,42 @@ def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
     assert img.shape[:2] == (12, 16)
     stats = json.loads((tmp_path / "stats.json").read_text())
     assert stats["mode"] == mode
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--frame", "99"], "--frame: expected 0 .. 2, got 99"),
+    (["--size", "0x3"], "--size: size: expected WIDTHxHEIGHT with positive integers"),
+    (["--mode", "relight", "--method", "A9"], "unknown method 'A9'"),
+    (["--mode", "relight", "--channel", "nope"], "channel: expected one of"),
+    (["--camera", "same"], "focal_point: must differ from the position"),
+    (["--camera", "nan"], "position: expected finite numbers"),
+    (["--camera", "text"], "position: expected 3 numbers"),
+    (["--camera", "notjson"], "not a JSON camera file"),
+    (["--camera", "missing"], "camera file not found"),
+])
+def test_cli_render_bad_arguments_are_one_line_errors(small_scene_path, tmp_path, capsys,
+                                                      extra, fragment):
+    from vizlf.cli import main
+
+    cams = {"same": '{"position": [0, 0, 1], "focal_point": [0, 0, 1]}',
+            "nan": '{"position": [0, 0, NaN], "focal_point": [0, 0, 0]}',
+            "text": '{"position": "abc", "focal_point": [0, 0, 0]}',
+            "notjson": "{position: 1"}
+    if extra[0] == "--camera":
+        path = tmp_path / f"{extra[1]}.json"
+        if extra[1] in cams:
+            path.write_text(cams[extra[1]])
+        extra = ["--camera", str(path)]
+    args = ["render", str(small_scene_path), "--out", str(tmp_path / "o.png")]
+    if "--mode" not in extra:
+        args += ["--mode", "full"]
+    if "--size" not in extra:
+        args += ["--size", "8x8"]
+    assert main(args + extra) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert fragment in err[-1], err
+    if extra[0] != "--size":
+        # argparse's own usage errors print the usage line first.
+        assert len(err) == 1 and err[0].startswith("vizlf: error: "), err
+    assert "Traceback" not in "\n".join(err)
+    assert not (tmp_path / "o.png").exists()
