@@ -282,21 +282,28 @@ def test_open_scene_reports_errors_and_loads_scenes(window, tiny_scene_path, tmp
     assert window.state.scene.hash == window.workbench.scene.hash
 
 
-def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_display):
+def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_display,
+                                                        monkeypatch):
     from PySide6.QtCore import QTimer
 
+    from vizlf.app import window as window_module
     from vizlf.app.main import run_app
-    from vizlf.app.window import MainWindow
 
-    before = {id(w) for w in qapp.topLevelWidgets()}
-    seen = []
+    shown = []
+    show = window_module.MainWindow.show
+
+    def record_show(self):
+        shown.append(self)
+        show(self)
+
+    monkeypatch.setattr(window_module.MainWindow, "show", record_show)
+    visible = []
 
     def check_and_quit():
-        seen.extend(w for w in qapp.topLevelWidgets()
-                    if isinstance(w, MainWindow) and id(w) not in before and w.isVisible())
+        visible.extend(w.isVisible() for w in shown)
         qapp.quit()
 
     QTimer.singleShot(1500, check_and_quit)
     assert run_app(tiny_scene) == 0
-    assert len(seen) == 1 and seen[0].state.scene is tiny_scene
-    seen[0].close()
+    assert visible == [True] and shown[0].state.scene is tiny_scene
+    shown[0].close()
