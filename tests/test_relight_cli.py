@@ -77,7 +77,7 @@ def test_bench_relight_rows(tmp_path, capsys):
     js = tmp_path / "b.json"
     assert main(["bench", "relight", "sphere", *SMALL, "--methods", "A0,A1.2,A2.1",
                  "--filters", "none,uvst", "--lights", "1,2", "--options", "none,thr=0.05",
-                 "--frames", "1", "--size", "32x32", "--threads", "1",
+                 "--frames", "1", "--size", "32x32", "--threads", "1", "--repeats", "1",
                  "--json", str(js)]) == 0
     data = json.loads(js.read_text())
     rows = data["rows"]
@@ -105,6 +105,7 @@ def test_bench_relight_rows(tmp_path, capsys):
     (["--options", "thr=0"], "--options: threshold must be positive in 'thr=0'"),
     (["--frames", "0"], "--frames: expected a positive integer"),
     (["--threads", "999"], "--threads: expected 1 .. "),
+    (["--repeats", "0"], "--repeats: expected a positive integer"),
 ])
 def test_bench_relight_rejects_bad_arguments(argv, message, capsys):
     assert main(["bench", "relight", "sphere", *SMALL, "--size", "8x8", *argv]) == 2

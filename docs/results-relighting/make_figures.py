@@ -146,40 +146,74 @@ def options_figure():
 
 def timing_plot():
     data = json.loads((OUT / "knot-lights.json").read_text())
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.0))
     styles = {"A1.2": "o-", "A2.2": "s-"}
-    for method in ("A1.2", "A2.2"):
-        for filt, alpha in (("none", 0.55), ("uvst", 1.0)):
-            rows = sorted((r for r in data["rows"] if r["method"] == method
-                           and r["filter"] == filt), key=lambda r: r["lights"])
-            if not rows:
-                continue
-            x = [r["lights"] for r in rows]
-            y = [r["ms_total"] for r in rows]
-            slope = np.polyfit(x, y, 1)[0] if len(x) > 1 else 0.0
-            ax.plot(x, y, styles[method], alpha=alpha,
-                    label=f"{method} {filt} (+{slope:.1f} ms/light)")
-    ref = sorted({(r["lights"], r["ms_reference"]) for r in data["rows"]
-                  if r["method"] == "A2.2" and r["filter"] == "uvst"})
-    if ref:
-        ax.plot([a for a, _ in ref], [b for _, b in ref], "k--",
-                label="Embree reference (same view, lights)")
-    ax.set_xlabel("number of new lights")
-    ax.set_ylabel("ms per frame (median over frames)")
+    for ax, key, ref_key, what in ((axes[0], "cpu_ms_total", "cpu_ms_reference", "CPU ms"),
+                                   (axes[1], "ms_total", "ms_reference", "wall ms")):
+        for method in ("A1.2", "A2.2"):
+            for filt, alpha in (("none", 0.55), ("uvst", 1.0)):
+                rows = sorted((r for r in data["rows"] if r["method"] == method
+                               and r["filter"] == filt), key=lambda r: r["lights"])
+                if not rows:
+                    continue
+                x = [r["lights"] for r in rows]
+                y = [r[key] for r in rows]
+                slope = np.polyfit(x, y, 1)[0] if len(x) > 1 else 0.0
+                ax.plot(x, y, styles[method], alpha=alpha,
+                        label=f"{method} {filt} (+{slope:.1f} ms/light)")
+        ref = sorted({(r["lights"], r[ref_key]) for r in data["rows"]
+                      if r["method"] == "A2.2" and r["filter"] == "uvst"})
+        if ref:
+            slope = np.polyfit([a for a, _ in ref], [b for _, b in ref], 1)[0]
+            ax.plot([a for a, _ in ref], [b for _, b in ref], "k--",
+                    label=f"Embree reference (+{slope:.1f} ms/light)")
+        ax.set_xlabel("number of new lights")
+        ax.set_ylabel(f"{what} per frame (median over frames)")
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
     w, h = data["size"]
-    ax.set_title(f"Knot, {w}x{h}: render time vs lights (Fig. 4.15)", fontsize=10)
-    ax.set_ylim(bottom=0)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    fig.suptitle(f"Knot, {w}x{h}, {data.get('threads') or 'all'} thread(s): render time vs "
+                 f"number of new lights (Fig. 4.15)", fontsize=10)
     fig.savefig(OUT / "knot-time-vs-lights.png", dpi=90, bbox_inches="tight")
     plt.close(fig)
     print(f"wrote {OUT / 'knot-time-vs-lights.png'}")
 
 
+def _cell(v, spec):
+    return "–" if v is None else format(v, spec)
+
+
+def tables():
+    """Markdown tables of the bench JSON files (printed, pasted in the page)."""
+    for name in ("knot-methods", "sphere-methods", "knot-options", "knot-lights",
+                 "knot-aims-1thread", "knot-aims"):
+        path = OUT / f"{name}.json"
+        if not path.exists():
+            continue
+        data = json.loads(path.read_text())
+        print(f"\n### {name} ({data['scene']}, {data['frames']} frames, "
+              f"{data['size'][0]}x{data['size'][1]}, threads {data.get('threads') or 'all'})\n")
+        print("| method | filter | lights | options | ΔE mean | ΔE p95 | ΔE band | ΔE interior "
+              "| PSNR | normal° mean | normal° p95 | point err % | coverage mismatch % "
+              "| ms | ref ms | CPU ms | ref CPU ms |")
+        print("|" + "---|" * 17)
+        for r in data["rows"]:
+            pe = None if r["point_err_mean"] is None else 100 * r["point_err_mean"]
+            print(f"| {r['method']} | {r['filter']} | {r['lights']} | {r['options']} | "
+                  f"{_cell(r['deltaE_mean'], '.2f')} | {_cell(r['deltaE_p95'], '.1f')} | "
+                  f"{_cell(r['deltaE_mean_band'], '.1f')} | "
+                  f"{_cell(r['deltaE_mean_interior'], '.2f')} | {_cell(r['psnr'], '.1f')} | "
+                  f"{_cell(r['normal_err_mean'], '.1f')} | {_cell(r['normal_err_p95'], '.1f')} | "
+                  f"{_cell(pe, '.2f')} | {100 * r['coverage_mismatch_frac']:.2f} | "
+                  f"{r['ms_total']:.1f} | {r['ms_reference']:.1f} | {r['cpu_ms_total']:.1f} | "
+                  f"{r['cpu_ms_reference']:.1f} |")
+
+
 if __name__ == "__main__":
     import sys
 
-    which = set(sys.argv[1:]) or {"sphere", "knot", "options", "timing"}
+    which = set(sys.argv[1:]) or {"sphere", "knot", "options", "timing", "tables"}
     if "sphere" in which:
         r = sphere_figures()
         print(f"sphere field: {r.raw_bytes / 1e6:.3f} MB raw, {r.stored_bytes / 1e6:.3f} MB "
@@ -192,3 +226,5 @@ if __name__ == "__main__":
         options_figure()
     if "timing" in which:
         timing_plot()
+    if "tables" in which:
+        tables()

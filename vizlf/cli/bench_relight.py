@@ -4,8 +4,8 @@ For every frame of the scene's camera path (or ``--frames`` of them, evenly
 spaced), every method, filter, light count and option set: render the view
 from the light field, ray-trace the same view through Embree with the same
 lights, materials and shading function, and compare.  Times are medians
-over frames (after one warm-up render per configuration); errors are means
-over frames.  The reference time includes the same ray generation as the
+over frames of per-frame medians over ``--repeats`` renders (after one
+warm-up render per configuration); errors are means over frames.  The reference time includes the same ray generation as the
 light-field render (its ``ms_rays`` stage).
 """
 
@@ -47,6 +47,9 @@ def register(subparsers) -> None:
                    help="image size (default: the camera path's)")
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="use N evenly spaced frames of the camera path (default: all)")
+    p.add_argument("--repeats", type=int, default=3, metavar="R",
+                   help="timed renders per frame, light-field and reference alike; the "
+                        "frame's time is their median (default %(default)s)")
     p.add_argument("--threads", type=int, default=None, metavar="N",
                    help="threads of the compiled kernels and of Embree (default: all "
                         "cores); 1 makes CPU time a clean measure of work on a busy "
@@ -124,6 +127,8 @@ def run(args) -> int:
     size = scene_size(scene)
     option_sets = parse_options(args.options, size)
     cams = scene.cameras()
+    if args.repeats < 1:
+        raise VizlfError("--repeats: expected a positive integer")
     if args.frames is not None:
         if args.frames < 1:
             raise VizlfError("--frames: expected a positive integer")
@@ -152,11 +157,14 @@ def run(args) -> int:
 
     def reference(k, lights, key):
         if (k, key) not in refs:
-            c0 = time.process_time()
-            ref = reference_render(caster, cams[k], illum, lights, view=views[k])
-            cpu = 1e3 * (time.process_time() - c0)
-            refs[k, key] = (ref, 1e3 * (ref.timings["total"] + views[k].seconds),
-                            cpu + 1e3 * views[k].cpu_seconds)
+            walls, cpus = [], []
+            for _ in range(args.repeats):
+                c0 = time.process_time()
+                ref = reference_render(caster, cams[k], illum, lights, view=views[k])
+                cpus.append(1e3 * (time.process_time() - c0))
+                walls.append(1e3 * ref.timings["total"])
+            refs[k, key] = (ref, statistics.median(walls) + 1e3 * views[k].seconds,
+                            statistics.median(cpus) + 1e3 * views[k].cpu_seconds)
         return refs[k, key][:2]
 
     rows = []
@@ -175,10 +183,15 @@ def run(args) -> int:
                         reference_render(caster, cams[0], illum, L, view=views[0])
                     per = []
                     for k, cam in enumerate(cams):
-                        c0 = time.process_time()
-                        res = relight(method, lf, cam, lights, illum, filter=filt,
-                                      options=opts)
-                        cpu = 1e3 * (time.process_time() - c0)
+                        walls, cpus = [], []
+                        for _ in range(args.repeats):
+                            c0 = time.process_time()
+                            res = relight(method, lf, cam, lights, illum, filter=filt,
+                                          options=opts)
+                            cpus.append(1e3 * (time.process_time() - c0))
+                            walls.append(res.timings["total"])
+                        cpu = statistics.median(cpus)
+                        res.timings["total"] = statistics.median(walls)
                         # The stage profile comes from the staged path (same
                         # result, each stage over all rays before the next).
                         prof = res.timings if method == "A0" else relight(
