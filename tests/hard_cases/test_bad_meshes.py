@@ -172,3 +172,28 @@ def test_bad_mesh_in_a_scene_names_the_key_and_the_file(bad_mesh_scene):
 def test_bad_mesh_through_the_cli(bad_mesh_scene):
     proc = run_cli(["info", bad_mesh_scene])
     assert_one_line_error(proc, "objects[1].mesh", "junk.ply", "cannot read mesh")
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "nan-inside"])
+def test_damaged_mesh_cache_entry_is_rebuilt_not_used(tmp_path, monkeypatch, damage):
+    """A cache entry that is cut short, overwritten, or holds NaN vertices
+    is never returned: the mesh is read again and the entry repaired."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("VIZLF_CACHE", str(cache))
+    path = tmp_path / "tet.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+    good = M.load_mesh(path)
+    (entry,) = (cache / "meshes").glob("*.npz")
+    if damage == "truncated":
+        entry.write_bytes(entry.read_bytes()[:50])
+    elif damage == "garbage":
+        entry.write_bytes(np.random.default_rng(0).bytes(500))
+    else:
+        v = good.vertices.copy()
+        v[0, 0] = np.nan
+        np.savez(entry, vertices=v, faces=good.faces)
+    again = M.load_mesh(path)
+    np.testing.assert_array_equal(again.vertices, good.vertices)
+    np.testing.assert_array_equal(again.faces, good.faces)
+    with np.load(entry, allow_pickle=False) as data:
+        np.testing.assert_array_equal(data["vertices"], good.vertices)

@@ -204,3 +204,50 @@ def test_cli_render_bad_arguments_are_one_line_errors(small_scene_path, tmp_path
         assert len(err) == 1 and err[0].startswith("vizlf: error: "), err
     assert "Traceback" not in "\n".join(err)
     assert not (tmp_path / "o.png").exists()
+
+
+def scaled_small_scene(path, s):
+    """SMALL_SCENE with every length times ``s`` (lights unattenuated, so
+    that the images do not depend on the scale)."""
+    over = {"objects[0].scale": s, "objects[0].translate": [0.3 * s, 0.0, 0.5 * s],
+            "objects[1].scale": s, "objects[1].translate": [-0.4 * s, 0.0, -0.4 * s],
+            "parameterizations[0].uv.distance": 8.0 * s,
+            "camera_path.orbit.radius": 5.0 * s,
+            "lights[0].position": [3.0 * s, 4.0 * s, 5.0 * s],
+            "lights[1].position": [-3.0 * s, 1.0 * s, 4.0 * s],
+            "lights[1].attenuation": [1.0, 0.0, 0.0]}
+    return load_scene(path, over)
+
+
+def test_scaled_scenes_render_the_same(small_scene_path):
+    """Scenes scaled by 1e-4 and 1e4 against scale 1: the same cells are
+    marked and traced, and the relit images agree (float64 reference: the
+    unscaled scene)."""
+    out = {}
+    for s in (1e-4, 1.0, 1e4):
+        scene = scaled_small_scene(small_scene_path, s)
+        caster, cells = RayCaster(scene.meshes, threads=2), scene.build_cells()
+        (field,) = V.build_visibility(caster, cells, scene.parameterizations, nmax=2,
+                                      sub_uv=1, sub_st=1)
+        lf = build_lightfield(plan_from_scene(scene, list(METHODS)), scene.meshes,
+                              caster=caster)
+        illum = Illumination.from_scene(scene)
+        res = {}
+        for k, cam in enumerate(scene.cameras()):
+            res[("marks", k)] = V.mark_field([field], cam, cells.n_cells,
+                                             filter="uvst").marks
+            res[("trace", k)] = V.trace_marks(caster, cells, cam, ratio=1).marks
+            for method in METHODS:
+                r = relight(method, lf, cam, scene.new_lights(), illum, filter="uvst")
+                assert finite(r.image)
+                res[(method, k)] = r.image
+        out[s] = res
+    for s in (1e-4, 1e4):
+        for key, ref in out[1.0].items():
+            got = out[s][key]
+            if key[0] in ("marks", "trace"):
+                # Rounding may move a hit across a cell face: a cell or two.
+                assert np.sum(got != ref) <= 2, key
+            else:
+                differs = np.any(np.abs(got - ref) > 1e-3, axis=-1)
+                assert differs.mean() <= 0.02, (s, key)
