@@ -131,6 +131,24 @@ def test_points_are_the_cartesian_product_build_parameters_slowest():
         (u, f, r) for u in (4, 8) for f in ("none", "uvst") for r in (1, 2, 3)}
 
 
+@settings(max_examples=80, deadline=None)
+@given(st.sampled_from(["uv", "grid", "nmax", "filter", "depth_threshold", "method"]),
+       st.data())
+def test_written_values_read_back_the_same(name, data):
+    # CSV cells and labels use format_value; parsing one gives the value back.
+    rl = S.technique("relight")
+    tech = VIS if name in VIS.params else rl
+    spec = tech.params[name]
+    n = st.integers(1, 4096)
+    value = {"res2": st.lists(n, min_size=2, max_size=2),
+             "res3": st.lists(n, min_size=3, max_size=3), "int": n,
+             "choice": st.sampled_from(spec.choices),
+             "float_or_none": st.none() | st.floats(1e-6, 1e6)}[spec.kind]
+    v = data.draw(value)
+    assert S.parse_param(tech, f"{name}={S.format_value(v)}")[1] == [
+        v if not isinstance(v, float) else float(f"{v:g}")]
+
+
 def test_point_id_ignores_key_order():
     assert S.point_id({"a": 1, "b": [2, 2]}) == S.point_id({"b": [2, 2], "a": 1})
     assert S.point_id({"a": 1}) != S.point_id({"a": 2})
