@@ -266,8 +266,10 @@ def test_export_without_content_is_an_error(window, tmp_path):
     from vizlf._validation import VizlfError
     from vizlf.app.window import write_png
 
-    window.state.slice_channel = "coverage"  # not built at prefilter 1
-    _idle(window)
+    window.state.slice_channel = "radiance"
+    window.workbench._lightfields.clear()  # as if the light field was not built
+    window.cancel_build(wait=True)
+    window.uv_view.refresh()
     assert window.uv_view.image is None
     with pytest.raises(VizlfError, match="uv slice: nothing to export"):
         window.export("uv", tmp_path / "uv.png")

@@ -150,7 +150,8 @@ def test_light_colour_is_scaled_to_one(tiny_scene):
 def test_field_channels_have_the_field_shape(bench, tiny_scene):
     shape = tiny_scene.parameterizations[0].shape
     lf, vis = bench.lightfield(0), bench.visibility_fields(2)[0]
-    for name in ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z", "cells"):
+    for name in ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z", "coverage",
+                 "cells"):
         rgb = field_channel_rgb(name, lightfield=lf, visibility=vis)
         assert rgb.shape == shape + (3,) and rgb.dtype == np.uint8, name
     cells = field_channel_rgb("cells", visibility=vis)
@@ -158,6 +159,10 @@ def test_field_channels_have_the_field_shape(bench, tiny_scene):
     depth = field_channel_rgb("depth", lightfield=lf)
     empty = lf.empty().reshape(shape)
     assert np.all(depth[empty] == 0) and np.all(depth[~empty] >= 40)
+    # One line per sample: coverage is "not empty" (the channel is not stored).
+    assert "coverage" not in lf.channels
+    cov = field_channel_rgb("coverage", lightfield=lf)
+    np.testing.assert_array_equal(cov[..., 0] == 255, ~empty)
     assert field_channel_rgb("cells") is None
     assert field_channel_rgb("depth") is None
 
@@ -187,6 +192,14 @@ def test_workbench_modes(bench, tiny_scene):
     assert np.all(np.isfinite([v for v in results["deltae"].stats.values()
                                if isinstance(v, float)]))
     assert results["relit"].stats["deltaE_mean"] == results["deltae"].stats["deltaE_mean"]
+
+
+def test_unbuilt_channel_gives_a_message(bench, tiny_scene):
+    state = AppState(tiny_scene)
+    state.update(mode="lightfield")
+    state.set_options(channel="coverage")
+    r = bench.render(state)
+    assert "no coverage channel" in r.message and np.all(r.image == bench.background)
 
 
 def test_missing_fields_give_a_message(tiny_scene):

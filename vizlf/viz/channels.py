@@ -93,9 +93,10 @@ def field_channel_rgb(name: str, lightfield=None, visibility=None):
         axis = "xyz".index(name[-1])
         return scalar_to_rgb(ch["normal"][..., axis], ~empty, lo=-127.0, hi=127.0)
     if name == "coverage":
-        if "coverage" not in ch:
-            return None
-        return scalar_to_rgb(ch["coverage"], None, lo=0.0, hi=255.0)
+        # LightField.alpha: the stored coverage, or "not empty" when a
+        # one-line prefilter made the channel redundant (and unbuilt).
+        return scalar_to_rgb(lightfield.alpha().reshape(lightfield.shape), None,
+                             lo=0.0, hi=1.0)
     raise VizlfError(f"channel: unknown display channel {name!r}")
 
 

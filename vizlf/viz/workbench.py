@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vizlf._validation import VizlfError
 from vizlf.shading import encode_srgb8
 from vizlf.viz.channels import heat_rgb, resampled_rgb
 from vizlf.viz.culling import CulledRenderer, side_camera_for
@@ -254,7 +255,10 @@ class Workbench:
         t0 = time.perf_counter()
         view = view_of(lf.twoplane, cam)
         stored = opt.channel.split("_")[0]
-        values, valid = resample_channel(lf, view, stored, opt.filter)
+        try:
+            values, valid = resample_channel(lf, view, stored, opt.filter)
+        except VizlfError as exc:  # a channel this field was not built with
+            return self._empty(cam, base, str(exc))
         rgb = resampled_rgb(opt.channel, values, valid)
         image = scatter(view, rgb, self.background).astype(np.uint8)
         ms = 1e3 * (time.perf_counter() - t0)
