@@ -336,3 +336,34 @@ def test_slice_click_selects_the_sample_under_it(tiny_scene, bench):
     assert not view.select_at(x, y)
     view.disconnect()
     pl.close()
+
+
+def test_trace_at_full_resolution_has_no_holes(bench, tiny_scene):
+    state = AppState(tiny_scene)
+    state.update(mode="trace")
+    state.set_options(ratio=1)
+    r = bench.render(state)
+    assert r.stats["holes_pct"] == 0.0 and r.stats["missed_cells"] == 0
+
+
+def test_temporal_option_keeps_the_previous_frames_marks(tiny_scene):
+    wb = Workbench(tiny_scene)
+    try:
+        wb.build_visibility(1)
+        state = AppState(tiny_scene)
+        frames = tiny_scene.cameras()
+        state.update(mode="culled")
+        alone = []
+        for cam in frames[:2]:
+            state.camera = cam
+            alone.append(wb.render(state).marks)
+        assert np.any(alone[0] & ~alone[1])  # the frames mark different cells
+        state.set_options(temporal=2)
+        state.camera = frames[0]
+        wb.render(state)
+        state.camera = frames[1]
+        both = wb.render(state)
+        np.testing.assert_array_equal(both.marks, alone[0] | alone[1])
+        assert both.stats["cells_marked"] == np.count_nonzero(alone[0] | alone[1])
+    finally:
+        wb.close()
