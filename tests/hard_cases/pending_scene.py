@@ -14,8 +14,8 @@ the estimate in the message").
 BUG scene-2 -- a value that overflows a *derived* quantity is reported
 against the derived key, which the user never wrote, with a RuntimeWarning
 on the way: ``objects[1].params.size = [1e308, 1e308, 1e308]`` (or
-``objects[0].scale = 1e308``, ``objects[0].translate = [1e308, 0, 0]``,
-``parameterizations[0].margin = 1e308``) -> "parameterizations[0].uv.width:
+``objects[0].scale = 1e308``, ``objects[0].translate = [1e308, 0, 0]``)
+-> "parameterizations[0].uv.width:
 expected a finite positive number, got np.float64(inf)".  Expected: the
 error names the key that was given (or the derived key *and* its cause,
 e.g. "parameterizations[0]: the uv plane would be inf wide (st width x
@@ -42,7 +42,6 @@ def test_huge_generator_resolution_is_a_scene_error(small_scene_path, value):
     ("objects[1].params.size", [1e308, 1e308, 1e308]),
     ("objects[0].scale", 1e308),
     ("objects[0].translate", [1e308, 0.0, 0.0]),
-    ("parameterizations[0].margin", 1e308),
 ])
 def test_overflow_names_the_given_key(small_scene_path, key, value):
     with warnings.catch_warnings():

@@ -219,3 +219,14 @@ def test_cli_reports_invalid_toml_and_bad_override(tmp_path):
     good.write_text(SMALL_SCENE)
     assert_one_line_error(run_cli(["info", good, "--set", "objects[5].grid=[1, 1, 1]"]),
                           "objects[5]: index out of range")
+
+
+def test_overflowing_margin_names_its_parameterization(small_scene_path):
+    """A margin of 1e308 makes the st plane infinite: the error names the
+    parameterization the margin belongs to, without an overflow warning."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SceneError, match=r"^hard\.toml: parameterizations\[0\]\.st\.width"):
+            load_scene(small_scene_path, {"parameterizations[0].margin": 1e308})

@@ -190,3 +190,18 @@ def test_sweep_signal_at_any_time_leaves_only_complete_files(small_scene_path, t
     again = run_cli(args)
     assert again.returncode == 0, again.stderr
     assert len([k for k in sweep_files(out) if k.parts[0] == "points"]) == 4
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_interrupted_light_field_build_leaves_nothing_under_the_final_name(
+        small_scene_path, tmp_path, sig):
+    """The light field is built (and stored) by ``vizlf render``."""
+    lf = tmp_path / "lf.zarr"
+    args = ["render", small_scene_path, "--mode", "relight", "--size", "8x8",
+            "--lf-field", lf, "--out", tmp_path / "o.png"]
+    proc = child(args, sig=sig, where="write")
+    assert proc.returncode in (130, -signal.SIGTERM), proc.stderr
+    assert not lf.exists() and not (tmp_path / "o.png").exists()
+    again = run_cli(args)
+    assert again.returncode == 0, again.stderr
+    store.load_field(lf, kind="lightfield")
