@@ -73,8 +73,8 @@ def compare(lf, caster, method, filt="none", options=RelightOptions(), cam=CAM,
             lights=NEW, n_objects=1):
     il = illum(n_objects)
     res = relight(method, lf, cam, lights, il, filter=filt, options=options)
-    L, amb = reference_lights(method, il, lights)
-    ref = reference_render(caster, cam, il, L, view=view_of(lf.twoplane, cam))
+    L, H = reference_lights(method, il, lights, options)
+    ref = reference_render(caster, cam, il, L, view=view_of(lf.twoplane, cam), highlights=H)
     return res, ref
 
 
@@ -380,3 +380,16 @@ def test_a0_from_a_camera_equals_a0_from_its_view(ball):
         np.testing.assert_array_equal(fast.inside, staged.inside)
         np.testing.assert_allclose(fast.image, staged.image, atol=1e-6)
         np.testing.assert_array_equal(fast.mask, staged.mask)
+
+
+def test_highlights_only_is_compared_with_the_same_equations(plane):
+    lf, caster = plane
+    il = illum()
+    assert reference_lights("A1.2", il, NEW, RelightOptions(highlights_only=True)) == ([], NEW)
+    assert reference_lights("A1.1", il, NEW, RelightOptions(highlights_only=True)) == \
+        (list(CAPTURE), NEW)
+    res, ref = compare(lf, caster, "A1.2", "uvst", RelightOptions(highlights_only=True))
+    de = delta_e_2000(res.image, ref.image, res.mask)
+    assert de.mean < 0.3  # as exact as the full model on a plane
+    full = reference_render(caster, CAM, il, NEW, view=view_of(lf.twoplane, CAM))
+    assert delta_e_2000(full.image, ref.image, res.mask).mean > 5  # the diffuse term is gone

@@ -837,23 +837,32 @@ def relight_a2_3(lf, camera, lights, illum, *, filter="none",
 # Ground truth
 # --------------------------------------------------------------------------
 
-def reference_lights(method: str, illum: Illumination, lights) -> tuple[list, np.ndarray]:
-    """Lights and global ambient of the exact image a method approximates.
+def reference_lights(method: str, illum: Illumination, lights,
+                     options: RelightOptions = RelightOptions()) -> tuple[list, list]:
+    """Lights of the exact image a method approximates.
 
     A0 shows the capture; A1.1/A2.1 add the new lights to it; the other
     methods replace the capture lights by the new ones.
+
+    Returns
+    -------
+    full : lights shaded with every term of eq. 4.1.
+    highlights : lights shaded without their diffuse term (the new lights
+        when ``options.highlights_only``), so that the reference uses the
+        same equations as the render.
     """
     _check_method(method)
     lights = list(lights)
     if method == "A0":
-        return list(illum.capture_lights), illum.ambient
-    if method in _ADDITIVE:
-        return list(illum.capture_lights) + lights, illum.ambient
-    return lights, illum.ambient
+        return list(illum.capture_lights), []
+    base = list(illum.capture_lights) if method in _ADDITIVE else []
+    if options.highlights_only:
+        return base, lights
+    return base + lights, []
 
 
 def reference_render(caster, camera, illum: Illumination, lights, *,
-                     view: View | None = None, ambient=None) -> RelightResult:
+                     view: View | None = None, ambient=None, highlights=()) -> RelightResult:
     """The view ray-traced directly through Embree, shaded by the same
     :func:`~vizlf.shading.shade` (true shading normals facing the viewer,
     per-object materials).
@@ -880,6 +889,10 @@ def reference_render(caster, camera, illum: Illumination, lights, *,
     N = _orient(hits.shading_normal[h], q)
     amb = illum.ambient if ambient is None else ambient
     col = shade(hits.point[h], N, -q, illum.materials, hits.object_id[h], lights, amb)
+    if len(highlights):
+        col += shade(hits.point[h], N, -q, illum.materials, hits.object_id[h], highlights,
+                     np.zeros(3), terms=ShadingTerms.needed(illum.materials, highlights,
+                                                            diffuse=False))
     t_shade = time.perf_counter() - t1
     n = shape[0] * shape[1]
     img = np.empty((n, 3))

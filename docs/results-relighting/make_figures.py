@@ -43,8 +43,8 @@ def setup(name, methods, frame):
 
 def render_pair(scene, lf, cam, caster, illum, method, filt, lights):
     res = relight(method, lf, cam, lights, illum, filter=filt)
-    L, _ = reference_lights(method, illum, lights)
-    ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam))
+    L, H = reference_lights(method, illum, lights)
+    ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam), highlights=H)
     err = compare_to_reference(res, ref, scene_size(scene))
     return res, ref, err
 
@@ -138,7 +138,7 @@ def options_figure():
                          RelightOptions(after_lighting=True)),
                         ("A2.2 uvst, threshold + after", RelightOptions(thr, True))):
         res = relight("A2.2", lf, cam, new, illum, filter="uvst", options=opts)
-        L, _ = reference_lights("A2.2", illum, new)
+        L, _ = reference_lights("A2.2", illum, new, opts)
         ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam))
         rows.append((res, ref, compare_to_reference(res, ref, scene_size(scene)), label))
     grid(rows, OUT / "knot-options.png", "Knot: the silhouette options the thesis proposed")

@@ -155,12 +155,13 @@ def run(args) -> int:
     views = [view_of(lf.twoplane, c) for c in cams]
     refs = {}
 
-    def reference(k, lights, key):
+    def reference(k, lights, highlights, key):
         if (k, key) not in refs:
             walls, cpus = [], []
             for _ in range(args.repeats):
                 c0 = time.process_time()
-                ref = reference_render(caster, cams[k], illum, lights, view=views[k])
+                ref = reference_render(caster, cams[k], illum, lights, view=views[k],
+                                       highlights=highlights)
                 cpus.append(1e3 * (time.process_time() - c0))
                 walls.append(1e3 * ref.timings["total"])
             refs[k, key] = (ref, statistics.median(walls) + 1e3 * views[k].seconds,
@@ -172,15 +173,16 @@ def run(args) -> int:
         for filt in filters:
             for n in ([0] if method == "A0" else counts):
                 lights = lights_for(scene, n) if method != "A0" else []
-                L, _ = reference_lights(method, illum, lights)
-                key = tuple(id(x) for x in L)
                 for label, opts in (option_sets[:1] if method == "A0" else option_sets):
+                    L, H = reference_lights(method, illum, lights, opts)
+                    key = (tuple(id(x) for x in L), tuple(id(x) for x in H))
                     # Warm-up: compiled kernels, field caches, Embree, page faults.
                     relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
                     relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
                             staged=True)
                     if (0, key) not in refs:
-                        reference_render(caster, cams[0], illum, L, view=views[0])
+                        reference_render(caster, cams[0], illum, L, view=views[0],
+                                         highlights=H)
                     per = []
                     for k, cam in enumerate(cams):
                         walls, cpus = [], []
@@ -197,7 +199,7 @@ def run(args) -> int:
                         prof = res.timings if method == "A0" else relight(
                             method, lf, cam, lights, illum, filter=filt, options=opts,
                             staged=True).timings
-                        ref, ms_ref = reference(k, L, key)
+                        ref, ms_ref = reference(k, L, H, key)
                         err = compare_to_reference(res, ref, size)
                         per.append(({**prof, "total": res.timings["total"],
                                      "geometry": res.timings.get("geometry", 0.0),
