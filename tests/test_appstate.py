@@ -90,6 +90,11 @@ def test_update_is_a_transaction():
     ("options", Options(ratio=0), r"ratio: expected a positive integer, got 0"),
     ("options", Options(n_max=True), r"n_max: expected a positive integer"),
     ("options", Options(lights=(0, 5)), r"lights: index 5 out of range for 2 lights"),
+    ("options", Options(depth_threshold=-1.0),
+     r"depth_threshold: expected a finite number >= 0, got -1\.0"),
+    ("options", Options(depth_threshold=float("nan")), r"depth_threshold: expected a finite"),
+    ("options", Options(after_lighting=1), r"after_lighting: expected true or false, got 1"),
+    ("options", Options(highlights_only="yes"), r"highlights_only: expected true or false"),
     ("param_index", 1, r"param_index: expected 0\.\.0, got 1"),
     ("param_index", -1, r"param_index: expected a non-negative integer, got -1"),
 ])

@@ -367,3 +367,20 @@ def test_temporal_option_keeps_the_previous_frames_marks(tiny_scene):
         assert both.stats["cells_marked"] == np.count_nonzero(alone[0] | alone[1])
     finally:
         wb.close()
+
+
+def test_relighting_variants_reach_the_relit_image(bench, tiny_scene):
+    state = AppState(tiny_scene)
+    state.update(mode="relit")
+    state.set_options(method="A1.1", filter="uvst")
+    plain = bench.render(state)
+    images = {}
+    for change in ({"highlights_only": True}, {"after_lighting": True},
+                   {"depth_threshold": 1e-4}):
+        state.set_options(**{"highlights_only": False, "after_lighting": False,
+                             "depth_threshold": 0.0, **change})
+        r = bench.render(state)
+        key = next(iter(change))
+        images[key] = r.image
+        assert np.any(r.image != plain.image), key
+        assert np.isfinite(r.stats["deltaE_mean"])

@@ -95,6 +95,9 @@ class Options:
     channel: str = "radiance"
     method: str = "A0"
     lights: tuple[int, ...] = ()
+    depth_threshold: float = 0.0
+    after_lighting: bool = False
+    highlights_only: bool = False
 
 
 def _choice(name, value, allowed):
@@ -116,6 +119,14 @@ def check_options(options: Options, n_lights: int | None = None) -> Options:
     _choice("method", options.method, METHODS)
     for key in ("ratio", "n_max", "temporal"):
         _positive_int(key, getattr(options, key))
+    thr = options.depth_threshold
+    if isinstance(thr, bool) or not isinstance(thr, (int, float, np.floating)) \
+            or not np.isfinite(thr) or thr < 0:
+        raise VizlfError(f"depth_threshold: expected a finite number >= 0, got {thr!r}")
+    for key in ("after_lighting", "highlights_only"):
+        if not isinstance(getattr(options, key), (bool, np.bool_)):
+            raise VizlfError(f"{key}: expected true or false, got "
+                             f"{getattr(options, key)!r}")
     lights = tuple(int(i) for i in options.lights)
     if n_lights is not None:
         bad = [i for i in lights if not 0 <= i < n_lights]

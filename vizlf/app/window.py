@@ -170,6 +170,18 @@ class MainWindow(QtWidgets.QMainWindow):
         self.channel_box = self._combo(RENDER_CHANNELS,
                                        lambda v: st.set_options(channel=v))
         self.method_box = self._combo(METHODS, lambda v: st.set_options(method=v))
+        self.threshold_spin = QtWidgets.QDoubleSpinBox()
+        self.threshold_spin.setDecimals(3)
+        self.threshold_spin.setRange(0.0, 1e6)
+        self.threshold_spin.setSingleStep(0.05)
+        self.threshold_spin.setSpecialValueText("off")
+        self.threshold_spin.valueChanged.connect(
+            lambda v: st.set_options(depth_threshold=float(v)))
+        self.after_box = QtWidgets.QCheckBox("interpolate after lighting")
+        self.after_box.toggled.connect(lambda v: st.set_options(after_lighting=bool(v)))
+        self.highlights_box = QtWidgets.QCheckBox("highlights only")
+        self.highlights_box.toggled.connect(
+            lambda v: st.set_options(highlights_only=bool(v)))
         self.param_box = QtWidgets.QComboBox()
         self.param_box.currentIndexChanged.connect(self._on_param)
         self.lights_list = QtWidgets.QListWidget()
@@ -198,6 +210,8 @@ class MainWindow(QtWidgets.QMainWindow):
                          ("temporal frames", self.temporal_spin),
                          ("channel", self.channel_box), ("method", self.method_box),
                          ("lights", self.lights_list),
+                         ("depth threshold", self.threshold_spin),
+                         ("", self.after_box), ("", self.highlights_box),
                          ("parameterization", self.param_box),
                          ("camera frame", self.frame_spin), ("", self.use_scene_cam),
                          ("", self.show_cells_box),
@@ -358,9 +372,15 @@ class MainWindow(QtWidgets.QMainWindow):
         self.frame_spin.blockSignals(True)
         self.frame_spin.setRange(0, max(n_frames - 1, 0))
         self.frame_spin.blockSignals(False)
-        self.show_cells_box.blockSignals(True)
-        self.show_cells_box.setChecked(st.show_cells)
-        self.show_cells_box.blockSignals(False)
+        for box, value in ((self.show_cells_box, st.show_cells),
+                           (self.after_box, opt.after_lighting),
+                           (self.highlights_box, opt.highlights_only)):
+            box.blockSignals(True)
+            box.setChecked(value)
+            box.blockSignals(False)
+        self.threshold_spin.blockSignals(True)
+        self.threshold_spin.setValue(opt.depth_threshold)
+        self.threshold_spin.blockSignals(False)
         self.param_box.blockSignals(True)
         names = [tp.name for tp in st.scene.parameterizations] if st.scene else []
         if [self.param_box.itemText(i) for i in range(self.param_box.count())] != names:

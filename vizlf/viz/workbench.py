@@ -270,8 +270,8 @@ class Workbench:
         reference of the same view (same lights, materials, equations)."""
         from vizlf.lightfield import view_of
         from vizlf.metrics import delta_e_2000
-        from vizlf.relighting import (Illumination, reference_lights, reference_render,
-                                      relight)
+        from vizlf.relighting import (Illumination, RelightOptions, reference_lights,
+                                      reference_render, relight)
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
         if lf is None:
@@ -281,10 +281,14 @@ class Workbench:
         lights = [self.scene.lights[i] for i in opt.lights
                   if self.scene.lights[i].role == "new"]
         view = view_of(lf.twoplane, cam)
-        rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter)
-        ref_lights, ambient = reference_lights(opt.method, self._illum, lights)
-        ref = reference_render(self.caster, cam, self._illum, ref_lights, view=view,
-                               ambient=ambient)
+        variants = RelightOptions(depth_threshold=opt.depth_threshold or None,
+                                  after_lighting=opt.after_lighting,
+                                  highlights_only=opt.highlights_only)
+        rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter,
+                     options=variants)
+        full, highlights = reference_lights(opt.method, self._illum, lights, variants)
+        ref = reference_render(self.caster, cam, self._illum, full, view=view,
+                               highlights=highlights)
         mask = ref.mask | (rr.mask if rr.mask is not None else ref.mask)
         de = delta_e_2000(rr.image, ref.image, mask & rr.inside)
         if state.mode == "deltae":
