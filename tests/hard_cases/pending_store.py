@@ -1,0 +1,39 @@
+"""PENDING (not collected): bugs found in vizlf/store.py (and its use in
+vizlf/lightfield.py).
+
+BUG store-1 -- the root metadata of a field file (``params``, which for a
+light field holds the parameterization's geometry) is not covered by any
+checksum, and ``load_or_build_lightfield`` rebuilds the LightField from the
+file's ``params["twoplane"]`` without comparing it with the plan.  One
+flipped bit in ``zarr.json`` that keeps it valid JSON is used silently.
+Input: the small scene's light field; in ``lf.zarr/zarr.json`` flip bit 2
+of the first digit of ``params.twoplane.st.width`` ("1.6298..." ->
+"5.6298...") -> ``load_or_build_lightfield`` returns ``built=False``,
+reason "reused", and a light field whose st plane is 5.63 wide instead of
+1.63 (every view is then rendered with the wrong geometry).  Expected: the
+damage is detected (e.g. a SHA-256 of the canonical JSON of the attributes
+stored beside them, or the stored params compared with the plan's) and the
+field rebuilt, as for damaged chunks.
+
+Run with ``pytest tests/hard_cases/pending_store.py``.
+"""
+
+import json
+
+from vizlf.lightfield import load_or_build_lightfield, plan_from_scene
+from vizlf.scene import load_scene
+
+
+def test_flipped_bit_in_root_metadata_is_not_used(small_scene_path, tmp_path):
+    scene = load_scene(small_scene_path)
+    plan = plan_from_scene(scene)
+    path = tmp_path / "lf.zarr"
+    lf, _, built = load_or_build_lightfield(plan, scene.meshes, path, scene.hash)
+    assert built
+    root = path / "zarr.json"
+    text = root.read_text()
+    width = json.loads(text)["attributes"]["params"]["twoplane"]["st"]["width"]
+    i = text.index(json.dumps(width))
+    root.write_text(text[:i] + chr(ord(text[i]) ^ 0x04) + text[i + 1:])
+    lf2, report, built2 = load_or_build_lightfield(plan, scene.meshes, path, scene.hash)
+    assert built2 or lf2.twoplane.st.width == lf.twoplane.st.width
