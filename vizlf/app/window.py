@@ -1,7 +1,7 @@
 """The viewer's main window: linked views around one AppState.
 
 Layout: scene view | render view on top, side view | uv/st slices below,
-controls and the stats panel in a dock on the right, a progress bar with a
+controls and the stats panel in docks on the right, a progress bar with a
 cancel button in the status bar.  Every widget writes to the
 :class:`~vizlf.appstate.AppState` and redraws from its events; no widget
 talks to another.  Field builds run on a worker thread (``QThreadPool``) and
@@ -228,13 +228,21 @@ class MainWindow(QtWidgets.QMainWindow):
             self.stats_table.setItem(i, 0, QtWidgets.QTableWidgetItem(label))
             self.stats_table.setItem(i, 1, QtWidgets.QTableWidgetItem(""))
         self.stats_table.horizontalHeader().setStretchLastSection(True)
-        form.addRow(self.stats_table)
-        dock = QtWidgets.QDockWidget("Controls and stats", self)
+        self.stats_table.verticalHeader().setDefaultSectionSize(19)
+        self.stats_table.setWordWrap(False)
+        self.stats_table.resizeColumnToContents(0)
+        controls = QtWidgets.QDockWidget("Controls", self)
         scroll = QtWidgets.QScrollArea()
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
-        dock.setWidget(scroll)
-        self.addDockWidget(QtCore.Qt.RightDockWidgetArea, dock)
+        controls.setWidget(scroll)
+        stats = QtWidgets.QDockWidget("Stats", self)
+        stats.setWidget(self.stats_table)
+        self.addDockWidget(QtCore.Qt.RightDockWidgetArea, controls)
+        self.splitDockWidget(controls, stats, QtCore.Qt.Vertical)
+        self.resizeDocks([controls, stats], [3, 2], QtCore.Qt.Vertical)
+        panel.setMinimumWidth(330)
+        self.resizeDocks([controls], [360], QtCore.Qt.Horizontal)
 
     def _build_menus(self) -> None:
         menu = self.menuBar().addMenu("&File")
