@@ -25,11 +25,15 @@ def atomic_path(path, *, directory: bool = False):
     path.parent.mkdir(parents=True, exist_ok=True)
     if directory:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        os.chmod(tmp, 0o777 & ~_umask())
     else:
         fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix,
                                     dir=path.parent)
         os.close(fd)
         tmp = Path(name)
+        # mkstemp makes the file private (0600); a result file should get the
+        # usual permissions, as open() would give it.
+        os.chmod(tmp, 0o666 & ~_umask())
     try:
         yield tmp
         if directory:
@@ -48,6 +52,12 @@ def atomic_path(path, *, directory: bool = False):
         else:
             tmp.unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
