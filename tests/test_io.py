@@ -48,3 +48,31 @@ def test_json_refuses_nan(tmp_path):
     with pytest.raises(ValueError):
         atomic_write_json(tmp_path / "x.json", {"a": float("nan")})
     assert not (tmp_path / "x.json").exists()
+
+
+def test_sigterm_while_a_field_is_written_leaves_no_partial_file(tmp_path):
+    """SIGTERM acts as Ctrl-C: the CLI exits 130 without a traceback, the
+    store's temporary directory is removed and nothing appears under the
+    final name."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "field.zarr"
+    child = f"""
+import os, signal
+import vizlf.store as store
+write = store._write_array
+def write_then_terminate(*args, **kwargs):
+    write(*args, **kwargs)
+    os.kill(os.getpid(), signal.SIGTERM)
+store._write_array = write_then_terminate
+from vizlf.cli import main
+raise SystemExit(main(["build", "default", "--out", {str(out)!r}]))
+"""
+    proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 130, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "interrupted" in proc.stderr
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []

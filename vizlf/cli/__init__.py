@@ -16,7 +16,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
+import threading
 
 from vizlf import __version__
 from vizlf._validation import VizlfError
@@ -49,6 +51,7 @@ def _one_line(exc: BaseException) -> str:
 def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    previous = _terminate_as_interrupt()
     try:
         parser = build_parser()
         try:
@@ -64,3 +67,24 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("vizlf: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_as_interrupt():
+    """Make SIGTERM act as Ctrl-C, so that atomic writes in progress remove
+    their temporary files instead of leaving them behind.  It is re-sent as
+    SIGINT so that code deferring SIGINT around a critical write (the field
+    store) defers it too.
+
+    Returns the previous handler (None when not on the main thread, where
+    signal handlers cannot be set, e.g. inside the Qt app's workers).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def handler(signum, frame):
+        signal.raise_signal(signal.SIGINT)
+
+    return signal.signal(signal.SIGTERM, handler)
