@@ -74,3 +74,29 @@ def test_cli_build_is_refused_in_one_line(small_scene_path, tmp_path):
                     "--set", "parameterizations[0].st.resolution=[200, 200]"])
     assert_one_line_error(proc, "visibility build needs about", "MiB", "above the limit")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("sub", [1, 3])
+def test_estimate_bounds_the_measured_peak(small_scene_path, sub):
+    """The limit protects only if the estimate is honest: the traced peak
+    of a real build is within 25 % of it.  (Being an upper bound, as the
+    limit needs, is bug visibility-1 in pending_visibility.py.)"""
+    from vizlf.raycast import RayCaster
+    from vizlf.scene import load_scene
+
+    scene = load_scene(small_scene_path, {"parameterizations[0].uv.resolution": [8, 8],
+                                          "parameterizations[0].st.resolution": [16, 16]})
+    caster, cells = RayCaster(scene.meshes, threads=2), scene.build_cells()
+    batch = 1 << 16
+    # Compile the kernels outside the measurement.
+    V.build_visibility(caster, cells, scene.parameterizations, nmax=2, sub_uv=sub,
+                       sub_st=sub, batch_rays=batch)
+    est = V.estimate_build(scene.parameterizations, 2, sub, sub, batch_rays=batch)
+    tracemalloc.start()
+    try:
+        V.build_visibility(caster, cells, scene.parameterizations, nmax=2, sub_uv=sub,
+                           sub_st=sub, batch_rays=batch)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert 0.3 * est.total_bytes <= peak <= 1.25 * est.total_bytes, (peak, est)
