@@ -2,8 +2,10 @@
 # Set up vizlf on a fresh Debian 12 machine (Python 3.11, as root, no display)
 # and run it.  Idempotent: a second run installs nothing and goes straight on.
 #
-#   bash scripts/bootstrap.sh run [ARGS...]   set up, then `vizlf ARGS` (the main
-#                                             job; no ARGS: the default scene)
+#   bash scripts/bootstrap.sh run [ARGS...]   set up, then `vizlf ARGS`; no ARGS:
+#                                             the main job (the viewer on the
+#                                             default scene, or without a display
+#                                             its snapshot in out/default-window.png)
 #   bash scripts/bootstrap.sh test [ARGS...]  set up, then the whole test suite
 #   bash scripts/bootstrap.sh setup           set up only
 set -euo pipefail
@@ -74,7 +76,14 @@ cmd="${1:-run}"
 [ $# -gt 0 ] && shift
 case "$cmd" in
     setup) setup ;;
-    run) setup; exec "$VENV/bin/vizlf" "$@" ;;
+    run)
+        setup
+        if [ $# -gt 0 ]; then exec "$VENV/bin/vizlf" "$@"; fi
+        # The main job: the viewer on the default scene; without a display,
+        # the whole window rendered off screen (vizlf starts its own Xvfb).
+        if [ -n "${DISPLAY:-}" ]; then exec "$VENV/bin/vizlf" app default; fi
+        "$VENV/bin/vizlf" info default
+        exec "$VENV/bin/vizlf" snapshot default --out out/default-window.png ;;
     test) setup; exec "$VENV/bin/python" -m pytest -q "$@" ;;
     *) log "usage: bash scripts/bootstrap.sh {run|test|setup} [ARGS...]"; exit 2 ;;
 esac
