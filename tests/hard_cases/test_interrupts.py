@@ -205,3 +205,22 @@ def test_interrupted_light_field_build_leaves_nothing_under_the_final_name(
     again = run_cli(args)
     assert again.returncode == 0, again.stderr
     store.load_field(lf, kind="lightfield")
+
+
+def test_truncated_sweep_point_is_measured_again(small_scene_path, tmp_path):
+    """A point file cut short (a copy interrupted outside vizlf) is not a
+    finished point: the next run measures it again; the others are kept."""
+    out = tmp_path / "sweep"
+    args = ["sweep", small_scene_path, "--out", out, *SWEEP]
+    assert run_cli(args).returncode == 0
+    before = sweep_files(out)
+    points = sorted(k for k in before if k.parts[0] == "points")
+    victim = out / points[0]
+    victim.write_text(victim.read_text()[:20])
+    again = run_cli(args)
+    assert again.returncode == 0, again.stderr
+    after = sweep_files(out)
+    assert sorted(k for k in after if k.parts[0] == "points") == points
+    assert len(after[points[0]][1]) > 20  # complete JSON again (sweep_files parsed it)
+    for k in points[1:]:
+        assert after[k] == before[k]
