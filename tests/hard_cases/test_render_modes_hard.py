@@ -160,9 +160,14 @@ def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
             "--out", str(out), "--json", str(tmp_path / "stats.json")]
     for k, v in {**COMMON, **SHRINK["default"]}.items():
         args += ["--set", f"{k}={json.dumps(v)}"]
+    geometry = mode in ("full", "culled", "trace")
+    if geometry:
+        args += ["--side-out", str(tmp_path / "side.png"),
+                 "--holes-out", str(tmp_path / "holes.png")]
     assert main(args) == 0
-    img = np.asarray(Image.open(out))
-    assert img.shape[:2] == (12, 16)
+    for name in ("out.png",) + (("side.png", "holes.png") if geometry else ()):
+        img = np.asarray(Image.open(tmp_path / name))
+        assert img.shape[:2] == (12, 16)
     stats = json.loads((tmp_path / "stats.json").read_text())
     assert stats["mode"] == mode
 
