@@ -31,7 +31,6 @@ import pytest
 from vizlf import mesh as M
 from vizlf._validation import MeshError
 
-from .conftest import run_cli  # noqa: F401  (keeps the package import path)
 from .test_bad_meshes import PLY_HEAD
 
 

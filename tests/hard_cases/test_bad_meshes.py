@@ -8,8 +8,6 @@ The native reader (pymeshlab) runs in a child process
 
 from __future__ import annotations
 
-import os
-import signal
 import struct
 import sys
 
@@ -132,7 +130,9 @@ def test_reader_crash_becomes_a_mesh_error(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "executable", str(crasher))
     with pytest.raises(MeshError, match=r"ok\.obj: mesh reader crashed \(SIGSEGV\)"):
         M.load_mesh(path, cache=False)
-    assert os.getpid() > 0 and signal.SIGSEGV  # still here
+    # This process is intact: with the real interpreter the file loads.
+    monkeypatch.undo()
+    assert M.load_mesh(path, cache=False).n_triangles == 1
 
 
 @pytest.mark.parametrize("vertices, faces, match", [
