@@ -180,6 +180,25 @@ def timing_plot():
     print(f"wrote {OUT / 'knot-time-vs-lights.png'}")
 
 
+def sizes():
+    """Build each field of the setup table and store it in a temporary file."""
+    import tempfile
+
+    from vizlf.lightfield import build_lightfield, plan_from_scene
+
+    for name, methods in (("sphere", "A1.1"), ("sphere", None), ("knot", None),
+                          ("knot", "A2.2")):
+        scene = load_scene(resolve_scene(name))
+        plan = plan_from_scene(scene, methods)
+        lf = build_lightfield(plan, scene.meshes)
+        with tempfile.TemporaryDirectory() as d:
+            rep = lf.save(Path(d) / "f.zarr", scene.hash)
+        print(f"{name} {','.join(plan.methods)}: {','.join(plan.channels)}; build "
+              f"{lf.build_seconds:.2f} s for {plan.n_rays} rays; {rep.raw_bytes / 1e6:.3f} MB "
+              f"raw -> {rep.stored_bytes / 1e6:.3f} MB stored ({rep.ratio:.1f}:1)")
+        print(rep.summary())
+
+
 def _cell(v, spec):
     return "–" if v is None else format(v, spec)
 
@@ -228,3 +247,5 @@ if __name__ == "__main__":
         timing_plot()
     if "tables" in which:
         tables()
+    if "sizes" in which:
+        sizes()
