@@ -230,3 +230,29 @@ def test_overflowing_margin_names_its_parameterization(small_scene_path):
         warnings.simplefilter("error")
         with pytest.raises(SceneError, match=r"^hard\.toml: parameterizations\[0\]\.st\.width"):
             load_scene(small_scene_path, {"parameterizations[0].margin": 1e308})
+
+
+override_key = st.one_of(
+    st.text(max_size=30),
+    st.sampled_from(["objects[0]", "objects[0].grid", "objects", "lights[1].kind",
+                     "objects[99999999999999999999].x", "a..b", "objects[-1].x", "[0]",
+                     "objects[0][0]", "fields.visibility", "camera_path.orbit"]))
+override_value = st.one_of(
+    st.text(max_size=20),
+    st.sampled_from(["1", "[1, 2]", "{a = 1}", "nan", "inf", "-1", "true", '"x"', "[[1]]",
+                     "1e999", "99999999999999999999"]))
+
+
+@settings(deadline=None, max_examples=80,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(key=override_key, value=override_value)
+def test_any_set_override_is_accepted_or_one_line(small_scene_path, key, value):
+    """``vizlf info --set KEY=VALUE`` with arbitrary text: exit 0, or exit 2
+    with one ``vizlf: error:`` line."""
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = main(["info", str(small_scene_path), "--set", f"{key}={value}"])
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    assert code in (0, 2)
+    if code == 2:
+        assert len(lines) == 1 and lines[0].startswith("vizlf: error: "), lines
