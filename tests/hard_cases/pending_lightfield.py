@@ -36,7 +36,9 @@ def test_camera_looking_away_from_the_field_sees_nothing():
 # 1000x1000 uv x 1000x1000 st (A0: 2,794 GiB of radiance, as
 # ``plan.total_bytes`` already knows) goes straight to ``np.zeros`` and
 # fails with numpy's MemoryError (or, for sizes that fit in virtual memory
-# but not in RAM, starts swapping).  Expected: as for the visibility field,
+# but not in RAM, starts swapping).  The prefilter has the same hole: k = 100
+# puts k**4 = 1e8 lines of a single sample in one chunk (several GB of
+# float64 lines, not run here).  Expected: as for the visibility field,
 # a ``memory_limit`` (scene key, e.g. ``fields.lightfield.memory_limit_mib``)
 # checked before allocating, raising MemoryLimitError with the estimate.
 
