@@ -108,3 +108,23 @@ def test_view_equals_line_coords_and_channels_are_finite(k):
             values, ok = resample_channel(lf, view, ch, filt)
             assert finite(values), (ch, filt)
             assert values.shape[0] == ok.shape[0] == len(view.sel)
+
+
+@pytest.mark.parametrize("scale, uv_distance", [(1e-4, 10.0), (1.0, 10.0), (1e4, 10.0),
+                                                (1.0, 1e6)])
+def test_depth_agrees_with_the_float64_reference(scale, uv_distance):
+    """Point sampling (k = 1): each sample's depth is the distance from its
+    uv point to the first hit along its centre line, as the float64 numpy
+    intersector finds it (to float32 precision)."""
+    from vizlf.raycast import reference_cast
+
+    lf = lightfield(scale, uv_distance, prefilter=1)
+    o, d = lf.centre_lines()
+    h = reference_cast(list(analytic_meshes(scale)), o - 20 * scale * d, d)
+    depth = lf.channels["depth"].reshape(-1).astype(np.float64)
+    hit = depth < DEPTH_EMPTY
+    assert np.mean(hit != h.hit) <= 0.02
+    both = hit & h.hit
+    assert both.sum() > 10
+    np.testing.assert_allclose(depth[both], h.t[both] - 20 * scale,
+                               rtol=1e-6, atol=1e-6 * scale)
