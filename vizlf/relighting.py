@@ -515,8 +515,10 @@ def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
                           wacc, delta, occ, ref)
     # Rays crossing both rectangles have |q . n| above twoplane.PARALLEL_EPS,
     # so these divisions are finite.
-    t_uv = ((lf.twoplane.uv.centre - view.origin) @ n_uv) / np.where(qn != 0, qn, 1.0)
-    point = view.origin + (t_uv + delta)[:, None] * view.direction
+    # Every ray starts at the camera: one numerator for all.
+    pos = np.asarray(view.origin[0]) if m else np.zeros(3)
+    t_uv = float((lf.twoplane.uv.centre - pos) @ n_uv) / np.where(qn != 0, qn, 1.0)
+    point = pos + (t_uv + delta)[:, None] * view.direction
     return wacc, delta, occ, ref, point, qn, t_uv
 
 
