@@ -180,7 +180,9 @@ class _Measure:
         self.key = None
         self.built: dict = {}
         self.warm = False
-        self.meta = {"scene": self.base.name, "scene_file": str(self.path),
+        # The scene's hash, not its path, identifies it: a sweep directory
+        # stays usable from another checkout.
+        self.meta = {"scene": self.base.name,
                      "scene_hash": self.base.hash, "overrides": self.overrides,
                      "size": self.size, **self.frames_meta(cams)}
 
