@@ -153,3 +153,13 @@ def test_parameterization_selection_errors():
     with pytest.raises(SceneError, match=r"index 3 out of range \(the scene has 1\)"):
         select_parameterization(S(), 3)
     assert select_parameterization(S(), "2pp") is S.parameterizations[0]
+
+
+def test_build_lightfield_builds_then_reuses(tmp_path, capsys):
+    out = tmp_path / "lf.zarr"
+    assert main(["build", "sphere", *SMALL, "--field", "lightfield", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "built in" in text and "channels radiance, kd, depth, normal, object" in text
+    assert out.is_dir()
+    assert main(["build", "sphere", *SMALL, "--field", "lightfield", "--out", str(out)]) == 0
+    assert "reused the stored field" in capsys.readouterr().out

@@ -128,3 +128,22 @@ def _render(job, *, relight: bool):
 def plan_methods(scene):
     lf = scene.fields.get("lightfield") or {}
     return list(lf.get("methods", ["A0"]))
+
+
+def build_command(scene, args) -> int:
+    """``vizlf build --field lightfield``: build (or reuse) the scene's light
+    field and report its plan, build time, rays/s and storage."""
+    lf, plan, report, built = load_lightfield(scene, path=args.out, rebuild=args.rebuild)
+    print(f"{scene.name}: light field {'x'.join(map(str, plan.shape))} for "
+          f"{', '.join(plan.methods)}; channels {', '.join(plan.channels)}; "
+          f"{plan.lines_per_sample} lines per sample")
+    if built:
+        rate = plan.n_rays / max(lf.build_seconds, 1e-9)
+        print(f"built in {lf.build_seconds:.2f} s: {plan.n_rays:,} rays, "
+              f"{rate / 1e6:.2f} M rays/s")
+    else:
+        print("reused the stored field (scene and plan unchanged; --rebuild to rebuild)")
+    print(f"on disk: {report.stored_bytes / 1e6:.3f} MB, compression {report.ratio:.1f}:1 "
+          f"({report.raw_bytes / 1e6:.3f} MB raw; the thesis's 15x15x30x30 sphere: 2.025 MB)")
+    print(report.summary())
+    return 0
