@@ -36,8 +36,13 @@ def _build_visibility(scene, args) -> int:
     return 0
 
 
+def _build_lightfield(scene, args) -> int:
+    from vizlf.cli._relight import build_command
+    return build_command(scene, args)
+
+
 # Field kind -> builder(scene, args); other fields register here.
-FIELDS = {"visibility": _build_visibility}
+FIELDS = {"visibility": _build_visibility, "lightfield": _build_lightfield}
 
 
 def register(subparsers) -> None:
