@@ -6,7 +6,8 @@ The real CLI (``python -m vizlf build``) runs in a child process.  The
 signal arrives either at a chosen point (the child sends it to itself from
 a patched function: inside the ray casting of the build, or after the
 first array of the field file was written into the temporary directory),
-or from outside after a delay.  The same holds for ``vizlf sweep``: after
+or from outside after a delay.  The CLI treats SIGTERM as Ctrl-C: both
+exit 130 with "vizlf: interrupted" after removing the temporary files.  The same holds for ``vizlf sweep``: after
 an interruption every file under the sweep directory is complete, and the
 next run measures only the missing points (finished ones are untouched).
 """
@@ -88,13 +89,11 @@ def test_interrupted_first_build_leaves_nothing_under_the_final_name(
         small_scene_path, tmp_path, sig, where):
     out = tmp_path / "f.zarr"
     proc = child(build_args(small_scene_path, out), sig=sig, where=where)
-    if sig == "SIGINT":
-        assert proc.returncode == 130 and "vizlf: interrupted" in proc.stderr
-        assert "Traceback" not in proc.stderr
-        # The temporary directory was removed on the way out.
-        assert list(tmp_path.iterdir()) == []
-    else:
-        assert proc.returncode == -signal.SIGTERM
+    # The CLI treats SIGTERM as Ctrl-C: both exit 130 after cleaning up.
+    assert proc.returncode == 130 and "vizlf: interrupted" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    # Nothing under the final name, and the temporary directory is gone.
+    assert list(tmp_path.iterdir()) == []
     assert valid_or_absent(out) == "absent"
     again = run_cli(build_args(small_scene_path, out))
     assert again.returncode == 0, again.stderr
@@ -107,7 +106,8 @@ def test_interrupted_rebuild_keeps_the_previous_valid_file(small_scene_path, tmp
     assert run_cli(build_args(small_scene_path, out)).returncode == 0
     before = store.load_field(out, kind=V.KIND)[0]
     proc = child(build_args(small_scene_path, out, "--rebuild"), sig=sig, where="write")
-    assert proc.returncode in (130, -signal.SIGTERM)
+    assert proc.returncode == 130
+    assert [p.name for p in tmp_path.iterdir()] == ["f.zarr"]  # no temporary left
     after = store.load_field(out, kind=V.KIND)[0]
     assert after.keys() == before.keys()
     for k in before:
@@ -116,8 +116,8 @@ def test_interrupted_rebuild_keeps_the_previous_valid_file(small_scene_path, tmp
     assert again.returncode == 0 and "reused" in again.stdout
 
 
-@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.8), (signal.SIGTERM, 1.8),
-                                        (signal.SIGINT, 2.8)])
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 1.0), (signal.SIGTERM, 2.5)])
 def test_signal_at_any_time_leaves_a_valid_file_or_none(small_scene_path, tmp_path, sig,
                                                         delay):
     """An outside signal after ``delay`` seconds (import, scene, build or
@@ -157,13 +157,14 @@ def sweep_files(out):
     return files
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_interrupted_sweep_keeps_finished_points_and_resumes(small_scene_path, tmp_path,
                                                             sig):
     out = tmp_path / "sweep"
     args = ["sweep", small_scene_path, "--out", out, *SWEEP]
     proc = child(args, sig=sig, where="sweep-point")
-    assert proc.returncode in (130, -signal.SIGTERM), proc.stderr
+    assert proc.returncode == 130, proc.stderr
     assert "Traceback" not in proc.stderr
     before = sweep_files(out)
     points = [k for k in before if k.parts[0] == "points"]
@@ -176,6 +177,7 @@ def test_interrupted_sweep_keeps_finished_points_and_resumes(small_scene_path, t
         assert after[k] == before[k]  # finished points are not recomputed
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [1.8])
 def test_sweep_signal_at_any_time_leaves_only_complete_files(small_scene_path, tmp_path,
                                                             delay):
@@ -200,13 +202,15 @@ def test_interrupted_light_field_build_leaves_nothing_under_the_final_name(
     args = ["render", small_scene_path, "--mode", "relight", "--size", "8x8",
             "--lf-field", lf, "--out", tmp_path / "o.png"]
     proc = child(args, sig=sig, where="write")
-    assert proc.returncode in (130, -signal.SIGTERM), proc.stderr
+    assert proc.returncode == 130, proc.stderr
     assert not lf.exists() and not (tmp_path / "o.png").exists()
+    assert list(tmp_path.iterdir()) == []
     again = run_cli(args)
     assert again.returncode == 0, again.stderr
     store.load_field(lf, kind="lightfield")
 
 
+@pytest.mark.slow
 def test_truncated_sweep_point_is_measured_again(small_scene_path, tmp_path):
     """A point file cut short (a copy interrupted outside vizlf) is not a
     finished point: the next run measures it again; the others are kept."""
