@@ -315,10 +315,6 @@ def scene_size(scene) -> float:
     return float(max(np.linalg.norm(hi - lo), 1e-12))
 
 
-def new_lights(scene) -> list[Light]:
-    return [lt for lt in scene.lights if lt.role == "new"]
-
-
 # --------------------------------------------------------------------------
 # Build
 # --------------------------------------------------------------------------
