@@ -9,9 +9,24 @@ fixed per-batch arrays).  At the default batch size the peak is 0.94 of the
 estimate.  Expected: peak <= estimate (raise ``_BYTES_PER_RAY`` or add the
 per-batch terms).
 
+BUG visibility-2 -- ``mark_field`` and ``mark_coords`` write out of bounds
+when the marking grid is smaller than the field's cell ids: the compiled
+kernels (``_mark_sample``) do ``marks[c] = True`` without a check, which
+corrupts the heap.  Input: the 35-cell analytic scene of
+test_visibility_hard, ``mark_field([field], camera, n_cells=1,
+filter="uvst")`` (or ``mark_coords`` with a 2-element ``marks``) -> returns
+normally, then the process aborts ("double free or corruption (out)",
+SIGABRT).  A field loaded for another cell layout, or a caller passing the
+wrong ``n_cells``, crashes the process.  Expected: VisibilityError
+"n_cells: the field refers to cell ids up to 34, got a grid of 1" (one
+``field.cells.max()`` per field, cached), never a crash.
+
 Run with ``pytest tests/hard_cases/pending_visibility.py``.
 """
 
+import os
+import subprocess
+import sys
 import tracemalloc
 
 from vizlf import visibility as V
@@ -33,3 +48,27 @@ def test_estimate_is_an_upper_bound(small_scene_path):
     finally:
         tracemalloc.stop()
     assert peak <= est.total_bytes
+
+
+CRASH = r"""
+import numpy as np
+from tests.hard_cases.test_visibility_hard import setup
+from vizlf import visibility as V
+from vizlf.camera import Camera
+_, cells, tp, _, field = setup(1.0)
+cam = Camera.create((0.2, 0.1, 4.0), (0, 0, 0), size=(64, 64))
+try:
+    V.mark_field([field], cam, 1, filter="uvst")
+except V.VisibilityError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_too_small_marking_grid_is_refused_not_a_crash():
+    from .conftest import ROOT
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-c", CRASH], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-300:]
+    assert "refused:" in proc.stdout
