@@ -136,3 +136,21 @@ def test_one_pixel_silhouette_and_holes():
     holes, pct = MT.hole_pixels(np.full((1, 1), -1), np.zeros(1, bool))
     assert not holes.any() and pct == 0.0
     assert MT.coverage_mismatch(np.ones((1, 1), bool), np.zeros((1, 1), bool)) == (1, 1.0)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.int8, np.int64])
+def test_integer_images_do_not_wrap_around(dtype):
+    """Differences of integer images are taken in float (no modular
+    arithmetic): black against white is 0 dB and ΔE 100."""
+    info = np.iinfo(dtype)
+    a = np.full((2, 2, 3), max(info.min, 0), dtype)
+    b = np.full((2, 2, 3), min(info.max, 255), dtype)
+    peak = float(b.flat[0]) - float(a.flat[0])
+    assert MT.psnr(a, b, peak=peak) == pytest.approx(0.0, abs=1e-9)
+    assert MT.psnr(b, a, peak=peak) == pytest.approx(0.0, abs=1e-9)
+    if dtype == np.uint8:
+        assert MT.delta_e_2000(a, b, encoding="srgb8").mean == pytest.approx(100.0, abs=1e-3)
+    v = np.array([[[info.min, 0, 0]]], dtype)
+    w = np.array([[[info.max, 0, 0]]], dtype)
+    assert MT.relative_point_error(v, w, 1.0).mean == min(float(info.max) - float(info.min),
+                                                          MT.RELATIVE_ERROR_CAP)
