@@ -80,3 +80,29 @@ def test_far_uv_plane_keeps_intersections_exact(uv_distance):
     exact = (o + t[:, None] * d).reshape(res.point.shape)
     assert np.abs(res.point[m] - exact[m]).max() <= 1e-5
     assert np.abs(res.normal[m] - [0.0, 0.0, 1.0]).max() <= 1e-4
+
+
+# BUG lightfield-4 -- ``neighbours`` (public: "weights summing to 1",
+# borders clamped) breaks for coordinates far outside the field or not
+# finite: with shape (2, 2, 2, 2) and filter uvst, u = 1e19 or 1e300 gives
+# weights summing to 0 (the float floor overflows the int index before the
+# clamp), and u = inf or nan gives NaN weights, which ``blend`` turns into
+# NaN values.  Callers inside vizlf pass in-range coordinates today, but the
+# function is public.  Expected: any finite coordinate is clamped (weights
+# sum to 1); non-finite coordinates are rejected with a VizlfError.
+
+@pytest.mark.parametrize("u", [1e19, 1e300, -1e300])
+def test_far_coordinates_are_clamped(u):
+    from vizlf.lightfield import neighbours
+
+    _, w = neighbours(np.array([[u, 0.5, 0.5, 0.5]]), (2, 2, 2, 2), "uvst")
+    np.testing.assert_allclose(w.sum(axis=1), 1.0)
+
+
+@pytest.mark.parametrize("u", [np.inf, np.nan])
+def test_non_finite_coordinates_are_rejected(u):
+    from vizlf._validation import VizlfError
+    from vizlf.lightfield import neighbours
+
+    with pytest.raises(VizlfError):
+        neighbours(np.array([[u, 0.5, 0.5, 0.5]]), (2, 2, 2, 2), "uvst")
