@@ -66,10 +66,10 @@ camera = Camera.create(path_cam.position, path_cam.focal_point, path_cam.view_up
 # resampling.
 
 illum = Illumination.from_scene(scene)
-lights, ambient = reference_lights("A0", illum, [])
+lights, highlights = reference_lights("A0", illum, [])
 caster = RayCaster(scene.meshes)
 view = view_of(lf.twoplane, camera)
-ref = reference_render(caster, camera, illum, lights, view=view, ambient=ambient)
+ref = reference_render(caster, camera, illum, lights, view=view, highlights=highlights)
 
 results = {f: relight("A0", lf, view, filter=f) for f in FILTERS}
 errors = {f: delta_e_2000(r.image, ref.image, view.inside.reshape(view.shape))

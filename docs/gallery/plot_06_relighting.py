@@ -72,8 +72,8 @@ caster = RayCaster(scene.meshes)
 rendered, refs, errs = {}, {}, {}
 for m in METHODS:
     rendered[m] = relight(m, lf, view, new, illum, filter="uvst")
-    lights, ambient = reference_lights(m, illum, new)
-    refs[m] = reference_render(caster, camera, illum, lights, view=view, ambient=ambient)
+    lights, highlights = reference_lights(m, illum, new)
+    refs[m] = reference_render(caster, camera, illum, lights, view=view, highlights=highlights)
     errs[m] = delta_e_2000(rendered[m].image, refs[m].image, view.inside.reshape(view.shape))
 
 fig, axes = plt.subplots(2, 3, figsize=(10, 7))
