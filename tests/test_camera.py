@@ -71,3 +71,18 @@ def test_camera_dict_round_trip_and_errors():
         Camera.from_dict({"position": [0, 0, 1], "focal_point": [0, 0, 0], "zoom": 2})
     with pytest.raises(GeometryError, match="camera: missing key 'focal_point'"):
         Camera.from_dict({"position": [0, 0, 1]})
+
+
+@pytest.mark.parametrize("ratio", [2.7, True, "2", 0, -3])
+def test_ratio_must_be_a_positive_integer(ratio):
+    with pytest.raises(GeometryError, match="ratio: expected a positive integer, got"):
+        Camera.create([0, 0, 5], [0, 0, 0], size=(8, 8)).rays(ratio)
+
+
+def test_far_and_non_finite_pixel_positions():
+    cam = Camera.create([0, 0, 5], [0, 0, 0], size=(8, 8))
+    _, d = cam.pixel_rays(np.array([1e200, -1e160, 1e308]), np.array([3.0, 1e300, -1e308]))
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+    np.testing.assert_allclose(d[0], -cam.up, atol=1e-12)
+    with pytest.raises(GeometryError, match="rows, cols: pixel positions must be finite"):
+        cam.pixel_rays(np.array([np.nan]), np.array([3.0]))

@@ -118,3 +118,15 @@ def test_cellgrid_validation():
         SceneCells([(v, f), (v, f)], [(2, 2, 2)])
     with pytest.raises(GeometryError, match="mode: expected 'object' or 'scene'"):
         SceneCells([(v, f)], [(2, 2, 2)], mode="octree")
+
+
+def test_huge_grid_refused_before_allocating():
+    from vizlf._validation import MemoryLimitError
+
+    v, f = icosphere()
+    with pytest.raises(MemoryLimitError,
+                       match=r"objects\[0\].grid: 27,000,000,000 cells; the cell grids need "
+                             r"about 452.6 GiB, above the limit of 2.0 GiB"):
+        SceneCells([(v, f)], [(3000, 3000, 3000)], names=["objects[0].grid"])
+    with pytest.raises(MemoryLimitError, match=r"^resolutions: 1,000,000 cells"):
+        SceneCells([(v, f)], [(100, 100, 100)], mode="scene", memory_limit=1e6)

@@ -76,3 +76,27 @@ raise SystemExit(main(["build", "default", "--out", {str(out)!r}]))
     assert "interrupted" in proc.stderr
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_unwritable_target_is_a_one_line_user_error(tmp_path):
+    from vizlf._validation import OutputError
+
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(OutputError, match=r"^cannot write .*file/out.json: File exists$"):
+        atomic_write_json(blocker / "out.json", {})
+    with pytest.raises(OutputError, match="cannot write /proc/x.zarr"):
+        with atomic_path("/proc/x.zarr", directory=True):
+            pass
+
+
+def test_cli_reports_file_system_errors_in_one_line(capsys, tmp_path):
+    from vizlf.cli import main
+
+    assert main(["build", "default", "--out", "/proc/x.zarr"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["vizlf: error: cannot write /proc/x.zarr: No such file or directory"]
+    assert main(["render", "default", "--camera", str(tmp_path / "missing.json"),
+                 "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.json" in err[0] and "Traceback" not in err[0]

@@ -12,16 +12,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
+from vizlf._validation import OutputError
 
-@contextlib.contextmanager
-def atomic_path(path, *, directory: bool = False):
-    """Yield a temporary path beside ``path``; rename it over ``path`` on success.
 
-    With ``directory=True`` the temporary path is a fresh directory (for
-    directory stores such as zarr); an existing target directory is replaced.
-    On any exception the temporary file or directory is removed.
-    """
-    path = Path(path)
+def _make_temporary(path: Path, directory: bool) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     if directory:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
@@ -34,6 +28,22 @@ def atomic_path(path, *, directory: bool = False):
         # mkstemp makes the file private (0600); a result file should get the
         # usual permissions, as open() would give it.
         os.chmod(tmp, 0o666 & ~_umask())
+    return tmp
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, directory: bool = False):
+    """Yield a temporary path beside ``path``; rename it over ``path`` on success.
+
+    With ``directory=True`` the temporary path is a fresh directory (for
+    directory stores such as zarr); an existing target directory is replaced.
+    On any exception the temporary file or directory is removed.
+    """
+    path = Path(path)
+    try:
+        tmp = _make_temporary(path, directory)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         yield tmp
         if directory:

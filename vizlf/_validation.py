@@ -33,6 +33,10 @@ class MemoryLimitError(VizlfError):
     """A build would need more memory than the configured limit."""
 
 
+class OutputError(VizlfError):
+    """An output file cannot be written (no such folder, no permission...)."""
+
+
 class FieldFileError(VizlfError):
     """A stored field is missing, truncated, corrupted, stale or foreign."""
 

@@ -85,11 +85,20 @@ class Camera:
         origins : (n, 3) float64, all the camera position.
         directions : (n, 3) float64 unit vectors.
         """
+        rows = np.asarray(rows, dtype=np.float64)
+        cols = np.asarray(cols, dtype=np.float64)
+        if not (np.all(np.isfinite(rows)) and np.all(np.isfinite(cols))):
+            raise GeometryError("rows, cols: pixel positions must be finite")
+        # Beyond 1e150 pixels a ray is parallel to the image plane to within
+        # float64 precision; clipping there keeps every product finite.
+        rows, cols = np.clip(rows, -1e150, 1e150), np.clip(cols, -1e150, 1e150)
         hx, hy = self._half_extent()
-        x = (2.0 * np.asarray(cols, dtype=np.float64) / self.width - 1.0) * hx
-        y = (1.0 - 2.0 * np.asarray(rows, dtype=np.float64) / self.height) * hy
+        x = (2.0 * cols / self.width - 1.0) * hx
+        y = (1.0 - 2.0 * rows / self.height) * hy
         d = (self.forward[None, :] + x[:, None] * self.right[None, :]
              + y[:, None] * self.up[None, :])
+        # Rescale before the norm, whose squares would overflow.
+        d /= np.abs(d).max(axis=1, keepdims=True)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         return np.broadcast_to(self.position, d.shape).copy(), d
 
@@ -103,9 +112,10 @@ class Camera:
         origins, directions : (rows * cols, 3) float64, row-major blocks.
         shape : ``(rows, cols)`` of the block grid.
         """
+        if (isinstance(ratio, bool) or not isinstance(ratio, (int, np.integer))
+                or ratio < 1):
+            raise GeometryError(f"ratio: expected a positive integer, got {ratio!r}")
         ratio = int(ratio)
-        if ratio < 1:
-            raise GeometryError(f"ratio: expected a positive integer, got {ratio}")
         rows, cols = self.block_shape(ratio)
         rc = self._block_centres(rows, self.height, ratio)
         cc = self._block_centres(cols, self.width, ratio)

@@ -19,13 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vizlf._validation import GeometryError, check_int_tuple
+from vizlf._validation import GeometryError, MemoryLimitError, check_int_tuple
 
 # Boxes are inflated by this fraction of a cell so that a triangle touching a
 # face (in exact arithmetic) is listed in both cells despite rounding.
 _INFLATE = 1e-9
 # Pairs tested per vectorized batch (bounds temporary memory).
 _BATCH = 1 << 20
+# Bytes per cell: CSR offsets and the per-cell count (int64 each), the
+# non-empty and marking masks.
+BYTES_PER_CELL = 8 + 8 + 1 + 1
+DEFAULT_MEMORY_LIMIT = 2 << 30
 
 
 def triangle_box_overlap(tri: np.ndarray, centre: np.ndarray, half: np.ndarray
@@ -166,6 +170,18 @@ def build_grid(tri_vertices: np.ndarray, tri_ids: np.ndarray, resolution,
     return CellGrid(lo, size, tuple(int(r) for r in res), offsets, tris.astype(np.int64))
 
 
+def _check_memory(names, resolutions, limit) -> None:
+    """Refuse grids whose cell arrays exceed ``limit`` bytes, naming the
+    largest one."""
+    cells = [int(np.prod(r, dtype=object)) for r in resolutions]
+    need = sum(cells) * BYTES_PER_CELL
+    if need > limit:
+        k = int(np.argmax(cells))
+        raise MemoryLimitError(
+            f"{names[k]}: {cells[k]:,} cells; the cell grids need about "
+            f"{need / 2**30:,.1f} GiB, above the limit of {limit / 2**30:,.1f} GiB")
+
+
 class SceneCells:
     """The cell grids of a scene and the global cell numbering.
 
@@ -176,9 +192,14 @@ class SceneCells:
         (scene mode).
     mode : ``"object"`` (one grid per object, the thesis's choice) or
         ``"scene"`` (one grid over everything).
+    names : how to name each resolution in errors (e.g. the scene keys
+        ``objects[k].grid``); default ``resolutions[k]``.
+    memory_limit : bytes; grids whose cell arrays would need more are refused
+        (MemoryLimitError with the estimate) before anything is allocated.
     """
 
-    def __init__(self, meshes, resolutions, mode: str = "object"):
+    def __init__(self, meshes, resolutions, mode: str = "object", *, names=None,
+                 memory_limit: float = DEFAULT_MEMORY_LIMIT):
         if mode not in ("object", "scene"):
             raise GeometryError(f"mode: expected 'object' or 'scene', got {mode!r}")
         vf = [(np.asarray(m[0] if isinstance(m, tuple) else m.vertices, float),
@@ -195,14 +216,17 @@ class SceneCells:
             if len(resolutions) != len(vf):
                 raise GeometryError(f"resolutions: expected {len(vf)} grids, one per "
                                     f"object, got {len(resolutions)}")
-            res = [check_int_tuple(f"resolutions[{k}]", list(r), 3)
-                   for k, r in enumerate(resolutions)]
+            names = names or [f"resolutions[{k}]" for k in range(len(vf))]
+            res = [check_int_tuple(names[k], list(r), 3) for k, r in enumerate(resolutions)]
+            _check_memory(names, res, memory_limit)
             self.grids = [build_grid(t, self.tri_base[k] + np.arange(len(t)), r)
                           for k, (t, r) in enumerate(zip(tris, res))]
         else:
             r = resolutions[0] if len(resolutions) and not np.isscalar(resolutions[0]) \
                 else resolutions
-            r = check_int_tuple("resolutions", list(r), 3)
+            names = names or ["resolutions"]
+            r = check_int_tuple(names[0], list(r), 3)
+            _check_memory(names, [r], memory_limit)
             allt = np.concatenate(tris)
             self.grids = [build_grid(allt, np.arange(len(allt)), r)]
         self.base = np.concatenate([[0], np.cumsum([g.n_cells for g in self.grids])])

@@ -64,6 +64,12 @@ def main(argv=None) -> int:
     except VizlfError as exc:
         print(f"vizlf: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        # The file system refused something the user named (a camera file, an
+        # output folder): a user error, not a crash.
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"vizlf: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("vizlf: interrupted", file=sys.stderr)
         return 130
