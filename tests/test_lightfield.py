@@ -212,13 +212,17 @@ def test_hdr_radiance_is_float16_and_clipped_below_its_limit():
         np.testing.assert_allclose(rad[..., 0].astype(float), want, rtol=1e-3)
 
 
-def test_view_equals_line_coords_on_camera_rays():
+def test_view_equals_ray_coords_on_camera_rays():
+    from vizlf.visibility import ray_coords
+
     tp = parameterization()
     for cam in (Camera.create((0.3, -0.2, 8.0), (0, 0, 0), size=(64, 48)),
-                Camera.create((2.0, 1.0, 6.0), (0, 0, 0.5), view_angle=60, size=(40, 40))):
+                Camera.create((2.0, 1.0, 6.0), (0, 0, 0.5), view_angle=60, size=(40, 40)),
+                # between the planes, looking at st: uv is behind the camera
+                Camera.create((0.1, 0.2, 2.0), (0, 0, 0), view_angle=60, size=(24, 24))):
         view = view_of(tp, cam)
         o, d, _ = cam.rays(1)
-        coords, valid = tp.line_coords(o, d)
+        coords, valid = ray_coords(tp, o, d)
         np.testing.assert_array_equal(view.inside, valid)
         np.testing.assert_allclose(view.coords, coords[valid], atol=1e-9)
         np.testing.assert_allclose(view.direction, d[valid], atol=1e-12)
@@ -277,3 +281,23 @@ def test_plan_from_the_bundled_sphere_scene():
     assert p.shape == (15, 15, 30, 30)
     assert p.channels == ("radiance", "kd", "depth", "normal", "object")
     assert plan_from_scene(scene, "A2.2").channels == ("kd", "depth", "object")
+
+
+@pytest.mark.parametrize("eye, target", [((0, 0, 3.0), (0, 0, 6.0)),  # from between, at uv
+                                         ((0, 0, 9.0), (0, 0, 12.0)),  # beyond uv, away
+                                         ((0, 0, -2.0), (0, 0, -5.0))])  # beyond st, away
+def test_camera_looking_away_from_the_field_sees_nothing(eye, target):
+    # lightfield-1: every line through the camera crosses both rectangles,
+    # but the rays do not reach st in front of the camera after uv.
+    from vizlf.relighting import Illumination, relight
+
+    tp = parameterization()
+    lf = build_lightfield(plan(["A0", "A2.2"], tp), [quad(-3, 3, -3, 3, 0.0)])
+    away = Camera.create(eye, target, (0, 1, 0), 30.0, (8, 8))
+    o, d, _ = away.rays(1)
+    assert tp.line_coords(o, d)[1].any()
+    assert not view_of(tp, away).inside.any()
+    il = Illumination((MAT,), np.zeros(3), (SUN,), np.zeros(3))
+    for method in ("A0", "A2.2"):
+        res = relight(method, lf, away, [SUN], il, filter="uvst")
+        assert not res.mask.any() and np.all(res.image == 0.0)

@@ -916,7 +916,7 @@ class View:
 
 @numba.njit(cache=True, inline="always")
 def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, eps):
-    """Camera.pixel_rays + TwoPlane.line_coords of pixel (i, j), scalar."""
+    """Camera.pixel_rays + visibility.ray_coords of pixel (i, j), scalar."""
     y = (1.0 - 2.0 * (i + 0.5) / H) * hy
     x = (2.0 * (j + 0.5) / W - 1.0) * hx
     dx = fwd[0] + x * right[0] + y * up[0]
@@ -928,18 +928,23 @@ def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, eps):
     dz /= nd
     # uv plane (k = 0), then st (k = 1); unrolled so that nothing is
     # allocated per pixel.
-    ok0, a0, b0 = _plane_coords(planes[0], pos, dx, dy, dz, eps)
+    ok0, a0, b0, t0 = _plane_coords(planes[0], pos, dx, dy, dz, eps)
     if not ok0:
         return False, 0.0, 0.0, 0.0, 0.0, dx, dy, dz
-    ok1, a1, b1 = _plane_coords(planes[1], pos, dx, dy, dz, eps)
-    return ok1, a0, b0, a1, b1, dx, dy, dz
+    ok1, a1, b1, t1 = _plane_coords(planes[1], pos, dx, dy, dz, eps)
+    # A pixel ray is a ray, not a line: it must reach st in front of the
+    # camera, after uv (the field's lines run from uv to st), as
+    # visibility.ray_coords; otherwise a camera looking away from the field
+    # would see the field of the opposite direction.
+    ok = ok1 and t1 > 0.0 and t1 > t0
+    return ok, a0, b0, a1, b1, dx, dy, dz
 
 
 @numba.njit(cache=True, inline="always")
 def _plane_coords(pl, pos, dx, dy, dz, eps):
     den = dx * pl[3] + dy * pl[4] + dz * pl[5]
     if not abs(den) > eps:
-        return False, 0.0, 0.0
+        return False, 0.0, 0.0, 0.0
     t = ((pl[0] - pos[0]) * pl[3] + (pl[1] - pos[1]) * pl[4]
          + (pl[2] - pos[2]) * pl[5]) / den
     rx = pos[0] + t * dx - pl[6]
@@ -947,7 +952,7 @@ def _plane_coords(pl, pos, dx, dy, dz, eps):
     rz = pos[2] + t * dz - pl[8]
     a = rx * pl[9] + ry * pl[10] + rz * pl[11]
     b = rx * pl[12] + ry * pl[13] + rz * pl[14]
-    return (0.0 <= a < pl[15] and 0.0 <= b < pl[16]), a, b
+    return (0.0 <= a < pl[15] and 0.0 <= b < pl[16]), a, b, t
 
 
 @numba.njit(parallel=True, cache=True)
@@ -1057,9 +1062,10 @@ def view_of(twoplane: TwoPlane, camera) -> View:
     """Resampling rays of ``camera`` inside the projected overlap of the
     two rectangles.
 
-    The same rays and coordinates as ``TwoPlane.line_coords`` on
+    The same rays and coordinates as :func:`vizlf.visibility.ray_coords` on
     ``Camera.rays(1)`` (a test checks it), computed in one compiled pass:
-    the numpy version costs more than a whole A0 frame at 512x512.
+    the numpy version costs more than a whole A0 frame at 512x512.  Rays,
+    not lines: a camera looking away from the field sees nothing.
     """
     t0 = time.perf_counter()
     c0 = time.process_time()
