@@ -193,6 +193,33 @@ def test_depth_threshold_keeps_points_on_their_surface():
     assert errs[0.5].per_pixel.max() < 1e-5
 
 
+@pytest.mark.parametrize("thr", [-5.0, float("nan"), -np.inf, True, "wide"])
+def test_invalid_depth_threshold_is_rejected(plane, thr):
+    # relighting-2: the kernels read a negative threshold as "none" and never
+    # reject against NaN, so an unchecked value silently disables rejection.
+    from vizlf.relighting import intersect, sample_normals_approx
+
+    lf, _ = plane
+    with pytest.raises(VizlfError, match="depth_threshold: expected a"):
+        RelightOptions(depth_threshold=thr)
+    with pytest.raises(VizlfError, match="depth_threshold: expected a"):
+        intersect(lf, view_of(lf.twoplane, CAM), "uvst", thr)
+    with pytest.raises(VizlfError, match="depth_threshold: expected a"):
+        sample_normals_approx(lf, thr)
+
+
+def test_infinite_depth_threshold_rejects_nothing():
+    near = quad(-4, 0.0, -4, 4, 0.0, "near")
+    far = quad(-9, 9, -9, 9, -2.0, "far")
+    lf = field([near, far], parameterization(st_res=(12, 12)), methods=["A2.2"])
+    cam = Camera.create((0.0, 0.0, 9.0), (0, 0, 0), size=(40, 40), view_angle=12)
+    images = [relight("A2.2", lf, cam, NEW, illum(2), filter="uvst",
+                      options=RelightOptions(depth_threshold=thr)).image
+              for thr in (None, np.inf, 0.5)]
+    np.testing.assert_array_equal(images[0], images[1])
+    assert not np.array_equal(images[0], images[2])
+
+
 def test_every_method_filter_and_option_is_finite_at_silhouettes(ball):
     lf, caster = ball
     cam = Camera.create((1.0, -0.5, 4.0), (0, 0, 0), size=(32, 32), view_angle=35)

@@ -50,13 +50,14 @@ diagonal st neighbours, :func:`sample_normals_approx`), ``highlights_only``
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf._validation import VizlfError, check_positive
 from vizlf.lightfield import (CHUNK, METHODS, NEUTRAL, LightField, View, blend, check_filter,
                               pixel_neighbours, render_samples, resample, scatter,
                               view_of)
@@ -66,6 +67,26 @@ _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
 _SPECIFIED = ("A1.2", "A2.2")         # stored kd, all lights new (eq. 4.1)
 _REMOVING = ("A1.3", "A2.3")          # subtract capture lights, add new ones
 _STORED_NORMAL = ("A1.1", "A1.2", "A1.3")
+
+
+def check_depth_threshold(value) -> float | None:
+    """``value`` as a float, ``None`` (or inf) meaning no rejection.
+
+    The kernels read a negative threshold as "none" and ``abs(d) > nan`` is
+    false, so an unchecked negative or NaN threshold would silently disable
+    the rejection.
+
+    Raises
+    ------
+    VizlfError
+        Not a number, negative or NaN.
+    """
+    if value is None:
+        return None
+    if isinstance(value, numbers.Real) and not isinstance(value, bool) \
+            and value == math.inf:
+        return math.inf
+    return check_positive("depth_threshold", value, allow_zero=True, error=VizlfError)
 
 
 @dataclass(frozen=True)
@@ -85,6 +106,10 @@ class RelightOptions:
     depth_threshold: float | None = None
     after_lighting: bool = False
     highlights_only: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "depth_threshold",
+                           check_depth_threshold(self.depth_threshold))
 
     def label(self) -> str:
         parts = []
@@ -461,6 +486,8 @@ def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
     -------
     (N, 3) float32, not oriented (shading turns it to the viewer).
     """
+    depth_threshold = check_depth_threshold(depth_threshold)
+
     def make():
         nu, nv, ns, nt = lf.shape
         P = lf.hit_points().reshape(nu, nv, ns, nt, 3)
@@ -509,7 +536,8 @@ def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
     delta = np.empty(m)
     occ = np.empty(m)
     ref = np.empty(m, np.int64)
-    thr = -1.0 if depth_threshold is None else float(depth_threshold)
+    depth_threshold = check_depth_threshold(depth_threshold)
+    thr = -1.0 if depth_threshold is None else depth_threshold
     if m:
         _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), lf.alpha(), thr,
                           wacc, delta, occ, ref)
@@ -542,7 +570,8 @@ def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
     """Stage 3 for A2.x: normals from the diagonals' cross product."""
     mode = check_filter(filter)
     out = np.empty((len(coords), 3))
-    thr = -1.0 if depth_threshold is None else float(depth_threshold)
+    depth_threshold = check_depth_threshold(depth_threshold)
+    thr = -1.0 if depth_threshold is None else depth_threshold
     if len(coords):
         _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, mode in (1, 3),
                               lf.hit_points(), lf.empty(), lf.plane_distance(),
