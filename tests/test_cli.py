@@ -1,14 +1,16 @@
 """The command line: discovery, help, error handling, vizlf info, helpers."""
 
 import argparse
+import math
 import re
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 import vizlf.cli as cli
-from vizlf._validation import SceneError, VizlfError
+from vizlf._validation import MemoryLimitError, SceneError, VizlfError
 from vizlf.cli import _common, cmd_info
 
 
@@ -125,6 +127,73 @@ def test_parse_size():
             _common.parse_size(bad)
     with pytest.raises(argparse.ArgumentTypeError, match="size: expected WIDTHxHEIGHT"):
         _common.size_arg("5")
+
+
+def test_image_size_limit():
+    side, pixels = _common.MAX_IMAGE_SIDE, _common.MAX_IMAGE_PIXELS
+    assert _common.parse_size(f"{side}x{pixels // side}") == (side, pixels // side)
+    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: an image this large "
+                                               r"would need about 1,280\.0 GB; the limit is "
+                                               r"16384 pixels per side and 67,108,864 pixels"):
+        _common.parse_size("100000x100000")
+    with pytest.raises(MemoryLimitError, match=f"size {side + 1}x1: "):
+        _common.parse_size(f"{side + 1}x1")
+    with pytest.raises(MemoryLimitError, match=f"--size {side}x{side}: "):
+        _common.check_image_size((side, side), "--size")
+    # argparse would make it a usage error: size_arg leaves the limit to the
+    # command, which reports it on one line.
+    assert _common.size_arg("100000x100000") == (100000, 100000)
+
+
+def test_huge_size_is_one_line_before_loading(capsys, tmp_path):
+    assert cli.main(["render", "default", "--size", "100000x100000",
+                     "--out", str(tmp_path / "o.png")]) == 2
+    assert capsys.readouterr().err.startswith(
+        "vizlf: error: --size 100000x100000: an image this large would need about")
+    assert cli.main(["render", "default", "--set", "camera_path.size=[20000, 8]",
+                     "--out", str(tmp_path / "o.png")]) == 2
+    assert capsys.readouterr().err.startswith("vizlf: error: image size 20000x8: ")
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_optional_positive_options():
+    assert _common.positive_int("--ratio", None) is None
+    assert _common.positive_int("--ratio", np.int64(3)) == 3
+    for bad in (0, -1, True, 2.0):
+        with pytest.raises(VizlfError, match=f"^--ratio: expected a positive integer, "
+                                             f"got {bad!r}$"):
+            _common.positive_int("--ratio", bad)
+    assert _common.positive_float("--depth-threshold", None) is None
+    assert _common.positive_float("--depth-threshold", 0.25) == 0.25
+    for bad in (math.nan, math.inf, 0.0, -1.0):
+        with pytest.raises(VizlfError, match="^--depth-threshold: expected a finite positive "
+                                             "number"):
+            _common.positive_float("--depth-threshold", bad)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--mode", "culled", "--ratio", "0"], "--ratio: expected a positive integer, got 0"),
+    (["--mode", "culled", "--nmax", "0"], "--nmax: expected a positive integer, got 0"),
+    (["--mode", "trace", "--ratio", "-2"], "--ratio: expected a positive integer, got -2"),
+    (["--mode", "relight", "--n-lights", "-1"],
+     "--n-lights: expected a positive integer, got -1"),
+    (["--mode", "relight", "--depth-threshold", "nan"],
+     "--depth-threshold: expected a finite positive number, got nan"),
+])
+def test_bad_render_options_are_refused_before_any_work(capsys, tmp_path, monkeypatch,
+                                                        extra, message):
+    # Zero and negative values used to be taken as "not given" (``or``) or
+    # sliced the light list (``lights[:-1]``); NaN disabled the threshold.
+    from vizlf.cli import _relight
+    from vizlf import visibility as V
+
+    def no_build(*a, **k):
+        raise AssertionError("a field was built before the options were checked")
+    monkeypatch.setattr(_relight, "load_lightfield", no_build)
+    monkeypatch.setattr(V, "scene_visibility", no_build)
+    assert cli.main(["render", "default", "--size", "8x8", "--out", str(tmp_path / "o.png"),
+                     *extra]) == 2
+    assert capsys.readouterr().err == f"vizlf: error: {message}\n"
 
 
 def test_progress_callback_drives_a_bar(capsys):

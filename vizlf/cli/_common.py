@@ -8,8 +8,10 @@ import contextlib
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 import vizlf
-from vizlf._validation import SceneError, VizlfError
+from vizlf._validation import MemoryLimitError, SceneError, VizlfError, check_positive
 
 SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
 
@@ -72,14 +74,44 @@ def parse_overrides(items) -> dict:
 
 def load_scene_args(args):
     """The :class:`vizlf.scene.Scene` named by ``args.scene`` with
-    ``args.overrides`` applied."""
+    ``args.overrides`` applied.
+
+    Also refuses a ``--size`` (``args.size``) above the image limit, before
+    anything is loaded: :func:`size_arg` cannot, since argparse turns every
+    error of a type function into a usage error.
+    """
     from vizlf.scene import load_scene
 
+    if getattr(args, "size", None) is not None:
+        check_image_size(args.size, "--size")
     return load_scene(resolve_scene(args.scene), parse_overrides(args.overrides))
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """``"512x384"`` -> ``(512, 384)`` (width, height)."""
+# Beyond these, the render window alone takes gigabytes and VTK aborts the
+# process (std::bad_alloc) instead of raising.
+MAX_IMAGE_SIDE = 16384
+MAX_IMAGE_PIXELS = 1 << 26
+# Per pixel: the rays (float64 origins and directions), their hits (point,
+# distance, ids), the item buffer, the render window (colour and depth) and
+# the image read back.
+IMAGE_BYTES_PER_PIXEL = 128
+
+
+def check_image_size(size, name: str = "size") -> tuple[int, int]:
+    """Return ``size`` (width, height) or raise MemoryLimitError if it exceeds
+    :data:`MAX_IMAGE_SIDE` per side or :data:`MAX_IMAGE_PIXELS` in all, with
+    the memory estimate in the message."""
+    w, h = (int(v) for v in size)
+    if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
+        gb = w * h * IMAGE_BYTES_PER_PIXEL / 1e9
+        raise MemoryLimitError(
+            f"{name} {w}x{h}: an image this large would need about {gb:,.1f} GB; "
+            f"the limit is {MAX_IMAGE_SIDE} pixels per side and "
+            f"{MAX_IMAGE_PIXELS:,} pixels in all")
+    return w, h
+
+
+def _split_size(text: str) -> tuple[int, int]:
     w, sep, h = str(text).lower().partition("x")
     try:
         size = (int(w), int(h))
@@ -90,13 +122,36 @@ def parse_size(text: str) -> tuple[int, int]:
     return size
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    """``"512x384"`` -> ``(512, 384)`` (width, height), within the image limit
+    (:func:`check_image_size`)."""
+    return check_image_size(_split_size(text))
+
+
 def size_arg(text: str) -> tuple[int, int]:
     """:func:`parse_size` for ``argparse`` (``type=size_arg``): the message
-    survives as the usage error."""
+    survives as the usage error.  The image limit is left to
+    :func:`load_scene_args` (or :func:`check_image_size`), so that it is the
+    one-line MemoryLimitError of every other memory limit."""
     try:
-        return parse_size(text)
+        return _split_size(text)
     except VizlfError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def positive_int(name: str, value) -> int | None:
+    """An optional command-line integer (``None``: not given) that must be >= 1."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise VizlfError(f"{name}: expected a positive integer, got {value!r}")
+    return int(value)
+
+
+def positive_float(name: str, value) -> float | None:
+    """An optional command-line number (``None``: not given) that must be
+    finite and > 0 (argparse's ``float`` accepts ``nan`` and ``inf``)."""
+    return None if value is None else check_positive(name, value, error=VizlfError)
 
 
 @contextlib.contextmanager

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from vizlf.cli._common import positive_float, positive_int
+
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
     p.add_argument("--method", default=method_default, metavar="M",
@@ -48,11 +50,12 @@ def lights_for(scene, n=None):
     from vizlf.relighting import extra_lights
 
     new = scene.new_lights()
+    n = positive_int("--n-lights", n)
     if n is None:
         return new
     lo, hi = scene_bounds(scene)
     toward = scene.parameterizations[0].uv.normal
-    return extra_lights(new, int(n), 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo)),
+    return extra_lights(new, n, 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo)),
                         toward)
 
 
@@ -60,7 +63,8 @@ def options_of(args, scene):
     from vizlf.lightfield import scene_size
     from vizlf.relighting import RelightOptions
 
-    thr = None if args.depth_threshold is None else args.depth_threshold * scene_size(scene)
+    rel = positive_float("--depth-threshold", args.depth_threshold)
+    thr = None if rel is None else rel * scene_size(scene)
     return RelightOptions(thr, bool(args.after_lighting), bool(args.highlights_only))
 
 
@@ -88,6 +92,8 @@ def _render(job, *, relight: bool):
     method = args.method if relight else "A0"
     filt = args.filter or "none"
     methods = None if not relight else sorted({method, *plan_methods(scene)})
+    if relight:  # bad options are refused before the light field is built
+        lights, opts = lights_for(scene, args.n_lights), options_of(args, scene)
     lf, plan, report, built = load_lightfield(scene, methods, path=args.lf_field,
                                               rebuild=args.rebuild)
     bounds = scene_bounds(scene)
@@ -101,8 +107,6 @@ def _render(job, *, relight: bool):
         stats["ms_total"] = 1e3 * (time.perf_counter() - t0)
         return RenderOutput(img, stats)
     illum = Illumination.from_scene(scene)
-    lights = lights_for(scene, args.n_lights)
-    opts = options_of(args, scene)
     run_method(method, lf, view, lights, illum, filter=filt, options=opts)  # warm-up
     res = run_method(method, lf, camera, lights, illum, filter=filt, options=opts)
     L, H = reference_lights(method, illum, lights, opts)

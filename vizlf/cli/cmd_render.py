@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from vizlf._validation import VizlfError
-from vizlf.cli._common import add_scene_argument, load_scene_args, progress, size_arg
+from vizlf.cli._common import (add_scene_argument, check_image_size, load_scene_args,
+                               positive_int, progress, size_arg)
 
 
 @dataclass
@@ -94,6 +95,10 @@ def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
     return RenderOutput(fr.image, stats, marks, {"holes": holes})
 
 
+def _given_or(value, default) -> int:
+    return int(default) if value is None else value
+
+
 def _full(job: RenderJob) -> RenderOutput:
     return _geometry(job, lambda j: (j.cells.nonempty_mask.copy(), {}), brute=True)
 
@@ -103,8 +108,8 @@ def _culled(job: RenderJob) -> RenderOutput:
 
     cfg = V.scene_settings(job.scene)
     filt = job.args.filter or cfg["filters"][0]
-    ratio = job.args.ratio or int(cfg["ratio"])
-    nmax = job.args.nmax or int(cfg["nmax"])
+    ratio = _given_or(positive_int("--ratio", job.args.ratio), cfg["ratio"])
+    nmax = _given_or(positive_int("--nmax", job.args.nmax), cfg["nmax"])
     with progress("building visibility field", "samples") as cb:
         sf = V.scene_visibility(job.scene, job.caster, job.cells,
                                 nmax=max(nmax, int(cfg["nmax"])), path=job.args.field,
@@ -121,7 +126,8 @@ def _culled(job: RenderJob) -> RenderOutput:
 def _trace(job: RenderJob) -> RenderOutput:
     from vizlf import visibility as V
 
-    ratio = job.args.ratio or int(V.scene_settings(job.scene)["ratio"])
+    ratio = _given_or(positive_int("--ratio", job.args.ratio),
+                      V.scene_settings(job.scene)["ratio"])
 
     def lookup(j):
         return V.trace_marks(j.caster, j.cells, j.camera, ratio=ratio).marks, \
@@ -177,7 +183,14 @@ def register(subparsers) -> None:
 
 
 def camera_of(args, scene):
-    """The camera named by ``--frame`` or ``--camera``, sized by ``--size``."""
+    """The camera named by ``--frame`` or ``--camera``, sized by ``--size``,
+    within the image limit."""
+    camera = _camera_of(args, scene)
+    check_image_size(camera.size, "image size")
+    return camera
+
+
+def _camera_of(args, scene):
     from vizlf.camera import Camera
 
     if args.camera is not None:
