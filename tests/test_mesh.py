@@ -338,10 +338,28 @@ def test_box_and_city():
     (lambda: M.city(seed=-1), "seed: expected an integer >= 0"),
     (lambda: M.city(ground=1), "ground: expected true or false"),
     (lambda: M.city(blocks=[0, 3]), "blocks: expected 2 positive integers"),
+    # Above the triangle budget: refused before allocating (2**40 would ask
+    # for terabytes, 2**63 - 1 for an array numpy cannot even describe).
+    (lambda: M.sphere(resolution=2**40), r"resolution: 1099511627776 would generate "
+                                         r"1,208,925,819,612,430,151,450,624 triangles"),
+    (lambda: M.sphere(resolution=2**63 - 1), r"resolution: .* \(about .* GB\); "
+                                             r"at most 16,777,216"),
+    (lambda: M.torus_knot(resolution=[4096, 4096]), r"resolution: \[4096, 4096\] would "
+                                                    r"generate 33,554,432 triangles"),
+    (lambda: M.city(blocks=[2000, 2000]), r"blocks: \[2000, 2000\] would generate "
+                                          r"48,000,002 triangles"),
 ])
 def test_generator_argument_errors_start_with_the_argument(call, message):
     with pytest.raises(MeshError, match="^" + message):
         call()
+
+
+def test_triangle_budget_is_inclusive():
+    # The largest sphere within the budget: 2 n (n // 2 - 1) <= 2**24 at n = 4096.
+    assert 2 * 4096 * (4096 // 2 - 1) <= M.MAX_GENERATED_TRIANGLES
+    with pytest.raises(MeshError, match="would generate"):
+        M.sphere(resolution=4098)
+    assert M.city(blocks=(3, 3)).n_triangles == 12 * 9 + 2
 
 
 # ---------------------------------------------------------------- transforms

@@ -316,6 +316,16 @@ ERRORS = [
     ({"camera_path.view_angle": "wide"}, r"camera_path\.view_angle: expected a finite number, "
                                          r"got 'wide'"),
     ({"camera_path.frames": 0}, r"camera_path\.frames: expected an integer >= 1"),
+    ({"camera_path.frames": 10**18}, r"^s\.toml: camera_path\.frames: expected at most "
+                                     r"100,000, got 1000000000000000000$"),
+    ({"objects[0].params.size": 10**30}, r"^s\.toml: objects\[0\]\.params: the mesh reaches "
+                                         r"5e\+29, beyond the coordinate limit 1e\+15$"),
+    ({"objects[0].scale": 1e308}, r"^s\.toml: objects\[0\]\.scale: scaled by 1e\+308, the "
+                                  r"mesh would reach 8\.66e\+307, beyond the coordinate limit"),
+    ({"objects[0].translate": [0, -1e308, 0]}, r"^s\.toml: objects\[0\]\.translate: the mesh "
+                                               r"would reach 1e\+308, beyond the coordinate"),
+    ({"objects[0].generator": "sphere", "objects[0].params": {"resolution": 2**40}},
+     r"^s\.toml: objects\[0\]\.params\.resolution: 1099511627776 would generate "),
     ({"camera_path.orbit.elevation": [10, 95]}, r"camera_path\.orbit\.elevation\[1\]: "
                                                 r"expected a number in \[-89\.9, 89\.9\]"),
     ({"camera_path.orbit.azimuth": [30, 10]}, r"camera_path\.orbit\.azimuth: expected "

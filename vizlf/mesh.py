@@ -519,6 +519,22 @@ def _check_range(name, value, *, allow_zero=False):
     return lo, hi
 
 
+# Generated meshes above this take gigabytes (float64 vertices, int64 faces
+# and their temporaries): refused before allocating.
+MAX_GENERATED_TRIANGLES = 1 << 24
+_GENERATED_BYTES_PER_TRIANGLE = 120
+
+
+def _check_budget(name: str, value, n_triangles: int) -> None:
+    """Refuse parameters ``name = value`` that would generate more than
+    :data:`MAX_GENERATED_TRIANGLES` triangles (``n_triangles``, an exact
+    Python int: no overflow)."""
+    if n_triangles > MAX_GENERATED_TRIANGLES:
+        gb = n_triangles * _GENERATED_BYTES_PER_TRIANGLE / 1e9
+        raise MeshError(f"{name}: {value!r} would generate {n_triangles:,} triangles "
+                        f"(about {gb:,.3g} GB); at most {MAX_GENERATED_TRIANGLES:,}")
+
+
 def _grid_faces(na: int, nb: int) -> np.ndarray:
     """Two triangles per cell of an ``na x nb`` vertex grid periodic in both
     directions (vertex ``(i, j)`` is ``i * nb + j``)."""
@@ -540,6 +556,7 @@ def sphere(*, radius: float = 1.0, resolution: int = 32, name: str = "sphere") -
     radius = check_positive("radius", radius, error=MeshError)
     n_around = _check_int("resolution", resolution, 3)
     n_rings = max(2, n_around // 2)
+    _check_budget("resolution", resolution, 2 * n_around * (n_rings - 1))
     theta = np.pi * np.arange(1, n_rings) / n_rings            # from the +y pole
     phi = 2 * np.pi * np.arange(n_around) / n_around
     th, ph = np.meshgrid(theta, phi, indexing="ij")
@@ -582,6 +599,7 @@ def torus_knot(*, p: int = 2, q: int = 3, R: float = 1.0, r: float = 0.4,
     tube = check_positive("tube", tube, error=MeshError)
     n_along, n_around = check_int_tuple("resolution", resolution, 2, minimum=3,
                                         error=MeshError)
+    _check_budget("resolution", resolution, 2 * n_along * n_around)
     t = 2 * np.pi * np.arange(n_along) / n_along
     rho = R + r * np.cos(q * t)
     c = np.stack([rho * np.cos(p * t), r * np.sin(q * t), rho * np.sin(p * t)], -1)
@@ -631,6 +649,7 @@ def city(*, seed: int = 0, blocks=(8, 8), height=(0.5, 3.0), footprint=(0.5, 0.9
     """
     seed = _check_int("seed", seed, 0)
     nx, nz = check_int_tuple("blocks", blocks, 2, error=MeshError)
+    _check_budget("blocks", blocks, 12 * nx * nz + 2)
     h_lo, h_hi = _check_range("height", height)
     f_lo, f_hi = _check_range("footprint", footprint)
     if f_hi > 1:

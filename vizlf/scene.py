@@ -37,6 +37,11 @@ RELIGHTING_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 LIGHTFIELD_CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
 VISIBILITY_FILTERS = ("none", "uv", "st", "uvst")
 KELVIN_RANGE = (1667.0, 25000.0)  # validity of the Kang 2002 CCT -> xy fit
+# Every camera of the path is built up front (and linspace'd before that).
+MAX_FRAMES = 100_000
+# World coordinates beyond this overflow derived quantities (plane widths,
+# squared distances, float32 at the Embree boundary) long before float64 does.
+MAX_COORDINATE = 1e15
 
 
 @dataclass(frozen=True, eq=False)
@@ -287,9 +292,11 @@ class _Reader:
             raise self.error(key, f"expected a finite {word} number, got {_show_value(value)}")
         return check_positive(self._name(key), value, allow_zero=allow_zero, error=SceneError)
 
-    def integer(self, value, key, *, minimum=1) -> int:
+    def integer(self, value, key, *, minimum=1, maximum=None) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
             raise self.error(key, f"expected an integer >= {minimum}, got {_show_value(value)}")
+        if maximum is not None and value > maximum:
+            raise self.error(key, f"expected at most {maximum:,}, got {_show_value(value)}")
         return value
 
     def ints(self, value, key, size, *, minimum=1) -> tuple[int, ...]:
@@ -411,6 +418,8 @@ def _read_objects(r: _Reader, data, memo: dict) -> tuple[SceneObject, ...]:
         else:
             mesh = _generate(r, obj, key, decimate, subdivide, memo)
         name = name or mesh.name
+        _check_reach(r, key, mesh, centre=centre, scale=scale, translate=translate,
+                     source="mesh" if "mesh" in obj else "params")
         if centre:
             mesh = meshlib.Mesh(mesh.vertices - mesh.bounds.mean(axis=0), mesh.faces, name)
         mesh = meshlib.transform(mesh, translate=translate, rotate=rotate, scale=scale,
@@ -421,6 +430,26 @@ def _read_objects(r: _Reader, data, memo: dict) -> tuple[SceneObject, ...]:
         if n in names[:i]:
             raise r.error(f"objects[{i}].name", f"duplicate object name {n!r}")
     return tuple(out)
+
+
+def _check_reach(r, key, mesh, *, centre, scale, translate, source) -> None:
+    """Refuse an object that would reach beyond :data:`MAX_COORDINATE`,
+    naming the key responsible, before transforming it (which would overflow
+    with a RuntimeWarning and be reported against a derived plane width)."""
+    # Python floats: a product overflows to inf without a warning.
+    extent = float(np.abs(mesh.vertices).max(initial=0.0))
+    if extent > MAX_COORDINATE:
+        raise r.error(f"{key}.{source}", f"the mesh reaches {extent:.3g}, beyond the "
+                      f"coordinate limit {MAX_COORDINATE:g}")
+    # Centring moves a vertex by at most the extent; rotating keeps its norm.
+    reach = scale * math.sqrt(3.0) * extent * (2.0 if centre else 1.0)
+    if reach > MAX_COORDINATE:
+        raise r.error(f"{key}.scale", f"scaled by {scale:g}, the mesh would reach "
+                      f"{reach:.3g}, beyond the coordinate limit {MAX_COORDINATE:g}")
+    shift = float(np.abs(translate).max())
+    if shift + reach > MAX_COORDINATE:
+        raise r.error(f"{key}.translate", f"the mesh would reach {shift + reach:.3g}, "
+                      f"beyond the coordinate limit {MAX_COORDINATE:g}")
 
 
 def _load_source(r, source, key, decimate, subdivide, memo) -> meshlib.Mesh:
@@ -601,7 +630,8 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
                              maximum=180, strict_min=True, strict_max=True), size, name=kk))
             except GeometryError as exc:
                 raise SceneError(f"{r.file}: {exc}") from None
-        frames = r.integer(cp.get("frames", len(cams)), "camera_path.frames")
+        frames = r.integer(cp.get("frames", len(cams)), "camera_path.frames",
+                           maximum=MAX_FRAMES)
         if len(cams) == 1 and frames != 1:
             raise r.error("camera_path.frames", f"one keyframe gives one frame, got {frames}")
         return CameraPath("keyframes", size, view_angle, up, frames, keyframes=tuple(cams))
@@ -610,7 +640,8 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
     diag = float(np.linalg.norm(bounds[1] - bounds[0]))
     radius = r.positive(orbit.get("radius", 2.0 * max(diag, 1e-9)), "camera_path.orbit.radius")
     path = CameraPath(
-        "orbit", size, view_angle, up, r.integer(cp.get("frames", 36), "camera_path.frames"),
+        "orbit", size, view_angle, up,
+        r.integer(cp.get("frames", 36), "camera_path.frames", maximum=MAX_FRAMES),
         centre=r.vector(orbit["centre"], "camera_path.orbit.centre") if "centre" in orbit
         else centre, radius=radius,
         elevation=r.range2(orbit.get("elevation", [15.0, 15.0]), "camera_path.orbit.elevation",
