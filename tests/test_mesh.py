@@ -67,8 +67,24 @@ def bad_files(tmp_path):
         "garbage.ply": (garbage, "cannot read mesh"),
         "garbage.obj": (garbage, "cannot read mesh"),
         "empty.obj": ("", "cannot read mesh"),
-        # pymeshlab drops NaN vertices and their faces on load: nothing is left.
-        "nan.ply": (binary_nan, "no triangles"),
+        # pymeshlab drops NaN vertices and their faces on load; the file says why.
+        "nan.ply": (binary_nan, "the mesh has no triangles: vertex coordinates contain "
+                                "NaN or inf$"),
+        "inf.ply": (PLY_HEADER + "0 0 0\n1 inf 0\n0 1 0\n3 0 1 2\n",
+                    "vertex coordinates contain NaN or inf"),
+        "nan.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv nan 1 0\nf 1 2 3\nf 2 4 3\n",
+                    r"^\S+nan\.obj: vertex coordinates contain NaN or inf \(line 4\)$"),
+        "index.obj": ("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n",
+                      r"face index out of range \[1, 3\] at line 5: found 9$"),
+        # Not 84 + 50 n bytes: the reader would take it for ASCII and spin.
+        "claims.stl": (bytes(80) + struct.pack("<I", 4_000_000_000) + bytes(500),
+                       r"cannot read mesh: truncated binary STL: header claims 4,000,000,000 "
+                       r"triangles \(200,000,000,084 bytes\), file has 584 bytes$"),
+        "trailing.stl": (bytes(80) + struct.pack("<I", 1) + bytes(50 + 7),
+                         r"binary STL size mismatch: header claims 1 triangles \(134 bytes\), "
+                         r"file has 141 bytes$"),
+        "short.stl": (bytes(40), r"truncated binary STL: 40 bytes, shorter than its 84-byte "
+                                 r"header$"),
         # The OFF reader keeps bad indices (and then corrupts its heap at exit).
         "range.off": ("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n",
                       r"face index out of range \[0, 3\): found 7"),
@@ -79,7 +95,8 @@ def bad_files(tmp_path):
 
 @pytest.mark.parametrize("name", [
     "truncated.ply", "header.ply", "garbage.ply", "garbage.obj", "empty.obj", "nan.ply",
-    "range.off", "range.ply", "points.obj"])
+    "inf.ply", "nan.obj", "index.obj", "claims.stl", "trailing.stl",
+    "short.stl", "range.off", "range.ply", "points.obj"])
 def test_bad_file_is_a_one_line_error_naming_the_file(tmp_path, name):
     data, reason = bad_files(tmp_path)[name]
     path = write(tmp_path / name, data)
@@ -88,6 +105,25 @@ def test_bad_file_is_a_one_line_error_naming_the_file(tmp_path, name):
     message = str(info.value)
     assert message.startswith(str(path) + ": ")
     assert "\n" not in message
+
+
+def test_stl_of_either_kind_still_loads(tmp_path):
+    tri = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    # A binary header may itself start with "solid": the size decides.
+    binary = (b"solid but binary".ljust(80, b"\0") + struct.pack("<I", 1)
+              + np.zeros(3, np.float32).tobytes() + tri.tobytes() + bytes(2))
+    ascii_ = ("solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+              "vertex 0 1 0\nendloop\nendfacet\nendsolid t\n")
+    for name, data in (("b.stl", binary), ("a.stl", ascii_)):
+        m = M.load_mesh(write(tmp_path / name, data), cache=False)
+        assert m.n_triangles == 1
+        assert np.allclose(np.sort(m.vertices, axis=0), np.sort(tri, axis=0))
+
+
+def test_obj_with_valid_relative_indices_loads(tmp_path):
+    m = M.load_mesh(write(tmp_path / "r.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n"),
+                    cache=False)
+    assert m.n_triangles == 1
 
 
 def test_missing_file_and_directory(tmp_path):

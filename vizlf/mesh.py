@@ -21,7 +21,9 @@ import importlib.util
 import json
 import math
 import os
+import re
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
@@ -34,7 +36,7 @@ from vizlf._io import atomic_path
 from vizlf._validation import MeshError, check_int_tuple, check_positive, check_vector
 
 # Bump when loading, cleaning or processing changes what a cache entry holds.
-CACHE_VERSION = "mesh-1"
+CACHE_VERSION = "mesh-2"  # mesh-2: files the reader silently truncated are refused
 
 # Sample meshes shipped inside installed packages: name -> (package, path).
 SAMPLES: dict[str, tuple[str, str]] = {
@@ -289,9 +291,39 @@ def load_mesh(path, *, decimate: int | None = None, subdivide: int = 0,
         digest = _file_digest(file)
     except OSError as exc:
         raise MeshError(f"{label}: cannot read file ({exc.strerror})") from None
+    _check_header(file, label)
     v, f = _cached_run(_cache_key("file:" + digest, ops), str(file.resolve()), False, ops,
                        label, cache)
     return Mesh(v, f, name or default_name)
+
+
+def _check_header(file: Path, label: str) -> None:
+    """Cheap checks of a file's claims before the native reader sees it.
+
+    A binary STL is exactly ``84 + 50 n`` bytes for the ``n`` triangles of its
+    header; given any other size, the reader treats the file as ASCII STL and
+    spins on binary data (a tiny file would hold the child until its
+    timeout).  So an STL that is not exactly that size must be ASCII text.
+    """
+    if file.suffix.lower() != ".stl":
+        return
+    try:
+        size = file.stat().st_size
+        with open(file, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError as exc:
+        raise MeshError(f"{label}: cannot read file ({exc.strerror})") from None
+    claimed = struct.unpack_from("<I", head, 80)[0] if size >= 84 else None
+    if claimed is not None and size == 84 + 50 * claimed:
+        return
+    if head.lstrip().lower().startswith(b"solid") and b"\0" not in head:
+        return  # ASCII STL
+    if claimed is None:
+        raise MeshError(f"{label}: cannot read mesh: truncated binary STL: {size} bytes, "
+                        f"shorter than its 84-byte header")
+    what = "truncated binary STL" if size < 84 + 50 * claimed else "binary STL size mismatch"
+    raise MeshError(f"{label}: cannot read mesh: {what}: header claims {claimed:,} triangles "
+                    f"({84 + 50 * claimed:,} bytes), file has {size:,} bytes")
 
 
 def process(mesh: Mesh, *, decimate: int | None = None, subdivide: int = 0,
@@ -415,6 +447,9 @@ def _child_pipeline(source: str, ops: list, arrays: bool):
             raise _ChildError(_reader_reason(exc)) from None
     m = ms.current_mesh()
     v, f = m.vertex_matrix(), m.face_matrix()
+    reason = None if arrays else _dropped_reason(source, len(v), len(f))
+    if reason is not None:
+        raise _ChildError(reason if f.size else f"the mesh has no triangles: {reason}")
     # Check before any filter touches the mesh: bad indices corrupt memory.
     if f.size and (f.min() < 0 or f.max() >= len(v)):
         raise _ChildError(f"face index out of range [0, {len(v)}): found "
@@ -435,6 +470,99 @@ def _child_pipeline(source: str, ops: list, arrays: bool):
     m.compact()
     return np.ascontiguousarray(m.vertex_matrix(), np.float64), \
         np.ascontiguousarray(m.face_matrix(), np.int32)
+
+
+def _dropped_reason(source: str, n_vertices: int, n_faces: int) -> str | None:
+    """Why the reader returned fewer vertices or faces than an OBJ or PLY file
+    holds, or None.  The reader drops vertices with NaN or inf coordinates,
+    the faces using them and (OBJ) faces with out-of-range indices without a
+    word; the checks on its result can then only see a smaller mesh."""
+    suffix = Path(source).suffix.lower()
+    if suffix not in (".obj", ".ply"):
+        return None
+    data = Path(source).read_bytes()
+    if suffix == ".obj":
+        return _obj_reason(data, n_vertices, n_faces)
+    return _ply_reason(data, n_vertices)
+
+
+def _obj_reason(data: bytes, n_vertices: int, n_faces: int) -> str | None:
+    lines = data.splitlines()
+    v_lines = [i for i, ln in enumerate(lines) if ln[:2] in (b"v ", b"v\t")]
+    f_lines = [i for i, ln in enumerate(lines) if ln[:2] in (b"f ", b"f\t")]
+    # Each polygon gives at least one triangle.
+    if len(v_lines) <= n_vertices and len(f_lines) <= n_faces:
+        return None
+    for i in v_lines:
+        try:
+            xyz = [float(t) for t in lines[i].split()[1:4]]
+        except ValueError:
+            continue
+        if not all(math.isfinite(x) for x in xyz):
+            return f"vertex coordinates contain NaN or inf (line {i + 1})"
+    # OBJ indices count from 1.  The reader keeps out-of-range negative
+    # (relative) ones, which the checks on its result then report.
+    for i in f_lines:
+        for token in lines[i].split()[1:]:
+            try:
+                k = int(token.split(b"/")[0])
+            except ValueError:
+                continue
+            if k > len(v_lines):
+                return (f"face index out of range [1, {len(v_lines)}] at line {i + 1}: "
+                        f"found {k}")
+    return None
+
+
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
+              "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
+              "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4",
+              "double": "f8", "float64": "f8"}
+
+
+def _ply_reason(data: bytes, n_vertices: int) -> str | None:
+    end = re.search(rb"end_header\r?\n", data[: 1 << 16])
+    if end is None:
+        return None
+    header = data[: end.start()].decode("ascii", "replace").split("\n")
+    fmt, elements = None, []
+    for line in header:
+        words = line.split()
+        if words[:1] == ["format"] and len(words) > 1:
+            fmt = words[1]
+        elif words[:1] == ["element"] and len(words) == 3:
+            elements.append((words[1], int(words[2]) if words[2].isdigit() else -1, []))
+        elif words[:1] == ["property"] and elements:
+            elements[-1][2].append(words[1:])
+    # Only a leading vertex element of scalar properties can be located cheaply.
+    if not elements or elements[0][0] != "vertex" or elements[0][1] <= n_vertices:
+        return None
+    _, count, props = elements[0]
+    names = [p[-1] for p in props]
+    if any(p[0] == "list" or p[0] not in _PLY_TYPES for p in props) \
+            or not {"x", "y", "z"} <= set(names):
+        return None
+    if fmt == "ascii":
+        rows = data[end.end():].splitlines()[:count]
+        cols = [names.index(c) for c in "xyz"]
+        for row in rows:
+            words = row.split()
+            try:
+                xyz = [float(words[c]) for c in cols]
+            except (ValueError, IndexError):
+                return None
+            if not all(math.isfinite(x) for x in xyz):
+                return "vertex coordinates contain NaN or inf"
+        return None
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    dtype = np.dtype([(n, order + _PLY_TYPES[p[0]]) for n, p in zip(names, props)]) \
+        if order else None
+    if dtype is None or len(data) - end.end() < count * dtype.itemsize:
+        return None
+    verts = np.frombuffer(data, dtype, count=count, offset=end.end())
+    if not all(np.all(np.isfinite(verts[c])) for c in "xyz"):
+        return "vertex coordinates contain NaN or inf"
+    return None
 
 
 def _child_main(argv: list[str]) -> None:
