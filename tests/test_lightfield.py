@@ -301,3 +301,59 @@ def test_camera_looking_away_from_the_field_sees_nothing(eye, target):
     for method in ("A0", "A2.2"):
         res = relight(method, lf, away, [SUN], il, filter="uvst")
         assert not res.mask.any() and np.all(res.image == 0.0)
+
+
+def _edit_root(path, edit):
+    import json
+
+    meta = json.loads((path / "zarr.json").read_text())
+    edit(meta["attributes"])
+    (path / "zarr.json").write_text(json.dumps(meta))
+
+
+def test_tampered_root_metadata_is_rebuilt_never_used(tmp_path):
+    # store-1: the stored twoplane drives every view; a file whose params
+    # were edited must not be reused with the wrong geometry.
+    from vizlf import store
+    from vizlf._validation import FieldFileError
+    from vizlf.lightfield import load_or_build_lightfield
+
+    p = plan(["A0"])
+    meshes = [quad(-3, 3, -3, 3, 0.0)]
+    path = tmp_path / "lf.zarr"
+    lf, _, built = load_or_build_lightfield(p, meshes, path, "h")
+    assert built
+
+    def wider(a):
+        a["params"]["twoplane"]["st"]["width"] = 5.0
+
+    _edit_root(path, wider)
+    lf2, report, built = load_or_build_lightfield(p, meshes, path, "h")
+    assert built and "root metadata is corrupted" in report.reason
+    assert lf2.twoplane.st.width == lf.twoplane.st.width == 3.0
+
+    # Even with a matching checksum, a parameterization that does not fit
+    # the arrays is refused at load (the kernels index by its shape), and
+    # parameters other than the plan's are rebuilt.
+    def finer(a):
+        a["params"]["twoplane"]["st"]["resolution"] = [60, 60]
+        a.pop(store.ATTRS_DIGEST)
+        a[store.ATTRS_DIGEST] = store._attrs_sha256(a)
+
+    _edit_root(path, finer)
+    with pytest.raises(FieldFileError, match=r"array 'radiance' of shape \(4, 4, 8, 8, 3\) "
+                                             r"does not fit the stored parameterization"):
+        LightField.load(path)
+    _, report, built = load_or_build_lightfield(p, meshes, path, "h")
+    assert built and "does not fit" in report.reason
+
+    def other_background(a):
+        a["params"]["background"] = [1.0, 0.0, 0.0]
+        a.pop(store.ATTRS_DIGEST)
+        a[store.ATTRS_DIGEST] = store._attrs_sha256(a)
+
+    _edit_root(path, other_background)
+    lf3, report, built = load_or_build_lightfield(p, meshes, path, "h")
+    assert built and "differ from the plan" in report.reason
+    np.testing.assert_array_equal(lf3.background, 0.0)
+    assert not load_or_build_lightfield(p, meshes, path, "h")[2]

@@ -278,6 +278,22 @@ def test_shape_and_dtype_disagree_with_metadata(saved):
         load_field(saved, kind="visibility")
 
 
+def test_edited_params_fail_the_root_metadata_checksum(saved):
+    # store-1: a bit flipped in zarr.json that keeps it valid JSON.
+    assert load_field(saved, kind="visibility")[1] == {"nmax": 5, "sub": [3, 3]}
+    text = (saved / "zarr.json").read_text()
+    i = text.index('"nmax": 5')
+    (saved / "zarr.json").write_text(text[:i] + '"nmax": 1' + text[i + 9:])
+    with pytest.raises(FieldFileError, match="root metadata is corrupted \\(checksum") as info:
+        load_field(saved, kind="visibility")
+    assert info.value.reason == "corrupt"
+    meta = json.loads((saved / "zarr.json").read_text())
+    del meta["attributes"][store.ATTRS_DIGEST]
+    (saved / "zarr.json").write_text(json.dumps(meta))
+    with pytest.raises(FieldFileError, match="corrupt metadata \\(no attributes_sha256"):
+        load_field(saved, kind="visibility")
+
+
 def test_errors_are_one_line_and_carry_a_reason(saved):
     _chunk_files(saved, "cells")[1].write_bytes(b"\x01" * 7)
     with pytest.raises(FieldFileError) as info:
@@ -391,6 +407,24 @@ def test_load_or_build_rebuilds_corrupt_and_requested(tmp_path):
                                         rebuild=True)
     assert built and build.calls == 3 and report.reason == "built: rebuild requested"
     assert load_field(path, kind="visibility")[0]["cells"][0, 0, 0, 0] == 3
+
+
+def test_load_or_build_rebuilds_what_the_caller_rejects(tmp_path):
+    build = Builder()
+    path = tmp_path / "f.zarr"
+    load_or_build(path, kind="visibility", scene_hash=HASH, build=build)
+
+    def validate(arrays, params):
+        if arrays["cells"][0, 0, 0, 0] == 1:
+            raise FieldFileError("cells do not fit the params")
+
+    arrays, _, report, built = load_or_build(path, kind="visibility", scene_hash=HASH,
+                                             build=build, validate=validate)
+    assert built and build.calls == 2 and "do not fit the params" in report.reason
+    assert np.all(arrays["cells"] == 2)
+    *_, built = load_or_build(path, kind="visibility", scene_hash=HASH, build=build,
+                              validate=validate)
+    assert not built and build.calls == 2
 
 
 def test_load_or_build_never_overwrites_foreign_data(tmp_path):

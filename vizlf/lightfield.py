@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf._validation import SceneError, VizlfError, check_positive
+from vizlf._validation import FieldFileError, SceneError, VizlfError, check_positive
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
 from vizlf.twoplane import Rectangle, TwoPlane
@@ -667,11 +667,29 @@ class LightField:
 
     @classmethod
     def load(cls, path, scene_hash: str | None = None) -> "LightField":
+        """Read a stored field; :class:`FieldFileError` if its parameterization
+        does not describe its arrays."""
         from vizlf.store import load_field
         arrays, params, report = load_field(path, kind="lightfield", scene_hash=scene_hash)
-        lf = cls(twoplane_from_dict(params["twoplane"]), arrays, params)
+        lf = cls(_stored_twoplane(path, arrays, params), arrays, params)
         lf.store_report = report
         return lf
+
+
+def _stored_twoplane(path, arrays: dict, params: dict) -> TwoPlane:
+    """The stored parameterization, checked against the stored arrays (the
+    resampling kernels index the arrays by its shape)."""
+    try:
+        tp = twoplane_from_dict(params["twoplane"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FieldFileError(f"{path}: corrupt light field parameters "
+                             f"({type(exc).__name__}: {exc})") from None
+    for name, a in arrays.items():
+        extra = (3,) if name in ("radiance", "kd", "normal") else ()
+        if name not in CHANNELS or a.shape != tp.shape + extra:
+            raise FieldFileError(f"{path}: array {name!r} of shape {a.shape} does not "
+                                 f"fit the stored parameterization {tp.shape}")
+    return tp
 
 
 def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str, *,
@@ -696,8 +714,19 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
         seconds["build"] = lf.build_seconds
         return lf.channels, lf.params
 
+    want = json.loads(json.dumps(plan.params()))
+
+    def validate(arrays, params):
+        # The key already covers the plan, so a mismatch means a damaged or
+        # edited file: rebuilt, never rendered with another geometry.
+        _stored_twoplane(path, arrays, params)
+        if params != want:
+            raise FieldFileError(f"{path}: stored light field parameters differ from "
+                                 f"the plan")
+
     arrays, params, report, built = load_or_build(path, kind="lightfield", scene_hash=key,
-                                                  build=build, rebuild=rebuild)
+                                                  build=build, rebuild=rebuild,
+                                                  validate=validate)
     lf = LightField(twoplane_from_dict(params["twoplane"]), arrays, params)
     lf.build_seconds = seconds["build"]
     return lf, report, built

@@ -14,7 +14,11 @@ Three layers of protection, so that bad data is never returned silently:
 - every array carries a SHA-256 of its raw little-endian bytes, which catches
   what a per-chunk checksum cannot: a chunk file that is valid but in the
   wrong place (copied, swapped, left over from an older write), or a
-  missing chunk that zarr would otherwise fill with the fill value.
+  missing chunk that zarr would otherwise fill with the fill value;
+- the root metadata itself (the build parameters, which for a light field
+  hold its geometry, and the array list with those checksums) carries a
+  SHA-256 of its canonical JSON: a flipped bit that leaves the JSON valid
+  would otherwise be used silently.
 """
 
 from __future__ import annotations
@@ -50,6 +54,9 @@ BLOSC_CLEVEL = 5
 # blocks at a similar speed (docs/storage.md).
 MAX_BLOCK_BYTES = 4 << 20
 SHUFFLES = ("noshuffle", "shuffle", "bitshuffle")
+
+#: Root attribute holding the SHA-256 of the other root attributes.
+ATTRS_DIGEST = "attributes_sha256"
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _ALLOWED_KINDS = "biuf"  # bool, signed, unsigned, float: no object dtypes, no pickle
@@ -198,7 +205,7 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
              "params": params, "scene_hash": scene_hash, "vizlf_version": __version__,
              "arrays": meta}
     try:
-        json.dumps(attrs, allow_nan=False)
+        attrs[ATTRS_DIGEST] = _attrs_sha256(attrs)
     except (TypeError, ValueError) as exc:
         raise FieldFileError(f"{path}: params are not JSON-able ({exc})") from None
 
@@ -283,13 +290,22 @@ def load_field(path, *, kind: str, scene_hash: str | None = None
     if not isinstance(meta, dict) or not meta or "params" not in attrs:
         raise _fail("corrupt", f"{path}: corrupt metadata (no array list or params)")
     arrays = {name: _read_array(path, group, name, m) for name, m in meta.items()}
+    # Checked after the arrays so that their own, more specific, messages
+    # come first; the digest is what vouches for the params.
+    digest = attrs.pop(ATTRS_DIGEST, None)
+    if digest is None:
+        raise _fail("corrupt", f"{path}: corrupt metadata (no {ATTRS_DIGEST})")
+    if digest != _attrs_sha256(attrs):
+        raise _fail("corrupt", f"{path}: root metadata is corrupted (checksum mismatch: "
+                               f"params or array list differ from what was written)")
     report = _report(path, kind, "read", time.perf_counter() - t0, meta)
     return arrays, attrs["params"], report
 
 
 def load_or_build(path, *, kind: str, scene_hash: str,
                   build: Callable[[], tuple[dict, dict]], rebuild: bool = False,
-                  on_stale: str = "rebuild"
+                  on_stale: str = "rebuild",
+                  validate: Callable[[dict, dict], None] | None = None
                   ) -> tuple[dict[str, np.ndarray], dict, StoreReport, bool]:
     """Reuse a valid field file or build (and save) a new one.
 
@@ -306,6 +322,11 @@ def load_or_build(path, *, kind: str, scene_hash: str,
     on_stale : {"rebuild", "error"}
         What to do with a file built for other inputs or by another format
         version.  Missing, truncated and corrupted files are always rebuilt.
+    validate : callable, optional
+        ``validate(arrays, params)`` checks a loaded file against what the
+        caller expects (e.g. array shapes against the stored geometry) and
+        raises :class:`FieldFileError` if it does not fit; the file is then
+        rebuilt as a corrupted one.
 
     Returns
     -------
@@ -329,6 +350,8 @@ def load_or_build(path, *, kind: str, scene_hash: str,
     else:
         try:
             arrays, params, report = load_field(path, kind=kind, scene_hash=scene_hash)
+            if validate is not None:
+                validate(arrays, params)
         except FieldFileError as exc:
             why = getattr(exc, "reason", "corrupt")
             if why in ("foreign", "kind") or (why in ("stale", "version")
@@ -456,6 +479,14 @@ def _check_chunks(path: Path, name: str, a: np.ndarray, given) -> tuple[int, ...
         raise FieldFileError(f"{path}: chunks for {name!r} must be {a.ndim} "
                              f"positive integers, got {given!r}")
     return tuple(int(c) for c in given)
+
+
+def _attrs_sha256(attrs: dict) -> str:
+    """SHA-256 of the canonical JSON of ``attrs`` (what a reload gives back:
+    tuples are lists, keys sorted, no NaN)."""
+    text = json.dumps(json.loads(json.dumps(attrs, allow_nan=False)), sort_keys=True,
+                      separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _sha256(a: np.ndarray) -> str:
