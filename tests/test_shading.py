@@ -181,3 +181,20 @@ def test_float16_storage_never_overflows():
     assert np.all(np.isfinite(got))
     np.testing.assert_array_equal(got, np.array([FLOAT16_MAX, FLOAT16_MAX, FLOAT16_MAX,
                                                  FLOAT16_MAX, 0, 0, 1.5], np.float16))
+
+
+def test_huge_light_colours_are_clipped_not_inf():
+    # shading-1: three finite colours of 1e308 sum beyond float64's range.
+    big = np.finfo(np.float64).max
+    m = mat(color=(1.0, 1.0, 1.0), ka=0.0, kd=0.7, ks=0.0)
+    lt = light(position=(0, 0, 1), color=(1e308,) * 3)
+    np.testing.assert_array_equal(one(m, [lt] * 3), big)
+    # One such light stays exact (0.7e308 fits), a dim one adds nothing.
+    np.testing.assert_allclose(one(m, [lt]), 0.7e308, rtol=1e-12)
+    np.testing.assert_array_equal(one(m, [lt, light(color=(1e-300,) * 3)]), one(m, [lt]))
+    # Attenuation floor times a huge colour, with highlights and an ambient
+    # term near the limit too, at a light on the point.
+    m2 = mat(color=(1.0, 1.0, 1.0), ka=1.0, kd=1.0, ks=1.0, e=0.0)
+    near = light(position=(0, 0, 0), color=(1e300,) * 3, ambient=(1e308,) * 3,
+                 attenuation=(0.0, 0.0, 1.0))
+    np.testing.assert_array_equal(one(m2, [near] * 2, amb=(1e308,) * 3), big)

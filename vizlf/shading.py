@@ -171,6 +171,22 @@ def _power(x, e):
     return x ** e
 
 
+#: Largest finite float64: a sum of huge (finite) light intensities is
+#: clipped here rather than overflowing to inf.
+_FLOAT64_MAX = float(np.finfo(np.float64).max)
+
+
+@numba.njit(cache=True, inline="always")
+def _finite(x):
+    if x > _FLOAT64_MAX:
+        return _FLOAT64_MAX
+    if x < -_FLOAT64_MAX:
+        return -_FLOAT64_MAX
+    if x != x:  # inf - inf of opposite huge terms: no defined colour
+        return 0.0
+    return x
+
+
 @numba.njit(parallel=True, cache=True, fastmath=False)
 def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, direc,
                   amb, att, cos_cut, spot_exp, gamb, t_amb, t_diff, t_spec, t_att,
@@ -279,12 +295,16 @@ def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, dire
                         s0 += ks
                         s1 += ks
                         s2 += ks
-            r += f * colour[l, 0] * s0
-            g += f * colour[l, 1] * s1
-            b += f * colour[l, 2] * s2
-        out[i, 0] = r
-        out[i, 1] = g
-        out[i, 2] = b
+            if f == 0.0:
+                continue
+            # colour * s first: f is finite and non-zero here, so a product
+            # that overflows gives inf, never 0 * inf = NaN.
+            r += f * (colour[l, 0] * s0)
+            g += f * (colour[l, 1] * s1)
+            b += f * (colour[l, 2] * s2)
+        out[i, 0] = _finite(r)
+        out[i, 1] = _finite(g)
+        out[i, 2] = _finite(b)
 
 
 def material_table(materials) -> np.ndarray:
@@ -311,6 +331,9 @@ def shade(points, normals, view, materials, material_index, lights,
     ``global_ambient = 0`` added to a stored radiance.
 
     Defined results at the edges (never NaN/inf for finite inputs):
+
+    * A sum beyond float64's range (light colours near ``1e308``) is clipped
+      to the largest finite float64.
 
     * ``N.L <= 0`` (light behind the surface): no diffuse and no specular
       term; the light's ambient term stays (it is not directional).
