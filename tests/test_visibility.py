@@ -159,6 +159,8 @@ def test_memory_estimate_and_refusal():
     assert est.samples == 32 * 32 * 64 * 64
     assert est.rays == est.samples * 81
     assert est.field_bytes == est.samples * 4 * 6
+    # In flight: one batch of 1000 rays, plus the fixed per-batch arrays.
+    assert est.work_bytes == 1000 * V._BYTES_PER_RAY + V._BYTES_PER_BATCH
     calls = []
     with pytest.raises(MemoryLimitError, match=r"needs about .* MiB .*above the limit of "
                                                r"1\.0 MiB"):
@@ -336,6 +338,25 @@ def test_bad_filter_and_nmax_rejected():
         f.truncated(9)
     with pytest.raises(V.VisibilityError, match="ratio: expected a positive integer"):
         V.mark_field([f], FRONT_CAMERA, cells.n_cells, ratio=0)
+
+
+def test_marking_grid_smaller_than_the_field_is_refused():
+    # The compiled kernels write marks[c] unchecked: a grid too small for the
+    # field's cell ids would corrupt the heap instead of raising.
+    _, cells, _, (f,) = spheres_scene()
+    top = int(f.cells.max())
+    assert f.max_cell == top and 0 < top < cells.n_cells
+    with pytest.raises(V.VisibilityError, match=f"^n_cells: the field refers to cell ids up "
+                                                f"to {top}, got a grid of {top}$"):
+        V.mark_field([f], FRONT_CAMERA, top)
+    assert V.mark_field([f], FRONT_CAMERA, top + 1).marks.shape == (top + 1,)
+    with pytest.raises(V.VisibilityError, match=f"^marks: the field refers to cell ids up "
+                                                f"to {top}, got a grid of 2$"):
+        V.mark_coords(f, np.zeros((1, 4)), np.ones(1, bool), np.zeros(2, bool))
+    empty = V.VisibilityField(f.parameterization, np.full_like(f.cells, -1),
+                              np.zeros_like(f.counts))
+    assert empty.max_cell == -1
+    assert not V.mark_field([empty], FRONT_CAMERA, 1).marks.any()
 
 
 # --- temporal coherence ----------------------------------------------------

@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numba
@@ -39,8 +40,12 @@ FILTERS = ("none", "uv", "st", "uvst")
 
 # Working memory per ray in flight during a build: float64 lines and their
 # float32 copies, the Hits record (t, ids, point, two normals, bary, flag),
-# the cell id and the int64 sort keys, rounded up.
-_BYTES_PER_RAY = 320
+# the cell id and the int64 sort keys and temporaries; plus, per batch, the
+# caster's and the ranking's fixed-size arrays.  Measured (tracemalloc, the
+# hard-case scene): at most ~360 bytes per ray at 2**16-ray batches and
+# ~0.4 MiB fixed; rounded up so that the estimate bounds the peak.
+_BYTES_PER_RAY = 400
+_BYTES_PER_BATCH = 1 << 20
 _ENTRY_BYTES = 4 + 2  # int32 cell + uint16 count
 
 
@@ -70,6 +75,12 @@ class VisibilityField:
     @property
     def nmax(self) -> int:
         return int(self.cells.shape[-1])
+
+    @cached_property
+    def max_cell(self) -> int:
+        """The largest cell id the field refers to (-1 if none): a marking
+        grid must have more cells, the compiled kernels do not check."""
+        return int(self.cells.max(initial=-1))
 
     def truncated(self, nmax: int) -> "VisibilityField":
         """The field with only the ``nmax`` most-hit cells per sample.
@@ -143,7 +154,7 @@ def estimate_build(parameterizations: Sequence[TwoPlane], nmax: int = 1,
     rays = samples * k
     in_flight = min(rays, max(int(batch_rays), k))
     return BuildEstimate(samples, rays, samples * nmax * _ENTRY_BYTES,
-                         in_flight * _BYTES_PER_RAY)
+                         in_flight * _BYTES_PER_RAY + _BYTES_PER_BATCH)
 
 
 def build_visibility(caster, scene_cells, parameterizations: Sequence[TwoPlane], *,
@@ -381,6 +392,13 @@ def _check_use(field: VisibilityField, nmax) -> int:
     return nmax
 
 
+def _check_grid(fields: Sequence[VisibilityField], n_cells: int, name: str) -> None:
+    top = max(f.max_cell for f in fields) if fields else -1
+    if top >= n_cells:
+        raise VisibilityError(f"{name}: the field refers to cell ids up to {top}, "
+                              f"got a grid of {n_cells}")
+
+
 def mark_coords(field: VisibilityField, coords: np.ndarray, valid: np.ndarray,
                 marks: np.ndarray, *, filter: str = "none",
                 nmax: int | None = None) -> None:
@@ -399,6 +417,7 @@ def mark_coords(field: VisibilityField, coords: np.ndarray, valid: np.ndarray,
     """
     check_filter(filter)
     nmax = _check_use(field, nmax)
+    _check_grid([field], len(marks), "marks")
     _mark_kernel(np.ascontiguousarray(coords, dtype=np.float64),
                  np.ascontiguousarray(valid, dtype=np.bool_), field.cells,
                  filter in ("uv", "uvst"), filter in ("st", "uvst"), nmax, marks)
@@ -438,6 +457,7 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
     ratio = _check_ratio(ratio)
     for field in fields:
         _check_use(field, nmax)
+    _check_grid(fields, int(n_cells), "n_cells")
     marks = np.zeros(int(n_cells), dtype=bool)
     rows, cols = camera.block_shape(ratio)
     hx, hy = camera._half_extent()
