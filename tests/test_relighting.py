@@ -310,6 +310,25 @@ def test_diagonal_normals_are_unit_facing_and_defined_when_degenerate(p, q, dege
         assert abs(n[0] @ d2) <= 1e-9 * np.linalg.norm(d2) + 1e-12
 
 
+@pytest.mark.parametrize("scale", [1e-300, 1e-150, 1e-80, 1.0, 1e80, 1e150, 1e300])
+def test_diagonal_normals_are_scale_free(scale):
+    # relighting-1: |d1|^2 |d2|^2 underflowed (overflowed) for tiny (huge)
+    # quads, so a planar, non-degenerate quad fell back to -q.
+    flat = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0]], float)
+    tilted = flat + np.array([[0, 0, 0], [0, 0, 0.3], [0.1, 0, 0.5], [0, 0.2, 0.8]])
+    q = np.array([[0.1, 0.2, -1.0]]) / np.linalg.norm([0.1, 0.2, -1.0])
+    for p in (flat, tilted):
+        want, ok1 = diagonal_normals(p[0:1], p[1:2], p[2:3], p[3:4], q)
+        n, ok = diagonal_normals(*(p[i:i + 1] * scale for i in range(4)), q)
+        assert ok1[0] and ok[0]
+        np.testing.assert_allclose(n, want, atol=1e-12)
+    np.testing.assert_allclose(want, [[0, 0, 1.0]] if p is flat else want)
+    # Coincident points stay degenerate at any scale.
+    same = np.full((1, 3), scale)
+    n, ok = diagonal_normals(same, same, same, same, q)
+    assert not ok[0] and np.allclose(n, -q)
+
+
 def test_rays_parallel_to_the_planes_show_the_background(plane):
     lf, _ = plane
     grazing = Camera.create((-20.0, 0.0, 3.0), (20.0, 0.0, 3.0), view_up=(0, 0, 1),

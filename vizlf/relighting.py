@@ -272,6 +272,20 @@ def _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2, qx, qy, qz):
     d2x = b0 - c0
     d2y = b1 - c1
     d2z = b2 - c2
+    # Each diagonal divided by its largest component: the test below is
+    # scale-free in exact arithmetic, and this keeps it so in floating point
+    # (|d1|^2 |d2|^2 would under- or overflow for quads below ~1e-75 or
+    # above ~1e75).
+    m1 = max(abs(d1x), abs(d1y), abs(d1z))
+    m2 = max(abs(d2x), abs(d2y), abs(d2z))
+    if not (0.0 < m1 < math.inf and 0.0 < m2 < math.inf):
+        return -qx, -qy, -qz, False
+    d1x /= m1
+    d1y /= m1
+    d1z /= m1
+    d2x /= m2
+    d2y /= m2
+    d2z /= m2
     cx = d1y * d2z - d1z * d2y
     cy = d1z * d2x - d1x * d2z
     cz = d1x * d2y - d1y * d2x
@@ -471,6 +485,12 @@ def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, al
                 objid_out[i] = objects[ref]
 
 
+def _unit_max(d: np.ndarray) -> np.ndarray:
+    """``d`` divided by its largest absolute component (0 where it is 0)."""
+    m = np.abs(d).max(axis=-1, keepdims=True)
+    return d / np.where(m > 0, m, 1.0)
+
+
 def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
     """Per-sample approximated normals (A2.x interpolated after lighting).
 
@@ -505,8 +525,9 @@ def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
                 bad = bad | (np.abs(z[:, :, a, b] - z) > depth_threshold)
             return np.where(bad[..., None], P, Q)
 
-        d1 = corner(1, 1) - corner(-1, -1)
-        d2 = corner(-1, 1) - corner(1, -1)
+        # Scaled by their largest components, as in _diag_normal.
+        d1 = _unit_max(corner(1, 1) - corner(-1, -1))
+        d2 = _unit_max(corner(-1, 1) - corner(1, -1))
         c = np.cross(d1, d2)
         cn = np.linalg.norm(c, axis=-1)
         scale = np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1)
