@@ -324,6 +324,24 @@ ERRORS = [
                                   r"mesh would reach 8\.66e\+307, beyond the coordinate limit"),
     ({"objects[0].translate": [0, -1e308, 0]}, r"^s\.toml: objects\[0\]\.translate: the mesh "
                                                r"would reach 1e\+308, beyond the coordinate"),
+    ({"camera_path.orbit.radius": 1e308}, r"^s\.toml: camera_path\.orbit\.radius: expected "
+                                          r"at most 1e\+15 in magnitude \(the coordinate "
+                                          r"limit\), got 1e\+308$"),
+    ({"camera_path.orbit.centre": [0, 2e15, 0]}, r"^s\.toml: camera_path\.orbit\.centre: "
+                                                 r"expected at most 1e\+15 in magnitude"),
+    ({"lights": [{"kind": "point", "position": [1e308, 0, 0]}]},
+     r"^s\.toml: lights\[0\]\.position: expected at most 1e\+15 in magnitude"),
+    ({"parameterizations[0].uv.distance": 1e16}, r"parameterizations\[0\]\.uv\.distance: "
+                                                 r"expected at most 1e\+15 in magnitude"),
+    ({"parameterizations[0].uv.scale": 1e308}, r"^s\.toml: parameterizations\[0\]\.uv\.scale: "
+                                               r"the uv plane would be .* wide \(st size x "
+                                               r"uv\.scale\), beyond the coordinate limit"),
+    ({"camera_path": {"keyframes": [{"position": [0, 0, 5], "focal_point": [0, 0, -1e16]}]}},
+     r"^s\.toml: camera_path\.keyframes\[0\]\.focal_point: expected at most 1e\+15"),
+    ({"parameterizations": [{p: {"centre": [0, 0, z], "normal": [0, 0, 1], "up": [0, 1, 0],
+                                 "width": w, "height": 1, "resolution": [2, 2]}
+                             for p, z, w in (("uv", 5, 1e300), ("st", 1, 1))}]},
+     r"^s\.toml: parameterizations\[0\]\.uv\.width: expected at most 1e\+15 in magnitude"),
     ({"objects[0].generator": "sphere", "objects[0].params": {"resolution": 2**40}},
      r"^s\.toml: objects\[0\]\.params\.resolution: 1099511627776 would generate "),
     ({"camera_path.orbit.elevation": [10, 95]}, r"camera_path\.orbit\.elevation\[1\]: "

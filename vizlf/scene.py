@@ -286,11 +286,20 @@ class _Reader:
             raise self.error(key, f"expected a number in {rng}, got {_show_value(value)}")
         return x
 
-    def positive(self, value, key, *, allow_zero=False) -> float:
+    def positive(self, value, key, *, allow_zero=False, length=False) -> float:
+        """``length``: a world length, at most :data:`MAX_COORDINATE`."""
         if isinstance(value, (bool, str, list, dict)):
             word = "non-negative" if allow_zero else "positive"
             raise self.error(key, f"expected a finite {word} number, got {_show_value(value)}")
-        return check_positive(self._name(key), value, allow_zero=allow_zero, error=SceneError)
+        x = check_positive(self._name(key), value, allow_zero=allow_zero, error=SceneError)
+        if length:
+            self._within_limit(x, key, value)
+        return x
+
+    def _within_limit(self, magnitude: float, key, value) -> None:
+        if magnitude > MAX_COORDINATE:
+            raise self.error(key, f"expected at most {MAX_COORDINATE:g} in magnitude (the "
+                                  f"coordinate limit), got {_show_value(value)}")
 
     def integer(self, value, key, *, minimum=1, maximum=None) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
@@ -301,6 +310,12 @@ class _Reader:
 
     def ints(self, value, key, size, *, minimum=1) -> tuple[int, ...]:
         return check_int_tuple(self._name(key), value, size, minimum=minimum, error=SceneError)
+
+    def position(self, value, key) -> np.ndarray:
+        """A world point, each coordinate within :data:`MAX_COORDINATE`."""
+        v = self.vector(value, key)
+        self._within_limit(float(np.abs(v).max()), key, value)
+        return v
 
     def vector(self, value, key, *, nonzero=False) -> np.ndarray:
         if not (isinstance(value, list) and len(value) == 3
@@ -526,10 +541,11 @@ def _read_explicit(r, p, key, name) -> TwoPlane:
         pk = f"{key}.{plane}"
         d = r.table(p[plane], pk, _EXPLICIT_PLANE_KEYS, required=_EXPLICIT_PLANE_KEYS)
         planes[plane] = Rectangle.create(
-            r.vector(d["centre"], f"{pk}.centre"), r.vector(d["normal"], f"{pk}.normal",
+            r.position(d["centre"], f"{pk}.centre"), r.vector(d["normal"], f"{pk}.normal",
                                                             nonzero=True),
-            r.vector(d["up"], f"{pk}.up", nonzero=True), r.positive(d["width"], f"{pk}.width"),
-            r.positive(d["height"], f"{pk}.height"),
+            r.vector(d["up"], f"{pk}.up", nonzero=True),
+            r.positive(d["width"], f"{pk}.width", length=True),
+            r.positive(d["height"], f"{pk}.height", length=True),
             r.ints(d["resolution"], f"{pk}.resolution", 2), name=pk)
     return TwoPlane(planes["uv"], planes["st"], name)
 
@@ -545,11 +561,15 @@ def _read_facing(r, p, key, name, bounds) -> TwoPlane:
     st = r.table(p["st"], f"{key}.st", ("resolution",), required=("resolution",))
     tp = TwoPlane.facing(
         bounds, facing, up=up,
-        uv_distance=r.positive(uv["distance"], f"{key}.uv.distance"),
+        uv_distance=r.positive(uv["distance"], f"{key}.uv.distance", length=True),
         uv_scale=r.positive(uv.get("scale", 10.0), f"{key}.uv.scale"),
         uv_resolution=r.ints(uv["resolution"], f"{key}.uv.resolution", 2),
         st_resolution=r.ints(st["resolution"], f"{key}.st.resolution", 2),
         margin=r.positive(p.get("margin", 0.05), f"{key}.margin", allow_zero=True), name=key)
+    extent = max(tp.uv.width, tp.uv.height)
+    if extent > MAX_COORDINATE:
+        raise r.error(f"{key}.uv.scale", f"the uv plane would be {extent:.3g} wide (st size x "
+                      f"uv.scale), beyond the coordinate limit {MAX_COORDINATE:g}")
     return dataclasses.replace(tp, name=name)
 
 
@@ -574,7 +594,7 @@ def _read_lights(r: _Reader, data) -> tuple[Light, ...]:
         for k in ("cutoff", "exponent"):
             if k in lt and kind != "spot":
                 raise r.error(f"{key}.{k}", f"only spot lights have a {k}")
-        position = r.vector(lt["position"], f"{key}.position") if "position" in lt \
+        position = r.position(lt["position"], f"{key}.position") if "position" in lt \
             else np.zeros(3)
         direction = r.vector(lt["direction"], f"{key}.direction", nonzero=True) \
             if "direction" in lt else np.zeros(3)
@@ -623,8 +643,8 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
                     required=("position", "focal_point"))
             try:
                 cams.append(Camera.create(
-                    r.vector(k["position"], f"{kk}.position"),
-                    r.vector(k["focal_point"], f"{kk}.focal_point"),
+                    r.position(k["position"], f"{kk}.position"),
+                    r.position(k["focal_point"], f"{kk}.focal_point"),
                     r.vector(k.get("view_up", up.tolist()), f"{kk}.view_up", nonzero=True),
                     r.number(k.get("view_angle", view_angle), f"{kk}.view_angle", minimum=0,
                              maximum=180, strict_min=True, strict_max=True), size, name=kk))
@@ -638,11 +658,12 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
     orbit = r.table(cp.get("orbit", {}), "camera_path.orbit",
                     ("centre", "radius", "elevation", "azimuth"))
     diag = float(np.linalg.norm(bounds[1] - bounds[0]))
-    radius = r.positive(orbit.get("radius", 2.0 * max(diag, 1e-9)), "camera_path.orbit.radius")
+    radius = r.positive(orbit["radius"], "camera_path.orbit.radius", length=True) \
+        if "radius" in orbit else 2.0 * max(diag, 1e-9)
     path = CameraPath(
         "orbit", size, view_angle, up,
         r.integer(cp.get("frames", 36), "camera_path.frames", maximum=MAX_FRAMES),
-        centre=r.vector(orbit["centre"], "camera_path.orbit.centre") if "centre" in orbit
+        centre=r.position(orbit["centre"], "camera_path.orbit.centre") if "centre" in orbit
         else centre, radius=radius,
         elevation=r.range2(orbit.get("elevation", [15.0, 15.0]), "camera_path.orbit.elevation",
                            minimum=-89.9, maximum=89.9),
