@@ -1,7 +1,10 @@
 """PENDING (not collected): bugs found in vizlf/cellgrid.py (and the scene
 and CLI commands that build cell grids).
 
-BUG cellgrid-2 -- cell grids have no memory limit: ``vizlf info SCENE
+BUG cellgrid-2 (partly fixed: the core now refuses with the estimate, see
+test_memory_limits.py; what remains is the key in the message, which says
+``resolutions[0]`` because ``Scene.build_cells`` does not pass the object
+keys) -- originally cell grids had no memory limit: ``vizlf info SCENE
 --set "objects[0].grid=[3000, 3000, 3000]"`` (2.7e10 cells) allocates the
 CSR offsets and ``np.bincount(minlength=n_cells)`` for real and the process
 is killed by the kernel's OOM killer (exit 137) -- on a shared machine it

@@ -17,6 +17,7 @@ import copy
 import io
 import math
 import tomllib
+import warnings
 
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -256,3 +257,30 @@ def test_any_set_override_is_accepted_or_one_line(small_scene_path, key, value):
     assert code in (0, 2)
     if code == 2:
         assert len(lines) == 1 and lines[0].startswith("vizlf: error: "), lines
+
+
+# Bugs scene-1 .. scene-3 (fixed): huge sizes escaped as raw numpy errors,
+# overflows named a derived key, absurd frame counts hung or crashed.
+@pytest.mark.parametrize("value", [2**40, 2**63 - 1, 10**30])
+def test_huge_generator_resolution_is_a_scene_error(small_scene_path, value):
+    with pytest.raises(SceneError, match=r"objects\[0\]\.params\.resolution"):
+        load_scene(small_scene_path, {"objects[0].params.resolution": value})
+
+
+@pytest.mark.parametrize("key, value", [
+    ("objects[1].params.size", [1e308, 1e308, 1e308]),
+    ("objects[0].scale", 1e308),
+    ("objects[0].translate", [1e308, 0.0, 0.0]),
+])
+def test_overflow_names_the_given_key(small_scene_path, key, value):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(SceneError) as info:
+            load_scene(small_scene_path, {key: value})
+    assert key.split(".")[0] in str(info.value).split(": ")[1]
+
+
+def test_absurd_frame_count_is_a_scene_error(small_scene_path):
+    proc = run_cli(["info", small_scene_path, "--set",
+                    "camera_path.frames=1000000000000000000"])
+    assert_one_line_error(proc, "camera_path.frames")

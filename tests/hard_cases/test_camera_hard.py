@@ -138,3 +138,26 @@ def test_validity_of_a_point_does_not_depend_on_the_batch():
     _, alone = cam.project(pts[1:])
     _, together = cam.project(pts)
     assert alone[0] and together[1]
+
+
+@pytest.mark.parametrize("ratio", [2.7, True, "2"])
+def test_non_integer_ratios_are_rejected(ratio):
+    """Bug camera-2 (fixed): ``int(ratio)`` used to truncate silently."""
+    cam = Camera.create((0, 0, 5), (0, 0, 0), size=(8, 8))
+    with pytest.raises(GeometryError, match="ratio: expected a positive integer"):
+        cam.rays(ratio)
+
+
+@pytest.mark.parametrize("row", [1e200, -1e160])
+def test_far_pixel_positions_give_unit_rays(row):
+    """Bug camera-3 (fixed): the norm of far positions overflowed to 0."""
+    cam = Camera.create((0, 0, 5), (0, 0, 0), size=(8, 8))
+    _, d = cam.pixel_rays(np.array([row]), np.array([3.0]))
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+
+
+@pytest.mark.parametrize("row", [float("nan"), float("inf")])
+def test_non_finite_pixel_positions_are_rejected(row):
+    cam = Camera.create((0, 0, 5), (0, 0, 0), size=(8, 8))
+    with pytest.raises(GeometryError):
+        cam.pixel_rays(np.array([row]), np.array([3.0]))

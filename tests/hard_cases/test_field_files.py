@@ -23,10 +23,11 @@ import pytest
 from vizlf import store
 from vizlf import visibility as V
 from vizlf._validation import FieldFileError
+from vizlf.lightfield import load_or_build_lightfield, plan_from_scene
 from vizlf.raycast import RayCaster
 from vizlf.scene import load_scene
 
-from .conftest import run_cli
+from .conftest import assert_one_line_error, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -167,8 +168,6 @@ def test_foreign_data_is_reported_and_never_overwritten(built, copy_of, what):
 
 
 def test_light_field_file_damage_is_rebuilt(small_scene_path, tmp_path):
-    from vizlf.lightfield import load_or_build_lightfield, plan_from_scene
-
     scene = load_scene(small_scene_path)
     plan = plan_from_scene(scene)
     path = tmp_path / "lf.zarr"
@@ -213,3 +212,45 @@ def test_damaged_root_metadata_is_reported_and_rebuilt_on_request(built, copy_of
     assert sf.built
     np.testing.assert_array_equal(sf.fields[0].cells, good[0])
     assert not V.scene_visibility(scene, caster, cells, path=copy_of).built
+
+
+# Bug cli-5 (fixed): a traceback for outputs that cannot be written.
+def test_unwritable_output_is_one_line(small_scene_path):
+    proc = run_cli(["build", small_scene_path, "--out", "/proc/x.zarr"])
+    assert_one_line_error(proc, "/proc/x.zarr")
+
+
+# Bug store-1 (fixed): root metadata and the stored parameterization were
+# used without a check.
+def test_flipped_bit_in_root_metadata_is_not_used(small_scene_path, tmp_path):
+    scene = load_scene(small_scene_path)
+    plan = plan_from_scene(scene)
+    path = tmp_path / "lf.zarr"
+    lf, _, built = load_or_build_lightfield(plan, scene.meshes, path, scene.hash)
+    assert built
+    root = path / "zarr.json"
+    text = root.read_text()
+    width = json.loads(text)["attributes"]["params"]["twoplane"]["st"]["width"]
+    i = text.index(json.dumps(width))
+    root.write_text(text[:i] + chr(ord(text[i]) ^ 0x04) + text[i + 1:])
+    lf2, report, built2 = load_or_build_lightfield(plan, scene.meshes, path, scene.hash)
+    assert built2 or lf2.twoplane.st.width == lf.twoplane.st.width
+
+
+def test_parameterization_shape_is_checked_against_the_arrays(small_scene_path, tmp_path):
+    import numpy as np
+
+    from vizlf.relighting import Illumination, relight
+
+    scene = load_scene(small_scene_path)
+    plan = plan_from_scene(scene)
+    path = tmp_path / "lf.zarr"
+    load_or_build_lightfield(plan, scene.meshes, path, scene.hash)
+    root = path / "zarr.json"
+    meta = json.loads(root.read_text())
+    meta["attributes"]["params"]["twoplane"]["st"]["resolution"] = [60, 60]
+    root.write_text(json.dumps(meta))
+    lf, _, built = load_or_build_lightfield(plan, scene.meshes, path, scene.hash)
+    assert built or lf.channels["radiance"].shape[:4] == lf.shape
+    res = relight("A0", lf, scene.cameras()[0], (), Illumination.from_scene(scene))
+    assert np.isfinite(res.image).all()

@@ -4,8 +4,10 @@ Defined results: stored arrays are finite (empty samples hold
 ``DEPTH_EMPTY``, zero normals, coverage 0); HDR radiance never exceeds
 ``FLOAT16_MAX``; ``neighbours`` gives indices inside the field and
 non-negative weights summing to 1 for any coordinate in the field
-(borders clamp); ``view_of`` equals the numpy reference ``line_coords`` on
-``camera.rays(1)`` for hard cameras; every resampled channel is finite.
+(borders clamp); ``view_of`` equals the numpy reference
+``visibility.ray_coords`` on ``camera.rays(1)`` for hard cameras (rays, not
+lines: a camera looking away sees nothing); every resampled channel is
+finite.
 """
 
 from __future__ import annotations
@@ -91,16 +93,21 @@ def hard_cameras(tp):
             Camera.create(uv_c + (0, 0, 5), st_c, size=(12, 10)),
             Camera.create(st_c + (-5, 0, 1e-9), st_c + (0, 0, 1e-9), size=(12, 10)),
             Camera.create(0.5 * (st_c + uv_c), st_c, size=(1, 1)),
-            Camera.create((0.2, 0.1, 4.0), (0, 0, 0), size=(12, 10))]
+            Camera.create((0.2, 0.1, 4.0), (0, 0, 0), size=(12, 10)),
+            Camera.create(st_c + (0, 0, 1), st_c + (0, 0, 5), size=(12, 10))]
 
 
-@pytest.mark.parametrize("k", range(6))
-def test_view_equals_line_coords_and_channels_are_finite(k):
+@pytest.mark.parametrize("k", range(7))
+def test_view_equals_ray_coords_and_channels_are_finite(k):
+    from vizlf.visibility import ray_coords
+
     lf = lightfield()
     cam = hard_cameras(lf.twoplane)[k]
     view = view_of(lf.twoplane, cam)
     o, d, _ = cam.rays(1)
-    coords, valid = lf.twoplane.line_coords(o, d)
+    coords, valid = ray_coords(lf.twoplane, o, d)
+    if k == 6:  # looking away from the field (bug lightfield-1, fixed)
+        assert not valid.any()
     np.testing.assert_array_equal(view.inside, valid)
     np.testing.assert_allclose(view.coords, coords[valid], atol=1e-9)
     for filt in ("none", "uv", "st", "uvst"):

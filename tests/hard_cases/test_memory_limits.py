@@ -100,3 +100,28 @@ def test_estimate_bounds_the_measured_peak(small_scene_path, sub):
     finally:
         tracemalloc.stop()
     assert 0.3 * est.total_bytes <= peak <= 1.25 * est.total_bytes, (peak, est)
+
+
+LIMITED = r"""
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+from vizlf.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_huge_cell_grid_is_refused_before_allocating(small_scene_path):
+    """Bug cellgrid-2 (fixed in the core): 2.7e10 cells used to be allocated
+    (the process was OOM-killed).  Run under an address-space limit so that
+    a regression fails fast instead of taking the machine's memory."""
+    import os
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-c", LIMITED, "info", str(small_scene_path),
+                           "--set", "objects[0].grid=[3000, 3000, 3000]"],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert_one_line_error(proc, "27,000,000,000 cells", "GiB", "above the limit")

@@ -147,8 +147,7 @@ def test_degenerate_quads_fall_back_to_facing_the_viewer(pts):
 def test_points_on_a_plane_give_its_normal(scale, normal, jitter):
     """Four points of a plane (a skewed quad) at any scale: the cross product
     of the diagonals is the plane normal (float64 reference), facing -q.
-    Quads smaller than ~1e-75 or larger than ~1e75 are bug relighting-1
-    (pending_relighting.py)."""
+    (Sizes 1e-150 and 1e150 are bug relighting-1, fixed: see below.)"""
     nrm = np.asarray(normal) / np.linalg.norm(normal)
     a = np.cross(nrm, [1.0, 0.0, 0.0] if abs(nrm[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
@@ -180,3 +179,37 @@ def test_one_pixel_images(method, filt):
     assert res.image.shape == (1, 1, 3) and finite(res.image)
     if method != "A0":
         assert res.mask[0, 0] and finite(res.point, res.normal)
+
+
+@pytest.mark.parametrize("scale", [1e-150, 1e150])
+def test_diagonal_normal_is_scale_free(scale):
+    """Bug relighting-1 (fixed): squared lengths no longer under/overflow."""
+    p = np.array([[0, 0, 0], [0, 1, 0], [1, 0, 0], [1, 1, 0]], float) * scale
+    n, ok = diagonal_normals(p[0:1], p[1:2], p[2:3], p[3:4], np.array([[0, 0, -1.0]]))
+    assert ok[0]
+    np.testing.assert_allclose(n, [[0, 0, 1.0]])
+
+
+@pytest.mark.parametrize("thr", [-5.0, float("nan")])
+def test_invalid_depth_threshold_is_rejected(thr):
+    """Bug relighting-2 (fixed): a negative or NaN threshold used to disable
+    the rejection silently."""
+    from vizlf._validation import VizlfError
+
+    lf, illum = field(1.0, "steps")
+    with pytest.raises(VizlfError, match="depth_threshold"):
+        relight("A2.2", lf, camera(1.0), [light(1.0)], illum, filter="uvst",
+                options=RelightOptions(depth_threshold=thr))
+
+
+def test_camera_looking_away_from_the_field_sees_nothing():
+    """Bug lightfield-1 (fixed): from between the planes towards uv, the
+    object is behind the camera: nothing inside, background only."""
+    from vizlf.lightfield import view_of
+
+    lf, illum = field(1.0)
+    away = Camera.create((0, 0, 3), (0, 0, 6), (0, 1, 0), 30.0, (8, 8))
+    assert not view_of(lf.twoplane, away).inside.any()
+    res = relight("A2.2", lf, away, [light(1.0)], illum, filter="uvst")
+    assert not res.mask.any()
+    assert np.all(res.image == 0.0)

@@ -26,7 +26,7 @@ from vizlf.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render, relight
 from vizlf.scene import load_scene
 
-from .conftest import finite
+from .conftest import assert_one_line_error, finite, run_cli
 
 SCENES = bundled_scenes()
 COMMON = {"parameterizations[0].uv.resolution": [2, 2],
@@ -256,3 +256,23 @@ def test_scaled_scenes_render_the_same(small_scene_path):
             else:
                 differs = np.any(np.abs(got - ref) > 1e-3, axis=-1)
                 assert differs.mean() <= 0.02, (s, key)
+
+
+# Bugs cli-1 .. cli-4 (fixed): options that were silently accepted, and an
+# image size that aborted the process in VTK (kept in a child process).
+@pytest.mark.parametrize("extra, fragment", [
+    (["--mode", "culled", "--ratio", "0"], "ratio"),
+    (["--mode", "culled", "--nmax", "0"], "nmax"),
+    (["--mode", "relight", "--n-lights", "-1"], "n-lights"),
+    (["--mode", "relight", "--depth-threshold", "nan"], "depth-threshold"),
+])
+def test_bad_render_options_are_refused(small_scene_path, tmp_path, extra, fragment):
+    proc = run_cli(["render", small_scene_path, "--size", "8x8",
+                    "--out", tmp_path / "o.png", *extra])
+    assert_one_line_error(proc, fragment)
+
+
+def test_huge_image_is_refused_not_a_crash(small_scene_path, tmp_path):
+    proc = run_cli(["render", small_scene_path, "--mode", "full", "--size",
+                    "100000x100000", "--out", tmp_path / "o.png"])
+    assert_one_line_error(proc, "100000")
