@@ -84,3 +84,34 @@ def test_non_finite_coordinates_are_rejected(u):
 
     with pytest.raises(VizlfError):
         neighbours(np.array([[u, 0.5, 0.5, 0.5]]), (2, 2, 2, 2), "uvst")
+
+
+# BUG lightfield-5 -- ``blend(values, idx, w)`` (public) does not check that
+# ``idx`` indexes ``values``: the compiled kernel reads out of bounds, giving
+# garbage (NaN pixels were seen through a mismatched stored
+# parameterization, store-1) or a segmentation fault.  Input: values (4, 3),
+# idx [[10**7, 3]], w [[0.5, 0.5]] -> the process dies (SIGSEGV).  Expected:
+# a VizlfError "idx: sample indices must be in [0, 4), got 10000000" (one
+# min/max per call).  Run in a child process.
+
+BLEND = r"""
+import numpy as np
+from vizlf._validation import VizlfError
+from vizlf.lightfield import blend
+try:
+    blend(np.ones((4, 3)), np.array([[10**7, 3]]), np.array([[0.5, 0.5]]))
+except VizlfError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_blend_checks_its_indices():
+    import os
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    proc = subprocess.run([sys.executable, "-c", BLEND], capture_output=True, text=True,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
+    assert proc.returncode == 0 and "refused:" in proc.stdout, proc.returncode
