@@ -357,3 +357,34 @@ def test_tampered_root_metadata_is_rebuilt_never_used(tmp_path):
     assert built and "differ from the plan" in report.reason
     np.testing.assert_array_equal(lf3.background, 0.0)
     assert not load_or_build_lightfield(p, meshes, path, "h")[2]
+
+
+@pytest.mark.parametrize("u", [1e19, 1e300, -1e300, -1e19, 2.5, -0.7])
+@pytest.mark.parametrize("filt", ["none", "uv", "uvst"])
+def test_far_coordinates_take_the_border_samples(u, filt):
+    # lightfield-4: the float floor overflowed the int index before the clamp.
+    from vizlf.lightfield import resample
+
+    shape = (2, 2, 2, 2)
+    c = np.array([[u, 0.5, 0.5, 1.5]])
+    border = np.array([[min(max(u, 0.25), 1.75), 0.5, 0.5, 1.5]])
+    idx, w = neighbours(c, shape, filt)
+    np.testing.assert_allclose(w.sum(axis=1), 1.0)
+    assert np.all((idx >= 0) & (idx < 16))
+    f = np.arange(16.0)[:, None] * 3.0
+    want = blend(f, *neighbours(border, shape, filt))
+    np.testing.assert_allclose(blend(f, idx, w), want)
+    np.testing.assert_allclose(resample(f, c, shape, filt), want)
+
+
+@pytest.mark.parametrize("u", [np.inf, -np.inf, np.nan])
+def test_non_finite_coordinates_are_rejected(u):
+    from vizlf._validation import VizlfError
+    from vizlf.lightfield import resample
+
+    c = np.array([[0.5, 0.5, 0.5, 0.5], [u, 0.5, 0.5, 0.5]])
+    with pytest.raises(VizlfError, match="coords: contains NaN or inf"):
+        neighbours(c, (2, 2, 2, 2), "uvst")
+    with pytest.raises(VizlfError, match="coords: contains NaN or inf"):
+        resample(np.ones((16, 1)), c, (2, 2, 2, 2), "none")
+

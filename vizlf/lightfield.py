@@ -747,6 +747,14 @@ def check_filter(name: str) -> int:
 
 @numba.njit(cache=True, inline="always")
 def _axis(a, n, bilinear):
+    # Clamped as a float first: the floor of a coordinate far outside the
+    # field (1e19, 1e300) would overflow the integer index before the index
+    # clamp, and NaN has no index at all (it takes the first sample; the
+    # public entry points reject it).  Inside [-1, n] nothing changes.
+    if not a >= -1.0:
+        a = -1.0
+    elif a > n + 1.0:
+        a = n + 1.0
     if bilinear:
         x = a - 0.5
         i0 = math.floor(x)
@@ -828,6 +836,15 @@ def _resample_kernel(coords, nu, nv, ns, nt, uv_bil, st_bil, values, out):
                         out[i, c] += w[j] * values[idx[j], c]
 
 
+def _check_coords(coords) -> np.ndarray:
+    """(n, 4) C-contiguous float64; any finite coordinate is clamped to the
+    field by the kernels, a non-finite one has no sample."""
+    c = np.ascontiguousarray(coords, dtype=np.float64).reshape(-1, 4)
+    if not np.isfinite(c).all():
+        raise VizlfError("coords: contains NaN or inf")
+    return c
+
+
 def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.ndarray:
     """Resample per-sample rows at continuous coordinates in one pass
     (same result as :func:`blend` of :func:`neighbours`, without the
@@ -843,9 +860,10 @@ def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.n
     (n, C) float64.
     """
     mode = check_filter(filter)
+    coords = _check_coords(coords)
     out = np.empty((len(coords), values.shape[1]))
     if len(coords):
-        _resample_kernel(np.ascontiguousarray(coords, dtype=np.float64),
+        _resample_kernel(coords,
                          *[int(x) for x in shape], mode in (1, 3), mode in (2, 3),
                          values, out)
     return out
@@ -861,7 +879,8 @@ def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.n
 
     Parameters
     ----------
-    coords : (n, 4) float array of continuous ``(u, v, s, t)``.
+    coords : (n, 4) float array of continuous ``(u, v, s, t)``; any finite
+        value (outside the field: the border samples).
     shape : ``(nu, nv, ns, nt)``.
     filter : ``none``, ``uv``, ``st`` or ``uvst``.
 
@@ -869,11 +888,16 @@ def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.n
     -------
     idx : (n, M) int64 flat sample indices (C order of ``shape``), M = 1, 4, 16.
     w : (n, M) float64 weights summing to 1.
+
+    Raises
+    ------
+    VizlfError
+        NaN or inf coordinates.
     """
     mode = check_filter(filter)
     uv_bil, st_bil = mode in (1, 3), mode in (2, 3)
     M = (4 if uv_bil else 1) * (4 if st_bil else 1)
-    c = np.ascontiguousarray(coords, dtype=np.float64)
+    c = _check_coords(coords)
     idx = np.empty((len(c), M), np.int64)
     w = np.empty((len(c), M), np.float64)
     if len(c):
