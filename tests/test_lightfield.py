@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import vizlf.lightfield as lfm
-from vizlf._validation import SceneError
+from vizlf._validation import SceneError, VizlfError
 from vizlf.camera import Camera
 from vizlf.lightfield import (DEPTH_EMPTY, LightField, blend, build_lightfield,
                               neighbours, plan_from_scene, plan_lightfield,
@@ -388,3 +388,31 @@ def test_non_finite_coordinates_are_rejected(u):
     with pytest.raises(VizlfError, match="coords: contains NaN or inf"):
         resample(np.ones((16, 1)), c, (2, 2, 2, 2), "none")
 
+
+def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatch):
+    # lightfield-2: 1000^4 samples (2,794 GiB of radiance) went to np.zeros,
+    # and a prefilter of k = 100 puts 1e8 lines of one sample in a chunk.
+    from vizlf._validation import MemoryLimitError
+
+    def no_allocation(*a, **kw):
+        raise AssertionError("allocated")
+
+    monkeypatch.setattr(lfm.np, "zeros", no_allocation)
+    meshes = [quad(-3, 3, -3, 3, 0.0)]
+    huge = plan(["A0"], parameterization((1000, 1000), (1000, 1000)))
+    assert huge.total_bytes == 3 * 10**12
+    with pytest.raises(MemoryLimitError, match=r"light field build needs about 2,794\.3 GiB "
+                                               r"\(2,794\.0 GiB of channels for "
+                                               r"1,000,000,000,000 samples"):
+        build_lightfield(huge, meshes)
+    fine = plan(["A0"], prefilter=100)
+    assert fine.chunk_rays == 10**8
+    with pytest.raises(MemoryLimitError, match="for 100,000,000 lines per chunk"):
+        build_lightfield(fine, meshes)
+    small = plan(["A0"])
+    with pytest.raises(MemoryLimitError, match="above the limit of 0.0 MiB"):
+        build_lightfield(small, meshes, memory_limit=1000)
+    with pytest.raises(VizlfError, match="memory_limit: expected a finite positive"):
+        build_lightfield(small, meshes, memory_limit=-1)
+    monkeypatch.undo()
+    assert build_lightfield(small, meshes, memory_limit=small.build_bytes).shape == small.shape

@@ -47,7 +47,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf._validation import FieldFileError, SceneError, VizlfError, check_positive
+from vizlf._validation import (FieldFileError, MemoryLimitError, SceneError, VizlfError,
+                               check_positive)
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
 from vizlf.twoplane import Rectangle, TwoPlane
@@ -80,6 +81,15 @@ NEUTRAL = Material(color=np.array([0.5, 0.5, 0.5]), ka=0.1, kd=0.7, ks=0.5, e=30
 
 # Rays per Embree call of the build (bounds the memory of one chunk).
 _BUILD_CHUNK_RAYS = 1 << 20
+
+#: Working memory of one line in a build chunk, an upper estimate: its
+#: origin and direction, the caster's hits (point, normals, t, ids) and the
+#: bundle's float64 copies and per-channel temporaries (radiance shading).
+BUILD_BYTES_PER_RAY = 384
+
+#: Default bound of a build's memory (stored channels plus one chunk), as the
+#: visibility field's ``memory_limit_mib``.
+DEFAULT_MEMORY_LIMIT_MIB = 2048.0
 
 
 def _bytes_per_sample(channel: str, hdr: bool) -> int:
@@ -142,6 +152,20 @@ class LightFieldPlan:
     def total_bytes(self) -> int:
         return sum(self.channel_bytes().values())
 
+    @property
+    def chunk_rays(self) -> int:
+        """Lines cast per chunk of the build: whole samples, at least one (so
+        with ``k**4`` above :data:`_BUILD_CHUNK_RAYS`, one sample's lines)."""
+        if not self.channels:
+            return 0
+        K = self.lines_per_sample
+        return min(self.n_samples, max(1, _BUILD_CHUNK_RAYS // K)) * K
+
+    @property
+    def build_bytes(self) -> int:
+        """Memory a build needs: the channels plus one chunk's working set."""
+        return self.total_bytes + self.chunk_rays * BUILD_BYTES_PER_RAY
+
     def render_terms(self, method: str, new_lights, *, highlights_only: bool = False
                      ) -> ShadingTerms:
         """Terms evaluated when ``method`` adds ``new_lights``."""
@@ -174,6 +198,8 @@ class LightFieldPlan:
         for c, b in self.channel_bytes().items():
             lines.append(f"  {c:<9} {_channel_format(c, self.hdr):<22} {b * mb:10.3f} MB")
         lines.append(f"  total     {'':<22} {self.total_bytes * mb:10.3f} MB (uncompressed)")
+        lines.append(f"build memory: about {self.build_bytes * mb:.3f} MB "
+                     f"(channels + {self.chunk_rays} lines per chunk)")
         if self.capture_terms is not None:
             lines.append(f"capture shading ({len(self.capture_lights)} lights): "
                          f"{self.capture_terms.describe()}")
@@ -432,7 +458,32 @@ def dequantize_normals(q: np.ndarray) -> np.ndarray:
     return np.where(length > 0, n / np.where(length > 0, length, 1), 0).astype(np.float32)
 
 
-def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
+def _mib(n: float) -> str:
+    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
+
+
+def check_build_memory(plan: LightFieldPlan, memory_limit: float) -> None:
+    """Refuse (before anything is allocated) a build whose
+    :attr:`LightFieldPlan.build_bytes` exceed ``memory_limit`` bytes.
+
+    Raises
+    ------
+    MemoryLimitError
+        With the estimate, the limit and what to lower.
+    """
+    limit = check_positive("memory_limit", memory_limit, error=VizlfError)
+    if plan.build_bytes > limit:
+        raise MemoryLimitError(
+            f"light field build needs about {_mib(plan.build_bytes)} "
+            f"({_mib(plan.total_bytes)} of channels for {plan.n_samples:,} samples, "
+            f"{_mib(plan.chunk_rays * BUILD_BYTES_PER_RAY)} for "
+            f"{plan.chunk_rays:,} lines per chunk), above the limit of {_mib(limit)}; "
+            f"lower the resolutions or the prefilter, or raise "
+            f"fields.lightfield.memory_limit_mib")
+
+
+def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None,
+                     memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20
                      ) -> "LightField":
     """Ray cast the sample lines of ``plan`` and fill its channels.
 
@@ -446,16 +497,23 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
     meshes : sequence of Mesh, one per object (same order as the materials).
     caster : RayCaster, optional (built from ``meshes`` otherwise).
     progress : callable ``(done, total)``, optional.
+    memory_limit : bytes, bound of :attr:`LightFieldPlan.build_bytes`.
 
     Returns
     -------
     LightField
+
+    Raises
+    ------
+    MemoryLimitError
+        The build would need more than ``memory_limit`` (checked first).
     """
     from vizlf.raycast import RayCaster
 
     if len(meshes) != len(plan.materials):
         raise VizlfError(f"meshes: expected {len(plan.materials)} (one per material), "
                          f"got {len(meshes)}")
+    check_build_memory(plan, memory_limit)
     t0 = time.perf_counter()
     tp = plan.twoplane
     k = plan.prefilter
@@ -693,7 +751,8 @@ def _stored_twoplane(path, arrays: dict, params: dict) -> TwoPlane:
 
 
 def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str, *,
-                             rebuild: bool = False, progress=None):
+                             rebuild: bool = False, progress=None,
+                             memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20):
     """Reuse the stored field of this plan or build and store it.
 
     The plan's parameters are part of the hash, so another prefilter or
@@ -710,7 +769,7 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     seconds = {"build": 0.0}
 
     def build():
-        lf = build_lightfield(plan, meshes, progress=progress)
+        lf = build_lightfield(plan, meshes, progress=progress, memory_limit=memory_limit)
         seconds["build"] = lf.build_seconds
         return lf.channels, lf.params
 
@@ -1210,12 +1269,19 @@ def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
     """The scene's light field of ``plan`` (default: the scene's own plan),
     reused from ``path`` when the scene and plan are unchanged.
 
+    The build is bounded by the scene's ``fields.lightfield.memory_limit_mib``
+    (default :data:`DEFAULT_MEMORY_LIMIT_MIB`).
+
     Returns ``(LightField, StoreReport, built)``.
     """
     plan = plan_from_scene(scene) if plan is None else plan
     path = default_lightfield_path(scene, plan) if path is None else path
+    cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
+    limit = check_positive("fields.lightfield.memory_limit_mib",
+                           cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
+                           error=SceneError)
     return load_or_build_lightfield(plan, scene.meshes, path, scene.hash, rebuild=rebuild,
-                                    progress=progress)
+                                    progress=progress, memory_limit=limit * 2**20)
 
 
 # --------------------------------------------------------------------------
