@@ -46,15 +46,20 @@ CASES = {
                                "face index out of range [0, 3): found 7"),
     "negative-index-ply": ("n.ply", (PLY_HEAD + "0 0 0\n1 0 0\n0 1 0\n3 0 1 -5\n").encode(),
                            "cannot read mesh: Bad vertex index in face"),
-    # The reader drops faces touching NaN/inf vertices or bad OBJ indices,
-    # so the reason given is "no triangles" (the precise reason is bug
-    # mesh-2, pending_mesh.py).
+    # The reader drops faces touching NaN/inf vertices or bad OBJ indices;
+    # the message says why (bug mesh-2, fixed).
     "nan-coordinates-ply": ("nan.ply", (PLY_HEAD + "nan 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
-                                        ).encode(), "the mesh has no triangles"),
+                                        ).encode(), "vertex coordinates contain NaN or inf"),
     "inf-coordinates-ply": ("inf.ply", (PLY_HEAD + "inf 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"
-                                        ).encode(), "the mesh has no triangles"),
+                                        ).encode(), "vertex coordinates contain NaN or inf"),
+    "nan-coordinates-obj": ("nan.obj", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+                            "vertex coordinates contain NaN or inf (line 1)"),
     "index-out-of-range-obj": ("i.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
-                               "the mesh has no triangles"),
+                               "face index out of range [1, 3] at line 4: found 9"),
+    # Bug mesh-1 (fixed): the reader used to spin for up to 30 minutes.
+    "stl-claiming-billions": ("x.stl", bytes(80) + (4_000_000_000).to_bytes(4, "little")
+                              + bytes(500),
+                              "truncated binary STL: header claims 4,000,000,000 triangles"),
     "single-degenerate-triangle": ("d.obj", b"v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n",
                                    "the mesh has no triangles"),
     "single-collinear-triangle": ("c.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n",
