@@ -161,8 +161,10 @@ class Scene:
         from vizlf.cellgrid import SceneCells
 
         if self.cell_grid == "scene":
-            return SceneCells(self.meshes, [self.scene_grid], mode="scene")
-        return SceneCells(self.meshes, [o.grid for o in self.objects])
+            return SceneCells(self.meshes, [self.scene_grid], mode="scene",
+                              names=["scene_grid"])
+        return SceneCells(self.meshes, [o.grid for o in self.objects],
+                          names=[f"objects[{k}].grid" for k in range(len(self.objects))])
 
     def capture_lights(self) -> list[Light]:
         return [lt for lt in self.lights if lt.role == "capture"]

@@ -18,6 +18,7 @@ invalid, never as inf/NaN coordinates.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -215,7 +216,9 @@ class TwoPlane:
 
     @property
     def n_samples(self) -> int:
-        return int(np.prod(self.shape))
+        # Exact Python integers: a numpy product wraps around in int64 and
+        # would let absurd resolutions slip past memory estimates.
+        return math.prod(self.shape)
 
     def line_coords(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
         """Continuous ``(u, v, s, t)`` of lines.
