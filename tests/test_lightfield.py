@@ -416,3 +416,26 @@ def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatc
         build_lightfield(small, meshes, memory_limit=-1)
     monkeypatch.undo()
     assert build_lightfield(small, meshes, memory_limit=small.build_bytes).shape == small.shape
+
+
+def test_indices_outside_the_values_are_refused_before_the_kernels():
+    # lightfield-5: the compiled kernels do not check their reads (10**7 gave
+    # a segmentation fault, a mismatched parameterization NaN pixels).
+    from vizlf.lightfield import render_samples, resample
+
+    v = np.ones((4, 3))
+    with pytest.raises(VizlfError, match=r"idx: sample indices must be in \[0, 4\), "
+                                         r"got 10000000"):
+        blend(v, np.array([[10**7, 3]]), np.array([[0.5, 0.5]]))
+    with pytest.raises(VizlfError, match=r"idx: sample indices must be in \[0, 4\), got -1"):
+        blend(v, np.array([[-1, 3]]), np.array([[0.5, 0.5]]))
+    with pytest.raises(VizlfError, match="idx, w: expected two"):
+        blend(v, np.array([[0, 3]]), np.array([[1.0]]))
+    np.testing.assert_allclose(blend(v, np.array([[0, 3]]), np.array([[0.5, 0.5]])), 1.0)
+    with pytest.raises(VizlfError, match=r"values: expected 16 rows \(one per sample of "
+                                         r"\(2, 2, 2, 2\)\), got shape \(4, 3\)"):
+        resample(v, np.full((1, 4), 0.5), (2, 2, 2, 2), "uvst")
+    tp = parameterization()
+    cam = Camera.create((0.3, -0.2, 8.0), (0, 0, 0), size=(8, 8))
+    with pytest.raises(VizlfError, match="values: expected 1024 rows"):
+        render_samples(tp, cam, v, "none", (0, 0, 0))

@@ -920,6 +920,7 @@ def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.n
     """
     mode = check_filter(filter)
     coords = _check_coords(coords)
+    _check_rows(values, shape)
     out = np.empty((len(coords), values.shape[1]))
     if len(coords):
         _resample_kernel(coords,
@@ -990,11 +991,35 @@ def blend(values: np.ndarray, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
     Returns
     -------
     (n, C) float64.
+
+    Raises
+    ------
+    VizlfError
+        ``idx`` and ``w`` of different shapes, or an index outside ``values``
+        (the compiled kernel does not check its reads).
     """
+    values = np.asarray(values)
+    idx = np.asarray(idx)
+    w = np.asarray(w)
+    if idx.ndim != 2 or w.shape != idx.shape:
+        raise VizlfError(f"idx, w: expected two (n, M) arrays of the same shape, got "
+                         f"{idx.shape} and {w.shape}")
     out = np.empty((len(idx), values.shape[1]))
-    if len(idx):
+    if idx.size:
+        lo, hi = int(idx.min()), int(idx.max())
+        if lo < 0 or hi >= len(values):
+            raise VizlfError(f"idx: sample indices must be in [0, {len(values)}), got "
+                             f"{hi if hi >= len(values) else lo}")
         _blend_kernel(values, idx, w, out)
     return out
+
+
+def _check_rows(values: np.ndarray, shape) -> None:
+    """The compiled resampling kernels index ``values`` by ``shape``."""
+    n = int(np.prod([int(x) for x in shape], dtype=np.int64))
+    if values.ndim != 2 or len(values) != n:
+        raise VizlfError(f"values: expected {n} rows (one per sample of {tuple(shape)}), "
+                         f"got shape {values.shape}")
 
 
 @dataclass(eq=False)
@@ -1159,6 +1184,7 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     inside : (rows, cols) bool, the projected overlap.
     """
     mode = check_filter(filter)
+    _check_rows(values, twoplane.shape)
     W, H = camera.size
     C = values.shape[1]
     image = np.empty((W * H, C))
