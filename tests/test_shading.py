@@ -198,3 +198,13 @@ def test_huge_light_colours_are_clipped_not_inf():
     near = light(position=(0, 0, 0), color=(1e300,) * 3, ambient=(1e308,) * 3,
                  attenuation=(0.0, 0.0, 1.0))
     np.testing.assert_array_equal(one(m2, [near] * 2, amb=(1e308,) * 3), big)
+
+
+def test_zero_exponent_highlight_also_when_the_half_vector_is_undefined():
+    # L + V = 0 (light opposite the eye) with N.L > 0: (N.H)^0 = 1 as for any
+    # other H; a positive exponent gives no highlight (H undefined).
+    N = np.array([[0.6, 0.0, -0.8]])
+    lt = light(kind="directional", direction=(0, 0, 1))  # L = (0, 0, -1) = -V
+    for e, want in ((0.0, 0.3 + 0.7 * 0.8), (30.0, 0.7 * 0.8)):
+        m = mat(color=(1.0, 1.0, 1.0), ka=0.0, kd=0.7, ks=0.3, e=e)
+        np.testing.assert_allclose(one(m, [lt], N=N), [want] * 3, rtol=1e-12)

@@ -280,21 +280,23 @@ def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, dire
                 s1 = kd1 * ndl
                 s2 = kd2 * ndl
             if t_spec and ks != 0.0:
-                hx = lx + V[i, 0]
-                hy = ly + V[i, 1]
-                hz = lz + V[i, 2]
-                hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-                if hn > 1e-12:
-                    ndh = (nx * hx + ny * hy + nz * hz) / hn
-                    if ndh > 0.0:
-                        sp = ks * _power(ndh, ex)
-                        s0 += sp
-                        s1 += sp
-                        s2 += sp
-                    elif ex == 0.0:
-                        s0 += ks
-                        s1 += ks
-                        s2 += ks
+                if ex == 0.0:
+                    # (N.H)^0 = 1 whatever H, even undefined (L + V = 0).
+                    s0 += ks
+                    s1 += ks
+                    s2 += ks
+                else:
+                    hx = lx + V[i, 0]
+                    hy = ly + V[i, 1]
+                    hz = lz + V[i, 2]
+                    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+                    if hn > 1e-12:
+                        ndh = (nx * hx + ny * hy + nz * hz) / hn
+                        if ndh > 0.0:
+                            sp = ks * _power(ndh, ex)
+                            s0 += sp
+                            s1 += sp
+                            s2 += sp
             if f == 0.0:
                 continue
             # colour * s first: f is finite and non-zero here, so a product
@@ -342,7 +344,8 @@ def shade(points, normals, view, materials, material_index, lights,
       closed object lights the inner side only through normals that face it:
       there are no shadows in this model.
     * ``N.H <= 0`` or ``L + V = 0``: no specular term, except that ``e = 0``
-      gives ``(N.H)^0 = 1`` (the constant ``k_s`` highlight of OpenGL).
+      gives ``(N.H)^0 = 1`` in both cases (the constant ``k_s`` highlight of
+      OpenGL, wherever ``N.L > 0``).
     * A zero normal is replaced by ``V`` (the surface faces the viewer).
 
     Parameters
