@@ -135,3 +135,46 @@ def test_depth_agrees_with_the_float64_reference(scale, uv_distance):
     assert both.sum() > 10
     np.testing.assert_allclose(depth[both], h.t[both] - 20 * scale,
                                rtol=1e-6, atol=1e-6 * scale)
+
+
+# Bug lightfield-4 (fixed): far coordinates gave weights summing to 0 and
+# non-finite ones NaN weights.
+@pytest.mark.parametrize("u", [1e19, 1e300, -1e300])
+def test_far_coordinates_are_clamped(u):
+    from vizlf.lightfield import neighbours
+
+    _, w = neighbours(np.array([[u, 0.5, 0.5, 0.5]]), (2, 2, 2, 2), "uvst")
+    np.testing.assert_allclose(w.sum(axis=1), 1.0)
+
+
+@pytest.mark.parametrize("u", [np.inf, np.nan])
+def test_non_finite_coordinates_are_rejected(u):
+    from vizlf._validation import VizlfError
+    from vizlf.lightfield import neighbours
+
+    with pytest.raises(VizlfError):
+        neighbours(np.array([[u, 0.5, 0.5, 0.5]]), (2, 2, 2, 2), "uvst")
+
+
+# Bug lightfield-5 (fixed): blend read out of bounds (a segfault).
+BLEND = r"""
+import numpy as np
+from vizlf._validation import VizlfError
+from vizlf.lightfield import blend
+try:
+    blend(np.ones((4, 3)), np.array([[10**7, 3]]), np.array([[0.5, 0.5]]))
+except VizlfError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_blend_checks_its_indices():
+    import os
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    proc = subprocess.run([sys.executable, "-c", BLEND], capture_output=True, text=True,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)
+    assert proc.returncode == 0 and "refused:" in proc.stdout, proc.returncode

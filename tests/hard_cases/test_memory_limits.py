@@ -2,9 +2,9 @@
 anything is allocated, with the estimate in the message.
 
 The limit is ``[fields.visibility] memory_limit_mib`` in a scene (default
-2048) or ``memory_limit=`` (bytes) of ``build_visibility``.  The light
-field build has no limit yet (bug lightfield-2, pending_lightfield.py);
-sample counts beyond int64 are bug twoplane-2 (pending_twoplane.py).
+2048) or ``memory_limit=`` (bytes) of ``build_visibility``; light field
+builds and cell grids have theirs (bugs lightfield-2 and cellgrid-2,
+fixed), and sample counts beyond int64 are exact (bug twoplane-2, fixed).
 """
 
 from __future__ import annotations
@@ -12,12 +12,13 @@ from __future__ import annotations
 import re
 import tracemalloc
 
+import numpy as np
 import pytest
 
 from vizlf import visibility as V
 from vizlf._validation import MemoryLimitError
 
-from .conftest import assert_one_line_error, front_twoplane, run_cli
+from .conftest import analytic_meshes, assert_one_line_error, front_twoplane, run_cli
 
 
 class NoCaster:
@@ -78,9 +79,9 @@ def test_cli_build_is_refused_in_one_line(small_scene_path, tmp_path):
 
 @pytest.mark.parametrize("sub", [1, 3])
 def test_estimate_bounds_the_measured_peak(small_scene_path, sub):
-    """The limit protects only if the estimate is honest: the traced peak
-    of a real build is within 25 % of it.  (Being an upper bound, as the
-    limit needs, is bug visibility-1 in pending_visibility.py.)"""
+    """The limit protects only if the estimate is an upper bound of the
+    traced peak of a real build (bug visibility-1, fixed), and a useful one
+    (not a tiny fraction)."""
     from vizlf.raycast import RayCaster
     from vizlf.scene import load_scene
 
@@ -99,7 +100,7 @@ def test_estimate_bounds_the_measured_peak(small_scene_path, sub):
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert 0.3 * est.total_bytes <= peak <= 1.25 * est.total_bytes, (peak, est)
+    assert 0.3 * est.total_bytes <= peak <= est.total_bytes, (peak, est)
 
 
 LIMITED = r"""
@@ -111,9 +112,10 @@ sys.exit(main(sys.argv[1:]))
 
 
 def test_huge_cell_grid_is_refused_before_allocating(small_scene_path):
-    """Bug cellgrid-2 (fixed in the core): 2.7e10 cells used to be allocated
-    (the process was OOM-killed).  Run under an address-space limit so that
-    a regression fails fast instead of taking the machine's memory."""
+    """Bug cellgrid-2 (fixed): 2.7e10 cells used to be allocated (the
+    process was OOM-killed); the message names the scene key.  Run under
+    an address-space limit so that a regression fails fast instead of
+    taking the machine's memory."""
     import os
     import subprocess
     import sys
@@ -124,4 +126,25 @@ def test_huge_cell_grid_is_refused_before_allocating(small_scene_path):
     proc = subprocess.run([sys.executable, "-c", LIMITED, "info", str(small_scene_path),
                            "--set", "objects[0].grid=[3000, 3000, 3000]"],
                           capture_output=True, text=True, env=env, timeout=120)
-    assert_one_line_error(proc, "27,000,000,000 cells", "GiB", "above the limit")
+    assert_one_line_error(proc, "objects[0].grid", "27,000,000,000 cells", "GiB",
+                          "above the limit")
+
+
+# Bug twoplane-2 (fixed): the int64 sample count wrapped to 0.
+def test_sample_count_does_not_wrap_and_the_limit_refuses():
+    tp = front_twoplane(uv_res=(2**62, 2**62), st_res=(4, 4))
+    assert tp.n_samples == 2**124 * 16
+    with pytest.raises(MemoryLimitError):
+        V.build_visibility(None, None, [tp], memory_limit=2**30)
+
+
+# Bug lightfield-2 (fixed): light field builds had no limit.
+def test_lightfield_build_is_refused_before_allocating():
+    from vizlf.lightfield import build_lightfield, plan_lightfield
+    from vizlf.shading import Material
+
+    tp = front_twoplane(uv_res=(1000, 1000), st_res=(1000, 1000))
+    mat = Material(np.ones(3))
+    plan = plan_lightfield(tp, [mat, mat], [], methods=["A0"])
+    with pytest.raises(MemoryLimitError, match="GiB|MiB"):
+        build_lightfield(plan, list(analytic_meshes(1.0)))

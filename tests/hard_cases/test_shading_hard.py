@@ -161,3 +161,12 @@ def test_storage_encodings_of_non_finite_and_limit_values():
         s8 = encode_srgb8(x)
     np.testing.assert_array_equal(s8, [0, 255, 0, 0, 0, 188, 255, 255])
     assert finite(decode_srgb8(s8))
+
+
+# Bug shading-1 (fixed): three lights of colour 1e308 summed to inf.
+def test_huge_intensities_do_not_overflow():
+    P = np.zeros((1, 3))
+    N = np.array([[0.0, 0.0, 1.0]])
+    mat = Material(np.array([1.0, 1.0, 1.0]), ka=0.0, kd=0.7, ks=0.0)
+    lights = [point_light((0, 0, 1), (1, 0, 0), (1e308,) * 3)] * 3
+    assert finite(shade(P, N, N, [mat], [0], lights))

@@ -13,6 +13,9 @@ nothing.
 from __future__ import annotations
 
 import functools
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -151,3 +154,29 @@ def test_bad_lookup_settings():
         V.mark_field([field], cam, cells.n_cells, ratio=0)
     with pytest.raises(V.VisibilityError, match="cannot use 4"):
         V.mark_field([field], cam, cells.n_cells, nmax=4)
+
+
+# Bug visibility-2 (fixed): a marking grid smaller than the field's cell ids
+# was written out of bounds (heap corruption).  Kept in a child process.
+CRASH = r"""
+import numpy as np
+from tests.hard_cases.test_visibility_hard import setup
+from vizlf import visibility as V
+from vizlf.camera import Camera
+_, cells, tp, _, field = setup(1.0)
+cam = Camera.create((0.2, 0.1, 4.0), (0, 0, 0), size=(64, 64))
+try:
+    V.mark_field([field], cam, 1, filter="uvst")
+except V.VisibilityError as exc:
+    print("refused:", exc)
+"""
+
+
+def test_too_small_marking_grid_is_refused_not_a_crash():
+    from .conftest import ROOT
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.run([sys.executable, "-c", CRASH], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-300:]
+    assert "refused:" in proc.stdout
