@@ -249,13 +249,16 @@ override_value = st.one_of(
 @given(key=override_key, value=override_value)
 def test_any_set_override_is_accepted_or_one_line(small_scene_path, key, value):
     """``vizlf info --set KEY=VALUE`` with arbitrary text: exit 0, or exit 2
-    with one ``vizlf: error:`` line."""
+    with one ``vizlf: error:`` line (argparse's own usage errors, e.g. a key
+    that looks like an option, print the usage line first)."""
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         code = main(["info", str(small_scene_path), "--set", f"{key}={value}"])
     lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
     assert code in (0, 2)
-    if code == 2:
+    if code == 2 and lines[0].startswith("usage: "):
+        assert len(lines) == 2 and ": error: " in lines[1], lines
+    elif code == 2:
         assert len(lines) == 1 and lines[0].startswith("vizlf: error: "), lines
 
 
