@@ -557,3 +557,19 @@ def test_cheap_checks_come_before_loading_meshes(tmp_path, monkeypatch):
     with pytest.raises(SceneError, match=r"objects\[0\]\.grid: expected 3 positive integers"):
         load_text(tmp_path, MINIMAL, {"objects[0]": {"mesh": "sample:bunny", "decimate": 500,
                                                      "grid": [1, 2]}})
+
+
+def test_lightfield_memory_limit_key(tmp_path):
+    from vizlf.cli._common import resolve_scene
+    from vizlf.lightfield import scene_lightfield
+    from vizlf.scene import load_scene
+    from vizlf._validation import MemoryLimitError, SceneError
+
+    scene = load_scene(resolve_scene("default"),
+                       {"fields.lightfield.memory_limit_mib": 0.001})
+    assert scene.fields["lightfield"]["memory_limit_mib"] == 0.001
+    with pytest.raises(SceneError, match=r"fields.lightfield.memory_limit_mib: expected a "
+                                         r"finite positive number"):
+        load_scene(resolve_scene("default"), {"fields.lightfield.memory_limit_mib": 0})
+    with pytest.raises(MemoryLimitError, match="fields.lightfield.memory_limit_mib"):
+        scene_lightfield(scene, path=tmp_path / "lf.zarr")

@@ -691,7 +691,8 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
     if "lightfield" in f:
         k = "fields.lightfield"
         v = r.table(f["lightfield"], k, ("methods", "prefilter", "hdr", "parameterization",
-                                         "extra_channels", "depth_tolerance", "neutral"))
+                                         "extra_channels", "depth_tolerance", "neutral",
+                                         "memory_limit_mib"))
         lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
                                    RELIGHTING_METHODS),
               "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
@@ -701,6 +702,8 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         if "extra_channels" in v:
             lf["extra_channels"] = r.strings(v["extra_channels"], f"{k}.extra_channels",
                                              LIGHTFIELD_CHANNELS)
+        if "memory_limit_mib" in v:
+            lf["memory_limit_mib"] = r.positive(v["memory_limit_mib"], f"{k}.memory_limit_mib")
         if "depth_tolerance" in v:
             lf["depth_tolerance"] = r.positive(v["depth_tolerance"], f"{k}.depth_tolerance")
         if "neutral" in v:
