@@ -103,7 +103,8 @@ def test_plane_depth_normal_coverage_radiance_are_exact(k):
     p = plan(["A0", "A1.2"], tp, prefilter=k, ambient=(0.01, 0.02, 0.03),
              background=(0.2, 0.2, 0.2))
     lf = build_lightfield(p, [quad(-3, 3, -3, 3, 0.0)])
-    np.testing.assert_allclose(lf.channels["depth"], centre_line_depth(tp, 0.0), rtol=1e-6)
+    np.testing.assert_allclose(lf.uv_depth().reshape(tp.shape), centre_line_depth(tp, 0.0),
+                               rtol=1e-6)
     np.testing.assert_array_equal(lf.channels["normal"].reshape(-1, 3),
                                   np.tile([0, 0, 127], (tp.n_samples, 1)))
     assert np.all(lf.channels["object"] == 0)
@@ -119,8 +120,9 @@ def test_plane_depth_normal_coverage_radiance_are_exact(k):
 def test_depth_is_signed_for_surfaces_behind_the_uv_plane():
     tp = parameterization()
     lf = build_lightfield(plan(["A2.2"], tp), [quad(-40, 40, -40, 40, 5.0)])
-    np.testing.assert_allclose(lf.channels["depth"], centre_line_depth(tp, 5.0), rtol=1e-6)
-    assert np.all(lf.channels["depth"] < 0)
+    depth = lf.uv_depth().reshape(tp.shape)
+    np.testing.assert_allclose(depth, centre_line_depth(tp, 5.0), rtol=1e-6)
+    assert np.all(depth < 0)
 
 
 def test_front_surface_is_not_averaged_with_a_farther_one():
@@ -130,7 +132,7 @@ def test_front_surface_is_not_averaged_with_a_farther_one():
     p = plan(["A1.2"], tp, materials=(MAT, MAT), prefilter=3)
     lf = build_lightfield(p, [near, far])
     obj = lf.channels["object"]
-    depth = lf.channels["depth"]
+    depth = lf.uv_depth().reshape(tp.shape)
     d_near, d_far = centre_line_depth(tp, 0.0), centre_line_depth(tp, -1.0)
     on_near = obj == 0
     assert on_near.any() and (obj == 1).any()

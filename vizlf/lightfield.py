@@ -13,9 +13,12 @@ A light field over a two-plane parameterization holds, per sample
     (…, 3) diffuse coefficient ``kd * color`` of the surface (cast
     without illumination), same encoding as ``radiance``.
 ``depth``
-    (…) float32 signed distance from the uv plane along the
-    sample's centre line (positive toward st).  Empty samples hold
-    :data:`DEPTH_EMPTY`; never inf/NaN.
+    (…) signed distance from the uv plane along the sample's centre line
+    (positive toward st), read with :meth:`LightField.uv_depth`.  It is
+    *stored* as a float32 offset from the centre line's st crossing, so
+    that a uv plane "at infinity" (1e6 away) costs no precision; the
+    uv→st length is exact geometry, added back in float64.  Empty samples
+    hold :data:`DEPTH_EMPTY`; never inf/NaN.
 ``normal``
     (…, 3) int8, unit normal facing the uv side times 127.
 ``coverage``
@@ -51,7 +54,7 @@ from vizlf._validation import (FieldFileError, MemoryLimitError, SceneError, Viz
                                check_positive)
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.twoplane import Rectangle, TwoPlane, intersect_plane
 
 CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
 
@@ -180,6 +183,9 @@ class LightFieldPlan:
                 "shape": list(self.shape), "twoplane": twoplane_to_dict(self.twoplane),
                 "background": self.background.tolist(), "ambient": self.ambient.tolist(),
                 "depth_tolerance": self.depth_tolerance,
+                # Bumped when the stored depth's meaning changes: old files
+                # then differ from the plan and are rebuilt.
+                "depth_origin": "st",
                 "capture_terms": (self.capture_terms.describe()
                                   if self.capture_terms else None),
                 "capture_lights": [lt.name for lt in self.capture_lights]}
@@ -400,8 +406,9 @@ def _build_kd(plan: LightFieldPlan, b: _Bundle, ctx) -> np.ndarray:
 def _build_depth(plan: LightFieldPlan, b: _Bundle, ctx) -> np.ndarray:
     z = _front_mean(b, b.zdist)
     # z is measured along the uv normal; the centre line meets that plane
-    # distance at z / (d_c . n).
-    depth = z / ctx["centre_dn"]
+    # distance at z / (d_c . n).  Stored relative to the st crossing (see
+    # the module docstring).
+    depth = z / ctx["centre_dn"] - ctx["centre_st"]
     out = np.where(b.front_count > 0, depth, DEPTH_EMPTY)
     out = np.clip(out, -DEPTH_EMPTY, DEPTH_EMPTY)
     return out.astype(np.float32)
@@ -553,8 +560,9 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
                 _front_surface(bundle, plan.depth_tolerance)
             ctx = {}
             if "depth" in plan.channels:
-                _, dc = tp.coords_to_lines(idx + 0.5)
+                oc, dc = tp.coords_to_lines(idx + 0.5)
                 ctx["centre_dn"] = dc @ n_uv
+                ctx["centre_st"] = st_distances(tp, oc, dc)
             for c in plan.channels:
                 arrays[c][a:b] = CHANNEL_BUILDERS[c](plan, bundle, ctx)
             if progress is not None:
@@ -566,6 +574,16 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
     lf = LightField(tp, channels, plan.params())
     lf.build_seconds = time.perf_counter() - t0
     return lf
+
+
+def st_distances(twoplane: TwoPlane, origins, directions) -> np.ndarray:
+    """Distance along each unit line from its uv point to the st plane, (n,).
+
+    The offset of the stored depths: exact geometry, never stored.
+    """
+    t, _ = intersect_plane(np.asarray(origins, float), np.asarray(directions, float),
+                           twoplane.st.centre, twoplane.st.normal)
+    return t
 
 
 def _line_back(o, d, caster) -> np.ndarray:
@@ -687,14 +705,27 @@ class LightField:
             return self.twoplane.coords_to_lines(idx + 0.5)
         return self._cached("lines", make)
 
+    def uv_depth(self) -> np.ndarray:
+        """(N,) float64 signed distance of each sample's hit from the uv plane
+        along its centre line (0 for empty samples; mask with :meth:`empty`)."""
+        def make():
+            self.require("depth")
+            o, d = self.centre_lines()
+            dep = self.channels["depth"].reshape(-1).astype(np.float64)
+            # Built fields store depth from the st crossing; channels given
+            # directly without that parameter are distances from uv.
+            if self.params.get("depth_origin") == "st":
+                dep = dep + st_distances(self.twoplane, o, d)
+            dep[self.empty()] = 0.0
+            return dep
+        return self._cached("uv_depth", make)
+
     def plane_distance(self) -> np.ndarray:
         """(N,) float64 distance of each sample's hit to the uv plane along the
         uv normal (0 for empty samples; mask with :meth:`empty`)."""
         def make():
-            self.require("depth")
             _, d = self.centre_lines()
-            dep = self.channels["depth"].reshape(-1).astype(np.float64)
-            z = dep * (d @ self.twoplane.uv.normal)
+            z = self.uv_depth() * (d @ self.twoplane.uv.normal)
             z[self.empty()] = 0.0
             return z
         return self._cached("z", make)
@@ -703,9 +734,7 @@ class LightField:
         """(N, 3) float64 hit point of every sample along its centre line."""
         def make():
             o, d = self.centre_lines()
-            dep = self.channels["depth"].reshape(-1).astype(np.float64)
-            dep[self.empty()] = 0.0
-            return o + dep[:, None] * d
+            return o + self.uv_depth()[:, None] * d
         return self._cached("points", make)
 
     def normals(self) -> np.ndarray:
@@ -1266,10 +1295,7 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
     valid = (occ >= 0.5) & (s[:, 0] > 0)
     wn = wn / np.where(s > 0, s, 1.0)
     if channel == "depth":
-        lf.require("depth")
-        dep = lf.channels["depth"].reshape(-1, 1).astype(np.float64)
-        dep = np.where(empty[:, None], 0.0, dep)
-        return blend(dep, idx, wn), valid
+        return blend(lf.uv_depth()[:, None], idx, wn), valid
     if channel == "normal":
         n = blend(lf.normals(), idx, wn)
         length = np.linalg.norm(n, axis=1, keepdims=True)

@@ -76,7 +76,7 @@ for ax, (name, img) in zip(axes, channels):
     show(ax, img, name)
 fig.tight_layout()
 
-dep = lf.channels["depth"][~lf.empty().reshape(lf.shape)]
+dep = lf.uv_depth()[~lf.empty()]
 print(f"stored depths (distance from the uv plane along each line): "
       f"{dep.min():.2f} .. {dep.max():.2f}")
 

@@ -128,8 +128,9 @@ def test_depth_agrees_with_the_float64_reference(scale, uv_distance):
     lf = lightfield(scale, uv_distance, prefilter=1)
     o, d = lf.centre_lines()
     h = reference_cast(list(analytic_meshes(scale)), o - 20 * scale * d, d)
-    depth = lf.channels["depth"].reshape(-1).astype(np.float64)
-    hit = depth < DEPTH_EMPTY
+    hit = ~lf.empty()
+    depth = lf.uv_depth()
+    assert np.all(np.isfinite(lf.channels["depth"]))
     assert np.mean(hit != h.hit) <= 0.02
     both = hit & h.hit
     assert both.sum() > 10

@@ -213,3 +213,23 @@ def test_camera_looking_away_from_the_field_sees_nothing():
     res = relight("A2.2", lf, away, [light(1.0)], illum, filter="uvst")
     assert not res.mask.any()
     assert np.all(res.image == 0.0)
+
+
+# Bug lightfield-3 (fixed): depth was stored as a float32 distance from the
+# uv plane, about 0.06 units of resolution with the uv plane 1e6 away; it is
+# now stored from each sample's st crossing and the exact uv->st length is
+# added back in float64.
+@pytest.mark.parametrize("uv_distance", [1e3, 1e6])
+def test_far_uv_plane_keeps_intersections_exact(uv_distance):
+    from vizlf.relighting import relight
+
+    lf, illum = field(1.0, "plane", uv_distance=uv_distance)
+    cam = camera(1.0)
+    res = relight("A2.2", lf, cam, [light(1.0)], illum, filter="uvst")
+    m = res.mask
+    assert m.any()
+    o, d, _ = cam.rays(1)
+    t = -o[:, 2] / d[:, 2]
+    exact = (o + t[:, None] * d).reshape(res.point.shape)
+    assert np.abs(res.point[m] - exact[m]).max() <= 1e-5
+    assert np.abs(res.normal[m] - [0.0, 0.0, 1.0]).max() <= 1e-4

@@ -86,7 +86,8 @@ def field_channel_rgb(name: str, lightfield=None, visibility=None):
     if name == "depth":
         if "depth" not in ch:
             return None
-        return scalar_to_rgb(ch["depth"], ~empty, invert=True)
+        depth = lightfield.uv_depth().reshape(ch["depth"].shape)
+        return scalar_to_rgb(depth, ~empty, invert=True)
     if name.startswith("normal_"):
         if "normal" not in ch:
             return None
