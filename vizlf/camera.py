@@ -64,7 +64,9 @@ class Camera:
     def height(self) -> int:
         return self.size[1]
 
-    def _half_extent(self) -> tuple[float, float]:
+    def half_extent(self) -> tuple[float, float]:
+        """``(tan(h/2), tan(v/2))`` of the horizontal and vertical view angles:
+        the image plane at unit depth spans ``[-hx, hx] x [-hy, hy]``."""
         ty = math.tan(math.radians(self.view_angle) / 2.0)
         return ty * self.width / self.height, ty
 
@@ -92,7 +94,7 @@ class Camera:
         # Beyond 1e150 pixels a ray is parallel to the image plane to within
         # float64 precision; clipping there keeps every product finite.
         rows, cols = np.clip(rows, -1e150, 1e150), np.clip(cols, -1e150, 1e150)
-        hx, hy = self._half_extent()
+        hx, hy = self.half_extent()
         x = (2.0 * cols / self.width - 1.0) * hx
         y = (1.0 - 2.0 * rows / self.height) * hy
         d = (self.forward[None, :] + x[:, None] * self.right[None, :]
@@ -117,14 +119,16 @@ class Camera:
             raise GeometryError(f"ratio: expected a positive integer, got {ratio!r}")
         ratio = int(ratio)
         rows, cols = self.block_shape(ratio)
-        rc = self._block_centres(rows, self.height, ratio)
-        cc = self._block_centres(cols, self.width, ratio)
+        rc = self.block_centres(rows, self.height, ratio)
+        cc = self.block_centres(cols, self.width, ratio)
         rr, cc = np.meshgrid(rc, cc, indexing="ij")
         o, d = self.pixel_rays(rr.ravel(), cc.ravel())
         return o, d, (rows, cols)
 
     @staticmethod
-    def _block_centres(n_blocks: int, n_pixels: int, ratio: int) -> np.ndarray:
+    def block_centres(n_blocks: int, n_pixels: int, ratio: int) -> np.ndarray:
+        """Pixel coordinate of each 1:ratio block's centre along one axis,
+        a block cut by the border centred on its visible part."""
         start = np.arange(n_blocks) * ratio
         stop = np.minimum(start + ratio, n_pixels)
         return 0.5 * (start + stop)
@@ -142,7 +146,7 @@ class Camera:
         # Per point: one far point must not invalidate the near ones.
         valid = z > 1e-12 * (1.0 + np.abs(rel).max(axis=1, initial=0.0))
         zs = np.where(valid, z, 1.0)
-        hx, hy = self._half_extent()
+        hx, hy = self.half_extent()
         x = (rel @ self.right) / zs / hx
         y = (rel @ self.up) / zs / hy
         pix = np.stack([(1.0 - y) * 0.5 * self.height, (x + 1.0) * 0.5 * self.width],
@@ -153,7 +157,7 @@ class Camera:
     def frustum_corners(self, depth: float) -> np.ndarray:
         """The four image-corner points at ``depth`` along the view, (4, 3):
         top-left, top-right, bottom-right, bottom-left."""
-        hx, hy = self._half_extent()
+        hx, hy = self.half_extent()
         c = self.position + depth * self.forward
         return np.array([c + depth * (-hx * self.right + hy * self.up),
                          c + depth * (hx * self.right + hy * self.up),

@@ -1185,7 +1185,7 @@ def _camera_planes(twoplane: TwoPlane, camera):
     from vizlf.twoplane import PARALLEL_EPS
 
     W, H = camera.size
-    hx, hy = camera._half_extent()
+    hx, hy = camera.half_extent()
     planes = np.zeros((2, 17))
     for k, r in enumerate((twoplane.uv, twoplane.st)):
         na, nb = r.resolution

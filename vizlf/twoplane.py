@@ -24,8 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from vizlf._validation import (GeometryError, check_int_tuple, check_points,
-                               check_positive, check_vector)
+from vizlf._validation import GeometryError, check_int_tuple, check_positive, check_vector
 
 # |d.n| below this fraction of |d| counts as parallel: it bounds the line
 # parameter to 1e12 times the distance to the plane, so nothing overflows.
@@ -343,13 +342,3 @@ def _lines_kernel(coords, frames, fallback, origins, directions):
             # The planes never coincide (checked at construction), but a uv
             # and an st point can: fall back to the st normal.
             directions[i, k] = directions[i, k] / n if n > 0 else fallback[k]
-
-
-def check_lines(origins, directions):
-    """Validate a pair of ``(n, 3)`` arrays of equal length."""
-    o = check_points("origins", origins)
-    d = check_points("directions", directions)
-    if len(o) != len(d):
-        raise GeometryError(f"directions: expected {len(o)} rows to match origins, "
-                            f"got {len(d)}")
-    return o, d

@@ -460,9 +460,9 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
     _check_grid(fields, int(n_cells), "n_cells")
     marks = np.zeros(int(n_cells), dtype=bool)
     rows, cols = camera.block_shape(ratio)
-    hx, hy = camera._half_extent()
-    xs = (2.0 * camera._block_centres(cols, camera.width, ratio) / camera.width - 1.0) * hx
-    ys = (1.0 - 2.0 * camera._block_centres(rows, camera.height, ratio) / camera.height) * hy
+    hx, hy = camera.half_extent()
+    xs = (2.0 * camera.block_centres(cols, camera.width, ratio) / camera.width - 1.0) * hx
+    ys = (1.0 - 2.0 * camera.block_centres(rows, camera.height, ratio) / camera.height) * hy
     todo = np.ones(rows * cols, dtype=bool)
     covered = 0
     for field in fields:
