@@ -84,6 +84,10 @@ case "$cmd" in
         if [ -n "${DISPLAY:-}" ]; then exec "$VENV/bin/vizlf" app default; fi
         "$VENV/bin/vizlf" info default
         exec "$VENV/bin/vizlf" snapshot default --out out/default-window.png ;;
-    test) setup; exec "$VENV/bin/python" -m pytest -q "$@" ;;
+    test)
+        setup
+        # The import rules (pyproject [tool.importlinter]) before the tests.
+        "$VENV/bin/lint-imports" --no-cache
+        exec "$VENV/bin/python" -m pytest -q "$@" ;;
     *) log "usage: bash scripts/bootstrap.sh {run|test|setup} [ARGS...]"; exit 2 ;;
 esac

@@ -9,8 +9,8 @@ import pytest
 
 from vizlf._validation import VizlfError
 from vizlf.appstate import AppState, Options
-from vizlf.camera import Camera
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 
 def make_tp(uv=(4, 6), st=(8, 10), z_st=1.0, name="p"):

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 
 
 def test_centre_ray_is_forward_and_corners_match_fov():

@@ -5,8 +5,8 @@ import pytest
 
 pv = pytest.importorskip("pyvista")
 
-from vizlf.camera import Camera  # noqa: E402
-from vizlf.raycast import RayCaster  # noqa: E402
+from vizlf.geometry.camera import Camera  # noqa: E402
+from vizlf.geometry.raycast import RayCaster  # noqa: E402
 from vizlf.viz.convert import apply_camera, camera_from_vtk, world_to_pixel  # noqa: E402
 
 CAMERAS = [

@@ -4,8 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError
-from vizlf.cellgrid import SceneCells, triangle_box_overlap
-from vizlf.raycast import RayCaster
+from vizlf.geometry.cellgrid import SceneCells, triangle_box_overlap
+from vizlf.geometry.raycast import RayCaster
 from tests.test_raycast import icosphere
 
 

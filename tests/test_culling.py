@@ -11,12 +11,12 @@ import pytest
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
-from vizlf import mesh as M  # noqa: E402
+from vizlf.geometry import mesh as M  # noqa: E402
 from vizlf import visibility as V  # noqa: E402
-from vizlf.camera import Camera  # noqa: E402
-from vizlf.cellgrid import SceneCells  # noqa: E402
+from vizlf.geometry.camera import Camera  # noqa: E402
+from vizlf.geometry.cellgrid import SceneCells  # noqa: E402
 from vizlf.cli import main  # noqa: E402
-from vizlf.raycast import RayCaster  # noqa: E402
+from vizlf.geometry.raycast import RayCaster  # noqa: E402
 
 CAMERA = Camera.create((0.5, 0.8, 6.0), (0.3, 0.0, -0.5), (0, 1, 0), 35.0, (96, 80))
 

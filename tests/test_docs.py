@@ -87,7 +87,7 @@ def test_cli_reference_text_matches_format_help(monkeypatch):
 
 def test_api_pages_hold_the_docstrings(built):
     _, out = built
-    html = page(out, "gen_modules/vizlf.twoplane.html")
+    html = page(out, "gen_modules/vizlf.geometry.twoplane.html")
     # A method documented in twoplane.py, with a phrase of its docstring.
     assert "line_coords" in html and "Continuous" in html
     api = page(out, "api.html")
@@ -97,7 +97,7 @@ def test_api_pages_hold_the_docstrings(built):
 
 def test_api_lists_core_modules_and_skips_private_ones():
     mods = vizlf_docgen.public_modules()
-    for m in ("vizlf.twoplane", "vizlf.camera", "vizlf.visibility", "vizlf.viz.culling"):
+    for m in ("vizlf.geometry.twoplane", "vizlf.geometry.camera", "vizlf.visibility", "vizlf.viz.culling"):
         assert m in mods
     assert not [m for m in mods if "._" in m or m.endswith("__main__")]
     assert not [m for m in mods if m.startswith("vizlf.cli.")]

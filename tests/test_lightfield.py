@@ -7,13 +7,13 @@ from hypothesis import strategies as st
 
 import vizlf.lightfield as lfm
 from vizlf._validation import SceneError, VizlfError
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.lightfield import (DEPTH_EMPTY, LightField, blend, build_lightfield,
                               neighbours, plan_from_scene, plan_lightfield,
                               resample_channel, view_of)
-from vizlf.mesh import Mesh
+from vizlf.geometry.mesh import Mesh
 from vizlf.shading import FLOAT16_MAX, Light, Material, encode_srgb8
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 
 def quad(x0, x1, y0, y1, z, name="quad"):

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf import mesh as M
+from vizlf.geometry import mesh as M
 from vizlf._validation import MeshError
 
 

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError
-from vizlf.raycast import RayCaster, reference_cast
+from vizlf.geometry.raycast import RayCaster, reference_cast
 
 
 def icosphere(radius=1.0, centre=(0, 0, 0)):
@@ -128,7 +128,7 @@ def test_engines_agree_property(origin, direction):
 
 
 def test_benchmark_rows_compare_both_engines_on_same_rays():
-    from vizlf.raycast import benchmark
+    from vizlf.geometry.raycast import benchmark
 
     rng = np.random.default_rng(2)
     o, d = random_rays(rng, 5000, (0, 0, 0))

@@ -10,9 +10,9 @@ from vizlf._validation import SceneError, VizlfError
 from vizlf.cli import main
 from vizlf.lightfield import (LightField, build_lightfield, display_image, plan_lightfield,
                               resample_channel, select_parameterization, view_of)
-from vizlf.mesh import sphere
+from vizlf.geometry.mesh import sphere
 from vizlf.shading import Light, Material
-from vizlf.twoplane import TwoPlane
+from vizlf.geometry.twoplane import TwoPlane
 
 SMALL = ["--set", "parameterizations[0].uv.resolution=[4, 4]",
          "--set", "parameterizations[0].st.resolution=[12, 12]"]
@@ -131,7 +131,7 @@ def test_light_field_error_paths():
         lf.empty()
     with pytest.raises(VizlfError, match="A1.2: the light field has no kd, depth, normal"):
         lf.require("kd", "depth", "normal", method="A1.2")
-    from vizlf.camera import Camera
+    from vizlf.geometry.camera import Camera
     view = view_of(tp, Camera.create((0, 0, 4.0), (0, 0, 0), size=(8, 8)))
     lf2 = build_lightfield(plan_lightfield(tp, [mat], [lt], methods=["A1.1"]), [m])
     with pytest.raises(VizlfError, match="channel: expected one of radiance, kd"):

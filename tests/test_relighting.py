@@ -6,18 +6,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import VizlfError
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.lightfield import LightField, build_lightfield, plan_lightfield, view_of
-from vizlf.mesh import Mesh, sphere
-from vizlf.metrics import (angular_error_deg, delta_e_2000, relative_point_error,
+from vizlf.geometry.mesh import Mesh, sphere
+from vizlf.evaluation.metrics import (angular_error_deg, delta_e_2000, relative_point_error,
                            silhouette_band)
-from vizlf.raycast import RayCaster
+from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import (Illumination, RelightOptions, diagonal_normals,
                               reference_lights, reference_render, relight, relight_a0,
                               relight_a1_1, relight_a1_2, relight_a1_3, relight_a2_1,
                               relight_a2_2, relight_a2_3)
 from vizlf.shading import Light, Material, ShadingTerms, decode_srgb8, shade
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 ALL = ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]
 MAT = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.4, e=20.0)

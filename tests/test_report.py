@@ -6,8 +6,8 @@ import re
 import pytest
 
 from tests.test_sweep import GRID, META, OCCLUDER, Fake
-from vizlf import report as R
-from vizlf import sweep as S
+from vizlf.evaluation import report as R
+from vizlf.evaluation import sweep as S
 
 VIS = S.technique("visibility")
 
@@ -34,7 +34,7 @@ def test_page_tables_follow_the_results(fake_result, tmp_path):
     assert "| ≤ 10 ms | measured | uv=4 filter=uvst | 12.5 | 9.00 |" in text
     assert "| ≤ 100 ms | measured | uv=8 filter=uvst |" in text
     # Images are linked relative to the page and exist once plotted.
-    from vizlf.sweepplots import plot_all
+    from vizlf.evaluation.plots import plot_all
     plot_all(res, d)
     for link in re.findall(r"!\[[^]]*\]\(([^)]+)\)", text):
         assert (tmp_path / link).is_file(), link

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from vizlf import mesh as M
+from vizlf.geometry import mesh as M
 from vizlf._validation import SceneError
 from vizlf.cli._common import SCENES_DIR, bundled_scenes
 from vizlf.scene import apply_overrides, kelvin_to_rgb, load_scene, parse_key
-from vizlf.twoplane import TwoPlane
+from vizlf.geometry.twoplane import TwoPlane
 
 MINIMAL = """
 [[objects]]

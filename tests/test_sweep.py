@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf import sweep as S
+from vizlf.evaluation import sweep as S
 
 VIS = S.technique("visibility")
 

@@ -4,8 +4,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError
-from vizlf.camera import Camera
-from vizlf.twoplane import Rectangle, TwoPlane, intersect_plane
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.twoplane import Rectangle, TwoPlane, intersect_plane
 
 
 def make_2pp(st_res=(4, 4), uv_res=(8, 8), uv_z=20.0, uv_size=40.0):

@@ -10,8 +10,8 @@ import pytest
 import pyvista as pv
 
 from vizlf.appstate import AppState
-from vizlf.camera import Camera
-from vizlf.twoplane import Rectangle
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.twoplane import Rectangle
 from vizlf.viz.channels import false_color_ids, field_channel_rgb, heat_rgb, scalar_to_rgb
 from vizlf.viz.views import (ImageView, SceneView, SideView, SliceView, box_edges_polydata,
                              camera_frustum_polydata, grid_line_indices, image_polydata,

@@ -14,14 +14,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf import mesh as M
+from vizlf.geometry import mesh as M
 from vizlf import visibility as V
 from vizlf._validation import FieldFileError, MemoryLimitError
-from vizlf.camera import Camera
-from vizlf.cellgrid import SceneCells
-from vizlf.metrics import hole_pixels
-from vizlf.raycast import RayCaster, reference_cast
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.cellgrid import SceneCells
+from vizlf.evaluation.metrics import hole_pixels
+from vizlf.geometry.raycast import RayCaster, reference_cast
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 
 def quad(size: float, n: int, z: float = 0.0, name="quad") -> M.Mesh:

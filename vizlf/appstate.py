@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vizlf._validation import VizlfError
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 
 #: Render modes of the render view (issue 5): full geometry, visibility-culled,
 #: visibility tracing, a light-field channel, a relit image, and the two error
@@ -147,7 +147,7 @@ class AppState:
         the loaded scene (``parameterizations``, ``objects``, ``lights``,
         ``camera_path``) or None.
     ``camera``
-        the current :class:`~vizlf.camera.Camera`.
+        the current :class:`~vizlf.geometry.camera.Camera`.
     ``param_index``
         index of the active parameterization.
     ``slice_indices``
@@ -292,7 +292,7 @@ class AppState:
     # -- derived values and actions --------------------------------------
     @property
     def parameterization(self):
-        """The active :class:`~vizlf.twoplane.TwoPlane`, or None."""
+        """The active :class:`~vizlf.geometry.twoplane.TwoPlane`, or None."""
         if self.scene is None or not self.scene.parameterizations:
             return None
         return self.scene.parameterizations[self.param_index]

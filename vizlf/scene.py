@@ -24,12 +24,12 @@ from types import MappingProxyType
 
 import numpy as np
 
-from vizlf import mesh as meshlib
+from vizlf.geometry import mesh as meshlib
 from vizlf._validation import (GeometryError, MeshError, SceneError, _show, check_int_tuple,
                                check_positive, check_vector)
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 # Kept equal to vizlf.lightfield.METHODS / CHANNELS (a test checks it) rather
 # than imported: that module pulls in numba, too slow for loading a scene.
@@ -156,9 +156,9 @@ class Scene:
         return _union_bounds(self.meshes)
 
     def build_cells(self):
-        """The scene's :class:`vizlf.cellgrid.SceneCells`: one grid per object
+        """The scene's :class:`vizlf.geometry.cellgrid.SceneCells`: one grid per object
         (``cell_grid = "object"``) or one over all objects (``"scene"``)."""
-        from vizlf.cellgrid import SceneCells
+        from vizlf.geometry.cellgrid import SceneCells
 
         if self.cell_grid == "scene":
             return SceneCells(self.meshes, [self.scene_grid], mode="scene",

@@ -22,8 +22,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pyvista as pv
 
-from vizlf.mesh import sphere
-from vizlf.twoplane import TwoPlane
+from vizlf.geometry.mesh import sphere
+from vizlf.geometry.twoplane import TwoPlane
 from vizlf.viz.views import (ST_COLOR, UV_COLOR, line_polydata, mesh_polydata,
                              rectangle_grid_polydata, sample_bundle_polydata)
 
@@ -35,7 +35,7 @@ WINDOW = (400, 300) if QUICK else (900, 650)
 # ------------------
 # The thesis recommends (after Levoy & Hanrahan) an st plane close to the
 # object and about its size, and a uv plane far away and much larger.
-# :meth:`vizlf.twoplane.TwoPlane.facing` does that placement from a bounding
+# :meth:`vizlf.geometry.twoplane.TwoPlane.facing` does that placement from a bounding
 # box: here the st plane touches the sphere on its ``+z`` side and the uv
 # plane is 4 units further, 2.5 times larger (a real scene would push it
 # further and make it larger still; this keeps the picture readable).
@@ -51,7 +51,7 @@ print("uv plane centre", tp.uv.centre, "size", tp.uv.width, "x", tp.uv.height)
 # Naming lines
 # ------------
 # A camera between the two planes looks at the sphere.  Each of its rays is
-# a line; :meth:`~vizlf.twoplane.TwoPlane.line_coords` intersects it with both
+# a line; :meth:`~vizlf.geometry.twoplane.TwoPlane.line_coords` intersects it with both
 # planes *as a line* (the uv plane is behind the camera: its line parameter is
 # negative) and returns continuous coordinates in sample units: sample ``i``
 # covers ``[i, i + 1)``.  No trigonometry, a few multiplications and additions.
@@ -66,7 +66,7 @@ for c, ok in zip(coords, valid):
     print("u=%5.2f v=%5.2f s=%5.2f t=%5.2f  ->  %s" % (*c, label))
 
 # %%
-# Going back: :meth:`~vizlf.twoplane.TwoPlane.coords_to_lines` turns the four
+# Going back: :meth:`~vizlf.geometry.twoplane.TwoPlane.coords_to_lines` turns the four
 # numbers into a point on the uv plane and a unit direction; the same line
 # comes back (the direction is parallel to the camera's ray).
 p_uv, d = tp.coords_to_lines(coords[valid])

@@ -23,7 +23,7 @@ into a blur.  We render one view with each filter
 (:func:`vizlf.relighting.relight` with method ``A0``: plain light-field
 rendering) and compare it with the same view ray-traced directly
 (:func:`vizlf.relighting.reference_render`) using the CIEDE2000 colour
-difference (:func:`vizlf.metrics.delta_e_2000`).
+difference (:func:`vizlf.evaluation.metrics.delta_e_2000`).
 """
 
 import os
@@ -33,10 +33,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import vizlf
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.lightfield import build_lightfield, plan_from_scene, view_of
-from vizlf.metrics import delta_e_2000
-from vizlf.raycast import RayCaster
+from vizlf.evaluation.metrics import delta_e_2000
+from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_lights, reference_render, relight
 from vizlf.scene import load_scene
 from vizlf.shading import encode_srgb8

@@ -8,7 +8,7 @@ scene each line sees*, so that a z-buffer renderer can be sent only the
 (approximately) visible geometry.
 
 * Each object is cut by its own 3D grid of **cells**
-  (:class:`vizlf.cellgrid.SceneCells`); a triangle is listed in every cell
+  (:class:`vizlf.geometry.cellgrid.SceneCells`); a triangle is listed in every cell
   it overlaps.
 * **Build** (§3.2.2): for each sample, 81 lines (3×3 positions on the uv
   cell × 3×3 on the st cell) are ray cast; the ``n_max`` cells hit most
@@ -33,12 +33,12 @@ import os
 import matplotlib.pyplot as plt
 import numpy as np
 
-from vizlf.camera import Camera
-from vizlf.cellgrid import SceneCells
-from vizlf.mesh import sphere, torus_knot, transform
-from vizlf.metrics import hole_pixels
-from vizlf.raycast import RayCaster
-from vizlf.twoplane import TwoPlane
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.cellgrid import SceneCells
+from vizlf.geometry.mesh import sphere, torus_knot, transform
+from vizlf.evaluation.metrics import hole_pixels
+from vizlf.geometry.raycast import RayCaster
+from vizlf.geometry.twoplane import TwoPlane
 from vizlf.visibility import build_visibility, item_buffer, mark_field
 from vizlf.viz.culling import CulledRenderer
 

@@ -29,8 +29,8 @@ import numpy as np
 import vizlf
 from vizlf.lightfield import (build_lightfield, plan_from_scene, resample_channel,
                               scatter, view_of)
-from vizlf.metrics import angular_error_deg
-from vizlf.raycast import RayCaster
+from vizlf.evaluation.metrics import angular_error_deg
+from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render
 from vizlf.scene import load_scene
 from vizlf.viz.channels import (colour_rgb, false_color_ids, field_channel_rgb,
@@ -131,7 +131,7 @@ fig.tight_layout()
 # How far off the interpolated normals are
 # ----------------------------------------
 # Angle between the resampled and the exact normal per pixel
-# (:func:`vizlf.metrics.angular_error_deg`), where both exist.
+# (:func:`vizlf.evaluation.metrics.angular_error_deg`), where both exist.
 both = ok_n & ref_ok
 n_ref = ref.normal.reshape(-1, 3)[view.sel]
 # The field's normals face the uv side, the reference's face the viewer:

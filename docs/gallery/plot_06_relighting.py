@@ -35,8 +35,8 @@ import numpy as np
 
 import vizlf
 from vizlf.lightfield import build_lightfield, plan_from_scene, scene_size, view_of
-from vizlf.metrics import delta_e_2000, silhouette_band
-from vizlf.raycast import RayCaster
+from vizlf.evaluation.metrics import delta_e_2000, silhouette_band
+from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import (Illumination, RelightOptions, reference_lights,
                               reference_render, relight)
 from vizlf.scene import load_scene
@@ -89,7 +89,7 @@ fig.tight_layout()
 # %%
 # Where the error is: silhouettes
 # -------------------------------
-# :func:`vizlf.metrics.silhouette_band` splits the image into a band a few
+# :func:`vizlf.evaluation.metrics.silhouette_band` splits the image into a band a few
 # pixels wide around the exact object outline and the object's interior.
 # The per-pixel ΔE maps and the two means show where each method loses.
 

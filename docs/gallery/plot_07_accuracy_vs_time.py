@@ -22,8 +22,8 @@ import numpy as np
 
 import vizlf
 from vizlf.lightfield import build_lightfield, plan_from_scene, view_of
-from vizlf.metrics import delta_e_2000, hole_pixels
-from vizlf.raycast import RayCaster
+from vizlf.evaluation.metrics import delta_e_2000, hole_pixels
+from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_lights, reference_render, relight
 from vizlf.scene import load_scene
 from vizlf.visibility import build_visibility, item_buffer, mark_field

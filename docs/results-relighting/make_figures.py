@@ -22,9 +22,10 @@ import numpy as np  # noqa: E402
 
 from vizlf.cli._common import resolve_scene  # noqa: E402
 from vizlf.cli._relight import load_lightfield  # noqa: E402
-from vizlf.lightfield import channel_image, scene_size, view_of  # noqa: E402
-from vizlf.metrics import delta_e_2000  # noqa: E402
-from vizlf.raycast import RayCaster  # noqa: E402
+from vizlf.lightfield import scene_size, view_of  # noqa: E402
+from vizlf.relighting import channel_image  # noqa: E402
+from vizlf.evaluation.metrics import delta_e_2000  # noqa: E402
+from vizlf.geometry.raycast import RayCaster  # noqa: E402
 from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,  # noqa: E402
                               reference_render, relight)
 from vizlf.scene import load_scene  # noqa: E402

@@ -37,7 +37,7 @@ def finite(*arrays) -> bool:
 def analytic_meshes(scale: float = 1.0):
     """A closed box (centred at the origin, side 1) and a sphere behind it,
     both scaled by ``scale``: small enough for the numpy reference."""
-    from vizlf import mesh as M
+    from vizlf.geometry import mesh as M
 
     box = M.transform(M.box(size=1.0), scale=scale, name="box")
     ball = M.transform(M.sphere(radius=0.6, resolution=10),
@@ -50,7 +50,7 @@ def front_twoplane(scale: float = 1.0, uv_distance: float = 10.0, uv_res=(4, 4),
                    st_res=(8, 8), st_size: float = 3.0, uv_size: float = 30.0):
     """A 2PP facing +z: st just in front of the box (z = 0.6), uv at
     ``uv_distance`` further along +z; every length times ``scale``."""
-    from vizlf.twoplane import Rectangle, TwoPlane
+    from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
     st = Rectangle.create((0, 0, 0.6 * scale), (0, 0, 1), (0, 1, 0), st_size * scale,
                           st_size * scale, st_res)

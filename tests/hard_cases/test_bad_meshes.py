@@ -2,7 +2,7 @@
 naming the file and the reason.
 
 The native reader (pymeshlab) runs in a child process
-(``vizlf.mesh._run_child``); a reader crash or failure becomes a
+(``vizlf.geometry.mesh._run_child``); a reader crash or failure becomes a
 :class:`MeshError`.  Defined results per case are in docs/reliability.md.
 """
 
@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from vizlf import mesh as M
+from vizlf.geometry import mesh as M
 from vizlf._validation import MeshError
 
 from .conftest import SMALL_SCENE, assert_one_line_error, run_cli

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 
 from .conftest import finite, front_twoplane
 

@@ -17,9 +17,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf import mesh as M
+from vizlf.geometry import mesh as M
 from vizlf._validation import GeometryError
-from vizlf.cellgrid import SceneCells, triangle_box_overlap
+from vizlf.geometry.cellgrid import SceneCells, triangle_box_overlap
 
 from .conftest import analytic_meshes
 

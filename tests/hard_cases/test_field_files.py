@@ -24,7 +24,7 @@ from vizlf import store
 from vizlf import visibility as V
 from vizlf._validation import FieldFileError
 from vizlf.lightfield import load_or_build_lightfield, plan_from_scene
-from vizlf.raycast import RayCaster
+from vizlf.geometry.raycast import RayCaster
 from vizlf.scene import load_scene
 
 from .conftest import assert_one_line_error, run_cli

@@ -34,7 +34,7 @@ if where == "write":
     import vizlf.store as mod
     name = "_write_array"
 elif where == "sweep-point":
-    import vizlf.sweep as mod
+    import vizlf.evaluation.sweep as mod
     name = "atomic_write_json"
 else:
     import vizlf.visibility as mod

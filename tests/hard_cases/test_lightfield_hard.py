@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.lightfield import (CHANNELS, DEPTH_EMPTY, build_lightfield, neighbours,
                               plan_lightfield, resample_channel, view_of)
 from vizlf.shading import FLOAT16_MAX, Light, Material
@@ -123,7 +123,7 @@ def test_depth_agrees_with_the_float64_reference(scale, uv_distance):
     """Point sampling (k = 1): each sample's depth is the distance from its
     uv point to the first hit along its centre line, as the float64 numpy
     intersector finds it (to float32 precision)."""
-    from vizlf.raycast import reference_cast
+    from vizlf.geometry.raycast import reference_cast
 
     lf = lightfield(scale, uv_distance, prefilter=1)
     o, d = lf.centre_lines()

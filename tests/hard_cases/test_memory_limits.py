@@ -55,7 +55,7 @@ def test_estimate_counts_samples_rays_and_bytes():
 
 
 def test_scene_limit_is_applied(small_scene_path):
-    from vizlf.raycast import RayCaster
+    from vizlf.geometry.raycast import RayCaster
     from vizlf.scene import load_scene
 
     scene = load_scene(small_scene_path, {"fields.visibility.memory_limit_mib": 1e-3,
@@ -82,7 +82,7 @@ def test_estimate_bounds_the_measured_peak(small_scene_path, sub):
     """The limit protects only if the estimate is an upper bound of the
     traced peak of a real build (bug visibility-1, fixed), and a useful one
     (not a tiny fraction)."""
-    from vizlf.raycast import RayCaster
+    from vizlf.geometry.raycast import RayCaster
     from vizlf.scene import load_scene
 
     scene = load_scene(small_scene_path, {"parameterizations[0].uv.resolution": [8, 8],

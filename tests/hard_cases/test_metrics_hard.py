@@ -1,7 +1,7 @@
 """Image metrics on hostile images: NaN, inf, denormal, float16 limits,
 1x1 and empty masks.
 
-Defined results (``vizlf.metrics`` docstring): every statistic is finite;
+Defined results (``vizlf.evaluation.metrics`` docstring): every statistic is finite;
 an empty mask gives 0.0 (errors) or ``PSNR_CAP_DB`` with ``count == 0``;
 identical images give 0 error and the PSNR cap; a zero or non-finite normal
 gives ``ZERO_VECTOR_ANGLE_DEG``; point errors are capped at
@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from vizlf import metrics as MT
+from vizlf.evaluation import metrics as MT
 
 from .conftest import finite
 

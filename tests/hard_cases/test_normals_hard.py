@@ -20,12 +20,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf import relighting as R
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.lightfield import build_lightfield, plan_lightfield
-from vizlf.mesh import Mesh
+from vizlf.geometry.mesh import Mesh
 from vizlf.relighting import Illumination, RelightOptions, diagonal_normals, relight
 from vizlf.shading import Light, Material
-from vizlf.twoplane import Rectangle, TwoPlane
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 from .conftest import finite
 

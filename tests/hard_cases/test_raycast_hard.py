@@ -18,9 +18,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf import mesh as M
+from vizlf.geometry import mesh as M
 from vizlf._validation import GeometryError
-from vizlf.raycast import RayCaster, reference_cast
+from vizlf.geometry.raycast import RayCaster, reference_cast
 
 from .conftest import analytic_meshes, finite
 

@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 
 from vizlf import visibility as V
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 from vizlf.cli._common import SCENES_DIR, bundled_scenes
 from vizlf.lightfield import METHODS, build_lightfield, plan_from_scene
-from vizlf.raycast import RayCaster
+from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render, relight
 from vizlf.scene import load_scene
 

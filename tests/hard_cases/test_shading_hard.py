@@ -97,7 +97,7 @@ def test_light_within_rounding_of_the_point_is_on_it(offset):
 def test_light_inside_a_closed_object_adds_only_its_ambient():
     """Outward normals of a sphere around the light, eye outside: N.L < 0
     everywhere on the visible side."""
-    from vizlf.mesh import sphere
+    from vizlf.geometry.mesh import sphere
 
     s = sphere(radius=1.0, resolution=12)
     P, N = s.vertices, s.vertex_normals

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError
-from vizlf.twoplane import PARALLEL_EPS, Rectangle, TwoPlane
+from vizlf.geometry.twoplane import PARALLEL_EPS, Rectangle, TwoPlane
 
 from .conftest import finite, front_twoplane
 

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 
 from vizlf import visibility as V
-from vizlf.camera import Camera
-from vizlf.cellgrid import SceneCells
-from vizlf.raycast import RayCaster, reference_cast
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.cellgrid import SceneCells
+from vizlf.geometry.raycast import RayCaster, reference_cast
 
 from .conftest import analytic_meshes, front_twoplane
 
@@ -162,7 +162,7 @@ CRASH = r"""
 import numpy as np
 from tests.hard_cases.test_visibility_hard import setup
 from vizlf import visibility as V
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 _, cells, tp, _, field = setup(1.0)
 cam = Camera.create((0.2, 0.1, 4.0), (0, 0, 0), size=(64, 64))
 try:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import tomllib
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -173,3 +174,14 @@ def progress(desc: str, unit: str = "it", disable: bool | None = None):
         yield callback
     finally:
         bar.close()
+
+
+@dataclass
+class RenderOutput:
+    """A mode's result: the image, JSON-able stats, and for geometry modes the
+    rendered cells (enables --side-out and --holes-out)."""
+
+    image: np.ndarray
+    stats: dict
+    marks: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)

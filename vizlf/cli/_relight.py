@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf.cli._common import positive_float, positive_int
+from vizlf.cli._common import RenderOutput, positive_float, positive_int
 
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
@@ -82,9 +82,8 @@ def render_relight(job):
 def _render(job, *, relight: bool):
     import time
 
-    from vizlf.cli.cmd_render import RenderOutput
-    from vizlf.lightfield import channel_image, display_image, scene_bounds, scene_size, view_of
-    from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
+    from vizlf.lightfield import display_image, scene_bounds, scene_size, view_of
+    from vizlf.relighting import (Illumination, channel_image, compare_to_reference, reference_lights,
                                   reference_render)
     from vizlf.relighting import relight as run_method
 

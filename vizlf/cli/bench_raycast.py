@@ -42,7 +42,7 @@ def ray_sets(scene, size, samples: int, seed: int = 0) -> dict:
 
 def run(args) -> int:
     from vizlf._validation import VizlfError
-    from vizlf.raycast import benchmark
+    from vizlf.geometry.raycast import benchmark
 
     if args.repeats < 1 or args.samples < 1:
         raise VizlfError("--repeats and --samples: expected positive integers")

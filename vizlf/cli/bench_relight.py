@@ -108,7 +108,7 @@ def run(args) -> int:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from vizlf.cli._relight import lights_for, load_lightfield
     from vizlf.lightfield import METHODS, check_filter, scene_size, view_of
-    from vizlf.raycast import RayCaster
+    from vizlf.geometry.raycast import RayCaster
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
 

@@ -93,7 +93,7 @@ def select_frames(cameras, parameterizations, *, all_frames: bool, n: int | None
 def run(args) -> int:
     from vizlf import visibility as V
     from vizlf._io import atomic_write_json
-    from vizlf.raycast import RayCaster
+    from vizlf.geometry.raycast import RayCaster
 
     scene = load_scene_args(args)
     cfg = V.scene_settings(scene)
@@ -152,7 +152,7 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
 
     Each frame's stage times are medians over ``repeats`` runs."""
     from vizlf import visibility as V
-    from vizlf.metrics import hole_pixels, set_metrics
+    from vizlf.evaluation.metrics import hole_pixels, set_metrics
     from vizlf.viz.culling import CulledRenderer
 
     n_cells, nonempty = cells.n_cells, cells.n_nonempty

@@ -8,7 +8,7 @@ from vizlf.cli._common import add_scene_argument, load_scene_args, progress
 
 def _build_visibility(scene, args) -> int:
     from vizlf import visibility as V
-    from vizlf.raycast import RayCaster
+    from vizlf.geometry.raycast import RayCaster
 
     cells = scene.build_cells()
     caster = RayCaster(scene.meshes)

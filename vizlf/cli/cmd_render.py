@@ -15,14 +15,14 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from vizlf._validation import VizlfError
-from vizlf.cli._common import (add_scene_argument, check_image_size, load_scene_args,
+from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
                                positive_int, progress, size_arg)
 
 
@@ -41,7 +41,7 @@ class RenderJob:
 
     @cached_property
     def caster(self):
-        from vizlf.raycast import RayCaster
+        from vizlf.geometry.raycast import RayCaster
         return RayCaster(self.scene.meshes)
 
     @cached_property
@@ -56,23 +56,12 @@ class RenderJob:
             self.renderer.close()
 
 
-@dataclass
-class RenderOutput:
-    """A mode's result: the image, JSON-able stats, and for geometry modes the
-    rendered cells (enables --side-out and --holes-out)."""
-
-    image: np.ndarray
-    stats: dict
-    marks: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
-
-
 def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
     """Render the cells chosen by ``lookup(job) -> (marks, stats)`` (or, with
     ``brute``, every triangle through the static brute-force actors) and
     compare them with the exact item buffer."""
     from vizlf import visibility as V
-    from vizlf.metrics import hole_pixels, set_metrics
+    from vizlf.evaluation.metrics import hole_pixels, set_metrics
 
     # Build the shared resources, load the compiled kernels and the shaders
     # before timing.
@@ -191,7 +180,7 @@ def camera_of(args, scene):
 
 
 def _camera_of(args, scene):
-    from vizlf.camera import Camera
+    from vizlf.geometry.camera import Camera
 
     if args.camera is not None:
         path = Path(args.camera)

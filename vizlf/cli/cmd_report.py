@@ -83,10 +83,10 @@ def techniques_of(scene) -> list[str]:
 
 
 def run(args) -> int:
-    from vizlf import sweep as S
+    from vizlf.evaluation import sweep as S
     from vizlf.cli._common import resolve_scene
     from vizlf.cli.cmd_sweep import summary, sweep
-    from vizlf.report import write_report
+    from vizlf.evaluation.report import write_report
     from vizlf.scene import load_scene
 
     mode = MODES[args.mode]
@@ -124,8 +124,8 @@ def _same_quiet_reference(tech, entries) -> None:
     """Normalize every sweep of a scene and technique by the same quiet
     reference time: the fastest reference run over all of them (the
     reference renders the same frames in each)."""
-    from vizlf import sweep as S
-    from vizlf.sweepplots import plot_all
+    from vizlf.evaluation import sweep as S
+    from vizlf.evaluation.plots import plot_all
 
     refs = [r["values"].get(tech.reference) for e in entries for r in e["result"]["points"]]
     refs = [v for v in refs if v]

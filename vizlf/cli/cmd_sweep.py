@@ -3,8 +3,8 @@
 Each point is measured by the benchmark function of the technique
 (:func:`vizlf.cli.bench_visibility.measure`, the relighting benchmark's
 ``measure``), on the same camera frames as ``vizlf bench``; the sweep
-engine, its resumable storage and the plots are in :mod:`vizlf.sweep` and
-:mod:`vizlf.sweepplots`.
+engine, its resumable storage and the plots are in :mod:`vizlf.evaluation.sweep` and
+:mod:`vizlf.evaluation.plots`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from vizlf.cli._common import add_scene_argument, size_arg
 def register(subparsers) -> None:
     import argparse
 
-    from vizlf.sweep import TECHNIQUES
+    from vizlf.evaluation.sweep import TECHNIQUES
 
     lines = ["parameters (NAME=V1,V2,...):"]
     for t in TECHNIQUES.values():
@@ -56,7 +56,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from vizlf import sweep as S
+    from vizlf.evaluation import sweep as S
     from vizlf.cli._common import parse_overrides, resolve_scene
 
     tech = S.technique(args.technique)
@@ -80,7 +80,7 @@ def sweep(scene_path, overrides, tech, grid, out, *, frames, size, plots=True,
           progress=None, baseline=None) -> dict:
     """Run (or continue) one sweep into ``out`` with a progress bar; returns
     ``results.json``.  ``progress(done, total)`` replaces the bar."""
-    from vizlf import sweep as S
+    from vizlf.evaluation import sweep as S
 
     measure = make_measure(tech, scene_path, overrides, frames=frames, size=size,
                            workdir=Path(out) / ".work")
@@ -95,7 +95,7 @@ def sweep(scene_path, overrides, tech, grid, out, *, frames, size, plots=True,
     finally:
         measure.close()
     if plots:
-        from vizlf.sweepplots import plot_all
+        from vizlf.evaluation.plots import plot_all
         plot_all(result, out)
     return result
 
@@ -127,7 +127,7 @@ class _bar:
 
 def summary(result: dict) -> str:
     """The Pareto points and the budget choices, as text."""
-    from vizlf import sweep as S
+    from vizlf.evaluation import sweep as S
 
     tech = S.technique(result["technique"])
     by_id = {r["id"]: r for r in result["points"]}
@@ -192,7 +192,7 @@ class _Measure:
 
     def scene_for(self, params):
         from vizlf.scene import load_scene
-        from vizlf.sweep import scene_overrides
+        from vizlf.evaluation.sweep import scene_overrides
         return load_scene(self.path, {**self.overrides,
                                       **scene_overrides(self.base, self.tech, params)})
 
@@ -210,7 +210,7 @@ class _Measure:
         return [cams[i].with_size(tuple(self.size)) for i in self.frames]
 
     def __call__(self, params: dict) -> dict:
-        from vizlf.sweep import build_key
+        from vizlf.evaluation.sweep import build_key
         key = build_key(self.tech, params)
         if key != self.key:
             # Forget the old build first: if preparing the new one fails, a
@@ -239,7 +239,7 @@ class VisibilityMeasure(_Measure):
 
     def prepare(self, params):
         from vizlf import visibility as V
-        from vizlf.raycast import RayCaster
+        from vizlf.geometry.raycast import RayCaster
 
         scene = self.scene_for(params)
         t0 = time.perf_counter()
@@ -305,7 +305,7 @@ class LightFieldMeasure(_Measure):
         return {"field": None}
 
     def measure(self, params):
-        from vizlf.sweep import scene_overrides
+        from vizlf.evaluation.sweep import scene_overrides
 
         ov = {**self.overrides, **scene_overrides(self.base, self.tech, params)}
         if not self.warm:

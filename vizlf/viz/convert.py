@@ -1,4 +1,4 @@
-"""Conversions between :class:`vizlf.camera.Camera` and VTK/pyvista cameras.
+"""Conversions between :class:`vizlf.geometry.camera.Camera` and VTK/pyvista cameras.
 
 :func:`apply_camera` makes VTK render exactly the pixels that
 :meth:`Camera.rays` traces: same position, focal point, view-up, vertical
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf.camera import Camera
+from vizlf.geometry.camera import Camera
 
 
 def _renderer(target):

@@ -81,8 +81,8 @@ class CulledRenderer:
 
     Parameters
     ----------
-    meshes : sequence of vizlf.mesh.Mesh (vertices, faces, vertex_normals).
-    scene_cells : vizlf.cellgrid.SceneCells over the same meshes.
+    meshes : sequence of vizlf.geometry.mesh.Mesh (vertices, faces, vertex_normals).
+    scene_cells : vizlf.geometry.cellgrid.SceneCells over the same meshes.
     size : (width, height) of the window.
     colors : one RGB (0..1) per object (default: a fixed palette).
     """
@@ -256,7 +256,7 @@ def side_camera_for(main_camera, lo, hi, size):
     the box centre, from far enough that the whole box fits with a margin;
     the main camera's frustum then enters the view from one side.
     """
-    from vizlf.camera import Camera
+    from vizlf.geometry.camera import Camera
 
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     centre = 0.5 * (lo + hi)

@@ -23,7 +23,7 @@ import numpy as np
 import pyvista as pv
 
 from vizlf._validation import VizlfError
-from vizlf.twoplane import intersect_plane
+from vizlf.geometry.twoplane import intersect_plane
 from vizlf.viz.convert import apply_camera
 from vizlf.viz.culling import frustum_lines
 
@@ -40,7 +40,7 @@ SLICE_BACKGROUND = (0.92, 0.92, 0.92)
 
 # -- scene elements -------------------------------------------------------
 def mesh_polydata(mesh, triangles=None) -> pv.PolyData:
-    """A :class:`vizlf.mesh.Mesh` as a triangle ``pv.PolyData``; with
+    """A :class:`vizlf.geometry.mesh.Mesh` as a triangle ``pv.PolyData``; with
     ``triangles`` (local ids) only those triangles."""
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if triangles is not None:
@@ -61,7 +61,7 @@ def grid_line_indices(n: int, max_lines: int) -> np.ndarray:
 
 
 def rectangle_grid_polydata(rect, max_lines: int = 33) -> pv.PolyData:
-    """The sample grid of a :class:`~vizlf.twoplane.Rectangle` as lines.
+    """The sample grid of a :class:`~vizlf.geometry.twoplane.Rectangle` as lines.
 
     A rectangle of resolution ``(na, nb)`` gives ``na + 1`` lines of constant
     ``a`` and ``nb + 1`` of constant ``b`` (fewer when thinned, see
@@ -157,7 +157,7 @@ class SceneView:
     ----------
     plotter : any pyvista plotter (``pv.Plotter`` or ``QtInteractor``).
     state : vizlf.appstate.AppState
-    scene_cells : vizlf.cellgrid.SceneCells, needed to draw cells.
+    scene_cells : vizlf.geometry.cellgrid.SceneCells, needed to draw cells.
     max_grid_lines : grid lines drawn per rectangle axis.
     """
 
@@ -542,7 +542,7 @@ class SideView:
     Parameters
     ----------
     plotter : any pyvista plotter.
-    meshes : the scene's meshes (vizlf.mesh.Mesh).
+    meshes : the scene's meshes (vizlf.geometry.mesh.Mesh).
     colors : one RGB per mesh.
     """
 

@@ -76,7 +76,7 @@ class Workbench:
     """
 
     def __init__(self, scene):
-        from vizlf.raycast import RayCaster
+        from vizlf.geometry.raycast import RayCaster
 
         self.scene = scene
         self.meshes = list(scene.meshes)
@@ -205,7 +205,7 @@ class Workbench:
         return marks, 1e3 * (time.perf_counter() - t0)
 
     def _render_culled(self, cam, mode, opt, base) -> RenderResult:
-        from vizlf.metrics import hole_pixels
+        from vizlf.evaluation.metrics import hole_pixels
         from vizlf.visibility import item_buffer, trace_marks
 
         marks, ms_lookup = self._marks(cam, mode, opt)
@@ -269,7 +269,7 @@ class Workbench:
         lights; ``deltae``: its CIEDE2000 map against the Embree-traced
         reference of the same view (same lights, materials, equations)."""
         from vizlf.lightfield import view_of
-        from vizlf.metrics import delta_e_2000
+        from vizlf.evaluation.metrics import delta_e_2000
         from vizlf.relighting import (Illumination, RelightOptions, reference_lights,
                                       reference_render, relight)
         cam, opt = state.camera, state.options

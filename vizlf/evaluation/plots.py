@@ -2,7 +2,7 @@
 against build time / memory with the Pareto front marked, and one plot per
 parameter holding the others at the baseline.
 
-Every function takes the ``results.json`` content of :mod:`vizlf.sweep`
+Every function takes the ``results.json`` content of :mod:`vizlf.evaluation.sweep`
 and writes one PNG atomically.
 """
 
@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Mapping
 
-from vizlf import sweep as S
+from vizlf.evaluation import sweep as S
 
 _DPI = 110
 _PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",

@@ -3,7 +3,7 @@ processing (decimation, subdivision) and rigid transforms.
 
 Native mesh readers can crash on malformed files (pymeshlab's OFF reader
 accepts out-of-range indices and then corrupts its heap), so every pymeshlab
-call runs in a child process (``python -m vizlf.mesh _load ...``); arrays come
+call runs in a child process (``python -m vizlf.geometry.mesh _load ...``); arrays come
 back through a temporary ``.npz`` read with ``allow_pickle=False``, and a
 crash of the child becomes a :class:`MeshError`.  Results are cached under
 ``$VIZLF_CACHE`` (default ``~/.cache/vizlf``), keyed by the source bytes, the
@@ -220,7 +220,7 @@ def _cached_run(key: str, source: str, arrays: bool, ops: list, label: str, use_
 
 
 def _run_child(source: str, out: Path, ops: list, arrays: bool, label: str) -> None:
-    cmd = [sys.executable, "-m", "vizlf.mesh", "_load", source, str(out), json.dumps(ops)]
+    cmd = [sys.executable, "-m", "vizlf.geometry.mesh", "_load", source, str(out), json.dumps(ops)]
     if arrays:
         cmd.append("--arrays")
     env = dict(os.environ)
@@ -811,5 +811,5 @@ GENERATORS = {"sphere": sphere, "torus-knot": torus_knot, "box": box, "city": ci
 if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "_load":
         _child_main(sys.argv[2:])
-    sys.stderr.write("usage: python -m vizlf.mesh _load SOURCE OUT.npz OPS_JSON [--arrays]\n")
+    sys.stderr.write("usage: python -m vizlf.geometry.mesh _load SOURCE OUT.npz OPS_JSON [--arrays]\n")
     raise SystemExit(2)

@@ -220,7 +220,7 @@ class RayCaster:
 
     Parameters
     ----------
-    meshes : sequence of :class:`vizlf.mesh.Mesh` or ``(vertices, faces)``
+    meshes : sequence of :class:`vizlf.geometry.mesh.Mesh` or ``(vertices, faces)``
     threads : worker threads (default: all cores); Embree and the numba
         kernels release the GIL.
     chunk : rays per Embree call.

@@ -187,7 +187,7 @@ class SceneCells:
 
     Parameters
     ----------
-    meshes : sequence of :class:`vizlf.mesh.Mesh` or ``(vertices, faces)``
+    meshes : sequence of :class:`vizlf.geometry.mesh.Mesh` or ``(vertices, faces)``
     resolutions : one ``(nx, ny, nz)`` per mesh (object mode) or a single one
         (scene mode).
     mode : ``"object"`` (one grid per object, the thesis's choice) or

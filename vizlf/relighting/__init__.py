@@ -58,7 +58,8 @@ import numba
 import numpy as np
 
 from vizlf._validation import VizlfError, check_positive
-from vizlf.lightfield import (CHUNK, METHODS, NEUTRAL, LightField, View, blend, check_filter,
+from vizlf.lightfield import (CHUNK, DISPLAY_CHANNELS, METHODS, NEUTRAL, LightField, View, blend,
+                              check_filter, display_image, resample_channel,
                               pixel_neighbours, render_samples, resample, scatter,
                               view_of)
 from vizlf.shading import Light, Material, ShadingTerms, shade
@@ -995,7 +996,7 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     them by the reference's silhouette band (``band_px`` pixels each side).
     Coverage mismatch counts pixels that are object in one image only.
     """
-    from vizlf.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000, psnr,
+    from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000, psnr,
                                relative_point_error, silhouette_band)
     from vizlf.shading import encode_srgb8
 
@@ -1026,3 +1027,34 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     out.update(coverage_mismatch=count, coverage_mismatch_frac=frac,
                object_pixels=int(ref.mask.sum()))
     return out
+
+
+# --------------------------------------------------------------------------
+# Stored channels shown from any camera
+# --------------------------------------------------------------------------
+
+def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
+                  bounds=None) -> np.ndarray:
+    """Show a stored channel from any camera (no relighting): ``color`` is
+    A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
+    if channel not in DISPLAY_CHANNELS:
+        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+                         f"got {channel!r}")
+    if channel == "color":
+        values, valid = resample_channel(lf, view, "radiance", filter)
+        return display_image(channel, values, valid, view, lf.background, bounds)
+    if channel.startswith("point_") or channel == "depth":
+        # Depth is shown as the distance from the camera to the intersection
+        # estimated from the stored depths (each stored depth is measured
+        # along its own sample line, so raw values jump between uv samples).
+        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter)
+        values = point if channel != "depth" else (t_uv + delta)[:, None]
+        return display_image(channel, values, (occ >= 0.5) & (ref >= 0), view,
+                             lf.background, bounds)
+    source = channel.split("_")[0]
+    values, valid = resample_channel(lf, view, source, filter)
+    if source == "kd":
+        obj = ~lf.empty()
+        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter))
+        valid = occ[:, 0] >= 0.5
+    return display_image(channel, values, valid, view, lf.background, bounds)

@@ -33,8 +33,8 @@ import numpy as np
 
 from vizlf import store
 from vizlf._validation import FieldFileError, MemoryLimitError, VizlfError
-from vizlf.mesh import cache_dir
-from vizlf.twoplane import PARALLEL_EPS, TwoPlane, intersect_plane
+from vizlf.geometry.mesh import cache_dir
+from vizlf.geometry.twoplane import PARALLEL_EPS, TwoPlane, intersect_plane
 
 FILTERS = ("none", "uv", "st", "uvst")
 
@@ -172,8 +172,8 @@ def build_visibility(caster, scene_cells, parameterizations: Sequence[TwoPlane],
 
     Parameters
     ----------
-    caster : vizlf.raycast.RayCaster (anything with ``cast(o, d) -> Hits``).
-    scene_cells : vizlf.cellgrid.SceneCells
+    caster : vizlf.geometry.raycast.RayCaster (anything with ``cast(o, d) -> Hits``).
+    scene_cells : vizlf.geometry.cellgrid.SceneCells
     parameterizations : sequence of TwoPlane
     nmax : cells kept per sample.
     sub_uv, sub_st : supersampling grid on each plane (1 = the centre line).

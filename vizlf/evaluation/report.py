@@ -2,7 +2,7 @@
 their plots, Pareto and budget tables, one-knob effects and, where the
 thesis gives numbers, the thesis's figures beside ours.
 
-The page only reads ``results.json`` files (:mod:`vizlf.sweep`); running
+The page only reads ``results.json`` files (:mod:`vizlf.evaluation.sweep`); running
 the sweeps is the job of ``vizlf report`` (:mod:`vizlf.cli.cmd_report`).
 """
 
@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from vizlf import sweep as S
+from vizlf.evaluation import sweep as S
 from vizlf._io import atomic_write_text
 
 # Thesis Tables 3.1 (cars, 60,064 triangles, 1,364 cells, uv 12x12, st 48x48,

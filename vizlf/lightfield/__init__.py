@@ -54,7 +54,7 @@ from vizlf._validation import (FieldFileError, MemoryLimitError, SceneError, Viz
                                check_positive)
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
-from vizlf.twoplane import Rectangle, TwoPlane, intersect_plane
+from vizlf.geometry.twoplane import Rectangle, TwoPlane, intersect_plane
 
 CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
 
@@ -515,7 +515,7 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
     MemoryLimitError
         The build would need more than ``memory_limit`` (checked first).
     """
-    from vizlf.raycast import RayCaster
+    from vizlf.geometry.raycast import RayCaster
 
     if len(meshes) != len(plan.materials):
         raise VizlfError(f"meshes: expected {len(plan.materials)} (one per material), "
@@ -1182,7 +1182,7 @@ def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, nu, nv, ns, nt
 
 
 def _camera_planes(twoplane: TwoPlane, camera):
-    from vizlf.twoplane import PARALLEL_EPS
+    from vizlf.geometry.twoplane import PARALLEL_EPS
 
     W, H = camera.size
     hx, hy = camera.half_extent()
@@ -1311,7 +1311,7 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
 
 def default_lightfield_path(scene, plan: LightFieldPlan):
     """``<vizlf cache>/fields/<scene>-lightfield-<methods>.zarr``."""
-    from vizlf.mesh import cache_dir
+    from vizlf.geometry.mesh import cache_dir
     tag = "-".join(m.replace(".", "") for m in plan.methods)
     return cache_dir() / "fields" / f"{scene.name}-lightfield-{plan.twoplane.name}-{tag}.zarr"
 
@@ -1382,31 +1382,3 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     g = np.where(valid, np.clip(g, 0.0, 1.0), 0.0)
     img = scatter(view, g[:, None], 0.0)[..., 0]
     return np.repeat(np.round(255 * img).astype(np.uint8)[..., None], 3, axis=2)
-
-
-def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
-                  bounds=None) -> np.ndarray:
-    """Show a stored channel from any camera (no relighting): ``color`` is
-    A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
-    if channel not in DISPLAY_CHANNELS:
-        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
-                         f"got {channel!r}")
-    if channel == "color":
-        values, valid = resample_channel(lf, view, "radiance", filter)
-        return display_image(channel, values, valid, view, lf.background, bounds)
-    if channel.startswith("point_") or channel == "depth":
-        # Depth is shown as the distance from the camera to the intersection
-        # estimated from the stored depths (each stored depth is measured
-        # along its own sample line, so raw values jump between uv samples).
-        from vizlf.relighting import intersect
-        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter)
-        values = point if channel != "depth" else (t_uv + delta)[:, None]
-        return display_image(channel, values, (occ >= 0.5) & (ref >= 0), view,
-                             lf.background, bounds)
-    source = channel.split("_")[0]
-    values, valid = resample_channel(lf, view, source, filter)
-    if source == "kd":
-        obj = ~lf.empty()
-        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter))
-        valid = occ[:, 0] >= 0.5
-    return display_image(channel, values, valid, view, lf.background, bounds)

@@ -1,0 +1,1 @@
+"""Evaluation: image-space metrics, frame evaluation, sweeps, reports and plots."""
