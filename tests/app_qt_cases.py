@@ -76,10 +76,14 @@ def test_every_panel_renders_something(window):
 
 def test_mode_change_updates_render_side_and_stats_only(window):
     before = _panels(window)
+    renders = window.render_count
     window.mode_box.setCurrentText("culled")
     assert window.state.mode == "culled"
     after = _panels(window)
-    assert _changed(before, after) == {"render", "side", "scene"}
+    # With the scene's n_max the culled image may equal the full one (no
+    # holes): the render view is redrawn, the slices are not.
+    assert {"side", "scene"} <= _changed(before, after) <= {"render", "side", "scene"}
+    assert window.render_count > renders
     # The scene view changed because the marked cells are now highlighted.
     assert "scene-marked" in window.scene_plotter.actors
     assert window.state.stats["cells_marked"] > 0
@@ -110,6 +114,92 @@ def test_clicking_a_render_pixel_selects_its_sample(window):
     after = _panels(window)
     assert {"scene", "uv", "st"} <= _changed(before, after)
     assert "render" not in _changed(before, after)
+
+
+def _click(widget, x, y, drag_to=None):
+    """A real press and release of the left button at widget pixel (x, y)
+    (top-left origin), through Qt and the VTK render window."""
+    from PySide6.QtCore import QPoint, Qt
+    from PySide6.QtTest import QTest
+
+    QTest.mousePress(widget, Qt.LeftButton, Qt.NoModifier, QPoint(x, y))
+    if drag_to is not None:
+        QTest.mouseMove(widget, QPoint(*drag_to))
+    QTest.mouseRelease(widget, Qt.LeftButton, Qt.NoModifier,
+                       QPoint(*(drag_to or (x, y))))
+
+
+def test_a_real_click_on_the_render_view_selects_and_inspects_a_sample(window):
+    assert window.state.selected is None
+    window.mode_box.setCurrentText("lightfield")  # builds the light field too
+    _idle(window)
+    rp = window.render_plotter
+    w, h = rp.width(), rp.height()
+    # A drag is a camera move, not a selection.
+    _click(rp, w // 2, h // 2, drag_to=(w // 2 + 40, h // 2))
+    _idle(window)
+    assert window.state.selected is None
+    _click(rp, w // 2, h // 2)
+    _idle(window)
+    sel = window.state.selected
+    # The sample is the one the handler names for the same display point
+    # (VTK's y axis points up).
+    pix = window.image_view.display_to_pixel(w / 2, h - h / 2 - 1)
+    window.state.selected = None
+    assert window.state.select_pixel(*pix) and window.state.selected == sel
+    assert "scene-selected-bundle" in window.scene_plotter.actors
+    rows = dict(window.sample_rows())
+    assert rows["sample (u, v, s, t)"] == str(sel)
+    vis = window.workbench.visibility_fields(window.state.options.n_max)[0]
+    cells = [int(c) for c in vis.cells[sel] if c >= 0]
+    text = rows["cells (hits of 16 lines)"]
+    assert text == (", ".join(f"{c} ×{n}" for c, n in zip(cells, vis.counts[sel]))
+                    or "none (empty)")
+    lf = window.workbench.lightfield(0)
+    flat = int(np.ravel_multi_index(sel, lf.shape))
+    if lf.empty()[flat]:
+        assert rows["light field"] == "empty: every line missed the scene"
+    else:
+        assert rows["depth (from uv)"] == f"{lf.uv_depth()[flat]:.4f}"
+        rgb = tuple(int(x) for x in lf.channels["radiance"][sel])
+        assert rows["radiance"].startswith(f"sRGB {rgb}")
+        assert {"normal", "coverage"} <= set(rows)
+    table = {window.inspector.item(i, 0).text(): window.inspector.item(i, 1).text()
+             for i in range(window.inspector.rowCount())}
+    assert table == rows
+
+
+def test_a_real_click_on_a_slice_selects_that_sample(window):
+    up = window.uv_plotter
+    window.state.slice_indices = (0, 0, 3, 4)
+    _idle(window)
+    # Click the centre of uv sample (2, 1): where VTK projects it.
+    ren = up.renderer
+    ren.SetWorldPoint(2.5, 1.5, 0.0, 1.0)
+    ren.WorldToDisplay()
+    dx, dy, _ = ren.GetDisplayPoint()
+    _click(up, int(round(dx)), int(round(up.height() - 1 - dy)))
+    _idle(window)
+    assert window.state.selected == (2, 1, 3, 4)
+    assert dict(window.sample_rows())["sample (u, v, s, t)"] == "(2, 1, 3, 4)"
+
+
+def test_controls_follow_the_scene_and_the_mode(window):
+    from vizlf.appstate import MODES
+    st = window.state
+    assert st.options.n_max == 2 and window.nmax_spin.maximum() == 2
+    kd = window.slice_channel_box.findText("kd")
+    item = window.slice_channel_box.model().item(kd)
+    assert not item.isEnabled() and "kd channel" in item.toolTip()
+    window.mode_box.setCurrentText("full")
+    assert not window.method_box.isEnabled() and not window.filter_box.isEnabled()
+    window.mode_actions["relit"].trigger()
+    assert st.mode == "relit" and window.method_box.isEnabled()
+    assert not window.nmax_spin.isEnabled()
+    for w in window._tooltips():
+        assert w.toolTip(), w
+    assert [a.shortcut().toString() for a in window.mode_actions.values()] == \
+        [f"Ctrl+{k + 1}" for k in range(len(MODES))]
 
 
 def test_camera_frame_change_updates_render_side_and_stats(window):
@@ -143,7 +233,9 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
 
     monkeypatch.setattr(wb, "build_visibility", gated_build)
     wb.batch_rays = 16  # one sample per caster call
-    window.nmax_spin.setValue(6)
+    n_max = window.state.offer.nmax
+    wb._visibility.clear()  # as if it had never been built
+    window.ensure_fields()
     assert window.job is not None and window.cancel_button.isVisible()
     qtbot.waitUntil(in_build.is_set, timeout=30000)
     ticks = []
@@ -154,14 +246,14 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
     gate.set()
     qtbot.waitUntil(lambda: window.job is None, timeout=60000)
     assert window.statusBar().currentMessage() == "build cancelled"
-    assert wb.visibility_fields(6) is None
+    assert wb.visibility_fields(n_max) is None
     assert not window.cancel_button.isVisible()
     # Asking again rebuilds to completion and the cache serves it afterwards.
     wb.batch_rays = 81 * 256
     window.ensure_fields()
     qtbot.waitUntil(lambda: window.job is None, timeout=60000)
     assert window.statusBar().currentMessage() == "built visibility"
-    assert wb.visibility_fields(6) is not None
+    assert wb.visibility_fields(n_max) is not None
 
 
 def test_exports(window, tmp_path):
@@ -202,7 +294,7 @@ def test_closing_leaves_no_threads_or_processes(qtbot, tiny_scene, xvfb_display)
     qtbot.addWidget(w)
     w.show()
     qtbot.waitExposed(w)
-    w.nmax_spin.setValue(7)
+    assert w.job is not None  # the new window's fields are being built
     w.close()
     assert w.job is None or w.pool.activeThreadCount() == 0
     assert w.pool.activeThreadCount() == 0

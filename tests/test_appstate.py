@@ -19,11 +19,15 @@ def make_tp(uv=(4, 6), st=(8, 10), z_st=1.0, name="p"):
     return TwoPlane(uv_rect, st_rect, name)
 
 
-def make_scene(n_params=1, n_lights=2):
+def make_scene(n_params=1, n_lights=2, fields=None):
+    """A stand-in scene; its fields default to a visibility field with 8
+    cells per sample (the light-field cases use a real scene)."""
+    fields = {"visibility": {"nmax": 8}} if fields is None else fields
     tps = [make_tp(), make_tp(uv=(3, 3), st=(5, 5), name="q")][:n_params]
     cam = Camera.create((0, 0, 10), (0, 0, 0), (0, 1, 0), 30.0, (64, 48))
     return SimpleNamespace(parameterizations=tps, lights=[object()] * n_lights,
-                           camera_path=SimpleNamespace(cameras=lambda: [cam]))
+                           camera_path=SimpleNamespace(cameras=lambda: [cam]),
+                           fields=fields)
 
 
 class Recorder:
@@ -125,7 +129,7 @@ def test_set_options_keeps_the_others():
     state = AppState(make_scene())
     rec = Recorder(state, "options")
     state.set_options(filter="uvst", n_max=5)
-    assert state.options == Options(filter="uvst", n_max=5, lights=(0, 1))
+    assert state.options == Options(filter="uvst", n_max=5, ratio=1, lights=(0, 1))
     assert len(rec.calls) == 1
 
 
@@ -189,3 +193,76 @@ def test_appstate_imports_no_gui():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[]"
+
+
+# -- the scene decides the settings and what can be shown (issue 12) ---------
+def _tiny(tmp_path, fields):
+    from tests.conftest import TINY_SCENE
+    from vizlf.scene import load_scene
+
+    text = TINY_SCENE[:TINY_SCENE.index("[fields.visibility]")] + fields
+    path = tmp_path / "tiny.toml"
+    path.write_text(text)
+    return load_scene(path)
+
+
+def test_state_starts_from_the_scenes_field_settings(tmp_path):
+    scene = _tiny(tmp_path, '[fields.visibility]\nnmax = 3\nratio = 4\n'
+                            'filters = ["uvst", "none"]\n'
+                            '[fields.lightfield]\nmethods = ["A2.1", "A0"]\n')
+    state = AppState(scene)
+    o = state.options
+    assert (o.n_max, o.ratio, o.filter, o.method) == (3, 4, "uvst", "A2.1")
+    assert state.offer.visibility and state.offer.lightfield_param == 0
+    assert set(state.offer.channels) >= {"radiance", "depth"}
+    assert "kd" not in state.offer.channels
+
+
+def test_what_the_scene_does_not_build_is_refused_with_the_reason(tmp_path):
+    state = AppState(_tiny(tmp_path, '[fields.lightfield]\nmethods = ["A0", "A1.1"]\n'))
+    assert state.slice_channel == "radiance"  # "cells" needs a visibility field
+    with pytest.raises(VizlfError, match=r"mode: culled needs the visibility field; "
+                                         r"the scene has no \[fields.visibility\]"):
+        state.mode = "culled"
+    with pytest.raises(VizlfError, match="slice_channel: cells needs the visibility"):
+        state.slice_channel = "cells"
+    with pytest.raises(VizlfError, match=r"slice_channel: kd needs the kd channel, which "
+                                         r"the scene's light field does not build"):
+        state.slice_channel = "kd"
+    with pytest.raises(VizlfError, match="method: A1.2 needs the kd, object channel"):
+        state.set_options(method="A1.2")
+    with pytest.raises(VizlfError, match="n_max: the scene's visibility field holds 1 "):
+        state.set_options(n_max=2)
+    state.update(mode="relit", slice_channel="depth")
+    state.set_options(method="A1.1", channel="normal_z")
+    assert state.options.method == "A1.1"
+
+
+def test_a_scene_without_fields_offers_the_meshes_only(tmp_path):
+    state = AppState(_tiny(tmp_path, ""))
+    state.mode = "trace"
+    assert state.slice_channel is None
+    with pytest.raises(VizlfError, match="mode: lightfield needs the light field; the "
+                                         "scene has no"):
+        state.mode = "lightfield"
+    with pytest.raises(VizlfError, match="slice_channel: radiance needs the light field"):
+        state.slice_channel = "radiance"
+
+
+def test_switching_to_a_parameterization_without_the_light_field_falls_back(tmp_path):
+    from tests.conftest import TINY_SCENE
+
+    scene = _tiny(tmp_path, TINY_SCENE[TINY_SCENE.index("[fields.visibility]"):]
+                  + '\n[[parameterizations]]\nname = "side"\nfacing = [1.0, 0.0, 0.0]\n'
+                    'up = [0.0, 1.0, 0.0]\n'
+                    'uv = { resolution = [2, 2], distance = 8.0, scale = 8.0 }\n'
+                    'st = { resolution = [4, 4] }\n')
+    state = AppState(scene)
+    state.update(mode="lightfield", slice_channel="depth")
+    state.param_index = 1
+    assert (state.mode, state.slice_channel) == ("full", "cells")
+    with pytest.raises(VizlfError, match="mode: lightfield needs the light field, which "
+                                         "the scene builds for parameterization 0 only"):
+        state.mode = "lightfield"
+    state.param_index = 0
+    state.mode = "lightfield"

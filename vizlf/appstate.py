@@ -39,6 +39,87 @@ RENDER_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z"
 METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 SLICE_LAYOUTS = ("single", "mosaic")
 
+#: The stored field each mode reads (None: the meshes alone).
+MODE_FIELDS = {"full": None, "trace": None, "culled": "visibility", "holes": "visibility",
+               "lightfield": "lightfield", "relit": "lightfield", "deltae": "lightfield"}
+#: Stored light-field channels a display channel reads (any one suffices:
+#: coverage falls back to "not empty", see ``LightField.alpha``).
+DISPLAY_SOURCES = {"radiance": ("radiance",), "kd": ("kd",), "depth": ("depth",),
+                   "normal_x": ("normal",), "normal_y": ("normal",),
+                   "normal_z": ("normal",), "coverage": ("coverage", "depth", "object")}
+
+
+@dataclass(frozen=True)
+class Offer:
+    """What a scene asks to be built, hence what the viewer can show.
+
+    ``visibility``: the scene has ``[fields.visibility]``;
+    ``lightfield_param``: index of the parameterization its
+    ``[fields.lightfield]`` samples (None without one); ``channels``: the
+    stored channels that light field will hold (its plan's); ``nmax``: cells
+    per sample of the scene's visibility field.
+    """
+
+    visibility: bool = False
+    lightfield_param: int | None = None
+    channels: tuple[str, ...] = ()
+    nmax: int = 1
+
+    @classmethod
+    def of(cls, scene) -> "Offer":
+        fields = scene.fields
+        nmax = int((fields.get("visibility") or {}).get("nmax", 1))
+        if "lightfield" not in fields:
+            return cls("visibility" in fields, None, (), nmax)
+        from vizlf.lightfield import plan_from_scene
+
+        plan = plan_from_scene(scene)
+        names = [tp.name for tp in scene.parameterizations]
+        return cls("visibility" in fields, names.index(plan.twoplane.name),
+                   tuple(plan.channels), nmax)
+
+    def why_not(self, kind: str, value, param_index: int = 0) -> str | None:
+        """Why ``value`` (a ``mode``, ``slice_channel``, light-field
+        ``channel`` or relighting ``method``) cannot be shown for the
+        parameterization ``param_index``, or None when it can."""
+        if kind == "mode":
+            need = MODE_FIELDS[value]
+        elif kind == "slice_channel":
+            need = "visibility" if value == "cells" else "lightfield"
+        else:
+            need = "lightfield"
+        if need == "visibility" and not self.visibility:
+            return f"{value} needs the visibility field; the scene has no [fields.visibility]"
+        if need != "lightfield":
+            return None
+        if self.lightfield_param is None:
+            return f"{value} needs the light field; the scene has no [fields.lightfield]"
+        if param_index != self.lightfield_param:
+            return (f"{value} needs the light field, which the scene builds for "
+                    f"parameterization {self.lightfield_param} only")
+        if kind == "method":
+            from vizlf.lightfield import METHOD_CHANNELS
+
+            missing = [c for c in METHOD_CHANNELS[value] if c not in self.channels]
+        elif kind in ("slice_channel", "channel"):
+            sources = DISPLAY_SOURCES[value]
+            missing = [] if any(c in self.channels for c in sources) else list(sources[:1])
+        else:
+            missing = []
+        if missing:
+            return (f"{value} needs the {', '.join(missing)} channel, which the scene's "
+                    f"light field does not build (add a method that reads it to "
+                    f"[fields.lightfield] methods)")
+        return None
+
+    def first(self, kind: str, values, param_index: int = 0, prefer=None):
+        """``prefer`` if it can be shown, else the first of ``values`` that can
+        (None when none can)."""
+        for v in ((prefer,) if prefer is not None else ()) + tuple(values):
+            if self.why_not(kind, v, param_index) is None:
+                return v
+        return None
+
 
 class Signal:
     """A list of callbacks called with the new value."""
@@ -116,6 +197,8 @@ def check_options(options: Options, n_lights: int | None = None) -> Options:
     """Validate every field of an :class:`Options`."""
     _choice("filter", options.filter, FILTERS)
     _choice("channel", options.channel, RENDER_CHANNELS)
+    # Unavailable channels and methods are refused by AppState (it knows the
+    # scene's offer); this checks the spelling only.
     _choice("method", options.method, METHODS)
     for key in ("ratio", "n_max", "temporal"):
         _positive_int(key, getattr(options, key))
@@ -172,6 +255,12 @@ class AppState:
         render view), ``(k,)`` int array, or None.
     ``stats``
         dict of numbers shown by the stats panel (written by the render view).
+
+    The scene decides what can be shown (:attr:`offer`): a mode, slice
+    channel, channel or method that needs a field the scene does not build is
+    refused with the reason, and :meth:`set_scene` starts from the scene's
+    own settings (``[fields.visibility]`` nmax, ratio and first filter,
+    ``[fields.lightfield]`` first method).
     """
 
     _FIELDS = ("scene", "camera", "param_index", "slice_indices", "selected",
@@ -180,6 +269,7 @@ class AppState:
 
     def __init__(self, scene=None, camera: Camera | None = None):
         object.__setattr__(self, "events", Events(self._FIELDS))
+        object.__setattr__(self, "_offer", (None, Offer()))
         self._values = {"scene": None, "camera": None, "param_index": 0,
                         "slice_indices": (0, 0, 0, 0), "selected": None,
                         "selected_line": None, "mode": "full", "options": Options(),
@@ -198,7 +288,7 @@ class AppState:
         raise AttributeError(name)
 
     def __setattr__(self, name, value):
-        if name == "_values":
+        if name in ("_values", "_offer"):
             object.__setattr__(self, name, value)
         elif name == "param_index":
             self.set_param_index(value)
@@ -271,17 +361,39 @@ class AppState:
     def _check_selected(self, value):
         return None if value is None else self._check_index4("selected", value)
 
+    def _offered(self, kind, value):
+        if self.scene is not None:
+            reason = self.offer.why_not(kind, value, self.param_index)
+            if reason is not None:
+                raise VizlfError(f"{kind}: {reason}")
+        return value
+
     def _check_mode(self, value):
-        return _choice("mode", value, MODES)
+        return self._offered("mode", _choice("mode", value, MODES))
 
     def _check_options(self, value):
         if not isinstance(value, Options):
             raise VizlfError(f"options: expected Options, got {type(value).__name__}")
         n_lights = len(self.scene.lights) if self.scene is not None else None
-        return check_options(value, n_lights)
+        check_options(value, n_lights)
+        if value.n_max > self.offer.nmax and self.scene is not None:
+            raise VizlfError(f"n_max: the scene's visibility field holds {self.offer.nmax} "
+                             f"cells per sample, got {value.n_max} (raise "
+                             f"[fields.visibility] nmax)")
+        if self.scene is not None and \
+                self.offer.why_not("mode", "lightfield", self.param_index) is None:
+            self._offered("channel", value.channel)
+            self._offered("method", value.method)
+        return value
 
     def _check_slice_channel(self, value):
-        return _choice("slice_channel", value, SLICE_CHANNELS)
+        if value is None:  # a scene that builds no field has no slice to show
+            if self.scene is not None and self.offer.first(
+                    "slice_channel", SLICE_CHANNELS, self.param_index) is not None:
+                raise VizlfError("slice_channel: None only when the scene builds no field")
+            return None
+        return self._offered("slice_channel", _choice("slice_channel", value,
+                                                      SLICE_CHANNELS))
 
     def _check_slice_layout(self, value):
         return _choice("slice_layout", value, SLICE_LAYOUTS)
@@ -290,6 +402,16 @@ class AppState:
         return bool(value)
 
     # -- derived values and actions --------------------------------------
+    @property
+    def offer(self) -> "Offer":
+        """What the current scene builds (:class:`Offer`), computed once per
+        scene."""
+        scene, offer = self._offer
+        if scene is not self.scene:
+            offer = Offer() if self.scene is None else Offer.of(self.scene)
+            object.__setattr__(self, "_offer", (self.scene, offer))
+        return offer
+
     @property
     def parameterization(self):
         """The active :class:`~vizlf.geometry.twoplane.TwoPlane`, or None."""
@@ -307,18 +429,41 @@ class AppState:
 
         Without ``camera`` the first camera of the scene's path is used.
         All lights of the scene start enabled; slices start at the centre.
+        The method options start from the scene's field settings; the mode
+        and slice channel are kept when the scene offers them, otherwise the
+        first it offers is taken.
         """
         if camera is None:
             cameras = list(scene.camera_path.cameras())
             if not cameras:
                 raise VizlfError("scene: the camera path has no camera")
             camera = cameras[0]
-        shape = scene.parameterizations[0].shape if scene.parameterizations else None
+        from vizlf.visibility import scene_settings
+
+        offer = Offer.of(scene)
+        param = 0 if offer.lightfield_param is None or offer.visibility \
+            else offer.lightfield_param
+        shape = scene.parameterizations[param].shape if scene.parameterizations else None
         centre = tuple(n // 2 for n in shape) if shape else (0, 0, 0, 0)
-        options = replace(self.options, lights=tuple(range(len(scene.lights))))
-        self.update(scene=scene, param_index=0, camera=camera, selected=None,
+        vis, lf = scene_settings(scene), scene.fields.get("lightfield") or {}
+        options = replace(
+            self.options, lights=tuple(range(len(scene.lights))),
+            n_max=int(vis["nmax"]), ratio=int(vis["ratio"]), filter=vis["filters"][0],
+            method=offer.first("method", lf.get("methods", ()), param) or "A0",
+            channel=offer.first("channel", RENDER_CHANNELS, param,
+                                self.options.channel) or "radiance")
+        object.__setattr__(self, "_offer", (scene, offer))
+        self.update(scene=scene, param_index=param, camera=camera, selected=None,
                     selected_line=None, slice_indices=centre, marked_cells=None,
-                    stats={}, options=options)
+                    stats={}, options=options, **self._fallbacks(offer, param))
+
+    def _fallbacks(self, offer: "Offer", param: int) -> dict:
+        """The mode and slice channel kept if ``offer`` shows them for
+        ``param``, otherwise the first it shows (the slice channel None when
+        the scene builds no field at all)."""
+        return {"mode": offer.first("mode", MODES, param, self.mode),
+                "slice_channel": offer.first("slice_channel", SLICE_CHANNELS, param,
+                                             self.slice_channel)}
 
     def set_options(self, **changes) -> None:
         """Change some method options, e.g. ``state.set_options(filter="uv")``."""
@@ -335,7 +480,7 @@ class AppState:
         slices = self.slice_indices if shape is None else tuple(
             min(i, n - 1) for i, n in zip(self.slice_indices, shape))
         self.update(param_index=index, selected=None, selected_line=None,
-                    slice_indices=slices)
+                    slice_indices=slices, **self._fallbacks(self.offer, index))
 
     def select_pixel(self, row: float, col: float) -> bool:
         """Select the sample of the active parameterization that the current

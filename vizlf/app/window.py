@@ -28,16 +28,45 @@ from pyvistaqt import QtInteractor  # noqa: E402
 
 from vizlf import _io  # noqa: E402
 from vizlf._validation import VizlfError  # noqa: E402
-from vizlf.appstate import (FILTERS, METHODS, MODES, RENDER_CHANNELS,  # noqa: E402
-                            SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
+from vizlf.appstate import (FILTERS, METHODS, MODE_FIELDS, MODES,  # noqa: E402
+                            RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
 from vizlf.viz.channels import field_channel_rgb  # noqa: E402
 from vizlf.viz.convert import apply_camera, camera_from_vtk  # noqa: E402
 from vizlf.viz.views import ImageView, SceneView, SideView, SliceView, mesh_polydata  # noqa: E402
 from vizlf.viz.workbench import STAT_KEYS, BuildCancelled, Workbench  # noqa: E402
 
-#: Modes that need the visibility field / the light field.
-_NEEDS_VISIBILITY = ("culled", "holes")
-_NEEDS_LIGHTFIELD = ("lightfield", "relit", "deltae")
+
+
+class ClickFilter(QtCore.QObject):
+    """Calls ``on_click(x, y)`` (VTK display coordinates: device pixels from
+    the bottom-left) when the left button is pressed and released on
+    ``widget`` without moving more than :attr:`slop` pixels in between (a
+    drag rotates the camera instead).  The events still reach VTK."""
+
+    slop = 2
+
+    def __init__(self, widget, on_click):
+        super().__init__(widget)
+        self.widget, self.on_click = widget, on_click
+        self._press = None
+        widget.installEventFilter(self)
+
+    def eventFilter(self, obj, event) -> bool:
+        kind = event.type()
+        if kind in (QtCore.QEvent.MouseButtonPress, QtCore.QEvent.MouseButtonRelease) \
+                and event.button() == QtCore.Qt.LeftButton:
+            pos = event.position()
+            if kind == QtCore.QEvent.MouseButtonPress:
+                self._press = (pos.x(), pos.y())
+            elif self._press is not None:
+                moved = max(abs(pos.x() - self._press[0]), abs(pos.y() - self._press[1]))
+                self._press = None
+                if moved <= self.slop:
+                    # The conversion QVTKRenderWindowInteractor applies.
+                    scale = self.widget.devicePixelRatioF()
+                    self.on_click(pos.x() * scale,
+                                  (self.widget.height() - pos.y() - 1) * scale)
+        return False
 
 
 class _BuildSignals(QtCore.QObject):
@@ -107,7 +136,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.render_count = 0
         self._render_pending = False
         self._side_placed = False
-        self._press = None
         self._build_ui()
         self.load(scene)
 
@@ -162,7 +190,7 @@ class MainWindow(QtWidgets.QMainWindow):
         st = self.state
         panel = QtWidgets.QWidget()
         form = QtWidgets.QFormLayout(panel)
-        self.mode_box = self._combo(MODES, lambda v: setattr(st, "mode", v))
+        self.mode_box = self._combo(MODES, self._set_mode)
         self.filter_box = self._combo(FILTERS, lambda v: st.set_options(filter=v))
         self.ratio_spin = self._spin(1, 32, lambda v: st.set_options(ratio=v))
         self.nmax_spin = self._spin(1, 16, lambda v: st.set_options(n_max=v))
@@ -205,6 +233,16 @@ class MainWindow(QtWidgets.QMainWindow):
         self.uv_res_spin = self._spin(1, 512, lambda _v: None)
         self.apply_res = QtWidgets.QPushButton("Rebuild at this resolution")
         self.apply_res.clicked.connect(self._apply_resolution)
+        culled, relit = ("culled", "holes"), ("relit", "deltae")
+        #: The modes each method control applies to (disabled in the others).
+        self._applies = {
+            self.filter_box: culled + ("lightfield",) + relit,
+            self.ratio_spin: culled + ("trace",), self.nmax_spin: culled,
+            self.temporal_spin: culled, self.channel_box: ("lightfield",),
+            self.method_box: relit, self.lights_list: relit, self.threshold_spin: relit,
+            self.after_box: relit, self.highlights_box: relit}
+        for w, tip in self._tooltips().items():
+            w.setToolTip(tip)
         for label, w in (("mode", self.mode_box), ("filter", self.filter_box),
                          ("ratio 1:", self.ratio_spin), ("n_max", self.nmax_spin),
                          ("temporal frames", self.temporal_spin),
@@ -238,11 +276,56 @@ class MainWindow(QtWidgets.QMainWindow):
         controls.setWidget(scroll)
         stats = QtWidgets.QDockWidget("Stats", self)
         stats.setWidget(self.stats_table)
+        self.inspector = QtWidgets.QTableWidget(0, 2)
+        self.inspector.setHorizontalHeaderLabels(["selected sample", ""])
+        self.inspector.verticalHeader().setVisible(False)
+        self.inspector.horizontalHeader().setStretchLastSection(True)
+        self.inspector.setWordWrap(True)
+        self.inspector.setToolTip("What the selected sample stores: its indices, the "
+                                  "cells its lines hit (visibility field) and its "
+                                  "light-field channels.  Click a render or slice pixel "
+                                  "to select one.")
+        inspector = QtWidgets.QDockWidget("Sample", self)
+        inspector.setWidget(self.inspector)
         self.addDockWidget(QtCore.Qt.RightDockWidgetArea, controls)
         self.splitDockWidget(controls, stats, QtCore.Qt.Vertical)
+        self.tabifyDockWidget(stats, inspector)
+        self.docks = {"controls": controls, "stats": stats, "sample": inspector}
         self.resizeDocks([controls, stats], [3, 2], QtCore.Qt.Vertical)
         panel.setMinimumWidth(330)
         self.resizeDocks([controls], [360], QtCore.Qt.Horizontal)
+
+    def _tooltips(self) -> dict:
+        return {
+            self.mode_box: "What the render view shows: full geometry, visibility-culled "
+                           "(cells looked up in the visibility field), tracing (cells hit "
+                           "by rays), a light-field channel, a relit image, the hole map "
+                           "or the ΔE map against the ray-traced reference (Ctrl+1..7)",
+            self.filter_box: "Postfilter over the neighbouring samples: union of their "
+                             "cells (visibility) or interpolation (light field)",
+            self.ratio_spin: "Rays per pixel block: one ray per ratio×ratio pixels",
+            self.nmax_spin: "Cells per sample used from the visibility field (at most "
+                            "the scene's [fields.visibility] nmax)",
+            self.temporal_spin: "Union of the marks of the last N frames",
+            self.channel_box: "Light-field channel shown by the 'lightfield' mode",
+            self.method_box: "Relighting method (thesis Table 4.1) of 'relit' and "
+                             "'deltae'",
+            self.lights_list: "Lights of the relit image (new lights are added to "
+                              "the captured ones)",
+            self.threshold_spin: "Depth threshold of the interpolation (0 = off)",
+            self.after_box: "Interpolate the relit colours instead of the channels",
+            self.highlights_box: "Add only the new lights' highlights",
+            self.param_box: "Active two-plane parameterization",
+            self.frame_spin: "Camera of the scene's path (Alt+Left / Alt+Right)",
+            self.use_scene_cam: "Render from where the scene view looks",
+            self.show_cells_box: "Draw the non-empty cells in the scene view",
+            self.slice_channel_box: "Field channel the uv/st slices show",
+            self.layout_box: "One slice, or a 5×5 mosaic of slices",
+            **{s: f"Fixed {a} index of the slices" for a, s in
+               zip("uvst", self.index_sliders)},
+            self.uv_res_spin: "Samples per side of the uv plane (Rebuild to apply)",
+            self.st_res_spin: "Samples per side of the st plane (Rebuild to apply)",
+            self.apply_res: "Reload the scene at these plane resolutions and rebuild"}
 
     def _build_menus(self) -> None:
         menu = self.menuBar().addMenu("&File")
@@ -254,6 +337,26 @@ class MainWindow(QtWidgets.QMainWindow):
                            ("Export stats &JSON...", lambda: self._export_dialog("json")),
                            ("&Quit", self.close)):
             menu.addAction(text).triggered.connect(slot)
+        view = self.menuBar().addMenu("&View")
+        self.mode_actions = {}
+        for k, mode in enumerate(MODES):
+            act = view.addAction(f"Mode: {mode}")
+            act.setShortcut(QtGui.QKeySequence(f"Ctrl+{k + 1}"))
+            act.triggered.connect(lambda _c=False, m=mode: self._set_mode(m))
+            self.mode_actions[mode] = act
+        view.addSeparator()
+        for text, keys, step in (("Next camera frame", "Alt+Right", 1),
+                                 ("Previous camera frame", "Alt+Left", -1)):
+            act = view.addAction(text)
+            act.setShortcut(QtGui.QKeySequence(keys))
+            act.triggered.connect(lambda _c=False, d=step: self.frame_spin.setValue(
+                self.frame_spin.value() + d))
+
+    def _set_mode(self, mode: str) -> None:
+        try:
+            self.state.mode = mode
+        except VizlfError as exc:  # a mode the scene does not build a field for
+            self.statusBar().showMessage(str(exc))
 
     def _build_status(self) -> None:
         self.progress = QtWidgets.QProgressBar()
@@ -271,14 +374,12 @@ class MainWindow(QtWidgets.QMainWindow):
         style.AddObserver("StartInteractionEvent", lambda *_: self._preview(True))
         style.AddObserver("EndInteractionEvent", lambda *_: self._camera_from_render())
         self.render_plotter.installEventFilter(self)
-        iren.AddObserver("LeftButtonPressEvent", self._on_press, 10.0)
-        iren.AddObserver("LeftButtonReleaseEvent",
-                         lambda obj, _e: self._on_release(obj, self.click_render), 10.0)
-        for which, plotter in (("uv", self.uv_plotter), ("st", self.st_plotter)):
-            iren = plotter.iren.interactor
-            iren.AddObserver("LeftButtonPressEvent", self._on_press, 10.0)
-            iren.AddObserver("LeftButtonReleaseEvent", lambda obj, _e, w=which:
-                             self._on_release(obj, self._slice_view(w).select_at), 10.0)
+        # Clicks are read from the Qt mouse events: pyvista's interactor
+        # style captures the VTK button events once a press starts a
+        # rotation, so the interactor's release observers never run.
+        self._clicks = [ClickFilter(self.render_plotter, self.click_render),
+                        ClickFilter(self.uv_plotter, lambda x, y: self.uv_view.select_at(x, y)),
+                        ClickFilter(self.st_plotter, lambda x, y: self.st_view.select_at(x, y))]
 
     def eventFilter(self, obj, event) -> bool:
         # The letterboxed image depends on the render view's aspect.
@@ -344,6 +445,8 @@ class MainWindow(QtWidgets.QMainWindow):
         for name in ("mode", "options", "param_index"):
             getattr(ev, name).connect(lambda _v: self._on_render_inputs())
         ev.stats.connect(self._show_stats)
+        ev.selected.connect(lambda _v: self.show_sample())
+        ev.selected.connect(lambda v: v is not None and self.docks["sample"].raise_())
         for name in ("mode", "options", "slice_channel", "slice_layout",
                      "slice_indices", "show_cells", "param_index"):
             getattr(ev, name).connect(lambda _v: self._sync_widgets())
@@ -360,12 +463,29 @@ class MainWindow(QtWidgets.QMainWindow):
         shape = st.shape or (1, 1, 1, 1)
         pairs = [(self.mode_box, st.mode), (self.filter_box, opt.filter),
                  (self.channel_box, opt.channel), (self.method_box, opt.method),
-                 (self.slice_channel_box, st.slice_channel),
+                 (self.slice_channel_box, st.slice_channel or ""),
                  (self.layout_box, st.slice_layout)]
         for box, value in pairs:
             box.blockSignals(True)
             box.setCurrentText(value)
             box.blockSignals(False)
+        # What the scene does not build is disabled, with the reason.
+        for box, kind in ((self.mode_box, "mode"), (self.channel_box, "channel"),
+                          (self.method_box, "method"),
+                          (self.slice_channel_box, "slice_channel")):
+            for i in range(box.count()):
+                reason = None if st.scene is None else \
+                    st.offer.why_not(kind, box.itemText(i), st.param_index)
+                item = box.model().item(i)
+                item.setEnabled(reason is None)
+                item.setToolTip(reason or "")
+        for mode, act in self.mode_actions.items():
+            act.setEnabled(st.scene is None or st.offer.why_not("mode", mode,
+                                                                st.param_index) is None)
+        self.slice_channel_box.setEnabled(st.slice_channel is not None)
+        self.nmax_spin.setMaximum(max(st.offer.nmax, 1))
+        for widget, modes in self._applies.items():
+            widget.setEnabled(st.mode in modes)
         for spin, value in ((self.ratio_spin, opt.ratio), (self.nmax_spin, opt.n_max),
                             (self.temporal_spin, opt.temporal)):
             spin.blockSignals(True)
@@ -455,20 +575,6 @@ class MainWindow(QtWidgets.QMainWindow):
         elif self.image_view.image is not None:
             ren.TexturedBackgroundOn()
 
-    def _on_press(self, obj, _event) -> None:
-        self._press = obj.GetEventPosition()
-
-    def _on_release(self, obj, on_click) -> None:
-        """A press and release within 2 pixels is a click, not a drag."""
-        pos = obj.GetEventPosition()
-        if self._press is not None and max(abs(pos[0] - self._press[0]),
-                                           abs(pos[1] - self._press[1])) <= 2:
-            on_click(*pos)
-        self._press = None
-
-    def _slice_view(self, which: str) -> SliceView:
-        return self.uv_view if which == "uv" else self.st_view
-
     def click_render(self, x: float, y: float) -> bool:
         """A click at display position ``(x, y)`` of the render view (pixels
         from the bottom-left) selects the sample of that pixel's ray."""
@@ -541,18 +647,48 @@ class MainWindow(QtWidgets.QMainWindow):
             self.stats_table.item(i, 1).setText(text)
             self.stats_table.setRowHidden(i, key not in stats)
 
+    def sample_rows(self) -> list[tuple[str, str]]:
+        """The inspector's rows for the selected sample (none without one)."""
+        from vizlf.viz.inspector import sample_rows
+
+        st, wb = self.state, self.workbench
+        if st.selected is None or wb is None:
+            return []
+        vis = wb.visibility_fields(st.options.n_max)
+        lf = wb.lightfield(st.param_index)
+        offered = {"visibility": st.offer.visibility,
+                   "lightfield": st.offer.lightfield_param == st.param_index}
+        have = {"visibility": vis is not None, "lightfield": lf is not None}
+        return sample_rows(st.parameterization, st.selected,
+                           visibility=None if vis is None else vis[st.param_index],
+                           lightfield=lf,
+                           not_built=[k for k in offered if offered[k] and not have[k]])
+
+    def show_sample(self) -> None:
+        rows = self.sample_rows()
+        self.inspector.setRowCount(len(rows))
+        for i, (label, text) in enumerate(rows):
+            self.inspector.setItem(i, 0, QtWidgets.QTableWidgetItem(label))
+            item = QtWidgets.QTableWidgetItem(text)
+            item.setToolTip(text)
+            self.inspector.setItem(i, 1, item)
+        self.inspector.resizeColumnToContents(0)
+        self.inspector.resizeRowsToContents()
+
     # -- builds --------------------------------------------------------------
     def missing_fields(self) -> list[str]:
-        """Fields the current mode or slice channel needs and the cache lacks."""
+        """Fields the current mode or slice channel needs and the workbench
+        lacks (only fields the scene builds: the state refuses the others)."""
         st, wb = self.state, self.workbench
-        need = []
-        if (st.mode in _NEEDS_VISIBILITY or st.slice_channel == "cells") and \
-                wb.visibility_fields(st.options.n_max) is None:
-            need.append("visibility")
-        if (st.mode in _NEEDS_LIGHTFIELD or st.slice_channel != "cells") and \
-                wb.lightfield(st.param_index) is None:
-            need.append("lightfield")
-        return need
+        need = {MODE_FIELDS[st.mode]}
+        if st.slice_channel is not None:
+            need.add("visibility" if st.slice_channel == "cells" else "lightfield")
+        missing = []
+        if "visibility" in need and wb.visibility_fields(st.offer.nmax) is None:
+            missing.append("visibility")
+        if "lightfield" in need and wb.lightfield(st.param_index) is None:
+            missing.append("lightfield")
+        return missing
 
     def ensure_fields(self) -> None:
         """Start a worker build of the missing fields (one job at a time)."""
@@ -562,7 +698,8 @@ class MainWindow(QtWidgets.QMainWindow):
         if not need:
             return
         wb, st = self.workbench, self.state
-        n_max, param = st.options.n_max, st.param_index
+        # The scene's own n_max: smaller ones are its truncations.
+        n_max, param = st.offer.nmax, st.param_index
 
         def work(progress):
             for name in need:
@@ -609,6 +746,7 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self.uv_view.refresh()
         self.st_view.refresh()
+        self.show_sample()
         self.schedule_render()
         self.ensure_fields()
 

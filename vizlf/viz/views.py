@@ -396,13 +396,15 @@ class SliceView:
 
     def draw(self) -> None:
         st = self.state
-        data = self.channels(st.slice_channel)
+        data = None if st.slice_channel is None else self.channels(st.slice_channel)
         self.plotter.remove_actor(["slice-image", "slice-marker", "slice-text"],
                                   reset_camera=False, render=False)
         if data is None:
             self.image = None
-            self.plotter.add_text(f"{st.slice_channel}: not built", position="upper_left",
-                                  font_size=10, color="black", name="slice-text")
+            text = ("the scene builds no field" if st.slice_channel is None
+                    else f"{st.slice_channel}: not built")
+            self.plotter.add_text(text, position="upper_left", font_size=10,
+                                  color="black", name="slice-text")
             return
         iu, iv, is_, it = st.slice_indices
         sel = st.selected

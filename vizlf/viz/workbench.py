@@ -152,15 +152,14 @@ class Workbench:
             return self._lightfields.get((param_index,))
 
     def build_lightfield(self, param_index: int = 0, progress=None):
-        """Build (and cache) a light field with every channel the viewer can
-        show (radiance, kd, depth, normal, coverage, object)."""
+        """Build (and cache) the scene's light field (its own methods, hence
+        channels) sampled on parameterization ``param_index``."""
         from vizlf.lightfield import build_lightfield, plan_from_scene
 
         cached = self.lightfield(param_index)
         if cached is not None:
             return cached
-        plan = plan_from_scene(self.scene, methods=_VIEWER_METHODS,
-                               parameterization=param_index)
+        plan = plan_from_scene(self.scene, parameterization=param_index)
         lf = build_lightfield(plan, self.meshes, caster=self.caster, progress=progress)
         with self._lock:
             self._lightfields[(param_index,)] = lf
@@ -306,6 +305,3 @@ class Workbench:
         b = self.scene.bounds
         return side_camera_for(main_camera, b[0], b[1], main_camera.size)
 
-
-#: Methods whose channels together give every slice the viewer shows.
-_VIEWER_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
