@@ -518,10 +518,16 @@ def _read_material(r: _Reader, data, key) -> Material:
 _EXPLICIT_PLANE_KEYS = ("centre", "normal", "up", "width", "height", "resolution")
 
 
-def _read_parameterizations(r: _Reader, data, bounds) -> tuple[TwoPlane, ...]:
+def _read_parameterizations(r: _Reader, data, bounds, camera_path) -> tuple[TwoPlane, ...]:
     if "parameterizations" not in data:
         raise r.error("parameterizations", "expected at least one [[parameterizations]] table")
-    items = r.table_list(data["parameterizations"], "parameterizations")
+    raw = data["parameterizations"]
+    if isinstance(raw, str):
+        if raw != "auto":
+            raise r.error("parameterizations", f"expected \"auto\" or [[parameterizations]] "
+                          f"tables, got {raw!r}")
+        raw = [{"fit": True, "name": "auto"}]
+    items = r.table_list(raw, "parameterizations")
     if not items:
         raise r.error("parameterizations", "expected at least one [[parameterizations]] table")
     out = []
@@ -529,11 +535,49 @@ def _read_parameterizations(r: _Reader, data, bounds) -> tuple[TwoPlane, ...]:
         key = f"parameterizations[{i}]"
         name = r.string(p.get("name", f"2pp{i}"), f"{key}.name")
         try:
-            out.append(_read_facing(r, p, key, name, bounds) if "facing" in p
-                       else _read_explicit(r, p, key, name))
+            if "fit" in p:
+                out.extend(_read_fit(r, p, key, name, bounds, camera_path))
+            elif "facing" in p:
+                out.append(_read_facing(r, p, key, name, bounds))
+            else:
+                out.append(_read_explicit(r, p, key, name))
         except GeometryError as exc:
             raise SceneError(f"{r.file}: {exc}") from None
+    names = [tp.name for tp in out]
+    for n in names:
+        if names.count(n) > 1:
+            raise r.error("parameterizations", f"two parameterizations are named {n!r}")
     return tuple(out)
+
+
+def _read_fit(r, p, key, name, bounds, camera_path) -> list[TwoPlane]:
+    """``fit = true``: slabs covering the camera path (vizlf.geometry.fitting)."""
+    from vizlf.geometry import fitting
+
+    r.table(p, key, ("name", "fit", "up", "margin", "uv", "st"), required=("fit",))
+    if not r.boolean(p["fit"], f"{key}.fit"):
+        raise r.error(f"{key}.fit", "expected true (omit the key for a facing or explicit slab)")
+    uv = r.table(p.get("uv", {}), f"{key}.uv", ("samples", "spacing", "distance"))
+    st = r.table(p.get("st", {}), f"{key}.st", ("samples", "spacing"))
+    opts = {"samples": r.integer(st.get("samples", 16), f"{key}.st.samples",
+                                 maximum=fitting.MAX_SAMPLES_PER_SIDE),
+            "uv_samples": r.integer(uv.get("samples", 16), f"{key}.uv.samples",
+                                    maximum=fitting.MAX_SAMPLES_PER_SIDE)}
+    if "spacing" in st:
+        opts["spacing"] = r.positive(st["spacing"], f"{key}.st.spacing", length=True)
+    if "spacing" in uv:
+        opts["uv_spacing"] = r.positive(uv["spacing"], f"{key}.uv.spacing", length=True)
+    if "distance" in uv:
+        opts["uv_distance"] = r.positive(uv["distance"], f"{key}.uv.distance", length=True)
+    result = fitting.fit(bounds, camera_path,
+                         up=r.vector(p.get("up", [0, 1, 0]), f"{key}.up", nonzero=True),
+                         margin=r.positive(p.get("margin", 0.02), f"{key}.margin",
+                                           allow_zero=True), name=name, **opts)
+    if result.uncovered_cameras:
+        raise r.error(f"{key}.fit", f"{result.uncovered_cameras} camera(s) of the camera path "
+                      f"lie inside the objects' bounding box or on a face plane; no slab "
+                      f"can cover them")
+    return result.parameterizations
 
 
 def _read_explicit(r, p, key, name) -> TwoPlane:
@@ -765,11 +809,12 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     scene_name = r.string(data.get("name", path.stem), "name")
     cell_grid = r.string(data.get("cell_grid", "object"), "cell_grid", ("object", "scene"))
     scene_grid = r.ints(data.get("scene_grid", [32, 32, 32]), "scene_grid", 3)
-    parameterizations = _read_parameterizations(r, data, bounds)
+    # The camera path first: fitted parameterizations are placed from it.
+    camera_path = _read_camera_path(r, data, bounds)
+    parameterizations = _read_parameterizations(r, data, bounds, camera_path)
     lights = _read_lights(r, data)
     ambient = r.rgb(data.get("ambient", [0.0, 0.0, 0.0]), "ambient")
     background = r.rgb(data.get("background", [0.0, 0.0, 0.0]), "background")
-    camera_path = _read_camera_path(r, data, bounds)
     fields = _read_fields(r, data, parameterizations)
     digest = hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode())
     for o in objects:

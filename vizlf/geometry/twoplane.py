@@ -246,6 +246,28 @@ class TwoPlane:
         coords[~valid] = 0.0
         return coords, valid
 
+    def ray_coords(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous ``(u, v, s, t)`` of *rays*.
+
+        Unlike :meth:`line_coords`, a ray is valid only if it reaches the st
+        plane in front of its origin and crosses uv before st (a visibility
+        field's lines run from uv to st); a camera looking away from the
+        slab gets nothing rather than the view of the opposite direction.
+
+        Returns
+        -------
+        coords : (n, 4) float64, zeros where invalid.
+        valid : (n,) bool
+        """
+        o = np.asarray(origins, dtype=np.float64)
+        d = np.asarray(directions, dtype=np.float64)
+        coords, valid = self.line_coords(o, d)
+        t_uv, _ = intersect_plane(o, d, self.uv.centre, self.uv.normal)
+        t_st, _ = intersect_plane(o, d, self.st.centre, self.st.normal)
+        valid &= (t_st > 0) & (t_st > t_uv)
+        coords[~valid] = 0.0
+        return coords, valid
+
     def coords_to_lines(self, coords) -> tuple[np.ndarray, np.ndarray]:
         """Lines of continuous coordinates: uv point and unit direction to st.
 

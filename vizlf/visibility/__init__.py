@@ -34,7 +34,7 @@ import numpy as np
 from vizlf import store
 from vizlf._validation import FieldFileError, MemoryLimitError, VizlfError
 from vizlf.geometry.mesh import cache_dir
-from vizlf.geometry.twoplane import PARALLEL_EPS, TwoPlane, intersect_plane
+from vizlf.geometry.twoplane import PARALLEL_EPS, TwoPlane
 
 FILTERS = ("none", "uv", "st", "uvst")
 
@@ -355,27 +355,9 @@ def _pack_rectangle(rect) -> np.ndarray:
 
 def ray_coords(parameterization: TwoPlane, origins, directions
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous ``(u, v, s, t)`` of *rays* (numpy reference of the lookup).
-
-    Unlike :meth:`TwoPlane.line_coords`, a ray is valid only if it reaches the
-    st plane in front of its origin and crosses uv before st (the field's
-    lines run from uv to st); a camera looking away from the field gets
-    nothing rather than the view of the opposite direction.
-
-    Returns
-    -------
-    coords : (n, 4) float64, zeros where invalid.
-    valid : (n,) bool
-    """
-    p = parameterization
-    o = np.asarray(origins, dtype=np.float64)
-    d = np.asarray(directions, dtype=np.float64)
-    coords, valid = p.line_coords(o, d)
-    t_uv, _ = intersect_plane(o, d, p.uv.centre, p.uv.normal)
-    t_st, _ = intersect_plane(o, d, p.st.centre, p.st.normal)
-    valid &= (t_st > 0) & (t_st > t_uv)
-    coords[~valid] = 0.0
-    return coords, valid
+    """Continuous ``(u, v, s, t)`` of rays, numpy reference of the lookup:
+    :meth:`TwoPlane.ray_coords`."""
+    return parameterization.ray_coords(origins, directions)
 
 
 def _check_ratio(ratio) -> int:
