@@ -215,7 +215,6 @@ def test_hdr_radiance_is_float16_and_clipped_below_its_limit():
 
 
 def test_view_equals_ray_coords_on_camera_rays():
-    from vizlf.visibility import ray_coords
 
     tp = parameterization()
     for cam in (Camera.create((0.3, -0.2, 8.0), (0, 0, 0), size=(64, 48)),
@@ -224,7 +223,7 @@ def test_view_equals_ray_coords_on_camera_rays():
                 Camera.create((0.1, 0.2, 2.0), (0, 0, 0), view_angle=60, size=(24, 24))):
         view = view_of(tp, cam)
         o, d, _ = cam.rays(1)
-        coords, valid = ray_coords(tp, o, d)
+        coords, valid = tp.ray_coords(o, d)
         np.testing.assert_array_equal(view.inside, valid)
         np.testing.assert_allclose(view.coords, coords[valid], atol=1e-9)
         np.testing.assert_allclose(view.direction, d[valid], atol=1e-12)

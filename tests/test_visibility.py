@@ -274,7 +274,7 @@ def test_compiled_lookup_matches_numpy_reference(camera, ratio, filt, nmax):
     _, cells, _, fields = spheres_scene()
     got = V.mark_field(fields, camera, cells.n_cells, ratio=ratio, filter=filt, nmax=nmax)
     o, d, _ = camera.rays(ratio)
-    coords, valid = V.ray_coords(fields[0].parameterization, o, d)
+    coords, valid = fields[0].parameterization.ray_coords(o, d)
     expect = np.zeros(cells.n_cells, bool)
     V.mark_coords(fields[0], coords, valid, expect, filter=filt, nmax=nmax)
     assert np.array_equal(got.marks, expect)
@@ -304,7 +304,7 @@ def test_rays_outside_the_parameterization_mark_nothing():
     # Looking away from the objects: the *lines* of these rays cross both
     # rectangles, the rays do not reach st.
     away = Camera.create((0, 0, 6), (0, 0, 12), (0, 1, 0), 30.0, (32, 32))
-    assert V.ray_coords(fields[0].parameterization, *away.rays(1)[:2])[1].sum() == 0
+    assert fields[0].parameterization.ray_coords(*away.rays(1)[:2])[1].sum() == 0
     assert fields[0].parameterization.line_coords(*away.rays(1)[:2])[1].any()
     # Behind the objects, looking at the st plane from the wrong side.
     behind = Camera.create((0, 0, -8), (0, 0, 0), (0, 1, 0), 30.0, (32, 32))

@@ -5,7 +5,7 @@ Defined results: stored arrays are finite (empty samples hold
 ``FLOAT16_MAX``; ``neighbours`` gives indices inside the field and
 non-negative weights summing to 1 for any coordinate in the field
 (borders clamp); ``view_of`` equals the numpy reference
-``visibility.ray_coords`` on ``camera.rays(1)`` for hard cameras (rays, not
+``TwoPlane.ray_coords`` on ``camera.rays(1)`` for hard cameras (rays, not
 lines: a camera looking away sees nothing); every resampled channel is
 finite.
 """
@@ -99,13 +99,12 @@ def hard_cameras(tp):
 
 @pytest.mark.parametrize("k", range(7))
 def test_view_equals_ray_coords_and_channels_are_finite(k):
-    from vizlf.visibility import ray_coords
 
     lf = lightfield()
     cam = hard_cameras(lf.twoplane)[k]
     view = view_of(lf.twoplane, cam)
     o, d, _ = cam.rays(1)
-    coords, valid = ray_coords(lf.twoplane, o, d)
+    coords, valid = lf.twoplane.ray_coords(o, d)
     if k == 6:  # looking away from the field (bug lightfield-1, fixed)
         assert not valid.any()
     np.testing.assert_array_equal(view.inside, valid)

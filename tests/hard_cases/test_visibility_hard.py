@@ -92,7 +92,7 @@ def test_marks_equal_the_numpy_reference(scale, where, filt, ratio):
     cam = cameras(tp, scale)[where]
     fm = V.mark_field([field], cam, cells.n_cells, ratio=ratio, filter=filt)
     o, d, _ = cam.rays(ratio)
-    coords, valid = V.ray_coords(tp, o, d)
+    coords, valid = tp.ray_coords(o, d)
     ref = np.zeros(cells.n_cells, bool)
     V.mark_coords(field, coords, valid, ref, filter=filt)
     np.testing.assert_array_equal(fm.marks, ref)

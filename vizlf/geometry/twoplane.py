@@ -25,10 +25,7 @@ import numpy as np
 from numba import njit
 
 from vizlf._validation import GeometryError, check_int_tuple, check_positive, check_vector
-
-# |d.n| below this fraction of |d| counts as parallel: it bounds the line
-# parameter to 1e12 times the distance to the plane, so nothing overflows.
-PARALLEL_EPS = 1e-12
+from vizlf.tolerances import PARALLEL_EPS
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -243,6 +240,29 @@ class TwoPlane:
         coords = np.concatenate([uv, st], axis=1)
         valid = ok_uv & ok_st & np.all(np.isfinite(coords), axis=1)
         valid &= self.uv.contains(coords[:, :2]) & self.st.contains(coords[:, 2:])
+        coords[~valid] = 0.0
+        return coords, valid
+
+    def ray_coords(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous ``(u, v, s, t)`` of *rays*: the numpy reference of the
+        compiled lookups (:func:`vizlf.geometry.kernels.ray_coords`).
+
+        Unlike :meth:`line_coords`, a ray is valid only if it reaches the st
+        plane in front of its origin and crosses uv before st (the field's
+        lines run from uv to st); a camera looking away from the field gets
+        nothing rather than the view of the opposite direction.
+
+        Returns
+        -------
+        coords : (n, 4) float64, zeros where invalid.
+        valid : (n,) bool
+        """
+        o = np.asarray(origins, dtype=np.float64)
+        d = np.asarray(directions, dtype=np.float64)
+        coords, valid = self.line_coords(o, d)
+        t_uv, _ = intersect_plane(o, d, self.uv.centre, self.uv.normal)
+        t_st, _ = intersect_plane(o, d, self.st.centre, self.st.normal)
+        valid &= (t_st > 0) & (t_st > t_uv)
         coords[~valid] = 0.0
         return coords, valid
 

@@ -54,6 +54,7 @@ from vizlf._validation import (FieldFileError, MemoryLimitError, SceneError, Viz
                                check_positive)
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
+from vizlf.geometry.kernels import bilinear_axis, pack_twoplane, pixel_direction, ray_coords
 from vizlf.geometry.twoplane import Rectangle, TwoPlane, intersect_plane
 
 CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
@@ -834,44 +835,12 @@ def check_filter(name: str) -> int:
 
 
 @numba.njit(cache=True, inline="always")
-def _axis(a, n, bilinear):
-    # Clamped as a float first: the floor of a coordinate far outside the
-    # field (1e19, 1e300) would overflow the integer index before the index
-    # clamp, and NaN has no index at all (it takes the first sample; the
-    # public entry points reject it).  Inside [-1, n] nothing changes.
-    if not a >= -1.0:
-        a = -1.0
-    elif a > n + 1.0:
-        a = n + 1.0
-    if bilinear:
-        x = a - 0.5
-        i0 = math.floor(x)
-        f = x - i0
-        i1 = i0 + 1
-        if i0 < 0:
-            i0 = 0
-        if i1 > n - 1:
-            i1 = n - 1
-        if i0 > n - 1:
-            i0 = n - 1
-        if i1 < 0:
-            i1 = 0
-        return i0, i1, f
-    i = math.floor(a)
-    if i < 0:
-        i = 0
-    if i > n - 1:
-        i = n - 1
-    return i, i, 0.0
-
-
-@numba.njit(cache=True, inline="always")
 def pixel_neighbours(c, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     """Fill ``idx``/``w`` (length >= 16) with one ray's neighbours; returns M."""
-    u0, u1, fu = _axis(c[0], nu, uv_bil)
-    v0, v1, fv = _axis(c[1], nv, uv_bil)
-    s0, s1, fs = _axis(c[2], ns, st_bil)
-    t0, t1, ft = _axis(c[3], nt, st_bil)
+    u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
+    v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
+    s0, s1, fs = bilinear_axis(c[2], ns, st_bil)
+    t0, t1, ft = bilinear_axis(c[3], nt, st_bil)
     m_st = 4 if st_bil else 1
     j = 0
     for a in range(4 if uv_bil else 1):
@@ -1081,61 +1050,31 @@ class View:
 
 
 @numba.njit(cache=True, inline="always")
-def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, eps):
-    """Camera.pixel_rays + visibility.ray_coords of pixel (i, j), scalar."""
-    y = (1.0 - 2.0 * (i + 0.5) / H) * hy
-    x = (2.0 * (j + 0.5) / W - 1.0) * hx
-    dx = fwd[0] + x * right[0] + y * up[0]
-    dy = fwd[1] + x * right[1] + y * up[1]
-    dz = fwd[2] + x * right[2] + y * up[2]
+def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes):
+    """Camera.pixel_rays + TwoPlane.ray_coords of pixel (i, j), scalar:
+    ``(ok, u, v, s, t, unit direction)``."""
+    dx, dy, dz = pixel_direction(i, j, W, H, hx, hy, fwd, right, up)
     nd = math.sqrt(dx * dx + dy * dy + dz * dz)
     dx /= nd
     dy /= nd
     dz /= nd
-    # uv plane (k = 0), then st (k = 1); unrolled so that nothing is
-    # allocated per pixel.
-    ok0, a0, b0, t0 = _plane_coords(planes[0], pos, dx, dy, dz, eps)
-    if not ok0:
-        return False, 0.0, 0.0, 0.0, 0.0, dx, dy, dz
-    ok1, a1, b1, t1 = _plane_coords(planes[1], pos, dx, dy, dz, eps)
-    # A pixel ray is a ray, not a line: it must reach st in front of the
-    # camera, after uv (the field's lines run from uv to st), as
-    # visibility.ray_coords; otherwise a camera looking away from the field
-    # would see the field of the opposite direction.
-    ok = ok1 and t1 > 0.0 and t1 > t0
-    return ok, a0, b0, a1, b1, dx, dy, dz
-
-
-@numba.njit(cache=True, inline="always")
-def _plane_coords(pl, pos, dx, dy, dz, eps):
-    den = dx * pl[3] + dy * pl[4] + dz * pl[5]
-    if not abs(den) > eps:
-        return False, 0.0, 0.0, 0.0
-    t = ((pl[0] - pos[0]) * pl[3] + (pl[1] - pos[1]) * pl[4]
-         + (pl[2] - pos[2]) * pl[5]) / den
-    rx = pos[0] + t * dx - pl[6]
-    ry = pos[1] + t * dy - pl[7]
-    rz = pos[2] + t * dz - pl[8]
-    a = rx * pl[9] + ry * pl[10] + rz * pl[11]
-    b = rx * pl[12] + ry * pl[13] + rz * pl[14]
-    return (0.0 <= a < pl[15] and 0.0 <= b < pl[16]), a, b, t
+    ok, u, v, s, t = ray_coords(planes, pos[0], pos[1], pos[2], dx, dy, dz, 1.0)
+    return ok, u, v, s, t, dx, dy, dz
 
 
 @numba.njit(parallel=True, cache=True)
-def _camera_count_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid, counts):
-    # planes[k] = centre (3), normal (3), corner (3), axis_a * na / width (3),
-    # axis_b * nb / height (3), na, nb for k = 0 (uv) and 1 (st).
+def _camera_count_kernel(W, H, pos, fwd, right, up, hx, hy, planes, valid, counts):
     for i in numba.prange(H):
         cnt = 0
         for j in range(W):
-            ok = _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, eps)[0]
+            ok = _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes)[0]
             valid[i * W + j] = ok
             cnt += ok
         counts[i] = cnt
 
 
 @numba.njit(parallel=True, cache=True)
-def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid, start,
+def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, valid, start,
                           coords, dirs):
     for i in numba.prange(H):
         k = start[i]
@@ -1143,7 +1082,7 @@ def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid,
             if not valid[i * W + j]:
                 continue
             _ok, a0, b0, a1, b1, dx, dy, dz = _pixel_ray(i, j, W, H, pos, fwd, right, up,
-                                                          hx, hy, planes, eps)
+                                                          hx, hy, planes)
             coords[k, 0] = a0
             coords[k, 1] = b0
             coords[k, 2] = a1
@@ -1155,7 +1094,7 @@ def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, valid,
 
 
 @numba.njit(parallel=True, cache=True)
-def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, nu, nv, ns, nt, uv_bil,
+def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
                   st_bil, values, bg, image, valid):
     # A0 in one pass per pixel: ray, coordinates, neighbours, weighted sum,
     # background outside the overlap; nothing but the image is stored.
@@ -1166,7 +1105,7 @@ def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, nu, nv, ns, nt
         for j in range(W):
             p = i * W + j
             ok, a0, b0, a1, b1, _x, _y, _z = _pixel_ray(i, j, W, H, pos, fwd, right, up,
-                                                        hx, hy, planes, eps)
+                                                        hx, hy, planes)
             valid[p] = ok
             if not ok:
                 for c in range(C):
@@ -1182,18 +1121,10 @@ def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, eps, nu, nv, ns, nt
 
 
 def _camera_planes(twoplane: TwoPlane, camera):
-    from vizlf.geometry.twoplane import PARALLEL_EPS
-
     W, H = camera.size
     hx, hy = camera.half_extent()
-    planes = np.zeros((2, 17))
-    for k, r in enumerate((twoplane.uv, twoplane.st)):
-        na, nb = r.resolution
-        planes[k] = np.concatenate([r.centre, r.normal, r.corner,
-                                    r.axis_a * (na / r.width), r.axis_b * (nb / r.height),
-                                    [na, nb]])
-    return (W, H, camera.position, camera.forward, camera.right, camera.up, hx, hy, planes,
-            PARALLEL_EPS)
+    return (W, H, camera.position, camera.forward, camera.right, camera.up, hx, hy,
+            pack_twoplane(twoplane))
 
 
 def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, background
@@ -1229,7 +1160,7 @@ def view_of(twoplane: TwoPlane, camera) -> View:
     """Resampling rays of ``camera`` inside the projected overlap of the
     two rectangles.
 
-    The same rays and coordinates as :func:`vizlf.visibility.ray_coords` on
+    The same rays and coordinates as :meth:`TwoPlane.ray_coords` on
     ``Camera.rays(1)`` (a test checks it), computed in one compiled pass:
     the numpy version costs more than a whole A0 frame at 512x512.  Rays,
     not lines: a camera looking away from the field sees nothing.

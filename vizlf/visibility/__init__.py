@@ -34,7 +34,9 @@ import numpy as np
 from vizlf import store
 from vizlf._validation import FieldFileError, MemoryLimitError, VizlfError
 from vizlf.geometry.mesh import cache_dir
-from vizlf.geometry.twoplane import PARALLEL_EPS, TwoPlane, intersect_plane
+from vizlf.geometry.kernels import bilinear_axis, pack_twoplane
+from vizlf.geometry.kernels import ray_coords as _ray_coords
+from vizlf.geometry.twoplane import TwoPlane
 
 FILTERS = ("none", "uv", "st", "uvst")
 
@@ -262,23 +264,13 @@ def top_cells(hit_cells: np.ndarray, nmax: int) -> tuple[np.ndarray, np.ndarray]
 # Render time: resample the field and mark cells.
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _neighbours(x, n, bracket):
-    """Sample range ``lo..hi`` used along one axis at continuous ``x``."""
-    if bracket:
-        # The two samples whose centres bracket x, clamped at the border.
-        f = int(math.floor(x - 0.5))
-        return min(max(f, 0), n - 1), min(max(f + 1, 0), n - 1)
-    f = min(max(int(math.floor(x)), 0), n - 1)
-    return f, f
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _mark_sample(cells, u, v, s, t, filter_uv, filter_st, nmax, marks):
     """Mark the cells of the samples around continuous ``(u, v, s, t)``."""
-    u0, u1 = _neighbours(u, cells.shape[0], filter_uv)
-    v0, v1 = _neighbours(v, cells.shape[1], filter_uv)
-    s0, s1 = _neighbours(s, cells.shape[2], filter_st)
-    t0, t1 = _neighbours(t, cells.shape[3], filter_st)
+    # Filtering takes the union of the samples a bilinear filter would blend.
+    u0, u1, _ = bilinear_axis(u, cells.shape[0], filter_uv)
+    v0, v1, _ = bilinear_axis(v, cells.shape[1], filter_uv)
+    s0, s1, _ = bilinear_axis(s, cells.shape[2], filter_st)
+    t0, t1, _ = bilinear_axis(t, cells.shape[3], filter_st)
     for iu in range(u0, u1 + 1):
         for iv in range(v0, v1 + 1):
             for js in range(s0, s1 + 1):
@@ -298,30 +290,12 @@ def _mark_kernel(coords, valid, cells, filter_uv, filter_st, nmax, marks):
                          filter_uv, filter_st, nmax, marks)
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _plane_coords(o, d0, d1, d2, dnorm, pk):
-    """Ray parameter and continuous coordinates where a line meets the plane
-    packed in ``pk`` (centre, normal, corner, axis_a, axis_b, two scales);
-    ok is False for (nearly) parallel lines."""
-    denom = d0 * pk[3] + d1 * pk[4] + d2 * pk[5]
-    if not abs(denom) > PARALLEL_EPS * dnorm:
-        return False, 0.0, 0.0, 0.0
-    tp = ((pk[0] - o[0]) * pk[3] + (pk[1] - o[1]) * pk[4] + (pk[2] - o[2]) * pk[5]) / denom
-    r0 = o[0] + tp * d0 - pk[6]
-    r1 = o[1] + tp * d1 - pk[7]
-    r2 = o[2] + tp * d2 - pk[8]
-    a = (r0 * pk[9] + r1 * pk[10] + r2 * pk[11]) * pk[15]
-    b = (r0 * pk[12] + r1 * pk[13] + r2 * pk[14]) * pk[16]
-    return True, tp, a, b
-
-
 @numba.njit(cache=True, nogil=True)
-def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, uv, st, cells,
+def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, cells,
                         filter_uv, filter_st, nmax, marks):
-    """Fused Fig. 3.3 loop: block ray -> (u, v, s, t) -> mark.  ``uv`` and
-    ``st`` are packed rectangles (:func:`_pack_rectangle`); rays looked up
-    are cleared in ``todo``; returns their count."""
-    nu, nv, ns, nt = cells.shape[0], cells.shape[1], cells.shape[2], cells.shape[3]
+    """Fused Fig. 3.3 loop: block ray -> (u, v, s, t) -> mark.  ``planes`` is
+    the packed 2PP (:func:`vizlf.geometry.kernels.pack_twoplane`); rays
+    looked up are cleared in ``todo``; returns their count."""
     covered = 0
     for i in range(ys.shape[0]):
         for j in range(xs.shape[0]):
@@ -332,50 +306,13 @@ def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, uv, st, cells,
             d1 = forward[1] + xs[j] * right[1] + ys[i] * up[1]
             d2 = forward[2] + xs[j] * right[2] + ys[i] * up[2]
             dnorm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            ok, t_uv, u, v = _plane_coords(o, d0, d1, d2, dnorm, uv)
+            ok, u, v, s, t = _ray_coords(planes, o[0], o[1], o[2], d0, d1, d2, dnorm)
             if not ok:
-                continue
-            ok, t_st, s, t = _plane_coords(o, d0, d1, d2, dnorm, st)
-            # The ray must reach st, after uv: the field's lines run uv -> st.
-            if not ok or not t_st > 0.0 or not t_st > t_uv:
-                continue
-            if not (0.0 <= u < nu and 0.0 <= v < nv and 0.0 <= s < ns and 0.0 <= t < nt):
                 continue
             todo[r] = False
             covered += 1
             _mark_sample(cells, u, v, s, t, filter_uv, filter_st, nmax, marks)
     return covered
-
-
-def _pack_rectangle(rect) -> np.ndarray:
-    na, nb = rect.resolution
-    return np.concatenate([rect.centre, rect.normal, rect.corner, rect.axis_a,
-                           rect.axis_b, [na / rect.width, nb / rect.height]])
-
-
-def ray_coords(parameterization: TwoPlane, origins, directions
-               ) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous ``(u, v, s, t)`` of *rays* (numpy reference of the lookup).
-
-    Unlike :meth:`TwoPlane.line_coords`, a ray is valid only if it reaches the
-    st plane in front of its origin and crosses uv before st (the field's
-    lines run from uv to st); a camera looking away from the field gets
-    nothing rather than the view of the opposite direction.
-
-    Returns
-    -------
-    coords : (n, 4) float64, zeros where invalid.
-    valid : (n,) bool
-    """
-    p = parameterization
-    o = np.asarray(origins, dtype=np.float64)
-    d = np.asarray(directions, dtype=np.float64)
-    coords, valid = p.line_coords(o, d)
-    t_uv, _ = intersect_plane(o, d, p.uv.centre, p.uv.normal)
-    t_st, _ = intersect_plane(o, d, p.st.centre, p.st.normal)
-    valid &= (t_st > 0) & (t_st > t_uv)
-    coords[~valid] = 0.0
-    return coords, valid
 
 
 def _check_ratio(ratio) -> int:
@@ -446,7 +383,7 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
 
     One ray per ``ratio x ratio`` pixel block (the rays of
     ``camera.rays(ratio)``), looked up in the first field whose
-    parameterization it crosses as a ray (:func:`ray_coords`); rays crossing
+    parameterization it crosses as a ray (:meth:`TwoPlane.ray_coords`); rays crossing
     none mark nothing.  The loop is compiled: the rays are never materialized.
 
     Returns
@@ -469,7 +406,7 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
         p = field.parameterization
         covered += _mark_camera_kernel(
             camera.position, camera.forward, camera.right, camera.up, xs, ys, todo,
-            _pack_rectangle(p.uv), _pack_rectangle(p.st), field.cells,
+            pack_twoplane(p), field.cells,
             filter in ("uv", "uvst"), filter in ("st", "uvst"),
             field.nmax if nmax is None else int(nmax), marks)
     return FrameMarks(marks, rows * cols, int(covered))
