@@ -25,10 +25,7 @@ import numpy as np
 from numba import njit
 
 from vizlf._validation import GeometryError, check_int_tuple, check_positive, check_vector
-
-# |d.n| below this fraction of |d| counts as parallel: it bounds the line
-# parameter to 1e12 times the distance to the plane, so nothing overflows.
-PARALLEL_EPS = 1e-12
+from vizlf.tolerances import PARALLEL_EPS
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -247,12 +244,13 @@ class TwoPlane:
         return coords, valid
 
     def ray_coords(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
-        """Continuous ``(u, v, s, t)`` of *rays*.
+        """Continuous ``(u, v, s, t)`` of *rays*: the numpy reference of the
+        compiled lookups (:func:`vizlf.geometry.kernels.ray_coords`).
 
         Unlike :meth:`line_coords`, a ray is valid only if it reaches the st
-        plane in front of its origin and crosses uv before st (a visibility
-        field's lines run from uv to st); a camera looking away from the
-        slab gets nothing rather than the view of the opposite direction.
+        plane in front of its origin and crosses uv before st (the field's
+        lines run from uv to st); a camera looking away from the field gets
+        nothing rather than the view of the opposite direction.
 
         Returns
         -------
