@@ -11,8 +11,12 @@ from hypothesis import strategies as st
 
 from vizlf._validation import GeometryError, SceneError
 from vizlf.geometry.camera import Camera
-from vizlf.geometry.fitting import (MAX_SAMPLES_PER_SIDE, covering_slab, fit,
-                                    fit_parameterizations)
+from vizlf.geometry.fitting import (
+    MAX_SAMPLES_PER_SIDE,
+    covering_slab,
+    fit,
+    fit_parameterizations,
+)
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.scene import load_scene
 
@@ -118,8 +122,8 @@ def test_camera_inside_the_box_is_reported():
     ({"bounds": [[1, 0, 0], [0, 1, 1]]}, "bounds: expected min <= max"),
     ({"cameras": []}, "cameras: expected at least one camera"),
     ({"samples": 0}, r"fit.st.samples: expected a positive integer"),
-    ({"spacing": 1e-9}, rf"fit.st: \d+ samples per side, above the limit of "
-                        rf"{MAX_SAMPLES_PER_SIDE}"),
+    ({"spacing": 1e-9}, (rf"fit.st: \d+ samples per side, above the limit of "
+                        rf"{MAX_SAMPLES_PER_SIDE}")),
     ({"margin": -1}, "margin: expected a finite non-negative number"),
 ])
 def test_bad_arguments(kwargs, match):
@@ -175,8 +179,8 @@ uv = { samples = 4, distance = 3.0 }
     ('[[parameterizations]]\nfit = false\n', r"parameterizations\[0\].fit: expected true"),
     ('[[parameterizations]]\nfit = true\nst = { spacing = -1 }\n',
      r"parameterizations\[0\].st.spacing: expected"),
-    ('[[parameterizations]]\nfit = true\nname = "a"\n[[parameterizations]]\nfit = true\n'
-     'name = "a"\n', "two parameterizations are named 'a"),
+    (('[[parameterizations]]\nfit = true\nname = "a"\n[[parameterizations]]\nfit = true\n'
+     'name = "a"\n'), "two parameterizations are named 'a"),
 ])
 def test_scene_fit_errors(tmp_path, tail, match):
     with pytest.raises(SceneError, match=match):

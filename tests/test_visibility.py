@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from vizlf.geometry import mesh as M
 from vizlf import visibility as V
+from vizlf.visibility import build as VB
 from vizlf._validation import FieldFileError, MemoryLimitError
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.cellgrid import SceneCells
@@ -160,7 +161,7 @@ def test_memory_estimate_and_refusal():
     assert est.rays == est.samples * 81
     assert est.field_bytes == est.samples * 4 * 6
     # In flight: one batch of 1000 rays, plus the fixed per-batch arrays.
-    assert est.work_bytes == 1000 * V._BYTES_PER_RAY + V._BYTES_PER_BATCH
+    assert est.work_bytes == 1000 * VB._BYTES_PER_RAY + VB._BYTES_PER_BATCH
     calls = []
     with pytest.raises(MemoryLimitError, match=r"needs about .* MiB .*above the limit of "
                                                r"1\.0 MiB"):

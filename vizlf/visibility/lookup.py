@@ -1,0 +1,197 @@
+"""Render time: resample the field along camera rays and mark cells
+(Fig. 3.3), and the temporal ring of marking grids (§3.3.3)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from vizlf.geometry.kernels import bilinear_axis, pack_twoplane
+from vizlf.geometry.kernels import ray_coords as _ray_coords
+from vizlf.visibility.field import (
+    VisibilityError,
+    VisibilityField,
+    _check_nmax,
+    check_filter,
+)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _mark_sample(cells, u, v, s, t, filter_uv, filter_st, nmax, marks):
+    """Mark the cells of the samples around continuous ``(u, v, s, t)``."""
+    # Filtering takes the union of the samples a bilinear filter would blend.
+    u0, u1, _ = bilinear_axis(u, cells.shape[0], filter_uv)
+    v0, v1, _ = bilinear_axis(v, cells.shape[1], filter_uv)
+    s0, s1, _ = bilinear_axis(s, cells.shape[2], filter_st)
+    t0, t1, _ = bilinear_axis(t, cells.shape[3], filter_st)
+    for iu in range(u0, u1 + 1):
+        for iv in range(v0, v1 + 1):
+            for js in range(s0, s1 + 1):
+                for jt in range(t0, t1 + 1):
+                    for k in range(nmax):
+                        c = cells[iu, iv, js, jt, k]
+                        if c < 0:
+                            break
+                        marks[c] = True
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark_kernel(coords, valid, cells, filter_uv, filter_st, nmax, marks):
+    for i in range(coords.shape[0]):
+        if valid[i]:
+            _mark_sample(cells, coords[i, 0], coords[i, 1], coords[i, 2], coords[i, 3],
+                         filter_uv, filter_st, nmax, marks)
+
+
+@numba.njit(cache=True, nogil=True)
+def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, cells,
+                        filter_uv, filter_st, nmax, marks):
+    """Fused Fig. 3.3 loop: block ray -> (u, v, s, t) -> mark.  ``planes`` is
+    the packed 2PP (:func:`vizlf.geometry.kernels.pack_twoplane`); rays
+    looked up are cleared in ``todo``; returns their count."""
+    covered = 0
+    for i in range(ys.shape[0]):
+        for j in range(xs.shape[0]):
+            r = i * xs.shape[0] + j
+            if not todo[r]:
+                continue
+            d0 = forward[0] + xs[j] * right[0] + ys[i] * up[0]
+            d1 = forward[1] + xs[j] * right[1] + ys[i] * up[1]
+            d2 = forward[2] + xs[j] * right[2] + ys[i] * up[2]
+            dnorm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            ok, u, v, s, t = _ray_coords(planes, o[0], o[1], o[2], d0, d1, d2, dnorm)
+            if not ok:
+                continue
+            todo[r] = False
+            covered += 1
+            _mark_sample(cells, u, v, s, t, filter_uv, filter_st, nmax, marks)
+    return covered
+
+
+def _check_ratio(ratio) -> int:
+    if isinstance(ratio, bool) or not isinstance(ratio, (int, np.integer)) or ratio < 1:
+        raise VisibilityError(f"ratio: expected a positive integer, got {ratio!r}")
+    return int(ratio)
+
+
+def _check_use(field: VisibilityField, nmax) -> int:
+    nmax = field.nmax if nmax is None else _check_nmax(nmax)
+    if nmax > field.nmax:
+        raise VisibilityError(f"nmax: the field holds {field.nmax} cells per sample, "
+                              f"cannot use {nmax}")
+    return nmax
+
+
+def _check_grid(fields: Sequence[VisibilityField], n_cells: int, name: str) -> None:
+    top = max(f.max_cell for f in fields) if fields else -1
+    if top >= n_cells:
+        raise VisibilityError(f"{name}: the field refers to cell ids up to {top}, "
+                              f"got a grid of {n_cells}")
+
+
+def mark_coords(field: VisibilityField, coords: np.ndarray, valid: np.ndarray,
+                marks: np.ndarray, *, filter: str = "none",
+                nmax: int | None = None) -> None:
+    """Mark, in place, the cells the field gives for continuous coordinates.
+
+    Parameters
+    ----------
+    field : VisibilityField
+    coords : (n, 4) float64 continuous ``(u, v, s, t)``.
+    valid : (n,) bool, only these rows are looked up.
+    marks : (n_cells,) bool marking grid, updated in place.
+    filter : one of :data:`FILTERS`: ``none`` = nearest sample, ``uv`` /
+        ``st`` = union of the 4 neighbouring samples on that plane, ``uvst`` =
+        union of the 16.
+    nmax : use only the first ``nmax`` cells of each sample (default all).
+    """
+    check_filter(filter)
+    nmax = _check_use(field, nmax)
+    _check_grid([field], len(marks), "marks")
+    _mark_kernel(np.ascontiguousarray(coords, dtype=np.float64),
+                 np.ascontiguousarray(valid, dtype=np.bool_), field.cells,
+                 filter in ("uv", "uvst"), filter in ("st", "uvst"), nmax, marks)
+
+
+@dataclass(frozen=True)
+class FrameMarks:
+    """Marks of one frame.
+
+    Attributes
+    ----------
+    marks : (n_cells,) bool
+    rays : resampling rays generated (the whole image at 1:ratio).
+    covered : rays that crossed some parameterization (and were looked up).
+    """
+
+    marks: np.ndarray
+    rays: int
+    covered: int
+
+
+def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
+               ratio: int = 1, filter: str = "none",
+               nmax: int | None = None) -> FrameMarks:
+    """Resample the field for a camera and mark the cells found (Fig. 3.3).
+
+    One ray per ``ratio x ratio`` pixel block (the rays of
+    ``camera.rays(ratio)``), looked up in the first field whose
+    parameterization it crosses as a ray (:meth:`TwoPlane.ray_coords`); rays crossing
+    none mark nothing.  The loop is compiled: the rays are never materialized.
+
+    Returns
+    -------
+    FrameMarks
+    """
+    check_filter(filter)
+    ratio = _check_ratio(ratio)
+    for field in fields:
+        _check_use(field, nmax)
+    _check_grid(fields, int(n_cells), "n_cells")
+    marks = np.zeros(int(n_cells), dtype=bool)
+    rows, cols = camera.block_shape(ratio)
+    hx, hy = camera.half_extent()
+    xs = (2.0 * camera.block_centres(cols, camera.width, ratio) / camera.width - 1.0) * hx
+    ys = (1.0 - 2.0 * camera.block_centres(rows, camera.height, ratio) / camera.height) * hy
+    todo = np.ones(rows * cols, dtype=bool)
+    covered = 0
+    for field in fields:
+        p = field.parameterization
+        covered += _mark_camera_kernel(
+            camera.position, camera.forward, camera.right, camera.up, xs, ys, todo,
+            pack_twoplane(p), field.cells,
+            filter in ("uv", "uvst"), filter in ("st", "uvst"),
+            field.nmax if nmax is None else int(nmax), marks)
+    return FrameMarks(marks, rows * cols, int(covered))
+
+
+class MarkRing:
+    """Temporal coherence (§3.3.3): a ring of ``n`` marking grids.
+
+    Every frame's marks go into all the grids; the oldest grid, which holds
+    exactly the last ``n`` frames, is the one rendered, then it is cleared and
+    becomes the newest.
+    """
+
+    def __init__(self, n_cells: int, n: int = 1):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise VisibilityError(f"temporal: expected a positive number of frames, "
+                                  f"got {n!r}")
+        self.grids = np.zeros((int(n), int(n_cells)), dtype=bool)
+        self.oldest = 0
+
+    @property
+    def n(self) -> int:
+        return self.grids.shape[0]
+
+    def push(self, marks: np.ndarray) -> np.ndarray:
+        """Add one frame's marks; return the cells to render (n_cells,) bool."""
+        self.grids |= marks
+        out = self.grids[self.oldest].copy()
+        self.grids[self.oldest] = False
+        self.oldest = (self.oldest + 1) % self.n
+        return out
