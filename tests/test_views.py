@@ -150,10 +150,13 @@ def test_light_colour_is_scaled_to_one(tiny_scene):
 def test_field_channels_have_the_field_shape(bench, tiny_scene):
     shape = tiny_scene.parameterizations[0].shape
     lf, vis = bench.lightfield(0), bench.visibility_fields(2)[0]
-    for name in ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z", "coverage",
+    for name in ("radiance", "depth", "normal_x", "normal_y", "normal_z", "coverage",
                  "cells"):
         rgb = field_channel_rgb(name, lightfield=lf, visibility=vis)
         assert rgb.shape == shape + (3,) and rgb.dtype == np.uint8, name
+    # The workbench builds the scene's own light field (A0, A1.1): no kd.
+    assert "kd" not in lf.channels
+    assert field_channel_rgb("kd", lightfield=lf, visibility=vis) is None
     cells = field_channel_rgb("cells", visibility=vis)
     np.testing.assert_array_equal(np.all(cells == 0, axis=-1), vis.cells[..., 0] < 0)
     depth = field_channel_rgb("depth", lightfield=lf)
@@ -353,6 +356,7 @@ def test_temporal_option_keeps_the_previous_frames_marks(tiny_scene):
         state = AppState(tiny_scene)
         frames = tiny_scene.cameras()
         state.update(mode="culled")
+        state.set_options(n_max=1)  # the field built above (the scene says 2)
         alone = []
         for cam in frames[:2]:
             state.camera = cam
