@@ -177,7 +177,7 @@ def test_exports(window, tmp_path):
     rows = (tmp_path / "stats.csv")
     window.export("csv", rows)
     assert rows.read_text().splitlines()[0] == "stat,value"
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     with pytest.raises(VizlfError, match="export: expected render, uv, st, csv or json"):
         window.export("gif", tmp_path / "x.gif")
 
@@ -248,7 +248,7 @@ def test_resolution_change_rebuilds_and_going_back_reuses_the_cache(window, qtbo
 
 
 def test_unchecking_a_new_light_changes_the_relit_image(window):
-    window.mode_box.setCurrentText("relit")
+    window.mode_box.setCurrentText("relight")
     window.method_box.setCurrentText("A1.1")
     before = _panels(window)
     de_before = window.state.stats["deltaE_mean"]
@@ -263,7 +263,7 @@ def test_unchecking_a_new_light_changes_the_relit_image(window):
 
 
 def test_export_without_content_is_an_error(window, tmp_path):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.app.window import write_png
 
     window.state.slice_channel = "radiance"

@@ -80,7 +80,7 @@ def test_apps_entry_point_help():
 
 
 def test_snapshot_rejects_an_unknown_mode_before_starting_anything(tmp_path):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.app.main import snapshot
 
     with pytest.raises(VizlfError, match="mode: expected one of full, culled"):
@@ -89,7 +89,7 @@ def test_snapshot_rejects_an_unknown_mode_before_starting_anything(tmp_path):
 
 
 def test_wait_idle_gives_up_on_a_busy_window():
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.app.main import wait_idle
 
     class Busy:
@@ -105,7 +105,7 @@ def test_wait_idle_gives_up_on_a_busy_window():
 
 
 def test_xvfb_missing_or_silent_is_reported(monkeypatch, tmp_path):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.app import xvfb
 
     monkeypatch.setattr(xvfb.shutil, "which", lambda name: None)

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.appstate import AppState, Options
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.twoplane import Rectangle, TwoPlane

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import GeometryError
+from vizlf.errors import GeometryError
 from vizlf.geometry.camera import Camera
 
 

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import GeometryError
+from vizlf.errors import GeometryError
 from vizlf.geometry.cellgrid import SceneCells, triangle_box_overlap
 from vizlf.geometry.raycast import RayCaster
 from tests.test_raycast import icosphere
@@ -121,7 +121,7 @@ def test_cellgrid_validation():
 
 
 def test_huge_grid_refused_before_allocating():
-    from vizlf._validation import MemoryLimitError
+    from vizlf.errors import MemoryLimitError
 
     v, f = icosphere()
     with pytest.raises(MemoryLimitError,

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import vizlf.cli as cli
-from vizlf._validation import MemoryLimitError, SceneError, VizlfError
+from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 from vizlf.cli import _common, cmd_info
 
 

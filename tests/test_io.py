@@ -79,7 +79,7 @@ raise SystemExit(main(["build", "default", "--out", {str(out)!r}]))
 
 
 def test_unwritable_target_is_a_one_line_user_error(tmp_path):
-    from vizlf._validation import OutputError
+    from vizlf.errors import OutputError
 
     blocker = tmp_path / "file"
     blocker.write_text("")

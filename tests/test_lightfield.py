@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import vizlf.lightfield as lfm
-from vizlf._validation import SceneError, VizlfError
+from vizlf.errors import SceneError, VizlfError
 from vizlf.geometry.camera import Camera
 from vizlf.lightfield import (DEPTH_EMPTY, LightField, blend, build_lightfield,
                               neighbours, plan_from_scene, plan_lightfield,
@@ -316,7 +316,7 @@ def test_tampered_root_metadata_is_rebuilt_never_used(tmp_path):
     # store-1: the stored twoplane drives every view; a file whose params
     # were edited must not be reused with the wrong geometry.
     from vizlf import store
-    from vizlf._validation import FieldFileError
+    from vizlf.errors import FieldFileError
     from vizlf.lightfield import load_or_build_lightfield
 
     p = plan(["A0"])
@@ -380,7 +380,7 @@ def test_far_coordinates_take_the_border_samples(u, filt):
 
 @pytest.mark.parametrize("u", [np.inf, -np.inf, np.nan])
 def test_non_finite_coordinates_are_rejected(u):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.lightfield import resample
 
     c = np.array([[0.5, 0.5, 0.5, 0.5], [u, 0.5, 0.5, 0.5]])
@@ -393,7 +393,7 @@ def test_non_finite_coordinates_are_rejected(u):
 def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatch):
     # lightfield-2: 1000^4 samples (2,794 GiB of radiance) went to np.zeros,
     # and a prefilter of k = 100 puts 1e8 lines of one sample in a chunk.
-    from vizlf._validation import MemoryLimitError
+    from vizlf.errors import MemoryLimitError
 
     def no_allocation(*a, **kw):
         raise AssertionError("allocated")

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf.geometry import mesh as M
-from vizlf._validation import MeshError
+from vizlf.errors import MeshError
 
 
 @pytest.fixture(autouse=True)

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from scipy import ndimage
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.evaluation.metrics import (PSNR_CAP_DB, RELATIVE_ERROR_CAP, ZERO_VECTOR_ANGLE_DEG,
                            angular_error_deg, coverage_mismatch, delta_e_2000,
                            hole_pixels, psnr, relative_point_error, set_metrics,

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from vizlf._validation import SceneError, VizlfError
+from vizlf.errors import SceneError, VizlfError
 from vizlf.cli import main
 from vizlf.lightfield import (LightField, build_lightfield, display_image, plan_lightfield,
                               resample_channel, select_parameterization, view_of)
@@ -62,7 +62,7 @@ def test_render_relight_writes_an_image_and_errors(tmp_path, capsys):
 
 def test_render_lightfield_channels(tmp_path, capsys):
     from PIL import Image
-    for ch in ("color", "depth", "kd", "normal_x", "point_y"):
+    for ch in ("radiance", "depth", "kd", "normal_x", "point_y"):
         out = tmp_path / f"{ch}.png"
         assert main(["render", "sphere", *SMALL, "--mode", "lightfield", "--channel", ch,
                      "--size", "32x32", "--out", str(out)]) == 0
@@ -70,7 +70,7 @@ def test_render_lightfield_channels(tmp_path, capsys):
         assert img.shape == (32, 32, 3) and img.max() > 0
     assert main(["render", "sphere", *SMALL, "--mode", "lightfield", "--channel", "alpha",
                  "--size", "32x32", "--out", str(tmp_path / "x.png")]) == 2
-    assert "channel: expected one of color, kd, depth" in capsys.readouterr().err
+    assert "--channel: invalid choice: 'alpha'" in capsys.readouterr().err
 
 
 def test_bench_relight_rows(tmp_path, capsys):
@@ -95,11 +95,11 @@ def test_bench_relight_rows(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--methods", "A9"], "--methods: unknown method 'A9'"),
+    (["--methods", "A9"], "--methods: expected one of A0, A1.1, A1.2, A1.3, A2.1, A2.2, A2.3, got 'A9'"),
     (["--methods", ","], "--methods: expected a comma-separated list"),
     (["--lights", "-1"], "--lights: expected non-negative integers"),
     (["--lights", "two"], "--lights: cannot read 'two'"),
-    (["--filters", "cubic"], "filter: expected one of none, uv, st, uvst"),
+    (["--filters", "cubic"], "--filters: expected one of none, uv, st, uvst, got 'cubic'"),
     (["--options", "fast"], "--options: unknown option 'fast'"),
     (["--options", "thr=x"], "--options: bad threshold in 'thr=x'"),
     (["--options", "thr=0"], "--options: threshold must be positive in 'thr=0'"),
@@ -136,7 +136,7 @@ def test_light_field_error_paths():
     lf2 = build_lightfield(plan_lightfield(tp, [mat], [lt], methods=["A1.1"]), [m])
     with pytest.raises(VizlfError, match="channel: expected one of radiance, kd"):
         resample_channel(lf2, view, "alpha")
-    with pytest.raises(VizlfError, match="channel: expected one of color, kd"):
+    with pytest.raises(VizlfError, match="channel: expected one of radiance, kd"):
         display_image("alpha", np.zeros((0, 3)), np.zeros(0, bool), view, np.zeros(3))
     assert isinstance(lf2, LightField)
 

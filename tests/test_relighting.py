@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.geometry.camera import Camera
 from vizlf.lightfield import LightField, build_lightfield, plan_lightfield, view_of
 from vizlf.geometry.mesh import Mesh, sphere

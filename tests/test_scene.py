@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vizlf.geometry import mesh as M
-from vizlf._validation import SceneError
+from vizlf.errors import SceneError
 from vizlf.cli._common import SCENES_DIR, bundled_scenes
 from vizlf.scene import apply_overrides, kelvin_to_rgb, load_scene, parse_key
 from vizlf.geometry.twoplane import TwoPlane
@@ -209,15 +209,6 @@ neutral = { color = [0.5, 0.5, 0.5], ks = 0.6 }
     assert dict(lf["neutral"]) == {"color": [0.5, 0.5, 0.5], "ks": 0.6}
     with pytest.raises(TypeError):
         s.fields["lightfield"]["hdr"] = False
-
-
-def test_method_channel_and_filter_names_match_their_modules():
-    from vizlf import lightfield, visibility
-    from vizlf.scene import LIGHTFIELD_CHANNELS, RELIGHTING_METHODS, VISIBILITY_FILTERS
-
-    assert RELIGHTING_METHODS == lightfield.METHODS
-    assert LIGHTFIELD_CHANNELS == lightfield.CHANNELS
-    assert VISIBILITY_FILTERS == visibility.FILTERS
 
 
 def test_scene_cells_modes(tmp_path):
@@ -563,7 +554,7 @@ def test_lightfield_memory_limit_key(tmp_path):
     from vizlf.cli._common import resolve_scene
     from vizlf.lightfield import scene_lightfield
     from vizlf.scene import load_scene
-    from vizlf._validation import MemoryLimitError, SceneError
+    from vizlf.errors import MemoryLimitError, SceneError
 
     scene = load_scene(resolve_scene("default"),
                        {"fields.lightfield.memory_limit_mib": 0.001})

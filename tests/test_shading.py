@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.shading import (ATTENUATION_FLOOR, FLOAT16_MAX, Light, Material, ShadingTerms,
                            decode_srgb8, encode_srgb8, shade, to_float16)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vizlf import store
-from vizlf._validation import FieldFileError, VizlfError
+from vizlf.errors import FieldFileError, VizlfError
 from vizlf.store import FORMAT_VERSION, load_field, load_or_build, save_field
 
 HASH = "0123456789abcdef" * 4

@@ -171,7 +171,7 @@ def test_workbench_modes(bench, tiny_scene):
     state = AppState(tiny_scene)
     state.set_options(n_max=2)
     results = {}
-    for mode in ("full", "culled", "trace", "holes", "lightfield", "relit", "deltae"):
+    for mode in ("full", "culled", "trace", "holes", "lightfield", "relight", "deltae"):
         state.mode = mode
         r = bench.render(state)
         assert r.image.shape == (80, 96, 3) and r.image.dtype == np.uint8
@@ -191,7 +191,7 @@ def test_workbench_modes(bench, tiny_scene):
         holes.stats["holes_pct"] / 100 * ib.object_pixels, abs=0.5)
     assert np.all(np.isfinite([v for v in results["deltae"].stats.values()
                                if isinstance(v, float)]))
-    assert results["relit"].stats["deltaE_mean"] == results["deltae"].stats["deltaE_mean"]
+    assert results["relight"].stats["deltaE_mean"] == results["deltae"].stats["deltaE_mean"]
 
 
 def test_unbuilt_channel_gives_a_message(bench, tiny_scene):
@@ -206,7 +206,7 @@ def test_missing_fields_give_a_message(tiny_scene):
     wb = Workbench(tiny_scene)
     try:
         state = AppState(tiny_scene)
-        for mode in ("culled", "lightfield", "relit"):
+        for mode in ("culled", "lightfield", "relight"):
             state.mode = mode
             r = wb.render(state)
             assert "not built" in r.message
@@ -305,7 +305,7 @@ def test_render_view_image(verify_image_cache, tiny_scene, bench):
 
 
 def test_bad_view_arguments_are_rejected(tiny_scene, bench):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.viz.channels import resampled_rgb
 
     state = AppState(tiny_scene)
@@ -371,7 +371,7 @@ def test_temporal_option_keeps_the_previous_frames_marks(tiny_scene):
 
 def test_relighting_variants_reach_the_relit_image(bench, tiny_scene):
     state = AppState(tiny_scene)
-    state.update(mode="relit")
+    state.update(mode="relight")
     state.set_options(method="A1.1", filter="uvst")
     plain = bench.render(state)
     images = {}

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from vizlf.geometry import mesh as M
 from vizlf import visibility as V
-from vizlf._validation import FieldFileError, MemoryLimitError
+from vizlf.errors import FieldFileError, MemoryLimitError
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.cellgrid import SceneCells
 from vizlf.evaluation.metrics import hole_pixels

@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from vizlf._validation import OutputError
+from vizlf.errors import OutputError
 
 
 def _make_temporary(path: Path, directory: bool) -> Path:

@@ -2,7 +2,7 @@
 
 Every check names the argument it rejects, so that a message read out of
 context (a CLI error line, a log) still says what to fix.  Domain errors
-subclass :class:`ValueError`.
+are in :mod:`vizlf.errors`.
 """
 
 from __future__ import annotations
@@ -12,33 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-
-class VizlfError(ValueError):
-    """Base class of every error vizlf raises for bad input."""
-
-
-class SceneError(VizlfError):
-    """A scene file or scene setting is invalid (message names the key)."""
-
-
-class MeshError(VizlfError):
-    """A mesh cannot be read or fails the sanity checks."""
-
-
-class GeometryError(VizlfError):
-    """A geometric setting is degenerate (zero-area plane, zero vector...)."""
-
-
-class MemoryLimitError(VizlfError):
-    """A build would need more memory than the configured limit."""
-
-
-class OutputError(VizlfError):
-    """An output file cannot be written (no such folder, no permission...)."""
-
-
-class FieldFileError(VizlfError):
-    """A stored field is missing, truncated, corrupted, stale or foreign."""
+from vizlf.errors import GeometryError
 
 
 def check_vector(name: str, value, size: int = 3, *, nonzero: bool = False,

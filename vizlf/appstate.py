@@ -21,14 +21,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.geometry.camera import Camera
+from vizlf.vocabulary import FILTERS, METHODS, VIEWER_MODES
 
 #: Render modes of the render view (issue 5): full geometry, visibility-culled,
 #: visibility tracing, a light-field channel, a relit image, and the two error
 #: maps against the exact reference.
-MODES = ("full", "culled", "trace", "lightfield", "relit", "holes", "deltae")
-FILTERS = ("none", "uv", "st", "uvst")
+MODES = VIEWER_MODES
 #: Channels the slice views can show.  ``cells`` is the visibility field's
 #: first cell id per sample (false colour); the rest are light-field channels.
 SLICE_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
@@ -36,7 +36,6 @@ SLICE_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
 #: Channels the render view can show in ``lightfield`` mode.
 RENDER_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
                    "coverage")
-METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 SLICE_LAYOUTS = ("single", "mosaic")
 
 

@@ -25,17 +25,13 @@ from types import MappingProxyType
 import numpy as np
 
 from vizlf.geometry import mesh as meshlib
-from vizlf._validation import (GeometryError, MeshError, SceneError, _show, check_int_tuple,
-                               check_positive, check_vector)
+from vizlf.errors import GeometryError, MeshError, SceneError
+from vizlf._validation import _show, check_int_tuple, check_positive, check_vector
 from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
+from vizlf.vocabulary import CHANNELS, FILTERS, METHODS
 
-# Kept equal to vizlf.lightfield.METHODS / CHANNELS (a test checks it) rather
-# than imported: that module pulls in numba, too slow for loading a scene.
-RELIGHTING_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
-LIGHTFIELD_CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
-VISIBILITY_FILTERS = ("none", "uv", "st", "uvst")
 KELVIN_RANGE = (1667.0, 25000.0)  # validity of the Kang 2002 CCT -> xy fit
 # Every camera of the path is built up front (and linspace'd before that).
 MAX_FRAMES = 100_000
@@ -684,7 +680,7 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
             "nmax": r.integer(v.get("nmax", 1), f"{k}.nmax"),
             "supersampling": r.ints(v.get("supersampling", [3, 3]), f"{k}.supersampling", 2),
             "filters": r.strings(v.get("filters", ["none"]), f"{k}.filters",
-                                 VISIBILITY_FILTERS),
+                                 FILTERS),
             "ratio": r.integer(v.get("ratio", 1), f"{k}.ratio"),
             "memory_limit_mib": r.positive(v.get("memory_limit_mib", 2048),
                                            f"{k}.memory_limit_mib")})
@@ -694,14 +690,14 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
                                          "extra_channels", "depth_tolerance", "neutral",
                                          "memory_limit_mib"))
         lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
-                                   RELIGHTING_METHODS),
+                                   METHODS),
               "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
               "hdr": r.boolean(v.get("hdr", False), f"{k}.hdr"),
               "parameterization": _read_parameterization_ref(
                   r, v.get("parameterization", 0), f"{k}.parameterization", parameterizations)}
         if "extra_channels" in v:
             lf["extra_channels"] = r.strings(v["extra_channels"], f"{k}.extra_channels",
-                                             LIGHTFIELD_CHANNELS)
+                                             CHANNELS)
         if "memory_limit_mib" in v:
             lf["memory_limit_mib"] = r.positive(v["memory_limit_mib"], f"{k}.memory_limit_mib")
         if "depth_tolerance" in v:

@@ -11,7 +11,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from vizlf._validation import VizlfError, check_points
+from vizlf.errors import VizlfError
+from vizlf._validation import check_points
 
 
 @dataclass(frozen=True, eq=False)

@@ -39,7 +39,7 @@ import numpy as np
 
 from vizlf import __version__
 from vizlf._io import atomic_path
-from vizlf._validation import FieldFileError, VizlfError
+from vizlf.errors import FieldFileError, VizlfError
 
 FORMAT = "vizlf-field"
 FORMAT_VERSION = 1
@@ -552,9 +552,7 @@ def _sigint_between_arrays():
 
 
 def _fail(reason: str, message: str) -> FieldFileError:
-    exc = FieldFileError(message)
-    exc.reason = reason
-    return exc
+    return FieldFileError(message, reason)
 
 
 def _short(digest) -> str:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from vizlf.geometry import mesh as M
-from vizlf._validation import MeshError
+from vizlf.errors import MeshError
 
 from .conftest import SMALL_SCENE, assert_one_line_error, run_cli
 
@@ -166,7 +166,7 @@ def bad_mesh_scene(tmp_path):
 
 
 def test_bad_mesh_in_a_scene_names_the_key_and_the_file(bad_mesh_scene):
-    from vizlf._validation import SceneError
+    from vizlf.errors import SceneError
     from vizlf.scene import load_scene
 
     with pytest.raises(SceneError, match=r"^junkscene\.toml: objects\[1\]\.mesh: .*junk\.ply: "

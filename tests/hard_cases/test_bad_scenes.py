@@ -23,7 +23,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import SceneError
+from vizlf.errors import SceneError
 from vizlf.cli import main
 from vizlf.scene import load_scene
 

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import GeometryError
+from vizlf.errors import GeometryError
 from vizlf.geometry.camera import Camera
 
 from .conftest import finite, front_twoplane

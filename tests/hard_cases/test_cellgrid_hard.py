@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf.geometry import mesh as M
-from vizlf._validation import GeometryError
+from vizlf.errors import GeometryError
 from vizlf.geometry.cellgrid import SceneCells, triangle_box_overlap
 
 from .conftest import analytic_meshes

@@ -22,7 +22,7 @@ import pytest
 
 from vizlf import store
 from vizlf import visibility as V
-from vizlf._validation import FieldFileError
+from vizlf.errors import FieldFileError
 from vizlf.lightfield import load_or_build_lightfield, plan_from_scene
 from vizlf.geometry.raycast import RayCaster
 from vizlf.scene import load_scene

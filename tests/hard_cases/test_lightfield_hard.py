@@ -149,7 +149,7 @@ def test_far_coordinates_are_clamped(u):
 
 @pytest.mark.parametrize("u", [np.inf, np.nan])
 def test_non_finite_coordinates_are_rejected(u):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.lightfield import neighbours
 
     with pytest.raises(VizlfError):
@@ -159,7 +159,7 @@ def test_non_finite_coordinates_are_rejected(u):
 # Bug lightfield-5 (fixed): blend read out of bounds (a segfault).
 BLEND = r"""
 import numpy as np
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.lightfield import blend
 try:
     blend(np.ones((4, 3)), np.array([[10**7, 3]]), np.array([[0.5, 0.5]]))

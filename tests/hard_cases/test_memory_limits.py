@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from vizlf import visibility as V
-from vizlf._validation import MemoryLimitError
+from vizlf.errors import MemoryLimitError
 
 from .conftest import analytic_meshes, assert_one_line_error, front_twoplane, run_cli
 

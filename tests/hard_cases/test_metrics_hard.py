@@ -125,7 +125,7 @@ def test_point_errors_are_capped():
     (lambda: MT.hole_pixels(np.full((1, 1), 5), np.zeros(3, bool)), "exact_cell_image"),
 ])
 def test_bad_arguments_are_vizlf_errors(call, match):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     with pytest.raises(VizlfError, match=match):
         call()
 

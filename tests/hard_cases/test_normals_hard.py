@@ -194,7 +194,7 @@ def test_diagonal_normal_is_scale_free(scale):
 def test_invalid_depth_threshold_is_rejected(thr):
     """Bug relighting-2 (fixed): a negative or NaN threshold used to disable
     the rejection silently."""
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
 
     lf, illum = field(1.0, "steps")
     with pytest.raises(VizlfError, match="depth_threshold"):

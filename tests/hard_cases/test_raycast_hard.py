@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf.geometry import mesh as M
-from vizlf._validation import GeometryError
+from vizlf.errors import GeometryError
 from vizlf.geometry.raycast import RayCaster, reference_cast
 
 from .conftest import analytic_meshes, finite

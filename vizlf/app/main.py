@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import time
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.appstate import MODES
 from vizlf.app.xvfb import virtual_display
 

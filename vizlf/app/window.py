@@ -27,7 +27,7 @@ from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
 from pyvistaqt import QtInteractor  # noqa: E402
 
 from vizlf import _io  # noqa: E402
-from vizlf._validation import VizlfError  # noqa: E402
+from vizlf.errors import VizlfError  # noqa: E402
 from vizlf.appstate import (FILTERS, METHODS, MODES, RENDER_CHANNELS,  # noqa: E402
                             SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
 from vizlf.viz.channels import field_channel_rgb  # noqa: E402
@@ -37,7 +37,7 @@ from vizlf.viz.workbench import STAT_KEYS, BuildCancelled, Workbench  # noqa: E4
 
 #: Modes that need the visibility field / the light field.
 _NEEDS_VISIBILITY = ("culled", "holes")
-_NEEDS_LIGHTFIELD = ("lightfield", "relit", "deltae")
+_NEEDS_LIGHTFIELD = ("lightfield", "relight", "deltae")
 
 
 class _BuildSignals(QtCore.QObject):

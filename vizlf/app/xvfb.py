@@ -16,7 +16,7 @@ import shutil
 import signal
 import subprocess
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 
 _START_TIMEOUT_S = 20.0
 

@@ -21,7 +21,7 @@ import sys
 import threading
 
 from vizlf import __version__
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 
 
 def discover(prefix: str) -> list:

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 import vizlf
-from vizlf._validation import MemoryLimitError, SceneError, VizlfError, check_positive
+from vizlf.errors import MemoryLimitError, SceneError, VizlfError
+from vizlf._validation import check_positive
 
 SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
 

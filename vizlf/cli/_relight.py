@@ -7,15 +7,15 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf.cli._common import RenderOutput, positive_float, positive_int
+from vizlf.vocabulary import CHANNEL_IMAGES, METHODS
 
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
-    p.add_argument("--method", default=method_default, metavar="M",
-                   help="relight: A0, A1.1, A1.2, A1.3, A2.1, A2.2, A2.3 "
+    p.add_argument("--method", default=method_default, choices=METHODS,
+                   help="relight: the relighting method (default %(default)s)")
+    p.add_argument("--channel", default="radiance", choices=CHANNEL_IMAGES,
+                   help="lightfield/relight: the stored channel to show "
                         "(default %(default)s)")
-    p.add_argument("--channel", default="color", metavar="C",
-                   help="lightfield/relight: color, kd, depth, coverage, normal_x|y|z, "
-                        "point_x|y|z (default %(default)s)")
     p.add_argument("--n-lights", type=int, default=None, metavar="N",
                    help="relight: number of new lights (the scene's, completed with "
                         "generated ones; default: the scene's)")
@@ -117,9 +117,9 @@ def _render(job, *, relight: bool):
                   if v is not None})
     ch = args.channel
     m = res.mask.reshape(-1)[view.sel]
-    if ch == "color":
+    if ch == "radiance":
         values = res.image.reshape(-1, 3)[view.sel]
-        img = display_image("color", values, np.ones(len(values), bool), view, lf.background)
+        img = display_image("radiance", values, np.ones(len(values), bool), view, lf.background)
     elif ch.startswith(("normal_", "point_")):
         src = res.normal if ch.startswith("normal_") else res.point
         img = display_image(ch, src.reshape(-1, 3)[view.sel], m, view, lf.background, bounds)

@@ -41,7 +41,7 @@ def ray_sets(scene, size, samples: int, seed: int = 0) -> dict:
 
 
 def run(args) -> int:
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.geometry.raycast import benchmark
 
     if args.repeats < 1 or args.samples < 1:

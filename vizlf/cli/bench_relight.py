@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from vizlf._io import atomic_write_json
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
 
 STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
@@ -107,7 +107,8 @@ def run(args) -> int:
     # must be set before the first compiled parallel call.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from vizlf.cli._relight import lights_for, load_lightfield
-    from vizlf.lightfield import METHODS, check_filter, scene_size, view_of
+    from vizlf.lightfield import scene_size, view_of
+    from vizlf.vocabulary import FILTERS, METHODS, check_choices
     from vizlf.geometry.raycast import RayCaster
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
@@ -115,12 +116,8 @@ def run(args) -> int:
     scene = load_scene_args(args)
     methods = _list(args.methods, "methods") if args.methods else \
         list(scene.fields.get("lightfield", {}).get("methods", ["A0"]))
-    for m in methods:
-        if m not in METHODS:
-            raise VizlfError(f"--methods: unknown method {m!r}, expected {', '.join(METHODS)}")
-    filters = _list(args.filters, "filters")
-    for f in filters:
-        check_filter(f)
+    check_choices("--methods", methods, METHODS)
+    filters = check_choices("--filters", _list(args.filters, "filters"), FILTERS)
     counts = _list(args.lights, "lights", int) if args.lights else [len(scene.new_lights())]
     if any(n < 0 for n in counts):
         raise VizlfError("--lights: expected non-negative integers")

@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.cli._common import add_scene_argument, load_scene_args, progress, size_arg
 
 
@@ -29,7 +29,7 @@ def _int_list(text: str) -> list[int]:
 
 
 def _filter_list(text: str) -> list[str]:
-    from vizlf.visibility import FILTERS
+    from vizlf.vocabulary import FILTERS
     out = [x.strip() for x in str(text).split(",") if x.strip()]
     bad = [x for x in out if x not in FILTERS]
     if not out or bad:

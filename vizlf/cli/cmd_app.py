@@ -20,7 +20,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from vizlf.app.xvfb import have_display
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
 
     scene = load_scene_args(args)
     if not have_display():

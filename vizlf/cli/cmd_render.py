@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
+from vizlf.vocabulary import FILTERS
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
                                positive_int, progress, size_arg)
 
@@ -146,7 +147,7 @@ def register(subparsers) -> None:
     add_scene_argument(p)
     p.add_argument("--mode", choices=list(MODES), default="full",
                    help="what to render (default %(default)s)")
-    p.add_argument("--filter", default=None, choices=("none", "uv", "st", "uvst"),
+    p.add_argument("--filter", default=None, choices=FILTERS,
                    help="culled: resampling filter (default: the scene's first)")
     p.add_argument("--ratio", type=int, default=None, metavar="R",
                    help="culled/trace: one ray per RxR pixels (default: the scene's)")

@@ -27,7 +27,7 @@ def register(subparsers) -> None:
     parser.add_argument("--channel", choices=RENDER_CHANNELS, default=None,
                         help="light-field channel of the 'lightfield' mode")
     parser.add_argument("--method", choices=METHODS, default=None,
-                        help="relighting method of the 'relit' and 'deltae' modes")
+                        help="relighting method of the 'relight' and 'deltae' modes")
     parser.add_argument("--nmax", type=int, default=None, help="cells per sample")
     parser.add_argument("--slice-channel", choices=SLICE_CHANNELS, default=None,
                         help="channel of the uv/st slices (default cells)")

@@ -13,7 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.cli._common import add_scene_argument, size_arg
 
 

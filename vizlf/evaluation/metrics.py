@@ -17,7 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import VizlfError, check_positive
+from vizlf.errors import VizlfError
+from vizlf._validation import check_positive
 
 PSNR_CAP_DB = 100.0
 """PSNR of identical images (and of an empty mask): a finite stand-in for +inf."""

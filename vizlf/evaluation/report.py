@@ -14,6 +14,7 @@ from typing import Mapping, Sequence
 
 from vizlf.evaluation import sweep as S
 from vizlf._io import atomic_write_text
+from vizlf.vocabulary import FILTERS
 
 # Thesis Tables 3.1 (cars, 60,064 triangles, 1,364 cells, uv 12x12, st 48x48,
 # one cell per sample, brute force 457 ms) and 3.2 (bunny, 235 cells).
@@ -131,7 +132,7 @@ def thesis_visibility_table(result: Mapping) -> list[str]:
         base["nmax"] = 1
     recs = {r["params"]["filter"]: r for r in S.one_at_a_time(result["points"], "filter", base)}
     rows = []
-    for f in ("none", "uv", "st", "uvst"):
+    for f in FILTERS:
         t1, t2, r = THESIS_TABLE_3_1[f], THESIS_TABLE_3_2[f], recs.get(f)
         v = r["values"] if r else {}
         rows.append([f, t1[1], t1[3], t2[1], v.get("cells_pct"), v.get("time_pct"),

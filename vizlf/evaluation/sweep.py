@@ -35,11 +35,8 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from vizlf._io import atomic_write_json, atomic_write_text
-from vizlf._validation import VizlfError
-
-
-class SweepError(VizlfError):
-    """A sweep specification or directory that cannot be used."""
+from vizlf.errors import SweepError
+from vizlf.vocabulary import FILTERS, METHODS
 
 
 # --------------------------------------------------------------------------
@@ -109,8 +106,6 @@ class Technique:
         raise KeyError(name)
 
 
-_FILTERS = ("none", "uv", "st", "uvst")
-_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 
 _RES = {
     "uv": ParamSpec("uv", "res2", True, "uv resolution (16 or 16x8), every parameterization"),
@@ -122,7 +117,7 @@ _VIS_PARAMS = {
     "sub": ParamSpec("sub", "int", True, "supersampling sub-grid k: k x k lines on uv "
                      "and on st (3 = the thesis's 81 rays)"),
     "grid": ParamSpec("grid", "res3", True, "cell grid per object (12 or 12x12x8)"),
-    "filter": ParamSpec("filter", "choice", False, "resampling filter", _FILTERS),
+    "filter": ParamSpec("filter", "choice", False, "resampling filter", FILTERS),
     "ratio": ParamSpec("ratio", "int", False, "resampling ratio 1:R"),
     "temporal": ParamSpec("temporal", "int", False, "keep the marks of the last N frames"),
 }
@@ -155,12 +150,12 @@ _LF_PARAMS = {
     **_RES,
     "prefilter": ParamSpec("prefilter", "int", True, "prefilter k (k x k lines on uv and "
                            "on st per sample; 1 = point sampling)"),
-    "filter": ParamSpec("filter", "choice", False, "resampling filter", _FILTERS),
+    "filter": ParamSpec("filter", "choice", False, "resampling filter", FILTERS),
 }
 _RELIGHT_PARAMS = {
     **_LF_PARAMS,
     "method": ParamSpec("method", "choice", True, "relighting method (Table 4.1); the "
-                        "field holds only the channels it needs", _METHODS),
+                        "field holds only the channels it needs", METHODS),
     "depth_threshold": ParamSpec("depth_threshold", "float_or_none", False,
                                  "reject neighbours whose depth differs by more than "
                                  "this times the scene diagonal (none = off)"),

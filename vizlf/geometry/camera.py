@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vizlf._validation import (GeometryError, check_int_tuple, check_positive,
-                               check_vector)
+from vizlf.errors import GeometryError
+from vizlf._validation import check_int_tuple, check_positive, check_vector
 
 
 @dataclass(frozen=True, eq=False)

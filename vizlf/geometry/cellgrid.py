@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vizlf._validation import GeometryError, MemoryLimitError, check_int_tuple
+from vizlf.errors import GeometryError, MemoryLimitError
+from vizlf._validation import check_int_tuple
 
 # Boxes are inflated by this fraction of a cell so that a triangle touching a
 # face (in exact arithmetic) is listed in both cells despite rounding.

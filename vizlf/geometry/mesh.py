@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from vizlf._io import atomic_path
-from vizlf._validation import MeshError, check_int_tuple, check_positive, check_vector
+from vizlf.errors import MeshError
+from vizlf._validation import check_int_tuple, check_positive, check_vector
 
 # Bump when loading, cleaning or processing changes what a cache entry holds.
 CACHE_VERSION = "mesh-2"  # mesh-2: files the reader silently truncated are refused

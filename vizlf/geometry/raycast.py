@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from vizlf._validation import GeometryError, check_points
+from vizlf.errors import GeometryError
+from vizlf._validation import check_points
 
 # Rays shorter than this many scene diagonals count as zero-length.
 _TINY = 1e-300

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-from vizlf._validation import GeometryError, check_int_tuple, check_positive, check_vector
+from vizlf.errors import GeometryError
+from vizlf._validation import check_int_tuple, check_positive, check_vector
 from vizlf.tolerances import PARALLEL_EPS
 
 

@@ -50,28 +50,13 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf._validation import (FieldFileError, MemoryLimitError, SceneError, VizlfError,
-                               check_positive)
+from vizlf.errors import FieldFileError, MemoryLimitError, SceneError, VizlfError
+from vizlf._validation import check_positive
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
+from vizlf.vocabulary import CHANNEL_IMAGES, CHANNELS, METHOD_CHANNELS, METHODS, filter_axes
 from vizlf.geometry.kernels import bilinear_axis, pack_twoplane, pixel_direction, ray_coords
 from vizlf.geometry.twoplane import Rectangle, TwoPlane, intersect_plane
-
-CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
-
-#: Channels each relighting method reads (Table 4.1).  ``coverage`` is added
-#: by the plan to depth-based methods when the prefilter has more than one
-#: line per sample (with one line it equals "not empty", so it is redundant).
-METHOD_CHANNELS = {
-    "A0": ("radiance",),
-    "A1.1": ("radiance", "depth", "normal"),
-    "A1.2": ("kd", "depth", "normal", "object"),
-    "A1.3": ("radiance", "depth", "normal", "object"),
-    "A2.1": ("radiance", "depth"),
-    "A2.2": ("kd", "depth", "object"),
-    "A2.3": ("radiance", "depth", "object"),
-}
-METHODS = tuple(METHOD_CHANNELS)
 
 #: Depth of an empty sample: float32's largest finite value ("infinitely far",
 #: as the thesis puts it), so that ``depth == DEPTH_EMPTY`` marks emptiness
@@ -825,15 +810,6 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
 # Resampling (§2.4.3)
 # --------------------------------------------------------------------------
 
-FILTERS = {"none": 0, "uv": 1, "st": 2, "uvst": 3}
-
-
-def check_filter(name: str) -> int:
-    if name not in FILTERS:
-        raise VizlfError(f"filter: expected one of {', '.join(FILTERS)}, got {name!r}")
-    return FILTERS[name]
-
-
 @numba.njit(cache=True, inline="always")
 def pixel_neighbours(c, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     """Fill ``idx``/``w`` (length >= 16) with one ray's neighbours; returns M."""
@@ -916,13 +892,13 @@ def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.n
     -------
     (n, C) float64.
     """
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     coords = _check_coords(coords)
     _check_rows(values, shape)
     out = np.empty((len(coords), values.shape[1]))
     if len(coords):
         _resample_kernel(coords,
-                         *[int(x) for x in shape], mode in (1, 3), mode in (2, 3),
+                         *[int(x) for x in shape], uv_bil, st_bil,
                          values, out)
     return out
 
@@ -952,8 +928,7 @@ def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.n
     VizlfError
         NaN or inf coordinates.
     """
-    mode = check_filter(filter)
-    uv_bil, st_bil = mode in (1, 3), mode in (2, 3)
+    uv_bil, st_bil = filter_axes(filter)
     M = (4 if uv_bil else 1) * (4 if st_bil else 1)
     c = _check_coords(coords)
     idx = np.empty((len(c), M), np.int64)
@@ -1143,7 +1118,7 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     image : (rows, cols, C) float64.
     inside : (rows, cols) bool, the projected overlap.
     """
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     _check_rows(values, twoplane.shape)
     W, H = camera.size
     C = values.shape[1]
@@ -1151,8 +1126,8 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     valid = np.empty(W * H, np.bool_)
     bg = np.zeros(C)
     bg[:] = np.asarray(background, float).reshape(-1)[:C]
-    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, mode in (1, 3),
-                  mode in (2, 3), values, bg, image, valid)
+    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, uv_bil,
+                  st_bil, values, bg, image, valid)
     return image.reshape(H, W, C), valid.reshape(H, W)
 
 
@@ -1272,8 +1247,6 @@ def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
 # --------------------------------------------------------------------------
 
 #: Displayable channels: ``color`` and ``kd`` in sRGB, the others grey.
-DISPLAY_CHANNELS = ("color", "kd", "depth", "coverage", "normal_x", "normal_y", "normal_z",
-                    "point_x", "point_y", "point_z")
 
 
 def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: View,
@@ -1285,11 +1258,11 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     pixels' range (black where invalid); ``normal_*``: ``(n + 1) / 2``; ``point_*``: scaled to
     ``bounds`` (the scene's box); ``coverage``: as is.
     """
-    if channel not in DISPLAY_CHANNELS:
-        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+    if channel not in CHANNEL_IMAGES:
+        raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
                          f"got {channel!r}")
     bg = np.asarray(background, float)
-    if channel in ("color", "kd"):
+    if channel in ("radiance", "kd"):
         rgb = np.where(valid[:, None], values, bg)
         return encode_srgb8(scatter(view, rgb, bg))
     v = np.asarray(values, float).reshape(len(valid), -1)

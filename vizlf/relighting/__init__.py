@@ -57,9 +57,11 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf._validation import VizlfError, check_positive
-from vizlf.lightfield import (CHUNK, DISPLAY_CHANNELS, METHODS, NEUTRAL, LightField, View, blend,
-                              check_filter, display_image, resample_channel,
+from vizlf.errors import VizlfError
+from vizlf._validation import check_positive
+from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, check_choice, filter_axes
+from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend,
+                              display_image, resample_channel,
                               pixel_neighbours, render_samples, resample, scatter,
                               view_of)
 from vizlf.shading import Light, Material, ShadingTerms, shade
@@ -590,12 +592,12 @@ def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
 def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
                          depth_threshold=None) -> np.ndarray:
     """Stage 3 for A2.x: normals from the diagonals' cross product."""
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     out = np.empty((len(coords), 3))
     depth_threshold = check_depth_threshold(depth_threshold)
     thr = -1.0 if depth_threshold is None else depth_threshold
     if len(coords):
-        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, mode in (1, 3),
+        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, uv_bil,
                               lf.hit_points(), lf.empty(), lf.plane_distance(),
                               np.ascontiguousarray(qn), np.ascontiguousarray(delta), thr,
                               np.ascontiguousarray(point), np.ascontiguousarray(q), out)
@@ -607,8 +609,7 @@ def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
 # --------------------------------------------------------------------------
 
 def _check_method(method: str) -> None:
-    if method not in METHODS:
-        raise VizlfError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    check_choice("method", method, METHODS)
 
 
 def _view(lf, camera_or_view):
@@ -639,7 +640,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
         Interpolating after lighting always runs staged.
     """
     _check_method(method)
-    check_filter(filter)
+    filter_axes(filter)
     t0 = time.perf_counter()
     if method == "A0" and not isinstance(camera, View):
         return _a0_image(lf, camera, filter, t0)
@@ -730,7 +731,7 @@ _DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3)
 
 def _fused(method, lf, view, filter, thr):
     """Stages 1-3 in one compiled pass; returns the object rays' data."""
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     m = len(view.sel)
     normal_mode = 1 if method in _STORED_NORMAL else 2
     want_kd = method in _SPECIFIED
@@ -746,7 +747,7 @@ def _fused(method, lf, view, filter, thr):
         tp = lf.twoplane
         _relight_kernel(
             view.coords, np.ascontiguousarray(view.direction), np.asarray(view.origin[0]),
-            *lf.shape, mode in (1, 3), mode in (2, 3), lf.plane_distance(), lf.empty(),
+            *lf.shape, uv_bil, st_bil, lf.plane_distance(), lf.empty(),
             lf.alpha(), -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal,
             normal_mode, lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
             lf.hit_points() if normal_mode == 2 else _DUMMY3[np.float64],
@@ -1037,10 +1038,10 @@ def channel_image(lf: LightField, view: View, channel: str, filter: str = "none"
                   bounds=None) -> np.ndarray:
     """Show a stored channel from any camera (no relighting): ``color`` is
     A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
-    if channel not in DISPLAY_CHANNELS:
-        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+    if channel not in CHANNEL_IMAGES:
+        raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
                          f"got {channel!r}")
-    if channel == "color":
+    if channel == "radiance":
         values, valid = resample_channel(lf, view, "radiance", filter)
         return display_image(channel, values, valid, view, lf.background, bounds)
     if channel.startswith("point_") or channel == "depth":

@@ -32,13 +32,13 @@ import numba
 import numpy as np
 
 from vizlf import store
-from vizlf._validation import FieldFileError, MemoryLimitError, VizlfError
+from vizlf.errors import FieldFileError, MemoryLimitError, VisibilityError
 from vizlf.geometry.mesh import cache_dir
 from vizlf.geometry.kernels import bilinear_axis, pack_twoplane
 from vizlf.geometry.kernels import ray_coords as _ray_coords
 from vizlf.geometry.twoplane import TwoPlane
+from vizlf.vocabulary import FILTERS, check_choice
 
-FILTERS = ("none", "uv", "st", "uvst")
 
 # Working memory per ray in flight during a build: float64 lines and their
 # float32 copies, the Hits record (t, ids, point, two normals, bary, flag),
@@ -49,10 +49,6 @@ FILTERS = ("none", "uv", "st", "uvst")
 _BYTES_PER_RAY = 400
 _BYTES_PER_BATCH = 1 << 20
 _ENTRY_BYTES = 4 + 2  # int32 cell + uint16 count
-
-
-class VisibilityError(VizlfError):
-    """A visibility setting is invalid (filter name, n_max...)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,10 +131,8 @@ def _check_sub(name: str, k) -> int:
 
 
 def check_filter(name) -> str:
-    """Return ``name`` if it is one of :data:`FILTERS`."""
-    if name not in FILTERS:
-        raise VisibilityError(f"filter: expected one of {', '.join(FILTERS)}, got {name!r}")
-    return name
+    """Return ``name`` if it is one of :data:`vizlf.vocabulary.FILTERS`."""
+    return check_choice("filter", name, FILTERS, error=VisibilityError)
 
 
 def estimate_build(parameterizations: Sequence[TwoPlane], nmax: int = 1,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.shading import encode_srgb8
 
 #: What :func:`field_channel_rgb` can show, and which field each comes from.

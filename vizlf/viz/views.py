@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.geometry.twoplane import intersect_plane
 from vizlf.viz.convert import apply_camera
 from vizlf.viz.culling import frustum_lines

@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.shading import encode_srgb8
+from vizlf.vocabulary import METHODS
 from vizlf.viz.channels import heat_rgb, resampled_rgb
 from vizlf.viz.culling import CulledRenderer, side_camera_for
 
@@ -159,7 +160,7 @@ class Workbench:
         cached = self.lightfield(param_index)
         if cached is not None:
             return cached
-        plan = plan_from_scene(self.scene, methods=_VIEWER_METHODS,
+        plan = plan_from_scene(self.scene, methods=METHODS,
                                parameterization=param_index)
         lf = build_lightfield(plan, self.meshes, caster=self.caster, progress=progress)
         with self._lock:
@@ -308,4 +309,3 @@ class Workbench:
 
 
 #: Methods whose channels together give every slice the viewer shows.
-_VIEWER_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
