@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.appstate import AppState, Options
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
@@ -233,7 +233,7 @@ def test_what_the_scene_does_not_build_is_refused_with_the_reason(tmp_path):
         state.set_options(method="A1.2")
     with pytest.raises(VizlfError, match="n_max: the scene's visibility field holds 1 "):
         state.set_options(n_max=2)
-    state.update(mode="relit", slice_channel="depth")
+    state.update(mode="relight", slice_channel="depth")
     state.set_options(method="A1.1", channel="normal_z")
     assert state.options.method == "A1.1"
 

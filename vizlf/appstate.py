@@ -21,14 +21,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.geometry.camera import Camera
+from vizlf.vocabulary import FILTERS, METHOD_CHANNELS, METHODS, VIEWER_MODES
 
 #: Render modes of the render view (issue 5): full geometry, visibility-culled,
 #: visibility tracing, a light-field channel, a relit image, and the two error
 #: maps against the exact reference.
-MODES = ("full", "culled", "trace", "lightfield", "relit", "holes", "deltae")
-FILTERS = ("none", "uv", "st", "uvst")
+MODES = VIEWER_MODES
 #: Channels the slice views can show.  ``cells`` is the visibility field's
 #: first cell id per sample (false colour); the rest are light-field channels.
 SLICE_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
@@ -36,12 +36,11 @@ SLICE_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
 #: Channels the render view can show in ``lightfield`` mode.
 RENDER_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
                    "coverage")
-METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 SLICE_LAYOUTS = ("single", "mosaic")
 
 #: The stored field each mode reads (None: the meshes alone).
 MODE_FIELDS = {"full": None, "trace": None, "culled": "visibility", "holes": "visibility",
-               "lightfield": "lightfield", "relit": "lightfield", "deltae": "lightfield"}
+               "lightfield": "lightfield", "relight": "lightfield", "deltae": "lightfield"}
 #: Stored light-field channels a display channel reads (any one suffices:
 #: coverage falls back to "not empty", see ``LightField.alpha``).
 DISPLAY_SOURCES = {"radiance": ("radiance",), "kd": ("kd",), "depth": ("depth",),
@@ -98,8 +97,6 @@ class Offer:
             return (f"{value} needs the light field, which the scene builds for "
                     f"parameterization {self.lightfield_param} only")
         if kind == "method":
-            from vizlf.lightfield import METHOD_CHANNELS
-
             missing = [c for c in METHOD_CHANNELS[value] if c not in self.channels]
         elif kind in ("slice_channel", "channel"):
             sources = DISPLAY_SOURCES[value]

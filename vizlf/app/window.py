@@ -27,7 +27,7 @@ from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
 from pyvistaqt import QtInteractor  # noqa: E402
 
 from vizlf import _io  # noqa: E402
-from vizlf._validation import VizlfError  # noqa: E402
+from vizlf.errors import VizlfError  # noqa: E402
 from vizlf.appstate import (FILTERS, METHODS, MODE_FIELDS, MODES,  # noqa: E402
                             RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
 from vizlf.viz.channels import field_channel_rgb  # noqa: E402
@@ -233,7 +233,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.uv_res_spin = self._spin(1, 512, lambda _v: None)
         self.apply_res = QtWidgets.QPushButton("Rebuild at this resolution")
         self.apply_res.clicked.connect(self._apply_resolution)
-        culled, relit = ("culled", "holes"), ("relit", "deltae")
+        culled, relit = ("culled", "holes"), ("relight", "deltae")
         #: The modes each method control applies to (disabled in the others).
         self._applies = {
             self.filter_box: culled + ("lightfield",) + relit,
@@ -308,7 +308,7 @@ class MainWindow(QtWidgets.QMainWindow):
                             "the scene's [fields.visibility] nmax)",
             self.temporal_spin: "Union of the marks of the last N frames",
             self.channel_box: "Light-field channel shown by the 'lightfield' mode",
-            self.method_box: "Relighting method (thesis Table 4.1) of 'relit' and "
+            self.method_box: "Relighting method (thesis Table 4.1) of 'relight' and "
                              "'deltae'",
             self.lights_list: "Lights of the relit image (new lights are added to "
                               "the captured ones)",

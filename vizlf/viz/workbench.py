@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.shading import encode_srgb8
 from vizlf.viz.channels import heat_rgb, resampled_rgb
 from vizlf.viz.culling import CulledRenderer, side_camera_for
