@@ -202,3 +202,31 @@ def test_progress_callback_drives_a_bar(capsys):
         callback(10, 10)
     err = capsys.readouterr().err
     assert "work" in err and "10/10" in err
+
+
+def test_quiet_and_verbose_before_or_after_the_command(tiny_scene_path, capsys):
+    assert cli.main(["-v", "info", str(tiny_scene_path)]) == 0
+    err = capsys.readouterr().err
+    assert re.search(r"vizlf: loading .*tiny\.toml: \d+\.\d\d s", err)
+    assert re.search(r"vizlf: cell grids: \d+\.\d\d s", err)
+    assert cli.main(["info", str(tiny_scene_path), "-v", "-q"]) == 0
+    out, err = capsys.readouterr()
+    assert " s\n" not in err and "objects:" in out
+    assert cli.main(["info", "-q", str(tiny_scene_path)]) == 0
+    # Only the warning that the tiny scene's slab misses some object pixels.
+    assert capsys.readouterr().err.startswith("vizlf: warning: ")
+
+
+def test_progress_bars_are_off_under_quiet(monkeypatch):
+    monkeypatch.setattr(_common, "VERBOSITY", -1)
+    with _common.progress("x") as cb:
+        cb(1, 2)
+    monkeypatch.setattr(_common, "VERBOSITY", 0)
+    assert _common._bar_disabled() is None  # tqdm decides: only on a terminal
+
+
+def test_shell_completion_scripts_list_the_commands(capsys):
+    for shell in ("bash", "zsh"):
+        assert cli.main(["--print-completion", shell]) == 0
+        script = capsys.readouterr().out
+        assert "vizlf" in script and "snapshot" in script and "--mode" in script

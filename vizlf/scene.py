@@ -476,13 +476,19 @@ def _load_source(r, source, key, decimate, subdivide, memo) -> meshlib.Mesh:
         target = (r.base_dir / source)
         if not target.is_file():
             raise r.error(key, f"file not found: {source}")
-    memo_key = ("file", str(target), decimate, subdivide)
+    memo_key = mesh_memo_key(target, decimate, subdivide)
     if memo_key not in memo:
         try:
             memo[memo_key] = meshlib.load_mesh(target, decimate=decimate, subdivide=subdivide)
         except MeshError as exc:
             raise r.error(key, str(exc)) from None
     return memo[memo_key]
+
+
+def mesh_memo_key(target, decimate, subdivide) -> tuple:
+    """The key of a loaded mesh in :func:`scene_from_data`'s ``memo``:
+    ``target`` is the file's absolute path (or ``sample:NAME``)."""
+    return ("file", str(target), decimate, subdivide)
 
 
 def _generate(r, obj, key, decimate, subdivide, memo) -> meshlib.Mesh:
@@ -559,11 +565,15 @@ def _read_facing(r, p, key, name, bounds) -> TwoPlane:
     if np.linalg.norm(np.cross(facing / np.linalg.norm(facing), up / np.linalg.norm(up))) < 1e-6:
         raise r.error(f"{key}.up", f"must not be parallel to facing, got {_show(p.get('up'))}")
     uv = r.table(p["uv"], f"{key}.uv", ("resolution", "distance", "scale"),
-                 required=("resolution", "distance"))
+                 required=("resolution",))
+    # Default: the uv plane one bounding-box diagonal in front of st, the
+    # default orbit's cameras (two diagonals from the centre) just beyond it.
+    distance = uv["distance"] if "distance" in uv else \
+        max(float(np.linalg.norm(bounds[1] - bounds[0])), 1e-9)
     st = r.table(p["st"], f"{key}.st", ("resolution",), required=("resolution",))
     tp = TwoPlane.facing(
         bounds, facing, up=up,
-        uv_distance=r.positive(uv["distance"], f"{key}.uv.distance", length=True),
+        uv_distance=r.positive(distance, f"{key}.uv.distance", length=True),
         uv_scale=r.positive(uv.get("scale", 10.0), f"{key}.uv.scale"),
         uv_resolution=r.ints(uv["resolution"], f"{key}.uv.resolution", 2),
         st_resolution=r.ints(st["resolution"], f"{key}.st.resolution", 2),
@@ -730,13 +740,21 @@ def _read_parameterization_ref(r: _Reader, value, key, parameterizations):
 
 # --------------------------------------------------------------------------
 
+def is_mesh_source(source) -> bool:
+    """Whether ``source`` names a mesh (``sample:NAME`` or a file not ending
+    in ``.toml``) rather than a scene file."""
+    text = str(source)
+    return text.startswith("sample:") or Path(text).suffix.lower() != ".toml"
+
+
 def load_scene(path, overrides: Mapping | None = None) -> Scene:
     """Read, override, validate and build a scene.
 
     Parameters
     ----------
-    path : path of a ``.toml`` scene file; mesh paths in it are relative to
-        the file's directory.
+    path : path of a ``.toml`` scene file (mesh paths in it are relative to
+        the file's directory), or a mesh: any file pymeshlab reads, or
+        ``"sample:NAME"``; a mesh gets the scene of :func:`mesh_scene_data`.
     overrides : mapping of dotted keys (``"objects[1].decimate"``,
         ``"parameterizations[0].uv.resolution"``) to values, applied to the
         raw TOML data before validation.
@@ -746,6 +764,8 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     SceneError
         One line: ``file.toml: key.path: what was expected, got what``.
     """
+    if is_mesh_source(path):
+        return load_mesh_scene(path, overrides)
     path = Path(path)
     file = path.name
     try:
@@ -756,10 +776,23 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
         raise SceneError(f"{path}: cannot read scene file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{file}: invalid TOML: {exc}") from None
-    data = apply_overrides(raw, overrides, file)
+    return scene_from_data(raw, overrides, path=path)
+
+
+def scene_from_data(raw: Mapping, overrides: Mapping | None = None, *, path,
+                    memo: dict | None = None) -> Scene:
+    """Build a scene from raw scene data (what a TOML file holds).
+
+    ``path`` names the scene in messages and resolves relative mesh paths
+    (its directory); ``memo`` maps already loaded meshes by
+    :func:`mesh_memo_key`.
+    """
+    path = Path(path)
+    file = path.name
+    data = apply_overrides(dict(raw), overrides, file)
     r = _Reader(file, path.parent)
     r.table(data, "", _TOP_KEYS)
-    memo: dict = {}
+    memo = {} if memo is None else dict(memo)
     objects = _read_objects(r, data, memo)
     bounds = _union_bounds([o.mesh for o in objects])
     scene_name = r.string(data.get("name", path.stem), "name")
@@ -777,3 +810,99 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
         digest.update(o.mesh.faces.tobytes())
     return Scene(path, scene_name, objects, cell_grid, scene_grid, parameterizations, lights,
                  ambient, background, camera_path, fields, digest.hexdigest())
+
+
+# --------------------------------------------------------------------------
+# A scene around one mesh
+
+# Cells per object: about this many triangles per cell (the thesis's turtle
+# scene: a 38,510-triangle bunny in 12x12x12 cells, ~22 per cell), within
+# these resolutions per axis.
+_TRIANGLES_PER_CELL = 22
+_MESH_GRID_RANGE = (4, 16)
+# The default camera path of a mesh scene: a front arc that one slab facing
+# +z covers (a full turn cannot be: rays from behind miss any single slab).
+_MESH_ORBIT = {"elevation": [5.0, 15.0], "azimuth": [-25.0, 25.0]}
+
+
+def mesh_grid(n_triangles: int) -> list[int]:
+    """Cell-grid resolution of an object of ``n_triangles`` (per axis, cubic)."""
+    n = round((max(n_triangles, 1) / _TRIANGLES_PER_CELL) ** (1.0 / 3.0))
+    return [int(np.clip(n, *_MESH_GRID_RANGE))] * 3
+
+
+def _front_margin(lo, hi) -> float:
+    """The st margin (relative to the box's half-extent) that a slab facing
+    +z on the box's front face needs so that the rays of the default orbit
+    reaching the box's back cross it: at angle ``a`` from +z (the orbit's
+    largest azimuth or elevation plus the half-angle the box subtends from
+    two diagonals) a line through the back face crosses the front face
+    ``depth * tan(a)`` further out."""
+    half = np.maximum(0.5 * (hi - lo), 1e-12)
+    depth = float(hi[2] - lo[2])
+    spread = math.degrees(math.atan(0.25))  # half-diagonal seen from two diagonals
+    margins = [depth * math.tan(math.radians(max(map(abs, _MESH_ORBIT[key])) + spread))
+               / half[axis] for key, axis in (("azimuth", 0), ("elevation", 1))]
+    return round(max(0.05, *margins), 3)
+
+
+def mesh_scene_data(source: str, mesh: meshlib.Mesh) -> dict:
+    """The scene (raw data, as a TOML file would hold it) that ``vizlf info
+    MESH`` and friends build around one mesh: its cell grid (from the
+    triangle count), one parameterization facing +z with the bounding-box
+    defaults, a front camera arc it covers, a capture light and a new light
+    above the camera side, and both fields at modest resolutions.
+
+    ``source`` is written as the object's ``mesh`` (a path relative to where
+    the scene will live, or ``sample:NAME``); ``mesh`` is the loaded mesh.
+    """
+    lo, hi = mesh.bounds
+    centre = 0.5 * (lo + hi)
+    diag = float(np.linalg.norm(hi - lo)) or 1.0
+
+    def around(direction) -> list[float]:
+        d = np.asarray(direction, dtype=np.float64)
+        return [round(float(x), 6) for x in centre + 2.0 * diag * d / np.linalg.norm(d)]
+
+    return {
+        "name": mesh.name,
+        "ambient": [0.05, 0.05, 0.05],
+        "background": [0.1, 0.1, 0.12],
+        "objects": [{"name": mesh.name, "mesh": source, "grid": mesh_grid(mesh.n_triangles),
+                     "material": {"color": [0.85, 0.75, 0.6], "ka": 0.1, "kd": 0.7,
+                                  "ks": 0.3, "e": 30}}],
+        "parameterizations": [{"name": "front", "facing": [0.0, 0.0, 1.0],
+                               "up": [0.0, 1.0, 0.0], "margin": _front_margin(lo, hi),
+                               "uv": {"resolution": [8, 8], "scale": 3.0},
+                               "st": {"resolution": [48, 48]}}],
+        "lights": [{"name": "key", "role": "capture", "kind": "point",
+                    "position": around([0.6, 0.8, 1.0]), "kelvin": 5500},
+                   {"name": "added", "role": "new", "kind": "point",
+                    "position": around([-0.8, 0.3, 1.0]), "color": [1.0, 0.9, 0.8],
+                    "intensity": 0.8}],
+        "camera_path": {"size": [384, 384], "view_angle": 30.0, "frames": 12,
+                        "orbit": dict(_MESH_ORBIT)},
+        "fields": {"visibility": {"nmax": 2, "supersampling": [3, 3],
+                                  "filters": ["none", "uvst"], "ratio": 2},
+                   "lightfield": {"methods": ["A0", "A1.2"]}},
+    }
+
+
+def load_mesh_scene(source, overrides: Mapping | None = None) -> Scene:
+    """The scene of :func:`mesh_scene_data` around the mesh ``source`` (a
+    file pymeshlab reads, or ``sample:NAME``), with ``overrides`` applied."""
+    text = str(source)
+    try:
+        if text.startswith("sample:"):
+            mesh, target, where = meshlib.load_mesh(text), text, Path(text)
+        else:
+            file = Path(text).resolve()
+            if not file.is_file():
+                raise SceneError(f"{text}: {'not a regular file' if file.exists() else 'file not found'}"
+                                 " (a scene .toml, a bundled scene name, a mesh file or sample:NAME)")
+            mesh, target, where = meshlib.load_mesh(file), str(file), file
+    except MeshError as exc:
+        raise SceneError(str(exc)) from None
+    data = mesh_scene_data(target, mesh)
+    return scene_from_data(data, overrides, path=where,
+                           memo={mesh_memo_key(target, None, 0): mesh})

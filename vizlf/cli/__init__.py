@@ -20,8 +20,11 @@ import signal
 import sys
 import threading
 
+import shtab
+
 from vizlf import __version__
 from vizlf._validation import VizlfError
+from vizlf.cli._common import set_verbosity
 
 
 def discover(prefix: str) -> list:
@@ -38,10 +41,36 @@ def build_parser() -> argparse.ArgumentParser:
                     "(Blais 1998), measured.  Without a command: a summary of "
                     "the default scene (vizlf info).")
     parser.add_argument("--version", action="version", version=f"vizlf {__version__}")
+    _add_verbosity(parser, argparse.SUPPRESS)
+    shtab.add_argument_to(parser, ["--print-completion"],
+                          help="print a shell completion script (bash, zsh or tcsh), e.g. "
+                               "'vizlf --print-completion bash > ~/.local/share/"
+                               "bash-completion/completions/vizlf'")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in discover("cmd_"):
         module.register(sub)
+    for command in _subcommands(parser):
+        _add_verbosity(command, argparse.SUPPRESS)
+    parser.set_defaults(verbose=0, quiet=0)
     return parser
+
+
+def _add_verbosity(parser, default) -> None:
+    # Accepted before and after the command (vizlf -q info, vizlf info -q);
+    # SUPPRESS keeps a subcommand's absent flag from resetting the main one.
+    parser.add_argument("-v", "--verbose", action="count", default=default,
+                        help="say more: each step's duration")
+    parser.add_argument("-q", "--quiet", action="count", default=default,
+                        help="say less: no progress bars or notes, only results, "
+                             "warnings and errors")
+
+
+def _subcommands(parser):
+    """Every (sub)command parser below ``parser``, depth first."""
+    for action in parser._subparsers._group_actions if parser._subparsers else ():
+        for child in dict.fromkeys(action.choices.values()):
+            yield child
+            yield from _subcommands(child)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -60,6 +89,7 @@ def main(argv=None) -> int:
                 args = parser.parse_args(argv + ["info"])
         except SystemExit as exc:  # --help, --version, usage errors (2)
             return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+        set_verbosity(args.verbose - args.quiet)
         return int(args.func(args) or 0)
     except VizlfError as exc:
         print(f"vizlf: error: {_one_line(exc)}", file=sys.stderr)

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
+import threading
+import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,17 +25,28 @@ def bundled_scenes() -> list[str]:
     return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
 
 
-def resolve_scene(name_or_path: str) -> Path:
-    """A bundled scene name (``turtles``) or a path to a ``.toml`` file."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or len(p.parts) > 1 or p.is_file():
+def resolve_scene(name_or_path: str):
+    """A bundled scene name (``turtles``), a path to a ``.toml`` file, or a
+    mesh (a file pymeshlab reads, or ``sample:NAME``) around which
+    :func:`vizlf.scene.load_scene` builds a scene.  Paths come back as
+    :class:`~pathlib.Path`, samples as the string."""
+    from vizlf.scene import is_mesh_source
+
+    text = str(name_or_path)
+    if text.startswith("sample:"):
+        return text
+    p = Path(text)
+    if p.suffix or len(p.parts) > 1 or p.is_file():
         if not p.is_file():
-            raise SceneError(f"{name_or_path}: scene file not found")
+            what = "scene file" if p.suffix.lower() == ".toml" else "file"
+            raise SceneError(f"{name_or_path}: {what} not found")
         return p
     bundled = SCENES_DIR / f"{name_or_path}.toml"
     if not bundled.is_file():
         raise SceneError(f"{name_or_path}: no such bundled scene (expected one of "
-                         f"{', '.join(bundled_scenes())}, or a path to a .toml file)")
+                         f"{', '.join(bundled_scenes())}, a path to a .toml scene or a "
+                         f"mesh file, or sample:NAME)")
+    assert not is_mesh_source(bundled)
     return bundled
 
 
@@ -42,7 +56,8 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", nargs="?", default="default", metavar="SCENE",
                         help="bundled scene name (%(default)s, " + ", ".join(
                             n for n in bundled_scenes() if n != "default")
-                        + ") or path to a scene .toml")
+                        + "), path to a scene .toml, or a mesh (any file pymeshlab "
+                          "reads, or sample:NAME) to build a scene around")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",
                         help="override a scene value, e.g. --set objects[0].decimate=2000 "
@@ -85,7 +100,9 @@ def load_scene_args(args):
 
     if getattr(args, "size", None) is not None:
         check_image_size(args.size, "--size")
-    return load_scene(resolve_scene(args.scene), parse_overrides(args.overrides))
+    source, overrides = resolve_scene(args.scene), parse_overrides(args.overrides)
+    with step(f"loading {args.scene}"):
+        return load_scene(source, overrides)
 
 
 # Beyond these, the render window alone takes gigabytes and VTK aborts the
@@ -155,14 +172,42 @@ def positive_float(name: str, value) -> float | None:
     return None if value is None else check_positive(name, value, error=VizlfError)
 
 
+# -q (-1): results only; 0: progress bars (on a terminal) and notes; -v (1):
+# also each step's duration.  Set by vizlf.cli.main.
+VERBOSITY = 0
+
+
+def set_verbosity(level: int) -> None:
+    global VERBOSITY
+    VERBOSITY = int(level)
+
+
+def note(message: str, *, level: int = 0) -> None:
+    """``vizlf: message`` on stderr when the verbosity is at least ``level``."""
+    if VERBOSITY >= level:
+        print(f"vizlf: {message}", file=sys.stderr, flush=True)
+
+
+def warn(message: str) -> None:
+    """``vizlf: warning: message`` on stderr, whatever the verbosity: a
+    warning says the result is not what the user probably wants."""
+    print(f"vizlf: warning: {message}", file=sys.stderr, flush=True)
+
+
+def _bar_disabled() -> bool | None:
+    # None: tqdm shows the bar only when stderr is a terminal.
+    return True if VERBOSITY < 0 else None
+
+
 @contextlib.contextmanager
 def progress(desc: str, unit: str = "it", disable: bool | None = None):
     """A tqdm bar on stderr, yielding the ``progress(done, total)`` callback
     that core functions take.  ``disable=None`` hides it when stderr is not a
-    terminal."""
+    terminal, and always under ``-q``."""
     from tqdm import tqdm
 
-    bar = tqdm(desc=desc, unit=unit, disable=disable, dynamic_ncols=True)
+    bar = tqdm(desc=desc, unit=unit, disable=_bar_disabled() if disable is None else disable,
+               dynamic_ncols=True)
 
     def callback(done, total):
         if total is not None and bar.total != total:
@@ -174,6 +219,34 @@ def progress(desc: str, unit: str = "it", disable: bool | None = None):
         yield callback
     finally:
         bar.close()
+
+
+@contextlib.contextmanager
+def step(desc: str):
+    """A step without a count (loading and processing meshes, cell grids):
+    a tqdm line with the elapsed time, refreshed twice a second from a
+    thread since the work itself reports nothing; under ``-v`` the duration
+    is printed when it ends."""
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    bar = tqdm(desc=desc, bar_format="{desc}: {elapsed}", disable=_bar_disabled(),
+               dynamic_ncols=True)
+    done = threading.Event()
+
+    def tick():
+        while not done.wait(0.5):
+            bar.refresh()
+
+    ticker = threading.Thread(target=tick, daemon=True)
+    ticker.start()
+    try:
+        yield
+    finally:
+        done.set()
+        ticker.join()
+        bar.close()
+    note(f"{desc}: {time.perf_counter() - t0:.2f} s", level=1)
 
 
 @dataclass

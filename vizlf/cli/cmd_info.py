@@ -2,25 +2,108 @@
 
 from __future__ import annotations
 
+import json
+import sys
+
 import numpy as np
 
-from vizlf.cli._common import add_scene_argument, load_scene_args
+from vizlf.cli._common import add_scene_argument, load_scene_args, step, warn
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "info", help="summarize a scene: objects, cells, 2PPs, lights, field sizes",
         description="Load a scene and print its objects (triangle counts), cells "
-                    "(total / non-empty), parameterizations, lights, camera path and "
-                    "the memory each field would take.")
+                    "(total / non-empty), parameterizations, lights, camera path, the "
+                    "share of object pixels the parameterizations cover, and the memory "
+                    "each field would take.")
     add_scene_argument(parser)
+    parser.add_argument("--json", nargs="?", const="-", default=None, metavar="FILE",
+                        help="write the summary as JSON to FILE (default, or '-': stdout) "
+                             "instead of the text")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from vizlf._io import atomic_write_json
+
     scene = load_scene_args(args)
-    print("\n".join(summary(scene)))
+    data = describe(scene)
+    if args.json is None:
+        print("\n".join(summary(scene, data)))
+    elif args.json == "-":
+        json.dump(data, sys.stdout, indent=1)
+        print()
+    else:
+        atomic_write_json(args.json, data)
+    message = coverage_warning(scene, data["coverage"])
+    if message:
+        warn(message)
     return 0
+
+
+def coverage_of(scene, cameras, ratio: int = 4):
+    """:func:`vizlf.geometry.coverage.object_coverage` of ``cameras`` over the
+    scene's parameterizations."""
+    from vizlf.geometry.coverage import object_coverage
+    from vizlf.geometry.raycast import RayCaster
+
+    caster = RayCaster(scene.meshes)
+    try:
+        return object_coverage(caster, scene.parameterizations, cameras, ratio)
+    finally:
+        caster.close()
+
+
+def coverage_warning(scene, coverage, what: str = "the camera path") -> str | None:
+    """The warning line when object pixels fall outside every
+    parameterization (``coverage``: a :class:`Coverage` or its
+    :func:`describe` dict)."""
+    from vizlf.geometry.coverage import Coverage
+
+    if isinstance(coverage, dict):
+        coverage = Coverage(coverage["object_pixels"], coverage["outside"],
+                            coverage["miss_st"], coverage["miss_uv"],
+                            np.array(coverage["side"], dtype=float))
+    names = [f"parameterizations[{k}]" for k in range(len(scene.parameterizations))]
+    return coverage.warning(names, what)
+
+
+def describe(scene) -> dict:
+    """The scene summary as JSON-able data (``vizlf info --json``)."""
+    with step("cell grids"):
+        cells = scene.build_cells()
+    cams = scene.cameras()
+    with step("coverage of the camera path"):
+        cov = coverage_of(scene, cams)
+    per_object = cells.per_object_nonempty
+    cp = scene.camera_path
+    return {
+        "scene": scene.name, "path": str(scene.path), "hash": scene.hash,
+        "bounds": scene.bounds.tolist(), "triangles": scene.n_triangles,
+        "objects": [{"name": o.name, "triangles": o.mesh.n_triangles, "grid": list(o.grid),
+                     "cells_nonempty": int(per_object[k])}
+                    for k, o in enumerate(scene.objects)],
+        "cells": {"total": cells.n_cells, "nonempty": cells.n_nonempty,
+                  "mode": scene.cell_grid, "scene_grid": list(scene.scene_grid)},
+        "parameterizations": [
+            {"name": tp.name, "shape": list(tp.shape), "samples": tp.n_samples,
+             "views_st_inside_uv": int(sum(tp.st_inside_uv(c) for c in cams)),
+             **{label: {"centre": r.centre.tolist(), "normal": r.normal.tolist(),
+                        "width": r.width, "height": r.height}
+                for label, r in (("uv", tp.uv), ("st", tp.st))}}
+            for tp in scene.parameterizations],
+        "lights": [{"name": lt.name, "role": lt.role, "kind": lt.kind,
+                    "position": lt.position.tolist(), "direction": lt.direction.tolist(),
+                    "color": lt.color.tolist(), "cutoff": lt.cutoff} for lt in scene.lights],
+        "ambient": scene.ambient.tolist(),
+        "camera_path": {"kind": cp.kind, "views": len(cams), "size": list(cp.size),
+                        "view_angle": cp.view_angle},
+        "coverage": {"object_pixels": cov.object_pixels, "outside": cov.outside,
+                     "outside_pct": 100.0 * cov.share_outside, "miss_st": cov.miss_st,
+                     "miss_uv": cov.miss_uv, "side": cov.side.tolist(), "ratio": 4},
+        "fields": _field_data(scene),
+    }
 
 
 def _mib(n: int) -> str:
@@ -31,23 +114,24 @@ def _vec(v) -> str:
     return "(" + ", ".join(f"{x:.3g}" for x in np.asarray(v)) + ")"
 
 
-def summary(scene) -> list[str]:
-    """The lines ``vizlf info`` prints."""
+def summary(scene, data: dict | None = None) -> list[str]:
+    """The lines ``vizlf info`` prints (``data``: :func:`describe`'s)."""
+    d = describe(scene) if data is None else data
     out = [f"scene {scene.name}  ({scene.path})  hash {scene.hash[:16]}",
            f"bounds {_vec(scene.bounds[0])} .. {_vec(scene.bounds[1])}", ""]
-    cells = scene.build_cells()
-    per_object = cells.per_object_nonempty
     out.append(f"objects: {len(scene.objects)}, {scene.n_triangles:,} triangles")
-    for k, o in enumerate(scene.objects):
-        line = f"  {o.name:<16} {o.mesh.n_triangles:>10,} triangles"
+    for o in d["objects"]:
+        line = f"  {o['name']:<16} {o['triangles']:>10,} triangles"
         if scene.cell_grid == "object":
-            nx, ny, nz = o.grid
-            line += f"   grid {nx}x{ny}x{nz}: {nx * ny * nz:,} cells, {per_object[k]:,} non-empty"
+            nx, ny, nz = o["grid"]
+            line += (f"   grid {nx}x{ny}x{nz}: {nx * ny * nz:,} cells, "
+                     f"{o['cells_nonempty']:,} non-empty")
         out.append(line)
+    cells = d["cells"]
     mode = "one grid per object" if scene.cell_grid == "object" else \
         "one grid over the scene " + "x".join(map(str, scene.scene_grid))
-    out.append(f"cells: {cells.n_cells:,} total, {cells.n_nonempty:,} non-empty "
-               f"({100.0 * cells.n_nonempty / cells.n_cells:.1f}%), {mode}")
+    out.append(f"cells: {cells['total']:,} total, {cells['nonempty']:,} non-empty "
+               f"({100.0 * cells['nonempty'] / cells['total']:.1f}%), {mode}")
     out.append("")
     out.append(f"parameterizations: {len(scene.parameterizations)}")
     for tp in scene.parameterizations:
@@ -64,16 +148,47 @@ def summary(scene) -> list[str]:
                  "spot": f"at {_vec(lt.position)} towards {_vec(lt.direction)} "
                          f"cutoff {lt.cutoff:g} deg"}[lt.kind]
         out.append(f"  {lt.name:<12} {lt.role:<7} {lt.kind:<11} {where}  colour {_vec(lt.color)}")
-    cp = scene.camera_path
-    cams = scene.cameras()
+    cp = d["camera_path"]
     out.append("")
-    out.append(f"camera path: {cp.kind}, {len(cams)} views, {cp.size[0]}x{cp.size[1]} pixels, "
-               f"view angle {cp.view_angle:g} deg")
-    for tp in scene.parameterizations:
-        inside = sum(tp.st_inside_uv(c) for c in cams)
-        out.append(f"  views with st inside uv ({tp.name}): {inside}/{len(cams)}")
+    out.append(f"camera path: {cp['kind']}, {cp['views']} views, {cp['size'][0]}x{cp['size'][1]} "
+               f"pixels, view angle {cp['view_angle']:g} deg")
+    for p in d["parameterizations"]:
+        out.append(f"  views with st inside uv ({p['name']}): {p['views_st_inside_uv']}/"
+                   f"{cp['views']}")
+    cov = d["coverage"]
+    out.append(f"  object pixels inside a parameterization: "
+               f"{100.0 - cov['outside_pct']:.1f}% of {cov['object_pixels']:,} "
+               f"(one ray per {cov['ratio']}x{cov['ratio']} pixels)")
     out.append("")
     out += _field_lines(scene)
+    return out
+
+
+def _field_data(scene) -> dict:
+    out = {}
+    vis = scene.fields.get("visibility")
+    if vis is not None:
+        from vizlf.visibility import estimate_build
+
+        su, ss = vis["supersampling"]
+        out["visibility"] = {
+            **{k: (list(v) if isinstance(v, tuple) else v) for k, v in vis.items()},
+            "per_parameterization": [
+                {"name": tp.name, "field_bytes": est.field_bytes, "rays": est.rays}
+                for tp in scene.parameterizations
+                for est in [estimate_build([tp], vis["nmax"], su, ss)]]}
+    lf = scene.fields.get("lightfield")
+    if lf is not None:
+        from vizlf.lightfield import plan_from_scene
+
+        plans = [plan_from_scene(scene, parameterization=k)
+                 for k in range(len(scene.parameterizations))]
+        out["lightfield"] = {
+            "methods": list(lf["methods"]), "prefilter": lf["prefilter"], "hdr": lf["hdr"],
+            "per_parameterization": [
+                {"name": tp.name, "channel_bytes": dict(plan.channel_bytes()),
+                 "total_bytes": plan.total_bytes}
+                for tp, plan in zip(scene.parameterizations, plans)]}
     return out
 
 

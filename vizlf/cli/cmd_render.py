@@ -23,7 +23,7 @@ import numpy as np
 
 from vizlf._validation import VizlfError
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
-                               positive_int, progress, size_arg)
+                               positive_int, progress, size_arg, warn)
 
 
 @dataclass
@@ -239,10 +239,17 @@ def run(args) -> int:
             print(f"wrote {args.holes_out}")
     finally:
         job.close()
+    from vizlf.cli.cmd_info import coverage_warning
+    from vizlf.geometry.coverage import object_coverage
+
+    coverage = object_coverage(job.caster, scene.parameterizations, [camera])
     stats = {"mode": args.mode, "scene": scene.name, "camera": camera.to_dict(),
-             **result.stats}
+             **result.stats, "outside_pct": 100.0 * coverage.share_outside}
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                    for k, v in stats.items() if k != "camera"))
     if args.json:
         atomic_write_json(args.json, stats)
+    message = coverage_warning(scene, coverage, "this view")
+    if message:
+        warn(message)
     return 0
