@@ -77,9 +77,9 @@ def test_the_cell_grid_follows_the_triangle_count():
 
 
 def test_overrides_apply_to_a_mesh_scene(ball_obj):
-    scene = load_scene(ball_obj, {"parameterizations[0].st.resolution": [8, 8],
+    scene = load_scene(ball_obj, {"parameterizations[0].st.samples": 8,
                                   "objects[0].grid": [5, 5, 5]})
-    assert scene.parameterizations[0].st.resolution == (8, 8)
+    assert max(scene.parameterizations[0].st.resolution) == 8
     assert scene.objects[0].grid == (5, 5, 5)
 
 
@@ -170,12 +170,17 @@ def test_info_on_a_mesh_file(ball_obj, capsys):
 
 
 def test_info_warns_with_the_share_and_what_to_change(ball_obj, capsys):
-    assert cli.main(["info", str(ball_obj), "--set",
-                     "camera_path.orbit.azimuth=[60.0, 90.0]"]) == 0
+    # A fitted slab follows the camera path; one facing +z cannot.
+    assert cli.main(["info", str(ball_obj), "--set", "camera_path.orbit.azimuth=[60.0, 90.0]",
+                     "--set", "parameterizations[0]={facing = [0, 0, 1], uv = {resolution "
+                     "= [4, 4]}, st = {resolution = [8, 8]}}"]) == 0
     err = capsys.readouterr().err
     assert "vizlf: warning: " in err and "% of the object pixels of the camera path are " \
         "outside every parameterization" in err
     assert "add a parameterization with facing = [1, 0, 0]" in err
+    assert cli.main(["info", str(ball_obj), "--set",
+                     "camera_path.orbit.azimuth=[60.0, 90.0]"]) == 0
+    assert "warning" not in capsys.readouterr().err
 
 
 def test_info_json_to_stdout(ball_obj):

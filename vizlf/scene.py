@@ -865,9 +865,9 @@ def scene_from_data(raw: Mapping, overrides: Mapping | None = None, *, path,
 # these resolutions per axis.
 _TRIANGLES_PER_CELL = 22
 _MESH_GRID_RANGE = (4, 16)
-# The default camera path of a mesh scene: a front arc that one slab facing
-# +z covers (a full turn cannot be: rays from behind miss any single slab).
-_MESH_ORBIT = {"elevation": [5.0, 15.0], "azimuth": [-25.0, 25.0]}
+# The default camera path of a mesh scene: a front arc, all of whose cameras
+# see the +z face most squarely, so that one fitted slab covers it.
+_MESH_ORBIT = {"elevation": [5.0, 15.0], "azimuth": [-30.0, 30.0]}
 
 
 def mesh_grid(n_triangles: int) -> list[int]:
@@ -876,27 +876,12 @@ def mesh_grid(n_triangles: int) -> list[int]:
     return [int(np.clip(n, *_MESH_GRID_RANGE))] * 3
 
 
-def _front_margin(lo, hi) -> float:
-    """The st margin (relative to the box's half-extent) that a slab facing
-    +z on the box's front face needs so that the rays of the default orbit
-    reaching the box's back cross it: at angle ``a`` from +z (the orbit's
-    largest azimuth or elevation plus the half-angle the box subtends from
-    two diagonals) a line through the back face crosses the front face
-    ``depth * tan(a)`` further out."""
-    half = np.maximum(0.5 * (hi - lo), 1e-12)
-    depth = float(hi[2] - lo[2])
-    spread = math.degrees(math.atan(0.25))  # half-diagonal seen from two diagonals
-    margins = [depth * math.tan(math.radians(max(map(abs, _MESH_ORBIT[key])) + spread))
-               / half[axis] for key, axis in (("azimuth", 0), ("elevation", 1))]
-    return round(max(0.05, *margins), 3)
-
-
 def mesh_scene_data(source: str, mesh: meshlib.Mesh) -> dict:
     """The scene (raw data, as a TOML file would hold it) that ``vizlf info
     MESH`` and friends build around one mesh: its cell grid (from the
-    triangle count), one parameterization facing +z with the bounding-box
-    defaults, a front camera arc it covers, a capture light and a new light
-    above the camera side, and both fields at modest resolutions.
+    triangle count), a front camera arc and the slab fitted to cover it
+    (:mod:`vizlf.geometry.fitting`), a capture light and a new light on the
+    camera side, and both fields at modest resolutions.
 
     ``source`` is written as the object's ``mesh`` (a path relative to where
     the scene will live, or ``sample:NAME``); ``mesh`` is the loaded mesh.
@@ -916,10 +901,8 @@ def mesh_scene_data(source: str, mesh: meshlib.Mesh) -> dict:
         "objects": [{"name": mesh.name, "mesh": source, "grid": mesh_grid(mesh.n_triangles),
                      "material": {"color": [0.85, 0.75, 0.6], "ka": 0.1, "kd": 0.7,
                                   "ks": 0.3, "e": 30}}],
-        "parameterizations": [{"name": "front", "facing": [0.0, 0.0, 1.0],
-                               "up": [0.0, 1.0, 0.0], "margin": _front_margin(lo, hi),
-                               "uv": {"resolution": [8, 8], "scale": 3.0},
-                               "st": {"resolution": [48, 48]}}],
+        "parameterizations": [{"name": "front", "fit": True, "uv": {"samples": 8},
+                               "st": {"samples": 48}}],
         "lights": [{"name": "key", "role": "capture", "kind": "point",
                     "position": around([0.6, 0.8, 1.0]), "kelvin": 5500},
                    {"name": "added", "role": "new", "kind": "point",

@@ -57,7 +57,9 @@ def register(subparsers) -> None:
                     "thesis's figures beside ours.  Resumable.")
     p.add_argument("scenes", nargs="+", metavar="SCENE",
                    help="bundled scene names or paths to scene .toml files")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="report folder: DIR/index.md and one sweep folder per scene and "
+                        "sweep (DIR/SCENE/TECHNIQUE-SWEEP); an existing one is resumed")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--quick", dest="mode", action="store_const", const="quick",
                       help="tiny sweeps (2 frames, 64x64; for tests)")

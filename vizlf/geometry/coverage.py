@@ -52,9 +52,10 @@ class Coverage:
             return (f"the cameras look from beyond the uv rectangle: raise {first}.uv.scale "
                     f"or {first}.uv.distance, or keep camera_path inside it")
         facing = [int(x) for x in self.side]
-        return (f"the object is seen past the st rectangle's edge: add a parameterization "
-                f"with facing = {facing}, raise {first}.margin, or narrow "
-                f"camera_path.orbit (azimuth, elevation)")
+        return (f"the object is seen past the st rectangle's edge: set parameterizations = "
+                f"\"auto\" (slabs fitted to the camera path), add a parameterization with "
+                f"facing = {facing}, raise {first}.margin, or narrow camera_path.orbit "
+                f"(azimuth, elevation)")
 
     def warning(self, names, what: str = "the camera path") -> str | None:
         """One line if at least :data:`WARN_SHARE` of object pixels are
