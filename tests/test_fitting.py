@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vizlf._validation import GeometryError, SceneError
+from vizlf.errors import GeometryError, SceneError
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.fitting import (
     MAX_SAMPLES_PER_SIDE,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import vizlf.cli as cli
-from vizlf._validation import SceneError
+from vizlf.errors import SceneError
 from vizlf.geometry import mesh as meshlib
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.coverage import object_coverage

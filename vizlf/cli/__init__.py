@@ -23,8 +23,8 @@ import threading
 import shtab
 
 from vizlf import __version__
-from vizlf._validation import VizlfError
 from vizlf.cli._common import set_verbosity
+from vizlf.errors import VizlfError
 
 
 def discover(prefix: str) -> list:

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from vizlf._validation import SceneError
+from vizlf.errors import SceneError
 from vizlf.cli._common import parse_overrides, step
 
 

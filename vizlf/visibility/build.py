@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from vizlf._validation import MemoryLimitError
+from vizlf.errors import MemoryLimitError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.visibility.field import (
     BuildEstimate,

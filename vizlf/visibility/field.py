@@ -12,13 +12,9 @@ from functools import cached_property
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VisibilityError
+from vizlf.vocabulary import FILTERS, check_choice
 from vizlf.geometry.twoplane import TwoPlane
-
-FILTERS = ("none", "uv", "st", "uvst")
-
-class VisibilityError(VizlfError):
-    """A visibility setting is invalid (filter name, n_max...)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +97,5 @@ def _check_sub(name: str, k) -> int:
 
 
 def check_filter(name) -> str:
-    """Return ``name`` if it is one of :data:`FILTERS`."""
-    if name not in FILTERS:
-        raise VisibilityError(f"filter: expected one of {', '.join(FILTERS)}, got {name!r}")
-    return name
+    """Return ``name`` if it is one of :data:`vizlf.vocabulary.FILTERS`."""
+    return check_choice("filter", name, FILTERS, error=VisibilityError)

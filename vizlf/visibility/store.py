@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from vizlf import store
-from vizlf._validation import FieldFileError
+from vizlf.errors import FieldFileError
 from vizlf.geometry.mesh import cache_dir
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.visibility.build import build_visibility, estimate_build
