@@ -14,6 +14,18 @@ import pytest
 pytestmark = pytest.mark.qt
 
 
+@pytest.fixture(autouse=True, scope="module")
+def private_settings(tmp_path_factory):
+    """QSettings of these tests go to a temporary folder, never the user's."""
+    from PySide6.QtCore import QSettings
+
+    folder = tmp_path_factory.mktemp("qsettings")
+    QSettings.setDefaultFormat(QSettings.IniFormat)
+    for scope in (QSettings.UserScope, QSettings.SystemScope):
+        QSettings.setPath(QSettings.IniFormat, scope, str(folder))
+    return folder
+
+
 @pytest.fixture(scope="module")
 def main_window(qapp, tiny_scene, xvfb_display):
     """One window for the module (each test resets it: see ``window``)."""
@@ -401,3 +413,73 @@ def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_d
     assert run_app(tiny_scene) == 0
     assert visible == [True] and shown[0].state.scene is tiny_scene
     shown[0].close()
+
+
+def test_every_control_is_on_screen_at_1366x768(qapp, qtbot, tiny_scene, xvfb_display):
+    from PySide6.QtWidgets import QWidget
+
+    from vizlf.app.window import MainWindow
+
+    w = MainWindow(tiny_scene)
+    qtbot.addWidget(w)
+    w.resize(1366, 768)
+    w.show()
+    qtbot.waitExposed(w)
+    _idle(w)
+    assert w.width() <= 1366 and w.height() <= 768
+    assert not w.controls_scroll.verticalScrollBar().isVisible()
+    tabs = w.control_tabs
+    for i in range(tabs.count()):
+        tabs.setCurrentIndex(i)
+        qapp.processEvents()
+        page = tabs.widget(i)
+        for control in page.findChildren(QWidget):
+            if control.parent() is page:
+                assert not control.visibleRegion().isEmpty(), (tabs.tabText(i), control)
+    w.close()
+
+
+def test_window_layout_is_saved_and_restored(qtbot, tiny_scene, xvfb_display,
+                                             private_settings):
+    from PySide6.QtCore import QSettings
+
+    from vizlf.app.window import MainWindow
+
+    settings = QSettings(str(private_settings / "layout.ini"), QSettings.IniFormat)
+    w = MainWindow(tiny_scene, settings=settings)
+    qtbot.addWidget(w)
+    w.resize(1000, 640)
+    w.show()
+    qtbot.waitExposed(w)
+    w.docks["stats"].setFloating(True)
+    w.close()
+    assert settings.contains("window/geometry") and settings.contains("window/state")
+    again = MainWindow(tiny_scene, settings=QSettings(str(private_settings / "layout.ini"),
+                                                      QSettings.IniFormat))
+    qtbot.addWidget(again)
+    again.show()
+    qtbot.waitExposed(again)
+    assert again.docks["stats"].isFloating()
+    assert (again.width(), again.height()) == (1000, 640)
+    again.close()
+
+
+def test_a_deterministic_window_hides_the_timings(qtbot, tiny_scene, xvfb_display):
+    from vizlf.app.window import TIMING_KEYS, MainWindow
+    from vizlf.viz.workbench import STAT_KEYS
+
+    w = MainWindow(tiny_scene, deterministic=True)
+    qtbot.addWidget(w)
+    w.show()
+    qtbot.waitExposed(w)
+    w.state.mode = "culled"
+    _idle(w)
+    assert "ms_total" in w.state.stats  # measured, only not shown
+    shown = {key for i, (key, _) in enumerate(STAT_KEYS) if not w.stats_table.isRowHidden(i)}
+    assert "cells_marked" in shown and not shown & TIMING_KEYS
+    from vizlf.errors import VizlfError
+    with pytest.raises(VizlfError, match="panel: expected one of uv, st, scene"):
+        w.snapshot("toolbar")
+    render = w.snapshot("render")
+    assert render.shape[:2] == (w.panels["render"].height(), w.panels["render"].width())
+    w.close()

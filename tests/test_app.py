@@ -161,3 +161,128 @@ def test_xvfb_dies_with_a_killed_parent():
     while time.monotonic() < deadline and not gone():
         time.sleep(0.05)
     assert gone()
+
+
+# -- stable screenshots and signals (issue 12) --------------------------------
+@pytest.mark.qt
+def test_deterministic_snapshots_are_byte_identical(tmp_path, tiny_scene_path):
+    outs = [tmp_path / "a.png", tmp_path / "b.png"]
+    for out in outs:
+        r = _cli("snapshot", str(tiny_scene_path), "--out", str(out), "--size", "900x600",
+                 "--mode", "culled", "--frame", "1", "--deterministic",
+                 env=_no_display_env())
+        assert r.returncode == 0, r.stderr[-3000:]
+    assert outs[0].read_bytes() == outs[1].read_bytes()
+    from PIL import Image
+
+    img = np.asarray(Image.open(outs[0]).convert("RGB"))
+    assert img.shape == (600, 900, 3) and img.std() > 10
+
+
+@pytest.mark.qt
+def test_snapshot_of_one_panel_from_a_camera_file(tmp_path, tiny_scene_path, tiny_scene):
+    import json
+
+    from PIL import Image
+
+    cam = tiny_scene.cameras()[2]
+    (tmp_path / "cam.json").write_text(json.dumps(cam.to_dict()))
+    out = tmp_path / "render.png"
+    r = _cli("snapshot", str(tiny_scene_path), "--out", str(out), "--panel", "render",
+             "--camera", str(tmp_path / "cam.json"), "--size", "1000x700",
+             env=_no_display_env())
+    assert r.returncode == 0, r.stderr[-3000:]
+    w, h = map(int, re.search(r"\((\d+)x(\d+)\)", r.stdout).groups())
+    img = np.asarray(Image.open(out).convert("RGB"))
+    # The render panel is about a quarter of the window, not all of it.
+    assert img.shape == (h, w, 3) and w < 1000 / 1.5 and h < 700 / 1.5
+    assert img.std() > 10
+
+
+def test_snapshot_rejects_a_frame_outside_the_path(tmp_path, tiny_scene_path):
+    r = _cli("snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
+             "--frame", "3", env=_no_display_env())
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == "vizlf: error: frame: expected 0 .. 2, got 3"
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_snapshot_rejects_what_the_scene_does_not_build(tmp_path, tiny_scene_path):
+    r = _cli("snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
+             "--nmax", "5", env=_no_display_env())
+    assert r.returncode == 2
+    assert "vizlf: error: n_max: the scene's visibility field holds 2 cells per " \
+           "sample, got 5" in r.stderr
+
+
+def _wait_for(stream_path, text, proc, timeout=120):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if text in stream_path.read_text():
+            return
+        assert proc.poll() is None, stream_path.read_text()[-3000:]
+        time.sleep(0.05)
+    raise AssertionError(f"{text!r} never appeared: {stream_path.read_text()[-3000:]}")
+
+
+@pytest.mark.qt
+@pytest.mark.parametrize("signum", [15, 2])
+def test_a_signal_closes_the_app_within_a_second(tmp_path, tiny_scene_path, signum):
+    import signal as sig
+
+    from vizlf.app.xvfb import virtual_display
+
+    with virtual_display(size=(1400, 800)) as display:
+        env = dict(os.environ, DISPLAY=display, QT_QPA_PLATFORM="xcb",
+                   VTK_DEFAULT_OPENGL_WINDOW="vtkXOpenGLRenderWindow",
+                   XDG_CONFIG_HOME=str(tmp_path / "config"))
+        err = tmp_path / "stderr.txt"
+        with open(err, "w") as f:
+            proc = subprocess.Popen([sys.executable, "-m", "vizlf", "app",
+                                     str(tiny_scene_path)], cwd=ROOT, env=env,
+                                    stdout=subprocess.DEVNULL, stderr=f)
+        try:
+            _wait_for(err, "window open", proc)
+            time.sleep(1.0)  # idle in Qt's event loop
+            t0 = time.monotonic()
+            proc.send_signal(signum)
+            code = proc.wait(timeout=30)
+            seconds = time.monotonic() - t0
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert code == 128 + signum, err.read_text()[-3000:]
+    assert seconds < 1.0, f"took {seconds:.2f} s"
+    assert "Traceback" not in err.read_text()
+    # The window layout was saved on the way out.
+    assert list((tmp_path / "config").rglob("*.conf")), sig.Signals(signum).name
+
+
+@pytest.mark.qt
+def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
+    err = tmp_path / "stderr.txt"
+    out = tmp_path / "x.png"
+    # A large st plane: the build lasts long enough to be interrupted.
+    with open(err, "w") as f:
+        proc = subprocess.Popen([sys.executable, "-m", "vizlf", "snapshot",
+                                 str(tiny_scene_path), "--out", str(out), "--set",
+                                 "parameterizations[0].st.resolution=[256, 256]"],
+                                cwd=ROOT, env=_no_display_env(), stdout=subprocess.DEVNULL,
+                                stderr=f)
+    try:
+        _wait_for(err, "started Xvfb on", proc)
+        display = re.search(r"started Xvfb on :(\d+)", err.read_text()).group(1)
+        time.sleep(3.0)
+        t0 = time.monotonic()
+        proc.terminate()
+        code = proc.wait(timeout=30)
+        seconds = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code in (130, 143), err.read_text()[-3000:]
+    assert seconds < 1.0, f"took {seconds:.2f} s"
+    assert not out.exists() and not list(tmp_path.glob(".*tmp*"))
+    assert not Path(f"/tmp/.X11-unix/X{display}").exists()

@@ -37,6 +37,8 @@ SLICE_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
 RENDER_CHANNELS = ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z",
                    "coverage")
 SLICE_LAYOUTS = ("single", "mosaic")
+#: Parts of the viewer window a snapshot can show alone.
+PANELS = ("scene", "render", "side", "slices", "uv", "st", "controls", "stats", "sample")
 
 #: The stored field each mode reads (None: the meshes alone).
 MODE_FIELDS = {"full": None, "trace": None, "culled": "visibility", "holes": "visibility",

@@ -35,6 +35,9 @@ from vizlf.viz.convert import apply_camera, camera_from_vtk  # noqa: E402
 from vizlf.viz.views import ImageView, SceneView, SideView, SliceView, mesh_polydata  # noqa: E402
 from vizlf.viz.workbench import STAT_KEYS, BuildCancelled, Workbench  # noqa: E402
 
+#: Stats that vary from run to run (hidden in a deterministic window).
+TIMING_KEYS = frozenset(k for k, _ in STAT_KEYS if k.startswith("ms_") or k == "time_pct")
+
 
 
 class ClickFilter(QtCore.QObject):
@@ -121,10 +124,20 @@ class MainWindow(QtWidgets.QMainWindow):
     ----------
     scene : vizlf.scene.Scene
     state : AppState, optional (a new one otherwise).
+    settings : QtCore.QSettings, optional: the window's geometry and dock
+        layout are restored from it and saved to it on close (none: the
+        default layout, nothing saved; what snapshots and tests use).
+    deterministic : hide everything that differs between two runs of the
+        same view (the timings), so that screenshots are byte-identical.
     """
 
-    def __init__(self, scene, state: AppState | None = None, parent=None):
+    #: QSettings keys of the saved layout.
+    SETTINGS_KEYS = ("window/geometry", "window/state")
+
+    def __init__(self, scene, state: AppState | None = None, parent=None, *,
+                 settings: QtCore.QSettings | None = None, deterministic: bool = False):
         super().__init__(parent)
+        self.settings, self.deterministic = settings, bool(deterministic)
         self.setWindowTitle("vizlf")
         self.state = state or AppState()
         self.pool = QtCore.QThreadPool(self)
@@ -138,6 +151,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self._side_placed = False
         self._build_ui()
         self.load(scene)
+        if settings is not None:
+            geometry, layout = (settings.value(k) for k in self.SETTINGS_KEYS)
+            if geometry is not None:
+                self.restoreGeometry(geometry)
+            if layout is not None:
+                self.restoreState(layout)
 
     # -- construction --------------------------------------------------
     def _build_ui(self) -> None:
@@ -154,6 +173,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.st_plotter = _interactor(slices)
         sl.addWidget(self.uv_plotter)
         sl.addWidget(self.st_plotter)
+        #: What ``vizlf snapshot --panel NAME`` can grab alone.
+        self.panels = {"uv": self.uv_plotter, "st": self.st_plotter}
         for (r, c), (title, w) in {(0, 0): ("Scene", self.scene_plotter),
                                    (0, 1): ("Render", self.render_plotter),
                                    (1, 0): ("Side view", self.side_plotter),
@@ -163,6 +184,7 @@ class MainWindow(QtWidgets.QMainWindow):
             lay.setContentsMargins(2, 2, 2, 2)
             lay.addWidget(w)
             grid.addWidget(box, r, c)
+            self.panels[title.split()[0].lower()] = box
         self.setCentralWidget(central)
         self.plotters = {"scene": self.scene_plotter, "render": self.render_plotter,
                          "side": self.side_plotter, "uv": self.uv_plotter,
@@ -188,8 +210,6 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _build_dock(self) -> None:
         st = self.state
-        panel = QtWidgets.QWidget()
-        form = QtWidgets.QFormLayout(panel)
         self.mode_box = self._combo(MODES, self._set_mode)
         self.filter_box = self._combo(FILTERS, lambda v: st.set_options(filter=v))
         self.ratio_spin = self._spin(1, 32, lambda v: st.set_options(ratio=v))
@@ -243,22 +263,31 @@ class MainWindow(QtWidgets.QMainWindow):
             self.after_box: relit, self.highlights_box: relit}
         for w, tip in self._tooltips().items():
             w.setToolTip(tip)
-        for label, w in (("mode", self.mode_box), ("filter", self.filter_box),
-                         ("ratio 1:", self.ratio_spin), ("n_max", self.nmax_spin),
-                         ("temporal frames", self.temporal_spin),
-                         ("channel", self.channel_box), ("method", self.method_box),
-                         ("lights", self.lights_list),
-                         ("depth threshold", self.threshold_spin),
-                         ("", self.after_box), ("", self.highlights_box),
-                         ("parameterization", self.param_box),
-                         ("camera frame", self.frame_spin), ("", self.use_scene_cam),
-                         ("", self.show_cells_box),
-                         ("slice channel", self.slice_channel_box),
-                         ("slice layout", self.layout_box),
-                         *[(f"{a} index", s) for a, s in zip("uvst", self.index_sliders)],
-                         ("uv resolution", self.uv_res_spin),
-                         ("st resolution", self.st_res_spin), ("", self.apply_res)):
-            form.addRow(label, w)
+        # Three short pages rather than one long form: at 1366x768 every
+        # control is on screen without scrolling (tested).
+        pages = {
+            "Render": (("mode", self.mode_box), ("filter", self.filter_box),
+                       ("ratio 1:", self.ratio_spin), ("n_max", self.nmax_spin),
+                       ("temporal frames", self.temporal_spin),
+                       ("channel", self.channel_box), ("method", self.method_box),
+                       ("lights", self.lights_list),
+                       ("depth threshold", self.threshold_spin),
+                       ("", self.after_box), ("", self.highlights_box)),
+            "Slices": (("slice channel", self.slice_channel_box),
+                       ("slice layout", self.layout_box),
+                       *[(f"{a} index", s) for a, s in zip("uvst", self.index_sliders)]),
+            "Scene": (("parameterization", self.param_box),
+                      ("camera frame", self.frame_spin), ("", self.use_scene_cam),
+                      ("", self.show_cells_box), ("uv resolution", self.uv_res_spin),
+                      ("st resolution", self.st_res_spin), ("", self.apply_res))}
+        self.control_tabs = QtWidgets.QTabWidget()
+        for title, rows in pages.items():
+            page = QtWidgets.QWidget()
+            form = QtWidgets.QFormLayout(page)
+            for label, w in rows:
+                form.addRow(label, w)
+            self.control_tabs.addTab(page, title)
+        panel = self.control_tabs
         self.stats_table = QtWidgets.QTableWidget(len(STAT_KEYS), 2)
         self.stats_table.setHorizontalHeaderLabels(["stat", "value"])
         self.stats_table.verticalHeader().setVisible(False)
@@ -270,11 +299,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self.stats_table.setWordWrap(False)
         self.stats_table.resizeColumnToContents(0)
         controls = QtWidgets.QDockWidget("Controls", self)
-        scroll = QtWidgets.QScrollArea()
+        controls.setObjectName("controls")
+        self.controls_scroll = scroll = QtWidgets.QScrollArea()
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
         controls.setWidget(scroll)
         stats = QtWidgets.QDockWidget("Stats", self)
+        stats.setObjectName("stats")
         stats.setWidget(self.stats_table)
         self.inspector = QtWidgets.QTableWidget(0, 2)
         self.inspector.setHorizontalHeaderLabels(["selected sample", ""])
@@ -286,11 +317,13 @@ class MainWindow(QtWidgets.QMainWindow):
                                   "light-field channels.  Click a render or slice pixel "
                                   "to select one.")
         inspector = QtWidgets.QDockWidget("Sample", self)
+        inspector.setObjectName("sample")
         inspector.setWidget(self.inspector)
         self.addDockWidget(QtCore.Qt.RightDockWidgetArea, controls)
         self.splitDockWidget(controls, stats, QtCore.Qt.Vertical)
         self.tabifyDockWidget(stats, inspector)
         self.docks = {"controls": controls, "stats": stats, "sample": inspector}
+        self.panels.update(self.docks)
         self.resizeDocks([controls, stats], [3, 2], QtCore.Qt.Vertical)
         panel.setMinimumWidth(330)
         self.resizeDocks([controls], [360], QtCore.Qt.Horizontal)
@@ -640,7 +673,10 @@ class MainWindow(QtWidgets.QMainWindow):
             p.render()
 
     def _show_stats(self, stats: dict) -> None:
-        # Only the numbers the current mode measures are listed.
+        # Only the numbers the current mode measures are listed, and no
+        # timings in a deterministic window.
+        if self.deterministic:
+            stats = {k: v for k, v in stats.items() if k not in TIMING_KEYS}
         for i, (key, _) in enumerate(STAT_KEYS):
             v = stats.get(key, "")
             text = f"{v:.2f}" if isinstance(v, float) else str(v)
@@ -812,17 +848,27 @@ class MainWindow(QtWidgets.QMainWindow):
             raise VizlfError(f"export: expected render, uv, st, csv or json, got {what!r}")
         return path
 
-    def snapshot(self) -> np.ndarray:
-        """The whole window as an (h, w, 3) uint8 image."""
+    def snapshot(self, panel: str | None = None) -> np.ndarray:
+        """The whole window, or one of :attr:`panels` alone, as an (h, w, 3)
+        uint8 image."""
+        if panel is not None and panel not in self.panels:
+            raise VizlfError(f"panel: expected one of {', '.join(self.panels)}, "
+                             f"got {panel!r}")
         for p in self.plotters.values():
             p.render()
-        img = self.grab().toImage().convertToFormat(QtGui.QImage.Format.Format_RGB888)
+        widget = self if panel is None else self.panels[panel]
+        img = widget.grab().toImage().convertToFormat(QtGui.QImage.Format.Format_RGB888)
         w, h = img.width(), img.height()
         arr = np.frombuffer(img.constBits(), np.uint8, count=img.sizeInBytes())
         return arr.reshape(h, img.bytesPerLine())[:, :3 * w].reshape(h, w, 3).copy()
 
     # -- shutdown ------------------------------------------------------------
     def closeEvent(self, event) -> None:
+        if self.settings is not None:
+            for key, value in zip(self.SETTINGS_KEYS, (self.saveGeometry(),
+                                                       self.saveState())):
+                self.settings.setValue(key, value)
+            self.settings.sync()
         self.cancel_build(wait=True)
         self.job = None
         for p in self.plotters.values():

@@ -12,7 +12,9 @@ def register(subparsers) -> None:
         description="Open the viewer: scene view (meshes, uv/st planes and grids, "
                     "camera frustum, lights, cells), render view (full, culled, "
                     "tracing, light field, relit, hole and ΔE maps), side view, "
-                    "uv/st slices and stats.  Needs a display (see 'vizlf snapshot' "
+                    "uv/st slices, stats and the sample inspector (click a pixel).  "
+                    "SIGINT/SIGTERM close it.  The window layout is saved.  "
+                    "Needs a display (see 'vizlf snapshot' "
                     "for headless use).")
     add_scene_argument(parser)
     parser.set_defaults(func=run)
@@ -26,6 +28,12 @@ def run(args) -> int:
     if not have_display():
         raise VizlfError("app: no X display (DISPLAY is unset); use 'vizlf snapshot "
                          "SCENE --out FILE.png' to render the window headless")
-    from vizlf.app.main import run_app
+    import sys
 
-    return run_app(scene)
+    from vizlf.app.main import run_app
+    from vizlf.app.signals import exit_now
+
+    code = run_app(scene, announce=lambda text: print(text, file=sys.stderr, flush=True))
+    if code > 128:  # closed by a signal: leave now (see exit_now)
+        exit_now(code)
+    return code

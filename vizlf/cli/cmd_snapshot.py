@@ -1,36 +1,53 @@
-"""``vizlf snapshot [SCENE] --out FILE.png [--size WxH]``: the whole viewer
-window rendered offscreen (under a private Xvfb when there is no display)."""
+"""``vizlf snapshot [SCENE] --out FILE.png [--size WxH] [--frame K | --camera FILE]
+[--panel NAME] [--deterministic]``: the viewer window (or one panel) rendered
+offscreen (under a private Xvfb when there is no display)."""
 
 from __future__ import annotations
 
-from vizlf.appstate import (FILTERS, METHODS, MODES, RENDER_CHANNELS, SLICE_CHANNELS,
-                            SLICE_LAYOUTS)
+from vizlf.appstate import PANELS, RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS
 from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
+from vizlf.vocabulary import FILTERS, METHODS, VIEWER_MODES
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "snapshot", help="render the whole viewer window to a PNG, headless",
-        description="Open the viewer offscreen, wait until its fields are built and "
-                    "every view is drawn, select the centre pixel of the render view, "
-                    "and save a screenshot of the whole window.  Without a display an "
-                    "Xvfb server is started for the command and stopped afterwards.")
+        description="Open the viewer offscreen, wait until the fields the view needs "
+                    "are built (or read from the cache) and every view is drawn, select "
+                    "the centre pixel of the render view, and save a screenshot of the "
+                    "whole window or one panel.  Without a display an Xvfb server is "
+                    "started for the command and stopped afterwards.  With "
+                    "--deterministic two runs write byte-identical PNGs.")
     add_scene_argument(parser)
     parser.add_argument("--out", required=True, metavar="FILE.png",
                         help="PNG file to write (atomically)")
-    parser.add_argument("--size", type=size_arg, default=(1500, 950), metavar="WxH",
-                        help="window size (default 1500x950)")
-    parser.add_argument("--mode", choices=MODES, default=None,
+    parser.add_argument("--size", type=size_arg, default=(1360, 700), metavar="WxH",
+                        help="window size (default 1360x700, fits a 1366x768 screen)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--frame", type=int, default=None, metavar="K",
+                       help="camera K (from 0) of the scene's camera path (default 0)")
+    where.add_argument("--camera", default=None, metavar="FILE.json",
+                       help="camera file (JSON with position, focal_point, view_up, "
+                            "view_angle), as for 'vizlf render'")
+    parser.add_argument("--panel", choices=PANELS, default=None,
+                        help="write this panel alone (default: the whole window)")
+    parser.add_argument("--deterministic", action="store_true",
+                        help="hide the timings (and anything else that varies between "
+                             "runs), so that two runs write the same bytes")
+    parser.add_argument("--mode", choices=VIEWER_MODES, default=None,
                         help="render-view mode (default: the app's, 'full')")
     parser.add_argument("--filter", choices=FILTERS, default=None,
-                        help="postfilter (visibility union / light-field interpolation)")
+                        help="postfilter (default: the scene's first)")
     parser.add_argument("--channel", choices=RENDER_CHANNELS, default=None,
                         help="light-field channel of the 'lightfield' mode")
     parser.add_argument("--method", choices=METHODS, default=None,
-                        help="relighting method of the 'relight' and 'deltae' modes")
-    parser.add_argument("--nmax", type=int, default=None, help="cells per sample")
+                        help="relighting method of the 'relight' and 'deltae' modes "
+                             "(default: the scene's first)")
+    parser.add_argument("--nmax", type=int, default=None,
+                        help="cells per sample (default: the scene's)")
     parser.add_argument("--slice-channel", choices=SLICE_CHANNELS, default=None,
-                        help="channel of the uv/st slices (default cells)")
+                        help="channel of the uv/st slices (default: cells when the scene "
+                             "builds a visibility field, else radiance)")
     parser.add_argument("--slice-layout", choices=SLICE_LAYOUTS, default=None,
                         help="one slice or a 5x5 mosaic")
     parser.add_argument("--no-select", action="store_true",
@@ -39,18 +56,30 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    import argparse
     import sys
 
     from vizlf.app.main import snapshot
+    from vizlf.cli.cmd_render import camera_of
 
     scene = load_scene_args(args)
+    camera = None if args.camera is None else camera_of(
+        argparse.Namespace(camera=args.camera, frame=None, size=None), scene)
     options = {k: v for k, v in (("filter", args.filter), ("channel", args.channel),
                                  ("method", args.method), ("n_max", args.nmax))
                if v is not None}
-    w, h = snapshot(scene, args.out, args.size, mode=args.mode, options=options,
-                    slice_channel=args.slice_channel, slice_layout=args.slice_layout,
-                    select_centre=not args.no_select,
-                    announce=lambda d: print(f"vizlf: no display, started Xvfb on {d}",
-                                             file=sys.stderr))
+    from vizlf.app.signals import exit_now
+
+    try:
+        w, h = snapshot(scene, args.out, args.size, mode=args.mode, options=options,
+                        slice_channel=args.slice_channel, slice_layout=args.slice_layout,
+                        select_centre=not args.no_select, frame=args.frame, camera=camera,
+                        panel=args.panel, deterministic=args.deterministic,
+                        announce=lambda d: print(f"vizlf: no display, started Xvfb on {d}",
+                                                 file=sys.stderr, flush=True))
+    except KeyboardInterrupt:
+        # SIGINT or SIGTERM: the window and Xvfb are closed, nothing written.
+        print("vizlf: interrupted", file=sys.stderr)
+        exit_now(130)
     print(f"wrote {args.out} ({w}x{h})")
     return 0
