@@ -36,6 +36,12 @@ from vizlf.geometry.twoplane import Rectangle, TwoPlane
 RELIGHTING_METHODS = ("A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 LIGHTFIELD_CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
 VISIBILITY_FILTERS = ("none", "uv", "st", "uvst")
+VISIBILITY_VARIANTS = ("thesis", "complete")
+# fields.visibility.adaptive: (minimum, maximum) of each integer setting of
+# vizlf.visibility.build.Adaptive; the maxima bound the build's work.
+_ADAPTIVE_KEYS = {"patience": (1, 64), "max_rounds": (1, 256), "random_lines": (0, 4096),
+                  "max_lines": (1, 65535 - 6561), "max_depth": (1, 40),
+                  "seed": (0, 2**63 - 1)}
 KELVIN_RANGE = (1667.0, 25000.0)  # validity of the Kang 2002 CCT -> xy fit
 # Every camera of the path is built up front (and linspace'd before that).
 MAX_FRAMES = 100_000
@@ -723,8 +729,17 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
     if "visibility" in f:
         k = "fields.visibility"
         v = r.table(f["visibility"], k,
-                    ("nmax", "supersampling", "filters", "ratio", "memory_limit_mib"))
+                    ("nmax", "supersampling", "filters", "ratio", "memory_limit_mib",
+                     "variant", "adaptive"))
+        ad = r.table(v.get("adaptive", {}), f"{k}.adaptive", (*_ADAPTIVE_KEYS, "enabled"))
+        adaptive = {key: r.integer(ad[key], f"{k}.adaptive.{key}", minimum=lo, maximum=hi)
+                    for key, (lo, hi) in _ADAPTIVE_KEYS.items() if key in ad}
+        if "enabled" in ad:
+            adaptive["enabled"] = r.boolean(ad["enabled"], f"{k}.adaptive.enabled")
         out["visibility"] = MappingProxyType({
+            "variant": r.string(v.get("variant", "thesis"), f"{k}.variant",
+                                VISIBILITY_VARIANTS),
+            "adaptive": MappingProxyType(adaptive),
             "nmax": r.integer(v.get("nmax", 1), f"{k}.nmax"),
             "supersampling": r.ints(v.get("supersampling", [3, 3]), f"{k}.supersampling", 2),
             "filters": r.strings(v.get("filters", ["none"]), f"{k}.filters",

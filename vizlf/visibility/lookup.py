@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -21,34 +22,36 @@ from vizlf.visibility.field import (
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _mark_sample(cells, u, v, s, t, filter_uv, filter_st, nmax, marks):
-    """Mark the cells of the samples around continuous ``(u, v, s, t)``."""
+def _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, marks):
+    """Mark the first ``nmax`` cells of the samples around continuous
+    ``(u, v, s, t)``; a sample's cells are ``ids[offsets[i]:offsets[i+1]]``."""
+    nu, nv, ns, nt = shape
     # Filtering takes the union of the samples a bilinear filter would blend.
-    u0, u1, _ = bilinear_axis(u, cells.shape[0], filter_uv)
-    v0, v1, _ = bilinear_axis(v, cells.shape[1], filter_uv)
-    s0, s1, _ = bilinear_axis(s, cells.shape[2], filter_st)
-    t0, t1, _ = bilinear_axis(t, cells.shape[3], filter_st)
+    u0, u1, _ = bilinear_axis(u, nu, filter_uv)
+    v0, v1, _ = bilinear_axis(v, nv, filter_uv)
+    s0, s1, _ = bilinear_axis(s, ns, filter_st)
+    t0, t1, _ = bilinear_axis(t, nt, filter_st)
     for iu in range(u0, u1 + 1):
         for iv in range(v0, v1 + 1):
             for js in range(s0, s1 + 1):
                 for jt in range(t0, t1 + 1):
-                    for k in range(nmax):
-                        c = cells[iu, iv, js, jt, k]
-                        if c < 0:
-                            break
-                        marks[c] = True
+                    flat = ((iu * nv + iv) * ns + js) * nt + jt
+                    a = offsets[flat]
+                    b = min(offsets[flat + 1], a + nmax)
+                    for e in range(a, b):
+                        marks[ids[e]] = True
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_kernel(coords, valid, cells, filter_uv, filter_st, nmax, marks):
+def _mark_kernel(coords, valid, offsets, ids, shape, filter_uv, filter_st, nmax, marks):
     for i in range(coords.shape[0]):
         if valid[i]:
-            _mark_sample(cells, coords[i, 0], coords[i, 1], coords[i, 2], coords[i, 3],
-                         filter_uv, filter_st, nmax, marks)
+            _mark_sample(offsets, ids, shape, coords[i, 0], coords[i, 1], coords[i, 2],
+                         coords[i, 3], filter_uv, filter_st, nmax, marks)
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, cells,
+def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, offsets, ids, shape,
                         filter_uv, filter_st, nmax, marks):
     """Fused Fig. 3.3 loop: block ray -> (u, v, s, t) -> mark.  ``planes`` is
     the packed 2PP (:func:`vizlf.geometry.kernels.pack_twoplane`); rays
@@ -68,7 +71,7 @@ def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, cells,
                 continue
             todo[r] = False
             covered += 1
-            _mark_sample(cells, u, v, s, t, filter_uv, filter_st, nmax, marks)
+            _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, marks)
     return covered
 
 
@@ -80,7 +83,8 @@ def _check_ratio(ratio) -> int:
 
 def _check_use(field: VisibilityField, nmax) -> int:
     nmax = field.nmax if nmax is None else _check_nmax(nmax)
-    if nmax > field.nmax:
+    # A complete field's nmax is a cap: sets shorter than it are used whole.
+    if nmax > field.nmax and field.variant == "thesis":
         raise VisibilityError(f"nmax: the field holds {field.nmax} cells per sample, "
                               f"cannot use {nmax}")
     return nmax
@@ -113,8 +117,9 @@ def mark_coords(field: VisibilityField, coords: np.ndarray, valid: np.ndarray,
     nmax = _check_use(field, nmax)
     _check_grid([field], len(marks), "marks")
     _mark_kernel(np.ascontiguousarray(coords, dtype=np.float64),
-                 np.ascontiguousarray(valid, dtype=np.bool_), field.cells,
-                 filter in ("uv", "uvst"), filter in ("st", "uvst"), nmax, marks)
+                 np.ascontiguousarray(valid, dtype=np.bool_), field.offsets, field.ids,
+                 field.parameterization.shape, filter in ("uv", "uvst"),
+                 filter in ("st", "uvst"), nmax, marks)
 
 
 @dataclass(frozen=True)
@@ -126,22 +131,30 @@ class FrameMarks:
     marks : (n_cells,) bool
     rays : resampling rays generated (the whole image at 1:ratio).
     covered : rays that crossed some parameterization (and were looked up).
+    fallback : rays no parameterization covers, cast with Embree instead
+        (0 without a fallback).
+    fallback_seconds : time spent casting them.
     """
 
     marks: np.ndarray
     rays: int
     covered: int
+    fallback: int = 0
+    fallback_seconds: float = 0.0
 
 
 def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
                ratio: int = 1, filter: str = "none",
-               nmax: int | None = None) -> FrameMarks:
+               nmax: int | None = None, fallback=None) -> FrameMarks:
     """Resample the field for a camera and mark the cells found (Fig. 3.3).
 
     One ray per ``ratio x ratio`` pixel block (the rays of
     ``camera.rays(ratio)``), looked up in the first field whose
-    parameterization it crosses as a ray (:meth:`TwoPlane.ray_coords`); rays crossing
-    none mark nothing.  The loop is compiled: the rays are never materialized.
+    parameterization it crosses as a ray (:meth:`TwoPlane.ray_coords`).  Rays
+    crossing none mark nothing, unless ``fallback = (caster, scene_cells)``
+    is given: then they are cast with Embree and their hit cells marked
+    (conservative: no ray of the image is dropped).  The loop is compiled:
+    the rays are never materialized.
 
     Returns
     -------
@@ -160,13 +173,24 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
     todo = np.ones(rows * cols, dtype=bool)
     covered = 0
     for field in fields:
-        p = field.parameterization
         covered += _mark_camera_kernel(
             camera.position, camera.forward, camera.right, camera.up, xs, ys, todo,
-            pack_twoplane(p), field.cells,
-            filter in ("uv", "uvst"), filter in ("st", "uvst"),
-            field.nmax if nmax is None else int(nmax), marks)
-    return FrameMarks(marks, rows * cols, int(covered))
+            pack_twoplane(field.parameterization), field.offsets, field.ids,
+            field.parameterization.shape, filter in ("uv", "uvst"),
+            filter in ("st", "uvst"), _check_use(field, nmax), marks)
+    if fallback is None or not todo.any():
+        return FrameMarks(marks, rows * cols, int(covered))
+    t0 = time.perf_counter()
+    caster, scene_cells = fallback
+    r, c = np.divmod(np.flatnonzero(todo), cols)
+    origins, directions = camera.pixel_rays(
+        camera.block_centres(rows, camera.height, ratio)[r],
+        camera.block_centres(cols, camera.width, ratio)[c])
+    hits = caster.cast(origins, directions)
+    ids = np.asarray(scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point))
+    marks[ids[ids >= 0]] = True
+    return FrameMarks(marks, rows * cols, int(covered), int(np.count_nonzero(todo)),
+                      time.perf_counter() - t0)
 
 
 class MarkRing:
