@@ -14,7 +14,7 @@ import pytest
 
 from vizlf import store
 from vizlf import visibility as V
-from vizlf._validation import FieldFileError, MemoryLimitError, SceneError
+from vizlf.errors import FieldFileError, MemoryLimitError, SceneError
 from vizlf.geometry import mesh as M
 from vizlf.geometry.camera import Camera
 from vizlf.geometry.cellgrid import SceneCells
@@ -206,7 +206,7 @@ def test_scene_complete_field_is_stored_and_reused(tmp_path):
     # The thesis variant of the same scene is another file and another field.
     thesis = V.scene_visibility(scene, caster, cells, variant="thesis", path=tmp_path / "t.zarr")
     assert thesis.variant == "thesis" and thesis.stats is None
-    with pytest.raises(V.VisibilityError, match="variant: expected thesis or complete"):
+    with pytest.raises(V.VisibilityError, match="variant: expected one of thesis, complete"):
         V.scene_visibility(scene, caster, cells, variant="best", path=path)
 
 

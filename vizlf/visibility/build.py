@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import MemoryLimitError
+from vizlf.errors import MemoryLimitError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.visibility.field import (
     BuildEstimate,

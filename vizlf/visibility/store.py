@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from vizlf import store
-from vizlf._validation import FieldFileError
+from vizlf.errors import FieldFileError
 from vizlf.geometry.mesh import cache_dir
 from vizlf.geometry.twoplane import TwoPlane
+from vizlf.vocabulary import VARIANTS, check_choice
 from vizlf.visibility.build import (Adaptive, BuildStats, build_complete, build_visibility,
                                     estimate_build, estimate_complete)
 from vizlf.visibility.field import (BuildEstimate, CellSets, VisibilityError, VisibilityField,
@@ -215,8 +216,7 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     """
     cfg = scene_settings(scene)
     variant = cfg["variant"] if variant is None else variant
-    if variant not in ("thesis", "complete"):
-        raise VisibilityError(f"variant: expected thesis or complete, got {variant!r}")
+    check_choice("variant", variant, VARIANTS, error=VisibilityError)
     nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
     sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
     own = parameterizations is None
