@@ -68,6 +68,12 @@ VIEWER_MODES: tuple[str, ...] = get_args(ViewerMode)
 Variant = Literal["thesis", "complete"]
 VARIANTS: tuple[str, ...] = get_args(Variant)
 
+#: Why a pixel of a culled frame is a hole (vizlf.visibility.holes): its ray
+#: crosses no parameterization; the 1:ratio resampling looked up other
+#: samples; n_max cut its cell; no line of its samples hit its cell.
+HoleCause = Literal["outside", "resampling", "truncation", "never_sampled"]
+HOLE_CAUSES: tuple[str, ...] = get_args(HoleCause)
+
 #: Light-field reconstruction: the thesis's quadrilinear filter, a focal plane
 #: at the plenoptic-sampling optimal depth (Isaksen et al. 2000; Chai et al.
 #: 2000), per-pixel depth correction (Gortler et al. 1996).
