@@ -224,6 +224,47 @@ def test_bench_command_json_schema(tiny, tmp_path, capsys):
     assert png.stat().st_size > 1000
 
 
+def test_bench_variants_side_by_side_with_the_new_keys(tiny, tmp_path, capsys):
+    js = tmp_path / "v.json"
+    assert main(["bench", "visibility", str(tiny), "--frames", "2", "--nmax", "1",
+                 "--filters", "none,uvst", "--trace-ratios", "1,3",
+                 "--variants", "thesis,complete", "--explain", "--json", str(js),
+                 "--set", "fields.visibility.memory_limit_mib=1024"]) == 0
+    text = capsys.readouterr().out
+    assert "hole pixels by cause" in text and "complete field:" in text
+    data = json.loads(js.read_text())
+    rows = [(r["method"], r["variant"], r["filter"], r["nmax"]) for r in data["rows"]]
+    assert rows == [("brute", None, None, None),
+                    ("field", "thesis", "none", 1), ("field", "thesis", "uvst", 1),
+                    ("field", "complete", "none", None), ("field", "complete", "uvst", None),
+                    ("trace", None, None, None), ("trace", None, None, None)]
+    new = {"variant", "pixel_holes_pct", "outside_pct", "fallback_pct", "lines_per_sample"}
+    for r in data["rows"]:
+        assert new <= set(r)
+        # Pixel holes are cell holes whose triangle is not drawn: never more.
+        assert r["pixel_holes_pct"] <= r["holes_pct"] + 1e-9
+    thesis, complete = data["rows"][1], data["rows"][4]
+    assert thesis["lines_per_sample"] == 16 and complete["lines_per_sample"] > 16  # 2x2 x 2x2
+    # Fitted slabs cover every object pixel; the fallback casts the rest.
+    assert complete["outside_pct"] == 0.0 and complete["fallback_pct"] > 0
+    assert complete["pixel_holes_pct"] <= thesis["pixel_holes_pct"]
+    for r in data["rows"][1:]:
+        split = r["causes"]["cells"]
+        assert abs(sum(split.values()) - r["holes_pct"]) < 1e-6
+    assert data["rows"][5]["causes"]["cells"]["resampling"] == 0.0  # tracing at 1:1
+    f = data["fields"]["complete"]
+    assert f["variant"] == "complete" and f["new_cells_per_round"][0] > 0
+    assert f["entries"] > 0 and f["fixed_layout_bytes"] > 0
+    assert data["field"] == data["fields"]["thesis"]
+
+
+def test_bench_rejects_unknown_variants(tiny, capsys):
+    assert main(["bench", "visibility", str(tiny), "--variants", "thesis,best"]) == 2
+    assert "expected distinct variants among thesis, complete" in capsys.readouterr().err
+    assert main(["bench", "visibility", str(tiny), "--fit-samples", "4"]) == 2
+    assert "--fit-samples: expected two numbers ST,UV, got 4" in capsys.readouterr().err
+
+
 def test_bench_command_needs_qualifying_frames(tiny, capsys):
     # Looking from far to the side, the st rectangle is never inside uv.
     args = ["bench", "visibility", str(tiny), "--set", "camera_path.orbit.azimuth=[80, 85]"]

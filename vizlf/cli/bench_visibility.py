@@ -38,6 +38,15 @@ def _filter_list(text: str) -> list[str]:
     return out
 
 
+def _variant_list(text: str) -> list[str]:
+    from vizlf.vocabulary import VARIANTS
+    out = [x.strip() for x in str(text).split(",") if x.strip()]
+    if not out or any(x not in VARIANTS for x in out) or len(set(out)) != len(out):
+        raise argparse.ArgumentTypeError(f"expected distinct variants among "
+                                         f"{', '.join(VARIANTS)}, got {text!r}")
+    return out
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "visibility", help="visibility field vs brute force, tracing and the exact answer",
@@ -65,6 +74,19 @@ def register(subparsers) -> None:
                    help="image size (default: the camera path's)")
     p.add_argument("--all-frames", action="store_true",
                    help="keep the frames where st is not inside uv, report their coverage")
+    p.add_argument("--variants", type=_variant_list, default=None, metavar="V,..",
+                   help="field variants to compare on the same frames, among thesis,complete "
+                        "(default: the scene's).  thesis: the scene's parameterizations, "
+                        "nmax cells per sample; complete: complete cell sets with adaptive "
+                        "sampling, slabs fitted to the camera path and the Embree fallback "
+                        "for rays no slab covers")
+    p.add_argument("--fit-samples", type=_int_list, default=None, metavar="ST,UV",
+                   help="complete variant: samples along the longer side of each fitted st "
+                        "and uv rectangle (default: the scene's first parameterization's "
+                        "largest st and uv resolutions)")
+    p.add_argument("--explain", action="store_true",
+                   help="split the hole pixels by cause (outside every slab, truncation "
+                        "by nmax, resampling ratio, never sampled) and print the split")
     p.add_argument("--field", default=None, metavar="PATH",
                    help="visibility field file (default: in the vizlf cache)")
     p.add_argument("--rebuild", action="store_true", help="rebuild the field")
@@ -103,6 +125,9 @@ def run(args) -> int:
     trace_ratios = args.trace_ratios or [ratio]
     if args.repeats < 1:
         raise VizlfError(f"--repeats: expected a positive number, got {args.repeats}")
+    if args.fit_samples is not None and len(args.fit_samples) != 2:
+        raise VizlfError(f"--fit-samples: expected two numbers ST,UV, got "
+                         f"{','.join(map(str, args.fit_samples))}")
     if args.temporal < 1:
         raise VizlfError(f"--temporal: expected a positive number of frames, "
                          f"got {args.temporal}")
@@ -114,29 +139,33 @@ def run(args) -> int:
 
     cells = scene.build_cells()
     caster = RayCaster(scene.meshes)
-    with progress("building visibility field", "samples") as cb:
-        sf = V.scene_visibility(scene, caster, cells, nmax=max(nmaxes), path=args.field,
-                                rebuild=args.rebuild, progress=cb)
-    how = (f"built in {sf.build_seconds:.1f} s ({sf.rays_per_second / 1e6:.2f} M rays/s)"
-           if sf.built else "reused")
-    print(f"field {sf.path}: {how}, {sf.report.raw_bytes / 2**20:.1f} MiB raw, "
-          f"compression {sf.report.ratio:.1f}:1")
-    result = measure(scene, cells, caster, sf.fields, [cameras[i] for i in frames],
-                     filters=filters, ratio=ratio, nmaxes=nmaxes, temporal=args.temporal,
-                     trace_ratios=trace_ratios, repeats=args.repeats)
+    variants = args.variants or [cfg["variant"]]
+    sets = {}
+    for variant in variants:
+        sets[variant] = _variant_field(scene, caster, cells, variant, nmax=max(nmaxes),
+                                       path=args.field if len(variants) == 1 else None,
+                                       rebuild=args.rebuild, fit_samples=args.fit_samples)
+    result = measure(scene, cells, caster,
+                     sets["thesis"].fields if "thesis" in sets else None,
+                     [cameras[i] for i in frames], filters=filters, ratio=ratio,
+                     nmaxes=nmaxes, temporal=args.temporal, trace_ratios=trace_ratios,
+                     repeats=args.repeats,
+                     complete=sets["complete"].fields if "complete" in sets else None,
+                     explain=args.explain, lines_per_sample={
+                         v: sf.rays / max(sf.estimate.samples, 1) for v, sf in sets.items()})
     result["repeats"] = args.repeats
     result["frames"] = len(frames)
     result["frame_indices"] = frames
     result["path_frames"] = len(cameras)
     result["frames_qualified"] = int(sum(qualified))
     result["size"] = list(cameras[0].size)
-    result["field"] = {"path": str(sf.path), "built": sf.built,
-                       "build_seconds": sf.build_seconds,
-                       "rays": sf.estimate.rays, "rays_per_second": sf.rays_per_second,
-                       "raw_bytes": sf.report.raw_bytes,
-                       "stored_bytes": sf.report.stored_bytes,
-                       "compression_ratio": sf.report.ratio}
+    result["variants"] = variants
+    result["fields"] = {v: _field_json(sf) for v, sf in sets.items()}
+    # The first variant's field under the key the thesis rows always had.
+    result["field"] = result["fields"][variants[0]]
     print(format_table(result))
+    if args.explain:
+        print(format_causes(result))
     if args.json:
         atomic_write_json(args.json, result)
         print(f"wrote {args.json}")
@@ -146,36 +175,100 @@ def run(args) -> int:
     return 0
 
 
+def _variant_field(scene, caster, cells, variant, *, nmax, path, rebuild, fit_samples=None):
+    """The field of one variant: the thesis's on the scene's own slabs, the
+    complete one on slabs fitted to the scene's camera path, with as many
+    samples along their longer sides as the scene's slab has."""
+    from vizlf import visibility as V
+    from vizlf.geometry.fitting import fit_parameterizations
+
+    slabs = None
+    if variant == "complete":
+        own = scene.parameterizations[0]
+        st_n, uv_n = fit_samples or (max(own.st.resolution), max(own.uv.resolution))
+        slabs = fit_parameterizations(scene.bounds, scene.camera_path, samples=st_n,
+                                      uv_samples=uv_n)
+    with progress(f"building the {variant} visibility field", "samples") as cb:
+        sf = V.scene_visibility(scene, caster, cells, nmax=nmax, variant=variant,
+                                parameterizations=slabs, path=path, rebuild=rebuild,
+                                progress=cb)
+    how = (f"built in {sf.build_seconds:.1f} s ({sf.rays_per_second / 1e6:.2f} M rays/s, "
+           f"{sf.rays / max(sf.estimate.samples, 1):.0f} lines/sample)"
+           if sf.built else "reused")
+    print(f"{variant} field {sf.path}: {how}, {sf.report.raw_bytes / 2**20:.1f} MiB raw, "
+          f"{sf.report.stored_bytes / 2**20:.1f} MiB stored, compression "
+          f"{sf.report.ratio:.1f}:1")
+    return sf
+
+
+def _field_json(sf) -> dict:
+    out = {"path": str(sf.path), "variant": sf.variant, "built": sf.built,
+           "build_seconds": sf.build_seconds, "rays": sf.rays,
+           "rays_per_second": sf.rays_per_second, "raw_bytes": sf.report.raw_bytes,
+           "stored_bytes": sf.report.stored_bytes, "compression_ratio": sf.report.ratio,
+           "samples": sf.estimate.samples,
+           "lines_per_sample": sf.rays / max(sf.estimate.samples, 1),
+           "parameterizations": [{"name": f.parameterization.name,
+                                  "shape": list(f.parameterization.shape)}
+                                 for f in sf.fields]}
+    if sf.variant == "complete":
+        entries = sum(len(f.ids) for f in sf.fields)
+        # What the thesis's fixed array would take for the same sets.
+        out["entries"] = entries
+        out["fixed_layout_bytes"] = sum(f.parameterization.n_samples * f.nmax * 6
+                                        for f in sf.fields)
+        out["nmax_largest_set"] = max(f.nmax for f in sf.fields)
+    if sf.stats is not None:
+        out["new_cells_per_round"] = list(sf.stats.new_cells_per_round)
+        out["lines_max"] = sf.stats.lines_histogram_max
+    return out
+
+
 def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, temporal,
-            trace_ratios, repeats: int = 1) -> dict:
+            trace_ratios, repeats: int = 1, complete=None, explain: bool = False,
+            lines_per_sample: dict | None = None) -> dict:
     """Run every method on every camera; returns the JSON-able results.
 
-    Each frame's stage times are medians over ``repeats`` runs."""
+    ``fields`` are the thesis rows' fields (None for none), ``complete`` the
+    complete variant's (looked up with the Embree fallback, uncapped).  Each
+    frame's stage times are medians over ``repeats`` runs.  ``explain``
+    splits every row's hole pixels by cause (:mod:`vizlf.visibility.holes`).
+    """
     from vizlf import visibility as V
     from vizlf.evaluation.metrics import hole_pixels, set_metrics
+    from vizlf.geometry.fitting import covering_slab
     from vizlf.viz.culling import CulledRenderer
 
     n_cells, nonempty = cells.n_cells, cells.n_nonempty
     colors = [o.material.color for o in scene.objects]
     size = cameras[0].size
+    lines = lines_per_sample or {}
+    variants = {v: f for v, f in (("thesis", fields), ("complete", complete)) if f is not None}
     with CulledRenderer(scene.meshes, cells, size, colors=colors,
                         background=tuple(scene.background)) as renderer:
         # Warm-up: shader compilation, the compiled lookup, Embree's first call.
         renderer.frame(cameras[0])
         renderer.frame(cameras[0], cells.nonempty_mask)
-        V.mark_field(fields, cameras[0], n_cells, ratio=ratio, filter="uvst")
+        for f in variants.values():
+            V.mark_field(f, cameras[0], n_cells, ratio=ratio, filter="uvst")
         V.trace_marks(caster, cells, cameras[0], ratio=max(trace_ratios))
 
-        def field_method(filt, nmax):
-            return lambda cam: V.mark_field(fields, cam, n_cells, ratio=ratio, filter=filt,
-                                            nmax=nmax).marks
+        def field_method(f, filt, nmax, fallback=None):
+            return lambda cam: V.mark_field(f, cam, n_cells, ratio=ratio, filter=filt,
+                                            nmax=nmax, fallback=fallback)
 
         def trace_method(r):
-            return lambda cam: V.trace_marks(caster, cells, cam, ratio=r).marks
+            return lambda cam: V.trace_marks(caster, cells, cam, ratio=r)
 
         brute = _Row("brute", None, None, None, None)
-        methods = [(_Row("field", f, ratio, k, temporal), field_method(f, k))
-                   for k in nmaxes for f in filters]
+        methods = []
+        if fields is not None:
+            methods += [(_Row("field", f, ratio, k, temporal, "thesis", lines.get("thesis")),
+                         field_method(fields, f, k)) for k in nmaxes for f in filters]
+        if complete is not None:
+            methods += [(_Row("field", f, ratio, None, temporal, "complete",
+                              lines.get("complete")),
+                         field_method(complete, f, None, (caster, cells))) for f in filters]
         methods += [(_Row("trace", None, r, None, temporal), trace_method(r))
                     for r in trace_ratios]
         rings = [V.MarkRing(n_cells, temporal) for _ in methods]
@@ -186,10 +279,16 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
             for i, cam in enumerate(cameras):
                 ib = V.item_buffer(caster, cells, cam)
                 visible = ib.visible_cells(n_cells)
-                fm = V.mark_field(fields, cam, n_cells, ratio=ratio)
-                coverage.append(fm.covered / fm.rays)
+                first = next(iter(variants.values()), None)
+                if first is not None:
+                    fm = V.mark_field(first, cam, n_cells, ratio=ratio)
+                    coverage.append(fm.covered / fm.rays)
+                outside = {v: _outside_pct(ib, cam, [x.parameterization for x in f],
+                                           covering_slab)
+                           for v, f in variants.items()}
                 brute.add(cells.nonempty_mask, _frame(renderer, cam, None, repeats), 0.0,
-                          ib, visible)
+                          dict(_errors(ib, cells, cells.nonempty_mask, hole_pixels),
+                               visible=visible))
                 for (row, lookup), ring in zip(methods, rings):
                     times = []
                     for _ in range(repeats):
@@ -197,18 +296,62 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                         frame_marks = lookup(cam)
                         times.append(time.perf_counter() - t0)
                     t0 = time.perf_counter()
-                    marks = ring.push(frame_marks)
+                    marks = ring.push(frame_marks.marks)
                     ms_lookup = 1e3 * (float(np.median(times)) + time.perf_counter() - t0)
-                    row.add(marks, _frame(renderer, cam, marks, repeats), ms_lookup, ib,
-                            visible)
+                    err = _errors(ib, cells, marks, hole_pixels)
+                    err["visible"] = visible
+                    err["outside_pct"] = outside.get(row.variant, 0.0)
+                    err["fallback_pct"] = 100.0 * frame_marks.fallback / frame_marks.rays \
+                        if row.method == "field" else 0.0
+                    err["ms_fallback"] = 1e3 * frame_marks.fallback_seconds \
+                        if row.method == "field" else 0.0
+                    if explain:
+                        err["causes"] = _causes(row, variants, ib, cam, cells, marks,
+                                                caster)
+                    row.add(marks, _frame(renderer, cam, marks, repeats), ms_lookup, err)
                 cb(i + 1, len(cameras))
     brute_ms = float(np.median(brute.ms_total))
-    rows = [brute.summary(nonempty, brute_ms, hole_pixels, set_metrics)]
-    rows += [row.summary(nonempty, brute_ms, hole_pixels, set_metrics) for row, _ in methods]
+    rows = [brute.summary(nonempty, brute_ms, set_metrics)]
+    rows += [row.summary(nonempty, brute_ms, set_metrics) for row, _ in methods]
+    shown = fields if fields is not None else complete
     return {"scene": scene.name, "triangles": int(scene.n_triangles),
             "cells_total": int(n_cells), "cells_nonempty": int(nonempty),
-            "parameterizations": [list(f.parameterization.shape) for f in fields],
+            "parameterizations": [list(f.parameterization.shape) for f in shown],
             "coverage": [float(c) for c in coverage], "rows": rows}
+
+
+def _errors(ib, cells, marks, hole_pixels) -> dict:
+    from vizlf.visibility.holes import pixel_holes
+
+    return {"holes_pct": hole_pixels(ib.cell, marks)[1],
+            "pixel_holes_pct": pixel_holes(ib, cells, marks)[1]}
+
+
+def _outside_pct(ib, camera, parameterizations, covering_slab) -> float:
+    """Object pixels whose own ray crosses no parameterization, in %."""
+    rr, cc = np.nonzero(ib.object_id >= 0)
+    if len(rr) == 0:
+        return 0.0
+    o, d = camera.pixel_rays(rr + 0.5, cc + 0.5)
+    return 100.0 * float(np.mean(covering_slab(parameterizations, o, d) < 0))
+
+
+def _causes(row, variants, ib, camera, cells, marks, caster) -> dict:
+    """Cell and pixel holes of one row's frame by cause, in % of object
+    pixels.  Tracing holes all come from its 1:ratio rays: resampling."""
+    from vizlf.visibility.holes import HoleCauses, explain, pixel_holes
+    from vizlf.vocabulary import HOLE_CAUSES
+
+    if row.method == "field":
+        hc = explain(variants[row.variant], ib, camera, cells, marks, filter=row.filter,
+                     nmax=row.nmax, caster=caster)
+    elif row.method == "trace":
+        holes = (ib.cell >= 0) & ~marks[np.maximum(ib.cell, 0)]
+        cause = np.where(holes, HOLE_CAUSES.index("resampling"), -1).astype(np.int8)
+        hc = HoleCauses(cause, pixel_holes(ib, cells, marks)[0], ib.object_pixels)
+    else:
+        return {}
+    return {"cells": hc.percentages(), "pixels": hc.percentages(pixel=True)}
 
 
 def _frame(renderer, camera, marks, repeats: int):
@@ -222,42 +365,61 @@ def _frame(renderer, camera, marks, repeats: int):
 class _Row:
     """Per-frame measurements of one method."""
 
-    def __init__(self, method, filt, ratio, nmax, temporal):
+    def __init__(self, method, filt, ratio, nmax, temporal, variant=None,
+                 lines_per_sample=None):
         self.key = (method, filt, ratio, nmax, temporal)
-        self.frames = []  # (marks, FrameResult, ms_lookup, ItemBuffer, visible)
+        self.method, self.filter, self.nmax, self.variant = method, filt, nmax, variant
+        self.lines_per_sample = lines_per_sample
+        self.frames = []  # (marks, triangles, ms_lookup, ms_list, ms_render, errors)
         self.ms_total = []
 
-    def add(self, marks, fr, ms_lookup, ib, visible):
+    def add(self, marks, fr, ms_lookup, errors):
         self.frames.append((marks, fr.triangles, ms_lookup, fr.ms_list, fr.ms_render,
-                            ib, visible))
+                            errors))
         self.ms_total.append(ms_lookup + fr.ms_list + fr.ms_render)
 
-    def summary(self, nonempty, brute_ms, hole_pixels, set_metrics) -> dict:
+    def summary(self, nonempty, brute_ms, set_metrics) -> dict:
         method, filt, ratio, nmax, temporal = self.key
         per = {"cells": [], "triangles": [], "missed_cells": [], "overdraw_cells": [],
-               "holes_pct": [], "ms_lookup": [], "ms_list": [], "ms_render": [],
-               "ms_total": self.ms_total}
-        for marks, tris, ms_lookup, ms_list, ms_render, ib, visible in self.frames:
-            s = set_metrics(visible, marks)
+               "holes_pct": [], "pixel_holes_pct": [], "outside_pct": [],
+               "fallback_pct": [], "ms_fallback": [], "ms_lookup": [], "ms_list": [],
+               "ms_render": [], "ms_total": self.ms_total}
+        causes = []
+        for marks, tris, ms_lookup, ms_list, ms_render, err in self.frames:
             per["cells"].append(int(marks.sum()))
             per["triangles"].append(int(tris))
+            s = set_metrics(err["visible"], marks)
             per["missed_cells"].append(s["missed"])
             per["overdraw_cells"].append(s["overdraw"])
-            per["holes_pct"].append(hole_pixels(ib.cell, marks)[1])
+            for k in ("holes_pct", "pixel_holes_pct"):
+                per[k].append(err[k])
+            for k in ("outside_pct", "fallback_pct", "ms_fallback"):
+                per[k].append(err.get(k, 0.0))
             per["ms_lookup"].append(ms_lookup)
             per["ms_list"].append(ms_list)
             per["ms_render"].append(ms_render)
-        mean = {k: float(np.mean(per[k])) for k in ("cells", "triangles", "missed_cells",
-                                                     "overdraw_cells", "holes_pct")}
+            if err.get("causes"):
+                causes.append(err["causes"])
+        mean = {k: float(np.mean(per[k])) for k in (
+            "cells", "triangles", "missed_cells", "overdraw_cells", "holes_pct",
+            "pixel_holes_pct", "outside_pct", "fallback_pct")}
         med = {k: float(np.median(per[k])) for k in ("ms_lookup", "ms_list", "ms_render",
-                                                     "ms_total")}
-        return {"method": method, "filter": filt, "ratio": ratio, "nmax": nmax,
-                "temporal": temporal, "cells": mean["cells"],
-                "cells_pct": 100.0 * mean["cells"] / max(nonempty, 1),
-                "triangles": mean["triangles"], "missed_cells": mean["missed_cells"],
-                "overdraw_cells": mean["overdraw_cells"], "holes_pct": mean["holes_pct"],
-                **med, "time_pct": 100.0 * med["ms_total"] / brute_ms,
-                "per_frame": {k: [float(x) for x in v] for k, v in per.items()}}
+                                                     "ms_total", "ms_fallback")}
+        out = {"method": method, "filter": filt, "ratio": ratio, "nmax": nmax,
+               "temporal": temporal, "variant": self.variant, "cells": mean["cells"],
+               "cells_pct": 100.0 * mean["cells"] / max(nonempty, 1),
+               "triangles": mean["triangles"], "missed_cells": mean["missed_cells"],
+               "overdraw_cells": mean["overdraw_cells"], "holes_pct": mean["holes_pct"],
+               "pixel_holes_pct": mean["pixel_holes_pct"],
+               "outside_pct": mean["outside_pct"], "fallback_pct": mean["fallback_pct"],
+               "lines_per_sample": self.lines_per_sample,
+               **med, "time_pct": 100.0 * med["ms_total"] / brute_ms,
+               "per_frame": {k: [float(x) for x in v] for k, v in per.items()}}
+        if causes:
+            out["causes"] = {kind: {c: float(np.mean([f[kind][c] for f in causes]))
+                                    for c in causes[0][kind]}
+                             for kind in ("cells", "pixels")}
+        return out
 
 
 def format_table(result: dict) -> str:
@@ -269,26 +431,58 @@ def format_table(result: dict) -> str:
             f"{result['size'][0]}x{result['size'][1]}; resampling rays inside the "
             f"parameterization: {100 * float(np.mean(result['coverage'])):.1f}% "
             f"(min {100 * float(np.min(result['coverage'])):.1f}%)")
-    cols = ("method", "filter", "nmax", "ratio", "cells", "% cells", "triangles", "missed",
-            "holes %", "overdraw", "ms look", "ms list", "ms rend", "ms total", "% time")
+    cols = ("method", "variant", "filter", "nmax", "ratio", "cells", "% cells", "triangles",
+            "missed", "holes %", "pix hol %", "outside %", "fallbk %", "overdraw",
+            "ms look", "ms list", "ms rend", "ms total", "% time")
     lines = [head, "  ".join(f"{c:>9}" for c in cols)]
     for r in result["rows"]:
-        vals = (r["method"], r["filter"] or "-", r["nmax"] or "-",
+        vals = (r["method"], r.get("variant") or "-", r["filter"] or "-", r["nmax"] or "-",
                 f"1:{r['ratio']}" if r["ratio"] else "-", f"{r['cells']:.1f}",
                 f"{r['cells_pct']:.1f}%", f"{r['triangles']:,.0f}",
                 f"{r['missed_cells']:.1f}", f"{r['holes_pct']:.2f}",
-                f"{r['overdraw_cells']:.1f}", f"{r['ms_lookup']:.1f}",
-                f"{r['ms_list']:.1f}", f"{r['ms_render']:.1f}", f"{r['ms_total']:.1f}",
-                f"{r['time_pct']:.1f}%")
+                f"{r['pixel_holes_pct']:.3f}", f"{r['outside_pct']:.2f}",
+                f"{r['fallback_pct']:.1f}", f"{r['overdraw_cells']:.1f}",
+                f"{r['ms_lookup']:.1f}", f"{r['ms_list']:.1f}", f"{r['ms_render']:.1f}",
+                f"{r['ms_total']:.1f}", f"{r['time_pct']:.1f}%")
         lines.append("  ".join(f"{str(v):>9}" for v in vals))
-    lines.append(f"counts: means over frames; times: medians over frames (each the "
-                 f"median of {result.get('repeats', 1)} runs)")
+    for v, f in result.get("fields", {}).items():
+        extra = ""
+        if v == "complete":
+            extra = (f", {f['entries']:,} entries (largest set {f['nmax_largest_set']}; a "
+                     f"fixed array would take {f['fixed_layout_bytes'] / 2**20:.1f} MiB), "
+                     f"new cells per round {f['new_cells_per_round']}")
+        lines.append(f"{v} field: {f['samples']:,} samples, {f['lines_per_sample']:.0f} "
+                     f"lines/sample, {f['raw_bytes'] / 2**20:.2f} MiB raw, "
+                     f"{f['stored_bytes'] / 2**20:.2f} MiB stored "
+                     f"({f['compression_ratio']:.1f}:1), build {f['build_seconds']:.1f} s"
+                     f"{' (reused)' if not f['built'] else ''}{extra}")
+    lines.append(f"holes %: object pixels whose visible cell is not marked; pix hol %: "
+                 f"whose visible triangle is not drawn; outside %: whose ray crosses no "
+                 f"slab; fallbk %: rays cast by the Embree fallback.  Counts: means over "
+                 f"frames; times: medians over frames (each the median of "
+                 f"{result.get('repeats', 1)} runs)")
+    return "\n".join(lines)
+
+
+def format_causes(result: dict) -> str:
+    """``--explain``: each row's hole pixels by cause, % of object pixels."""
+    from vizlf.vocabulary import HOLE_CAUSES
+
+    lines = ["hole pixels by cause (% of object pixels; cell holes / pixel holes):",
+             "  ".join(f"{c:>22}" for c in ("row",) + HOLE_CAUSES)]
+    for r in result["rows"]:
+        if "causes" not in r:
+            continue
+        c = r["causes"]
+        lines.append("  ".join(f"{v:>22}" for v in (_label(r),) + tuple(
+            f"{c['cells'][k]:.3f} / {c['pixels'][k]:.3f}" for k in HOLE_CAUSES)))
     return "\n".join(lines)
 
 
 def _label(r: dict) -> str:
     if r["method"] == "field":
-        return f"field {r['filter']} n{r['nmax']} 1:{r['ratio']}"
+        cap = f"n{r['nmax']}" if r["nmax"] else "all"
+        return f"{r.get('variant') or 'field'} {r['filter']} {cap} 1:{r['ratio']}"
     if r["method"] == "trace":
         return f"trace 1:{r['ratio']}"
     return "brute force"
