@@ -116,3 +116,31 @@ def test_size_table_uses_the_thesis_sample_layout(tmp_path):
     lines = R.thesis_size_table(res)
     # The thesis's sphere: 15x15x30x30 samples of 10 bytes = 2.025 MB.
     assert "| 15 x 30 | 2.02 | 1.05 | 0.524 |" in lines
+
+
+def test_replotting_with_another_grid_leaves_no_stale_plot(tmp_path):
+    from vizlf.evaluation.plots import plot_all
+
+    d = tmp_path / "sweep"
+    plot_all(S.run_sweep(VIS, GRID, Fake(), d, meta=META), d)
+    assert {p.name for p in d.glob("param_*.png")} == {"param_uv.png", "param_filter.png"}
+    mine = d / "param_notes.png"  # not written by vizlf: never removed
+    mine.write_bytes(b"x")
+    plot_all(S.run_sweep(VIS, {"uv": [4, 8], "filter": ["none"]}, Fake(), d, meta=META), d)
+    assert {p.name for p in d.glob("param_*.png")} == {"param_uv.png", "param_notes.png"}
+    assert (d / "pareto_frame.png").is_file() and mine.read_bytes() == b"x"
+
+
+def test_the_report_says_shared_only_when_other_jobs_were_busy():
+    from vizlf.cli.cmd_report import LoadMeter
+
+    def meter(load):
+        # 10 s of wall time, 10 s of this process's CPU: one core of its own.
+        clock, cpu = iter([0.0, 10.0]), iter([0.0, 10.0])
+        m = LoadMeter(loadavg=lambda: (load, 0.0, 0.0), cpu_seconds=lambda: next(cpu),
+                      clock=lambda: next(clock))
+        m.sample()
+        return m.describe()
+
+    assert meter(1.2).startswith("otherwise idle")  # the load is the report's own
+    assert meter(3.0) == "shared with other jobs (up to 2.0 cores busy besides this report)"

@@ -303,4 +303,29 @@ def plot_all(result: Mapping, out_dir) -> list[Path]:
     paths = [plot_frame_pareto(result, out / "pareto_frame.png"),
              plot_build_pareto(result, out / "pareto_build.png")]
     paths += [plot_param(result, n, out / f"param_{n}.png") for n in _varying(result)]
+    _forget_stale_plots(out, paths)
     return paths
+
+
+PLOTS_MANIFEST = "plots.json"
+
+
+def _forget_stale_plots(out: Path, paths) -> None:
+    """Remove the plots an earlier run wrote here that this one did not (a
+    parameter no longer swept), and record this run's.  Only files listed
+    in the folder's manifest are removed: vizlf wrote those."""
+    import json
+
+    from vizlf._io import atomic_write_json
+
+    manifest = out / PLOTS_MANIFEST
+    keep = {Path(p).name for p in paths}
+    try:
+        before = json.loads(manifest.read_text(encoding="utf-8")).get("plots", [])
+    except (OSError, ValueError, AttributeError):
+        before = []
+    for name in before:
+        if isinstance(name, str) and name not in keep and Path(name).name == name \
+                and name.endswith(".png"):
+            (out / name).unlink(missing_ok=True)
+    atomic_write_json(manifest, {"plots": sorted(keep)})
