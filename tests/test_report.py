@@ -144,3 +144,13 @@ def test_the_report_says_shared_only_when_other_jobs_were_busy():
 
     assert meter(1.2).startswith("otherwise idle")  # the load is the report's own
     assert meter(3.0) == "shared with other jobs (up to 2.0 cores busy besides this report)"
+
+
+def test_the_load_of_a_resumed_report_is_the_recorded_one(tmp_path):
+    from vizlf.cli.cmd_report import LoadMeter
+
+    first = LoadMeter(loadavg=lambda: (5.0, 0, 0), record=tmp_path / "load.json")
+    first.sample()
+    first.save()
+    resumed = LoadMeter(loadavg=lambda: (0.0, 0, 0), record=tmp_path / "load.json")
+    assert resumed.describe() == first.describe() and "shared" in first.describe()

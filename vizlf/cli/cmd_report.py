@@ -103,7 +103,7 @@ def run(args) -> int:
             S.technique(t)
     out = Path(args.out)
     entries = []
-    load = LoadMeter()
+    load = LoadMeter(record=out / LoadMeter.RECORD)
     for name in args.scenes:
         path = resolve_scene(name)
         scene = load_scene(path)
@@ -114,15 +114,17 @@ def run(args) -> int:
             mine = []
             for sname, grid in mode["sweeps"][tname]:
                 d = out / scene.name / f"{tname}-{sname}"
+                before = _points_of(d)
                 result = sweep(path, {}, tech, grid, d, frames=frames, size=size)
+                if _points_of(d) != before:  # measured something: the load counts
+                    load.sample()
                 mine.append({"scene": scene.name, "dir": d, "result": result,
                              "title": f"{tname}: {sname}"})
-            load.sample()
             _same_quiet_reference(tech, mine)
             for e in mine:
                 print(summary(e["result"]))
             entries += mine
-    load.sample()
+    load.save()
     page = write_report(out / "index.md", entries,
                         intro=_intro(args.mode, frames, size, load.describe()))
     print(f"wrote {page}")
@@ -150,18 +152,32 @@ def _same_quiet_reference(tech, entries) -> None:
 
 
 class LoadMeter:
-    """Whether other jobs shared the machine during the report: the 1-minute
-    load average less the cores this process and its children kept busy,
-    sampled after each sweep (the load average trails by about a minute)."""
+    """Whether other jobs shared the machine while the report measured: the
+    1-minute load average less the cores this process and its children kept
+    busy, sampled after each sweep that measured points (the load average
+    trails by about a minute).  The peak is kept in the report folder
+    (``record``), so a resumed report that measures nothing says the same."""
 
     #: Other jobs' load below this (in cores) counts as an idle machine.
     IDLE = 0.5
+    RECORD = "machine-load.json"
 
-    def __init__(self, loadavg=os.getloadavg, cpu_seconds=None, clock=time.monotonic):
+    def __init__(self, loadavg=os.getloadavg, cpu_seconds=None, clock=time.monotonic,
+                 record=None):
         self._loadavg, self._clock = loadavg, clock
         self._cpu = cpu_seconds or _own_cpu_seconds
         self._t, self._c = clock(), self._cpu()
-        self.others: list[float] = []
+        self._record = None if record is None else Path(record)
+        self.others: list[float] = [self._recorded()]
+
+    def _recorded(self) -> float:
+        import json
+
+        try:
+            peak = json.loads(self._record.read_text(encoding="utf-8"))["others_peak"]
+            return float(peak) if float(peak) >= 0 else 0.0
+        except (AttributeError, OSError, ValueError, KeyError, TypeError):
+            return 0.0
 
     def sample(self) -> None:
         t, c = self._clock(), self._cpu()
@@ -169,12 +185,22 @@ class LoadMeter:
         self._t, self._c = t, c
         self.others.append(max(0.0, self._loadavg()[0] - own))
 
+    def save(self) -> None:
+        from vizlf._io import atomic_write_json
+
+        if self._record is not None:
+            atomic_write_json(self._record, {"others_peak": round(max(self.others), 1)})
+
     def describe(self) -> str:
         """``"shared with other jobs (...)"`` or ``"otherwise idle (...)"``."""
-        peak = max(self.others, default=0.0)
+        peak = round(max(self.others), 1)
         if peak >= self.IDLE:
             return f"shared with other jobs (up to {peak:.1f} cores busy besides this report)"
         return f"otherwise idle (under {self.IDLE:g} cores busy besides this report)"
+
+
+def _points_of(folder: Path) -> set:
+    return {p.name for p in (folder / "points").glob("*.json")}
 
 
 def _own_cpu_seconds() -> float:
