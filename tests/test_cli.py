@@ -230,3 +230,20 @@ def test_shell_completion_scripts_list_the_commands(capsys):
         assert cli.main(["--print-completion", shell]) == 0
         script = capsys.readouterr().out
         assert "vizlf" in script and "snapshot" in script and "--mode" in script
+
+
+def test_tables_keep_their_columns_with_missing_cells():
+    rows = [{"m": "A1.2", "x": 1.5, "n": 12345}, {"m": "A0", "x": None, "n": 7},
+            {"m": "A2.2-long", "x": 123.25, "n": None}]
+    text = _common.format_table([("method", lambda r: r["m"], ""),
+                                 ("dE", lambda r: r["x"], ".2f"),
+                                 ("rays", lambda r: r["n"], ",d")], rows)
+    lines = text.splitlines()
+    assert [c.strip() for c in lines[0].split("|")[1:-1]] == ["method", "dE", "rays"]
+    assert re.fullmatch(r"\|[-:|]+\|", lines[1].replace(" ", ""))
+    # Every pipe at the same column on every line, "-" cells included.
+    assert len({tuple(i for i, ch in enumerate(ln) if ch == "|") for ln in lines}) == 1
+    cells = [[c.strip() for c in ln.split("|")[1:-1]] for ln in lines[2:]]
+    assert cells == [["A1.2", "1.50", "12,345"], ["A0", "-", "7"], ["A2.2-long", "123.25", "-"]]
+    # Numbers align right: "7" and "-" end where "12,345" does.
+    assert lines[3].rindex("7") == lines[2].rindex("5") == lines[4].rindex("-")

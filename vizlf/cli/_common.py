@@ -250,6 +250,34 @@ def step(desc: str):
     note(f"{desc}: {time.perf_counter() - t0:.2f} s", level=1)
 
 
+def format_table(columns, rows) -> str:
+    """A Markdown table (pipes, so it pastes into the docs), aligned by rich
+    whatever the cell widths.
+
+    ``columns``: ``(header, value, spec)`` triples, ``value(row)`` giving a
+    cell's value and ``spec`` its format (``",d"``, ``".2f"``; ``""`` for
+    text).  ``None`` prints as ``-``.  Numbers align right, text left.
+    """
+    import io
+
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(box=box.MARKDOWN)
+    cells = [[col[1](r) for col in columns] for r in rows]
+    for j, (header, _, spec) in enumerate(columns):
+        numeric = bool(spec) and any(isinstance(c[j], (int, float, np.number)) for c in cells)
+        table.add_column(header, justify="right" if numeric else "left", no_wrap=True)
+    for row in cells:
+        table.add_row(*("-" if v is None else format(v, spec)
+                        for v, (_, _, spec) in zip(row, columns)))
+    out = io.StringIO()
+    Console(file=out, width=100_000, color_system=None, force_terminal=False,
+            highlight=False).print(table)
+    return "\n".join(line.rstrip() for line in out.getvalue().splitlines()).strip("\n")
+
+
 @dataclass
 class RenderOutput:
     """A mode's result: the image, JSON-able stats, and for geometry modes the

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf._io import atomic_write_json
-from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
+from vizlf.cli._common import add_scene_argument, format_table, load_scene_args, size_arg
 
 
 def register(subparsers) -> None:
@@ -53,12 +53,12 @@ def run(args) -> int:
             rows.append({"rays_set": name, **row})
     print(f"scene {scene.name}: {scene.n_triangles:,} triangles, "
           f"median of {args.repeats} repeats")
-    print(f"{'rays':<8}{'engine':<9}{'threads':>8}{'rays':>10}{'ms':>10}"
-          f"{'Mrays/s':>10}{'overhead':>10}")
-    for r in rows:
-        over = f"{r['overhead']:.2f}x" if "overhead" in r else ""
-        print(f"{r['rays_set']:<8}{r['engine']:<9}{r['threads']:>8}{r['rays']:>10,}"
-              f"{1e3 * r['median_s']:>10.1f}{r['rays_per_s'] / 1e6:>10.2f}{over:>10}")
+    print(format_table([
+        ("rays", lambda r: r["rays_set"], ""), ("engine", lambda r: r["engine"], ""),
+        ("threads", lambda r: r["threads"], "d"), ("rays", lambda r: r["rays"], ",d"),
+        ("ms", lambda r: 1e3 * r["median_s"], ".1f"),
+        ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".2f"),
+        ("overhead", lambda r: r.get("overhead"), ".2f")], rows))
     if args.json:
         atomic_write_json(args.json, {"scene": scene.name, "triangles": scene.n_triangles,
                                       "repeats": args.repeats, "rows": rows})

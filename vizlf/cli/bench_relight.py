@@ -18,7 +18,7 @@ import numpy as np
 
 from vizlf._io import atomic_write_json
 from vizlf.errors import VizlfError
-from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
+from vizlf.cli._common import add_scene_argument, format_table, load_scene_args, size_arg
 
 STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
@@ -235,10 +235,6 @@ def _row(method, filt, n, label, per) -> dict:
     return row
 
 
-def _fmt(v, spec):
-    return format(v, spec) if v is not None else "-"
-
-
 def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
     w, h = cams[0].size
     what = f"built in {lf.build_seconds:.1f} s" if built else f"reused ({load_s:.2f} s)"
@@ -247,19 +243,23 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
           f"{report.stored_bytes / 1e6:.3f} MB stored ({report.ratio:.1f}:1)")
     print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means; "
           f"cpu = process CPU ms (all threads)")
-    head = (f"{'method':<6} {'filter':<5} {'L':>2} {'options':<12} {'dE':>6} {'dE95':>6} "
-            f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} "
-            f"{'ms':>7} {'ref ms':>7} {'x ref':>6} {'cpu':>6} {'refcpu':>6}  staged rays/resample/isect/normal/shade"
-            f" | fused geometry ms")
-    print(head)
-    for r in rows:
-        pe = None if r["point_err_mean"] is None else 100 * r["point_err_mean"]
-        stages = "/".join(f"{r[f'ms_{s}']:.1f}" for s in STAGES[:-1]) + \
+    def point_err(r):
+        return None if r["point_err_mean"] is None else 100 * r["point_err_mean"]
+
+    def stages(r):
+        return "/".join(f"{r[f'ms_{s}']:.1f}" for s in STAGES[:-1]) + \
             f" | {r['ms_geometry']:.1f}"
-        print(f"{r['method']:<6} {r['filter']:<5} {r['lights']:>2} {r['options']:<12} "
-              f"{_fmt(r['deltaE_mean'], '6.2f')} {_fmt(r['deltaE_p95'], '6.2f')} "
-              f"{_fmt(r['psnr'], '6.2f')} {_fmt(r['normal_err_mean'], '6.2f')} "
-              f"{_fmt(r['normal_err_p95'], '6.2f')} {_fmt(pe, '7.3f')} "
-              f"{100 * r['coverage_mismatch_frac']:6.2f} {r['ms_total']:7.1f} "
-              f"{r['ms_reference']:7.1f} {r['speedup']:6.2f} {r['cpu_ms_total']:6.1f} "
-              f"{r['cpu_ms_reference']:6.1f}  {stages}")
+
+    def key(k, scale=None):
+        return lambda r: r[k] if r[k] is None or scale is None else scale * r[k]
+
+    print(format_table([
+        ("method", key("method"), ""), ("filter", key("filter"), ""), ("L", key("lights"), "d"),
+        ("options", key("options"), ""), ("dE", key("deltaE_mean"), ".2f"),
+        ("dE95", key("deltaE_p95"), ".2f"), ("PSNR", key("psnr"), ".2f"),
+        ("nErr", key("normal_err_mean"), ".2f"), ("nErr95", key("normal_err_p95"), ".2f"),
+        ("ptErr%", point_err, ".3f"), ("cov%", key("coverage_mismatch_frac", 100.0), ".2f"),
+        ("ms", key("ms_total"), ".1f"), ("ref ms", key("ms_reference"), ".1f"),
+        ("x ref", key("speedup"), ".2f"), ("cpu", key("cpu_ms_total"), ".1f"),
+        ("refcpu", key("cpu_ms_reference"), ".1f"),
+        ("staged rays/resample/isect/normal/shade | fused geometry ms", stages, "")], rows))
