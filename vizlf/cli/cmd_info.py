@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -164,6 +165,15 @@ def summary(scene, data: dict | None = None) -> list[str]:
     return out
 
 
+def _plain(value):
+    """Scene settings (read-only mappings, tuples) as JSON values."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    return value
+
+
 def _field_data(scene) -> dict:
     out = {}
     vis = scene.fields.get("visibility")
@@ -172,7 +182,7 @@ def _field_data(scene) -> dict:
 
         su, ss = vis["supersampling"]
         out["visibility"] = {
-            **{k: (list(v) if isinstance(v, tuple) else v) for k, v in vis.items()},
+            **_plain(vis),
             "per_parameterization": [
                 {"name": tp.name, "field_bytes": est.field_bytes, "rays": est.rays}
                 for tp in scene.parameterizations
