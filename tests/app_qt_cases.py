@@ -415,18 +415,20 @@ def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_d
     shown[0].close()
 
 
-def test_every_control_is_on_screen_at_1366x768(qapp, qtbot, tiny_scene, xvfb_display):
+@pytest.mark.parametrize("size", [(1366, 768), (1360, 700)])
+def test_every_control_is_on_screen_at_1366x768(qapp, qtbot, tiny_scene, xvfb_display,
+                                                size):
     from PySide6.QtWidgets import QWidget
 
     from vizlf.app.window import MainWindow
 
     w = MainWindow(tiny_scene)
     qtbot.addWidget(w)
-    w.resize(1366, 768)
+    w.resize(*size)
     w.show()
     qtbot.waitExposed(w)
     _idle(w)
-    assert w.width() <= 1366 and w.height() <= 768
+    assert (w.width(), w.height()) == size
     assert not w.controls_scroll.verticalScrollBar().isVisible()
     tabs = w.control_tabs
     for i in range(tabs.count()):
@@ -483,3 +485,28 @@ def test_a_deterministic_window_hides_the_timings(qtbot, tiny_scene, xvfb_displa
     render = w.snapshot("render")
     assert render.shape[:2] == (w.panels["render"].height(), w.panels["render"].width())
     w.close()
+
+
+def test_false_colour_and_scalar_images_have_a_legend(window):
+    window.mode_box.setCurrentText("holes")
+    _idle(window)
+    legend = window.legends["render"]
+    assert legend.isVisible() and "hole" in legend.text()
+    assert legend.legend.swatches[0][1] is window.workbench.hole_color
+    window.state.update(mode="lightfield")
+    window.state.set_options(channel="depth")
+    _idle(window)
+    assert legend.text().startswith("depth from uv; ") and "(near)" in legend.text()
+    window.state.set_options(channel="radiance")
+    _idle(window)
+    assert not legend.isVisible()  # the scene's own colours need no key
+    slices = window.legends["slices"]
+    window.state.slice_channel = "cells"
+    _idle(window)
+    assert slices.isVisible() and slices.text().startswith("cells: one colour per cell")
+    window.state.slice_channel = "normal_z"
+    _idle(window)
+    assert slices.text() == "normal z; -1 … +1; empty"
+    window.state.slice_channel = "radiance"
+    _idle(window)
+    assert not slices.isVisible()

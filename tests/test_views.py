@@ -17,7 +17,7 @@ from vizlf.viz.views import (ImageView, SceneView, SideView, SliceView, box_edge
                              camera_frustum_polydata, grid_line_indices, image_polydata,
                              light_color, mosaic, mosaic_indices, rectangle_grid_polydata,
                              sample_bundle_polydata, st_slice, uv_slice)
-from vizlf.viz.workbench import HOLE_COLOR, Workbench
+from vizlf.viz.workbench import Workbench
 
 
 @pytest.fixture(scope="module")
@@ -187,7 +187,8 @@ def test_workbench_modes(bench, tiny_scene):
     sent = sum(len(t) for t in culled.triangles)
     assert sent == culled.stats["triangles"]
     # The hole map paints exactly holes_pct of the object pixels.
-    red = np.all(holes.image == HOLE_COLOR, axis=-1)
+    red = np.all(holes.image == bench.hole_color, axis=-1)
+    assert holes.legend.swatches[0][1] is bench.hole_color
     from vizlf.visibility import item_buffer
     ib = item_buffer(bench.caster, bench.cells, state.camera)
     assert np.count_nonzero(red) == pytest.approx(

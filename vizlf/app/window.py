@@ -30,7 +30,8 @@ from vizlf import _io  # noqa: E402
 from vizlf.errors import VizlfError  # noqa: E402
 from vizlf.appstate import (FILTERS, METHODS, MODE_FIELDS, MODES,  # noqa: E402
                             RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
-from vizlf.viz.channels import field_channel_rgb  # noqa: E402
+from vizlf.app.legend import LegendBar  # noqa: E402
+from vizlf.viz.channels import field_channel_legend, field_channel_rgb  # noqa: E402
 from vizlf.viz.convert import apply_camera, camera_from_vtk  # noqa: E402
 from vizlf.viz.views import ImageView, SceneView, SideView, SliceView, mesh_polydata  # noqa: E402
 from vizlf.viz.workbench import STAT_KEYS, BuildCancelled, Workbench  # noqa: E402
@@ -173,6 +174,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.st_plotter = _interactor(slices)
         sl.addWidget(self.uv_plotter)
         sl.addWidget(self.st_plotter)
+        #: Keys of the render view's and the slices' colours.
+        self.legends: dict[str, LegendBar] = {}
         #: What ``vizlf snapshot --panel NAME`` can grab alone.
         self.panels = {"uv": self.uv_plotter, "st": self.st_plotter}
         for (r, c), (title, w) in {(0, 0): ("Scene", self.scene_plotter),
@@ -183,6 +186,9 @@ class MainWindow(QtWidgets.QMainWindow):
             lay = QtWidgets.QVBoxLayout(box)
             lay.setContentsMargins(2, 2, 2, 2)
             lay.addWidget(w)
+            if title in ("Render", "Slices"):
+                self.legends[title.lower()] = LegendBar(box)
+                lay.addWidget(self.legends[title.lower()])
             grid.addWidget(box, r, c)
             self.panels[title.split()[0].lower()] = box
         self.setCentralWidget(central)
@@ -233,7 +239,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.param_box = QtWidgets.QComboBox()
         self.param_box.currentIndexChanged.connect(self._on_param)
         self.lights_list = QtWidgets.QListWidget()
-        self.lights_list.setMaximumHeight(64)
+        self.lights_list.setMaximumHeight(48)
         self.lights_list.itemChanged.connect(self._on_lights)
         self.frame_spin = self._spin(0, 0, self._on_frame)
         self.use_scene_cam = QtWidgets.QPushButton("Render from scene-view camera")
@@ -303,6 +309,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.controls_scroll = scroll = QtWidgets.QScrollArea()
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
+        # The controls get the height they need; the stats and sample docks
+        # below take what is left (the scroll bar only on tiny screens).
+        scroll.setMinimumHeight(min(panel.sizeHint().height() + 4, 480))
         controls.setWidget(scroll)
         stats = QtWidgets.QDockWidget("Stats", self)
         stats.setObjectName("stats")
@@ -452,6 +461,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._setup_render_scene(scene)
         self._sync_widgets()
         self._connect_state_once()
+        self._show_slice_legend()
         self.schedule_render()
         self.ensure_fields()
 
@@ -479,10 +489,19 @@ class MainWindow(QtWidgets.QMainWindow):
             getattr(ev, name).connect(lambda _v: self._on_render_inputs())
         ev.stats.connect(self._show_stats)
         ev.selected.connect(lambda _v: self.show_sample())
+        for name in ("slice_channel", "param_index"):
+            getattr(ev, name).connect(lambda _v: self._show_slice_legend())
         ev.selected.connect(lambda v: v is not None and self.docks["sample"].raise_())
         for name in ("mode", "options", "slice_channel", "slice_layout",
                      "slice_indices", "show_cells", "param_index"):
             getattr(ev, name).connect(lambda _v: self._sync_widgets())
+
+    def _show_slice_legend(self) -> None:
+        st, wb = self.state, self.workbench
+        shown = wb is not None and self.uv_view.image is not None
+        self.legends["slices"].set_legend(
+            field_channel_legend(st.slice_channel, wb.lightfield(st.param_index))
+            if shown else None)
 
     def _channel(self, name):
         wb, st = self.workbench, self.state
@@ -659,6 +678,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.last_result = result
         self.render_count += 1
         self.image_view.show(result.image)
+        self.legends["render"].set_legend(result.legend)
         self.render_plotter.add_text(result.message, position="upper_left", font_size=9,
                                      color="white", name="render-message")
         self.render_plotter.render()
@@ -782,6 +802,7 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self.uv_view.refresh()
         self.st_view.refresh()
+        self._show_slice_legend()
         self.show_sample()
         self.schedule_render()
         self.ensure_fields()

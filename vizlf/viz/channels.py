@@ -8,6 +8,8 @@ ramps per axis, cell ids in false colour with "empty" black.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from vizlf.errors import VizlfError
@@ -46,9 +48,7 @@ def scalar_to_rgb(values: np.ndarray, valid: np.ndarray | None = None,
     v = np.asarray(values, dtype=np.float64)
     ok = np.isfinite(v) if valid is None else (np.asarray(valid, bool) & np.isfinite(v))
     if lo is None or hi is None:
-        vals = v[ok]
-        lo = float(vals.min()) if vals.size else 0.0
-        hi = float(vals.max()) if vals.size else 1.0
+        lo, hi = value_range(v, ok)
     span = hi - lo if hi > lo else 1.0
     x = np.clip((np.where(ok, v, lo) - lo) / span, 0.0, 1.0)
     if invert:
@@ -56,6 +56,14 @@ def scalar_to_rgb(values: np.ndarray, valid: np.ndarray | None = None,
     g = np.round(40 + 215 * x).astype(np.uint8)
     g[~ok] = 0
     return np.repeat(g[..., None], 3, axis=-1)
+
+
+def value_range(values: np.ndarray, valid: np.ndarray) -> tuple[float, float]:
+    """``(min, max)`` of the valid finite values, ``(0, 1)`` when none: the
+    range a grey ramp spans (and its legend states)."""
+    v = np.asarray(values, dtype=np.float64)
+    vals = v[np.asarray(valid, bool) & np.isfinite(v)]
+    return (float(vals.min()), float(vals.max())) if vals.size else (0.0, 1.0)
 
 
 def colour_rgb(values: np.ndarray) -> np.ndarray:
@@ -140,3 +148,96 @@ def heat_rgb(values: np.ndarray, valid: np.ndarray, hi: float) -> np.ndarray:
     out = np.round(255 * rgb).astype(np.uint8)
     out[~np.asarray(valid, bool)] = 40
     return out
+
+
+# -- legends -------------------------------------------------------------------
+#: Grey of the darkest and brightest valid value of a ramp (see scalar_to_rgb).
+_RAMP = np.array([[40, 40, 40], [255, 255, 255]], np.uint8)
+_EMPTY = np.zeros(3, np.uint8)
+
+
+@dataclass(frozen=True)
+class Legend:
+    """The key of a false-colour or scalar image.
+
+    ``ramp`` (k, 3) uint8 colours from ``low`` to ``high`` (labels at both
+    ends), or None for a categorical key; ``swatches``: ``(label, rgb)``
+    pairs for special values (empty, holes, outside).
+    """
+
+    title: str
+    ramp: np.ndarray | None = None
+    low: str = ""
+    high: str = ""
+    swatches: tuple = ()
+
+
+def _number(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def channel_legend(name: str, values=None, valid=None) -> Legend | None:
+    """The legend of a display channel (None for colours: they are the
+    scene's own).
+
+    ``values``/``valid``: the shown values of ``depth`` (their range labels
+    the ramp, as :func:`scalar_to_rgb` spans it); the other ramps have fixed
+    ranges.
+    """
+    empty = (("empty", _EMPTY),)
+    if name in ("radiance", "kd"):
+        return None
+    if name == "cells":
+        return Legend("cells: one colour per cell id (first cell of the sample)",
+                      swatches=empty)
+    if name == "depth":
+        lo, hi = value_range(values, valid) if values is not None else (0.0, 1.0)
+        return Legend("depth from uv", _RAMP[::-1], f"{_number(lo)} (near)",
+                      f"{_number(hi)} (far)", empty)
+    if name.startswith("normal_"):
+        return Legend(f"normal {name[-1]}", _RAMP, "-1", "+1", empty)
+    if name == "coverage":
+        return Legend("coverage", _RAMP, "0", "1", empty)
+    raise VizlfError(f"channel: unknown display channel {name!r}")
+
+
+def field_channel_legend(name: str, lightfield=None) -> Legend | None:
+    """The legend of :func:`field_channel_rgb` slices of ``name`` (the
+    depth ramp spans the whole field's depths, as the slices do)."""
+    if name == "depth" and lightfield is not None and "depth" in lightfield.channels:
+        return channel_legend(name, lightfield.uv_depth(), ~lightfield.empty())
+    return channel_legend(name)
+
+
+def heat_legend(hi: float) -> Legend:
+    """The legend of :func:`heat_rgb` images (ΔE maps)."""
+    x = np.linspace(0.0, 1.0, 16)
+    return Legend("ΔE 2000", heat_rgb(x * hi, np.ones_like(x, bool), hi), "0",
+                  f"{_number(hi)}+", (("outside the object", np.full(3, 40, np.uint8)),))
+
+
+#: Candidate hole colours, saturated and unlike shading greys.
+_HOLE_CANDIDATES = np.array([[255, 0, 255], [0, 255, 255], [0, 255, 0], [255, 255, 0],
+                             [255, 0, 0], [0, 0, 255], [255, 128, 0]], np.uint8)
+
+
+def hole_color(colors, background) -> np.ndarray:
+    """A hole colour that cannot be confused with the scene: the candidate
+    farthest (in sRGB) from every object colour at any shading level from
+    dark to full, and from the background.  (3,) uint8.
+
+    Parameters
+    ----------
+    colors : object colours, linear RGB in [0, 1].
+    background : (3,) uint8 sRGB background.
+    """
+    lin = np.clip(np.asarray(colors, np.float64).reshape(-1, 3), 0.0, 1.0)
+    shades = np.concatenate([encode_srgb8(lin * k).reshape(-1, 3)
+                             for k in (0.25, 0.5, 0.75, 1.0)])
+    scene = np.vstack([shades, np.asarray(background, np.uint8).reshape(1, 3)]).astype(float)
+    d = np.linalg.norm(_HOLE_CANDIDATES[:, None, :].astype(float) - scene[None], axis=-1)
+    return _HOLE_CANDIDATES[int(np.argmax(d.min(axis=1)))].copy()
+
+
+def hole_legend(color) -> Legend:
+    return Legend("holes", swatches=(("visible cell not marked (hole)", color),))

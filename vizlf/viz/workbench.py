@@ -23,10 +23,9 @@ import numpy as np
 
 from vizlf.errors import VizlfError
 from vizlf.shading import encode_srgb8
-from vizlf.viz.channels import heat_rgb, resampled_rgb
+from vizlf.viz.channels import (channel_legend, heat_legend, heat_rgb, hole_color,
+                                hole_legend, resampled_rgb)
 from vizlf.viz.culling import CulledRenderer, side_camera_for
-
-HOLE_COLOR = np.array([230, 20, 20], np.uint8)
 
 
 class BuildCancelled(Exception):
@@ -45,6 +44,8 @@ class RenderResult:
     triangles : per object, local ids of the triangles sent; None = all.
     stats : numbers for the stats panel (see :data:`STAT_KEYS`).
     message : why the image is empty (a field not built yet), or "".
+    legend : the image's :class:`~vizlf.viz.channels.Legend` (None when it
+        shows the scene's own colours).
     """
 
     image: np.ndarray
@@ -52,6 +53,7 @@ class RenderResult:
     triangles: list | None = None
     stats: dict = field(default_factory=dict)
     message: str = ""
+    legend: object = None
 
 
 #: Stats keys in display order, with labels.
@@ -85,6 +87,8 @@ class Workbench:
         # The scene's background is linear RGB, like the light fields' (which
         # store it sRGB-encoded): every mode shows it encoded.
         self.background = encode_srgb8(np.clip(np.asarray(scene.background, float), 0, 1))
+        #: Hole pixels of the ``holes`` mode: unlike every colour of the scene.
+        self.hole_color = hole_color(self.colors, self.background)
         self.caster = RayCaster(self.meshes)
         self.cells = scene.build_cells()
         size = scene.camera_path.size
@@ -221,7 +225,7 @@ class Workbench:
             # As the thesis's future work asks: missed pixels in red over the
             # full (exact) render.
             image = brute.image.copy()
-            image[holes] = HOLE_COLOR
+            image[holes] = self.hole_color
         t0 = time.perf_counter()
         tm = trace_marks(self.caster, self.cells, cam, ratio=opt.ratio)
         ms_trace_marks = 1e3 * (time.perf_counter() - t0)
@@ -238,7 +242,8 @@ class Workbench:
             "ms_lookup": ms_lookup, "ms_list": fr.ms_list, "ms_render": fr.ms_render,
             "ms_total": ms_total, "ms_brute": ms_brute,
             "ms_trace": ms_trace_marks + tr.ms_list + tr.ms_render,
-            "time_pct": 100.0 * ms_total / max(ms_brute, 1e-9)})
+            "time_pct": 100.0 * ms_total / max(ms_brute, 1e-9)},
+            legend=hole_legend(self.hole_color) if mode == "holes" else None)
 
     def _empty(self, cam, base, message) -> RenderResult:
         image = np.broadcast_to(self.background, (cam.height, cam.width, 3)).copy()
@@ -261,7 +266,9 @@ class Workbench:
         rgb = resampled_rgb(opt.channel, values, valid)
         image = scatter(view, rgb, self.background).astype(np.uint8)
         ms = 1e3 * (time.perf_counter() - t0)
-        return RenderResult(image, None, None, {**base, "ms_lookup": ms, "ms_total": ms})
+        legend = channel_legend(opt.channel, values[:, 0], valid)
+        return RenderResult(image, None, None, {**base, "ms_lookup": ms, "ms_total": ms},
+                            legend=legend)
 
     def _render_relit(self, state, base) -> RenderResult:
         """``relit``: a relighting method of Table 4.1 with the selected new
@@ -290,15 +297,18 @@ class Workbench:
                                highlights=highlights)
         mask = ref.mask | (rr.mask if rr.mask is not None else ref.mask)
         de = delta_e_2000(rr.image, ref.image, mask & rr.inside)
+        legend = None
         if state.mode == "deltae":
-            image = heat_rgb(de.per_pixel, mask & rr.inside, hi=max(10.0, de.p95))
+            hi = max(10.0, de.p95)
+            image = heat_rgb(de.per_pixel, mask & rr.inside, hi=hi)
+            legend = heat_legend(hi)
         else:
             image = encode_srgb8(np.clip(rr.image, 0.0, 1.0))
         ms = 1e3 * rr.timings.get("total", 0.0)
         return RenderResult(image, None, None, {
             **base, "ms_total": ms, "ms_render": ms,
             "ms_reference": 1e3 * ref.timings.get("total", 0.0),
-            "deltaE_mean": de.mean, "deltaE_p95": de.p95})
+            "deltaE_mean": de.mean, "deltaE_p95": de.p95}, legend=legend)
 
     def side_camera(self, main_camera):
         """The default side camera for ``main_camera`` (culling's choice)."""
