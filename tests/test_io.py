@@ -30,17 +30,26 @@ def test_interrupted_write_keeps_old_file_and_leaves_no_temporary(tmp_path):
 
 
 def test_directory_replace_and_failure(tmp_path):
+    from vizlf.store import replace_directory
+
     target = tmp_path / "store"
-    with atomic_path(target, directory=True) as tmp:
-        (tmp / "a").write_text("1")
+
+    def writer(*names, fail=False):
+        def write(tmp):
+            for name in names:
+                (tmp / name).mkdir()
+                (tmp / name / "zarr.json").write_text("{}")
+            (tmp / "zarr.json").write_text("{}")
+            if fail:
+                raise RuntimeError("boom")
+        return write
+
+    replace_directory(target, writer("a"))
     with pytest.raises(RuntimeError):
-        with atomic_path(target, directory=True) as tmp:
-            (tmp / "b").write_text("2")
-            raise RuntimeError("boom")
-    assert sorted(p.name for p in target.iterdir()) == ["a"]
-    with atomic_path(target, directory=True) as tmp:
-        (tmp / "c").write_text("3")
-    assert sorted(p.name for p in target.iterdir()) == ["c"]
+        replace_directory(target, writer("b", fail=True))
+    assert sorted(p.name for p in target.iterdir()) == ["a", "zarr.json"]
+    replace_directory(target, writer("c"))
+    assert sorted(p.name for p in target.iterdir()) == ["c", "zarr.json"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["store"]
 
 
@@ -51,7 +60,7 @@ def test_json_refuses_nan(tmp_path):
 
 
 def test_sigterm_while_a_field_is_written_leaves_no_partial_file(tmp_path):
-    """SIGTERM acts as Ctrl-C: the CLI exits 130 without a traceback, the
+    """SIGTERM acts as Ctrl-C: the CLI exits 143 without a traceback, the
     store's temporary directory is removed and nothing appears under the
     final name."""
     import subprocess
@@ -71,7 +80,7 @@ raise SystemExit(main(["build", "default", "--out", {str(out)!r}]))
 """
     proc = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True,
                           timeout=300)
-    assert proc.returncode == 130, proc.stderr
+    assert proc.returncode == 143, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "interrupted" in proc.stderr
     assert not out.exists()
@@ -83,11 +92,11 @@ def test_unwritable_target_is_a_one_line_user_error(tmp_path):
 
     blocker = tmp_path / "file"
     blocker.write_text("")
-    with pytest.raises(OutputError, match=r"^cannot write .*file/out.json: File exists$"):
+    with pytest.raises(OutputError, match=r"^cannot write .*file/out.json: Not a directory$"):
         atomic_write_json(blocker / "out.json", {})
+    from vizlf.store import replace_directory
     with pytest.raises(OutputError, match="cannot write /proc/x.zarr"):
-        with atomic_path("/proc/x.zarr", directory=True):
-            pass
+        replace_directory("/proc/x.zarr", lambda tmp: None)
 
 
 def test_cli_reports_file_system_errors_in_one_line(capsys, tmp_path):

@@ -236,7 +236,7 @@ def test_process_generated_mesh():
 
 def test_cache_hit_skips_the_child_and_survives_corruption(tmp_path, monkeypatch):
     first = M.load_mesh("sample:cow", decimate=1000)
-    entries = list((tmp_path / "cache" / "meshes").glob("*.npz"))
+    entries = list((tmp_path / "cache" / "mesh").glob("*.npz"))
     assert len(entries) == 1
 
     def no_child(*a, **k):
@@ -252,7 +252,7 @@ def test_cache_hit_skips_the_child_and_survives_corruption(tmp_path, monkeypatch
     with np.load(entries[0], allow_pickle=False) as data:
         assert np.array_equal(data["faces"], first.faces)
     M.load_mesh("sample:cow", decimate=1200)
-    assert len(list((tmp_path / "cache" / "meshes").glob("*.npz"))) == 2
+    assert len(list((tmp_path / "cache" / "mesh").glob("*.npz"))) == 2
 
 
 def test_cache_key_follows_the_file_bytes(tmp_path):

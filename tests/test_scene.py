@@ -459,8 +459,8 @@ def test_missing_files(tmp_path):
     with pytest.raises(SceneError, match=r"nope\.toml: scene file not found"):
         load_scene(tmp_path / "nope.toml")
     text = MINIMAL.replace('generator = "box"\nparams = { size = 1.0 }', 'mesh = "gone.ply"')
-    with pytest.raises(SceneError, match=r"^s\.toml: objects\[0\]\.mesh: file not found: "
-                                         r"gone\.ply$"):
+    with pytest.raises(SceneError, match=r"^s\.toml: objects\[0\]\.mesh: gone\.ply: "
+                                         r"file not found$"):
         load_text(tmp_path, text)
     (tmp_path / "bad.ply").write_text("ply\nnonsense\n")
     text = MINIMAL.replace('generator = "box"\nparams = { size = 1.0 }', 'mesh = "bad.ply"')

@@ -7,6 +7,7 @@ subclass :class:`ValueError`.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 
@@ -35,6 +36,34 @@ class MemoryLimitError(VizlfError):
 
 class OutputError(VizlfError):
     """An output file cannot be written (no such folder, no permission...)."""
+
+
+@contextlib.contextmanager
+def parsing(name: str, error: type[VizlfError] = VizlfError):
+    """Turn what a reader raises on hostile input into one ``error`` naming
+    ``name`` (a file, ``--set KEY``): RecursionError (values nested hundreds
+    deep), OverflowError (integers beyond a float) and any other ValueError.
+    Errors of vizlf itself pass unchanged."""
+    try:
+        yield
+    except VizlfError:
+        raise
+    except RecursionError:
+        raise error(f"{name}: values nested too deeply to read") from None
+    except OverflowError as exc:
+        raise error(f"{name}: a number is out of range ({exc})") from None
+    except ValueError as exc:
+        raise error(f"{name}: {one_line(exc)}") from None
+
+
+#: Longest message an error line shows (a value of megabytes is cut).
+MAX_MESSAGE = 400
+
+
+def one_line(exc: BaseException | str) -> str:
+    """A message on one line, at most :data:`MAX_MESSAGE` characters."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= MAX_MESSAGE else text[:MAX_MESSAGE - 1] + "\u2026"
 
 
 class FieldFileError(VizlfError):

@@ -24,9 +24,10 @@ from types import MappingProxyType
 
 import numpy as np
 
+from vizlf._io import not_a_file, note_input
 from vizlf.geometry import mesh as meshlib
 from vizlf._validation import (GeometryError, MeshError, SceneError, _show, check_int_tuple,
-                               check_positive, check_vector)
+                               check_positive, check_vector, parsing)
 from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
@@ -475,7 +476,7 @@ def _load_source(r, source, key, decimate, subdivide, memo) -> meshlib.Mesh:
     else:
         target = (r.base_dir / source)
         if not target.is_file():
-            raise r.error(key, f"file not found: {source}")
+            raise r.error(key, f"{source}: {not_a_file(target)}")
     memo_key = ("file", str(target), decimate, subdivide)
     if memo_key not in memo:
         try:
@@ -748,14 +749,24 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     """
     path = Path(path)
     file = path.name
+    note_input(path, "scene file")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise SceneError(f"{file}: values nested too deeply to read") from None
     except FileNotFoundError:
         raise SceneError(f"{path}: scene file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SceneError(f"{path}: cannot read scene file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{file}: invalid TOML: {exc}") from None
+    # Values nested hundreds deep (in the file or in --set), or integers
+    # beyond a float, fail inside the readers: one error naming the file.
+    with parsing(file, SceneError):
+        return _build_scene(path, file, raw, overrides)
+
+
+def _build_scene(path: Path, file: str, raw: dict, overrides) -> Scene:
     data = apply_overrides(raw, overrides, file)
     r = _Reader(file, path.parent)
     r.table(data, "", _TOP_KEYS)

@@ -19,27 +19,41 @@ Three layers of protection, so that bad data is never returned silently:
   hold its geometry, and the array list with those checksums) carries a
   SHA-256 of its canonical JSON: a flipped bit that leaves the JSON valid
   would otherwise be used silently.
+
+Replacement is crash-safe and readable at every instant: a field is written
+into a temporary directory beside its path (named with the writer's host
+and PID), then swapped in under an exclusive ``flock`` of the parent
+directory, which readers hold shared while they read.  A writer killed
+between the two renames of the swap leaves the old field hidden under a
+tagged name; the next reader or writer restores it (the writer is dead, so
+nothing else will), and removes the temporaries of dead writers.  Only a
+directory that looks like a vizlf field is ever replaced.
+
+The cache (:func:`cache_root`, :func:`cache_entry`) names entries by a hash
+of their inputs, with a sanitized slug for humans: a scene's name never
+becomes a path.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import re
-import signal
-import threading
+import tempfile
 import time
+import unicodedata
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from vizlf import __version__
-from vizlf._io import atomic_path
-from vizlf._validation import FieldFileError, VizlfError
+from vizlf import __version__, _io
+from vizlf._signals import deferred
+from vizlf._validation import FieldFileError, OutputError, VizlfError
 
 FORMAT = "vizlf-field"
 FORMAT_VERSION = 1
@@ -59,6 +73,7 @@ SHUFFLES = ("noshuffle", "shuffle", "bitshuffle")
 ATTRS_DIGEST = "attributes_sha256"
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_ARRAY_FILE = re.compile(r"^(zarr\.json|c(\.[0-9]+)+)$")
 _ALLOWED_KINDS = "biuf"  # bool, signed, unsigned, float: no object dtypes, no pickle
 
 
@@ -212,12 +227,19 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
     import zarr
     from zarr.storage import LocalStore
 
-    with atomic_path(path, directory=True) as tmp, _sigint_between_arrays() as checkpoint:
+    def write(tmp: Path) -> None:
         group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3)
-        for name, a in data.items():
-            _write_array(group, name, a, chunk_shapes[name], meta[name]["shuffle"])
-            checkpoint()
-        group.attrs.update(attrs)
+        # zarr writes chunks on its own event-loop thread: a KeyboardInterrupt
+        # raised while the main thread waits would not stop them, and they
+        # could recreate files after the temporary was removed.  So signals
+        # are acted on between arrays.
+        with deferred() as checkpoint:
+            for name, a in data.items():
+                _write_array(group, name, a, chunk_shapes[name], meta[name]["shuffle"])
+                checkpoint()
+            group.attrs.update(attrs)
+
+    replace_directory(path, write)
     return _report(path, kind, "write", time.perf_counter() - t0, meta)
 
 
@@ -253,8 +275,16 @@ def load_field(path, *, kind: str, scene_hash: str | None = None
         attribute is one of ``"missing"``, ``"foreign"``, ``"version"``,
         ``"kind"``, ``"stale"``, ``"corrupt"``.
     """
-    t0 = time.perf_counter()
     path = Path(path)
+    if not path.exists() and path.parent.is_dir():
+        with directory_lock(path.parent, shared=False):
+            _recover(path)
+    with directory_lock(path.parent, shared=True):
+        return _load_field(path, kind, scene_hash)
+
+
+def _load_field(path: Path, kind: str, scene_hash: str | None):
+    t0 = time.perf_counter()
     if not path.is_dir():
         what = "is not a directory" if path.exists() else "does not exist"
         raise _fail("missing", f"{path}: field file {what}")
@@ -368,6 +398,181 @@ def load_or_build(path, *, kind: str, scene_hash: str,
     # and JSON-normalized params (tuples become lists).
     return (_check_arrays(Path(path), arrays), json.loads(json.dumps(params)),
             report, True)
+
+
+# --------------------------------------------------------------------------
+# Crash-safe replacement
+
+@contextlib.contextmanager
+def directory_lock(directory: Path, *, shared: bool):
+    """``flock`` of ``directory`` itself (no lock file to leave behind):
+    shared for readers of its fields, exclusive for a swap.  Nothing is
+    locked when the directory does not exist (there is nothing to read) or
+    cannot be opened."""
+    try:
+        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH if shared else fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def is_field_directory(path: Path) -> bool:
+    """Whether ``path`` looks like a directory :func:`save_field` wrote: a root
+    ``zarr.json`` and otherwise only array directories holding nothing but
+    their ``zarr.json`` and chunk files ``c.*``.  Proof enough to replace it
+    (its content may be damaged; someone's other data is not)."""
+    def array_dir(entry) -> bool:
+        try:
+            return entry.is_dir(follow_symlinks=False) and all(
+                e.is_file(follow_symlinks=False) and _ARRAY_FILE.match(e.name)
+                for e in os.scandir(entry.path))
+        except OSError:
+            return False
+
+    try:
+        entries = list(os.scandir(path))
+    except OSError:
+        return False
+    return any(e.name == "zarr.json" and e.is_file(follow_symlinks=False) for e in entries) \
+        and all(e.name == "zarr.json" or array_dir(e) for e in entries)
+
+
+def _refuse_foreign(path: Path) -> None:
+    if not os.path.lexists(path):
+        return
+    if path.is_symlink():
+        raise OutputError(f"{path}: is a symlink; give the field directory itself "
+                          f"(vizlf never replaces a link)")
+    if not path.is_dir():
+        raise OutputError(f"{path}: is a file, not a vizlf field; refusing to replace it")
+    if not is_field_directory(path):
+        raise OutputError(f"{path}: is a directory that is not a vizlf field; "
+                          f"refusing to replace it (give a new name or remove it yourself)")
+
+
+def _hidden_old(path: Path, tag: str) -> Path:
+    return path.with_name(f"{_io.temporary_prefix(path)}{tag}.old")
+
+
+def _recover(path: Path) -> None:
+    """Under the exclusive lock: restore a field hidden by a writer killed
+    mid-swap (when nothing is under its name) and remove the temporaries of
+    dead writers."""
+    prefix = _io.temporary_prefix(path)
+    try:
+        entries = os.listdir(path.parent)
+    except OSError:
+        return
+    for entry in sorted(entries):
+        tag = _io.owner_of(entry, prefix)
+        if tag is None or not _io.is_stale(tag):
+            continue
+        if entry.endswith(".old") and not os.path.lexists(path):
+            os.rename(path.parent / entry, path)
+        else:
+            _io.remove_tree(path.parent / entry)
+
+
+def replace_directory(path, write: Callable[[Path], None]) -> None:
+    """Fill a fresh temporary directory with ``write(tmp)``, then swap it in
+    as ``path`` (module docs).  ``path`` may be absent or a vizlf field; an
+    OutputError refuses anything else before ``write`` runs.  On any
+    exception, or a signal, the temporary is removed and ``path`` keeps what
+    it held."""
+    path = Path(path)
+    _refuse_foreign(path)
+    tag = _io.owner_tag()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with directory_lock(path.parent, shared=False):
+            _recover(path)
+        tmp = Path(tempfile.mkdtemp(prefix=f"{_io.temporary_prefix(path)}{tag}.",
+                                    suffix=".tmp", dir=path.parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    _io.LIVE_TEMPORARIES.add(str(tmp))
+    try:
+        os.chmod(tmp, 0o777 & ~_io._umask())
+        write(tmp)
+        with deferred(), directory_lock(path.parent, shared=False):
+            _recover(path)
+            _refuse_foreign(path)  # something may have appeared meanwhile
+            if os.path.lexists(path):
+                old = _hidden_old(path, tag)
+                os.rename(path, old)
+                os.rename(tmp, path)
+                _io.remove_tree(old)
+            else:
+                os.rename(tmp, path)
+    except OSError as exc:
+        if exc.filename is not None and not str(exc.filename).startswith(str(path.parent)):
+            raise
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    finally:
+        _io.remove_tree(tmp)
+        _io.LIVE_TEMPORARIES.discard(str(tmp))
+
+
+# --------------------------------------------------------------------------
+# The cache
+
+#: Cache entry kinds -> the suffix of their entries.
+CACHE_KINDS = {"visibility": ".zarr", "lightfield": ".zarr", "mesh": ".npz"}
+_SLUG_CHARS = re.compile(r"[^A-Za-z0-9_-]+")
+SLUG_MAX = 40
+_ENTRY = re.compile(r"^(?:[A-Za-z0-9_-]{1,%d}-)?[0-9a-f]{24}$" % SLUG_MAX)
+
+
+def cache_root() -> Path:
+    """``$VIZLF_CACHE``, else the user's cache folder (platformdirs:
+    ``~/.cache/vizlf`` on Linux)."""
+    env = os.environ.get("VIZLF_CACHE")
+    if env:
+        return Path(env)
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("vizlf", appauthor=False))
+
+
+def slug(text) -> str:
+    """A short, safe, human-readable name part: ASCII letters, digits, ``_``
+    and ``-`` only (no dots, separators, control characters), at most
+    :data:`SLUG_MAX` characters; may be empty."""
+    ascii_text = unicodedata.normalize("NFKD", str(text)).encode("ascii", "ignore").decode()
+    return _SLUG_CHARS.sub("-", ascii_text).strip("-_")[:SLUG_MAX].strip("-_")
+
+
+def cache_entry(kind: str, key: str, slug_text: str = "") -> Path:
+    """The cache path of an entry: ``<cache_root>/<kind>/<slug>-<hash><suffix>``.
+
+    ``key`` is any string naming the entry's inputs (e.g. the scene hash
+    plus the field parameters): entries differ exactly when keys do.
+    ``slug_text`` (e.g. the scene name) only helps humans; it is sanitized by
+    :func:`slug`, so the entry never leaves the cache folder.
+    """
+    if kind not in CACHE_KINDS:
+        raise VizlfError(f"kind: expected one of {', '.join(CACHE_KINDS)}, got {kind!r}")
+    if not isinstance(key, str) or not key:
+        raise VizlfError(f"key: expected a non-empty string, got {key!r}")
+    digest = hashlib.sha256(key.encode("utf-8", "surrogatepass")).hexdigest()[:24]
+    s = slug(slug_text)
+    name = f"{s}-{digest}" if s else digest
+    return cache_root() / kind / f"{name}{CACHE_KINDS[kind]}"
+
+
+def is_cache_entry(path: Path) -> bool:
+    """Whether ``path`` (inside a kind folder) has the name :func:`cache_entry`
+    gives: what ``vizlf cache prune`` may remove."""
+    path = Path(path)
+    kind = path.parent.name
+    suffix = CACHE_KINDS.get(kind)
+    return suffix is not None and path.name.endswith(suffix) and \
+        bool(_ENTRY.match(path.name[:-len(suffix)]))
 
 
 def choose_shuffle(a: np.ndarray, chunks: tuple[int, ...]) -> str:
@@ -510,45 +715,6 @@ def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict
 def _tree_size(root: Path) -> int:
     return sum(os.path.getsize(os.path.join(d, f))
                for d, _, files in os.walk(root) for f in files)
-
-
-@contextlib.contextmanager
-def _sigint_between_arrays():
-    """Hold SIGINT while zarr writes an array; act on it between arrays.
-
-    zarr writes chunks on its own event-loop thread.  A KeyboardInterrupt
-    raised while the main thread waits for it would not stop those writes,
-    so they could recreate files in the temporary directory after it was
-    removed.  Holding the signal until the array is written (then acting as
-    the previous handler would) lets the cleanup run last.  Only the main
-    thread can set handlers; elsewhere this does nothing.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield lambda: None
-        return
-    previous = signal.getsignal(signal.SIGINT)
-    if previous is signal.SIG_IGN or previous is None:
-        yield lambda: None
-        return
-    pending: list[int] = []
-
-    def hold(signum, frame):
-        pending.append(signum)
-
-    def checkpoint():
-        if pending:
-            pending.clear()
-            if callable(previous):
-                previous(signal.SIGINT, None)  # default_int_handler raises here
-            else:  # SIG_DFL
-                raise KeyboardInterrupt
-
-    signal.signal(signal.SIGINT, hold)
-    try:
-        yield checkpoint
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    checkpoint()
 
 
 def _fail(reason: str, message: str) -> FieldFileError:

@@ -188,7 +188,7 @@ def test_damaged_mesh_cache_entry_is_rebuilt_not_used(tmp_path, monkeypatch, dam
     path = tmp_path / "tet.obj"
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
     good = M.load_mesh(path)
-    (entry,) = (cache / "meshes").glob("*.npz")
+    (entry,) = (cache / "mesh").glob("*.npz")
     if damage == "truncated":
         entry.write_bytes(entry.read_bytes()[:50])
     elif damage == "garbage":

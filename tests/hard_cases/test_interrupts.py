@@ -1,13 +1,13 @@
 """Interrupting a build (SIGINT, SIGTERM) never leaves a half-written file
 under the final name, and the next run resumes (reuses a valid file) or
-rebuilds.
+rebuilds.  SIGINT exits 130 and SIGTERM 143 (128 + the signal number).
 
 The real CLI (``python -m vizlf build``) runs in a child process.  The
 signal arrives either at a chosen point (the child sends it to itself from
 a patched function: inside the ray casting of the build, or after the
 first array of the field file was written into the temporary directory),
-or from outside after a delay.  The CLI treats SIGTERM as Ctrl-C: both
-exit 130 with "vizlf: interrupted" after removing the temporary files.  The same holds for ``vizlf sweep``: after
+or from outside after a delay.  Both print "vizlf: interrupted" after
+removing the temporary files.  The same holds for ``vizlf sweep``: after
 an interruption every file under the sweep directory is complete, and the
 next run measures only the missing points (finished ones are untouched).
 """
@@ -79,6 +79,9 @@ def valid_or_absent(path) -> str:
     return "valid"
 
 
+EXIT = {"SIGINT": 130, "SIGTERM": 143}
+
+
 def build_args(scene, out, *extra):
     return ["build", scene, "--out", out, *extra]
 
@@ -89,8 +92,7 @@ def test_interrupted_first_build_leaves_nothing_under_the_final_name(
         small_scene_path, tmp_path, sig, where):
     out = tmp_path / "f.zarr"
     proc = child(build_args(small_scene_path, out), sig=sig, where=where)
-    # The CLI treats SIGTERM as Ctrl-C: both exit 130 after cleaning up.
-    assert proc.returncode == 130 and "vizlf: interrupted" in proc.stderr
+    assert proc.returncode == EXIT[sig] and "vizlf: interrupted" in proc.stderr
     assert "Traceback" not in proc.stderr
     # Nothing under the final name, and the temporary directory is gone.
     assert list(tmp_path.iterdir()) == []
@@ -106,7 +108,7 @@ def test_interrupted_rebuild_keeps_the_previous_valid_file(small_scene_path, tmp
     assert run_cli(build_args(small_scene_path, out)).returncode == 0
     before = store.load_field(out, kind=V.KIND)[0]
     proc = child(build_args(small_scene_path, out, "--rebuild"), sig=sig, where="write")
-    assert proc.returncode == 130
+    assert proc.returncode == EXIT[sig]
     assert [p.name for p in tmp_path.iterdir()] == ["f.zarr"]  # no temporary left
     after = store.load_field(out, kind=V.KIND)[0]
     assert after.keys() == before.keys()
@@ -164,7 +166,7 @@ def test_interrupted_sweep_keeps_finished_points_and_resumes(small_scene_path, t
     out = tmp_path / "sweep"
     args = ["sweep", small_scene_path, "--out", out, *SWEEP]
     proc = child(args, sig=sig, where="sweep-point")
-    assert proc.returncode == 130, proc.stderr
+    assert proc.returncode == EXIT[sig], proc.stderr
     assert "Traceback" not in proc.stderr
     before = sweep_files(out)
     points = [k for k in before if k.parts[0] == "points"]
@@ -202,7 +204,7 @@ def test_interrupted_light_field_build_leaves_nothing_under_the_final_name(
     args = ["render", small_scene_path, "--mode", "relight", "--size", "8x8",
             "--lf-field", lf, "--out", tmp_path / "o.png"]
     proc = child(args, sig=sig, where="write")
-    assert proc.returncode == 130, proc.stderr
+    assert proc.returncode == EXIT[sig], proc.stderr
     assert not lf.exists() and not (tmp_path / "o.png").exists()
     assert list(tmp_path.iterdir()) == []
     again = run_cli(args)

@@ -8,7 +8,10 @@ every ``bench_<name>.py`` adds ``vizlf bench <name>`` (see
 modules import pyvista/Qt only inside their handlers.
 
 Errors: a :class:`~vizlf._validation.VizlfError` prints one line
-``vizlf: error: <message>`` on stderr and exits 2; Ctrl-C exits 130.
+``vizlf: error: <message>`` on stderr and exits 2, so do file-system errors
+and the RecursionError/OverflowError of hostile input that no reader
+caught.  SIGINT exits 130 and SIGTERM 143, within a second
+(:mod:`vizlf._signals`).
 """
 
 from __future__ import annotations
@@ -16,12 +19,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
-import signal
 import sys
-import threading
 
-from vizlf import __version__
-from vizlf._validation import VizlfError
+from vizlf import __version__, _io, _signals
+from vizlf._validation import VizlfError, one_line
 
 
 def discover(prefix: str) -> list:
@@ -44,14 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split()) or type(exc).__name__
-
-
 def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    previous = _terminate_as_interrupt()
+    previous = _signals.install()
     try:
         parser = build_parser()
         try:
@@ -62,35 +59,24 @@ def main(argv=None) -> int:
             return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
         return int(args.func(args) or 0)
     except VizlfError as exc:
-        print(f"vizlf: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
+        return _error(one_line(exc))
     except OSError as exc:
         # The file system refused something the user named (a camera file, an
         # output folder): a user error, not a crash.
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"vizlf: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+        return _error(f"{where}{exc.strerror or exc}")
+    except RecursionError:
+        return _error("input nested too deeply to read")
+    except OverflowError as exc:
+        return _error(f"a number in the input is out of range ({one_line(exc)})")
+    except KeyboardInterrupt as exc:
         print("vizlf: interrupted", file=sys.stderr)
-        return 130
+        return _signals.exit_code(exc)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        _signals.uninstall(previous)
+        _io.forget_inputs()
 
 
-def _terminate_as_interrupt():
-    """Make SIGTERM act as Ctrl-C, so that atomic writes in progress remove
-    their temporary files instead of leaving them behind.  It is re-sent as
-    SIGINT so that code deferring SIGINT around a critical write (the field
-    store) defers it too.
-
-    Returns the previous handler (None when not on the main thread, where
-    signal handlers cannot be set, e.g. inside the Qt app's workers).
-    """
-    if threading.current_thread() is not threading.main_thread():
-        return None
-
-    def handler(signum, frame):
-        signal.raise_signal(signal.SIGINT)
-
-    return signal.signal(signal.SIGTERM, handler)
+def _error(message: str) -> int:
+    print(f"vizlf: error: {message}", file=sys.stderr)
+    return 2

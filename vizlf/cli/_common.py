@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 import vizlf
+from vizlf._io import not_a_file
 from vizlf._validation import MemoryLimitError, SceneError, VizlfError, check_positive
 
 SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
@@ -27,7 +28,9 @@ def resolve_scene(name_or_path: str) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or len(p.parts) > 1 or p.is_file():
         if not p.is_file():
-            raise SceneError(f"{name_or_path}: scene file not found")
+            what = not_a_file(p)
+            raise SceneError(f"{name_or_path}: scene {what}" if what == "file not found"
+                             else f"{name_or_path}: {what}")
         return p
     bundled = SCENES_DIR / f"{name_or_path}.toml"
     if not bundled.is_file():
@@ -69,6 +72,8 @@ def parse_overrides(items) -> dict:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()
+        except RecursionError:
+            raise SceneError(f"--set {key}: value nested too deeply to read") from None
         out[key] = value
     return out
 

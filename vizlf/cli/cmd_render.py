@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf._io import check_output, image_format, note_input
+from vizlf._validation import VizlfError, parsing
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
                                positive_int, progress, size_arg)
 
@@ -186,13 +187,17 @@ def _camera_of(args, scene):
         path = Path(args.camera)
         if not path.is_file():
             raise VizlfError(f"--camera {path}: camera file not found")
+        note_input(path, "camera file")
         try:
             data = json.loads(path.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise VizlfError(f"--camera {path}: not a JSON camera file ({exc})") from None
+        except RecursionError:
+            raise VizlfError(f"--camera {path}: values nested too deeply to read") from None
         if not isinstance(data, dict):
             raise VizlfError(f"--camera {path}: expected a JSON object")
-        return Camera.from_dict(data, size=args.size, name=str(path))
+        with parsing(f"--camera {path}"):
+            return Camera.from_dict(data, size=args.size, name=str(path))
     cams = scene.cameras()
     k = 0 if args.frame is None else args.frame
     if not 0 <= k < len(cams):
@@ -201,12 +206,9 @@ def _camera_of(args, scene):
 
 
 def save_png(path, image: np.ndarray) -> None:
-    """Write an (h, w, 3) uint8 image atomically."""
-    from PIL import Image
-
-    from vizlf._io import atomic_path
-    with atomic_path(path) as tmp:
-        Image.fromarray(np.ascontiguousarray(image)).save(tmp, format="PNG")
+    """Write an (h, w, 3) uint8 image (PNG, or JPEG for ``.jpg``) atomically."""
+    from vizlf._io import write_image
+    write_image(path, image)
 
 
 def hole_map(full_image: np.ndarray, holes: np.ndarray) -> np.ndarray:
@@ -221,6 +223,14 @@ def run(args) -> int:
 
     scene = load_scene_args(args)
     camera = camera_of(args, scene)
+    # Refused before the work: a name vizlf may not write, or an image type
+    # it would mislabel.
+    for name in (args.out, args.side_out, args.holes_out):
+        if name is not None:
+            image_format(name)
+            check_output(name)
+    if args.json:
+        check_output(args.json)
     job = RenderJob(args, scene, camera)
     try:
         result = MODES[args.mode](job)

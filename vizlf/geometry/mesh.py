@@ -5,10 +5,13 @@ Native mesh readers can crash on malformed files (pymeshlab's OFF reader
 accepts out-of-range indices and then corrupts its heap), so every pymeshlab
 call runs in a child process (``python -m vizlf.geometry.mesh _load ...``); arrays come
 back through a temporary ``.npz`` read with ``allow_pickle=False``, and a
-crash of the child becomes a :class:`MeshError`.  Results are cached under
-``$VIZLF_CACHE`` (default ``~/.cache/vizlf``), keyed by the source bytes, the
-processing parameters and :data:`CACHE_VERSION`, so the child's start-up cost
-(about half a second) is paid once per distinct mesh.
+crash of the child becomes a :class:`MeshError`.  The child dies with its
+parent (:func:`vizlf._signals.die_with_parent`), and its temporary folder
+carries the parent's host and PID so that the next run removes one left by a
+killed parent.  Results are cached (:func:`vizlf.store.cache_entry`, kind
+``mesh``), keyed by the source bytes, the processing parameters and
+:data:`CACHE_VERSION`, so the child's start-up cost (about half a second) is
+paid once per distinct mesh.
 
 All geometry is float64, faces are int32, counter-clockwise seen from outside.
 """
@@ -32,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vizlf import _io
 from vizlf._io import atomic_path
 from vizlf._validation import MeshError, check_int_tuple, check_positive, check_vector
 
@@ -163,10 +167,6 @@ def sample_path(name: str) -> Path:
     return path
 
 
-def cache_dir() -> Path:
-    return Path(os.environ.get("VIZLF_CACHE") or Path.home() / ".cache" / "vizlf")
-
-
 def _ops(decimate, subdivide, label) -> list:
     ops = []
     if decimate is not None:
@@ -194,15 +194,24 @@ def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray]:
         return data["vertices"], data["faces"]
 
 
+def _temporary_dir(prefix: str):
+    """A temporary folder named ``<prefix><host@pid>.*`` in the system's
+    temporary folder, after removing those of dead vizlf processes."""
+    _io.clean_stale(Path(tempfile.gettempdir()), prefix)
+    return tempfile.TemporaryDirectory(prefix=f"{prefix}{_io.owner_tag()}.")
+
+
 def _cached_run(key: str, source: str, arrays: bool, ops: list, label: str, use_cache: bool):
-    entry = cache_dir() / "meshes" / f"{key}.npz"
+    from vizlf.store import cache_entry
+
+    entry = cache_entry("mesh", key, Path(label).stem)
     if use_cache and entry.is_file():
         try:
             v, f = _read_npz(entry)
             return _checked_arrays(v, f, label)
         except Exception:  # noqa: BLE001 - any damage means: rebuild the entry
             pass
-    with tempfile.TemporaryDirectory(prefix="vizlf-mesh-") as tmp:
+    with _temporary_dir("vizlf-mesh-") as tmp:
         out = Path(tmp) / "out.npz"
         _run_child(source, out, ops, arrays, label)
         try:
@@ -220,7 +229,8 @@ def _cached_run(key: str, source: str, arrays: bool, ops: list, label: str, use_
 
 
 def _run_child(source: str, out: Path, ops: list, arrays: bool, label: str) -> None:
-    cmd = [sys.executable, "-m", "vizlf.geometry.mesh", "_load", source, str(out), json.dumps(ops)]
+    cmd = [sys.executable, "-m", "vizlf.geometry.mesh", "_load", source, str(out), json.dumps(ops),
+           str(os.getpid())]
     if arrays:
         cmd.append("--arrays")
     env = dict(os.environ)
@@ -238,6 +248,9 @@ def _run_child(source: str, out: Path, ops: list, arrays: bool, label: str) -> N
             sig = signal.Signals(-proc.returncode).name
         except ValueError:
             sig = f"signal {-proc.returncode}"
+        if arrays:  # no file involved: the processing itself crashed
+            steps = ", ".join(f"{op} {n}" for op, n in ops)
+            raise MeshError(f"{label}: mesh processing ({steps}) crashed ({sig})")
         raise MeshError(f"{label}: mesh reader crashed ({sig}); the file is probably malformed")
     lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
     reason = lines[-1] if lines else f"mesh reader failed with exit code {proc.returncode}"
@@ -282,10 +295,9 @@ def load_mesh(path, *, decimate: int | None = None, subdivide: int = 0,
     else:
         file = Path(path)
         default_name = file.stem
-        if not file.exists():
-            raise MeshError(f"{label}: file not found")
         if not file.is_file():
-            raise MeshError(f"{label}: not a regular file")
+            raise MeshError(f"{label}: {_io.not_a_file(file)}")
+        _io.note_input(file, "mesh file")
     ops = _ops(decimate, subdivide, label)
     try:
         digest = _file_digest(file)
@@ -335,7 +347,7 @@ def process(mesh: Mesh, *, decimate: int | None = None, subdivide: int = 0,
     if not ops:
         return mesh
     digest = hashlib.sha256(mesh.vertices.tobytes() + b"|" + mesh.faces.tobytes()).hexdigest()
-    with tempfile.TemporaryDirectory(prefix="vizlf-mesh-in-") as tmp:
+    with _temporary_dir("vizlf-mesh-in-") as tmp:
         src = Path(tmp) / "in.npz"
         np.savez(src, vertices=mesh.vertices, faces=mesh.faces)
         v, f = _cached_run(_cache_key("arrays:" + digest, ops), str(src), True, ops,
@@ -569,7 +581,11 @@ def _child_main(argv: list[str]) -> None:
     # os._exit everywhere: the native library's destructors may crash after a
     # bad file, and that must not turn a clean answer into a failure.
     try:
-        source, out, ops_json, *flags = argv
+        source, out, ops_json, parent, *flags = argv
+        # Never outlive the parent: a killed vizlf would otherwise leave this
+        # child running (gigabytes) and its output behind.
+        from vizlf._signals import die_with_parent
+        die_with_parent(int(parent))
         v, f = _child_pipeline(source, json.loads(ops_json), "--arrays" in flags)
         with open(out, "wb") as fh:
             np.savez(fh, vertices=v, faces=f)
@@ -811,5 +827,5 @@ GENERATORS = {"sphere": sphere, "torus-knot": torus_knot, "box": box, "city": ci
 if __name__ == "__main__":
     if len(sys.argv) >= 2 and sys.argv[1] == "_load":
         _child_main(sys.argv[2:])
-    sys.stderr.write("usage: python -m vizlf.geometry.mesh _load SOURCE OUT.npz OPS_JSON [--arrays]\n")
+    sys.stderr.write("usage: python -m vizlf.geometry.mesh _load SOURCE OUT.npz OPS_JSON PARENT_PID [--arrays]\n")
     raise SystemExit(2)

@@ -779,6 +779,15 @@ def _stored_twoplane(path, arrays: dict, params: dict) -> TwoPlane:
     return tp
 
 
+def lightfield_key(plan: LightFieldPlan, scene_hash: str) -> str:
+    """The inputs of a light field: the scene and the plan's parameters."""
+    import hashlib
+    import json
+
+    return hashlib.sha256((scene_hash + json.dumps(plan.params(), sort_keys=True)
+                           ).encode()).hexdigest()[:32]
+
+
 def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str, *,
                              rebuild: bool = False, progress=None,
                              memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20):
@@ -787,13 +796,11 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     The plan's parameters are part of the hash, so another prefilter or
     another method set rebuilds.  Returns ``(LightField, StoreReport, built)``.
     """
-    import hashlib
     import json
 
     from vizlf.store import load_or_build
 
-    key = hashlib.sha256((scene_hash + json.dumps(plan.params(), sort_keys=True)
-                          ).encode()).hexdigest()[:32]
+    key = lightfield_key(plan, scene_hash)
 
     seconds = {"build": 0.0}
 
@@ -1310,10 +1317,12 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
 
 
 def default_lightfield_path(scene, plan: LightFieldPlan):
-    """``<vizlf cache>/fields/<scene>-lightfield-<methods>.zarr``."""
-    from vizlf.geometry.mesh import cache_dir
-    tag = "-".join(m.replace(".", "") for m in plan.methods)
-    return cache_dir() / "fields" / f"{scene.name}-lightfield-{plan.twoplane.name}-{tag}.zarr"
+    """The cache entry of the plan's light field (:func:`vizlf.store.cache_entry`,
+    kind ``lightfield``), keyed by the scene hash and the plan."""
+    from vizlf.store import cache_entry
+
+    return cache_entry("lightfield", lightfield_key(plan, scene.hash),
+                       f"{scene.name}-{plan.twoplane.name}")
 
 
 def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,

@@ -33,7 +33,6 @@ import numpy as np
 
 from vizlf import store
 from vizlf._validation import FieldFileError, MemoryLimitError, VizlfError
-from vizlf.geometry.mesh import cache_dir
 from vizlf.geometry.twoplane import PARALLEL_EPS, TwoPlane, intersect_plane
 
 FILTERS = ("none", "uv", "st", "uvst")
@@ -622,9 +621,14 @@ def scene_settings(scene) -> dict:
     return {**DEFAULTS, **dict(scene.fields.get("visibility", {}))}
 
 
-def default_field_path(scene) -> Path:
-    """``<vizlf cache>/fields/<scene name>-visibility.zarr``."""
-    return cache_dir() / "fields" / f"{scene.name}-visibility.zarr"
+def default_field_path(scene, nmax: int | None = None) -> Path:
+    """The cache entry of the scene's field (:func:`vizlf.store.cache_entry`,
+    kind ``visibility``), keyed by the scene hash and the build settings
+    (``nmax``: the scene's unless given)."""
+    cfg = scene_settings(scene)
+    nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
+    sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
+    return store.cache_entry(KIND, field_hash(scene.hash, nmax, sub_uv, sub_st), scene.name)
 
 
 def field_hash(scene_hash: str, nmax: int, sub_uv: int, sub_st: int) -> str:
@@ -672,7 +676,7 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
     sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
     params = list(scene.parameterizations)
-    path = Path(path) if path is not None else default_field_path(scene)
+    path = Path(path) if path is not None else default_field_path(scene, nmax)
     est = estimate_build(params, nmax, sub_uv, sub_st)
     timing = {"seconds": 0.0}
 
