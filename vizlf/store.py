@@ -238,9 +238,14 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
                 _write_array(group, name, a, chunk_shapes[name], meta[name]["shuffle"])
                 checkpoint()
             group.attrs.update(attrs)
+        # Measured before the swap: another writer may replace ``path`` at once.
+        sizes.append(_report(path, kind, "write", 0.0, meta, root=tmp))
 
+    sizes: list[StoreReport] = []
     replace_directory(path, write)
-    return _report(path, kind, "write", time.perf_counter() - t0, meta)
+    report = sizes[0]
+    report.seconds = time.perf_counter() - t0
+    return report
 
 
 def load_field(path, *, kind: str, scene_hash: str | None = None
@@ -698,8 +703,10 @@ def _sha256(a: np.ndarray) -> str:
     return hashlib.sha256(a.view(np.uint8).reshape(-1)).hexdigest()
 
 
-def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict
-            ) -> StoreReport:
+def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict,
+            root: Path | None = None) -> StoreReport:
+    """Sizes of the store at ``root`` (default ``path``), reported as ``path``."""
+    root = path if root is None else root
     arrays = {}
     for name, m in meta.items():
         shape = tuple(m["shape"])
@@ -707,9 +714,9 @@ def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict
             shape=shape, dtype=m["dtype"], chunks=tuple(m["chunks"]),
             shuffle=str(m.get("shuffle", "")),
             raw_bytes=int(np.prod(shape, dtype=np.int64)) * np.dtype(m["dtype"]).itemsize,
-            stored_bytes=_tree_size(path / name))
+            stored_bytes=_tree_size(root / name))
     return StoreReport(path=str(path), kind=kind, operation=operation, seconds=seconds,
-                       arrays=arrays, stored_bytes=_tree_size(path))
+                       arrays=arrays, stored_bytes=_tree_size(root))
 
 
 def _tree_size(root: Path) -> int:
