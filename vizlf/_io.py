@@ -32,7 +32,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from vizlf._validation import OutputError
+from vizlf.errors import OutputError
 
 #: Output names that mean the process's own streams.
 STREAMS = {"-": "stdout", "/dev/stdout": "stdout", "/dev/stderr": "stderr"}

@@ -53,7 +53,7 @@ import numpy as np
 
 from vizlf import __version__, _io
 from vizlf._signals import deferred
-from vizlf._validation import FieldFileError, OutputError, VizlfError
+from vizlf.errors import FieldFileError, OutputError, VizlfError
 
 FORMAT = "vizlf-field"
 FORMAT_VERSION = 1
@@ -725,9 +725,7 @@ def _tree_size(root: Path) -> int:
 
 
 def _fail(reason: str, message: str) -> FieldFileError:
-    exc = FieldFileError(message)
-    exc.reason = reason
-    return exc
+    return FieldFileError(message, reason)
 
 
 def _short(digest) -> str:

@@ -19,7 +19,7 @@ import threading
 import pytest
 
 from vizlf import _io, store
-from vizlf._validation import OutputError
+from vizlf.errors import OutputError
 from vizlf.cli import main
 
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -22,9 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from vizlf._io import check_output, image_format, note_input
-from vizlf._validation import VizlfError, parsing
+from vizlf._validation import parsing
+from vizlf.errors import VizlfError
+from vizlf.vocabulary import FILTERS
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
-                               positive_int, progress, size_arg)
+                               positive_int, progress, size_arg, warn)
 
 
 @dataclass
@@ -147,7 +149,7 @@ def register(subparsers) -> None:
     add_scene_argument(p)
     p.add_argument("--mode", choices=list(MODES), default="full",
                    help="what to render (default %(default)s)")
-    p.add_argument("--filter", default=None, choices=("none", "uv", "st", "uvst"),
+    p.add_argument("--filter", default=None, choices=FILTERS,
                    help="culled: resampling filter (default: the scene's first)")
     p.add_argument("--ratio", type=int, default=None, metavar="R",
                    help="culled/trace: one ray per RxR pixels (default: the scene's)")
@@ -249,10 +251,17 @@ def run(args) -> int:
             print(f"wrote {args.holes_out}")
     finally:
         job.close()
+    from vizlf.cli.cmd_info import coverage_warning
+    from vizlf.geometry.coverage import object_coverage
+
+    coverage = object_coverage(job.caster, scene.parameterizations, [camera])
     stats = {"mode": args.mode, "scene": scene.name, "camera": camera.to_dict(),
-             **result.stats}
+             **result.stats, "outside_pct": 100.0 * coverage.share_outside}
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                    for k, v in stats.items() if k != "camera"))
     if args.json:
         atomic_write_json(args.json, stats)
+    message = coverage_warning(scene, coverage, "this view")
+    if message:
+        warn(message)
     return 0

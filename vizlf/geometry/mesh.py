@@ -37,7 +37,8 @@ import numpy as np
 
 from vizlf import _io
 from vizlf._io import atomic_path
-from vizlf._validation import MeshError, check_int_tuple, check_positive, check_vector
+from vizlf.errors import MeshError
+from vizlf._validation import check_int_tuple, check_positive, check_vector
 
 # Bump when loading, cleaning or processing changes what a cache entry holds.
 CACHE_VERSION = "mesh-2"  # mesh-2: files the reader silently truncated are refused
@@ -280,7 +281,7 @@ def load_mesh(path, *, decimate: int | None = None, subdivide: int = 0,
     decimate : target triangle count, or None.
     subdivide : number of Loop subdivision iterations.
     name : the mesh's name (default: the file stem or sample name).
-    cache : use and fill the cache under :func:`cache_dir`.
+    cache : use and fill the cache (:func:`vizlf.store.cache_entry`, kind ``mesh``).
 
     Raises
     ------
