@@ -50,6 +50,28 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
                              "(VALUE is TOML; repeatable)")
 
 
+def add_cluster_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--workers N``, ``--scheduler ADDRESS`` and ``--threads-per-worker T``
+    (:mod:`vizlf.distributed`); read them with :func:`cluster_spec`."""
+    g = parser.add_argument_group("distributed (Dask; docs/scaling.md)")
+    g.add_argument("--workers", type=int, default=1, metavar="N",
+                   help=f"{what} on a local Dask cluster of N worker processes "
+                        f"(default 1: in this process)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="send the work to an existing Dask cluster, e.g. "
+                        "tcp://host:8786 (started with dask scheduler / dask worker)")
+    g.add_argument("--threads-per-worker", type=int, default=1, metavar="T",
+                   help="threads of each local worker process, used by its ray caster "
+                        "(default %(default)s)")
+
+
+def cluster_spec(args):
+    """The validated :class:`vizlf.distributed.ClusterSpec` of ``args``."""
+    from vizlf.distributed import check_cluster
+
+    return check_cluster(args.workers, args.scheduler, args.threads_per_worker)
+
+
 def parse_overrides(items) -> dict:
     """``["a.b=[1, 2]", "name=x"]`` -> ``{"a.b": [1, 2], "name": "x"}``.
 

@@ -31,16 +31,17 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
 
 
-def load_lightfield(scene, methods=None, *, path=None, rebuild=False):
+def load_lightfield(scene, methods=None, *, path=None, rebuild=False, builder=None):
     """The scene's light field for ``methods`` (the scene's own by default),
-    built with a progress bar when needed."""
+    built with a progress bar when needed (by ``builder``, see
+    :func:`vizlf.lightfield.load_or_build_lightfield`)."""
     from vizlf.cli._common import progress
     from vizlf.lightfield import plan_from_scene, scene_lightfield
 
     plan = plan_from_scene(scene, methods)
     with progress(f"{scene.name}: light field", "samples") as cb:
         lf, report, built = scene_lightfield(scene, plan, path=path, rebuild=rebuild,
-                                             progress=cb)
+                                             progress=cb, builder=builder)
     return lf, plan, report, built
 
 
@@ -133,10 +134,11 @@ def plan_methods(scene):
     return list(lf.get("methods", ["A0"]))
 
 
-def build_command(scene, args) -> int:
+def build_command(scene, args, builder=None) -> int:
     """``vizlf build --field lightfield``: build (or reuse) the scene's light
     field and report its plan, build time, rays/s and storage."""
-    lf, plan, report, built = load_lightfield(scene, path=args.out, rebuild=args.rebuild)
+    lf, plan, report, built = load_lightfield(scene, path=args.out, rebuild=args.rebuild,
+                                              builder=builder)
     print(f"{scene.name}: light field {'x'.join(map(str, plan.shape))} for "
           f"{', '.join(plan.methods)}; channels {', '.join(plan.channels)}; "
           f"{plan.lines_per_sample} lines per sample")

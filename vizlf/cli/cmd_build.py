@@ -3,18 +3,27 @@ its cost: build time, rays/s, memory, size on disk and compression ratio."""
 
 from __future__ import annotations
 
-from vizlf.cli._common import add_scene_argument, load_scene_args, progress
+import sys
+
+from vizlf.cli._common import (
+    add_cluster_arguments, add_scene_argument, cluster_spec, load_scene_args,
+    parse_overrides, progress)
 
 
-def _build_visibility(scene, args) -> int:
+def _build_visibility(scene, args, builder=None) -> int:
     from vizlf import visibility as V
-    from vizlf.geometry.raycast import RayCaster
 
     cells = scene.build_cells()
-    caster = RayCaster(scene.meshes)
+    if builder is None:
+        from vizlf.geometry.raycast import RayCaster
+        caster, kw = RayCaster(scene.meshes), {}
+    else:
+        # The workers build their own casters; the cells are still needed here
+        # for the summary below.
+        caster, kw = None, {"builder": builder}
     with progress(f"{scene.name}: visibility field", "samples") as cb:
         sf = V.scene_visibility(scene, caster, cells, path=args.out, rebuild=args.rebuild,
-                                progress=cb)
+                                progress=cb, **kw)
     est = sf.estimate
     f = sf.fields[0]
     shapes = ", ".join("x".join(map(str, g.cells.shape)) for g in sf.fields)
@@ -36,12 +45,13 @@ def _build_visibility(scene, args) -> int:
     return 0
 
 
-def _build_lightfield(scene, args) -> int:
+def _build_lightfield(scene, args, builder=None) -> int:
     from vizlf.cli._relight import build_command
-    return build_command(scene, args)
+    return build_command(scene, args, builder=builder)
 
 
-# Field kind -> builder(scene, args); other fields register here.
+# Field kind -> command(scene, args, builder) and the distributed builder class
+# (vizlf.distributed) of that field; other fields register here.
 FIELDS = {"visibility": _build_visibility, "lightfield": _build_lightfield}
 
 
@@ -57,9 +67,41 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, metavar="PATH",
                    help="field file (default: in the vizlf cache)")
     p.add_argument("--rebuild", action="store_true", help="build even if the file is valid")
+    add_cluster_arguments(p, "cast blocks of samples (one zarr chunk each; an interrupted "
+                             "build resumes from its finished blocks)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    spec = cluster_spec(args)
     scene = load_scene_args(args)
-    return FIELDS[args.field](scene, args)
+    if spec.in_process:
+        return FIELDS[args.field](scene, args)
+    from vizlf import distributed as D
+
+    out = args.out
+    if out is None:
+        out = _default_path(scene, args.field)
+        args.out = out
+    make = {"visibility": D.visibility_builder, "lightfield": D.lightfield_builder}
+    with D.connect(spec) as client:
+        print(D.describe(client), file=sys.stderr)
+        builder = make[args.field](client, D.SceneRef.of(scene, parse_overrides(
+            args.overrides)), out)
+        code = FIELDS[args.field](scene, args, builder)
+        st = builder.stats
+        if st.blocks:
+            print(f"blocks: {st.blocks} ({st.computed} cast on the cluster, {st.reused} "
+                  f"reused from an interrupted build)")
+        builder.finish()
+    return code
+
+
+def _default_path(scene, field: str):
+    """The field file of a build without ``--out``: where the one-process
+    build puts it, so both reuse each other's files."""
+    if field == "visibility":
+        from vizlf.visibility import default_field_path
+        return default_field_path(scene)
+    from vizlf.lightfield import default_lightfield_path, plan_from_scene
+    return default_lightfield_path(scene, plan_from_scene(scene))

@@ -523,48 +523,20 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
     check_build_memory(plan, memory_limit)
     t0 = time.perf_counter()
     tp = plan.twoplane
-    k = plan.prefilter
     K = plan.lines_per_sample
     shape = plan.shape
-    arrays = {}
-    for c in plan.channels:
-        extra = (3,) if c in ("radiance", "kd", "normal") else ()
-        dtype = {"radiance": np.float16 if plan.hdr else np.uint8,
-                 "kd": np.float16 if plan.hdr else np.uint8, "depth": np.float32,
-                 "normal": np.int8, "coverage": np.uint8, "object": np.int16}[c]
-        arrays[c] = np.zeros((plan.n_samples,) + extra, dtype)
+    arrays = {c: np.zeros((plan.n_samples,) + extra, dtype)
+              for c, (extra, dtype) in channel_layout(plan).items()}
     own = caster is None
     if own:
         caster = RayCaster(meshes)
-    n_uv = tp.uv.normal
     chunk = max(1, _BUILD_CHUNK_RAYS // K)
     index = tp.sample_index_grid()
-    need_surface = bool(_SURFACE_CHANNELS & set(plan.channels))
     try:
         for a in range(0, plan.n_samples, chunk):
             b = min(a + chunk, plan.n_samples)
-            idx = index[a:b]
-            o, d = tp.sample_lines(idx, k, k)
-            back = _line_back(o, d, caster)
-            hits = caster.cast(o - back[:, None] * d, d)
-            m = b - a
-            t = np.where(hits.hit, hits.t - back, 0.0)
-            nrm = hits.shading_normal
-            flip = np.einsum("ij,ij->i", nrm, d) > 0
-            nrm = np.where(flip[:, None], -nrm, nrm)
-            bundle = _Bundle(hits.hit.reshape(m, K), t.reshape(m, K),
-                             hits.object_id.reshape(m, K), hits.point.reshape(m, K, 3),
-                             nrm.reshape(m, K, 3), d.reshape(m, K, 3),
-                             (t * (d @ n_uv)).reshape(m, K))
-            if need_surface:
-                _front_surface(bundle, plan.depth_tolerance)
-            ctx = {}
-            if "depth" in plan.channels:
-                oc, dc = tp.coords_to_lines(idx + 0.5)
-                ctx["centre_dn"] = dc @ n_uv
-                ctx["centre_st"] = st_distances(tp, oc, dc)
-            for c in plan.channels:
-                arrays[c][a:b] = CHANNEL_BUILDERS[c](plan, bundle, ctx)
+            for c, v in lightfield_samples(plan, caster, index[a:b]).items():
+                arrays[c][a:b] = v
             if progress is not None:
                 progress(b, plan.n_samples)
     finally:
@@ -574,6 +546,53 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
     lf = LightField(tp, channels, plan.params())
     lf.build_seconds = time.perf_counter() - t0
     return lf
+
+
+def channel_layout(plan: LightFieldPlan) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """``{channel: (per-sample shape, stored dtype)}`` of the plan's channels."""
+    out = {}
+    for c in plan.channels:
+        extra = (3,) if c in ("radiance", "kd", "normal") else ()
+        dtype = {"radiance": np.float16 if plan.hdr else np.uint8,
+                 "kd": np.float16 if plan.hdr else np.uint8, "depth": np.float32,
+                 "normal": np.int8, "coverage": np.uint8, "object": np.int16}[c]
+        out[c] = (extra, np.dtype(dtype))
+    return out
+
+
+def lightfield_samples(plan: LightFieldPlan, caster, idx: np.ndarray) -> dict:
+    """The channels of the samples ``idx`` ((m, 4) int indices) alone:
+    ``{channel: (m, ...) array}`` in the stored dtypes.
+
+    Every value of a sample comes from its own lines (the front surface,
+    the means, the centre line), so any partition of the samples into
+    blocks (a chunk here, a block of a distributed build,
+    :mod:`vizlf.distributed`) gives the same bits as one whole build.
+    """
+    tp = plan.twoplane
+    k = plan.prefilter
+    K = plan.lines_per_sample
+    n_uv = tp.uv.normal
+    o, d = tp.sample_lines(idx, k, k)
+    back = _line_back(o, d, caster)
+    hits = caster.cast(o - back[:, None] * d, d)
+    m = len(idx)
+    t = np.where(hits.hit, hits.t - back, 0.0)
+    nrm = hits.shading_normal
+    flip = np.einsum("ij,ij->i", nrm, d) > 0
+    nrm = np.where(flip[:, None], -nrm, nrm)
+    bundle = _Bundle(hits.hit.reshape(m, K), t.reshape(m, K),
+                     hits.object_id.reshape(m, K), hits.point.reshape(m, K, 3),
+                     nrm.reshape(m, K, 3), d.reshape(m, K, 3),
+                     (t * (d @ n_uv)).reshape(m, K))
+    if _SURFACE_CHANNELS & set(plan.channels):
+        _front_surface(bundle, plan.depth_tolerance)
+    ctx = {}
+    if "depth" in plan.channels:
+        oc, dc = tp.coords_to_lines(idx + 0.5)
+        ctx["centre_dn"] = dc @ n_uv
+        ctx["centre_st"] = st_distances(tp, oc, dc)
+    return {c: CHANNEL_BUILDERS[c](plan, bundle, ctx) for c in plan.channels}
 
 
 def st_distances(twoplane: TwoPlane, origins, directions) -> np.ndarray:
@@ -781,11 +800,15 @@ def _stored_twoplane(path, arrays: dict, params: dict) -> TwoPlane:
 
 def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str, *,
                              rebuild: bool = False, progress=None,
-                             memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20):
+                             memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20,
+                             builder=None):
     """Reuse the stored field of this plan or build and store it.
 
     The plan's parameters are part of the hash, so another prefilter or
-    another method set rebuilds.  Returns ``(LightField, StoreReport, built)``.
+    another method set rebuilds.  ``builder`` takes :func:`build_lightfield`'s
+    arguments and returns the same field (default :func:`build_lightfield`;
+    the distributed build, :func:`vizlf.distributed.lightfield_builder`).
+    Returns ``(LightField, StoreReport, built)``.
     """
     import hashlib
     import json
@@ -798,7 +821,8 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     seconds = {"build": 0.0}
 
     def build():
-        lf = build_lightfield(plan, meshes, progress=progress, memory_limit=memory_limit)
+        lf = (builder or build_lightfield)(plan, meshes, progress=progress,
+                                           memory_limit=memory_limit)
         seconds["build"] = lf.build_seconds
         return lf.channels, lf.params
 
@@ -1317,7 +1341,7 @@ def default_lightfield_path(scene, plan: LightFieldPlan):
 
 
 def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
-                     rebuild: bool = False, progress=None):
+                     rebuild: bool = False, progress=None, builder=None):
     """The scene's light field of ``plan`` (default: the scene's own plan),
     reused from ``path`` when the scene and plan are unchanged.
 
@@ -1333,7 +1357,8 @@ def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
                            cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
                            error=SceneError)
     return load_or_build_lightfield(plan, scene.meshes, path, scene.hash, rebuild=rebuild,
-                                    progress=progress, memory_limit=limit * 2**20)
+                                    progress=progress, memory_limit=limit * 2**20,
+                                    builder=builder)
 
 
 # --------------------------------------------------------------------------

@@ -185,6 +185,34 @@ def build_visibility(caster, scene_cells, parameterizations: Sequence[TwoPlane],
     -------
     list of VisibilityField, in the order of ``parameterizations``.
     """
+    est = check_build(parameterizations, nmax, sub_uv, sub_st, memory_limit, batch_rays)
+    nmax, sub_uv, sub_st = int(nmax), int(sub_uv), int(sub_st)
+    k = sub_uv ** 2 * sub_st ** 2
+    per_batch = max(1, int(batch_rays) // k)
+    done = 0
+    fields = []
+    for p in parameterizations:
+        cells = np.full(p.shape + (nmax,), -1, dtype=np.int32)
+        counts = np.zeros(p.shape + (nmax,), dtype=np.uint16)
+        flat_cells = cells.reshape(-1, nmax)
+        flat_counts = counts.reshape(-1, nmax)
+        for start in range(0, p.n_samples, per_batch):
+            stop = min(start + per_batch, p.n_samples)
+            idx = np.stack(np.unravel_index(np.arange(start, stop), p.shape), axis=1)
+            flat_cells[start:stop], flat_counts[start:stop] = visibility_samples(
+                caster, scene_cells, p, idx, nmax=nmax, sub_uv=sub_uv, sub_st=sub_st)
+            done += stop - start
+            if progress is not None:
+                progress(done, est.samples)
+        fields.append(VisibilityField(p, cells, counts, sub_uv, sub_st))
+    return fields
+
+
+def check_build(parameterizations: Sequence[TwoPlane], nmax, sub_uv, sub_st,
+                memory_limit: float | None = None, batch_rays: int = 1 << 20
+                ) -> BuildEstimate:
+    """Validate build settings and bound the build's memory before any work;
+    returns the :class:`BuildEstimate`."""
     nmax = _check_nmax(nmax)
     sub_uv, sub_st = _check_sub("sub_uv", sub_uv), _check_sub("sub_st", sub_st)
     k = sub_uv ** 2 * sub_st ** 2
@@ -199,29 +227,27 @@ def build_visibility(caster, scene_cells, parameterizations: Sequence[TwoPlane],
             f"visibility build needs about {_mib(est.total_bytes)} "
             f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
             f"lower the resolutions, the supersampling or nmax, or raise the limit")
-    per_batch = max(1, int(batch_rays) // k)
-    done = 0
-    fields = []
-    for p in parameterizations:
-        cells = np.full(p.shape + (nmax,), -1, dtype=np.int32)
-        counts = np.zeros(p.shape + (nmax,), dtype=np.uint16)
-        flat_cells = cells.reshape(-1, nmax)
-        flat_counts = counts.reshape(-1, nmax)
-        for start in range(0, p.n_samples, per_batch):
-            stop = min(start + per_batch, p.n_samples)
-            idx = np.stack(np.unravel_index(np.arange(start, stop), p.shape), axis=1)
-            o, d = p.sample_lines(idx, sub_uv, sub_st)
-            hits = caster.cast(o, d)
-            hit_cells = scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point)
-            top, top_counts = top_cells(np.asarray(hit_cells).reshape(stop - start, k),
-                                        nmax)
-            flat_cells[start:stop] = top
-            flat_counts[start:stop] = top_counts
-            done += stop - start
-            if progress is not None:
-                progress(done, est.samples)
-        fields.append(VisibilityField(p, cells, counts, sub_uv, sub_st))
-    return fields
+    return est
+
+
+def visibility_samples(caster, scene_cells, parameterization: TwoPlane, idx: np.ndarray,
+                       *, nmax: int, sub_uv: int, sub_st: int
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The field entries of the samples ``idx`` ((m, 4) int indices) alone.
+
+    Each sample depends only on its own lines, so any partition of the
+    samples into blocks (a batch here, a chunk of a distributed build,
+    :mod:`vizlf.distributed`) gives the same bits as one whole build.
+
+    Returns
+    -------
+    cells : (m, nmax) int32; counts : (m, nmax) uint16 (as :func:`top_cells`).
+    """
+    k = sub_uv ** 2 * sub_st ** 2
+    o, d = parameterization.sample_lines(idx, sub_uv, sub_st)
+    hits = caster.cast(o, d)
+    hit_cells = scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point)
+    return top_cells(np.asarray(hit_cells).reshape(len(idx), k), nmax)
 
 
 def top_cells(hit_cells: np.ndarray, nmax: int) -> tuple[np.ndarray, np.ndarray]:
@@ -661,12 +687,16 @@ class SceneField:
 
 def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                      path=None, rebuild: bool = False,
-                     progress: Callable[[int, int], None] | None = None) -> SceneField:
+                     progress: Callable[[int, int], None] | None = None,
+                     builder: Callable[..., list[VisibilityField]] = build_visibility
+                     ) -> SceneField:
     """Load the scene's visibility field from ``path``, or build and save it.
 
     A file built for other inputs (scene, nmax, supersampling) is stale and
     rebuilt; a truncated or corrupted one too.  The scene's
-    ``memory_limit_mib`` bounds the build.
+    ``memory_limit_mib`` bounds the build.  ``builder`` takes
+    :func:`build_visibility`'s arguments and returns the same fields (the
+    distributed build, :func:`vizlf.distributed.visibility_builder`).
     """
     cfg = scene_settings(scene)
     nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
@@ -678,10 +708,9 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
 
     def build():
         t0 = time.perf_counter()
-        fields = build_visibility(caster, scene_cells, params, nmax=nmax, sub_uv=sub_uv,
-                                  sub_st=sub_st,
-                                  memory_limit=float(cfg["memory_limit_mib"]) * 2**20,
-                                  progress=progress)
+        fields = builder(caster, scene_cells, params, nmax=nmax, sub_uv=sub_uv,
+                         sub_st=sub_st, memory_limit=float(cfg["memory_limit_mib"]) * 2**20,
+                         progress=progress)
         timing["seconds"] = time.perf_counter() - t0
         return field_arrays(fields), field_params(fields)
 

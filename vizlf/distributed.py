@@ -1,0 +1,533 @@
+"""Sweeps and field builds on Dask (``dask.distributed``), locally by default.
+
+Two kinds of work leave the command's process:
+
+- **sweep points** (:func:`vizlf.evaluation.sweep.run_sweep` with a
+  client): each point is one task; the client writes each finished point's
+  JSON atomically, so the directory stays resumable exactly as in one
+  process;
+- **field blocks** (:func:`visibility_builder`, :func:`lightfield_builder`):
+  a build is split into tiles of ``(u, v)`` samples (all of ``s, t``) shaped
+  like the zarr chunks of the field's largest array (:func:`vizlf.store.default_chunks`);
+  a worker casts the lines of one tile and returns its values; the client
+  writes each tile atomically into ``<field>.parts/`` and, once all are
+  there, assembles the arrays and saves the field with :mod:`vizlf.store`
+  as a one-process build would.  Each sample depends only on its own lines
+  (:func:`vizlf.visibility.visibility_samples`,
+  :func:`vizlf.lightfield.lightfield_samples`), so the field is bit-identical
+  to the one-process build; an interrupted build keeps its finished tiles.
+
+Inputs reach workers by content: a :class:`SceneRef` (scene path, overrides
+and the scene's hash over every input value and mesh byte); each worker
+loads the scene itself, checks the hash, and builds its own Embree caster
+and cell grids once per process.  No live Embree or VTK object is ever sent.
+
+Workers run one thread each by default, and the casters use the worker's
+thread count, so parallel points do not distort each other's timings.
+A lost worker's task is rescheduled by the Dask scheduler on another worker
+(up to Dask's ``distributed.scheduler.allowed-failures``); Ctrl-C cancels
+every pending future.  See ``docs/scaling.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import re
+import socket
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vizlf._io import atomic_write_bytes, atomic_write_json
+from vizlf._validation import VizlfError
+
+#: Bounds of what a command line may ask for (each worker is a process).
+MAX_WORKERS = 256
+MAX_THREADS = 256
+_ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/]+(:\d+)?$")
+#: Seconds to wait for a scheduler and for a local cluster's workers.
+CONNECT_TIMEOUT_S = 30.0
+PARTS_FORMAT = "vizlf-build-parts"
+
+
+class DistributedError(VizlfError):
+    """A cluster setting that cannot be used, or a cluster that failed."""
+
+
+@dataclass(frozen=True)
+class ClusterSpec:
+    """Where work runs.
+
+    ``workers == 1`` and no ``scheduler``: in the calling process (no Dask);
+    ``workers > 1``: a local cluster of that many worker processes with
+    ``threads`` threads each; ``scheduler``: an existing cluster at that
+    address (``workers`` is then ignored).
+    """
+
+    workers: int = 1
+    scheduler: str | None = None
+    threads: int = 1
+
+    @property
+    def in_process(self) -> bool:
+        return self.scheduler is None and self.workers == 1
+
+
+def check_cluster(workers=1, scheduler=None, threads=1) -> ClusterSpec:
+    """Validate ``--workers``, ``--scheduler`` and ``--threads-per-worker``."""
+    for name, v, top in (("--workers", workers, MAX_WORKERS),
+                         ("--threads-per-worker", threads, MAX_THREADS)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= top:
+            raise DistributedError(f"{name}: expected an integer from 1 to {top}, got {v!r}")
+    if scheduler is not None and not _ADDRESS.match(str(scheduler)):
+        raise DistributedError(f"--scheduler: expected an address such as "
+                               f"tcp://host:8786, got {scheduler!r}")
+    return ClusterSpec(int(workers), None if scheduler is None else str(scheduler),
+                       int(threads))
+
+
+@contextlib.contextmanager
+def connect(spec: ClusterSpec) -> Iterator:
+    """A ``distributed.Client`` for ``spec`` (None when it runs in process);
+    a local cluster is started on 127.0.0.1 and always shut down."""
+    if spec.in_process:
+        yield None
+        return
+    import dask
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    try:
+        # Workers killed by the nanny must not hang the client for minutes.
+        with dask.config.set({"distributed.comm.timeouts.connect": "10s"}):
+            if spec.scheduler is not None:
+                try:
+                    client = Client(spec.scheduler, timeout=CONNECT_TIMEOUT_S)
+                except (OSError, TimeoutError) as exc:
+                    raise DistributedError(f"--scheduler {spec.scheduler}: cannot connect "
+                                           f"({' '.join(str(exc).split())[:200]})") from None
+            else:
+                cluster = LocalCluster(
+                    n_workers=spec.workers, threads_per_worker=spec.threads,
+                    processes=True, host="127.0.0.1", dashboard_address=None,
+                    # Compiled kernels and BLAS would otherwise start one thread
+                    # per core in every worker.
+                    env={"NUMBA_NUM_THREADS": str(spec.threads),
+                         "OMP_NUM_THREADS": str(spec.threads)},
+                    silence_logs=40)
+                client = Client(cluster, timeout=CONNECT_TIMEOUT_S)
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def describe(client) -> str:
+    """``3 workers, 3 threads at tcp://...`` plus the dashboard when there is one."""
+    info = client.scheduler_info()
+    workers = info.get("workers", {})
+    threads = sum(int(w.get("nthreads", 0)) for w in workers.values())
+    text = f"Dask: {len(workers)} workers, {threads} threads at {client.scheduler.address}"
+    if "dashboard" in info.get("services", {}):
+        text += f"; dashboard {client.dashboard_link}"
+    return text
+
+
+def worker_info() -> dict:
+    """Who runs the current task: Dask worker address (``local`` outside
+    Dask), host name, process id and threads."""
+    try:
+        from distributed import get_worker
+        w = get_worker()
+        address, threads = w.address, int(w.state.nthreads)
+    except (ImportError, ValueError):
+        address, threads = "local", None
+    return {"worker": address, "host": socket.gethostname(), "pid": os.getpid(),
+            "threads": threads}
+
+
+def worker_threads() -> int | None:
+    """The thread count of the current Dask worker (None outside Dask)."""
+    return worker_info()["threads"]
+
+
+def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable) -> None:
+    """Run ``fn(item)`` for every item on the cluster; ``on_result(i, result)``
+    in the client, in completion order.
+
+    Any exception (a task's own, Ctrl-C, one raised by ``on_result``) cancels
+    the futures not yet finished before it propagates; results handled so far
+    stay handled.  A task whose worker died is rerun by the scheduler; one
+    that killed too many workers raises :class:`DistributedError`.
+    """
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    futures = client.map(fn, list(items), pure=False)
+    index = {f.key: i for i, f in enumerate(futures)}
+    try:
+        for fut, result in as_completed(futures, with_results=True):
+            on_result(index[fut.key], result)
+    except KilledWorker as exc:
+        raise DistributedError(f"a task failed on every worker it was sent to "
+                               f"(workers died while running it): {exc}") from None
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending, force=True)
+
+
+# --------------------------------------------------------------------------
+# Scene content on workers.
+
+@dataclass(frozen=True)
+class SceneRef:
+    """A scene by content: the path and overrides to load, and the hash the
+    loaded scene must have (every input value and mesh byte)."""
+
+    path: str
+    overrides: str  # JSON, sorted keys
+    hash: str
+
+    @classmethod
+    def of(cls, scene, overrides=None) -> "SceneRef":
+        return cls(str(Path(scene.path).resolve()),
+                   json.dumps(dict(overrides or {}), sort_keys=True), scene.hash)
+
+
+_CONTEXTS: dict = {}
+
+
+def scene_context(ref: SceneRef) -> dict:
+    """This process's ``{"scene", "caster", "cells"}`` of ``ref``, built once.
+
+    Raises DistributedError when the files this worker sees give another
+    scene than the client's (another checkout, edited meshes).
+    """
+    ctx = _CONTEXTS.get(ref)
+    if ctx is None:
+        from vizlf.geometry.raycast import RayCaster
+        from vizlf.scene import load_scene
+
+        scene = load_scene(ref.path, json.loads(ref.overrides))
+        if scene.hash != ref.hash:
+            raise DistributedError(
+                f"worker on {socket.gethostname()}: {ref.path} gives a scene with hash "
+                f"{scene.hash[:12]}..., the client's is {ref.hash[:12]}...; every worker "
+                f"must see the same scene and mesh files")
+        ctx = {"scene": scene, "caster": RayCaster(scene.meshes, threads=worker_threads()),
+               "cells": None}
+        # One scene at a time per worker: a sweep moves from scene to scene.
+        for old in _CONTEXTS.values():
+            old["caster"].close()
+        _CONTEXTS.clear()
+        _CONTEXTS[ref] = ctx
+    if ctx["cells"] is None:
+        ctx["cells"] = ctx["scene"].build_cells()
+    return ctx
+
+
+# --------------------------------------------------------------------------
+# Block builds.
+
+def tiles(shape: Sequence[int], chunks: Sequence[int]) -> list[tuple[int, int, int, int]]:
+    """The ``(u0, u1, v0, v1)`` tiles of a ``(nu, nv, ...)`` field cut into
+    ``chunks[:2]`` tiles, in C order."""
+    nu, nv = int(shape[0]), int(shape[1])
+    cu, cv = int(chunks[0]), int(chunks[1])
+    return [(u, min(u + cu, nu), v, min(v + cv, nv))
+            for u in range(0, nu, cu) for v in range(0, nv, cv)]
+
+
+def tile_indices(shape: Sequence[int], tile) -> np.ndarray:
+    """(m, 4) sample indices of a tile, C order within it (so that values
+    reshape to ``(u1-u0, v1-v0, ns, nt, ...)``)."""
+    u0, u1, v0, v1 = tile
+    grids = np.meshgrid(np.arange(u0, u1), np.arange(v0, v1), np.arange(shape[2]),
+                        np.arange(shape[3]), indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+#: Fewer chunk tiles than this and each is cut into rows of one u, so that a
+#: small field still spreads over a few workers (and resumes in steps).
+MIN_BLOCKS = 16
+
+
+def block_tiles(layout: dict[str, tuple[tuple, np.dtype]]) -> list:
+    """Tiles aligned with the zarr chunks of the array with the most bytes
+    per sample (the smallest chunks): a block is one chunk, or one u row of
+    a chunk when the field has fewer than :data:`MIN_BLOCKS` chunks; a block
+    never straddles two chunks of that array."""
+    from vizlf.store import default_chunks
+
+    if not layout:
+        return []
+    name = max(layout, key=lambda n: (np.dtype(layout[n][1]).itemsize
+                                      * int(np.prod(layout[n][0][4:], dtype=np.int64)), n))
+    shape, dtype = layout[name]
+    out = tiles(shape, default_chunks(shape, np.dtype(dtype).itemsize))
+    if len(out) < MIN_BLOCKS:
+        out = [(u, u + 1, v0, v1) for u0, u1, v0, v1 in out for u in range(u0, u1)]
+    return out
+
+
+class BlockStore:
+    """Finished blocks of one build, one atomically written ``.npz`` each
+    (no pickle), under a directory that names the build it belongs to.
+
+    A directory without vizlf's manifest is refused, never emptied; one of
+    another build (other inputs) is emptied of its own block files.
+    """
+
+    def __init__(self, directory, key: str, arrays: dict[str, tuple[tuple, np.dtype]]):
+        self.dir = Path(directory)
+        self.key = key
+        self.arrays = {n: (tuple(int(x) for x in s), np.dtype(d)) for n, (s, d) in
+                       arrays.items()}
+        manifest = {"format": PARTS_FORMAT, "key": key,
+                    "arrays": {n: [list(s), d.str] for n, (s, d) in self.arrays.items()}}
+        path = self.dir / "build.json"
+        if self.dir.exists():
+            try:
+                old = json.loads(path.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                old = None
+            if not isinstance(old, dict) or old.get("format") != PARTS_FORMAT:
+                raise DistributedError(f"{self.dir}: exists and is not a vizlf build "
+                                       f"directory; move it away")
+            if old != manifest:
+                for p in self.dir.glob("block-*.npz"):
+                    p.unlink()
+        if not path.is_file() or json.loads(path.read_text(encoding="utf-8")) != manifest:
+            atomic_write_json(path, manifest)
+
+    def _path(self, block: int) -> Path:
+        return self.dir / f"block-{block:06d}.npz"
+
+    def write(self, block: int, values: dict[str, np.ndarray]) -> None:
+        buf = io.BytesIO()
+        np.savez(buf, **values)
+        atomic_write_bytes(self._path(block), buf.getvalue())
+
+    def read(self, block: int, expected: dict[str, tuple]) -> dict | None:
+        """The values of a finished block, or None if it is missing or does
+        not hold ``expected`` ``{name: (shape, dtype)}`` (then it is redone)."""
+        path = self._path(block)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                out = {n: z[n] for n in expected}
+        except (OSError, ValueError, KeyError, EOFError):
+            return None
+        for n, (shape, dtype) in expected.items():
+            if out[n].shape != tuple(shape) or out[n].dtype != np.dtype(dtype):
+                return None
+        return out
+
+    def remove(self) -> None:
+        """Delete this build's files (after the field is saved)."""
+        for p in self.dir.glob("block-*.npz"):
+            p.unlink()
+        (self.dir / "build.json").unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            self.dir.rmdir()
+
+
+@dataclass
+class BlockBuild:
+    """What a block build did (for the CLI and the tests)."""
+
+    blocks: int = 0
+    reused: int = 0
+    computed: int = 0
+    seconds: float = 0.0
+
+
+def run_blocks(client, store: BlockStore, fn: Callable, items: Sequence,
+               expected: Sequence[dict], place: Callable[[int, dict], None],
+               progress: Callable[[int], None] | None, stats: BlockBuild) -> None:
+    """Every block ``i``: read from ``store`` if finished, else ``fn(items[i])``
+    on the cluster (or here when ``client`` is None) and written to the store
+    as it arrives; ``place(i, values)`` puts it into the field;
+    ``progress(i)`` after each block."""
+    stats.blocks = len(items)
+    todo = []
+    for i in range(len(items)):
+        values = store.read(i, expected[i])
+        if values is None:
+            todo.append(i)
+            continue
+        place(i, values)
+        stats.reused += 1
+        if progress is not None:
+            progress(i)
+
+    def done(j: int, values: dict) -> None:
+        i = todo[j]
+        store.write(i, values)
+        place(i, values)
+        stats.computed += 1
+        if progress is not None:
+            progress(i)
+
+    if client is None:
+        for j, i in enumerate(todo):
+            done(j, fn(items[i]))
+    else:
+        run_tasks(client, fn, [items[i] for i in todo], done)
+
+
+def parts_dir(field_path) -> Path:
+    """Where the finished blocks of a build of ``field_path`` are kept."""
+    p = Path(field_path)
+    return p.with_name(p.name + ".parts")
+
+
+def _key(*parts) -> str:
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+
+
+def _visibility_block(task) -> dict:
+    """Worker side: the cells and counts of one tile of one parameterization."""
+    from vizlf.visibility import visibility_samples
+
+    ref, i, tile, nmax, sub_uv, sub_st = task
+    ctx = scene_context(ref)
+    p = ctx["scene"].parameterizations[i]
+    idx = tile_indices(p.shape, tile)
+    cells, counts = visibility_samples(ctx["caster"], ctx["cells"], p, idx, nmax=nmax,
+                                       sub_uv=sub_uv, sub_st=sub_st)
+    shape = (tile[1] - tile[0], tile[3] - tile[2]) + p.shape[2:] + (nmax,)
+    return {f"cells_{i}": cells.reshape(shape), f"counts_{i}": counts.reshape(shape)}
+
+
+class _Builder:
+    """Shared part of the block builders: the cluster, the parts directory,
+    the stats, and the parts' removal once the caller has saved the field."""
+
+    def __init__(self, client, ref: SceneRef, field_path):
+        self.client = client
+        self.ref = ref
+        self.dir = parts_dir(field_path)
+        self.stats = BlockBuild()
+        self.store: BlockStore | None = None
+
+    def finish(self) -> None:
+        """Remove the finished blocks (call after the field is saved)."""
+        if self.store is not None:
+            self.store.remove()
+
+    def _run(self, key, layout, fn, tasks, expected, place, n_samples, samples_of,
+             progress) -> None:
+        t0 = time.perf_counter()
+        self.store = BlockStore(self.dir, key, layout)
+        done = {"samples": 0}
+
+        def advance(i: int) -> None:
+            done["samples"] += samples_of[i]
+            progress(done["samples"], n_samples)
+
+        run_blocks(self.client, self.store, fn, tasks, expected, place,
+                   advance if progress is not None else None, self.stats)
+        self.stats.seconds = time.perf_counter() - t0
+
+
+class visibility_builder(_Builder):
+    """A drop-in for :func:`vizlf.visibility.build_visibility` (the
+    ``builder`` of :func:`vizlf.visibility.scene_visibility`) that casts
+    blocks on the cluster of ``client`` (None: in this process, still
+    resumable) for the scene ``ref``; the caster and cells it is given are
+    not used (workers build their own)."""
+
+    def __call__(self, caster, scene_cells, parameterizations, *, nmax=1, sub_uv=3,
+                 sub_st=3, memory_limit=None, progress=None, batch_rays=1 << 20):
+        from vizlf.visibility import VisibilityField, check_build
+
+        est = check_build(parameterizations, nmax, sub_uv, sub_st, memory_limit, batch_rays)
+        nmax, sub_uv, sub_st = int(nmax), int(sub_uv), int(sub_st)
+        layout, tasks, expected, samples = {}, [], [], []
+        for i, p in enumerate(parameterizations):
+            shape = p.shape + (nmax,)
+            layout[f"cells_{i}"] = (shape, np.dtype(np.int32))
+            layout[f"counts_{i}"] = (shape, np.dtype(np.uint16))
+            for tile in block_tiles({f"cells_{i}": layout[f"cells_{i}"]}):
+                tshape = (tile[1] - tile[0], tile[3] - tile[2]) + shape[2:]
+                tasks.append((self.ref, i, tile, nmax, sub_uv, sub_st))
+                expected.append({f"cells_{i}": (tshape, np.int32),
+                                 f"counts_{i}": (tshape, np.uint16)})
+                samples.append(int(np.prod(tshape[:4])))
+        out = {n: np.zeros(s, d) for n, (s, d) in layout.items()}
+
+        def place(j: int, values: dict) -> None:
+            _, _, (u0, u1, v0, v1), *_ = tasks[j]
+            for n, v in values.items():
+                out[n][u0:u1, v0:v1] = v
+
+        key = _key("visibility", self.ref.hash, nmax, sub_uv, sub_st,
+                   [list(p.shape) for p in parameterizations])
+        self._run(key, layout, _visibility_block, tasks, expected, place, est.samples,
+                  samples, progress)
+        return [VisibilityField(p, out[f"cells_{i}"], out[f"counts_{i}"], sub_uv, sub_st)
+                for i, p in enumerate(parameterizations)]
+
+
+def _lightfield_block(task) -> dict:
+    """Worker side: the channels of one tile of a light-field plan."""
+    from vizlf.lightfield import lightfield_samples
+
+    ref, plan, tile = task
+    ctx = scene_context(ref)
+    idx = tile_indices(plan.shape, tile)
+    values = lightfield_samples(plan, ctx["caster"], idx)
+    head = (tile[1] - tile[0], tile[3] - tile[2]) + plan.shape[2:]
+    return {c: v.reshape(head + v.shape[1:]) for c, v in values.items()}
+
+
+class lightfield_builder(_Builder):
+    """A drop-in for :func:`vizlf.lightfield.build_lightfield` (the
+    ``builder`` of :func:`vizlf.lightfield.scene_lightfield`) that casts
+    blocks on the cluster of ``client`` for the scene ``ref``."""
+
+    def __call__(self, plan, meshes, *, caster=None, progress=None, memory_limit=None):
+        from vizlf.lightfield import (
+            DEFAULT_MEMORY_LIMIT_MIB, LightField, channel_layout, check_build_memory)
+
+        if len(meshes) != len(plan.materials):
+            raise DistributedError(f"meshes: expected {len(plan.materials)} (one per "
+                                   f"material), got {len(meshes)}")
+        check_build_memory(plan, DEFAULT_MEMORY_LIMIT_MIB * 2**20 if memory_limit is None
+                           else memory_limit)
+        t0 = time.perf_counter()
+        layout = {c: (plan.shape + extra, dtype)
+                  for c, (extra, dtype) in channel_layout(plan).items()}
+        tasks, expected, samples = [], [], []
+        for tile in block_tiles(layout):
+            head = (tile[1] - tile[0], tile[3] - tile[2]) + plan.shape[2:]
+            tasks.append((self.ref, plan, tile))
+            expected.append({c: (head + s[4:], d) for c, (s, d) in layout.items()})
+            samples.append(int(np.prod(head)))
+        out = {n: np.zeros(s, d) for n, (s, d) in layout.items()}
+
+        def place(j: int, values: dict) -> None:
+            u0, u1, v0, v1 = tasks[j][2]
+            for n, v in values.items():
+                out[n][u0:u1, v0:v1] = v
+
+        key = _key("lightfield", self.ref.hash, plan.params())
+        self._run(key, layout, _lightfield_block, tasks, expected, place, plan.n_samples,
+                  samples, progress)
+        lf = LightField(plan.twoplane, out, plan.params())
+        lf.build_seconds = time.perf_counter() - t0
+        return lf
