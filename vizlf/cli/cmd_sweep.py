@@ -9,12 +9,15 @@ engine, its resumable storage and the plots are in :mod:`vizlf.evaluation.sweep`
 
 from __future__ import annotations
 
+import json
 import shutil
+import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from vizlf._validation import VizlfError
-from vizlf.cli._common import add_scene_argument, size_arg
+from vizlf.cli._common import add_cluster_arguments, add_scene_argument, cluster_spec, size_arg
 
 
 def register(subparsers) -> None:
@@ -52,6 +55,7 @@ def register(subparsers) -> None:
     p.add_argument("--restart", action="store_true",
                    help="discard the finished points of DIR and start again")
     p.add_argument("--no-plots", action="store_true", help="only the CSV and JSON")
+    add_cluster_arguments(p, "measure points in parallel")
     p.set_defaults(func=run)
 
 
@@ -61,6 +65,7 @@ def run(args) -> int:
 
     tech = S.technique(args.technique)
     grid = S.parse_grid(tech, args.param)
+    spec = cluster_spec(args)
     out = Path(args.out)
     if args.restart:
         for name in ("points", "sweep.json", "results.csv", "results.json"):
@@ -70,30 +75,40 @@ def run(args) -> int:
             elif target.exists():
                 target.unlink()
     result = sweep(resolve_scene(args.scene), parse_overrides(args.overrides), tech, grid,
-                   out, frames=args.frames, size=args.size, plots=not args.no_plots)
+                   out, frames=args.frames, size=args.size, plots=not args.no_plots,
+                   cluster=spec)
     print(summary(result))
     print(f"wrote {out / 'results.csv'} and {out / 'results.json'}")
     return 0
 
 
 def sweep(scene_path, overrides, tech, grid, out, *, frames, size, plots=True,
-          progress=None, baseline=None) -> dict:
+          progress=None, baseline=None, cluster=None) -> dict:
     """Run (or continue) one sweep into ``out`` with a progress bar; returns
-    ``results.json``.  ``progress(done, total)`` replaces the bar."""
+    ``results.json``.  ``progress(done, total)`` replaces the bar.
+    ``cluster`` (:class:`vizlf.distributed.ClusterSpec`) runs the points on
+    Dask workers (default: in this process)."""
+    from vizlf import distributed as D
     from vizlf.evaluation import sweep as S
 
-    measure = make_measure(tech, scene_path, overrides, frames=frames, size=size,
-                           workdir=Path(out) / ".work")
+    cluster = cluster or D.ClusterSpec()
+    measure = PointMeasure(tech.name, str(scene_path),
+                           json.dumps(dict(overrides or {}), sort_keys=True), frames,
+                           None if size is None else tuple(size), str(Path(out) / ".work"))
+    here = measure.adapter()  # the fixed settings (meta), checked before any work
     try:
-        if progress is None:
-            with _bar(f"sweep {measure.scene_name} {tech.name}") as cb:
-                result = S.run_sweep(tech, grid, measure, out, meta=measure.meta,
-                                     baseline=baseline, progress=cb)
-        else:
-            result = S.run_sweep(tech, grid, measure, out, meta=measure.meta,
-                                 baseline=baseline, progress=progress)
+        with D.connect(cluster) as client:
+            if client is not None:
+                print(D.describe(client), file=sys.stderr)
+            kw = dict(meta=here.meta, baseline=baseline, client=client)
+            if progress is None:
+                with _bar(f"sweep {here.scene_name} {tech.name}") as cb:
+                    result = S.run_sweep(tech, grid, measure, out, progress=cb, **kw)
+            else:
+                result = S.run_sweep(tech, grid, measure, out, progress=progress, **kw)
     finally:
-        measure.close()
+        close_adapters()
+        shutil.rmtree(Path(out) / ".work", ignore_errors=True)
     if plots:
         from vizlf.evaluation.plots import plot_all
         plot_all(result, out)
@@ -149,25 +164,75 @@ def summary(result: dict) -> str:
 # --------------------------------------------------------------------------
 # Measurement adapters: one point -> the benchmark function's numbers.
 
-def make_measure(tech, scene_path, overrides, *, frames, size, workdir):
-    """The ``measure(params) -> dict`` adapter of a technique."""
-    if tech.name == "visibility":
-        return VisibilityMeasure(tech, scene_path, overrides, frames=frames, size=size,
-                                 workdir=workdir)
-    return LightFieldMeasure(tech, scene_path, overrides, frames=frames, size=size,
-                             workdir=workdir)
+def make_measure(tech, scene_path, overrides, *, frames, size, workdir, threads=None):
+    """The ``measure(params) -> dict`` adapter of a technique; ``threads``
+    bounds its ray caster and kernels (default: all cores)."""
+    cls = VisibilityMeasure if tech.name == "visibility" else LightFieldMeasure
+    return cls(tech, scene_path, overrides, frames=frames, size=size, workdir=workdir,
+               threads=threads)
+
+
+_ADAPTERS: dict = {}
+
+
+@dataclass(frozen=True)
+class PointMeasure:
+    """A picklable ``measure(params)`` for :func:`vizlf.evaluation.sweep.run_sweep`:
+    what a sweep measures, by content (scene path, overrides, frames, size).
+
+    Each process (this one or a Dask worker) builds its adapter
+    (:func:`make_measure`) once, with its own work directory under
+    ``workdir`` and the worker's thread count, and keeps it for the next
+    points (consecutive points of one build key reuse its field).
+    """
+
+    technique: str
+    scene_path: str
+    overrides: str  # JSON
+    frames: int | None
+    size: tuple | None
+    workdir: str
+
+    def adapter(self):
+        import os
+        import socket
+
+        from vizlf.distributed import worker_threads
+        from vizlf.evaluation.sweep import technique
+
+        a = _ADAPTERS.get(self)
+        if a is None:
+            close_adapters()
+            a = make_measure(technique(self.technique), self.scene_path,
+                             json.loads(self.overrides), frames=self.frames, size=self.size,
+                             workdir=Path(self.workdir) / f"{socket.gethostname()}-"
+                                                          f"{os.getpid()}",
+                             threads=worker_threads())
+            _ADAPTERS[self] = a
+        return a
+
+    def __call__(self, params: dict) -> dict:
+        return self.adapter()(params)
+
+
+def close_adapters() -> None:
+    """Close this process's adapters (their work directories go)."""
+    for a in _ADAPTERS.values():
+        a.close()
+    _ADAPTERS.clear()
 
 
 class _Measure:
     """What every adapter shares: the base scene, the benchmark frames, the
     fixed settings (``meta``) and a cache of the current point's build."""
 
-    def __init__(self, tech, scene_path, overrides, *, frames, size, workdir):
+    def __init__(self, tech, scene_path, overrides, *, frames, size, workdir, threads=None):
         from vizlf.scene import load_scene
 
         if frames is not None and frames < 1:
             raise VizlfError(f"--frames: expected a positive number, got {frames}")
         self.tech = tech
+        self.threads = threads
         self.path = Path(scene_path)
         self.overrides = dict(overrides or {})
         self.base = load_scene(self.path, self.overrides)
@@ -245,7 +310,7 @@ class VisibilityMeasure(_Measure):
         t0 = time.perf_counter()
         cells = scene.build_cells()
         cells_s = time.perf_counter() - t0
-        caster = RayCaster(scene.meshes)
+        caster = RayCaster(scene.meshes, threads=self.threads)
         if not self.warm:
             # A one-sample build first, so that no point's build time holds the
             # compilation of the build's kernels or Embree's first call.
@@ -352,6 +417,8 @@ class LightFieldMeasure(_Measure):
             argv += ["--frames", str(self.n_frames)]
         if "lights" in params:
             argv += ["--lights", str(params["lights"])]
+        if self.threads is not None:
+            argv += ["--threads", str(self.threads)]
         for k, v in overrides.items():
             argv += ["--set", f"{k}={json.dumps(v)}"]
         if rebuild:

@@ -435,10 +435,19 @@ def finished(out_dir) -> dict[str, dict]:
     return recs
 
 
+def measure_point(measure: Callable[[dict], Mapping], params: dict) -> tuple[dict, dict]:
+    """One point's measurements and who measured them
+    (:func:`vizlf.distributed.worker_info`): the task of a distributed sweep."""
+    from vizlf.distributed import worker_info
+
+    return dict(measure(dict(params))), worker_info()
+
+
 def run_sweep(tech: Technique, grid: Mapping[str, list],
               measure: Callable[[dict], Mapping], out_dir, *, meta: Mapping,
               baseline: Mapping | None = None,
-              progress: Callable[[int, int], None] | None = None) -> dict:
+              progress: Callable[[int, int], None] | None = None,
+              client=None) -> dict:
     """Measure every point of ``grid`` not yet finished in ``out_dir``.
 
     Parameters
@@ -455,6 +464,15 @@ def run_sweep(tech: Technique, grid: Mapping[str, list],
     progress : ``progress(done, total)``, called once before the first
         measurement and after each one.  An exception raised anywhere
         (including in ``progress``) keeps every point finished so far.
+    client : a ``distributed.Client``: the points run as parallel tasks on
+        its cluster (``measure`` must then be picklable, e.g.
+        :class:`vizlf.cli.cmd_sweep.PointMeasure`); finished points are
+        written here, by this process, as they arrive; an exception cancels
+        the others (:func:`vizlf.distributed.run_tasks`).  None: one after
+        the other in this process.
+
+    Each point's record names the worker, host, process and threads that
+    measured it (``worker``).
 
     Returns
     -------
@@ -472,17 +490,29 @@ def run_sweep(tech: Technique, grid: Mapping[str, list],
     done = sum(i in recs for i in ids)
     if progress is not None:
         progress(done, len(todo))
-    for pid, params in zip(ids, todo):
-        if pid in recs:
-            continue
-        values = _check_values(tech, params, measure(dict(params)))
-        rec = {"id": pid, "params": params, "label": label(params), "values": values}
+    pending = [(pid, params) for pid, params in zip(ids, todo) if pid not in recs]
+
+    def finish(j: int, result: tuple[dict, dict]) -> None:
+        nonlocal done
+        pid, params = pending[j]
+        values, worker = result
+        rec = {"id": pid, "params": params, "label": label(params),
+               "values": _check_values(tech, params, values), "worker": worker}
         atomic_write_json(out / "points" / f"{pid}.json", rec)
         recs[pid] = rec
         done += 1
         write_results(out, tech, grid, [recs[i] for i in ids if i in recs], full_meta, base)
         if progress is not None:
             progress(done, len(todo))
+
+    if client is None:
+        for j, (_, params) in enumerate(pending):
+            finish(j, measure_point(measure, params))
+    else:
+        from functools import partial
+
+        from vizlf.distributed import run_tasks
+        run_tasks(client, partial(measure_point, measure), [p for _, p in pending], finish)
     return write_results(out, tech, grid, [recs[i] for i in ids], full_meta, base)
 
 
