@@ -401,7 +401,7 @@ def _key(*parts) -> str:
 
 def _visibility_block(task) -> dict:
     """Worker side: the cells and counts of one tile of one parameterization."""
-    from vizlf.visibility import visibility_samples
+    from vizlf.visibility.build import visibility_samples
 
     ref, i, tile, nmax, sub_uv, sub_st = task
     ctx = scene_context(ref)
@@ -453,7 +453,8 @@ class visibility_builder(_Builder):
 
     def __call__(self, caster, scene_cells, parameterizations, *, nmax=1, sub_uv=3,
                  sub_st=3, memory_limit=None, progress=None, batch_rays=1 << 20):
-        from vizlf.visibility import VisibilityField, check_build
+        from vizlf.visibility import VisibilityField
+        from vizlf.visibility.build import check_build
 
         est = check_build(parameterizations, nmax, sub_uv, sub_st, memory_limit, batch_rays)
         nmax, sub_uv, sub_st = int(nmax), int(sub_uv), int(sub_st)
