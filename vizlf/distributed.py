@@ -116,7 +116,7 @@ def connect(spec: ClusterSpec) -> Iterator:
             else:
                 cluster = LocalCluster(
                     n_workers=spec.workers, threads_per_worker=spec.threads,
-                    processes=True, host="127.0.0.1", dashboard_address=None,
+                    processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
                     # Compiled kernels and BLAS would otherwise start one thread
                     # per core in every worker.
                     env={"NUMBA_NUM_THREADS": str(spec.threads),

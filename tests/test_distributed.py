@@ -1,0 +1,368 @@
+"""Sweeps and field builds on Dask (issue 14): real process clusters on
+127.0.0.1, bit-identical builds, resumed builds, lost workers, Ctrl-C, the
+``dask scheduler`` / ``dask worker`` commands."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cloudpickle
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tests.test_sweep import OCCLUDER
+from vizlf import distributed as D
+from vizlf.evaluation import sweep as S
+
+# The test measures below are sent to the workers by value: the workers
+# need not import the test package.
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+VIS = S.technique("visibility")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def client():
+    with D.connect(D.ClusterSpec(workers=2)) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def occluder(tmp_path_factory):
+    p = tmp_path_factory.mktemp("occ") / "occluder.toml"
+    p.write_text(OCCLUDER)
+    return p
+
+
+def _scene(path):
+    from vizlf.scene import load_scene
+    return load_scene(path)
+
+
+# --------------------------------------------------------------------------
+# Settings and tiles
+
+@pytest.mark.parametrize("kw, match", [
+    ({"workers": 0}, r"--workers: expected an integer from 1 to 256, got 0"),
+    ({"workers": True}, r"--workers: expected an integer"),
+    ({"threads": 1000}, r"--threads-per-worker: expected an integer from 1 to 256, got 1000"),
+    ({"scheduler": "localhost"}, r"--scheduler: expected an address such as tcp://host:8786"),
+])
+def test_cluster_settings_are_checked(kw, match):
+    with pytest.raises(D.DistributedError, match=match):
+        D.check_cluster(**kw)
+
+
+def test_unreachable_scheduler_is_one_clear_error(monkeypatch):
+    monkeypatch.setattr(D, "CONNECT_TIMEOUT_S", 1.0)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    with pytest.raises(D.DistributedError, match=r"--scheduler tcp://127.0.0.1:\d+: "
+                                                 r"cannot connect"):
+        with D.connect(D.check_cluster(scheduler=f"tcp://127.0.0.1:{port}")):
+            pass
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.tuples(*[st.integers(1, 9)] * 4), st.integers(1, 9), st.integers(1, 9))
+def test_tiles_cover_every_sample_once_in_c_order(shape, cu, cv):
+    count = np.zeros(shape, int)
+    for tile in D.tiles(shape, (cu, cv)):
+        idx = D.tile_indices(shape, tile)
+        count[tuple(idx.T)] += 1
+        head = (tile[1] - tile[0], tile[3] - tile[2]) + shape[2:]
+        # C order inside the tile: values reshape to the tile's block.
+        flat = np.ravel_multi_index(tuple(idx.T), shape).reshape(head)
+        grid = np.arange(np.prod(shape)).reshape(shape)
+        np.testing.assert_array_equal(flat, grid[tile[0]:tile[1], tile[2]:tile[3]])
+    assert (count == 1).all()
+
+
+def test_blocks_lie_inside_one_chunk_of_the_largest_array():
+    from vizlf.store import default_chunks
+    shape = (40, 40, 16, 16, 2)
+    layout = {"cells_0": (shape, np.dtype(np.int32)), "counts_0": (shape, np.dtype(np.uint16))}
+    chunks = default_chunks(shape, 4)
+    blocks = D.block_tiles(layout)
+    assert len(blocks) >= D.MIN_BLOCKS
+    for u0, u1, v0, v1 in blocks:
+        assert u0 // chunks[0] == (u1 - 1) // chunks[0]
+        assert v0 // chunks[1] == (v1 - 1) // chunks[1]
+
+
+def test_block_store_refuses_foreign_directory_and_redoes_bad_blocks(tmp_path):
+    foreign = tmp_path / "f.zarr.parts"
+    foreign.mkdir()
+    (foreign / "mine.txt").write_text("someone's data")
+    with pytest.raises(D.DistributedError, match=r"exists and is not a vizlf build "
+                                                 r"directory; move it away"):
+        D.BlockStore(foreign, "k", {"a": ((2, 2, 1, 1), np.uint8)})
+    assert (foreign / "mine.txt").read_text() == "someone's data"
+
+    want = {"a": ((1, 2, 1, 1), np.uint8)}
+    s = D.BlockStore(tmp_path / "p", "k1", {"a": ((2, 2, 1, 1), np.uint8)})
+    s.write(0, {"a": np.ones((1, 2, 1, 1), np.uint8)})
+    s.write(1, {"a": np.ones((1, 3, 1, 1), np.uint8)})  # wrong shape: redone
+    (s.dir / "block-000002.npz").write_bytes(b"truncated")
+    assert s.read(0, want)["a"].sum() == 2
+    assert s.read(1, want) is None and s.read(2, want) is None and s.read(3, want) is None
+    # Another build in the same place: its blocks never count for this one.
+    other = D.BlockStore(tmp_path / "p", "k2", {"a": ((2, 2, 1, 1), np.uint8)})
+    assert other.read(0, want) is None
+    other.remove()
+    assert not (tmp_path / "p").exists()
+
+
+def test_worker_seeing_another_scene_refuses(occluder):
+    ref = D.SceneRef(str(occluder), "{}", "0" * 64)
+    with pytest.raises(D.DistributedError, match=r"gives a scene with hash .* the client's "
+                                                 r"is 000000000000\.\.\.; every worker must "
+                                                 r"see the same scene and mesh files"):
+        D.scene_context(ref)
+
+
+# --------------------------------------------------------------------------
+# Builds
+
+def _local_visibility(scene, path):
+    from vizlf import visibility as V
+    from vizlf.geometry.raycast import RayCaster
+    return V.scene_visibility(scene, RayCaster(scene.meshes), scene.build_cells(), path=path)
+
+
+def _tree(path):
+    return {p.relative_to(path): p.read_bytes() for p in sorted(Path(path).rglob("*"))
+            if p.is_file()}
+
+
+def test_distributed_visibility_build_is_bit_identical(client, occluder, tmp_path):
+    from vizlf import visibility as V
+
+    scene = _scene(occluder)
+    local = _local_visibility(scene, tmp_path / "local.zarr")
+    builder = D.visibility_builder(client, D.SceneRef.of(scene), tmp_path / "dist.zarr")
+    dist = V.scene_visibility(scene, None, None, path=tmp_path / "dist.zarr", builder=builder)
+    builder.finish()
+    assert builder.stats.blocks == builder.stats.computed == 4  # one per u row
+    assert dist.built and not (tmp_path / "dist.zarr.parts").exists()
+    for a, b in zip(local.fields, dist.fields):
+        np.testing.assert_array_equal(a.cells, b.cells)
+        np.testing.assert_array_equal(a.counts, b.counts)
+        assert (a.cells >= 0).any()  # a real field, not two empty ones
+    # The files too, byte for byte (same arrays, chunks, codecs, metadata).
+    assert _tree(tmp_path / "local.zarr") == _tree(tmp_path / "dist.zarr")
+
+
+def test_distributed_light_field_build_is_bit_identical(client, occluder, tmp_path):
+    from vizlf.lightfield import plan_from_scene, scene_lightfield
+
+    scene = _scene(occluder)
+    plan = plan_from_scene(scene, ["A1.1"])
+    local, _, _ = scene_lightfield(scene, plan, path=tmp_path / "local.zarr")
+    builder = D.lightfield_builder(client, D.SceneRef.of(scene), tmp_path / "dist.zarr")
+    dist, _, built = scene_lightfield(scene, plan, path=tmp_path / "dist.zarr",
+                                      builder=builder)
+    assert built and builder.stats.computed == builder.stats.blocks > 1
+    assert set(local.channels) == set(dist.channels) >= {"radiance", "depth", "normal"}
+    for c in local.channels:
+        np.testing.assert_array_equal(local.channels[c], dist.channels[c])
+    assert (local.channels["depth"] != 0).any()  # the lines hit something
+    assert _tree(tmp_path / "local.zarr") == _tree(tmp_path / "dist.zarr")
+
+
+def test_interrupted_distributed_build_resumes_from_finished_blocks(client, occluder,
+                                                                   tmp_path):
+    from vizlf import visibility as V
+
+    scene = _scene(occluder)
+    path = tmp_path / "f.zarr"
+
+    def stop(done, total):
+        if done >= 2 * total // 4:
+            raise KeyboardInterrupt
+
+    first = D.visibility_builder(client, D.SceneRef.of(scene), path)
+    with pytest.raises(KeyboardInterrupt):
+        V.scene_visibility(scene, None, None, path=path, builder=first, progress=stop)
+    assert not path.exists()
+    kept = sorted((tmp_path / "f.zarr.parts").glob("block-*.npz"))
+    assert 2 <= len(kept) < 4
+    again = D.visibility_builder(client, D.SceneRef.of(scene), path)
+    resumed = V.scene_visibility(scene, None, None, path=path, builder=again)
+    again.finish()
+    assert again.stats.reused == len(kept)
+    assert again.stats.computed == again.stats.blocks - len(kept)
+    local = _local_visibility(scene, tmp_path / "local.zarr")
+    np.testing.assert_array_equal(resumed.fields[0].cells, local.fields[0].cells)
+    np.testing.assert_array_equal(resumed.fields[0].counts, local.fields[0].counts)
+
+
+def test_build_command_with_workers(occluder, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
+    out = tmp_path / "cli.zarr"
+    r = subprocess.run([sys.executable, "-m", "vizlf", "build", str(occluder), "--out",
+                        str(out), "--workers", "2"], capture_output=True, text=True,
+                       env=env, timeout=240)
+    assert r.returncode == 0, r.stderr
+    assert "Dask: 2 workers, 2 threads at tcp://127.0.0.1:" in r.stderr
+    assert "blocks: 4 (4 cast on the cluster, 0 reused" in r.stdout
+    assert "M rays/s" in r.stdout
+    local = _local_visibility(_scene(occluder), tmp_path / "local.zarr")
+    from vizlf import visibility as V
+    got = V.load_visibility(out, _scene(occluder).parameterizations,
+                            V.field_hash(_scene(occluder).hash, 1, 2, 2))
+    np.testing.assert_array_equal(got[0].cells, local.fields[0].cells)
+    bad = subprocess.run([sys.executable, "-m", "vizlf", "build", str(occluder),
+                          "--workers", "0"], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == ("vizlf: error: --workers: expected an integer from 1 to "
+                                  "256, got 0")
+
+
+# --------------------------------------------------------------------------
+# Sweeps
+
+class FakeMeasure:
+    """Deterministic measurements; a point in ``die_on`` kills its worker
+    process the first time it runs (a marker file remembers it)."""
+
+    def __init__(self, marker_dir=None, die_on=None):
+        self.marker_dir = marker_dir
+        self.die_on = die_on
+
+    def __call__(self, p):
+        if self.die_on is not None and p["uv"] == self.die_on:
+            marker = Path(self.marker_dir) / "died"
+            if not marker.exists():
+                marker.write_text(str(os.getpid()))
+                os._exit(1)
+        n = p["uv"][0] * (2 if p["filter"] == "uvst" else 1)
+        return {"ms_total": 1.0 + n, "holes_pct": 100.0 / n, "ms_brute": 20.0}
+
+
+GRID = {"uv": [2, 4, 8], "filter": ["none", "uvst"]}
+META = {"scene": "fake"}
+
+
+def _acc(res):
+    return [(r["id"], r["values"]["holes_pct"], r["values"]["ms_total"])
+            for r in res["points"]]
+
+
+def test_sweep_on_a_cluster_equals_the_sweep_in_process(client, tmp_path):
+    here = S.run_sweep(VIS, GRID, FakeMeasure(), tmp_path / "here", meta=META)
+    there = S.run_sweep(VIS, GRID, FakeMeasure(), tmp_path / "there", meta=META,
+                        client=client)
+    assert _acc(here) == _acc(there)
+    assert (tmp_path / "here" / "results.csv").read_text() == \
+        (tmp_path / "there" / "results.csv").read_text()
+    workers = {r["worker"]["worker"] for r in there["points"]}
+    assert workers <= set(client.scheduler_info()["workers"]) and workers
+    assert all(r["worker"]["threads"] == 1 and r["worker"]["pid"] != os.getpid()
+               for r in there["points"])
+    assert {r["worker"]["worker"] for r in here["points"]} == {"local"}
+
+
+def test_worker_killed_mid_sweep_its_point_is_retried(tmp_path):
+    with D.connect(D.ClusterSpec(workers=2)) as c:
+        res = S.run_sweep(VIS, GRID, FakeMeasure(tmp_path, die_on=[4, 4]),
+                          tmp_path / "out", meta=META, client=c)
+    died = int((tmp_path / "died").read_text())
+    assert len(res["points"]) == 6 == len(list((tmp_path / "out" / "points").glob("*.json")))
+    retried = [r for r in res["points"] if r["params"]["uv"] == [4, 4]]
+    assert len(retried) == 2 and all(r["worker"]["pid"] != died for r in retried)
+    assert _acc(res) == _acc(S.run_sweep(VIS, GRID, FakeMeasure(), tmp_path / "ref",
+                                         meta=META))
+
+
+def test_point_that_kills_every_worker_is_one_clear_error(tmp_path):
+    import dask
+
+    class Deadly(FakeMeasure):
+        def __call__(self, p):
+            os._exit(1)
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with D.connect(D.ClusterSpec(workers=2)) as c:
+            with pytest.raises(D.DistributedError, match=r"a task failed on every worker "
+                                                         r"it was sent to"):
+                S.run_sweep(VIS, {"uv": [2], "filter": ["none"]}, Deadly(), tmp_path,
+                            meta=META, client=c)
+
+
+class SlowMeasure(FakeMeasure):
+    def __call__(self, p):
+        time.sleep(0.3)
+        return super().__call__(p)
+
+
+def test_ctrl_c_cancels_the_points_and_leaves_only_whole_results(client, tmp_path):
+    def interrupt(done, total):
+        if done >= 1:
+            raise KeyboardInterrupt
+
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        S.run_sweep(VIS, GRID, SlowMeasure(), tmp_path, meta=META, progress=interrupt,
+                    client=client)
+    assert time.perf_counter() - t0 < 10
+    files = list((tmp_path / "points").iterdir())
+    assert 1 <= len(files) < 6
+    assert all(f.suffix == ".json" and json.loads(f.read_text())["values"] for f in files)
+    time.sleep(0.5)
+    assert not client.processing() or not any(client.processing().values())
+    res = S.run_sweep(VIS, GRID, FakeMeasure(), tmp_path, meta=META, client=client)
+    assert len(res["points"]) == 6
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    bindir = Path(sys.executable).parent
+    procs = [subprocess.Popen([str(bindir / "dask"), "scheduler", "--host", "127.0.0.1",
+                               "--port", str(port), "--no-dashboard"], env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        procs.append(subprocess.Popen([str(bindir / "dask"), "worker", address,
+                                       "--nworkers", "1", "--nthreads", "1",
+                                       "--no-dashboard", "--host", "127.0.0.1"], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        out = tmp_path / "sweep"
+        r = subprocess.run([sys.executable, "-m", "vizlf", "sweep", str(occluder),
+                            "--technique", "visibility", "--param", "uv=2,4",
+                            "--out", str(out), "--frames", "1", "--size", "32x32",
+                            "--no-plots", "--scheduler", address], capture_output=True,
+                           text=True, env=env, timeout=300)
+        assert r.returncode == 0, r.stderr
+        assert f"at {address}" in r.stderr
+        res = json.loads((out / "results.json").read_text())
+        assert len(res["points"]) == 2
+        for p in res["points"]:
+            assert p["worker"]["worker"].startswith("tcp://127.0.0.1:")
+            assert p["worker"]["threads"] == 1
+            assert 0 <= p["values"]["holes_pct"] <= 100 and p["values"]["ms_total"] > 0
+        assert not (out / ".work").exists()
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
