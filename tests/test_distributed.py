@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from tests.test_sweep import OCCLUDER
 from vizlf import distributed as D
+from vizlf.errors import DistributedError
 from vizlf.evaluation import sweep as S
 
 # The test measures below are sent to the workers by value: the workers
@@ -56,7 +57,7 @@ def _scene(path):
     ({"scheduler": "localhost"}, r"--scheduler: expected an address such as tcp://host:8786"),
 ])
 def test_cluster_settings_are_checked(kw, match):
-    with pytest.raises(D.DistributedError, match=match):
+    with pytest.raises(DistributedError, match=match):
         D.check_cluster(**kw)
 
 
@@ -65,7 +66,7 @@ def test_unreachable_scheduler_is_one_clear_error(monkeypatch):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # closed again: nothing listens there
-    with pytest.raises(D.DistributedError, match=r"--scheduler tcp://127.0.0.1:\d+: "
+    with pytest.raises(DistributedError, match=r"--scheduler tcp://127.0.0.1:\d+: "
                                                  r"cannot connect"):
         with D.connect(D.check_cluster(scheduler=f"tcp://127.0.0.1:{port}")):
             pass
@@ -102,7 +103,7 @@ def test_block_store_refuses_foreign_directory_and_redoes_bad_blocks(tmp_path):
     foreign = tmp_path / "f.zarr.parts"
     foreign.mkdir()
     (foreign / "mine.txt").write_text("someone's data")
-    with pytest.raises(D.DistributedError, match=r"exists and is not a vizlf build "
+    with pytest.raises(DistributedError, match=r"exists and is not a vizlf build "
                                                  r"directory; move it away"):
         D.BlockStore(foreign, "k", {"a": ((2, 2, 1, 1), np.uint8)})
     assert (foreign / "mine.txt").read_text() == "someone's data"
@@ -123,7 +124,7 @@ def test_block_store_refuses_foreign_directory_and_redoes_bad_blocks(tmp_path):
 
 def test_worker_seeing_another_scene_refuses(occluder):
     ref = D.SceneRef(str(occluder), "{}", "0" * 64)
-    with pytest.raises(D.DistributedError, match=r"gives a scene with hash .* the client's "
+    with pytest.raises(DistributedError, match=r"gives a scene with hash .* the client's "
                                                  r"is 000000000000\.\.\.; every worker must "
                                                  r"see the same scene and mesh files"):
         D.scene_context(ref)
@@ -293,7 +294,7 @@ def test_point_that_kills_every_worker_is_one_clear_error(tmp_path):
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         with D.connect(D.ClusterSpec(workers=2)) as c:
-            with pytest.raises(D.DistributedError, match=r"a task failed on every worker "
+            with pytest.raises(DistributedError, match=r"a task failed on every worker "
                                                          r"it was sent to"):
                 S.run_sweep(VIS, {"uv": [2], "filter": ["none"]}, Deadly(), tmp_path,
                             meta=META, client=c)

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from vizlf._io import atomic_write_bytes, atomic_write_json
-from vizlf._validation import VizlfError
+from vizlf.errors import DistributedError
 
 #: Bounds of what a command line may ask for (each worker is a process).
 MAX_WORKERS = 256
@@ -55,10 +55,6 @@ _ADDRESS = re.compile(r"^(tcp|tls|inproc|ucx)://[^\s/]+(:\d+)?$")
 #: Seconds to wait for a scheduler and for a local cluster's workers.
 CONNECT_TIMEOUT_S = 30.0
 PARTS_FORMAT = "vizlf-build-parts"
-
-
-class DistributedError(VizlfError):
-    """A cluster setting that cannot be used, or a cluster that failed."""
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.cli._common import add_cluster_arguments, add_scene_argument, cluster_spec, size_arg
 
 
