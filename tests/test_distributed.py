@@ -140,8 +140,15 @@ def _local_visibility(scene, path):
 
 
 def _tree(path):
-    return {p.relative_to(path): p.read_bytes() for p in sorted(Path(path).rglob("*"))
-            if p.is_file()}
+    """Every file's bytes; the root metadata without the build time (the
+    one value two builds of the same inputs do not share)."""
+    out = {p.relative_to(path): p.read_bytes() for p in sorted(Path(path).rglob("*"))
+           if p.is_file()}
+    root = json.loads(out.pop(Path("zarr.json")))
+    attrs = root["attributes"]
+    attrs.pop("attributes_sha256")
+    attrs["params"].pop("build_seconds", None)
+    return out, root
 
 
 def test_distributed_visibility_build_is_bit_identical(client, occluder, tmp_path):

@@ -32,6 +32,7 @@ every pending future.  See ``docs/scaling.md``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
@@ -262,11 +263,12 @@ def tile_indices(shape: Sequence[int], tile) -> np.ndarray:
 MIN_BLOCKS = 16
 
 
-def block_tiles(layout: dict[str, tuple[tuple, np.dtype]]) -> list:
+def block_tiles(layout: dict[str, tuple[tuple, np.dtype]], rows: bool = False) -> list:
     """Tiles aligned with the zarr chunks of the array with the most bytes
     per sample (the smallest chunks): a block is one chunk, or one u row of
-    a chunk when the field has fewer than :data:`MIN_BLOCKS` chunks; a block
-    never straddles two chunks of that array."""
+    a chunk when the field has fewer than :data:`MIN_BLOCKS` chunks or
+    ``rows`` (then each block is a contiguous range of samples in C order);
+    a block never straddles two chunks of that array."""
     from vizlf.store import default_chunks
 
     if not layout:
@@ -275,7 +277,7 @@ def block_tiles(layout: dict[str, tuple[tuple, np.dtype]]) -> list:
                                       * int(np.prod(layout[n][0][4:], dtype=np.int64)), n))
     shape, dtype = layout[name]
     out = tiles(shape, default_chunks(shape, np.dtype(dtype).itemsize))
-    if len(out) < MIN_BLOCKS:
+    if rows or len(out) < MIN_BLOCKS:
         out = [(u, u + 1, v0, v1) for u0, u1, v0, v1 in out for u in range(u0, u1)]
     return out
 
@@ -320,7 +322,8 @@ class BlockStore:
 
     def read(self, block: int, expected: dict[str, tuple]) -> dict | None:
         """The values of a finished block, or None if it is missing or does
-        not hold ``expected`` ``{name: (shape, dtype)}`` (then it is redone)."""
+        not hold ``expected`` ``{name: (shape, dtype)}`` (then it is redone);
+        a None in a shape is a length known only once the block is cast."""
         path = self._path(block)
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -328,7 +331,8 @@ class BlockStore:
         except (OSError, ValueError, KeyError, EOFError):
             return None
         for n, (shape, dtype) in expected.items():
-            if out[n].shape != tuple(shape) or out[n].dtype != np.dtype(dtype):
+            if out[n].dtype != np.dtype(dtype) or out[n].ndim != len(shape) or any(
+                    want is not None and got != want for got, want in zip(out[n].shape, shape)):
                 return None
         return out
 
@@ -440,15 +444,75 @@ class _Builder:
         self.stats.seconds = time.perf_counter() - t0
 
 
-class visibility_builder(_Builder):
-    """A drop-in for :func:`vizlf.visibility.build_visibility` (the
-    ``builder`` of :func:`vizlf.visibility.scene_visibility`) that casts
-    blocks on the cluster of ``client`` (None: in this process, still
-    resumable) for the scene ``ref``; the caster and cells it is given are
-    not used (workers build their own)."""
+def _complete_block(task) -> dict:
+    """Worker side: the complete cell sets of one contiguous sample range."""
+    from vizlf.visibility.build import complete_samples
 
-    def __call__(self, caster, scene_cells, parameterizations, *, nmax=1, sub_uv=3,
-                 sub_st=3, memory_limit=None, progress=None, batch_rays=1 << 20):
+    ref, i, start, stop, sub_uv, sub_st, adaptive = task
+    ctx = scene_context(ref)
+    curve: list = []
+    offsets, ids, counts, lines = complete_samples(
+        ctx["caster"], ctx["cells"], ctx["scene"].parameterizations[i], i, start, stop,
+        sub_uv=sub_uv, sub_st=sub_st, adaptive=adaptive, curve=curve)
+    return {"offsets": offsets, "ids": ids, "counts": counts, "lines": lines,
+            "curve": np.asarray(curve, dtype=np.int64)}
+
+
+class visibility_builder(_Builder):
+    """The builder of :func:`vizlf.visibility.scene_visibility` that casts
+    blocks on the cluster of ``client`` (None: in this process, still
+    resumable) for the scene ``ref``: drop-ins for
+    :func:`vizlf.visibility.build.build_visibility` and
+    :func:`~vizlf.visibility.build.build_complete`.  The caster and cells
+    they are given are not used (workers build their own)."""
+
+    def build_complete(self, caster, scene_cells, parameterizations, *, sub_uv=3, sub_st=3,
+                       adaptive=None, memory_limit=None, progress=None, batch_rays=1 << 20):
+        """Complete sets in blocks of consecutive samples: the tiles of
+        :func:`block_tiles` cut to one u each, which are contiguous in C
+        order (the sets' CSR layout is joined in order)."""
+        from vizlf.visibility.build import check_complete, complete_stats, join_sets
+
+        est, ad = check_complete(parameterizations, sub_uv, sub_st, adaptive, memory_limit,
+                                 batch_rays)
+        sub_uv, sub_st = int(sub_uv), int(sub_st)
+        layout, tasks, expected, samples = {}, [], [], []
+        for i, p in enumerate(parameterizations):
+            shape = p.shape + (1,)
+            layout[f"sets_{i}"] = (shape, np.dtype(np.int32))
+            per_u = int(np.prod(p.shape[1:]))
+            for u0, u1, v0, v1 in block_tiles({"sets": layout[f"sets_{i}"]}, rows=True):
+                inner = int(np.prod(p.shape[2:]))
+                start, stop = u0 * per_u + v0 * inner, u0 * per_u + v1 * inner
+                tasks.append((self.ref, i, start, stop, sub_uv, sub_st, ad))
+                m = stop - start
+                expected.append({"offsets": ((m + 1,), np.int64), "ids": ((None,), np.int32),
+                                 "counts": ((None,), np.uint16), "lines": ((m,), np.uint16),
+                                 "curve": ((None,), np.int64)})
+                samples.append(m)
+        parts: dict = {}
+
+        def place(j: int, values: dict) -> None:
+            parts[j] = values
+
+        key = _key("complete", self.ref.hash, sub_uv, sub_st, sorted(dataclasses.asdict(ad).items()),
+                   [list(p.shape) for p in parameterizations])
+        self._run(key, layout, _complete_block, tasks, expected, place, est.samples,
+                  samples, progress)
+        fields, curve = [], []
+        for i, p in enumerate(parameterizations):
+            mine = [parts[j] for j, t in enumerate(tasks) if t[1] == i]
+            fields.append(join_sets(p, [(v["offsets"], v["ids"], v["counts"], v["lines"])
+                                        for v in mine], sub_uv, sub_st))
+            for v in mine:
+                curve += [0] * (len(v["curve"]) - len(curve))
+                for r, n in enumerate(v["curve"]):
+                    curve[r] += int(n)
+        return fields, complete_stats(fields, curve)
+
+    def build_visibility(self, caster, scene_cells, parameterizations, *, nmax=1, sub_uv=3,
+                         sub_st=3, memory_limit=None, progress=None, batch_rays=1 << 20):
+        """The thesis's fixed field in blocks of :func:`block_tiles`."""
         from vizlf.visibility import VisibilityField
         from vizlf.visibility.build import check_build
 

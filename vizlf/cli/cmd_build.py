@@ -101,7 +101,7 @@ def _default_path(scene, field: str):
     """The field file of a build without ``--out``: where the one-process
     build puts it, so both reuse each other's files."""
     if field == "visibility":
-        from vizlf.visibility import default_field_path
-        return default_field_path(scene)
+        from vizlf.visibility import default_field_path, scene_settings
+        return default_field_path(scene, scene_settings(scene)["variant"])
     from vizlf.lightfield import default_lightfield_path, plan_from_scene
     return default_lightfield_path(scene, plan_from_scene(scene))
