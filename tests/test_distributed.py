@@ -169,6 +169,29 @@ def test_distributed_visibility_build_is_bit_identical(client, occluder, tmp_pat
     assert _tree(tmp_path / "local.zarr") == _tree(tmp_path / "dist.zarr")
 
 
+def test_distributed_complete_adaptive_build_is_bit_identical(client, occluder, tmp_path):
+    from vizlf import visibility as V
+    from vizlf.scene import load_scene
+
+    scene = load_scene(occluder, {"fields.visibility.variant": "complete",
+                                  "fields.visibility.adaptive.max_rounds": 3,
+                                  "fields.visibility.adaptive.seed": 3})
+    local = _local_visibility(scene, tmp_path / "local.zarr")
+    builder = D.visibility_builder(client, D.SceneRef.of(scene, {
+        "fields.visibility.variant": "complete", "fields.visibility.adaptive.max_rounds": 3,
+        "fields.visibility.adaptive.seed": 3}), tmp_path / "dist.zarr")
+    dist = V.scene_visibility(scene, None, None, path=tmp_path / "dist.zarr", builder=builder)
+    assert builder.stats.computed == builder.stats.blocks == 4
+    a, b = local.fields[0], dist.fields[0]
+    assert a.variant == b.variant == "complete"
+    for name in ("offsets", "ids", "counts", "lines"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    # Adaptive lines were cast (more than the 16 regular ones somewhere).
+    assert int(a.lines.max()) > 16
+    assert local.stats == dist.stats
+    assert _tree(tmp_path / "local.zarr") == _tree(tmp_path / "dist.zarr")
+
+
 def test_distributed_light_field_build_is_bit_identical(client, occluder, tmp_path):
     from vizlf.lightfield import plan_from_scene, scene_lightfield
 
