@@ -52,3 +52,7 @@ class VisibilityError(VizlfError):
 
 class SweepError(VizlfError):
     """A sweep specification or directory that cannot be used."""
+
+
+class DistributedError(VizlfError):
+    """A cluster setting that cannot be used, or a cluster that failed."""
