@@ -242,8 +242,8 @@ def test_a_signal_closes_the_app_within_a_second(tmp_path, tiny_scene_path, sign
                                      str(tiny_scene_path)], cwd=ROOT, env=env,
                                     stdout=subprocess.DEVNULL, stderr=f)
         try:
-            _wait_for(err, "window open", proc)
-            time.sleep(1.0)  # idle in Qt's event loop
+            _wait_for(err, "window ready", proc)
+            time.sleep(0.5)  # idle in Qt's event loop
             t0 = time.monotonic()
             proc.send_signal(signum)
             code = proc.wait(timeout=30)
@@ -267,13 +267,13 @@ def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
     with open(err, "w") as f:
         proc = subprocess.Popen([sys.executable, "-m", "vizlf", "snapshot",
                                  str(tiny_scene_path), "--out", str(out), "--set",
-                                 "parameterizations[0].st.resolution=[256, 256]"],
+                                 "parameterizations[0].st.resolution=[512, 512]"],
                                 cwd=ROOT, env=_no_display_env(), stdout=subprocess.DEVNULL,
                                 stderr=f)
     try:
-        _wait_for(err, "started Xvfb on", proc)
+        _wait_for(err, "snapshot: building visibility", proc)
         display = re.search(r"started Xvfb on :(\d+)", err.read_text()).group(1)
-        time.sleep(3.0)
+        time.sleep(0.5)
         t0 = time.monotonic()
         proc.terminate()
         code = proc.wait(timeout=30)
@@ -282,7 +282,7 @@ def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert code in (130, 143), err.read_text()[-3000:]
+    assert code == 143, err.read_text()[-3000:]
     assert seconds < 1.0, f"took {seconds:.2f} s"
     assert not out.exists() and not list(tmp_path.glob(".*tmp*"))
     assert not Path(f"/tmp/.X11-unix/X{display}").exists()

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import time
 
+from vizlf import _signals
 from vizlf.appstate import MODES, PANELS
 from vizlf.errors import VizlfError
 from vizlf.app.xvfb import virtual_display
@@ -21,15 +22,15 @@ def _application():
     return QApplication.instance() or QApplication(["vizlf"])
 
 
-def wait_idle(app, window, timeout: float, settle: float = 0.3, stop=None) -> None:
+def wait_idle(app, window, timeout: float, settle: float = 0.3) -> None:
     """Process events until the window has no build running and no render
     pending for ``settle`` seconds.
 
     Use this, not ``QTest.qWait``, to wait for a window in a test: ``qWait``
     sleeps in Qt's own loop and the build thread's progress signals pile up
     (a 1.7 s build took 22.5 s).  Raises :class:`~vizlf.errors.VizlfError`
-    after ``timeout`` seconds, and ``KeyboardInterrupt`` as soon as ``stop()``
-    returns true (a signal arrived).
+    after ``timeout`` seconds, and :class:`vizlf._signals.Interrupted` as
+    soon as SIGINT or SIGTERM arrives.
 
     Example (pytest-qt)::
 
@@ -45,8 +46,7 @@ def wait_idle(app, window, timeout: float, settle: float = 0.3, stop=None) -> No
     quiet_since = None
     while True:
         app.processEvents()
-        if stop is not None and stop():
-            raise KeyboardInterrupt
+        _signals.check()
         if window.is_idle():
             quiet_since = quiet_since or time.monotonic()
             if time.monotonic() - quiet_since >= settle:
@@ -70,10 +70,12 @@ def run_app(scene, announce=None) -> int:
     """Open the main window on ``scene`` and run the event loop.
 
     SIGINT and SIGTERM close the window (the build worker is cancelled) and
-    end the loop at once (:mod:`vizlf.app.signals`); the exit code is then
-    ``128 + signal number``.  ``announce(text)`` is told when the window is
-    open.
+    end the loop at once (:mod:`vizlf.app.signals`), then raise
+    :class:`vizlf._signals.Interrupted`.  ``announce(text)`` is told when the
+    window is open and its first fields and views are ready.
     """
+    from PySide6.QtCore import QTimer
+
     from vizlf.app.signals import qt_signals
     from vizlf.app.window import MainWindow
 
@@ -84,14 +86,19 @@ def run_app(scene, announce=None) -> int:
         window.close()
         app.quit()
 
-    with qt_signals(stop) as received:
+    with qt_signals(stop):
         if not window.settings.contains(MainWindow.SETTINGS_KEYS[0]):
             window.resize(*DEFAULT_SIZE)
         window.show()
-        if announce is not None:
-            announce("vizlf app: window open (close it, or Ctrl-C / SIGTERM)")
-        code = int(app.exec())
-    return 128 + received[0] if received else code
+
+        def when_ready():
+            if not window.is_idle():
+                QTimer.singleShot(100, when_ready)
+            elif announce is not None:
+                announce("vizlf app: window ready (close it, or Ctrl-C / SIGTERM)")
+
+        QTimer.singleShot(0, when_ready)
+        return int(app.exec())
 
 
 def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
@@ -99,7 +106,7 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
              slice_layout: str | None = None, select_centre: bool = True,
              frame: int | None = None, camera=None, panel: str | None = None,
              deterministic: bool = False, timeout: float = 600.0,
-             announce=None) -> tuple[int, int]:
+             announce=None, note=None) -> tuple[int, int]:
     """Render the whole window (or one panel) offscreen and write it to
     ``out`` (PNG).
 
@@ -114,7 +121,7 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
     bundle, the slices mark it and the inspector lists it.  ``panel`` (one
     of :data:`~vizlf.appstate.PANELS`) writes that panel alone;
     ``deterministic`` hides the timings so that two runs write the same
-    bytes.  SIGINT/SIGTERM stop the wait (``KeyboardInterrupt``) and the
+    bytes.  ``note(text)`` is told when a field build starts and ends.  SIGINT/SIGTERM stop the wait (``KeyboardInterrupt``) and the
     window and Xvfb are closed.
 
     Returns
@@ -137,10 +144,17 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
 
         app = _application()
         window = MainWindow(scene, deterministic=deterministic)
+        interrupted = False
         try:
-            with qt_signals(lambda _s: None) as received:
+            with qt_signals(lambda _signum: None):
                 window.resize(width, height)
                 window.show()
+                if note is not None:
+                    window.job_started.connect(
+                        lambda name: note(f"snapshot: building {name}..."))
+                    window.job_ended.connect(lambda message: note(f"snapshot: {message}"))
+                    if window.job is not None:  # started by the constructor
+                        note(f"snapshot: building {window.job.name}...")
                 state = window.state
                 if frame is not None:
                     window.frame_spin.setValue(frame)
@@ -153,18 +167,31 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
                 state.update(**changes)
                 if options:
                     state.set_options(**options)
-                wait_idle(app, window, timeout, stop=lambda: bool(received))
+                wait_idle(app, window, timeout)
                 if select_centre:
                     cam = state.camera
                     state.select_pixel(cam.height / 2, cam.width / 2)
-                wait_idle(app, window, timeout, stop=lambda: bool(received))
+                wait_idle(app, window, timeout)
                 image = window.snapshot(panel)
             write_png(out, image)
+        except KeyboardInterrupt:
+            # SIGINT/SIGTERM: the process ends within the second (the CLI
+            # calls exit_now), so only the worker is told to stop and the
+            # Xvfb is stopped; closing the views would take longer than that
+            # on a loaded machine.
+            window.cancel_build()
+            interrupted = True
+            raise
         finally:
-            window.close()
-            window.deleteLater()
-            app.processEvents()
-            # Qt must let go of the X server before a private Xvfb stops.
-            app.shutdown()
+            if not interrupted:
+                _close(app, window)
     return image.shape[1], image.shape[0]
+
+
+def _close(app, window) -> None:
+    window.close()
+    window.deleteLater()
+    app.processEvents()
+    # Qt must let go of the X server before a private Xvfb stops.
+    app.shutdown()
 

@@ -26,7 +26,7 @@ os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkXOpenGLRenderWindow"
 from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
 from pyvistaqt import QtInteractor  # noqa: E402
 
-from vizlf import _io  # noqa: E402
+from vizlf import _io, _signals  # noqa: E402
 from vizlf.errors import VizlfError  # noqa: E402
 from vizlf.appstate import (FILTERS, METHODS, MODE_FIELDS, MODES,  # noqa: E402
                             RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
@@ -121,6 +121,9 @@ def _interactor(parent) -> QtInteractor:
 class MainWindow(QtWidgets.QMainWindow):
     """The viewer.
 
+    ``job_started(name)`` and ``job_ended(message)`` tell what the build
+    worker does (the status bar shows the same).
+
     Parameters
     ----------
     scene : vizlf.scene.Scene
@@ -134,6 +137,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     #: QSettings keys of the saved layout.
     SETTINGS_KEYS = ("window/geometry", "window/state")
+    job_started = QtCore.Signal(str)
+    job_ended = QtCore.Signal(str)
 
     def __init__(self, scene, state: AppState | None = None, parent=None, *,
                  settings: QtCore.QSettings | None = None, deterministic: bool = False):
@@ -776,6 +781,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.progress.setVisible(True)
         self.cancel_button.setVisible(True)
         self.statusBar().showMessage(f"building {job.name}...")
+        self.job_started.emit(job.name)
         self.pool.start(job)
 
     def cancel_build(self, wait: bool = False) -> None:
@@ -795,6 +801,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.progress.setVisible(False)
         self.cancel_button.setVisible(False)
         self.statusBar().showMessage(message)
+        self.job_ended.emit(message)
 
     def _on_job_done(self, name: str) -> None:
         self._end_job(f"built {name}")
@@ -890,7 +897,11 @@ class MainWindow(QtWidgets.QMainWindow):
                                                        self.saveState())):
                 self.settings.setValue(key, value)
             self.settings.sync()
-        self.cancel_build(wait=True)
+        # After SIGINT/SIGTERM the process ends within the second: the worker
+        # may be inside a long compiled call with no progress call to stop
+        # at, so it is cancelled but not waited for (it only builds in
+        # memory; exit_now removes live temporaries of any file write).
+        self.cancel_build(wait=_signals.pending() is None)
         self.job = None
         for p in self.plotters.values():
             p.close()

@@ -30,10 +30,13 @@ def run(args) -> int:
                          "SCENE --out FILE.png' to render the window headless")
     import sys
 
+    from vizlf import _signals
     from vizlf.app.main import run_app
     from vizlf.app.signals import exit_now
 
-    code = run_app(scene, announce=lambda text: print(text, file=sys.stderr, flush=True))
-    if code > 128:  # closed by a signal: leave now (see exit_now)
-        exit_now(code)
-    return code
+    try:
+        return run_app(scene, announce=lambda text: print(text, file=sys.stderr,
+                                                          flush=True))
+    except KeyboardInterrupt as exc:  # closed by SIGINT/SIGTERM: leave now
+        print("vizlf: interrupted", file=sys.stderr)
+        exit_now(_signals.exit_code(exc))

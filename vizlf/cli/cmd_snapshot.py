@@ -5,7 +5,7 @@ offscreen (under a private Xvfb when there is no display)."""
 from __future__ import annotations
 
 from vizlf.appstate import PANELS, RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS
-from vizlf.cli._common import add_scene_argument, load_scene_args, size_arg
+from vizlf.cli._common import add_scene_argument, load_scene_args, note, size_arg
 from vizlf.vocabulary import FILTERS, METHODS, VIEWER_MODES
 
 
@@ -68,6 +68,7 @@ def run(args) -> int:
     options = {k: v for k, v in (("filter", args.filter), ("channel", args.channel),
                                  ("method", args.method), ("n_max", args.nmax))
                if v is not None}
+    from vizlf import _signals
     from vizlf.app.signals import exit_now
 
     try:
@@ -75,11 +76,11 @@ def run(args) -> int:
                         slice_channel=args.slice_channel, slice_layout=args.slice_layout,
                         select_centre=not args.no_select, frame=args.frame, camera=camera,
                         panel=args.panel, deterministic=args.deterministic,
-                        announce=lambda d: print(f"vizlf: no display, started Xvfb on {d}",
-                                                 file=sys.stderr, flush=True))
-    except KeyboardInterrupt:
+                        announce=lambda d: note(f"no display, started Xvfb on {d}"),
+                        note=note)
+    except KeyboardInterrupt as exc:
         # SIGINT or SIGTERM: the window and Xvfb are closed, nothing written.
         print("vizlf: interrupted", file=sys.stderr)
-        exit_now(130)
+        exit_now(_signals.exit_code(exc))
     print(f"wrote {args.out} ({w}x{h})")
     return 0
