@@ -267,7 +267,7 @@ def test_export_without_content_is_an_error(window, tmp_path):
     from vizlf.app.window import write_png
 
     window.state.slice_channel = "radiance"
-    window.workbench._lightfields.clear()  # as if the light field was not built
+    window.workbench.session._lightfields.clear()  # as if the light field was not built
     window.cancel_build(wait=True)
     window.uv_view.refresh()
     assert window.uv_view.image is None

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from pathlib import Path
 
 import vizlf.cli as cli
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
@@ -98,8 +99,11 @@ def test_keyboard_interrupt_exits_130_without_traceback(capsys, monkeypatch):
 
 
 def test_resolve_scene(tmp_path):
-    assert _common.resolve_scene("turtles") == _common.SCENES_DIR / "turtles.toml"
-    assert "default" in _common.bundled_scenes()
+    import vizlf
+    from vizlf.scenes import bundled_scenes
+    here = Path(vizlf.__file__).parent / "scenes" / "turtles.toml"
+    assert _common.resolve_scene("turtles").resolve() == here.resolve()
+    assert "default" in bundled_scenes()
     f = tmp_path / "mine.toml"
     f.write_text("")
     assert _common.resolve_scene(str(f)) == f

@@ -8,7 +8,7 @@ import pytest
 
 from vizlf.geometry import mesh as M
 from vizlf.errors import SceneError
-from vizlf.cli._common import SCENES_DIR, bundled_scenes
+from vizlf.scenes import bundled_scenes, scene_file
 from vizlf.scene import apply_overrides, kelvin_to_rgb, load_scene, parse_key
 from vizlf.geometry.twoplane import TwoPlane
 
@@ -500,7 +500,7 @@ def test_every_bundled_scene_is_tested():
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_TRIANGLES))
 def test_bundled_scene_loads_reduced(name):
-    s = load_scene(SCENES_DIR / f"{name}.toml", REDUCED.get(name))
+    s = load_scene(scene_file(name), REDUCED.get(name))
     assert s.n_triangles == EXPECTED_TRIANGLES[name]
     cams = s.cameras()
     assert len(cams) >= 8
@@ -520,21 +520,21 @@ def test_bundled_scene_shapes():
     shapes = {"turtles": (16, 16, 16, 16), "cows": (12, 12, 48, 48), "bunny-hd": (8, 8, 32, 32),
               "sphere": (15, 15, 30, 30), "knot": (24, 24, 48, 48)}
     for name, shape in shapes.items():
-        s = load_scene(SCENES_DIR / f"{name}.toml", REDUCED.get(name))
+        s = load_scene(scene_file(name), REDUCED.get(name))
         assert s.parameterizations[0].shape == shape
-    knot = load_scene(SCENES_DIR / "knot.toml", REDUCED["knot"])
+    knot = load_scene(scene_file("knot"), REDUCED["knot"])
     assert len(knot.capture_lights()) == 10
     assert set(knot.fields["lightfield"]["methods"]) == {"A0", "A1.2", "A2.2"}
-    turtles = load_scene(SCENES_DIR / "turtles.toml", REDUCED["turtles"])
+    turtles = load_scene(scene_file("turtles"), REDUCED["turtles"])
     assert [o.grid for o in turtles.objects] == [(12, 12, 12)] * 6
     assert turtles.build_cells().n_cells == 10368
-    default = load_scene(SCENES_DIR / "default.toml")
+    default = load_scene(scene_file("default"))
     assert {"visibility", "lightfield"} <= set(default.fields)
 
 
 @pytest.mark.slow
 def test_turtles_full_resolution():
-    s = load_scene(SCENES_DIR / "turtles.toml")
+    s = load_scene(scene_file("turtles"))
     assert [o.mesh.n_triangles for o in s.objects] == [38510] * 6
     assert s.n_triangles == 231060
     cells = s.build_cells()

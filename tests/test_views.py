@@ -153,6 +153,11 @@ def test_field_channels_have_the_field_shape(bench, tiny_scene):
     for name in ("radiance", "kd", "depth", "normal_x", "normal_y", "normal_z", "coverage",
                  "cells"):
         rgb = field_channel_rgb(name, lightfield=lf, visibility=vis)
+        # coverage without a stored channel is "not empty" (one line per sample).
+        stored = name in ("cells", "coverage") or name.split("_")[0] in lf.channels
+        if not stored:  # the scene's methods (A0, A1.1) store no kd: nothing to show
+            assert rgb is None, name
+            continue
         assert rgb.shape == shape + (3,) and rgb.dtype == np.uint8, name
     cells = field_channel_rgb("cells", visibility=vis)
     np.testing.assert_array_equal(np.all(cells == 0, axis=-1), vis.cells[..., 0] < 0)

@@ -25,6 +25,7 @@ from types import MappingProxyType
 import numpy as np
 
 from vizlf.geometry import mesh as meshlib
+from vizlf.scenes import scene_file
 from vizlf.errors import GeometryError, MeshError, SceneError
 from vizlf._validation import _show, check_int_tuple, check_positive, check_vector
 from vizlf.geometry.camera import Camera
@@ -137,6 +138,13 @@ class Scene:
     camera_path: CameraPath
     fields: Mapping[str, Mapping]
     hash: str
+
+    def __repr__(self) -> str:
+        n = len(self.parameterizations)
+        fields = ", ".join(self.fields) or "none"
+        return (f"Scene({self.name!r}, {len(self.objects)} objects, "
+                f"{self.n_triangles:,} triangles, {n} parameterization{'s' * (n != 1)}, "
+                f"fields: {fields})")
 
     @property
     def meshes(self) -> list[meshlib.Mesh]:
@@ -773,10 +781,16 @@ def _read_parameterization_ref(r: _Reader, value, key, parameterizations):
 def load_scene(path, overrides: Mapping | None = None) -> Scene:
     """Read, override, validate and build a scene.
 
+    >>> from vizlf.scene import load_scene
+    >>> scene = load_scene("turtles")
+    >>> scene
+    Scene('turtles', 6 objects, 231,060 triangles, 1 parameterization, fields: visibility)
+
     Parameters
     ----------
-    path : path of a ``.toml`` scene file; mesh paths in it are relative to
-        the file's directory.
+    path : a bundled scene name (:func:`vizlf.scenes.bundled_scenes`) or the path of a
+        ``.toml`` scene file; mesh paths in it are relative to the file's
+        directory.
     overrides : mapping of dotted keys (``"objects[1].decimate"``,
         ``"parameterizations[0].uv.resolution"``) to values, applied to the
         raw TOML data before validation.
@@ -786,7 +800,7 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     SceneError
         One line: ``file.toml: key.path: what was expected, got what``.
     """
-    path = Path(path)
+    path = scene_file(path)
     file = path.name
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))

@@ -20,7 +20,7 @@ import pytest
 
 from vizlf import visibility as V
 from vizlf.geometry.camera import Camera
-from vizlf.cli._common import SCENES_DIR, bundled_scenes
+from vizlf.scenes import bundled_scenes, scene_file
 from vizlf.lightfield import METHODS, build_lightfield, plan_from_scene
 from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render, relight
@@ -46,7 +46,7 @@ SHRINK = {
 
 @functools.cache
 def reduced(name):
-    path = SCENES_DIR / f"{name}.toml"
+    path = scene_file(name)
     overrides = dict(COMMON)
     overrides.update(SHRINK.get(name, {}))
     scene = load_scene(path, overrides)

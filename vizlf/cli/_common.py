@@ -11,30 +11,22 @@ from pathlib import Path
 
 import numpy as np
 
-import vizlf
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 from vizlf._validation import check_positive
 
-SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
-
-
-def bundled_scenes() -> list[str]:
-    """Names of the scenes in ``data/scenes``."""
-    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
-
-
 def resolve_scene(name_or_path: str) -> Path:
     """A bundled scene name (``turtles``) or a path to a ``.toml`` file."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or len(p.parts) > 1 or p.is_file():
-        if not p.is_file():
-            raise SceneError(f"{name_or_path}: scene file not found")
-        return p
-    bundled = SCENES_DIR / f"{name_or_path}.toml"
-    if not bundled.is_file():
-        raise SceneError(f"{name_or_path}: no such bundled scene (expected one of "
-                         f"{', '.join(bundled_scenes())}, or a path to a .toml file)")
-    return bundled
+    from vizlf.scenes import scene_file
+
+    p = scene_file(name_or_path)
+    if not p.is_file():
+        raise SceneError(f"{name_or_path}: scene file not found")
+    return p
+
+
+def _bundled() -> list[str]:
+    from vizlf.scenes import bundled_scenes
+    return bundled_scenes()
 
 
 def add_scene_argument(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +34,7 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
     ``--set KEY=VALUE``."""
     parser.add_argument("scene", nargs="?", default="default", metavar="SCENE",
                         help="bundled scene name (%(default)s, " + ", ".join(
-                            n for n in bundled_scenes() if n != "default")
+                            n for n in _bundled() if n != "default")
                         + ") or path to a scene .toml")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE",

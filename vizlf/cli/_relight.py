@@ -31,16 +31,15 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
 
 
-def load_lightfield(scene, methods=None, *, path=None, rebuild=False):
-    """The scene's light field for ``methods`` (the scene's own by default),
-    built with a progress bar when needed."""
+def load_lightfield(session, methods=None, *, path=None, rebuild=False):
+    """The session's light field for ``methods`` (the scene's own by
+    default), built with a progress bar when needed."""
     from vizlf.cli._common import progress
-    from vizlf.lightfield import plan_from_scene, scene_lightfield
 
-    plan = plan_from_scene(scene, methods)
-    with progress(f"{scene.name}: light field", "samples") as cb:
-        lf, report, built = scene_lightfield(scene, plan, path=path, rebuild=rebuild,
-                                             progress=cb)
+    plan = session.lightfield_plan(methods)
+    with progress(f"{session.scene.name}: light field", "samples") as cb:
+        lf, report, built = session.lightfield(plan=plan, path=path, rebuild=rebuild,
+                                               progress=cb)
     return lf, plan, report, built
 
 
@@ -93,7 +92,7 @@ def _render(job, *, relight: bool):
     methods = None if not relight else sorted({method, *plan_methods(scene)})
     if relight:  # bad options are refused before the light field is built
         lights, opts = lights_for(scene, args.n_lights), options_of(args, scene)
-    lf, plan, report, built = load_lightfield(scene, methods, path=args.lf_field,
+    lf, plan, report, built = load_lightfield(job.session, methods, path=args.lf_field,
                                               rebuild=args.rebuild)
     bounds = scene_bounds(scene)
     stats = {"method": method, "filter": filt, "channel": args.channel,
@@ -133,10 +132,11 @@ def plan_methods(scene):
     return list(lf.get("methods", ["A0"]))
 
 
-def build_command(scene, args) -> int:
+def build_command(session, args) -> int:
     """``vizlf build --field lightfield``: build (or reuse) the scene's light
     field and report its plan, build time, rays/s and storage."""
-    lf, plan, report, built = load_lightfield(scene, path=args.out, rebuild=args.rebuild)
+    scene = session.scene
+    lf, plan, report, built = load_lightfield(session, path=args.out, rebuild=args.rebuild)
     print(f"{scene.name}: light field {'x'.join(map(str, plan.shape))} for "
           f"{', '.join(plan.methods)}; channels {', '.join(plan.channels)}; "
           f"{plan.lines_per_sample} lines per sample")

@@ -109,7 +109,7 @@ def run(args) -> int:
     from vizlf.cli._relight import lights_for, load_lightfield
     from vizlf.lightfield import scene_size, view_of
     from vizlf.vocabulary import FILTERS, METHODS, check_choices
-    from vizlf.geometry.raycast import RayCaster
+    from vizlf.session import Session
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
 
@@ -138,7 +138,8 @@ def run(args) -> int:
     field_methods = sorted(set(methods) | set(scene.fields.get("lightfield", {})
                                               .get("methods", [])))
     t0 = time.perf_counter()
-    lf, plan, report, built = load_lightfield(scene, field_methods, path=args.lf_field,
+    session = Session(scene, threads=args.threads)
+    lf, plan, report, built = load_lightfield(session, field_methods, path=args.lf_field,
                                               rebuild=args.rebuild)
     load_s = time.perf_counter() - t0
     illum = Illumination.from_scene(scene)
@@ -148,7 +149,7 @@ def run(args) -> int:
             raise VizlfError(f"--threads: expected 1 .. {numba.config.NUMBA_NUM_THREADS}, "
                              f"got {args.threads}")
         numba.set_num_threads(args.threads)
-    caster = RayCaster(scene.meshes, threads=args.threads)
+    caster = session.caster
     views = [view_of(lf.twoplane, c) for c in cams]
     refs = {}
 

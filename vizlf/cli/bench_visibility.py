@@ -91,12 +91,12 @@ def select_frames(cameras, parameterizations, *, all_frames: bool, n: int | None
 
 
 def run(args) -> int:
-    from vizlf import visibility as V
     from vizlf._io import atomic_write_json
-    from vizlf.geometry.raycast import RayCaster
+    from vizlf.session import Session
 
     scene = load_scene_args(args)
-    cfg = V.scene_settings(scene)
+    session = Session(scene)
+    cfg = session.settings("visibility")
     filters = args.filters or list(cfg["filters"])
     ratio = args.ratio or int(cfg["ratio"])
     nmaxes = args.nmax or [int(cfg["nmax"])]
@@ -112,16 +112,14 @@ def run(args) -> int:
     frames, qualified = select_frames(cameras, scene.parameterizations,
                                       all_frames=args.all_frames, n=args.frames)
 
-    cells = scene.build_cells()
-    caster = RayCaster(scene.meshes)
     with progress("building visibility field", "samples") as cb:
-        sf = V.scene_visibility(scene, caster, cells, nmax=max(nmaxes), path=args.field,
-                                rebuild=args.rebuild, progress=cb)
+        sf = session.visibility(max(nmaxes), path=args.field, rebuild=args.rebuild,
+                                progress=cb)
     how = (f"built in {sf.build_seconds:.1f} s ({sf.rays_per_second / 1e6:.2f} M rays/s)"
            if sf.built else "reused")
     print(f"field {sf.path}: {how}, {sf.report.raw_bytes / 2**20:.1f} MiB raw, "
           f"compression {sf.report.ratio:.1f}:1")
-    result = measure(scene, cells, caster, sf.fields, [cameras[i] for i in frames],
+    result = measure(session, sf.fields, [cameras[i] for i in frames],
                      filters=filters, ratio=ratio, nmaxes=nmaxes, temporal=args.temporal,
                      trace_ratios=trace_ratios, repeats=args.repeats)
     result["repeats"] = args.repeats
@@ -146,14 +144,16 @@ def run(args) -> int:
     return 0
 
 
-def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, temporal,
+def measure(session, fields, cameras, *, filters, ratio, nmaxes, temporal,
             trace_ratios, repeats: int = 1) -> dict:
     """Run every method on every camera; returns the JSON-able results.
 
-    Each frame's stage times are medians over ``repeats`` runs."""
+    Each frame's stage times are medians over ``repeats`` runs; the errors
+    are :func:`vizlf.evaluation.frames.visibility_errors`."""
     from vizlf import visibility as V
-    from vizlf.evaluation.metrics import hole_pixels, set_metrics
     from vizlf.viz.culling import CulledRenderer
+
+    scene, cells, caster = session.scene, session.cells, session.caster
 
     n_cells, nonempty = cells.n_cells, cells.n_nonempty
     colors = [o.material.color for o in scene.objects]
@@ -203,8 +203,8 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                             visible)
                 cb(i + 1, len(cameras))
     brute_ms = float(np.median(brute.ms_total))
-    rows = [brute.summary(nonempty, brute_ms, hole_pixels, set_metrics)]
-    rows += [row.summary(nonempty, brute_ms, hole_pixels, set_metrics) for row, _ in methods]
+    rows = [brute.summary(cells, brute_ms)]
+    rows += [row.summary(cells, brute_ms) for row, _ in methods]
     return {"scene": scene.name, "triangles": int(scene.n_triangles),
             "cells_total": int(n_cells), "cells_nonempty": int(nonempty),
             "parameterizations": [list(f.parameterization.shape) for f in fields],
@@ -232,18 +232,20 @@ class _Row:
                             ib, visible))
         self.ms_total.append(ms_lookup + fr.ms_list + fr.ms_render)
 
-    def summary(self, nonempty, brute_ms, hole_pixels, set_metrics) -> dict:
+    def summary(self, cells, brute_ms) -> dict:
+        from vizlf.evaluation.frames import visibility_errors
+
         method, filt, ratio, nmax, temporal = self.key
         per = {"cells": [], "triangles": [], "missed_cells": [], "overdraw_cells": [],
                "holes_pct": [], "ms_lookup": [], "ms_list": [], "ms_render": [],
                "ms_total": self.ms_total}
-        for marks, tris, ms_lookup, ms_list, ms_render, ib, visible in self.frames:
-            s = set_metrics(visible, marks)
-            per["cells"].append(int(marks.sum()))
+        for marks, tris, ms_lookup, ms_list, ms_render, ib, _visible in self.frames:
+            e = visibility_errors(cells, ib, marks)
+            per["cells"].append(e["cells"])
             per["triangles"].append(int(tris))
-            per["missed_cells"].append(s["missed"])
-            per["overdraw_cells"].append(s["overdraw"])
-            per["holes_pct"].append(hole_pixels(ib.cell, marks)[1])
+            per["missed_cells"].append(e["missed_cells"])
+            per["overdraw_cells"].append(e["overdraw_cells"])
+            per["holes_pct"].append(e["holes_pct"])
             per["ms_lookup"].append(ms_lookup)
             per["ms_list"].append(ms_list)
             per["ms_render"].append(ms_render)
@@ -253,7 +255,7 @@ class _Row:
                                                      "ms_total")}
         return {"method": method, "filter": filt, "ratio": ratio, "nmax": nmax,
                 "temporal": temporal, "cells": mean["cells"],
-                "cells_pct": 100.0 * mean["cells"] / max(nonempty, 1),
+                "cells_pct": 100.0 * mean["cells"] / max(cells.n_nonempty, 1),
                 "triangles": mean["triangles"], "missed_cells": mean["missed_cells"],
                 "overdraw_cells": mean["overdraw_cells"], "holes_pct": mean["holes_pct"],
                 **med, "time_pct": 100.0 * med["ms_total"] / brute_ms,

@@ -6,15 +6,10 @@ from __future__ import annotations
 from vizlf.cli._common import add_scene_argument, load_scene_args, progress
 
 
-def _build_visibility(scene, args) -> int:
-    from vizlf import visibility as V
-    from vizlf.geometry.raycast import RayCaster
-
-    cells = scene.build_cells()
-    caster = RayCaster(scene.meshes)
+def _build_visibility(session, args) -> int:
+    scene, cells = session.scene, session.cells
     with progress(f"{scene.name}: visibility field", "samples") as cb:
-        sf = V.scene_visibility(scene, caster, cells, path=args.out, rebuild=args.rebuild,
-                                progress=cb)
+        sf = session.visibility(path=args.out, rebuild=args.rebuild, progress=cb)
     est = sf.estimate
     f = sf.fields[0]
     shapes = ", ".join("x".join(map(str, g.cells.shape)) for g in sf.fields)
@@ -36,12 +31,12 @@ def _build_visibility(scene, args) -> int:
     return 0
 
 
-def _build_lightfield(scene, args) -> int:
+def _build_lightfield(session, args) -> int:
     from vizlf.cli._relight import build_command
-    return build_command(scene, args)
+    return build_command(session, args)
 
 
-# Field kind -> builder(scene, args); other fields register here.
+# Field kind -> builder(session, args); other fields register here.
 FIELDS = {"visibility": _build_visibility, "lightfield": _build_lightfield}
 
 
@@ -61,5 +56,5 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    scene = load_scene_args(args)
-    return FIELDS[args.field](scene, args)
+    from vizlf.session import Session
+    return FIELDS[args.field](Session(load_scene_args(args)), args)

@@ -14,7 +14,6 @@ a new mode adds one handler and one entry.
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -29,21 +28,25 @@ from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_siz
 
 @dataclass
 class RenderJob:
-    """What a mode handler gets: the parsed arguments, the scene, the camera,
-    and lazily built shared resources."""
+    """What a mode handler gets: the parsed arguments, the scene's session
+    (meshes, cells, caster, stored fields), the camera, and a lazily built
+    z-buffer renderer."""
 
     args: object
-    scene: object
+    session: object
     camera: object
 
-    @cached_property
-    def cells(self):
-        return self.scene.build_cells()
+    @property
+    def scene(self):
+        return self.session.scene
 
-    @cached_property
+    @property
+    def cells(self):
+        return self.session.cells
+
+    @property
     def caster(self):
-        from vizlf.geometry.raycast import RayCaster
-        return RayCaster(self.scene.meshes)
+        return self.session.caster
 
     @cached_property
     def renderer(self):
@@ -58,31 +61,13 @@ class RenderJob:
 
 
 def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
-    """Render the cells chosen by ``lookup(job) -> (marks, stats)`` (or, with
-    ``brute``, every triangle through the static brute-force actors) and
-    compare them with the exact item buffer."""
-    from vizlf import visibility as V
-    from vizlf.evaluation.metrics import hole_pixels, set_metrics
+    """Render the cells chosen by ``lookup(camera) -> (marks, stats)`` (or,
+    with ``brute``, every triangle) and compare them with the exact item
+    buffer (:func:`vizlf.evaluation.frames.geometry_frame`)."""
+    from vizlf.evaluation.frames import geometry_frame
 
-    # Build the shared resources, load the compiled kernels and the shaders
-    # before timing.
-    job.renderer.frame(job.camera, None if brute else lookup(job)[0])
-    t0 = time.perf_counter()
-    marks, stats = lookup(job)
-    ms_lookup = 1e3 * (time.perf_counter() - t0)
-    fr = job.renderer.frame(job.camera, None if brute else marks)
-    ib = V.item_buffer(job.caster, job.cells, job.camera)
-    s = set_metrics(ib.visible_cells(job.cells.n_cells), marks)
-    holes, pct = hole_pixels(ib.cell, marks)
-    stats.update({"cells": int(marks.sum()),
-                  "cells_pct": 100.0 * int(marks.sum()) / max(job.cells.n_nonempty, 1),
-                  "cells_nonempty": job.cells.n_nonempty, "triangles": fr.triangles,
-                  "triangles_total": job.renderer.n_triangles,
-                  "visible_cells": s["exact"], "missed_cells": s["missed"],
-                  "overdraw_cells": s["overdraw"], "holes_pct": pct,
-                  "ms_lookup": ms_lookup, "ms_list": fr.ms_list,
-                  "ms_render": fr.ms_render})
-    return RenderOutput(fr.image, stats, marks, {"holes": holes})
+    fr = geometry_frame(job.session, job.renderer, job.camera, lookup, brute=brute)
+    return RenderOutput(fr.image, fr.summary(job.session), fr.marks, {"holes": fr.holes})
 
 
 def _given_or(value, default) -> int:
@@ -90,39 +75,30 @@ def _given_or(value, default) -> int:
 
 
 def _full(job: RenderJob) -> RenderOutput:
-    return _geometry(job, lambda j: (j.cells.nonempty_mask.copy(), {}), brute=True)
+    from vizlf.evaluation.frames import brute_lookup
+    return _geometry(job, brute_lookup(job.session), brute=True)
 
 
 def _culled(job: RenderJob) -> RenderOutput:
-    from vizlf import visibility as V
+    from vizlf.evaluation.frames import field_lookup
 
-    cfg = V.scene_settings(job.scene)
+    cfg = job.session.settings("visibility")
     filt = job.args.filter or cfg["filters"][0]
     ratio = _given_or(positive_int("--ratio", job.args.ratio), cfg["ratio"])
     nmax = _given_or(positive_int("--nmax", job.args.nmax), cfg["nmax"])
     with progress("building visibility field", "samples") as cb:
-        sf = V.scene_visibility(job.scene, job.caster, job.cells,
-                                nmax=max(nmax, int(cfg["nmax"])), path=job.args.field,
-                                progress=cb)
-
-    def lookup(j):
-        fm = V.mark_field(sf.fields, j.camera, j.cells.n_cells, ratio=ratio, filter=filt,
-                          nmax=nmax)
-        return fm.marks, {"filter": filt, "ratio": ratio, "nmax": nmax,
-                          "coverage": fm.covered / fm.rays}
-    return _geometry(job, lookup)
+        sf = job.session.visibility(max(nmax, int(cfg["nmax"])), path=job.args.field,
+                                    progress=cb)
+    return _geometry(job, field_lookup(job.session, sf.fields, ratio=ratio, filter=filt,
+                                       nmax=nmax))
 
 
 def _trace(job: RenderJob) -> RenderOutput:
-    from vizlf import visibility as V
+    from vizlf.evaluation.frames import trace_lookup
 
     ratio = _given_or(positive_int("--ratio", job.args.ratio),
-                      V.scene_settings(job.scene)["ratio"])
-
-    def lookup(j):
-        return V.trace_marks(j.caster, j.cells, j.camera, ratio=ratio).marks, \
-            {"ratio": ratio}
-    return _geometry(job, lookup)
+                      job.session.settings("visibility")["ratio"])
+    return _geometry(job, trace_lookup(job.session, ratio=ratio))
 
 
 def _lightfield(job: RenderJob) -> RenderOutput:
@@ -220,9 +196,11 @@ def hole_map(full_image: np.ndarray, holes: np.ndarray) -> np.ndarray:
 def run(args) -> int:
     from vizlf._io import atomic_write_json
 
+    from vizlf.session import Session
+
     scene = load_scene_args(args)
     camera = camera_of(args, scene)
-    job = RenderJob(args, scene, camera)
+    job = RenderJob(args, Session(scene), camera)
     try:
         result = MODES[args.mode](job)
         if (args.side_out or args.holes_out) and result.marks is None:

@@ -239,35 +239,33 @@ class VisibilityMeasure(_Measure):
 
     def prepare(self, params):
         from vizlf import visibility as V
-        from vizlf.geometry.raycast import RayCaster
+        from vizlf.session import Session
 
-        scene = self.scene_for(params)
+        session = Session(self.scene_for(params))
+        scene = session.scene
         t0 = time.perf_counter()
-        cells = scene.build_cells()
+        cells = session.cells
         cells_s = time.perf_counter() - t0
-        caster = RayCaster(scene.meshes)
         if not self.warm:
             # A one-sample build first, so that no point's build time holds the
             # compilation of the build's kernels or Embree's first call.
-            cfg = V.scene_settings(scene)
-            V.build_visibility(caster, cells, [_one_sample(scene.parameterizations[0])],
+            cfg = session.settings("visibility")
+            V.build_visibility(session.caster, cells, [_one_sample(scene.parameterizations[0])],
                                nmax=int(cfg["nmax"]), sub_uv=int(cfg["supersampling"][0]),
                                sub_st=int(cfg["supersampling"][1]))
             self.warm = True
-        sf = V.scene_visibility(scene, caster, cells, path=self.workdir / "visibility.zarr",
-                                rebuild=True)
-        return {"scene": scene, "cells": cells, "caster": caster, "sf": sf,
-                "cameras": self.cameras(scene), "cells_s": cells_s}
+        sf = session.visibility(path=self.workdir / "visibility.zarr", rebuild=True)
+        return {"session": session, "sf": sf, "cameras": self.cameras(scene),
+                "cells_s": cells_s}
 
     def measure(self, params):
-        from vizlf import visibility as V
         from vizlf.cli.bench_visibility import measure
 
         b = self.built
-        cfg = V.scene_settings(b["scene"])
+        cfg = b["session"].settings("visibility")
         ratio = params.get("ratio", int(cfg["ratio"]))
         filt = params.get("filter", cfg["filters"][0])
-        res = measure(b["scene"], b["cells"], b["caster"], b["sf"].fields, b["cameras"],
+        res = measure(b["session"], b["sf"].fields, b["cameras"],
                       filters=[filt], ratio=ratio, nmaxes=[b["sf"].fields[0].nmax],
                       temporal=params.get("temporal", 1), trace_ratios=[ratio])
         rows = {r["method"]: r for r in res["rows"]}

@@ -21,6 +21,7 @@ from numba import njit
 
 from vizlf.errors import GeometryError, MemoryLimitError
 from vizlf._validation import check_int_tuple
+from vizlf.geometry.mesh import triangle_base
 
 # Boxes are inflated by this fraction of a cell so that a triangle touching a
 # face (in exact arithmetic) is listed in both cells despite rounding.
@@ -210,8 +211,7 @@ class SceneCells:
             raise GeometryError("meshes: expected at least one mesh")
         self.mode = mode
         self.n_objects = len(vf)
-        ntris = np.array([len(f) for _, f in vf], np.int64)
-        self.tri_base = np.concatenate([[0], np.cumsum(ntris)])
+        self.tri_base = triangle_base([len(f) for _, f in vf])
         tris = [v[f] for v, f in vf]
         if mode == "object":
             if len(resolutions) != len(vf):

@@ -111,6 +111,14 @@ class Mesh:
         return _safe_unit(acc)
 
 
+def triangle_base(face_counts) -> np.ndarray:
+    """The scene-wide triangle numbering: object ``k``'s triangle ``j`` is
+    ``base[k] + j``; ``base`` has one more entry than objects and ends with
+    the total.  The caster's hits, the cell grids' triangle lists and the
+    culled renderer's draw flags all use this numbering."""
+    return np.concatenate([[0], np.cumsum(np.asarray(face_counts, np.int64))]).astype(np.int64)
+
+
 def _safe_unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=1, keepdims=True)
     out = np.zeros_like(v)

@@ -18,6 +18,7 @@ from numba import njit
 
 from vizlf.errors import GeometryError
 from vizlf._validation import check_points
+from vizlf.geometry.mesh import triangle_base
 
 # Rays shorter than this many scene diagonals count as zero-length.
 _TINY = 1e-300
@@ -81,7 +82,7 @@ class _Geometry:
         self.vertices = [v for v, _, _ in parts]
         self.faces = [f for _, f, _ in parts]
         vbase = np.concatenate([[0], np.cumsum([len(v) for v in self.vertices])])
-        self.tri_base = np.concatenate([[0], np.cumsum([len(f) for f in self.faces])])
+        self.tri_base = triangle_base([len(f) for f in self.faces])
         allv = np.concatenate(self.vertices)
         allf = np.concatenate([f + vbase[k] for k, f in enumerate(self.faces)])
         tri = allv[allf]

@@ -129,7 +129,8 @@ class SceneField:
 
 def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                      path=None, rebuild: bool = False,
-                     progress: Callable[[int, int], None] | None = None) -> SceneField:
+                     progress: Callable[[int, int], None] | None = None,
+                     batch_rays: int = 1 << 20) -> SceneField:
     """Load the scene's visibility field from ``path``, or build and save it.
 
     A file built for other inputs (scene, nmax, supersampling) is stale and
@@ -149,7 +150,7 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
         fields = build_visibility(caster, scene_cells, params, nmax=nmax, sub_uv=sub_uv,
                                   sub_st=sub_st,
                                   memory_limit=float(cfg["memory_limit_mib"]) * 2**20,
-                                  progress=progress)
+                                  progress=progress, batch_rays=batch_rays)
         timing["seconds"] = time.perf_counter() - t0
         return field_arrays(fields), field_params(fields)
 

@@ -145,7 +145,7 @@ class CulledRenderer:
 
     @property
     def n_triangles(self) -> int:
-        return int(sum(len(m.faces) for m in self.meshes))
+        return int(self._flags.size)
 
     def _show(self, brute: bool) -> None:
         for a in self._brute_actors:

@@ -15,7 +15,6 @@ Builds take a ``progress(done, total)`` callback; raising
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass, field
 
@@ -23,7 +22,6 @@ import numpy as np
 
 from vizlf.errors import VizlfError
 from vizlf.shading import encode_srgb8
-from vizlf.vocabulary import METHODS
 from vizlf.viz.channels import heat_rgb, resampled_rgb
 from vizlf.viz.culling import CulledRenderer, side_camera_for
 
@@ -69,34 +67,40 @@ STAT_KEYS = (("mode", "mode"), ("triangles", "triangles sent"),
 
 
 class Workbench:
-    """Caster, cells, renderer and field caches of one scene.
+    """The renderer of one scene's views, on the scene's session.
 
     Parameters
     ----------
-    scene : vizlf.scene.Scene
+    session : vizlf.session.Session (or a Scene, which gets its own): the
+        caster, cells and stored fields, shared with the CLI's commands (a
+        field ``vizlf build`` stored is read, not rebuilt).
     """
 
-    def __init__(self, scene):
-        from vizlf.geometry.raycast import RayCaster
+    def __init__(self, session):
+        from vizlf.session import Session
 
-        self.scene = scene
+        self.session = session if isinstance(session, Session) else Session(session)
+        scene = self.scene = self.session.scene
         self.meshes = list(scene.meshes)
         self.colors = [np.clip(np.asarray(o.material.color, float), 0, 1)
                        for o in scene.objects]
         # The scene's background is linear RGB, like the light fields' (which
         # store it sRGB-encoded): every mode shows it encoded.
         self.background = encode_srgb8(np.clip(np.asarray(scene.background, float), 0, 1))
-        self.caster = RayCaster(self.meshes)
-        self.cells = scene.build_cells()
         size = scene.camera_path.size
         self.renderer = CulledRenderer(self.meshes, self.cells, size, colors=self.colors,
                                        background=tuple(self.background / 255.0))
-        self._visibility: dict[tuple, list] = {}
-        self._lightfields: dict[tuple, object] = {}
         self._ring = None
         self._ring_key = None
         self._illum = None
-        self._lock = threading.Lock()
+
+    @property
+    def caster(self):
+        return self.session.caster
+
+    @property
+    def cells(self):
+        return self.session.cells
 
     def close(self) -> None:
         self.renderer.close()
@@ -106,66 +110,35 @@ class Workbench:
         return self.renderer.n_triangles
 
     # -- fields ----------------------------------------------------------
-    def _vis_params(self):
-        p = self.scene.fields.get("visibility") or {}
-        sub = p.get("supersampling", (3, 3))
-        return tuple(int(s) for s in sub)
-
     def visibility_fields(self, n_max: int):
-        """The cached visibility fields for ``n_max`` (a field built with a
+        """The visibility fields held for ``n_max`` (a field held with a
         larger ``n_max`` is truncated, not rebuilt), or None."""
-        sub = self._vis_params()
-        with self._lock:
-            have = [(k[0], v) for k, v in self._visibility.items() if k[1] == sub
-                    and k[0] >= n_max]
-        if not have:
-            return None
-        nmax, fields = min(have, key=lambda kv: kv[0])
-        return fields if nmax == n_max else [f.truncated(n_max) for f in fields]
+        sf = self.session.cached_visibility(n_max)
+        return None if sf is None else sf.fields
 
     #: Rays per caster call of the visibility build: small enough that the
     #: progress callback (and so cancelling) comes often.
     batch_rays = 81 * 256
 
     def build_visibility(self, n_max: int, progress=None):
-        """Build (and cache) the visibility fields of every parameterization.
+        """The visibility fields of every parameterization, from the store or
+        built and stored (:meth:`vizlf.session.Session.visibility`).
 
         Safe to call from a worker thread; ``progress`` may raise
-        :class:`BuildCancelled`.  A small ``batch_rays`` gives frequent
-        progress calls (see :attr:`batch_rays`), so that cancelling is quick.
+        :class:`BuildCancelled` (nothing is stored then).
         """
-        from vizlf.visibility import build_visibility
-
-        cached = self.visibility_fields(n_max)
-        if cached is not None:
-            return cached
-        sub = self._vis_params()
-        fields = build_visibility(self.caster, self.cells, self.scene.parameterizations,
-                                  nmax=n_max, sub_uv=sub[0], sub_st=sub[1],
-                                  progress=progress, batch_rays=self.batch_rays)
-        with self._lock:
-            self._visibility[(n_max, sub)] = fields
-        return fields
+        return self.session.visibility(n_max, progress=progress,
+                                       batch_rays=self.batch_rays).fields
 
     def lightfield(self, param_index: int = 0):
-        """The cached light field of a parameterization, or None."""
-        with self._lock:
-            return self._lightfields.get((param_index,))
+        """The scene's light field of a parameterization held in memory, or
+        None."""
+        return self.session.cached_lightfield(parameterization=param_index)
 
     def build_lightfield(self, param_index: int = 0, progress=None):
-        """Build (and cache) a light field with every channel the viewer can
-        show (radiance, kd, depth, normal, coverage, object)."""
-        from vizlf.lightfield import build_lightfield, plan_from_scene
-
-        cached = self.lightfield(param_index)
-        if cached is not None:
-            return cached
-        plan = plan_from_scene(self.scene, methods=METHODS,
-                               parameterization=param_index)
-        lf = build_lightfield(plan, self.meshes, caster=self.caster, progress=progress)
-        with self._lock:
-            self._lightfields[(param_index,)] = lf
-        return lf
+        """The scene's light field (the channels its methods need) of a
+        parameterization, from the store or built and stored."""
+        return self.session.lightfield(parameterization=param_index, progress=progress)[0]
 
     # -- rendering ---------------------------------------------------------
     def render(self, state) -> RenderResult:
@@ -206,7 +179,7 @@ class Workbench:
         return marks, 1e3 * (time.perf_counter() - t0)
 
     def _render_culled(self, cam, mode, opt, base) -> RenderResult:
-        from vizlf.evaluation.metrics import hole_pixels
+        from vizlf.evaluation.frames import visibility_errors
         from vizlf.visibility import item_buffer, trace_marks
 
         marks, ms_lookup = self._marks(cam, mode, opt)
@@ -215,9 +188,8 @@ class Workbench:
                                           f"built yet")
         fr = self.renderer.frame(cam, marks)
         image = fr.image
-        ib = item_buffer(self.caster, self.cells, cam)
-        holes, holes_pct = hole_pixels(ib.cell, marks)
-        visible = ib.visible_cells(self.cells.n_cells)
+        err = visibility_errors(self.cells, item_buffer(self.caster, self.cells, cam), marks)
+        holes = err["holes"]
         brute = self.renderer.frame(cam, None)
         if mode == "holes":
             # As the thesis's future work asks: missed pixels in red over the
@@ -228,15 +200,13 @@ class Workbench:
         tm = trace_marks(self.caster, self.cells, cam, ratio=opt.ratio)
         ms_trace_marks = 1e3 * (time.perf_counter() - t0)
         tr = self.renderer.frame(cam, tm.marks)
-        n_marked = int(np.count_nonzero(marks))
         ms_total = ms_lookup + fr.ms_list + fr.ms_render
         ms_brute = brute.ms_list + brute.ms_render
         triangles = self.cells.triangles_of_cells(np.flatnonzero(marks))
         return RenderResult(image, marks, triangles, {
-            **base, "triangles": fr.triangles, "cells_marked": n_marked,
-            "cells_pct": 100.0 * n_marked / max(self.cells.n_nonempty, 1),
-            "holes_pct": holes_pct,
-            "missed_cells": int(np.count_nonzero(visible & ~marks)),
+            **base, "triangles": fr.triangles, "cells_marked": err["cells"],
+            "cells_pct": err["cells_pct"], "holes_pct": err["holes_pct"],
+            "missed_cells": err["missed_cells"],
             "ms_lookup": ms_lookup, "ms_list": fr.ms_list, "ms_render": fr.ms_render,
             "ms_total": ms_total, "ms_brute": ms_brute,
             "ms_trace": ms_trace_marks + tr.ms_list + tr.ms_render,
@@ -285,8 +255,11 @@ class Workbench:
         variants = RelightOptions(depth_threshold=opt.depth_threshold or None,
                                   after_lighting=opt.after_lighting,
                                   highlights_only=opt.highlights_only)
-        rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter,
-                     options=variants)
+        try:
+            rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter,
+                         options=variants)
+        except VizlfError as exc:  # a method the scene's light field was not built for
+            return self._empty(cam, base, str(exc))
         full, highlights = reference_lights(opt.method, self._illum, lights, variants)
         ref = reference_render(self.caster, cam, self._illum, full, view=view,
                                highlights=highlights)
