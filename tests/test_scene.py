@@ -8,7 +8,7 @@ import pytest
 
 from vizlf.geometry import mesh as M
 from vizlf.errors import SceneError
-from vizlf.scenes import bundled_scenes, scene_file
+from vizlf.scenes import bundled_scenes
 from vizlf.scene import apply_overrides, kelvin_to_rgb, load_scene, parse_key
 from vizlf.geometry.twoplane import TwoPlane
 
@@ -500,7 +500,7 @@ def test_every_bundled_scene_is_tested():
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_TRIANGLES))
 def test_bundled_scene_loads_reduced(name):
-    s = load_scene(scene_file(name), REDUCED.get(name))
+    s = load_scene(name, REDUCED.get(name))
     assert s.n_triangles == EXPECTED_TRIANGLES[name]
     cams = s.cameras()
     assert len(cams) >= 8
@@ -520,15 +520,15 @@ def test_bundled_scene_shapes():
     shapes = {"turtles": (16, 16, 16, 16), "cows": (12, 12, 48, 48), "bunny-hd": (8, 8, 32, 32),
               "sphere": (15, 15, 30, 30), "knot": (24, 24, 48, 48)}
     for name, shape in shapes.items():
-        s = load_scene(scene_file(name), REDUCED.get(name))
+        s = load_scene(name, REDUCED.get(name))
         assert s.parameterizations[0].shape == shape
-    knot = load_scene(scene_file("knot"), REDUCED["knot"])
+    knot = load_scene("knot", REDUCED["knot"])
     assert len(knot.capture_lights()) == 10
     assert set(knot.fields["lightfield"]["methods"]) == {"A0", "A1.2", "A2.2"}
-    turtles = load_scene(scene_file("turtles"), REDUCED["turtles"])
+    turtles = load_scene("turtles", REDUCED["turtles"])
     assert [o.grid for o in turtles.objects] == [(12, 12, 12)] * 6
     assert turtles.build_cells().n_cells == 10368
-    default = load_scene(scene_file("default"))
+    default = load_scene("default")
     assert {"visibility", "lightfield"} <= set(default.fields)
 
 

@@ -30,5 +30,6 @@ def scene_file(source) -> Path:
     bundled = importlib.resources.files(__name__).joinpath(f"{source}.toml")
     if not bundled.is_file():
         raise SceneError(f"{source}: no such bundled scene (expected one of "
-                         f"{', '.join(bundled_scenes())}, or a path to a .toml file)")
+                         f"{', '.join(bundled_scenes())}, a path to a .toml scene or a "
+                         f"mesh file, or sample:NAME)")
     return Path(str(bundled))

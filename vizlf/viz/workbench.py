@@ -280,5 +280,3 @@ class Workbench:
         b = self.scene.bounds
         return side_camera_for(main_camera, b[0], b[1], main_camera.size)
 
-
-#: Methods whose channels together give every slice the viewer shows.
