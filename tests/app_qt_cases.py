@@ -213,7 +213,7 @@ def test_camera_frame_change_updates_render_side_and_stats(window):
 
 
 def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
-                                                              monkeypatch):
+                                                              monkeypatch, tmp_path):
     from PySide6.QtCore import QTimer
 
     wb = window.workbench
@@ -234,7 +234,9 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
     monkeypatch.setattr(wb, "build_visibility", gated_build)
     wb.batch_rays = 16  # one sample per caster call
     n_max = window.state.offer.nmax
-    wb._visibility.clear()  # as if it had never been built
+    # As if it had never been built: nothing in memory, an empty store.
+    monkeypatch.setenv("VIZLF_CACHE", str(tmp_path / "cache"))
+    wb.session._visibility.clear()
     window.ensure_fields()
     assert window.job is not None and window.cancel_button.isVisible()
     qtbot.waitUntil(in_build.is_set, timeout=30000)

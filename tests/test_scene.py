@@ -534,7 +534,7 @@ def test_bundled_scene_shapes():
 
 @pytest.mark.slow
 def test_turtles_full_resolution():
-    s = load_scene(scene_file("turtles"))
+    s = load_scene("turtles")
     assert [o.mesh.n_triangles for o in s.objects] == [38510] * 6
     assert s.n_triangles == 231060
     cells = s.build_cells()

@@ -832,9 +832,10 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     SceneError
         One line: ``file.toml: key.path: what was expected, got what``.
     """
+    if not str(path).startswith("sample:"):
+        path = scene_file(path)
     if is_mesh_source(path):
         return load_mesh_scene(path, overrides)
-    path = scene_file(path)
     file = path.name
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
