@@ -37,7 +37,7 @@ elif where == "sweep-point":
     import vizlf.evaluation.sweep as mod
     name = "atomic_write_json"
 else:
-    import vizlf.visibility as mod
+    import vizlf.visibility.build as mod
     name = "top_cells"
 orig = getattr(mod, name)
 calls = []
