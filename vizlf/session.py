@@ -111,14 +111,17 @@ class Session:
 
     # -- fields ----------------------------------------------------------------
     def visibility(self, nmax: int | None = None, *, path=None, rebuild: bool = False,
-                   progress: Progress | None = None, batch_rays: int = 1 << 20):
+                   progress: Progress | None = None, batch_rays: int = 1 << 20,
+                   builder=None):
         """The scene's visibility fields (one per parameterization) as a
         :class:`vizlf.visibility.SceneField`: from memory, else from the
         store, else built within ``fields.visibility.memory_limit_mib`` and
         stored.  ``nmax`` defaults to the scene's; a field held with a larger
         ``nmax`` is truncated rather than rebuilt.  ``progress(done, total)``
         may raise to cancel a build (nothing is stored then); a small
-        ``batch_rays`` calls it more often (a quicker cancel)."""
+        ``batch_rays`` calls it more often (a quicker cancel).  ``builder``
+        builds elsewhere (:func:`vizlf.distributed.visibility_builder`: on a
+        Dask cluster, whose workers make their own casters)."""
         from vizlf import visibility as V
 
         want = self.settings("visibility")["nmax"] if nmax is None else nmax
@@ -127,9 +130,10 @@ class Session:
                 held = self.cached_visibility(want)
                 if held is not None:
                     return held
-            sf = V.scene_visibility(self.scene, self.caster, self.cells, nmax=want,
+            caster = None if builder is not None else self.caster
+            sf = V.scene_visibility(self.scene, caster, self.cells, nmax=want,
                                     path=path, rebuild=rebuild, progress=progress,
-                                    batch_rays=batch_rays)
+                                    batch_rays=batch_rays, builder=builder)
             with self._lock:
                 self._visibility[sf.fields[0].nmax] = sf
             return sf
@@ -155,13 +159,14 @@ class Session:
         return plan_from_scene(self.scene, methods, parameterization=parameterization)
 
     def lightfield(self, methods=None, parameterization=None, *, plan=None, path=None,
-                   rebuild: bool = False, progress: Progress | None = None):
+                   rebuild: bool = False, progress: Progress | None = None, builder=None):
         """The light field of ``plan`` (default: the scene's methods and
         parameterization): from memory, the store, or built within
         ``fields.lightfield.memory_limit_mib`` and stored.
 
         Returns ``(LightField, StoreReport, built)``; ``built`` is False when
-        the field came from memory or from its file.
+        the field came from memory or from its file.  ``builder`` builds
+        elsewhere (:func:`vizlf.distributed.lightfield_builder`).
         """
         import json
 
@@ -176,7 +181,8 @@ class Session:
                 if held is not None:
                     return held[0], held[1], False
             lf, report, built = scene_lightfield(self.scene, plan, path=path,
-                                                 rebuild=rebuild, progress=progress)
+                                                 rebuild=rebuild, progress=progress,
+                                                 builder=builder)
             with self._lock:
                 self._lightfields[key] = (lf, report)
             return lf, report, built

@@ -53,6 +53,28 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
                              "(VALUE is TOML; repeatable)")
 
 
+def add_cluster_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--workers N``, ``--scheduler ADDRESS`` and ``--threads-per-worker T``
+    (:mod:`vizlf.distributed`); read them with :func:`cluster_spec`."""
+    g = parser.add_argument_group("distributed (Dask; docs/scaling.md)")
+    g.add_argument("--workers", type=int, default=1, metavar="N",
+                   help=f"{what} on a local Dask cluster of N worker processes "
+                        f"(default 1: in this process)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="send the work to an existing Dask cluster, e.g. "
+                        "tcp://host:8786 (started with dask scheduler / dask worker)")
+    g.add_argument("--threads-per-worker", type=int, default=1, metavar="T",
+                   help="threads of each local worker process, used by its ray caster "
+                        "(default %(default)s)")
+
+
+def cluster_spec(args):
+    """The validated :class:`vizlf.distributed.ClusterSpec` of ``args``."""
+    from vizlf.distributed import check_cluster
+
+    return check_cluster(args.workers, args.scheduler, args.threads_per_worker)
+
+
 def parse_overrides(items) -> dict:
     """``["a.b=[1, 2]", "name=x"]`` -> ``{"a.b": [1, 2], "name": "x"}``.
 
@@ -235,6 +257,34 @@ def step(desc: str):
         ticker.join()
         bar.close()
     note(f"{desc}: {time.perf_counter() - t0:.2f} s", level=1)
+
+
+def format_table(columns, rows) -> str:
+    """A Markdown table (pipes, so it pastes into the docs), aligned by rich
+    whatever the cell widths.
+
+    ``columns``: ``(header, value, spec)`` triples, ``value(row)`` giving a
+    cell's value and ``spec`` its format (``",d"``, ``".2f"``; ``""`` for
+    text).  ``None`` prints as ``-``.  Numbers align right, text left.
+    """
+    import io
+
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(box=box.MARKDOWN)
+    cells = [[col[1](r) for col in columns] for r in rows]
+    for j, (header, _, spec) in enumerate(columns):
+        numeric = bool(spec) and any(isinstance(c[j], (int, float, np.number)) for c in cells)
+        table.add_column(header, justify="right" if numeric else "left", no_wrap=True)
+    for row in cells:
+        table.add_row(*("-" if v is None else format(v, spec)
+                        for v, (_, _, spec) in zip(row, columns)))
+    out = io.StringIO()
+    Console(file=out, width=100_000, color_system=None, force_terminal=False,
+            highlight=False).print(table)
+    return "\n".join(line.rstrip() for line in out.getvalue().splitlines()).strip("\n")
 
 
 @dataclass

@@ -31,15 +31,16 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
 
 
-def load_lightfield(session, methods=None, *, path=None, rebuild=False):
+def load_lightfield(session, methods=None, *, path=None, rebuild=False, builder=None):
     """The session's light field for ``methods`` (the scene's own by
-    default), built with a progress bar when needed."""
+    default), built with a progress bar when needed (by ``builder``, see
+    :func:`vizlf.lightfield.load_or_build_lightfield`)."""
     from vizlf.cli._common import progress
 
     plan = session.lightfield_plan(methods)
     with progress(f"{session.scene.name}: light field", "samples") as cb:
         lf, report, built = session.lightfield(plan=plan, path=path, rebuild=rebuild,
-                                               progress=cb)
+                                               progress=cb, builder=builder)
     return lf, plan, report, built
 
 
@@ -132,11 +133,12 @@ def plan_methods(scene):
     return list(lf.get("methods", ["A0"]))
 
 
-def build_command(session, args) -> int:
+def build_command(session, args, builder=None) -> int:
     """``vizlf build --field lightfield``: build (or reuse) the scene's light
     field and report its plan, build time, rays/s and storage."""
     scene = session.scene
-    lf, plan, report, built = load_lightfield(session, path=args.out, rebuild=args.rebuild)
+    lf, plan, report, built = load_lightfield(session, path=args.out, rebuild=args.rebuild,
+                                              builder=builder)
     print(f"{scene.name}: light field {'x'.join(map(str, plan.shape))} for "
           f"{', '.join(plan.methods)}; channels {', '.join(plan.channels)}; "
           f"{plan.lines_per_sample} lines per sample")

@@ -3,13 +3,18 @@ its cost: build time, rays/s, memory, size on disk and compression ratio."""
 
 from __future__ import annotations
 
-from vizlf.cli._common import add_scene_argument, load_scene_args, progress
+import sys
+
+from vizlf.cli._common import (
+    add_cluster_arguments, add_scene_argument, cluster_spec, load_scene_args,
+    parse_overrides, progress)
 
 
-def _build_visibility(session, args) -> int:
+def _build_visibility(session, args, builder=None) -> int:
     scene, cells = session.scene, session.cells
     with progress(f"{scene.name}: visibility field", "samples") as cb:
-        sf = session.visibility(path=args.out, rebuild=args.rebuild, progress=cb)
+        sf = session.visibility(path=args.out, rebuild=args.rebuild, progress=cb,
+                                builder=builder)
     est = sf.estimate
     f = sf.fields[0]
     shapes = ", ".join("x".join(map(str, g.cells.shape)) for g in sf.fields)
@@ -31,12 +36,13 @@ def _build_visibility(session, args) -> int:
     return 0
 
 
-def _build_lightfield(session, args) -> int:
+def _build_lightfield(session, args, builder=None) -> int:
     from vizlf.cli._relight import build_command
-    return build_command(session, args)
+    return build_command(session, args, builder=builder)
 
 
-# Field kind -> builder(session, args); other fields register here.
+# Field kind -> command(session, args, builder) and the distributed builder
+# class (vizlf.distributed) of that field; other fields register here.
 FIELDS = {"visibility": _build_visibility, "lightfield": _build_lightfield}
 
 
@@ -52,9 +58,44 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, metavar="PATH",
                    help="field file (default: in the vizlf cache)")
     p.add_argument("--rebuild", action="store_true", help="build even if the file is valid")
+    add_cluster_arguments(p, "cast blocks of samples (one zarr chunk each; an interrupted "
+                             "build resumes from its finished blocks)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    spec = cluster_spec(args)
     from vizlf.session import Session
-    return FIELDS[args.field](Session(load_scene_args(args)), args)
+
+    session = Session(load_scene_args(args))
+    scene = session.scene
+    if spec.in_process:
+        return FIELDS[args.field](session, args)
+    from vizlf import distributed as D
+
+    out = args.out
+    if out is None:
+        out = _default_path(scene, args.field)
+        args.out = out
+    make = {"visibility": D.visibility_builder, "lightfield": D.lightfield_builder}
+    with D.connect(spec) as client:
+        print(D.describe(client), file=sys.stderr)
+        builder = make[args.field](client, D.SceneRef.of(scene, parse_overrides(
+            args.overrides)), out)
+        code = FIELDS[args.field](session, args, builder)
+        st = builder.stats
+        if st.blocks:
+            print(f"blocks: {st.blocks} ({st.computed} cast on the cluster, {st.reused} "
+                  f"reused from an interrupted build)")
+        builder.finish()
+    return code
+
+
+def _default_path(scene, field: str):
+    """The field file of a build without ``--out``: where the one-process
+    build puts it, so both reuse each other's files."""
+    if field == "visibility":
+        from vizlf.visibility import default_field_path, scene_settings
+        return default_field_path(scene, scene_settings(scene)["variant"])
+    from vizlf.lightfield import default_lightfield_path, plan_from_scene
+    return default_lightfield_path(scene, plan_from_scene(scene))

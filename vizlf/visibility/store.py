@@ -17,8 +17,8 @@ from vizlf.errors import FieldFileError
 from vizlf.geometry.mesh import cache_dir
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.vocabulary import VARIANTS, check_choice
-from vizlf.visibility.build import (Adaptive, BuildStats, build_complete, build_visibility,
-                                    estimate_build, estimate_complete)
+from vizlf.visibility import build as _build
+from vizlf.visibility.build import Adaptive, BuildStats, estimate_build, estimate_complete
 from vizlf.visibility.field import (BuildEstimate, CellSets, VisibilityError, VisibilityField,
                                     _check_nmax)
 
@@ -203,7 +203,7 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                      variant: str | None = None, parameterizations=None,
                      path=None, rebuild: bool = False,
                      progress: Callable[[int, int], None] | None = None,
-                     batch_rays: int = 1 << 20) -> SceneField:
+                     builder=None, batch_rays: int = 1 << 20) -> SceneField:
     """Load the scene's visibility field from ``path``, or build and save it.
 
     ``variant`` (default the scene's ``fields.visibility.variant``):
@@ -214,6 +214,9 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     A file built for other inputs (scene, variant, nmax, supersampling,
     adaptive settings, slabs) is stale and rebuilt; a truncated or corrupted
     one too.  The scene's ``memory_limit_mib`` bounds the build.
+    ``builder`` has :func:`build_visibility` and :func:`build_complete` with
+    their arguments and results (default :mod:`vizlf.visibility.build`
+    itself; the distributed build, :class:`vizlf.distributed.visibility_builder`).
     """
     cfg = scene_settings(scene)
     variant = cfg["variant"] if variant is None else variant
@@ -238,15 +241,16 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
 
     def build():
         t0 = time.perf_counter()
+        b = builder or _build
         if variant == "complete":
-            fields, stats = build_complete(caster, scene_cells, params, sub_uv=sub_uv,
-                                           sub_st=sub_st, adaptive=adaptive,
-                                           memory_limit=limit, progress=progress)
+            fields, stats = b.build_complete(caster, scene_cells, params, sub_uv=sub_uv,
+                                             sub_st=sub_st, adaptive=adaptive,
+                                             memory_limit=limit, progress=progress)
         else:
-            fields, stats = build_visibility(caster, scene_cells, params, nmax=nmax,
-                                             sub_uv=sub_uv, sub_st=sub_st,
-                                             memory_limit=limit, progress=progress,
-                                             batch_rays=batch_rays), None
+            fields, stats = b.build_visibility(caster, scene_cells, params, nmax=nmax,
+                                               sub_uv=sub_uv, sub_st=sub_st,
+                                               memory_limit=limit, progress=progress,
+                                               batch_rays=batch_rays), None
         timing["seconds"] = time.perf_counter() - t0
         out = field_params(fields, stats, adaptive if variant == "complete" else None)
         out["build_seconds"] = timing["seconds"]
