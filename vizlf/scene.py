@@ -24,10 +24,11 @@ from types import MappingProxyType
 
 import numpy as np
 
+from vizlf._io import not_a_file, note_input
 from vizlf.geometry import mesh as meshlib
+from vizlf._validation import _show, check_int_tuple, check_positive, check_vector, parsing
 from vizlf.scenes import scene_file
 from vizlf.errors import GeometryError, MeshError, SceneError
-from vizlf._validation import _show, check_int_tuple, check_positive, check_vector
 from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
@@ -484,7 +485,7 @@ def _load_source(r, source, key, decimate, subdivide, memo) -> meshlib.Mesh:
     else:
         target = (r.base_dir / source)
         if not target.is_file():
-            raise r.error(key, f"file not found: {source}")
+            raise r.error(key, f"{source}: {not_a_file(target)}")
     memo_key = mesh_memo_key(target, decimate, subdivide)
     if memo_key not in memo:
         try:
@@ -837,8 +838,11 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     if is_mesh_source(path):
         return load_mesh_scene(path, overrides)
     file = path.name
+    note_input(path, "scene file")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise SceneError(f"{file}: values nested too deeply to read") from None
     except FileNotFoundError:
         raise SceneError(f"{path}: scene file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -854,10 +858,17 @@ def scene_from_data(raw: Mapping, overrides: Mapping | None = None, *, path,
 
     ``path`` names the scene in messages and resolves relative mesh paths
     (its directory); ``memo`` maps already loaded meshes by
-    :func:`mesh_memo_key`.
+    :func:`mesh_memo_key`.  Values nested hundreds deep (in the file or in
+    ``--set``), or integers beyond a float, fail inside the readers: one
+    SceneError naming the file.
     """
     path = Path(path)
     file = path.name
+    with parsing(file, SceneError):
+        return _build_scene(raw, overrides, path, file, memo)
+
+
+def _build_scene(raw: Mapping, overrides, path: Path, file: str, memo) -> Scene:
     data = apply_overrides(dict(raw), overrides, file)
     r = _Reader(file, path.parent)
     r.table(data, "", _TOP_KEYS)

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vizlf._io import not_a_file
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 from vizlf._validation import check_positive
 
@@ -28,8 +29,10 @@ def resolve_scene(name_or_path: str):
         return text
     p = scene_file(text)
     if not p.is_file():
+        why = not_a_file(p)
         what = "scene file" if p.suffix.lower() == ".toml" else "file"
-        raise SceneError(f"{name_or_path}: {what} not found")
+        raise SceneError(f"{name_or_path}: {what} not found" if why == "file not found"
+                         else f"{name_or_path}: {why}")
     return p
 
 
@@ -94,6 +97,8 @@ def parse_overrides(items) -> dict:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()
+        except RecursionError:
+            raise SceneError(f"--set {key}: value nested too deeply to read") from None
         out[key] = value
     return out
 
