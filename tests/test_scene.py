@@ -129,6 +129,12 @@ direction = [0, 0, -3]
     assert len(s.new_lights()) == 2
 
 
+def test_specular_exponent_zero_is_a_constant_highlight(tmp_path):
+    # The API and shade() take e = 0 (ks everywhere N.L > 0); scene files did not.
+    s = load_text(tmp_path, MINIMAL, {"objects[0].material.e": 0})
+    assert s.objects[0].material.e == 0.0
+
+
 def test_kelvin_follows_the_planckian_locus():
     d65 = kelvin_to_rgb(6504)
     assert np.allclose(d65, 1.0, atol=0.06)  # close to the sRGB white point
@@ -307,7 +313,8 @@ ERRORS = [
                                           r"in \[1667, 25000\], got 500"),
     ({"objects[0].material.ka": -0.1}, r"objects\[0\]\.material\.ka: expected a finite "
                                        r"non-negative number"),
-    ({"objects[0].material.e": 0}, r"objects\[0\]\.material\.e: expected a finite positive"),
+    ({"objects[0].material.e": -1}, r"objects\[0\]\.material\.e: expected a finite "
+                                     r"non-negative number, got -1"),
     ({"ambient": [0.1, -1, 0]}, r"ambient: expected 3 non-negative numbers"),
     ({"cell_grid": "world"}, r"cell_grid: expected one of object, scene, got 'world'"),
     ({"scene_grid": [4, 4]}, r"scene_grid: expected 3 positive integers"),

@@ -512,7 +512,8 @@ def _read_material(r: _Reader, data, key) -> Material:
                     ka=r.positive(data.get("ka", 0.1), f"{key}.ka", allow_zero=True),
                     kd=r.positive(data.get("kd", 0.7), f"{key}.kd", allow_zero=True),
                     ks=r.positive(data.get("ks", 0.0), f"{key}.ks", allow_zero=True),
-                    e=r.positive(data.get("e", 20.0), f"{key}.e"))
+                    # e = 0 is a constant highlight (shade() handles it).
+                    e=r.positive(data.get("e", 20.0), f"{key}.e", allow_zero=True))
 
 
 _EXPLICIT_PLANE_KEYS = ("centre", "normal", "up", "width", "height", "resolution")
