@@ -14,7 +14,8 @@ from vizlf._validation import VizlfError
 from vizlf.evaluation.metrics import (PSNR_CAP_DB, RELATIVE_ERROR_CAP, ZERO_VECTOR_ANGLE_DEG,
                            angular_error_deg, coverage_mismatch, delta_e_2000,
                            hole_pixels, psnr, relative_point_error, set_metrics,
-                           silhouette_band)
+                           mean_by_silhouette_distance, silhouette_band,
+                           silhouette_distance)
 
 # Sharma, Wu & Dalal (2005), "The CIEDE2000 color-difference formula:
 # implementation notes, supplementary test data...", Table 1, pairs 7, 17-20
@@ -284,6 +285,32 @@ def test_silhouette_band_matches_scipy(m, width):
     band, interior = silhouette_band(m, width)
     np.testing.assert_array_equal(interior, shrunk)
     np.testing.assert_array_equal(band, grown & ~shrunk)
+
+
+@settings(max_examples=40, deadline=None)
+@given(hnp.arrays(np.bool_, st.tuples(st.integers(1, 12), st.integers(1, 12))),
+       st.integers(0, 13))
+def test_silhouette_distance_agrees_with_the_band(m, width):
+    # The distance bands and silhouette_band are one definition: a pixel is
+    # in the band of half-width w exactly when its distance is at most w.
+    band, _ = silhouette_band(m, width)
+    np.testing.assert_array_equal(silhouette_distance(m) <= width, band)
+
+
+def test_mean_by_silhouette_distance_by_hand():
+    # A 30-px square with a 25-px margin: ring k from the edge (either side) at
+    # distance k.
+    m = np.zeros((80, 80), bool)
+    m[25:55, 25:55] = True
+    d = silhouette_distance(m)
+    assert d[25, 25] == 1 and d[24, 30] == 1 and d[27, 30] == 3 and d[40, 40] == 15
+    err = d.astype(float)
+    got = mean_by_silhouette_distance(err, m, m)
+    assert got["0-2"] == pytest.approx(1.5, abs=0.1)
+    assert got["5-10"] is not None and 5 < got["5-10"] <= 10
+    assert got[">20"] is None  # no object pixel is 21 px inside a 30-px square
+    bg = mean_by_silhouette_distance(err, ~m, m)
+    assert bg[">20"] is not None and bg[">20"] > 20
 
 
 def test_coverage_mismatch():

@@ -13,6 +13,7 @@ Per-pixel statistics are returned as :class:`ErrorStats`, which unpacks as
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -235,6 +236,50 @@ def silhouette_band(object_mask, width_px: int) -> tuple[np.ndarray, np.ndarray]
     grown = _dilate(m, int(width_px))
     interior = ~_dilate(~m, int(width_px))
     return grown & ~interior, interior
+
+
+#: Distance bands from the silhouette (pixels, chessboard metric), as
+#: ``(label, lo, hi)``: a pixel at distance ``d`` is in the band when
+#: ``lo < d <= hi``.  Wide enough to see errors that reach 10 px and more
+#: inwards (a 2-px band files them as interior).
+SILHOUETTE_BANDS = (("0-2", 0, 2), ("2-5", 2, 5), ("5-10", 5, 10), ("10-20", 10, 20),
+                    (">20", 20, math.inf))
+
+
+def silhouette_distance(object_mask) -> np.ndarray:
+    """Chessboard distance of every pixel to the nearest pixel of the other
+    class (object vs background): 1 next to the silhouette.  As in
+    :func:`silhouette_band`, the image border is not a silhouette; in an
+    image of one class only every pixel is infinitely far (the largest
+    int64).
+
+    Returns
+    -------
+    (h, w) int64.
+    """
+    from scipy import ndimage
+
+    m = _bool_image("object_mask", object_mask)
+    if m.all() or not m.any():
+        return np.full(m.shape, np.iinfo(np.int64).max, np.int64)
+    inside = ndimage.distance_transform_cdt(m, metric="chessboard")
+    outside = ndimage.distance_transform_cdt(~m, metric="chessboard")
+    return np.where(m, inside, outside).astype(np.int64)
+
+
+def mean_by_silhouette_distance(per_pixel, mask, object_mask) -> dict[str, float | None]:
+    """Mean of ``per_pixel`` over ``mask`` in each :data:`SILHOUETTE_BANDS`
+    band of ``object_mask``'s silhouette (``None`` for an empty band: no
+    pixel is not a perfect score)."""
+    v = _finite_array("per_pixel", per_pixel)
+    m = _mask(mask, v.shape[:2])
+    d = silhouette_distance(object_mask)
+    _same_shape("per_pixel", v, "object_mask", d)
+    out = {}
+    for label, lo, hi in SILHOUETTE_BANDS:
+        sel = m & (d > lo) & (d <= hi)
+        out[label] = float(v[sel].mean()) if sel.any() else None
+    return out
 
 
 def coverage_mismatch(mask_a, mask_b) -> tuple[int, float]:
