@@ -74,7 +74,7 @@ def compare(lf, caster, method, filt="none", options=RelightOptions(), cam=CAM,
     il = illum(n_objects)
     res = relight(method, lf, cam, lights, il, filter=filt, options=options)
     L, H = reference_lights(method, il, lights, options)
-    ref = reference_render(caster, cam, il, L, view=view_of(lf.twoplane, cam), highlights=H)
+    ref = reference_render(caster, cam, il, L, highlights=H)
     return res, ref
 
 
@@ -108,7 +108,7 @@ def test_removing_the_capture_lights_matches_the_new_lighting():
                         ambient=AMBIENT, background=BG)
     lf = build_lightfield(p, meshes)
     il = Illumination((matte,), AMBIENT, CAPTURE, BG)
-    ref = reference_render(RayCaster(meshes), CAM, il, NEW, view=view_of(lf.twoplane, CAM))
+    ref = reference_render(RayCaster(meshes), CAM, il, NEW)
     for method in ("A1.3", "A2.3"):
         res = relight(method, lf, CAM, NEW, il, filter="uvst")
         de = delta_e_2000(res.image, ref.image, res.mask)
@@ -119,7 +119,7 @@ def test_a1_1_adds_the_new_lights_to_the_stored_radiance_on_neutral_grey(plane):
     lf, caster = plane
     il = illum()
     res = relight_a1_1(lf, CAM, NEW, il)
-    ref = reference_render(caster, CAM, il, NEW, view=view_of(lf.twoplane, CAM))
+    ref = reference_render(caster, CAM, il, NEW)
     m = res.mask
     radiance = relight_a0(lf, CAM).image[m]
     added = shade(ref.point[m], ref.normal[m], -view_of(lf.twoplane, CAM).direction,
@@ -171,6 +171,40 @@ def test_sphere_relighting_is_close_to_ray_tracing(ball):
             point_err[method, filt] = pe.mean
     # Quadrilinear interpolation of the depths beats the nearest sample.
     assert point_err["A1.2", "uvst"] < 0.9 * point_err["A1.2", "none"]
+
+
+def test_errors_are_counted_over_the_whole_ray_traced_image(plane):
+    # The quad (8 wide) reaches far beyond the st rectangle (3 wide): a wide
+    # camera sees most of it outside the projected overlap, where the light
+    # field has nothing.  Those pixels are errors, so it cannot score better
+    # than the narrow camera that sees only covered quad; a blank image
+    # scores worse than either.
+    from vizlf.relighting import RelightResult, compare_to_reference
+
+    lf, caster = plane
+    wide = Camera.create((0.2, 0.1, 9.0), (0, 0, 0), size=(40, 40), view_angle=40)
+    scores = {}
+    for name, cam in (("narrow", CAM), ("wide", wide)):
+        res, ref = compare(lf, caster, "A1.2", "uvst", cam=cam)
+        scores[name] = compare_to_reference(res, ref, 8.0)
+    blank = RelightResult(np.broadcast_to(BG, res.image.shape).copy(),
+                          np.zeros(res.image.shape[:2], bool), None, None,
+                          np.zeros(res.image.shape[:2], bool))
+    scores["blank"] = compare_to_reference(blank, ref, 8.0)
+    n, w, b = scores["narrow"], scores["wide"], scores["blank"]
+    assert n["uncovered_pct"] == 0.0 and 50 < w["uncovered_pct"] < 100
+    assert b["uncovered_pct"] == 100.0
+    assert n["deltaE_mean"] < 0.3 < 5 < w["deltaE_mean"] < b["deltaE_mean"]
+    assert n["psnr"] > w["psnr"] > b["psnr"]
+    assert n["coverage_mismatch"] == 0 < w["coverage_mismatch"] < b["coverage_mismatch"]
+    assert b["coverage_mismatch_frac"] == 1.0  # the quad fills the wide view
+    # The same pixels in the distance bands: the uncovered ones are inside
+    # the quad (far from its silhouette, which is outside the image).
+    assert b["deltaE_by_distance"][">20"] > 5
+    small = RelightResult(blank.image[:20], blank.mask[:20], None, None, blank.inside[:20])
+    with pytest.raises(VizlfError, match=r"res and ref: image shapes differ, \(20, 40, 3\) "
+                                         r"vs \(40, 40, 3\)"):
+        compare_to_reference(small, ref, 8.0)
 
 
 def test_depth_threshold_keeps_points_on_their_surface():
@@ -437,5 +471,5 @@ def test_highlights_only_is_compared_with_the_same_equations(plane):
     res, ref = compare(lf, caster, "A1.2", "uvst", RelightOptions(highlights_only=True))
     de = delta_e_2000(res.image, ref.image, res.mask)
     assert de.mean < 0.3  # as exact as the full model on a plane
-    full = reference_render(caster, CAM, il, NEW, view=view_of(lf.twoplane, CAM))
+    full = reference_render(caster, CAM, il, NEW)
     assert delta_e_2000(full.image, ref.image, res.mask).mean > 5  # the diffuse term is gone

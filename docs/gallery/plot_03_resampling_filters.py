@@ -61,19 +61,18 @@ camera = Camera.create(path_cam.position, path_cam.focal_point, path_cam.view_up
 # %%
 # The reference and the four filters
 # ----------------------------------
-# The reference is cast through the same rays as the light field's view (the
-# projected overlap of the two rectangles), so every difference comes from
-# resampling.
+# The reference is ray traced over the whole image; errors are taken over
+# every pixel, so an object pixel outside the projected overlap of the two
+# rectangles counts as the background the light field shows there.
 
 illum = Illumination.from_scene(scene)
 lights, highlights = reference_lights("A0", illum, [])
 caster = RayCaster(scene.meshes)
 view = view_of(lf.twoplane, camera)
-ref = reference_render(caster, camera, illum, lights, view=view, highlights=highlights)
+ref = reference_render(caster, camera, illum, lights, highlights=highlights)
 
 results = {f: relight("A0", lf, view, filter=f) for f in FILTERS}
-errors = {f: delta_e_2000(r.image, ref.image, view.inside.reshape(view.shape))
-          for f, r in results.items()}
+errors = {f: delta_e_2000(r.image, ref.image) for f, r in results.items()}
 for f in FILTERS:
     e = errors[f]
     print(f"{f:5s}  mean dE00 {e.mean:5.2f}   95th percentile {e.p95:5.2f}   "

@@ -94,7 +94,7 @@ camera = scene.cameras()[0].with_size(SIZE)
 view = view_of(lf.twoplane, camera)
 caster = RayCaster(scene.meshes)
 illum = Illumination.from_scene(scene)
-ref = reference_render(caster, camera, illum, [], view=view)
+ref = reference_render(caster, camera, illum, [])
 caster.close()
 
 depth, ok_d = resample_channel(lf, view, "depth", "uvst")

@@ -73,8 +73,9 @@ rendered, refs, errs = {}, {}, {}
 for m in METHODS:
     rendered[m] = relight(m, lf, view, new, illum, filter="uvst")
     lights, highlights = reference_lights(m, illum, new)
-    refs[m] = reference_render(caster, camera, illum, lights, view=view, highlights=highlights)
-    errs[m] = delta_e_2000(rendered[m].image, refs[m].image, view.inside.reshape(view.shape))
+    refs[m] = reference_render(caster, camera, illum, lights, highlights=highlights)
+    # Over the whole image: object pixels the light field misses are errors.
+    errs[m] = delta_e_2000(rendered[m].image, refs[m].image, refs[m].mask | rendered[m].mask)
 
 fig, axes = plt.subplots(2, 3, figsize=(10, 7))
 for j, m in enumerate(METHODS):
@@ -124,7 +125,7 @@ options = RelightOptions(depth_threshold=0.05 * size)
 fig, axes = plt.subplots(1, 3, figsize=(10, 3.6))
 for ax, m in zip(axes[:2], ("A1.2", "A2.2")):
     r = relight(m, lf, view, new, illum, filter="uvst", options=options)
-    e = delta_e_2000(r.image, refs[m].image, view.inside.reshape(view.shape))
+    e = delta_e_2000(r.image, refs[m].image, refs[m].mask | r.mask)
     print(f"{m} with depth threshold {options.depth_threshold:.3f}: mean dE00 "
           f"{e.mean:.2f} (band {e.per_pixel[band].mean():.2f}) instead of {errs[m].mean:.2f}")
     ax.imshow(encode_srgb8(r.image))

@@ -144,7 +144,7 @@ for st in ST_LF:
     lf = build_lightfield(plan_from_scene(s, methods=["A1.2"]), s.meshes, caster=caster)
     build_s = time.perf_counter() - t0
     view = view_of(lf.twoplane, cam)
-    ref = reference_render(caster, cam, illum, lights, view=view, highlights=highlights)
+    ref = reference_render(caster, cam, illum, lights, highlights=highlights)
     for filt in ("none", "uvst"):
         ms, r = median_ms(lambda: relight("A1.2", lf, view, new, illum, filter=filt))
         e = delta_e_2000(r.image, ref.image, view.inside.reshape(view.shape))

@@ -45,7 +45,7 @@ def setup(name, methods, frame):
 def render_pair(scene, lf, cam, caster, illum, method, filt, lights):
     res = relight(method, lf, cam, lights, illum, filter=filt)
     L, H = reference_lights(method, illum, lights)
-    ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam), highlights=H)
+    ref = reference_render(caster, cam, illum, L, highlights=H)
     err = compare_to_reference(res, ref, scene_size(scene))
     return res, ref, err
 
@@ -90,7 +90,7 @@ def sphere_figures():
     # Fig. 4.5: depth image (bright = near) beside the exact distance.
     view = view_of(lf.twoplane, cam)
     depth = channel_image(lf, view, "depth", "none")
-    ref = reference_render(caster, cam, illum, [], view=view)
+    ref = reference_render(caster, cam, illum, [])
     dist = np.linalg.norm(ref.point - cam.position, axis=-1)
     exact = np.zeros(dist.shape)
     if ref.mask.any():
@@ -140,7 +140,7 @@ def options_figure():
                         ("A2.2 uvst, threshold + after", RelightOptions(thr, True))):
         res = relight("A2.2", lf, cam, new, illum, filter="uvst", options=opts)
         L, _ = reference_lights("A2.2", illum, new, opts)
-        ref = reference_render(caster, cam, illum, L, view=view_of(lf.twoplane, cam))
+        ref = reference_render(caster, cam, illum, L)
         rows.append((res, ref, compare_to_reference(res, ref, scene_size(scene)), label))
     grid(rows, OUT / "knot-options.png", "Knot: the silhouette options the thesis proposed")
 

@@ -109,7 +109,7 @@ def _render(job, *, relight: bool):
     run_method(method, lf, view, lights, illum, filter=filt, options=opts)  # warm-up
     res = run_method(method, lf, camera, lights, illum, filter=filt, options=opts)
     L, H = reference_lights(method, illum, lights, opts)
-    ref = reference_render(job.caster, camera, illum, L, view=view, highlights=H)
+    ref = reference_render(job.caster, camera, illum, L, highlights=H)
     stats.update({f"ms_{k}": 1e3 * v for k, v in res.timings.items()})
     stats["ms_reference"] = 1e3 * ref.timings["total"]
     stats["lights"] = len(lights)

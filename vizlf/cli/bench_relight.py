@@ -5,8 +5,10 @@ spaced), every method, filter, light count and option set: render the view
 from the light field, ray-trace the same view through Embree with the same
 lights, materials and shading function, and compare.  Times are medians
 over frames of per-frame medians over ``--repeats`` renders (after one
-warm-up render per configuration); errors are means over frames.  The reference time includes the same ray generation as the
-light-field render (its ``ms_rays`` stage).
+warm-up render per configuration); errors are means over frames, taken
+over the whole ray-traced image (object pixels outside the light field's
+projected overlap count as errors; ``uncovered_pct`` says how many).  The
+reference time includes its own ray generation, as the light-field render's.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
           "point_err_mean", "point_err_p95", "deltaE_mean_band", "deltaE_mean_interior",
           "normal_err_mean_band", "normal_err_mean_interior", "point_err_mean_band",
-          "point_err_mean_interior", "coverage_mismatch_frac")
+          "point_err_mean_interior", "coverage_mismatch_frac", "uncovered_pct")
 
 
 def register(subparsers) -> None:
@@ -107,7 +109,7 @@ def run(args) -> int:
     # must be set before the first compiled parallel call.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from vizlf.cli._relight import lights_for, load_lightfield
-    from vizlf.lightfield import METHODS, check_filter, scene_size, view_of
+    from vizlf.lightfield import METHODS, check_filter, scene_size
     from vizlf.geometry.raycast import RayCaster
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
@@ -152,7 +154,6 @@ def run(args) -> int:
                              f"got {args.threads}")
         numba.set_num_threads(args.threads)
     caster = RayCaster(scene.meshes, threads=args.threads)
-    views = [view_of(lf.twoplane, c) for c in cams]
     refs = {}
 
     def reference(k, lights, highlights, key):
@@ -160,12 +161,11 @@ def run(args) -> int:
             walls, cpus = [], []
             for _ in range(args.repeats):
                 c0 = time.process_time()
-                ref = reference_render(caster, cams[k], illum, lights, view=views[k],
+                ref = reference_render(caster, cams[k], illum, lights,
                                        highlights=highlights)
                 cpus.append(1e3 * (time.process_time() - c0))
                 walls.append(1e3 * ref.timings["total"])
-            refs[k, key] = (ref, statistics.median(walls) + 1e3 * views[k].seconds,
-                            statistics.median(cpus) + 1e3 * views[k].cpu_seconds)
+            refs[k, key] = (ref, statistics.median(walls), statistics.median(cpus))
         return refs[k, key][:2]
 
     rows = []
@@ -181,7 +181,7 @@ def run(args) -> int:
                     relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
                             staged=True)
                     if (0, key) not in refs:
-                        reference_render(caster, cams[0], illum, L, view=views[0],
+                        reference_render(caster, cams[0], illum, L,
                                          highlights=H)
                     per = []
                     for k, cam in enumerate(cams):
@@ -225,6 +225,11 @@ def _row(method, filt, n, label, per) -> dict:
     for name in ERRORS:
         vals = [e[name] for _, _, e in per if e.get(name) is not None]
         row[name] = float(np.mean(vals)) if vals else None
+    row["deltaE_by_distance"] = {}
+    for band in per[0][2]["deltaE_by_distance"]:
+        vals = [e["deltaE_by_distance"][band] for _, _, e in per
+                if e["deltaE_by_distance"][band] is not None]
+        row["deltaE_by_distance"][band] = float(np.mean(vals)) if vals else None
     row["ms_total"] = med(1e3 * t["total"] for t, _, _ in per)
     row["ms_reference"] = med(ms for _, ms, _ in per)
     for s in STAGES:
@@ -251,7 +256,7 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
     print(f"{len(cams)} frames at {w}x{h}; times are medians over frames, errors means; "
           f"cpu = process CPU ms (all threads)")
     head = (f"{'method':<6} {'filter':<5} {'L':>2} {'options':<12} {'dE':>6} {'dE95':>6} "
-            f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} "
+            f"{'PSNR':>6} {'nErr':>6} {'nErr95':>6} {'ptErr%':>7} {'cov%':>6} {'unc%':>5} "
             f"{'ms':>7} {'ref ms':>7} {'x ref':>6} {'cpu':>6} {'refcpu':>6}  staged rays/resample/isect/normal/shade"
             f" | fused geometry ms")
     print(head)
@@ -263,6 +268,7 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
               f"{_fmt(r['deltaE_mean'], '6.2f')} {_fmt(r['deltaE_p95'], '6.2f')} "
               f"{_fmt(r['psnr'], '6.2f')} {_fmt(r['normal_err_mean'], '6.2f')} "
               f"{_fmt(r['normal_err_p95'], '6.2f')} {_fmt(pe, '7.3f')} "
-              f"{100 * r['coverage_mismatch_frac']:6.2f} {r['ms_total']:7.1f} "
+              f"{100 * r['coverage_mismatch_frac']:6.2f} {r['uncovered_pct']:5.1f} "
+              f"{r['ms_total']:7.1f} "
               f"{r['ms_reference']:7.1f} {r['speedup']:6.2f} {r['cpu_ms_total']:6.1f} "
               f"{r['cpu_ms_reference']:6.1f}  {stages}")

@@ -914,26 +914,20 @@ def reference_lights(method: str, illum: Illumination, lights,
     return base + lights, []
 
 
-def reference_render(caster, camera, illum: Illumination, lights, *,
-                     view: View | None = None, ambient=None, highlights=()) -> RelightResult:
+def reference_render(caster, camera, illum: Illumination, lights, *, ambient=None,
+                     highlights=()) -> RelightResult:
     """The view ray-traced directly through Embree, shaded by the same
     :func:`~vizlf.shading.shade` (true shading normals facing the viewer,
     per-object materials).
 
-    With ``view`` (the light field's :class:`~vizlf.lightfield.View` of this
-    camera) only its rays are cast, so the reference covers the same
-    projected overlap with the same rays (background elsewhere); without it,
-    every pixel of ``camera.rays(1)``.
+    Every pixel of ``camera.rays(1)`` is cast, inside the light field's
+    projected overlap or not: object pixels the light field cannot show are
+    errors of the light field, not pixels to leave out of the comparison.
     """
     t0 = time.perf_counter()
-    if view is None:
-        o, d, shape = camera.rays(1)
-        keep = np.ones(len(o), bool)
-        sel = np.arange(len(o))
-    else:
-        shape, keep, sel, o, d = view.shape, view.inside, view.sel, view.origin, \
-            view.direction
+    o, d, shape = camera.rays(1)
     t1 = time.perf_counter()
+    t_rays = t1 - t0
     hits = caster.cast(o, d)
     t_cast = time.perf_counter() - t1
     t1 = time.perf_counter()
@@ -951,15 +945,13 @@ def reference_render(caster, camera, illum: Illumination, lights, *,
     img = np.empty((n, 3))
     img[:] = illum.background
     mask = np.zeros(n, bool)
-    rows = sel[h]
-    img[rows] = col
-    mask[rows] = True
+    img[h] = col
+    mask[h] = True
     r, c = shape
     return RelightResult(img.reshape(r, c, 3), mask.reshape(r, c),
-                         _lazy_image(rows, hits.point[h], shape), _lazy_image(rows, N, shape),
-                         keep.reshape(r, c),
-                         {"rays": t1 - t0 - t_cast if view is None else 0.0,
-                          "cast": t_cast, "shading": t_shade,
+                         _lazy_image(h, hits.point[h], shape), _lazy_image(h, N, shape),
+                         np.ones((r, c), bool),
+                         {"rays": t_rays, "cast": t_cast, "shading": t_shade,
                           "total": time.perf_counter() - t0})
 
 
@@ -988,27 +980,43 @@ def extra_lights(lights, n: int, centre, radius: float, toward) -> list[Light]:
 
 def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: float, *,
                          band_px: int = 2) -> dict:
-    """Image-space errors of a rendered view against its ray-traced reference.
+    """Image-space errors of a rendered view against its ray-traced reference,
+    over the whole image.
 
     Colour errors (CIEDE2000, PSNR on the displayed sRGB values) are taken
-    over the object pixels of either image; normal and point errors over the
-    pixels that are object in both.  ``_band``/``_interior`` variants split
-    them by the reference's silhouette band (``band_px`` pixels each side).
-    Coverage mismatch counts pixels that are object in one image only.
+    over the object pixels of either image, so an object pixel the light
+    field leaves empty (outside the projected overlap of its two rectangles,
+    or a hole) counts with the background the method drew there: a blank
+    image never scores better than a partial one.  ``uncovered_pct`` is the
+    percentage of the reference's object pixels outside the overlap.  Normal
+    and point errors are over the pixels that are object in both.
+    ``_band``/``_interior`` variants split them by the reference's silhouette
+    band (``band_px`` pixels each side); ``deltaE_by_distance`` gives the
+    colour error by distance from the silhouette
+    (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`).  Coverage mismatch
+    counts pixels that are object in one image only.
     """
-    from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000, psnr,
-                               relative_point_error, silhouette_band)
+    from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
+                                          mean_by_silhouette_distance, psnr,
+                                          relative_point_error, silhouette_band)
     from vizlf.shading import encode_srgb8
 
-    mine = ref.mask if res.mask is None else res.mask
+    if res.image.shape != ref.image.shape:
+        raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
+                         f"{ref.image.shape}")
+    # Without a mask (A0 of a radiance-only field) the method draws the object
+    # wherever the reference has it, inside the overlap only.
+    mine = ref.mask & res.inside if res.mask is None else res.mask
     union = mine | ref.mask
     both = mine & ref.mask
     band, interior = silhouette_band(ref.mask, band_px)
-    out = {}
+    n_obj = int(ref.mask.sum())
+    out = {"uncovered_pct": 100.0 * int((ref.mask & ~res.inside).sum()) / max(n_obj, 1)}
     de = delta_e_2000(res.image, ref.image, union)
     out.update(deltaE_mean=de.mean, deltaE_p95=de.p95)
     for name, m in (("band", band & union), ("interior", interior & union)):
         out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else 0.0
+    out["deltaE_by_distance"] = mean_by_silhouette_distance(de.per_pixel, union, ref.mask)
     a = encode_srgb8(res.image) / 255.0
     b = encode_srgb8(ref.image) / 255.0
     out["psnr"] = psnr(a, b, union)
@@ -1024,8 +1032,7 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
         out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
                    point_err_p95=None)
     count, frac = coverage_mismatch(mine, ref.mask)
-    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac,
-               object_pixels=int(ref.mask.sum()))
+    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj)
     return out
 
 

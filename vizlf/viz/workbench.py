@@ -287,12 +287,13 @@ class Workbench:
         rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter,
                      options=variants)
         full, highlights = reference_lights(opt.method, self._illum, lights, variants)
-        ref = reference_render(self.caster, cam, self._illum, full, view=view,
+        ref = reference_render(self.caster, cam, self._illum, full,
                                highlights=highlights)
-        mask = ref.mask | (rr.mask if rr.mask is not None else ref.mask)
-        de = delta_e_2000(rr.image, ref.image, mask & rr.inside)
+        # Over the whole image: object pixels outside the overlap are errors.
+        mask = ref.mask | (rr.mask if rr.mask is not None else ref.mask & rr.inside)
+        de = delta_e_2000(rr.image, ref.image, mask)
         if state.mode == "deltae":
-            image = heat_rgb(de.per_pixel, mask & rr.inside, hi=max(10.0, de.p95))
+            image = heat_rgb(de.per_pixel, mask, hi=max(10.0, de.p95))
         else:
             image = encode_srgb8(np.clip(rr.image, 0.0, 1.0))
         ms = 1e3 * rr.timings.get("total", 0.0)
