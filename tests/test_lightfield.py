@@ -178,7 +178,7 @@ def test_unrequested_channels_are_neither_computed_nor_stored(monkeypatch, tmp_p
 
     for c in set(lfm.CHANNELS) - set(p.channels):
         monkeypatch.setitem(lfm.CHANNEL_BUILDERS, c, forbidden(c))
-    monkeypatch.setattr(lfm, "shade", forbidden("shade"))
+    monkeypatch.setattr(lfm.build, "shade", forbidden("shade"))
     lf = build_lightfield(p, [quad(-3, 3, -3, 3, 0.0)])
     assert not called
     assert set(lf.channels) == {"kd", "depth", "object"}
@@ -398,7 +398,7 @@ def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatc
     def no_allocation(*a, **kw):
         raise AssertionError("allocated")
 
-    monkeypatch.setattr(lfm.np, "zeros", no_allocation)
+    monkeypatch.setattr(lfm.build.np, "zeros", no_allocation)
     meshes = [quad(-3, 3, -3, 3, 0.0)]
     huge = plan(["A0"], parameterization((1000, 1000), (1000, 1000)))
     assert huge.total_bytes == 3 * 10**12

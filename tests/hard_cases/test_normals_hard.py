@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 
 from vizlf import relighting as R
 from vizlf.geometry.camera import Camera
-from vizlf.lightfield import build_lightfield, plan_lightfield
+from vizlf.lightfield import build_lightfield, plan_lightfield, view_of
 from vizlf.geometry.mesh import Mesh
 from vizlf.relighting import Illumination, RelightOptions, diagonal_normals, relight
 from vizlf.shading import Light, Material
@@ -163,7 +163,7 @@ def test_points_on_a_plane_give_its_normal(scale, normal, jitter):
 
 def test_intersection_kernel_with_only_empty_neighbours_is_background():
     lf, illum = field(1.0, "small")
-    view = R._view(lf, camera(1.0))
+    view = view_of(lf.twoplane, camera(1.0))
     wacc, delta, occ, ref, point, qn, t_uv = R.intersect(lf, view, "uvst")
     empty = ref < 0
     assert empty.any()
@@ -205,7 +205,6 @@ def test_invalid_depth_threshold_is_rejected(thr):
 def test_camera_looking_away_from_the_field_sees_nothing():
     """Bug lightfield-1 (fixed): from between the planes towards uv, the
     object is behind the camera: nothing inside, background only."""
-    from vizlf.lightfield import view_of
 
     lf, illum = field(1.0)
     away = Camera.create((0, 0, 3), (0, 0, 6), (0, 1, 0), 30.0, (8, 8))

@@ -1,0 +1,83 @@
+"""Stored channels shown from any camera, as the thesis's software could
+(colour, kd, depth, coverage, normals, estimated points)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from vizlf._validation import VizlfError
+from vizlf.lightfield.field import LightField
+from vizlf.lightfield.resampling import View, blend, resample_channel, scatter
+from vizlf.lightfield.surface import intersect
+from vizlf.shading import encode_srgb8
+
+
+#: Displayable channels: ``color`` and ``kd`` in sRGB, the others grey.
+DISPLAY_CHANNELS = ("color", "kd", "depth", "coverage", "normal_x", "normal_y", "normal_z",
+                    "point_x", "point_y", "point_z")
+
+
+def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: View,
+                  background, bounds=None) -> np.ndarray:
+    """An (rows, cols, 3) uint8 image of a resampled channel.
+
+    ``color``/``kd``: sRGB of linear RGB (background outside the object);
+    ``depth`` (distance from the camera): bright = near, scaled to the valid
+    pixels' range (black where invalid); ``normal_*``: ``(n + 1) / 2``; ``point_*``: scaled to
+    ``bounds`` (the scene's box); ``coverage``: as is.
+    """
+    if channel not in DISPLAY_CHANNELS:
+        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+                         f"got {channel!r}")
+    bg = np.asarray(background, float)
+    if channel in ("color", "kd"):
+        rgb = np.where(valid[:, None], values, bg)
+        return encode_srgb8(scatter(view, rgb, bg))
+    v = np.asarray(values, float).reshape(len(valid), -1)
+    if channel == "depth":
+        d = v[:, 0]
+        if valid.any():
+            lo, hi = d[valid].min(), d[valid].max()
+            g = 0.15 + 0.85 * (hi - d) / (hi - lo) if hi > lo else np.ones_like(d)
+        else:
+            g = np.zeros_like(d)
+    elif channel == "coverage":
+        g = v[:, 0]
+    elif channel.startswith("normal_"):
+        g = 0.5 * (v[:, "xyz".index(channel[-1])] + 1.0)
+    else:
+        axis = "xyz".index(channel[-1])
+        lo, hi = (np.asarray(bounds[0])[axis], np.asarray(bounds[1])[axis]) \
+            if bounds is not None else (v[valid, axis].min(initial=0),
+                                        v[valid, axis].max(initial=1))
+        g = (v[:, axis] - lo) / max(hi - lo, 1e-12)
+    g = np.where(valid, np.clip(g, 0.0, 1.0), 0.0)
+    img = scatter(view, g[:, None], 0.0)[..., 0]
+    return np.repeat(np.round(255 * img).astype(np.uint8)[..., None], 3, axis=2)
+
+
+def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
+                  bounds=None) -> np.ndarray:
+    """Show a stored channel from any camera (no relighting): ``color`` is
+    A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
+    if channel not in DISPLAY_CHANNELS:
+        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+                         f"got {channel!r}")
+    if channel == "color":
+        values, valid = resample_channel(lf, view, "radiance", filter)
+        return display_image(channel, values, valid, view, lf.background, bounds)
+    if channel.startswith("point_") or channel == "depth":
+        # Depth is shown as the distance from the camera to the intersection
+        # estimated from the stored depths (each stored depth is measured
+        # along its own sample line, so raw values jump between uv samples).
+        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter)
+        values = point if channel != "depth" else (t_uv + delta)[:, None]
+        return display_image(channel, values, (occ >= 0.5) & (ref >= 0), view,
+                             lf.background, bounds)
+    source = channel.split("_")[0]
+    values, valid = resample_channel(lf, view, source, filter)
+    if source == "kd":
+        obj = ~lf.empty()
+        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter))
+        valid = occ[:, 0] >= 0.5
+    return display_image(channel, values, valid, view, lf.background, bounds)

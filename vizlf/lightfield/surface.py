@@ -1,0 +1,369 @@
+"""Surface estimates from the stored depths and normals (thesis §4.2.5-4.2.7):
+each ray's intersection from its neighbours' depths, normals stored or
+approximated from neighbouring intersection points.  Used by relighting
+and by the channel images; they depend only on the light field.
+
+Intersection: each neighbour's stored hit is re-measured along the *query*
+ray from its uv-plane point (its distance to the uv plane divided by
+``q . n_uv``), and those distances are interpolated with the filter's
+weights over the accepted neighbours (see :mod:`vizlf.relighting`).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numba
+import numpy as np
+
+from vizlf._validation import VizlfError, check_positive
+from vizlf.geometry.kernels import bilinear_axis
+from vizlf.lightfield.field import LightField
+from vizlf.lightfield.resampling import View, check_filter
+
+
+def check_depth_threshold(value) -> float | None:
+    """``value`` as a float, ``None`` (or inf) meaning no rejection.
+
+    The kernels read a negative threshold as "none" and ``abs(d) > nan`` is
+    false, so an unchecked negative or NaN threshold would silently disable
+    the rejection.
+
+    Raises
+    ------
+    VizlfError
+        Not a number, negative or NaN.
+    """
+    if value is None:
+        return None
+    if isinstance(value, numbers.Real) and not isinstance(value, bool) \
+            and value == math.inf:
+        return math.inf
+    return check_positive("depth_threshold", value, allow_zero=True, error=VizlfError)
+
+
+@numba.njit(cache=True, inline="always")
+def _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc):
+    """One ray's stage 2: fills ``wacc[:M]``; returns (reference sample or
+    -1, distance along the ray from its uv point, interpolated coverage)."""
+    best = -1
+    bw = -1.0
+    occ = 0.0
+    for j in range(M):
+        wacc[j] = 0.0
+        r = idx[j]
+        if not empty[r]:
+            occ += w[j] * alpha[r]
+            if w[j] > bw:
+                bw = w[j]
+                best = j
+    if best < 0:
+        return -1, 0.0, occ
+    dref = z[idx[best]] / qn
+    s = 0.0
+    acc = 0.0
+    for j in range(M):
+        r = idx[j]
+        if empty[r]:
+            continue
+        dj = z[r] / qn
+        if thr >= 0.0 and abs(dj - dref) > thr:
+            continue
+        wacc[j] = w[j]
+        s += w[j]
+        acc += w[j] * dj
+    if s > 0.0:
+        for j in range(M):
+            wacc[j] /= s
+        return idx[best], acc / s, occ
+    # Only zero-weight neighbours are non-empty (a border clamp): the
+    # reference alone decides.
+    wacc[best] = 1.0
+    return idx[best], dref, occ
+
+
+@numba.njit(parallel=True, cache=True)
+def _intersect_kernel(qn, idx, w, z, empty, alpha, thr, wacc, delta, occ, ref):
+    n, M = idx.shape
+    for i in numba.prange(n):
+        r, d, o = _pixel_intersect(qn[i], idx[i], w[i], M, z, empty, alpha, thr, wacc[i])
+        ref[i] = r
+        delta[i] = d
+        occ[i] = o
+
+
+@numba.njit(cache=True, inline="always")
+def _corner(r, points, empty, z, qn, delta, thr, px, py, pz):
+    if empty[r] or (thr >= 0.0 and abs(z[r] / qn - delta) > thr):
+        return px, py, pz
+    return points[r, 0], points[r, 1], points[r, 2]
+
+
+@numba.njit(cache=True)
+def _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2, qx, qy, qz):
+    # a = P00, b = P01, c = P10, e = P11.
+    d1x = e0 - a0
+    d1y = e1 - a1
+    d1z = e2 - a2
+    d2x = b0 - c0
+    d2y = b1 - c1
+    d2z = b2 - c2
+    # Each diagonal divided by its largest component: the test below is
+    # scale-free in exact arithmetic, and this keeps it so in floating point
+    # (|d1|^2 |d2|^2 would under- or overflow for quads below ~1e-75 or
+    # above ~1e75).
+    m1 = max(abs(d1x), abs(d1y), abs(d1z))
+    m2 = max(abs(d2x), abs(d2y), abs(d2z))
+    if not (0.0 < m1 < math.inf and 0.0 < m2 < math.inf):
+        return -qx, -qy, -qz, False
+    d1x /= m1
+    d1y /= m1
+    d1z /= m1
+    d2x /= m2
+    d2y /= m2
+    d2z /= m2
+    cx = d1y * d2z - d1z * d2y
+    cy = d1z * d2x - d1x * d2z
+    cz = d1x * d2y - d1y * d2x
+    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = math.sqrt((d1x * d1x + d1y * d1y + d1z * d1z)
+                      * (d2x * d2x + d2y * d2y + d2z * d2z))
+    if not (cn > 1e-9 * scale and cn > 0.0):
+        return -qx, -qy, -qz, False
+    if cx * qx + cy * qy + cz * qz > 0.0:
+        cn = -cn
+    return cx / cn, cy / cn, cz / cn, True
+
+
+def diagonal_normals(p00, p01, p10, p11, q) -> tuple[np.ndarray, np.ndarray]:
+    """``normalize((P11 - P00) x (P01 - P10))`` turned to face ``-q``.
+
+    Parameters
+    ----------
+    p00, p01, p10, p11 : (n, 3) float arrays, the four intersection points.
+    q : (n, 3) unit query ray directions.
+
+    Returns
+    -------
+    normals : (n, 3) float64 unit vectors; ``-q`` where the product vanishes.
+    ok : (n,) bool, False where the points are coincident or collinear
+        (``|cross| <= 1e-9 |d1| |d2|``) and the fallback was used.
+    """
+    arrs = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 3)
+            for a in (p00, p01, p10, p11, q)]
+    n = len(arrs[0])
+    out = np.empty((n, 3))
+    ok = np.empty(n, bool)
+    for i in range(n):
+        x, y, z, good = _diag_normal(*arrs[0][i], *arrs[1][i], *arrs[2][i], *arrs[3][i],
+                                     *arrs[4][i])
+        out[i] = (x, y, z)
+        ok[i] = good
+    return out, ok
+
+
+@numba.njit(cache=True, inline="always")
+def _pixel_approx_normal(c, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta, thr,
+                         px, py, pz, qx, qy, qz):
+    """One ray's stage 3 for A2.x (see the module docstring)."""
+    u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
+    v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
+    s0, s1, _fs = bilinear_axis(c[2], ns, True)
+    t0, t1, _ft = bilinear_axis(c[3], nt, True)
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for a in range(4 if uv_bil else 1):
+        iu = u1 if a >= 2 else u0
+        iv = v1 if a % 2 == 1 else v0
+        wuv = 1.0
+        if uv_bil:
+            wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
+            if wuv == 0.0:
+                continue
+        base = (iu * nv + iv) * ns
+        # P00 (s0, t0), P01 (s0, t1), P10 (s1, t0), P11 (s1, t1).
+        a0, a1, a2 = _corner((base + s0) * nt + t0, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        b0, b1, b2 = _corner((base + s0) * nt + t1, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        c0, c1, c2 = _corner((base + s1) * nt + t0, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        e0, e1, e2 = _corner((base + s1) * nt + t1, points, empty, z, qn, delta, thr,
+                             px, py, pz)
+        nx, ny, nz, ok = _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2,
+                                      qx, qy, qz)
+        if ok:
+            ax += wuv * nx
+            ay += wuv * ny
+            az += wuv * nz
+    an = math.sqrt(ax * ax + ay * ay + az * az)
+    if an > 1e-12:
+        return ax / an, ay / an, az / an
+    return -qx, -qy, -qz
+
+
+@numba.njit(parallel=True, cache=True)
+def _approx_normal_kernel(coords, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
+                          thr, P, q, out):
+    for i in numba.prange(coords.shape[0]):
+        x, y, zz = _pixel_approx_normal(coords[i], nu, nv, ns, nt, uv_bil, points, empty, z,
+                                        qn[i], delta[i], thr, P[i, 0], P[i, 1], P[i, 2],
+                                        q[i, 0], q[i, 1], q[i, 2])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = zz
+
+
+@numba.njit(cache=True, inline="always")
+def _pixel_stored_normal(idx, wacc, M, ref, normals, qx, qy, qz):
+    """One ray's stage 3 for A1.x: the accepted neighbours' weighted mean,
+    else the reference's normal, else ``-q``; turned to face the viewer."""
+    nx = 0.0
+    ny = 0.0
+    nz = 0.0
+    for j in range(M):
+        if wacc[j] != 0.0:
+            r = idx[j]
+            nx += wacc[j] * normals[r, 0]
+            ny += wacc[j] * normals[r, 1]
+            nz += wacc[j] * normals[r, 2]
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not nn > 1e-12:
+        nx = normals[ref, 0]
+        ny = normals[ref, 1]
+        nz = normals[ref, 2]
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not nn > 1e-12:
+        return -qx, -qy, -qz
+    if nx * qx + ny * qy + nz * qz > 0.0:
+        nn = -nn
+    return nx / nn, ny / nn, nz / nn
+
+
+@numba.njit(parallel=True, cache=True)
+def _stored_normal_kernel(idx, wacc, ref, normals, q, out):
+    n, M = idx.shape
+    for i in numba.prange(n):
+        x, y, z = _pixel_stored_normal(idx[i], wacc[i], M, ref[i], normals,
+                                       q[i, 0], q[i, 1], q[i, 2])
+        out[i, 0] = x
+        out[i, 1] = y
+        out[i, 2] = z
+
+
+def _unit_max(d: np.ndarray) -> np.ndarray:
+    """``d`` divided by its largest absolute component (0 where it is 0)."""
+    m = np.abs(d).max(axis=-1, keepdims=True)
+    return d / np.where(m > 0, m, 1.0)
+
+
+def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
+    """Per-sample approximated normals (A2.x interpolated after lighting).
+
+    Each sample's normal is the diagonal cross product of the hit points of
+    its four diagonal st neighbours ``(s -+ 1, t -+ 1)`` at the same uv
+    (clamped at the border); a neighbour that is empty, or whose distance to
+    the uv plane differs from the sample's by more than ``depth_threshold``,
+    is replaced by the sample's own point.  Where the product vanishes (or
+    the sample is empty) the normal is 0, which shading treats as facing the
+    viewer.  Cached per threshold.
+
+    Returns
+    -------
+    (N, 3) float32, not oriented (shading turns it to the viewer).
+    """
+    depth_threshold = check_depth_threshold(depth_threshold)
+
+    def make():
+        nu, nv, ns, nt = lf.shape
+        P = lf.hit_points().reshape(nu, nv, ns, nt, 3)
+        z = lf.plane_distance().reshape(nu, nv, ns, nt)
+        empty = lf.empty().reshape(nu, nv, ns, nt)
+        si = np.arange(ns)
+        ti = np.arange(nt)
+
+        def corner(ds, dt):
+            a = np.clip(si + ds, 0, ns - 1)[:, None]
+            b = np.clip(ti + dt, 0, nt - 1)[None, :]
+            Q = P[:, :, a, b]
+            bad = empty[:, :, a, b]
+            if depth_threshold is not None:
+                bad = bad | (np.abs(z[:, :, a, b] - z) > depth_threshold)
+            return np.where(bad[..., None], P, Q)
+
+        # Scaled by their largest components, as in _diag_normal.
+        d1 = _unit_max(corner(1, 1) - corner(-1, -1))
+        d2 = _unit_max(corner(-1, 1) - corner(1, -1))
+        c = np.cross(d1, d2)
+        cn = np.linalg.norm(c, axis=-1)
+        scale = np.linalg.norm(d1, axis=-1) * np.linalg.norm(d2, axis=-1)
+        ok = (cn > 1e-9 * scale) & (cn > 0) & ~empty
+        out = np.where(ok[..., None], c / np.where(ok, cn, 1.0)[..., None], 0.0)
+        return out.reshape(-1, 3).astype(np.float32)
+    return lf._cached(("approx_normals", depth_threshold), make)
+
+
+def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
+    """Stage 2: estimated intersection of every inside ray.
+
+    Returns
+    -------
+    wacc : (m, M) accepted, renormalized weights.
+    delta : (m,) distance from the ray's uv point along the ray.
+    occ : (m,) interpolated coverage.
+    ref : (m,) flat index of the reference neighbour (-1: all empty).
+    point : (m, 3) estimated intersection.
+    """
+    lf.require("depth")
+    idx, w = view.neighbours(lf.shape, filter)
+    n_uv = lf.twoplane.uv.normal
+    qn = view.direction @ n_uv
+    m, M = idx.shape
+    wacc = np.empty((m, M))
+    delta = np.empty(m)
+    occ = np.empty(m)
+    ref = np.empty(m, np.int64)
+    depth_threshold = check_depth_threshold(depth_threshold)
+    thr = -1.0 if depth_threshold is None else depth_threshold
+    if m:
+        _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), lf.alpha(), thr,
+                          wacc, delta, occ, ref)
+    # Rays crossing both rectangles have |q . n| above twoplane.PARALLEL_EPS,
+    # so these divisions are finite.
+    # Every ray starts at the camera: one numerator for all.
+    pos = np.asarray(view.origin[0]) if m else np.zeros(3)
+    t_uv = float((lf.twoplane.uv.centre - pos) @ n_uv) / np.where(qn != 0, qn, 1.0)
+    point = pos + (t_uv + delta)[:, None] * view.direction
+    return wacc, delta, occ, ref, point, qn, t_uv
+
+
+def _orient(n: np.ndarray, q: np.ndarray) -> np.ndarray:
+    flip = np.einsum("ij,ij->i", n, q) > 0
+    return np.where(flip[:, None], -n, n)
+
+
+def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
+    """Stage 3 for A1.x: weighted mean of the accepted stored normals, facing
+    the viewer; fallbacks as in the module docstring."""
+    out = np.empty((len(idx), 3))
+    if len(idx):
+        _stored_normal_kernel(idx, wacc, np.maximum(ref, 0), lf.normals(),
+                              np.ascontiguousarray(q), out)
+    return out
+
+
+def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
+                         depth_threshold=None) -> np.ndarray:
+    """Stage 3 for A2.x: normals from the diagonals' cross product."""
+    mode = check_filter(filter)
+    out = np.empty((len(coords), 3))
+    depth_threshold = check_depth_threshold(depth_threshold)
+    thr = -1.0 if depth_threshold is None else depth_threshold
+    if len(coords):
+        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, mode in (1, 3),
+                              lf.hit_points(), lf.empty(), lf.plane_distance(),
+                              np.ascontiguousarray(qn), np.ascontiguousarray(delta), thr,
+                              np.ascontiguousarray(point), np.ascontiguousarray(q), out)
+    return out

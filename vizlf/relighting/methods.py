@@ -1,0 +1,523 @@
+"""Relighting of extended light fields (thesis ch. 4, Table 4.1).
+
+Every method renders one camera view from a :class:`~vizlf.lightfield.LightField`
+in four stages, each timed:
+
+1. **resample** — the camera's rays inside the projected overlap of the two
+   rectangles, their continuous ``(u, v, s, t)`` and the filter's neighbours
+   (``none``, ``uv``, ``st``, ``uvst``: 1, 4, 4 or 16 samples).
+2. **intersection** (§4.2.5) — each neighbour's stored hit is re-measured
+   along the *query* ray from its uv-plane point (its distance to the uv plane
+   divided by ``q . n_uv``), and those distances are interpolated with the
+   filter's weights over the accepted neighbours; the point is the query
+   ray's uv point plus that distance along the ray.  Empty neighbours are
+   never accepted (their weight is dropped and the others renormalized).
+   With ``depth_threshold`` set, neighbours whose distance differs from the
+   *reference* neighbour's (the non-empty neighbour of largest weight) by
+   more than the threshold are rejected too (the silhouette heuristic the
+   thesis suggested).  A pixel is object where the interpolated coverage
+   (alpha) is at least 1/2; elsewhere it shows the background.
+3. **normal** (§4.2.7) — A1.x: the stored normals of the accepted neighbours
+   averaged with the same weights; A2.x: approximated from four neighbouring
+   intersection points (the 2×2 st neighbours of each uv neighbour, each the
+   sample's own stored hit), ``N = normalize((P11 - P00) x (P01 - P10))``
+   with ``Pab`` at ``(s_a, t_b)``; a rejected or empty neighbour's point is
+   replaced by the query's own estimated point.  With a bilinear uv filter
+   the four uv neighbours' normals are averaged with the uv weights.
+   Normals always face the viewer.  Fallback when the average or the cross
+   product vanishes (coincident or collinear points, ``|N|`` below 1e-9 of the
+   product of the diagonals' lengths): the normal of the reference
+   neighbour (A1.x), then ``-q`` (the surface faces the viewer).
+4. **shading** — eq. 4.1 / 4.2 with :func:`vizlf.shading.shade`, the very
+   function the ray-traced reference uses:
+
+   * A0: the resampled radiance, no shading.
+   * A1.1 / A2.1: stored radiance plus the new lights on a fixed neutral
+     grey (eq. 4.2, no global ambient).
+   * A1.2 / A2.2: stored ``kd`` with the object's ``ka, ks, e`` (looked up
+     by the stored object id), all lights new, eq. 4.1 with global ambient.
+   * A1.3 / A2.3: stored radiance minus the capture lights' contribution
+     (object material, estimated point and normal), plus the new lights.
+
+Options (:class:`RelightOptions`): ``depth_threshold`` (world units),
+``after_lighting`` (shade every accepted neighbour at its own distance
+along the query ray and with its own normal/kd/radiance, then interpolate
+the colours; for A2.x each neighbour's normal is approximated from its own
+diagonal st neighbours, :func:`sample_normals_approx`), ``highlights_only``
+(no diffuse term).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from vizlf._validation import VizlfError
+from vizlf.lightfield import (CHUNK, METHODS, NEUTRAL, LightField, View, blend, check_filter,
+                              pixel_neighbours, render_samples, resample, scatter, view_of)
+from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
+                                      _pixel_stored_normal, approximated_normals,
+                                      check_depth_threshold, intersect,
+                                      sample_normals_approx, stored_normals)
+from vizlf.shading import Light, Material, ShadingTerms, shade
+
+
+_ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
+
+
+_SPECIFIED = ("A1.2", "A2.2")         # stored kd, all lights new (eq. 4.1)
+
+
+_REMOVING = ("A1.3", "A2.3")          # subtract capture lights, add new ones
+
+
+_STORED_NORMAL = ("A1.1", "A1.2", "A1.3")
+
+
+@dataclass(frozen=True)
+class RelightOptions:
+    """Variants the thesis proposed but did not build.
+
+    depth_threshold : float or None
+        Reject neighbours whose distance along the query ray differs from the
+        reference neighbour's by more than this (world units).
+    after_lighting : bool
+        Interpolate colours after shading each neighbour instead of
+        interpolating geometry before shading.
+    highlights_only : bool
+        Drop the diffuse term of the new lights (add highlights only).
+    """
+
+    depth_threshold: float | None = None
+    after_lighting: bool = False
+    highlights_only: bool = False
+
+    def __post_init__(self):
+        object.__setattr__(self, "depth_threshold",
+                           check_depth_threshold(self.depth_threshold))
+
+    def label(self) -> str:
+        parts = []
+        if self.depth_threshold is not None:
+            parts.append(f"thr={self.depth_threshold:g}")
+        if self.after_lighting:
+            parts.append("after")
+        if self.highlights_only:
+            parts.append("highlights")
+        return "+".join(parts) or "-"
+
+
+@dataclass(frozen=True, eq=False)
+class Illumination:
+    """What the scene says about surfaces and lights beyond the field.
+
+    materials : per-object materials (index = stored object id).
+    ambient : global ambient ``I_a`` (linear RGB).
+    capture_lights : the lights the radiance was captured with.
+    background : linear RGB.
+    neutral : the fixed grey of A1.1 / A2.1.
+    """
+
+    materials: tuple[Material, ...]
+    ambient: np.ndarray
+    capture_lights: tuple[Light, ...]
+    background: np.ndarray
+    neutral: Material = NEUTRAL
+
+    @classmethod
+    def from_scene(cls, scene, neutral: Material | None = None) -> "Illumination":
+        from vizlf.lightfield import plan_from_scene
+        if neutral is None:
+            try:
+                neutral = plan_from_scene(scene).neutral
+            except VizlfError:
+                neutral = NEUTRAL
+        return cls(tuple(o.material for o in scene.objects),
+                   np.asarray(scene.ambient, float).reshape(3),
+                   tuple(lt for lt in scene.lights if lt.role == "capture"),
+                   np.asarray(scene.background, float).reshape(3), neutral)
+
+
+@dataclass(eq=False)
+class RelightResult:
+    """One rendered view.
+
+    Attributes
+    ----------
+    image : (rows, cols, 3) float64 linear RGB (not clipped).
+    mask : (rows, cols) bool, object pixels (None for A0 without a coverage,
+        depth or object channel).
+    point, normal : (rows, cols, 3) float64 estimated intersection and unit
+        normal (zeros off the object; None when not computed).
+    inside : (rows, cols) bool, the projected overlap.
+    timings : seconds per stage: ``rays``, ``resample``, ``intersection``,
+        ``normal``, ``shading``, ``total``.
+    """
+
+    image: np.ndarray
+    mask: np.ndarray | None
+    _point: object
+    _normal: object
+    inside: np.ndarray
+    timings: dict = field(default_factory=dict)
+
+    # Point and normal images are scattered on first use (metrics, channel
+    # images): a render that only shows colour does not pay for them.
+    @property
+    def point(self) -> np.ndarray | None:
+        if callable(self._point):
+            self._point = self._point()
+        return self._point
+
+    @property
+    def normal(self) -> np.ndarray | None:
+        if callable(self._normal):
+            self._normal = self._normal()
+        return self._normal
+
+
+@numba.njit(parallel=True, cache=True)
+def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, alpha, thr,
+                    c_uv, n_uv, normal_mode, normals, points, want_kd, kd, want_rad, rad,
+                    objects, want_obj, obj_out, point_out, normal_out, kd_out, rad_out,
+                    objid_out):
+    # The fused stages 1-3 of one ray per iteration, on per-chunk scratch
+    # rows (no (n, 16) arrays); same per-ray functions as the staged path.
+    n = coords.shape[0]
+    n_chunks = (n + CHUNK - 1) // CHUNK
+    sidx = np.empty((n_chunks, 16), np.int64)
+    sw = np.empty((n_chunks, 16))
+    swacc = np.empty((n_chunks, 16))
+    for ch in numba.prange(n_chunks):
+        idx = sidx[ch]
+        w = sw[ch]
+        wacc = swacc[ch]
+        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
+            M = pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            qx = q[i, 0]
+            qy = q[i, 1]
+            qz = q[i, 2]
+            qn = qx * n_uv[0] + qy * n_uv[1] + qz * n_uv[2]
+            ref, delta, occ = _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc)
+            ok = occ >= 0.5 and ref >= 0
+            obj_out[i] = ok
+            if not ok:
+                continue
+            t = ((c_uv[0] - pos[0]) * n_uv[0] + (c_uv[1] - pos[1]) * n_uv[1]
+                 + (c_uv[2] - pos[2]) * n_uv[2]) / qn + delta
+            px = pos[0] + t * qx
+            py = pos[1] + t * qy
+            pz = pos[2] + t * qz
+            point_out[i, 0] = px
+            point_out[i, 1] = py
+            point_out[i, 2] = pz
+            if normal_mode == 1:
+                a, b, c = _pixel_stored_normal(idx, wacc, M, ref, normals, qx, qy, qz)
+            elif normal_mode == 2:
+                a, b, c = _pixel_approx_normal(coords[i], nu, nv, ns, nt, uv_bil, points,
+                                               empty, z, qn, delta, thr, px, py, pz,
+                                               qx, qy, qz)
+            else:
+                a, b, c = -qx, -qy, -qz
+            normal_out[i, 0] = a
+            normal_out[i, 1] = b
+            normal_out[i, 2] = c
+            if want_kd:
+                for k in range(3):
+                    acc = 0.0
+                    for j in range(M):
+                        if wacc[j] != 0.0:
+                            acc += wacc[j] * kd[idx[j], k]
+                    kd_out[i, k] = acc
+            if want_rad:
+                for k in range(3):
+                    acc = 0.0
+                    for j in range(M):
+                        if w[j] != 0.0:
+                            acc += w[j] * rad[idx[j], k]
+                    rad_out[i, k] = acc
+            if want_obj:
+                objid_out[i] = objects[ref]
+
+
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise VizlfError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+
+
+def _view(lf, camera_or_view):
+    if isinstance(camera_or_view, View):
+        return camera_or_view
+    return view_of(lf.twoplane, camera_or_view)
+
+
+def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination | None = None,
+            *, filter: str = "none", options: RelightOptions = RelightOptions(),
+            staged: bool = False) -> RelightResult:
+    """Render one view with a method of Table 4.1 (dispatch by name).
+
+    Parameters
+    ----------
+    method : ``A0``, ``A1.1``, ``A1.2``, ``A1.3``, ``A2.1``, ``A2.2``, ``A2.3``.
+    lf : LightField with the method's channels.
+    camera : Camera (or a precomputed :class:`~vizlf.lightfield.View`).
+    lights : the new lights.
+    illum : materials, ambient and capture lights (all but A0 and A1.1/A2.1
+        need it; those two only read its ``neutral``).
+    filter : resampling filter.
+    options : RelightOptions.
+    staged : run stages 1-3 one after the other over all rays (timed
+        separately: ``resample``, ``intersection``, ``normal``) instead of
+        fused per ray (timed together as ``geometry``).  Same result; the
+        staged path is the profile, the fused one the fast path.
+        Interpolating after lighting always runs staged.
+    """
+    _check_method(method)
+    check_filter(filter)
+    t0 = time.perf_counter()
+    if method == "A0" and not isinstance(camera, View):
+        return _a0_image(lf, camera, filter, t0)
+    view = _view(lf, camera)
+    timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
+    bg = lf.background
+    rows, cols = view.shape
+    inside = view.inside.reshape(rows, cols)
+
+    if method == "A0":
+        lf.require("radiance", method=method)
+        t1 = time.perf_counter()
+        rgba = resample(lf.radiance_alpha(), view.coords, lf.shape, filter)
+        timings["resample"] = time.perf_counter() - t1
+        mask = (scatter(view, rgba[:, 3] >= 0.5, False)
+                if {"depth", "object", "coverage"} & set(lf.channels) else None)
+        image = scatter(view, rgba[:, :3], bg)
+        timings["total"] = time.perf_counter() - t0
+        return RelightResult(image, mask, None, None, inside, timings)
+
+    need = {"A1.1": ("radiance", "depth", "normal"), "A1.2": ("kd", "depth", "normal", "object"),
+            "A1.3": ("radiance", "depth", "normal", "object"), "A2.1": ("radiance", "depth"),
+            "A2.2": ("kd", "depth", "object"), "A2.3": ("radiance", "depth", "object")}
+    lf.require(*need[method], method=method)
+    if illum is None:
+        if method not in _ADDITIVE:
+            raise VizlfError(f"{method}: needs the scene's materials and lights "
+                             f"(an Illumination)")
+        illum = Illumination((), np.zeros(3), (), bg)
+    if method not in _ADDITIVE and int(lf.objects().max(initial=-1)) >= len(illum.materials):
+        raise VizlfError(f"{method}: the light field's object ids exceed the "
+                         f"{len(illum.materials)} materials given")
+
+    lights = list(lights)
+    if staged or options.after_lighting:
+        sel, P, N, kd, rad, objid, extra = _staged(method, lf, view, filter, options,
+                                                   timings)
+    else:
+        t1 = time.perf_counter()
+        sel, P, N, kd, rad, objid = _fused(method, lf, view, filter, options.depth_threshold)
+        timings["geometry"] = time.perf_counter() - t1
+    q = view.direction[sel]
+
+    t1 = time.perf_counter()
+    if options.after_lighting:
+        col = _shade_after(method, lf, illum, lights, options, *extra, q)
+    else:
+        col = _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid)
+    timings["shading"] = time.perf_counter() - t1
+
+    n = rows * cols
+    pix = view.sel[sel]
+    image = np.empty((n, 3))
+    image[:] = bg
+    image[pix] = col
+    mask = np.zeros(n, bool)
+    mask[pix] = True
+    res = RelightResult(image.reshape(rows, cols, 3), mask.reshape(rows, cols),
+                        _lazy_image(pix, P, (rows, cols)), _lazy_image(pix, N, (rows, cols)),
+                        inside, timings)
+    timings["total"] = time.perf_counter() - t0
+    return res
+
+
+def _a0_image(lf, camera, filter, t0):
+    """A0 from a camera: one compiled pass per pixel (no ray arrays)."""
+    lf.require("radiance", method="A0")
+    with_mask = bool({"depth", "object", "coverage"} & set(lf.channels))
+    values = lf.radiance_alpha() if with_mask else lf.colour_linear("radiance")
+    bg = np.concatenate([lf.background, [0.0]])
+    img, inside = render_samples(lf.twoplane, camera, values, filter, bg)
+    mask = img[..., 3] >= 0.5 if with_mask else None
+    elapsed = time.perf_counter() - t0
+    return RelightResult(img[..., :3], mask, None, None, inside,
+                         {"rays": 0.0, "resample": elapsed, "total": elapsed})
+
+
+def _lazy_image(pix, values, shape):
+    def make():
+        img = np.zeros((shape[0] * shape[1], 3))
+        img[pix] = values
+        return img.reshape(shape + (3,))
+    return make
+
+
+_DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3))}
+
+
+def _fused(method, lf, view, filter, thr):
+    """Stages 1-3 in one compiled pass; returns the object rays' data."""
+    mode = check_filter(filter)
+    m = len(view.sel)
+    normal_mode = 1 if method in _STORED_NORMAL else 2
+    want_kd = method in _SPECIFIED
+    want_rad = not want_kd
+    want_obj = method not in _ADDITIVE
+    obj = np.empty(m, np.bool_)
+    point = np.empty((m, 3))
+    normal = np.empty((m, 3))
+    kd = np.empty((m if want_kd else 1, 3))
+    rad = np.empty((m if want_rad else 1, 3))
+    objid = np.empty(m if want_obj else 1, np.int16)
+    if m:
+        tp = lf.twoplane
+        _relight_kernel(
+            view.coords, np.ascontiguousarray(view.direction), np.asarray(view.origin[0]),
+            *lf.shape, mode in (1, 3), mode in (2, 3), lf.plane_distance(), lf.empty(),
+            lf.alpha(), -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal,
+            normal_mode, lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
+            lf.hit_points() if normal_mode == 2 else _DUMMY3[np.float64],
+            want_kd, lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
+            want_rad, lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
+            lf.objects() if want_obj else np.zeros(1, np.int16), want_obj,
+            obj, point, normal, kd, rad, objid)
+    sel = np.flatnonzero(obj)
+    return (sel, point[sel], normal[sel], kd[sel] if want_kd else None,
+            rad[sel] if want_rad else None,
+            objid[sel].astype(np.int64) if want_obj else np.zeros(len(sel), np.int64))
+
+
+def _staged(method, lf, view, filter, options, timings):
+    """Stages 1-3 one at a time over all rays (timed separately)."""
+    t1 = time.perf_counter()
+    idx, w = view.neighbours(lf.shape, filter)
+    timings["resample"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    thr = options.depth_threshold
+    wacc, delta, occ, ref, point, qn, t_uv = intersect(lf, view, filter, thr)
+    sel = np.flatnonzero((occ >= 0.5) & (ref >= 0))
+    q = view.direction[sel]
+    P = point[sel]
+    idx_o, wacc_o, ref_o = idx[sel], wacc[sel], ref[sel]
+    timings["intersection"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    if method in _STORED_NORMAL:
+        N = stored_normals(lf, idx_o, wacc_o, ref_o, q)
+    else:
+        N = approximated_normals(lf, view.coords[sel], filter, qn[sel], delta[sel], P, q, thr)
+    timings["normal"] = time.perf_counter() - t1
+    kd = blend(lf.colour_linear("kd"), idx_o, wacc_o) if method in _SPECIFIED else None
+    rad = (blend(lf.colour_linear("radiance"), idx_o, w[sel])
+           if method not in _SPECIFIED else None)
+    objid = (lf.objects()[ref_o].astype(np.int64) if method not in _ADDITIVE
+             else np.zeros(len(sel), np.int64))
+    extra = (idx_o, wacc_o, np.asarray(view.origin)[sel], t_uv[sel], qn[sel])
+    return sel, P, N, kd, rad, objid, extra
+
+
+def _terms(materials, lights, ambient, options):
+    return ShadingTerms.needed(materials, lights, ambient, diffuse=not options.highlights_only)
+
+
+def _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid):
+    V = -q
+    zero = np.zeros(3)
+    if method in _SPECIFIED:
+        mats = list(illum.materials)
+        return shade(P, N, V, mats, objid, lights, illum.ambient, kd=kd,
+                     terms=_terms(mats, lights, illum.ambient, options))
+    # A1.1/A2.1 add to the radiance as A0 resamples it (the stored prefilter
+    # already blends silhouettes with the background).
+    if method in _ADDITIVE:
+        mats = [illum.neutral]
+        return rad + shade(P, N, V, mats, np.zeros(len(P), np.int64), lights, zero,
+                           terms=_terms(mats, lights, None, options))
+    mats = list(illum.materials)
+    added = shade(P, N, V, mats, objid, lights, zero, terms=_terms(mats, lights, None, options))
+    captured = shade(P, N, V, mats, objid, illum.capture_lights, zero,
+                     terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
+    return rad - captured + added
+
+
+def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn, q):
+    """Interpolate after lighting: one shading per accepted neighbour."""
+    rows, cols = np.nonzero(wacc > 0)
+    r = idx[rows, cols]
+    ww = wacc[rows, cols]
+    dist = lf.plane_distance()[r] / qn[rows]
+    P = origin[rows] + (t_uv[rows] + dist)[:, None] * q[rows]
+    V = -q[rows]
+    normals = lf.normals() if method in _STORED_NORMAL else \
+        sample_normals_approx(lf, options.depth_threshold)
+    Ni = _orient(normals[r].astype(np.float64), q[rows])
+    zero = np.zeros(3)
+    if method in _ADDITIVE:
+        mats, mi, kd = [illum.neutral], np.zeros(len(r), np.int64), None
+    else:
+        mats = list(illum.materials)
+        mi = lf.objects()[r].astype(np.int64)
+        kd = lf.colour_linear("kd")[r].astype(np.float64) if method in _SPECIFIED else None
+    if method in _SPECIFIED:
+        c = shade(P, Ni, V, mats, mi, lights, illum.ambient, kd=kd,
+                  terms=_terms(mats, lights, illum.ambient, options))
+    else:
+        c = lf.colour_linear("radiance")[r].astype(np.float64) + shade(
+            P, Ni, V, mats, mi, lights, zero, terms=_terms(mats, lights, None, options))
+        if method in _REMOVING:
+            c -= shade(P, Ni, V, mats, mi, illum.capture_lights, zero,
+                       terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
+    out = np.zeros((len(idx), 3))
+    for ch in range(3):
+        out[:, ch] = np.bincount(rows, weights=ww * c[:, ch], minlength=len(idx))
+    return out
+
+
+def relight_a0(lf, camera, *, filter="none") -> RelightResult:
+    """A0: plain light field rendering (resampled radiance)."""
+    return relight("A0", lf, camera, filter=filter)
+
+
+def relight_a1_1(lf, camera, lights, illum=None, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A1.1: stored radiance + new lights on neutral grey, stored normals."""
+    return relight("A1.1", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a1_2(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A1.2: stored kd, stored normals, all lights new (eq. 4.1)."""
+    return relight("A1.2", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a1_3(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A1.3: radiance minus the capture lights, plus new lights; stored normals."""
+    return relight("A1.3", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a2_1(lf, camera, lights, illum=None, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A2.1: as A1.1 with normals approximated from the depths."""
+    return relight("A2.1", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a2_2(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A2.2: as A1.2 with normals approximated from the depths."""
+    return relight("A2.2", lf, camera, lights, illum, filter=filter, options=options)
+
+
+def relight_a2_3(lf, camera, lights, illum, *, filter="none",
+                 options=RelightOptions()) -> RelightResult:
+    """A2.3: as A1.3 with normals approximated from the depths."""
+    return relight("A2.3", lf, camera, lights, illum, filter=filter, options=options)
