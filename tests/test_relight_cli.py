@@ -37,6 +37,31 @@ def test_plan_prints_channels_rays_memory_and_terms(capsys):
     assert "normal" not in capsys.readouterr().out.split("channels:")[1].split("capture")[0]
 
 
+def test_plan_predicts_the_uv_sampling_rate(tmp_path, capsys):
+    # sphere: radius 1 at the origin, st on the box's near face (10 from uv):
+    # depths 10 .. 12, z_opt = 2 / (1/10 + 1/12); st 30 samples over 2.1.
+    out_json = tmp_path / "plan.json"
+    small = ["--set", "parameterizations[0].st.resolution=[8, 8]",
+             "--set", "parameterizations[0].uv.resolution=[3, 3]"]
+    assert main(["plan", "sphere", "--json", str(out_json)]) == 0
+    out = capsys.readouterr().out
+    assert "depths from the bounding box" in out and "z_opt" in out
+    data = json.loads(out_json.read_text())["sampling"]
+    assert data["z_min"] == pytest.approx(10.0) and data["z_max"] == pytest.approx(12.0)
+    assert data["z_opt"] == pytest.approx(2 / (1 / 10 + 1 / 12))
+    step = max(data["st_spacing"], data["pixel_spacing"])
+    assert data["uv_spacing_max"] == pytest.approx(2 * step / (10 * (1 / 10 - 1 / 12)))
+    assert data["sufficient"] is False and data["uv_resolution"] == [15, 15]
+    # After a build the range comes from the depth channel: the visible front
+    # half of the sphere only (10 .. 11 from uv), not the whole box.
+    assert main(["build", "sphere", "--field", "lightfield", *small]) == 0
+    capsys.readouterr()
+    assert main(["plan", "sphere", "--json", str(out_json), *small]) == 0
+    assert "depths from the depth channel" in capsys.readouterr().out
+    data = json.loads(out_json.read_text())["sampling"]
+    assert 10.0 <= data["z_min"] < 10.2 and 10.2 < data["z_max"] <= 11.0
+
+
 def test_plan_reports_bad_methods_in_one_line(capsys):
     assert main(["plan", "sphere", "--methods", "A9"]) == 2
     err = capsys.readouterr().err

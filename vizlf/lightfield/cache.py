@@ -3,6 +3,8 @@ scene and the plan are unchanged, rebuilt otherwise."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from vizlf._validation import FieldFileError, SceneError, check_positive
 from vizlf.lightfield.build import build_lightfield
 from vizlf.lightfield.field import LightField, _stored_twoplane, twoplane_from_dict
@@ -17,13 +19,11 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     The plan's parameters are part of the hash, so another prefilter or
     another method set rebuilds.  Returns ``(LightField, StoreReport, built)``.
     """
-    import hashlib
     import json
 
     from vizlf.store import load_or_build
 
-    key = hashlib.sha256((scene_hash + json.dumps(plan.params(), sort_keys=True)
-                          ).encode()).hexdigest()[:32]
+    key = _cache_key(plan, scene_hash)
 
     seconds = {"build": 0.0}
 
@@ -48,6 +48,30 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     lf = LightField(twoplane_from_dict(params["twoplane"]), arrays, params)
     lf.build_seconds = seconds["build"]
     return lf, report, built
+
+
+def _cache_key(plan: LightFieldPlan, scene_hash: str) -> str:
+    import hashlib
+    import json
+
+    return hashlib.sha256((scene_hash + json.dumps(plan.params(), sort_keys=True)
+                           ).encode()).hexdigest()[:32]
+
+
+def stored_lightfield(scene, plan: LightFieldPlan, path=None) -> LightField | None:
+    """The field of ``plan`` if it is already stored and valid, else None
+    (nothing is built, nothing is written)."""
+    from vizlf.store import load_field
+
+    path = default_lightfield_path(scene, plan) if path is None else path
+    if not Path(path).exists():
+        return None
+    try:
+        arrays, params, _ = load_field(path, kind="lightfield",
+                                       scene_hash=_cache_key(plan, scene.hash))
+        return LightField(_stored_twoplane(path, arrays, params), arrays, params)
+    except FieldFileError:
+        return None
 
 
 def default_lightfield_path(scene, plan: LightFieldPlan):
