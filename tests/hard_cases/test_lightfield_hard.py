@@ -20,9 +20,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf.geometry.camera import Camera
-from vizlf.lightfield import (CHANNELS, DEPTH_EMPTY, build_lightfield, neighbours,
-                              plan_lightfield, resample_channel, view_of)
+from vizlf.lightfield import (DEPTH_EMPTY, build_lightfield, neighbours, plan_lightfield,
+                              resample_channel, view_of)
 from vizlf.shading import FLOAT16_MAX, Light, Material
+from vizlf.vocabulary import CHANNELS
 
 from .conftest import analytic_meshes, finite, front_twoplane
 
@@ -149,7 +150,7 @@ def test_far_coordinates_are_clamped(u):
 
 @pytest.mark.parametrize("u", [np.inf, np.nan])
 def test_non_finite_coordinates_are_rejected(u):
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.lightfield import neighbours
 
     with pytest.raises(VizlfError):
@@ -159,7 +160,7 @@ def test_non_finite_coordinates_are_rejected(u):
 # Bug lightfield-5 (fixed): blend read out of bounds (a segfault).
 BLEND = r"""
 import numpy as np
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.lightfield import blend
 try:
     blend(np.ones((4, 3)), np.array([[10**7, 3]]), np.array([[0.5, 0.5]]))

@@ -21,7 +21,8 @@ import pytest
 from vizlf import visibility as V
 from vizlf.geometry.camera import Camera
 from vizlf.cli._common import SCENES_DIR, bundled_scenes
-from vizlf.lightfield import METHODS, build_lightfield, plan_from_scene
+from vizlf.lightfield import build_lightfield, plan_from_scene
+from vizlf.vocabulary import METHODS
 from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render, relight
 from vizlf.scene import load_scene

@@ -32,7 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import GeometryError, check_positive, check_vector
+from vizlf.errors import GeometryError
+
+from vizlf._validation import check_positive, check_vector
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 #: A camera must lie this fraction of the box diagonal in front of a face's

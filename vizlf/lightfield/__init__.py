@@ -21,17 +21,16 @@ Everything public is re-exported here (and documented in its own module).
 from vizlf.lightfield.build import CHANNEL_BUILDERS, build_lightfield, check_build_memory
 from vizlf.lightfield.cache import (default_lightfield_path, load_or_build_lightfield,
                                     scene_lightfield)
-from vizlf.lightfield.display import DISPLAY_CHANNELS, channel_image, display_image
-from vizlf.lightfield.field import (CHANNELS, DEPTH_EMPTY, LightField, dequantize_normals,
+from vizlf.lightfield.display import channel_image, display_image
+from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
                                     quantize_normals, st_distances, twoplane_from_dict,
                                     twoplane_to_dict)
-from vizlf.lightfield.plan import (BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB, METHOD_CHANNELS,
-                                   METHODS, NEUTRAL, LightFieldPlan, plan_from_scene,
-                                   plan_lightfield, scene_bounds, scene_size,
-                                   select_parameterization)
-from vizlf.lightfield.resampling import (CHUNK, FILTERS, View, blend, check_filter, neighbours,
-                                       pixel_neighbours, render_samples, resample,
-                                       resample_channel, scatter, view_of)
+from vizlf.lightfield.plan import (BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB, NEUTRAL,
+                                   LightFieldPlan, plan_from_scene, plan_lightfield,
+                                   scene_bounds, scene_size, select_parameterization)
+from vizlf.lightfield.resampling import (CHUNK, View, blend, neighbours, pixel_neighbours,
+                                         render_samples, resample, resample_channel, scatter,
+                                         view_of)
 from vizlf.lightfield.surface import (approximated_normals, check_depth_threshold,
                                       diagonal_normals, intersect, sample_normals_approx,
                                       stored_normals)

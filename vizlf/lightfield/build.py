@@ -8,7 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import MemoryLimitError, VizlfError, check_positive
+from vizlf._validation import check_positive
+from vizlf.errors import MemoryLimitError, VizlfError
 from vizlf.lightfield.field import DEPTH_EMPTY, LightField, quantize_normals, st_distances
 from vizlf.lightfield.plan import (_BUILD_CHUNK_RAYS, BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB,
                                   LightFieldPlan)

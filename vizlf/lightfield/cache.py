@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vizlf._validation import FieldFileError, SceneError, check_positive
+from vizlf._validation import check_positive
+from vizlf.errors import FieldFileError, SceneError
 from vizlf.lightfield.build import build_lightfield
 from vizlf.lightfield.field import LightField, _stored_twoplane, twoplane_from_dict
 from vizlf.lightfield.plan import DEFAULT_MEMORY_LIMIT_MIB, LightFieldPlan, plan_from_scene

@@ -5,32 +5,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.resampling import View, blend, resample_channel, scatter
 from vizlf.lightfield.surface import intersect
 from vizlf.shading import encode_srgb8
-
-
-#: Displayable channels: ``color`` and ``kd`` in sRGB, the others grey.
-DISPLAY_CHANNELS = ("color", "kd", "depth", "coverage", "normal_x", "normal_y", "normal_z",
-                    "point_x", "point_y", "point_z")
+from vizlf.vocabulary import CHANNEL_IMAGES
 
 
 def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: View,
                   background, bounds=None) -> np.ndarray:
     """An (rows, cols, 3) uint8 image of a resampled channel.
 
-    ``color``/``kd``: sRGB of linear RGB (background outside the object);
+    ``radiance``/``kd``: sRGB of linear RGB (background outside the object);
     ``depth`` (distance from the camera): bright = near, scaled to the valid
     pixels' range (black where invalid); ``normal_*``: ``(n + 1) / 2``; ``point_*``: scaled to
     ``bounds`` (the scene's box); ``coverage``: as is.
     """
-    if channel not in DISPLAY_CHANNELS:
-        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+    if channel not in CHANNEL_IMAGES:
+        raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
                          f"got {channel!r}")
     bg = np.asarray(background, float)
-    if channel in ("color", "kd"):
+    if channel in ("radiance", "kd"):
         rgb = np.where(valid[:, None], values, bg)
         return encode_srgb8(scatter(view, rgb, bg))
     v = np.asarray(values, float).reshape(len(valid), -1)
@@ -58,12 +54,12 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
 
 def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
                   bounds=None) -> np.ndarray:
-    """Show a stored channel from any camera (no relighting): ``color`` is
+    """Show a stored channel from any camera (no relighting): ``radiance`` is
     A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
-    if channel not in DISPLAY_CHANNELS:
-        raise VizlfError(f"channel: expected one of {', '.join(DISPLAY_CHANNELS)}, "
+    if channel not in CHANNEL_IMAGES:
+        raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
                          f"got {channel!r}")
-    if channel == "color":
+    if channel == "radiance":
         values, valid = resample_channel(lf, view, "radiance", filter)
         return display_image(channel, values, valid, view, lf.background, bounds)
     if channel.startswith("point_") or channel == "depth":

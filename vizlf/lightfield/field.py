@@ -46,12 +46,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf._validation import FieldFileError, VizlfError
+from vizlf.errors import FieldFileError, VizlfError
 from vizlf.geometry.twoplane import Rectangle, TwoPlane, intersect_plane
 from vizlf.shading import decode_lut
+from vizlf.vocabulary import CHANNELS
 
 
-CHANNELS = ("radiance", "kd", "depth", "normal", "coverage", "object")
 
 
 #: Depth of an empty sample: float32's largest finite value ("infinitely far",

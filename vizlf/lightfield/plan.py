@@ -7,27 +7,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import SceneError, check_positive
+from vizlf._validation import check_positive
+from vizlf.errors import SceneError
 from vizlf.geometry.twoplane import TwoPlane
-from vizlf.lightfield.field import CHANNELS, twoplane_to_dict
+from vizlf.lightfield.field import twoplane_to_dict
 from vizlf.shading import Light, Material, ShadingTerms
+from vizlf.vocabulary import CHANNELS, METHOD_CHANNELS, METHODS
 
 
-#: Channels each relighting method reads (Table 4.1).  ``coverage`` is added
-#: by the plan to depth-based methods when the prefilter has more than one
-#: line per sample (with one line it equals "not empty", so it is redundant).
-METHOD_CHANNELS = {
-    "A0": ("radiance",),
-    "A1.1": ("radiance", "depth", "normal"),
-    "A1.2": ("kd", "depth", "normal", "object"),
-    "A1.3": ("radiance", "depth", "normal", "object"),
-    "A2.1": ("radiance", "depth"),
-    "A2.2": ("kd", "depth", "object"),
-    "A2.3": ("radiance", "depth", "object"),
-}
-
-
-METHODS = tuple(METHOD_CHANNELS)
 
 
 #: The thesis's fixed neutral grey (A1.1, A2.1): colour 0.5 grey, with a

@@ -10,19 +10,11 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis, pack_twoplane, pixel_direction, ray_coords
 from vizlf.geometry.twoplane import TwoPlane
-from vizlf.lightfield.field import CHANNELS, LightField
-
-
-FILTERS = {"none": 0, "uv": 1, "st": 2, "uvst": 3}
-
-
-def check_filter(name: str) -> int:
-    if name not in FILTERS:
-        raise VizlfError(f"filter: expected one of {', '.join(FILTERS)}, got {name!r}")
-    return FILTERS[name]
+from vizlf.lightfield.field import LightField
+from vizlf.vocabulary import CHANNELS, filter_axes
 
 
 @numba.njit(cache=True, inline="always")
@@ -107,14 +99,12 @@ def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.n
     -------
     (n, C) float64.
     """
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     coords = _check_coords(coords)
     _check_rows(values, shape)
     out = np.empty((len(coords), values.shape[1]))
     if len(coords):
-        _resample_kernel(coords,
-                         *[int(x) for x in shape], mode in (1, 3), mode in (2, 3),
-                         values, out)
+        _resample_kernel(coords, *[int(x) for x in shape], uv_bil, st_bil, values, out)
     return out
 
 
@@ -143,8 +133,7 @@ def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.n
     VizlfError
         NaN or inf coordinates.
     """
-    mode = check_filter(filter)
-    uv_bil, st_bil = mode in (1, 3), mode in (2, 3)
+    uv_bil, st_bil = filter_axes(filter)
     M = (4 if uv_bil else 1) * (4 if st_bil else 1)
     c = _check_coords(coords)
     idx = np.empty((len(c), M), np.int64)
@@ -334,7 +323,7 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     image : (rows, cols, C) float64.
     inside : (rows, cols) bool, the projected overlap.
     """
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     _check_rows(values, twoplane.shape)
     W, H = camera.size
     C = values.shape[1]
@@ -342,8 +331,8 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     valid = np.empty(W * H, np.bool_)
     bg = np.zeros(C)
     bg[:] = np.asarray(background, float).reshape(-1)[:C]
-    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, mode in (1, 3),
-                  mode in (2, 3), values, bg, image, valid)
+    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, uv_bil, st_bil, values,
+                  bg, image, valid)
     return image.reshape(H, W, C), valid.reshape(H, W)
 
 

@@ -17,10 +17,12 @@ import numbers
 import numba
 import numpy as np
 
-from vizlf._validation import VizlfError, check_positive
+from vizlf._validation import check_positive
+from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis
 from vizlf.lightfield.field import LightField
-from vizlf.lightfield.resampling import View, check_filter
+from vizlf.lightfield.resampling import View
+from vizlf.vocabulary import filter_axes
 
 
 def check_depth_threshold(value) -> float | None:
@@ -357,12 +359,12 @@ def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
 def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
                          depth_threshold=None) -> np.ndarray:
     """Stage 3 for A2.x: normals from the diagonals' cross product."""
-    mode = check_filter(filter)
+    uv_bil, _st_bil = filter_axes(filter)
     out = np.empty((len(coords), 3))
     depth_threshold = check_depth_threshold(depth_threshold)
     thr = -1.0 if depth_threshold is None else depth_threshold
     if len(coords):
-        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, mode in (1, 3),
+        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, uv_bil,
                               lf.hit_points(), lf.empty(), lf.plane_distance(),
                               np.ascontiguousarray(qn), np.ascontiguousarray(delta), thr,
                               np.ascontiguousarray(point), np.ascontiguousarray(q), out)

@@ -55,14 +55,15 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf._validation import VizlfError
-from vizlf.lightfield import (CHUNK, METHODS, NEUTRAL, LightField, View, blend, check_filter,
-                              pixel_neighbours, render_samples, resample, scatter, view_of)
+from vizlf.errors import VizlfError
+from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, pixel_neighbours,
+                              render_samples, resample, scatter, view_of)
 from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
                                       _pixel_stored_normal, approximated_normals,
                                       check_depth_threshold, intersect,
                                       sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade
+from vizlf.vocabulary import METHODS, check_choice, filter_axes
 
 
 _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
@@ -244,8 +245,7 @@ def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, al
 
 
 def _check_method(method: str) -> None:
-    if method not in METHODS:
-        raise VizlfError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    check_choice("method", method, METHODS)
 
 
 def _view(lf, camera_or_view):
@@ -276,7 +276,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
         Interpolating after lighting always runs staged.
     """
     _check_method(method)
-    check_filter(filter)
+    filter_axes(filter)
     t0 = time.perf_counter()
     if method == "A0" and not isinstance(camera, View):
         return _a0_image(lf, camera, filter, t0)
@@ -367,7 +367,7 @@ _DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3)
 
 def _fused(method, lf, view, filter, thr):
     """Stages 1-3 in one compiled pass; returns the object rays' data."""
-    mode = check_filter(filter)
+    uv_bil, st_bil = filter_axes(filter)
     m = len(view.sel)
     normal_mode = 1 if method in _STORED_NORMAL else 2
     want_kd = method in _SPECIFIED
@@ -383,7 +383,7 @@ def _fused(method, lf, view, filter, thr):
         tp = lf.twoplane
         _relight_kernel(
             view.coords, np.ascontiguousarray(view.direction), np.asarray(view.origin[0]),
-            *lf.shape, mode in (1, 3), mode in (2, 3), lf.plane_distance(), lf.empty(),
+            *lf.shape, uv_bil, st_bil, lf.plane_distance(), lf.empty(),
             lf.alpha(), -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal,
             normal_mode, lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
             lf.hit_points() if normal_mode == 2 else _DUMMY3[np.float64],

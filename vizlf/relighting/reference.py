@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.lightfield.surface import _orient
 from vizlf.relighting.methods import (_ADDITIVE, Illumination, RelightOptions, RelightResult,
                                       _check_method, _lazy_image)
