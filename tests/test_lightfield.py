@@ -13,6 +13,7 @@ from vizlf.lightfield import (DEPTH_EMPTY, LightField, blend, build_lightfield,
                               resample_channel, view_of)
 from vizlf.geometry.mesh import Mesh
 from vizlf.shading import FLOAT16_MAX, Light, Material, encode_srgb8
+from vizlf.vocabulary import CHANNELS
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 
@@ -176,7 +177,7 @@ def test_unrequested_channels_are_neither_computed_nor_stored(monkeypatch, tmp_p
             raise AssertionError(f"{name} computed")
         return f
 
-    for c in set(lfm.CHANNELS) - set(p.channels):
+    for c in set(CHANNELS) - set(p.channels):
         monkeypatch.setitem(lfm.CHANNEL_BUILDERS, c, forbidden(c))
     monkeypatch.setattr(lfm.build, "shade", forbidden("shade"))
     lf = build_lightfield(p, [quad(-3, 3, -3, 3, 0.0)])

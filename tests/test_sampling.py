@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from vizlf._validation import VizlfError
+from vizlf.errors import VizlfError
 from vizlf.geometry.mesh import Mesh
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import build_lightfield, plan_lightfield

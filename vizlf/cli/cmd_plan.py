@@ -37,7 +37,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from vizlf._io import atomic_write_json
-    from vizlf._validation import VizlfError
+    from vizlf.errors import VizlfError
     from vizlf.lightfield import plan_from_scene, scene_bounds
     from vizlf.lightfield.cache import stored_lightfield
     from vizlf.lightfield.sampling import (box_depth_range, field_depth_range,

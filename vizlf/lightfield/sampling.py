@@ -30,7 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import VizlfError, check_positive
+from vizlf._validation import check_positive
+from vizlf.errors import VizlfError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 
