@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 import vizlf
-from vizlf.errors import MemoryLimitError, SceneError, VizlfError
+from vizlf._io import not_a_file
 from vizlf._validation import check_positive
+from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 
 SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
 
@@ -39,8 +40,10 @@ def resolve_scene(name_or_path: str):
     p = Path(text)
     if p.suffix or len(p.parts) > 1 or p.is_file():
         if not p.is_file():
+            why = not_a_file(p)
             what = "scene file" if p.suffix.lower() == ".toml" else "file"
-            raise SceneError(f"{name_or_path}: {what} not found")
+            raise SceneError(f"{name_or_path}: {what} not found" if why == "file not found"
+                             else f"{name_or_path}: {why}")
         return p
     bundled = SCENES_DIR / f"{name_or_path}.toml"
     if not bundled.is_file():
@@ -66,6 +69,28 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
                              "(VALUE is TOML; repeatable)")
 
 
+def add_cluster_arguments(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--workers N``, ``--scheduler ADDRESS`` and ``--threads-per-worker T``
+    (:mod:`vizlf.distributed`); read them with :func:`cluster_spec`."""
+    g = parser.add_argument_group("distributed (Dask; docs/scaling.md)")
+    g.add_argument("--workers", type=int, default=1, metavar="N",
+                   help=f"{what} on a local Dask cluster of N worker processes "
+                        f"(default 1: in this process)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="send the work to an existing Dask cluster, e.g. "
+                        "tcp://host:8786 (started with dask scheduler / dask worker)")
+    g.add_argument("--threads-per-worker", type=int, default=1, metavar="T",
+                   help="threads of each local worker process, used by its ray caster "
+                        "(default %(default)s)")
+
+
+def cluster_spec(args):
+    """The validated :class:`vizlf.distributed.ClusterSpec` of ``args``."""
+    from vizlf.distributed import check_cluster
+
+    return check_cluster(args.workers, args.scheduler, args.threads_per_worker)
+
+
 def parse_overrides(items) -> dict:
     """``["a.b=[1, 2]", "name=x"]`` -> ``{"a.b": [1, 2], "name": "x"}``.
 
@@ -85,6 +110,8 @@ def parse_overrides(items) -> dict:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()
+        except RecursionError:
+            raise SceneError(f"--set {key}: value nested too deeply to read") from None
         out[key] = value
     return out
 
@@ -248,6 +275,34 @@ def step(desc: str):
         ticker.join()
         bar.close()
     note(f"{desc}: {time.perf_counter() - t0:.2f} s", level=1)
+
+
+def format_table(columns, rows) -> str:
+    """A Markdown table (pipes, so it pastes into the docs), aligned by rich
+    whatever the cell widths.
+
+    ``columns``: ``(header, value, spec)`` triples, ``value(row)`` giving a
+    cell's value and ``spec`` its format (``",d"``, ``".2f"``; ``""`` for
+    text).  ``None`` prints as ``-``.  Numbers align right, text left.
+    """
+    import io
+
+    from rich import box
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(box=box.MARKDOWN)
+    cells = [[col[1](r) for col in columns] for r in rows]
+    for j, (header, _, spec) in enumerate(columns):
+        numeric = bool(spec) and any(isinstance(c[j], (int, float, np.number)) for c in cells)
+        table.add_column(header, justify="right" if numeric else "left", no_wrap=True)
+    for row in cells:
+        table.add_row(*("-" if v is None else format(v, spec)
+                        for v, (_, _, spec) in zip(row, columns)))
+    out = io.StringIO()
+    Console(file=out, width=100_000, color_system=None, force_terminal=False,
+            highlight=False).print(table)
+    return "\n".join(line.rstrip() for line in out.getvalue().splitlines()).strip("\n")
 
 
 @dataclass

@@ -18,9 +18,10 @@ Everything public is re-exported here (and documented in its own module).
 :mod:`vizlf.relighting` depends on this package, never the reverse.
 """
 
-from vizlf.lightfield.build import CHANNEL_BUILDERS, build_lightfield, check_build_memory
-from vizlf.lightfield.cache import (default_lightfield_path, load_or_build_lightfield,
-                                    scene_lightfield)
+from vizlf.lightfield.build import (CHANNEL_BUILDERS, build_lightfield, channel_layout,
+                                    check_build_memory, lightfield_samples)
+from vizlf.lightfield.cache import (default_lightfield_path, lightfield_key,
+                                    load_or_build_lightfield, scene_lightfield)
 from vizlf.lightfield.display import channel_image, display_image
 from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
                                     quantize_normals, st_distances, twoplane_from_dict,

@@ -14,22 +14,27 @@ from vizlf.lightfield.plan import DEFAULT_MEMORY_LIMIT_MIB, LightFieldPlan, plan
 
 def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str, *,
                              rebuild: bool = False, progress=None,
-                             memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20):
+                             memory_limit: float = DEFAULT_MEMORY_LIMIT_MIB * 2**20,
+                             builder=None):
     """Reuse the stored field of this plan or build and store it.
 
     The plan's parameters are part of the hash, so another prefilter or
-    another method set rebuilds.  Returns ``(LightField, StoreReport, built)``.
+    another method set rebuilds.  ``builder`` takes :func:`build_lightfield`'s
+    arguments and returns the same field (default :func:`build_lightfield`;
+    the distributed build, :func:`vizlf.distributed.lightfield_builder`).
+    Returns ``(LightField, StoreReport, built)``.
     """
     import json
 
     from vizlf.store import load_or_build
 
-    key = _cache_key(plan, scene_hash)
+    key = lightfield_key(plan, scene_hash)
 
     seconds = {"build": 0.0}
 
     def build():
-        lf = build_lightfield(plan, meshes, progress=progress, memory_limit=memory_limit)
+        lf = (builder or build_lightfield)(plan, meshes, progress=progress,
+                                           memory_limit=memory_limit)
         seconds["build"] = lf.build_seconds
         return lf.channels, lf.params
 
@@ -51,7 +56,8 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     return lf, report, built
 
 
-def _cache_key(plan: LightFieldPlan, scene_hash: str) -> str:
+def lightfield_key(plan: LightFieldPlan, scene_hash: str) -> str:
+    """The inputs of a light field: the scene and the plan's parameters."""
     import hashlib
     import json
 
@@ -69,21 +75,23 @@ def stored_lightfield(scene, plan: LightFieldPlan, path=None) -> LightField | No
         return None
     try:
         arrays, params, _ = load_field(path, kind="lightfield",
-                                       scene_hash=_cache_key(plan, scene.hash))
+                                       scene_hash=lightfield_key(plan, scene.hash))
         return LightField(_stored_twoplane(path, arrays, params), arrays, params)
     except FieldFileError:
         return None
 
 
 def default_lightfield_path(scene, plan: LightFieldPlan):
-    """``<vizlf cache>/fields/<scene>-lightfield-<methods>.zarr``."""
-    from vizlf.geometry.mesh import cache_dir
-    tag = "-".join(m.replace(".", "") for m in plan.methods)
-    return cache_dir() / "fields" / f"{scene.name}-lightfield-{plan.twoplane.name}-{tag}.zarr"
+    """The cache entry of the plan's light field (:func:`vizlf.store.cache_entry`,
+    kind ``lightfield``), keyed by the scene hash and the plan."""
+    from vizlf.store import cache_entry
+
+    return cache_entry("lightfield", lightfield_key(plan, scene.hash),
+                       f"{scene.name}-{plan.twoplane.name}")
 
 
 def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
-                     rebuild: bool = False, progress=None):
+                     rebuild: bool = False, progress=None, builder=None):
     """The scene's light field of ``plan`` (default: the scene's own plan),
     reused from ``path`` when the scene and plan are unchanged.
 
@@ -99,4 +107,5 @@ def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
                            cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
                            error=SceneError)
     return load_or_build_lightfield(plan, scene.meshes, path, scene.hash, rebuild=rebuild,
-                                    progress=progress, memory_limit=limit * 2**20)
+                                    progress=progress, memory_limit=limit * 2**20,
+                                    builder=builder)

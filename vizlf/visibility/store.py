@@ -14,11 +14,10 @@ import numpy as np
 
 from vizlf import store
 from vizlf.errors import FieldFileError
-from vizlf.geometry.mesh import cache_dir
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.vocabulary import VARIANTS, check_choice
-from vizlf.visibility.build import (Adaptive, BuildStats, build_complete, build_visibility,
-                                    estimate_build, estimate_complete)
+from vizlf.visibility import build as _build
+from vizlf.visibility.build import Adaptive, BuildStats, estimate_build, estimate_complete
 from vizlf.visibility.field import (BuildEstimate, CellSets, VisibilityError, VisibilityField,
                                     _check_nmax)
 
@@ -138,10 +137,29 @@ def scene_settings(scene) -> dict:
     return {**DEFAULTS, **dict(scene.fields.get("visibility", {}))}
 
 
-def default_field_path(scene, variant: str = "thesis") -> Path:
-    """``<vizlf cache>/fields/<scene name>-visibility[-complete].zarr``."""
-    suffix = "" if variant == "thesis" else f"-{variant}"
-    return cache_dir() / "fields" / f"{scene.name}-visibility{suffix}.zarr"
+def default_field_path(scene, variant: str | None = None, nmax: int | None = None) -> Path:
+    """The cache entry of the scene's own field (:func:`vizlf.store.cache_entry`,
+    kind ``visibility``), keyed by the scene hash and the build settings
+    (``variant``, ``nmax``: the scene's unless given), as
+    :func:`scene_visibility` builds it."""
+    cfg = scene_settings(scene)
+    variant = cfg["variant"] if variant is None else variant
+    nmax = cfg["nmax"] if nmax is None else _check_nmax(nmax)
+    key, _ = _field_key(scene, cfg, variant, nmax, list(scene.parameterizations), True)
+    return store.cache_entry(KIND, key, scene.name)
+
+
+def _field_key(scene, cfg: dict, variant: str, nmax: int, params: list, own: bool):
+    """``(key, adaptive)``: the hash of a field's inputs and, for the complete
+    variant, its adaptive settings."""
+    sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
+    if variant == "complete":
+        adaptive = Adaptive(**dict(cfg["adaptive"])).checked()
+        return field_hash(scene.hash, 0, sub_uv, sub_st,
+                          f"|complete|{sorted(dataclasses.asdict(adaptive).items())}"
+                          f"|{_slabs_digest(params)}"), adaptive
+    return field_hash(scene.hash, nmax, sub_uv, sub_st,
+                      "" if own else f"|{_slabs_digest(params)}"), None
 
 
 def field_hash(scene_hash: str, nmax: int, sub_uv: int, sub_st: int, extra: str = "") -> str:
@@ -202,7 +220,8 @@ class SceneField:
 def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                      variant: str | None = None, parameterizations=None,
                      path=None, rebuild: bool = False,
-                     progress: Callable[[int, int], None] | None = None) -> SceneField:
+                     progress: Callable[[int, int], None] | None = None,
+                     builder=None) -> SceneField:
     """Load the scene's visibility field from ``path``, or build and save it.
 
     ``variant`` (default the scene's ``fields.visibility.variant``):
@@ -213,6 +232,9 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     A file built for other inputs (scene, variant, nmax, supersampling,
     adaptive settings, slabs) is stale and rebuilt; a truncated or corrupted
     one too.  The scene's ``memory_limit_mib`` bounds the build.
+    ``builder`` has :func:`build_visibility` and :func:`build_complete` with
+    their arguments and results (default :mod:`vizlf.visibility.build`
+    itself; the distributed build, :class:`vizlf.distributed.visibility_builder`).
     """
     cfg = scene_settings(scene)
     variant = cfg["variant"] if variant is None else variant
@@ -221,30 +243,24 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     sub_uv, sub_st = (int(k) for k in cfg["supersampling"])
     own = parameterizations is None
     params = list(scene.parameterizations if own else parameterizations)
-    path = Path(path) if path is not None else default_field_path(scene, variant)
     limit = float(cfg["memory_limit_mib"]) * 2**20
     timing = {"seconds": 0.0}
-    if variant == "complete":
-        adaptive = Adaptive(**dict(cfg["adaptive"])).checked()
-        est = estimate_complete(params, sub_uv, sub_st, adaptive)
-        key = field_hash(scene.hash, 0, sub_uv, sub_st,
-                         f"|complete|{sorted(dataclasses.asdict(adaptive).items())}"
-                         f"|{_slabs_digest(params)}")
-    else:
-        est = estimate_build(params, nmax, sub_uv, sub_st)
-        key = field_hash(scene.hash, nmax, sub_uv, sub_st,
-                         "" if own else f"|{_slabs_digest(params)}")
+    key, adaptive = _field_key(scene, cfg, variant, nmax, params, own)
+    path = Path(path) if path is not None else store.cache_entry(KIND, key, scene.name)
+    est = (estimate_complete(params, sub_uv, sub_st, adaptive) if variant == "complete"
+           else estimate_build(params, nmax, sub_uv, sub_st))
 
     def build():
         t0 = time.perf_counter()
+        b = builder or _build
         if variant == "complete":
-            fields, stats = build_complete(caster, scene_cells, params, sub_uv=sub_uv,
-                                           sub_st=sub_st, adaptive=adaptive,
-                                           memory_limit=limit, progress=progress)
+            fields, stats = b.build_complete(caster, scene_cells, params, sub_uv=sub_uv,
+                                             sub_st=sub_st, adaptive=adaptive,
+                                             memory_limit=limit, progress=progress)
         else:
-            fields, stats = build_visibility(caster, scene_cells, params, nmax=nmax,
-                                             sub_uv=sub_uv, sub_st=sub_st,
-                                             memory_limit=limit, progress=progress), None
+            fields, stats = b.build_visibility(caster, scene_cells, params, nmax=nmax,
+                                               sub_uv=sub_uv, sub_st=sub_st,
+                                               memory_limit=limit, progress=progress), None
         timing["seconds"] = time.perf_counter() - t0
         out = field_params(fields, stats, adaptive if variant == "complete" else None)
         out["build_seconds"] = timing["seconds"]
