@@ -181,6 +181,32 @@ def test_render_command_modes(tiny, tmp_path, mode):
     assert np.asarray(Image.open(side)).any() and np.asarray(Image.open(holes)).any()
 
 
+def test_render_holes_by_cause_and_the_complete_variant(tiny, tmp_path):
+    from PIL import Image
+
+    from vizlf.cli.cmd_render import CAUSE_COLOURS
+    stats, holes = tmp_path / "s.json", tmp_path / "h.png"
+    base = ["render", str(tiny), "--mode", "culled", "--frame", "1", "--nmax", "1",
+            "--out", str(tmp_path / "o.png"), "--json", str(stats), "--holes-out", str(holes)]
+    assert main(base) == 0
+    thesis = json.loads(stats.read_text())
+    split = [thesis[f"holes_{c}_pct"] for c in CAUSE_COLOURS]
+    assert thesis["variant"] == "thesis" and thesis["holes_pct"] > 0
+    assert abs(sum(split) - thesis["holes_pct"]) < 1e-9
+    assert thesis["pixel_holes_pct"] <= thesis["holes_pct"]
+    img = np.asarray(Image.open(holes))[:48]
+    # Every pixel hole is painted in its cause's colour.
+    painted = {tuple(c) for c in img.reshape(-1, 3)} & set(CAUSE_COLOURS.values())
+    assert painted and thesis["pixel_holes_pct"] > 0
+    uncapped = base[:6] + base[8:]  # without --nmax 1
+    assert main(uncapped + ["--variant", "complete", "--set", "parameterizations=auto",
+                            "--set", "fields.visibility.memory_limit_mib=1024"]) == 0
+    complete = json.loads(stats.read_text())
+    assert complete["variant"] == "complete" and complete["nmax"] is None
+    assert complete["pixel_holes_pct"] < thesis["pixel_holes_pct"]
+    assert complete["holes_outside_pct"] == 0.0
+
+
 def test_render_command_camera_file_and_errors(tiny, tmp_path, capsys):
     cam = tmp_path / "cam.json"
     cam.write_text(json.dumps({"position": [0, 0, 6], "focal_point": [0, 0, 0],

@@ -167,7 +167,8 @@ def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
     assert main(args) == 0
     for name in ("out.png",) + (("side.png", "holes.png") if geometry else ()):
         img = np.asarray(Image.open(tmp_path / name))
-        assert img.shape[:2] == (12, 16)
+        # The hole map has its legend strip below the image.
+        assert img.shape[:2] == ((12 + 74) if name == "holes.png" else 12, 16)
     stats = json.loads((tmp_path / "stats.json").read_text())
     assert stats["mode"] == mode
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from vizlf.errors import VizlfError
-from vizlf.vocabulary import FILTERS
+from vizlf.vocabulary import FILTERS, HOLE_CAUSES, VARIANTS
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
                                positive_int, progress, size_arg, warn)
 
@@ -74,6 +74,10 @@ def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
     ib = V.item_buffer(job.caster, job.cells, job.camera)
     s = set_metrics(ib.visible_cells(job.cells.n_cells), marks)
     holes, pct = hole_pixels(ib.cell, marks)
+    causes = explain(job, ib, marks, stats)
+    stats.update({"pixel_holes_pct": 100.0 * int(causes.pixel_holes.sum())
+                  / max(causes.object_pixels, 1),
+                  **{f"holes_{k}_pct": v for k, v in causes.percentages().items()}})
     stats.update({"cells": int(marks.sum()),
                   "cells_pct": 100.0 * int(marks.sum()) / max(job.cells.n_nonempty, 1),
                   "cells_nonempty": job.cells.n_nonempty, "triangles": fr.triangles,
@@ -82,7 +86,22 @@ def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
                   "overdraw_cells": s["overdraw"], "holes_pct": pct,
                   "ms_lookup": ms_lookup, "ms_list": fr.ms_list,
                   "ms_render": fr.ms_render})
-    return RenderOutput(fr.image, stats, marks, {"holes": holes})
+    return RenderOutput(fr.image, stats, marks, {"holes": holes, "causes": causes})
+
+
+def explain(job: RenderJob, ib, marks, stats):
+    """The frame's hole pixels by cause (:func:`vizlf.visibility.explain`);
+    tracing and brute force have one cause only, their 1:ratio rays."""
+    from vizlf import visibility as V
+    from vizlf.vocabulary import HOLE_CAUSES
+
+    fields = stats.pop("_fields", None)
+    if fields is not None:
+        return V.explain(fields, ib, job.camera, job.cells, marks, filter=stats["filter"],
+                         nmax=stats["nmax"], caster=job.caster)
+    holes = (ib.cell >= 0) & ~marks[np.maximum(ib.cell, 0)]
+    cause = np.where(holes, HOLE_CAUSES.index("resampling"), -1).astype(np.int8)
+    return V.HoleCauses(cause, V.pixel_holes(ib, job.cells, marks)[0], ib.object_pixels)
 
 
 def _given_or(value, default) -> int:
@@ -100,16 +119,23 @@ def _culled(job: RenderJob) -> RenderOutput:
     filt = job.args.filter or cfg["filters"][0]
     ratio = _given_or(positive_int("--ratio", job.args.ratio), cfg["ratio"])
     nmax = _given_or(positive_int("--nmax", job.args.nmax), cfg["nmax"])
+    variant = job.args.variant or cfg["variant"]
+    if variant == "complete" and job.args.nmax is None:
+        nmax = None  # complete sets are used whole unless capped
     with progress("building visibility field", "samples") as cb:
-        sf = V.scene_visibility(job.scene, job.caster, job.cells,
-                                nmax=max(nmax, int(cfg["nmax"])), path=job.args.field,
+        sf = V.scene_visibility(job.scene, job.caster, job.cells, variant=variant,
+                                nmax=max(nmax or 1, int(cfg["nmax"])), path=job.args.field,
                                 progress=cb)
+    # The complete variant casts the rays no slab covers (conservative).
+    fallback = (job.caster, job.cells) if variant == "complete" else None
 
     def lookup(j):
         fm = V.mark_field(sf.fields, j.camera, j.cells.n_cells, ratio=ratio, filter=filt,
-                          nmax=nmax)
-        return fm.marks, {"filter": filt, "ratio": ratio, "nmax": nmax,
-                          "coverage": fm.covered / fm.rays}
+                          nmax=nmax, fallback=fallback)
+        return fm.marks, {"filter": filt, "ratio": ratio, "nmax": nmax, "variant": variant,
+                          "coverage": fm.covered / fm.rays,
+                          "fallback_pct": 100.0 * fm.fallback / fm.rays,
+                          "_fields": sf.fields}
     return _geometry(job, lookup)
 
 
@@ -153,6 +179,9 @@ def register(subparsers) -> None:
                    help="culled/trace: one ray per RxR pixels (default: the scene's)")
     p.add_argument("--nmax", type=int, default=None, metavar="N",
                    help="culled: cells per sample used (default: the scene's)")
+    p.add_argument("--variant", default=None, choices=VARIANTS,
+                   help="culled: field variant (default: the scene's); complete also casts "
+                        "the rays no parameterization covers")
     p.add_argument("--field", default=None, metavar="PATH",
                    help="visibility field file (default: in the vizlf cache)")
     from vizlf.cli._relight import add_relight_options
@@ -168,7 +197,8 @@ def register(subparsers) -> None:
     p.add_argument("--side-out", default=None, metavar="IMAGE.png",
                    help="geometry modes: side view of the triangles sent")
     p.add_argument("--holes-out", default=None, metavar="IMAGE.png",
-                   help="geometry modes: hole pixels in red over the full render")
+                   help="geometry modes: hole pixels over the full render, coloured by "
+                        "cause (legend below the image)")
     p.set_defaults(func=run)
 
 
@@ -210,11 +240,38 @@ def save_png(path, image: np.ndarray) -> None:
         Image.fromarray(np.ascontiguousarray(image)).save(tmp, format="PNG")
 
 
-def hole_map(full_image: np.ndarray, holes: np.ndarray) -> np.ndarray:
-    """Hole pixels in pure red over a (dimmed) full render."""
-    out = (0.6 * full_image.astype(np.float64)).astype(np.uint8)
-    out[holes] = (255, 0, 0)
-    return out
+#: Colour of each hole cause in ``--holes-out`` (order of HOLE_CAUSES).
+CAUSE_COLOURS = {"outside": (255, 0, 255), "resampling": (255, 210, 0),
+                 "truncation": (255, 40, 40), "never_sampled": (0, 200, 255)}
+assert tuple(CAUSE_COLOURS) == HOLE_CAUSES
+
+
+def hole_map(full_image: np.ndarray, causes) -> np.ndarray:
+    """Hole pixels over a dimmed full render, coloured by cause: pixel holes
+    (the visible triangle is missing) in the cause's colour, cell holes that
+    another cell draws correctly at half its brightness; a legend strip
+    below gives each cause's share of the object pixels."""
+    from PIL import Image, ImageDraw
+
+    out = (0.45 * full_image.astype(np.float64)).astype(np.uint8)
+    pct_cell, pct_pix = causes.percentages(), causes.percentages(pixel=True)
+    for i, name in enumerate(HOLE_CAUSES):
+        colour = np.array(CAUSE_COLOURS[name], dtype=np.float64)
+        mask = causes.cause == i
+        out[mask & ~causes.pixel_holes] = (0.5 * colour).astype(np.uint8)
+        out[mask & causes.pixel_holes] = colour.astype(np.uint8)
+    h, w = out.shape[:2]
+    row = 14
+    legend = Image.new("RGB", (w, row * (len(HOLE_CAUSES) + 1) + 4), (20, 20, 20))
+    draw = ImageDraw.Draw(legend)
+    draw.text((4, 2), "hole cause: pixel holes % / cell holes % of object pixels",
+              fill=(230, 230, 230))
+    for i, name in enumerate(HOLE_CAUSES):
+        y = row * (i + 1) + 2
+        draw.rectangle([4, y + 2, 14, y + 11], fill=CAUSE_COLOURS[name])
+        draw.text((20, y), f"{name}: {pct_pix[name]:.3f} / {pct_cell[name]:.3f}",
+                  fill=(230, 230, 230))
+    return np.concatenate([out, np.asarray(legend)], axis=0)
 
 
 def run(args) -> int:
@@ -236,7 +293,7 @@ def run(args) -> int:
         if args.holes_out:
             job.renderer.set_triangles(None)
             full = job.renderer.render(camera)
-            save_png(args.holes_out, hole_map(full, result.extra["holes"]))
+            save_png(args.holes_out, hole_map(full, result.extra["causes"]))
             print(f"wrote {args.holes_out}")
     finally:
         job.close()
