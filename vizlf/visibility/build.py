@@ -76,6 +76,34 @@ def build_visibility(caster, scene_cells, parameterizations: Sequence[TwoPlane],
     -------
     list of VisibilityField, in the order of ``parameterizations``.
     """
+    est = check_build(parameterizations, nmax, sub_uv, sub_st, memory_limit, batch_rays)
+    nmax, sub_uv, sub_st = int(nmax), int(sub_uv), int(sub_st)
+    k = sub_uv ** 2 * sub_st ** 2
+    per_batch = max(1, int(batch_rays) // k)
+    done = 0
+    fields = []
+    for p in parameterizations:
+        cells = np.full(p.shape + (nmax,), -1, dtype=np.int32)
+        counts = np.zeros(p.shape + (nmax,), dtype=np.uint16)
+        flat_cells = cells.reshape(-1, nmax)
+        flat_counts = counts.reshape(-1, nmax)
+        for start in range(0, p.n_samples, per_batch):
+            stop = min(start + per_batch, p.n_samples)
+            idx = np.stack(np.unravel_index(np.arange(start, stop), p.shape), axis=1)
+            flat_cells[start:stop], flat_counts[start:stop] = visibility_samples(
+                caster, scene_cells, p, idx, nmax=nmax, sub_uv=sub_uv, sub_st=sub_st)
+            done += stop - start
+            if progress is not None:
+                progress(done, est.samples)
+        fields.append(VisibilityField(p, cells, counts, sub_uv, sub_st))
+    return fields
+
+
+def check_build(parameterizations: Sequence[TwoPlane], nmax, sub_uv, sub_st,
+                memory_limit: float | None = None, batch_rays: int = 1 << 20
+                ) -> BuildEstimate:
+    """Validate build settings and bound the build's memory before any work;
+    returns the :class:`BuildEstimate`."""
     nmax = _check_nmax(nmax)
     sub_uv, sub_st = _check_sub("sub_uv", sub_uv), _check_sub("sub_st", sub_st)
     k = sub_uv ** 2 * sub_st ** 2
@@ -90,29 +118,27 @@ def build_visibility(caster, scene_cells, parameterizations: Sequence[TwoPlane],
             f"visibility build needs about {_mib(est.total_bytes)} "
             f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
             f"lower the resolutions, the supersampling or nmax, or raise the limit")
-    per_batch = max(1, int(batch_rays) // k)
-    done = 0
-    fields = []
-    for p in parameterizations:
-        cells = np.full(p.shape + (nmax,), -1, dtype=np.int32)
-        counts = np.zeros(p.shape + (nmax,), dtype=np.uint16)
-        flat_cells = cells.reshape(-1, nmax)
-        flat_counts = counts.reshape(-1, nmax)
-        for start in range(0, p.n_samples, per_batch):
-            stop = min(start + per_batch, p.n_samples)
-            idx = np.stack(np.unravel_index(np.arange(start, stop), p.shape), axis=1)
-            o, d = p.sample_lines(idx, sub_uv, sub_st)
-            hits = caster.cast(o, d)
-            hit_cells = scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point)
-            top, top_counts = top_cells(np.asarray(hit_cells).reshape(stop - start, k),
-                                        nmax)
-            flat_cells[start:stop] = top
-            flat_counts[start:stop] = top_counts
-            done += stop - start
-            if progress is not None:
-                progress(done, est.samples)
-        fields.append(VisibilityField(p, cells, counts, sub_uv, sub_st))
-    return fields
+    return est
+
+
+def visibility_samples(caster, scene_cells, parameterization: TwoPlane, idx: np.ndarray,
+                       *, nmax: int, sub_uv: int, sub_st: int
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The field entries of the samples ``idx`` ((m, 4) int indices) alone.
+
+    Each sample depends only on its own lines, so any partition of the
+    samples into blocks (a batch here, a chunk of a distributed build,
+    :mod:`vizlf.distributed`) gives the same bits as one whole build.
+
+    Returns
+    -------
+    cells : (m, nmax) int32; counts : (m, nmax) uint16 (as :func:`top_cells`).
+    """
+    k = sub_uv ** 2 * sub_st ** 2
+    o, d = parameterization.sample_lines(idx, sub_uv, sub_st)
+    hits = caster.cast(o, d)
+    hit_cells = scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point)
+    return top_cells(np.asarray(hit_cells).reshape(len(idx), k), nmax)
 
 
 def top_cells(hit_cells: np.ndarray, nmax: int) -> tuple[np.ndarray, np.ndarray]:
@@ -424,6 +450,32 @@ def build_complete(caster, scene_cells, parameterizations: Sequence[TwoPlane], *
     fields : list of CellSets, in the order of ``parameterizations``.
     stats : BuildStats
     """
+    est, ad = check_complete(parameterizations, sub_uv, sub_st, adaptive, memory_limit,
+                             batch_rays)
+    sub_uv, sub_st = int(sub_uv), int(sub_st)
+    per_batch = complete_batch_samples(sub_uv, sub_st, ad, batch_rays)
+    curve: list = []
+    done = 0
+    fields = []
+    for pi, p in enumerate(parameterizations):
+        parts = []
+        for start in range(0, p.n_samples, per_batch):
+            stop = min(start + per_batch, p.n_samples)
+            parts.append(complete_samples(caster, scene_cells, p, pi, start, stop,
+                                          sub_uv=sub_uv, sub_st=sub_st, adaptive=ad,
+                                          batch_rays=batch_rays, curve=curve))
+            done += stop - start
+            if progress is not None:
+                progress(done, est.samples)
+        fields.append(join_sets(p, parts, sub_uv, sub_st))
+    return fields, complete_stats(fields, curve)
+
+
+def check_complete(parameterizations: Sequence[TwoPlane], sub_uv, sub_st,
+                   adaptive: Adaptive | None = None, memory_limit: float | None = None,
+                   batch_rays: int = 1 << 20) -> tuple[BuildEstimate, Adaptive]:
+    """Validate complete-build settings and bound its memory before any
+    work; returns the estimate and the checked :class:`Adaptive`."""
     sub_uv, sub_st = _check_sub("sub_uv", sub_uv), _check_sub("sub_st", sub_st)
     ad = (adaptive or Adaptive()).checked()
     k = sub_uv ** 2 * sub_st ** 2
@@ -439,27 +491,69 @@ def build_complete(caster, scene_cells, parameterizations: Sequence[TwoPlane], *
             f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
             f"lower the resolutions, the supersampling or adaptive.max_lines, or raise "
             f"the limit")
-    per_batch = max(1, int(batch_rays) // max(k, ad.max_lines if ad.enabled else k))
-    curve: list = []
-    done, rays, most = 0, 0, 0
-    fields = []
-    for pi, p in enumerate(parameterizations):
-        rows_p, cells_p, lines_p = [], [], []
-        for start in range(0, p.n_samples, per_batch):
-            stop = min(start + per_batch, p.n_samples)
-            r, c, n = _complete_batch(caster, scene_cells, p, pi, start, stop, sub_uv, sub_st,
-                                      ad, int(batch_rays), curve)
-            rows_p.append(r + start)
-            cells_p.append(c)
-            lines_p.append(n)
-            done += stop - start
-            if progress is not None:
-                progress(done, est.samples)
-        lines = np.concatenate(lines_p)
-        offsets, ids, counts = _rank_sets(np.concatenate(rows_p), np.concatenate(cells_p),
-                                          p.n_samples)
-        rays += int(lines.sum())
-        most = max(most, int(lines.max(initial=0)))
-        fields.append(CellSets(p, offsets, ids, counts, lines.astype(np.uint16), sub_uv,
-                               sub_st))
-    return fields, BuildStats(rays, est.samples, tuple(curve), most)
+    return est, ad
+
+
+def complete_batch_samples(sub_uv: int, sub_st: int, ad: Adaptive,
+                           batch_rays: int = 1 << 20) -> int:
+    """Samples per batch of a complete build (its lines at their cap fit
+    ``batch_rays``)."""
+    k = sub_uv ** 2 * sub_st ** 2
+    return max(1, int(batch_rays) // max(k, ad.max_lines if ad.enabled else k))
+
+
+def complete_samples(caster, scene_cells, p: TwoPlane, param: int, start: int, stop: int,
+                     *, sub_uv: int, sub_st: int, adaptive: Adaptive,
+                     batch_rays: int = 1 << 20, curve: list | None = None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The complete sets of samples ``start..stop-1`` (C order) of
+    parameterization number ``param`` alone, in batches of
+    :func:`complete_batch_samples`; adds each round's new pairs to ``curve``.
+
+    Every line of a sample, adaptive ones included, depends only on that
+    sample (the random ones on ``(seed, param, sample, round)``), so any
+    partition into ranges (a batch, a block of a distributed build,
+    :mod:`vizlf.distributed`) joined by :func:`join_sets` gives the bits of
+    one whole build.
+
+    Returns
+    -------
+    offsets : (m + 1,) int64 from 0; ids : int32; counts : uint16;
+    lines : (m,) uint16, as in :class:`CellSets`.
+    """
+    curve = [] if curve is None else curve
+    per_batch = complete_batch_samples(sub_uv, sub_st, adaptive, batch_rays)
+    parts = []
+    for a in range(start, stop, per_batch):
+        b = min(a + per_batch, stop)
+        r, c, n = _complete_batch(caster, scene_cells, p, param, a, b, sub_uv, sub_st,
+                                  adaptive, int(batch_rays), curve)
+        offsets, ids, counts = _rank_sets(r, c, b - a)
+        parts.append((offsets, ids, counts, n.astype(np.uint16)))
+    return _join(parts)
+
+
+def _join(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    offsets = [np.zeros(1, np.int64)]
+    base = 0
+    for o, _, _, _ in parts:
+        offsets.append(o[1:] + base)
+        base += int(o[-1])
+    return (np.concatenate(offsets),
+            np.concatenate([p[1] for p in parts] or [np.zeros(0, np.int32)]),
+            np.concatenate([p[2] for p in parts] or [np.zeros(0, np.uint16)]),
+            np.concatenate([p[3] for p in parts] or [np.zeros(0, np.uint16)]))
+
+
+def join_sets(p: TwoPlane, parts, sub_uv: int, sub_st: int) -> CellSets:
+    """One parameterization's :class:`CellSets` from the
+    :func:`complete_samples` of consecutive ranges covering it, in order."""
+    offsets, ids, counts, lines = _join(parts)
+    return CellSets(p, offsets, ids, counts, lines, sub_uv, sub_st)
+
+
+def complete_stats(fields: Sequence[CellSets], curve: Sequence[int]) -> BuildStats:
+    """What a complete build did, from its fields and convergence curve."""
+    return BuildStats(sum(int(f.lines.sum(dtype=np.int64)) for f in fields),
+                      sum(f.parameterization.n_samples for f in fields), tuple(curve),
+                      max(int(f.lines.max(initial=0)) for f in fields))
