@@ -110,43 +110,56 @@ class Session:
         return dict(self.scene.fields.get("lightfield", {}) or {})
 
     # -- fields ----------------------------------------------------------------
-    def visibility(self, nmax: int | None = None, *, path=None, rebuild: bool = False,
+    def visibility(self, nmax: int | None = None, *, variant: str | None = None,
+                   parameterizations=None, path=None, rebuild: bool = False,
                    progress: Progress | None = None, batch_rays: int = 1 << 20,
                    builder=None):
         """The scene's visibility fields (one per parameterization) as a
         :class:`vizlf.visibility.SceneField`: from memory, else from the
         store, else built within ``fields.visibility.memory_limit_mib`` and
-        stored.  ``nmax`` defaults to the scene's; a field held with a larger
-        ``nmax`` is truncated rather than rebuilt.  ``progress(done, total)``
-        may raise to cancel a build (nothing is stored then); a small
-        ``batch_rays`` calls it more often (a quicker cancel).  ``builder``
-        builds elsewhere (:func:`vizlf.distributed.visibility_builder`: on a
-        Dask cluster, whose workers make their own casters)."""
+        stored.
+
+        ``variant`` and ``nmax`` default to the scene's; a thesis field held
+        with a larger ``nmax`` is truncated rather than rebuilt (a complete
+        field holds every cell; ``nmax`` caps its lookup, not its build).
+        ``parameterizations`` replaces the scene's slabs (fitted ones).
+        ``progress(done, total)`` may raise to cancel a build (nothing is
+        stored then); a small ``batch_rays`` calls it more often (a quicker
+        cancel).  ``builder`` builds elsewhere
+        (:func:`vizlf.distributed.visibility_builder`: on a Dask cluster,
+        whose workers make their own casters).
+        """
         from vizlf import visibility as V
 
-        want = self.settings("visibility")["nmax"] if nmax is None else nmax
+        cfg = self.settings("visibility")
+        variant = cfg["variant"] if variant is None else variant
+        want = cfg["nmax"] if nmax is None else nmax
+        keep = path is None and parameterizations is None
         with self._guard("visibility"):
-            if not rebuild and path is None:
-                held = self.cached_visibility(want)
+            if not rebuild and keep:
+                held = self.cached_visibility(want, variant)
                 if held is not None:
                     return held
             caster = None if builder is not None else self.caster
             sf = V.scene_visibility(self.scene, caster, self.cells, nmax=want,
+                                    variant=variant, parameterizations=parameterizations,
                                     path=path, rebuild=rebuild, progress=progress,
                                     batch_rays=batch_rays, builder=builder)
-            with self._lock:
-                self._visibility[sf.fields[0].nmax] = sf
+            if keep:
+                with self._lock:
+                    self._visibility[variant, sf.fields[0].nmax] = sf
             return sf
 
-    def cached_visibility(self, nmax: int):
-        """The visibility field held in memory for ``nmax`` (truncated from a
-        larger one when needed), or None; never builds or reads a file."""
+    def cached_visibility(self, nmax: int, variant: str = "thesis"):
+        """The visibility field held in memory for ``nmax`` (a thesis field
+        held with a larger one is truncated), or None; never builds or reads
+        a file."""
         with self._lock:
-            have = sorted(k for k in self._visibility if k >= nmax)
+            have = sorted(k for v, k in self._visibility if v == variant and k >= nmax)
             if not have:
                 return None
-            sf = self._visibility[have[0]]
-        if have[0] == nmax:
+            sf = self._visibility[variant, have[0]]
+        if have[0] == nmax or variant != "thesis":
             return sf
         from dataclasses import replace
         return replace(sf, fields=[f.truncated(nmax) for f in sf.fields])

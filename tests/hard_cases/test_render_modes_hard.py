@@ -21,7 +21,8 @@ import pytest
 from vizlf import visibility as V
 from vizlf.geometry.camera import Camera
 from vizlf.scenes import bundled_scenes, scene_file
-from vizlf.lightfield import METHODS, build_lightfield, plan_from_scene
+from vizlf.lightfield import build_lightfield, plan_from_scene
+from vizlf.vocabulary import METHODS
 from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render, relight
 from vizlf.scene import load_scene
@@ -167,7 +168,8 @@ def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
     assert main(args) == 0
     for name in ("out.png",) + (("side.png", "holes.png") if geometry else ()):
         img = np.asarray(Image.open(tmp_path / name))
-        assert img.shape[:2] == (12, 16)
+        # The hole map has its legend strip below the image.
+        assert img.shape[:2] == ((12 + 74) if name == "holes.png" else 12, 16)
     stats = json.loads((tmp_path / "stats.json").read_text())
     assert stats["mode"] == mode
 

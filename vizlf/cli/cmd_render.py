@@ -23,7 +23,7 @@ import numpy as np
 from vizlf._io import check_output, image_format, note_input
 from vizlf._validation import parsing
 from vizlf.errors import VizlfError
-from vizlf.vocabulary import FILTERS
+from vizlf.vocabulary import FILTERS, HOLE_CAUSES, VARIANTS
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
                                positive_int, progress, size_arg, warn)
 
@@ -69,7 +69,8 @@ def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
     from vizlf.evaluation.frames import geometry_frame
 
     fr = geometry_frame(job.session, job.renderer, job.camera, lookup, brute=brute)
-    return RenderOutput(fr.image, fr.summary(job.session), fr.marks, {"holes": fr.holes})
+    return RenderOutput(fr.image, fr.summary(job.session), fr.marks,
+                        {"holes": fr.holes, "causes": fr.causes})
 
 
 def _given_or(value, default) -> int:
@@ -88,9 +89,12 @@ def _culled(job: RenderJob) -> RenderOutput:
     filt = job.args.filter or cfg["filters"][0]
     ratio = _given_or(positive_int("--ratio", job.args.ratio), cfg["ratio"])
     nmax = _given_or(positive_int("--nmax", job.args.nmax), cfg["nmax"])
+    variant = job.args.variant or cfg["variant"]
+    if variant == "complete" and job.args.nmax is None:
+        nmax = None  # complete sets are used whole unless capped
     with progress("building visibility field", "samples") as cb:
-        sf = job.session.visibility(max(nmax, int(cfg["nmax"])), path=job.args.field,
-                                    progress=cb)
+        sf = job.session.visibility(max(nmax or 1, int(cfg["nmax"])), variant=variant,
+                                    path=job.args.field, progress=cb)
     return _geometry(job, field_lookup(job.session, sf.fields, ratio=ratio, filter=filt,
                                        nmax=nmax))
 
@@ -131,6 +135,9 @@ def register(subparsers) -> None:
                    help="culled/trace: one ray per RxR pixels (default: the scene's)")
     p.add_argument("--nmax", type=int, default=None, metavar="N",
                    help="culled: cells per sample used (default: the scene's)")
+    p.add_argument("--variant", default=None, choices=VARIANTS,
+                   help="culled: field variant (default: the scene's); complete also casts "
+                        "the rays no parameterization covers")
     p.add_argument("--field", default=None, metavar="PATH",
                    help="visibility field file (default: in the vizlf cache)")
     from vizlf.cli._relight import add_relight_options
@@ -146,7 +153,8 @@ def register(subparsers) -> None:
     p.add_argument("--side-out", default=None, metavar="IMAGE.png",
                    help="geometry modes: side view of the triangles sent")
     p.add_argument("--holes-out", default=None, metavar="IMAGE.png",
-                   help="geometry modes: hole pixels in red over the full render")
+                   help="geometry modes: hole pixels over the full render, coloured by "
+                        "cause (legend below the image)")
     p.set_defaults(func=run)
 
 
@@ -189,11 +197,38 @@ def save_png(path, image: np.ndarray) -> None:
     write_image(path, image)
 
 
-def hole_map(full_image: np.ndarray, holes: np.ndarray) -> np.ndarray:
-    """Hole pixels in pure red over a (dimmed) full render."""
-    out = (0.6 * full_image.astype(np.float64)).astype(np.uint8)
-    out[holes] = (255, 0, 0)
-    return out
+#: Colour of each hole cause in ``--holes-out`` (order of HOLE_CAUSES).
+CAUSE_COLOURS = {"outside": (255, 0, 255), "resampling": (255, 210, 0),
+                 "truncation": (255, 40, 40), "never_sampled": (0, 200, 255)}
+assert tuple(CAUSE_COLOURS) == HOLE_CAUSES
+
+
+def hole_map(full_image: np.ndarray, causes) -> np.ndarray:
+    """Hole pixels over a dimmed full render, coloured by cause: pixel holes
+    (the visible triangle is missing) in the cause's colour, cell holes that
+    another cell draws correctly at half its brightness; a legend strip
+    below gives each cause's share of the object pixels."""
+    from PIL import Image, ImageDraw
+
+    out = (0.45 * full_image.astype(np.float64)).astype(np.uint8)
+    pct_cell, pct_pix = causes.percentages(), causes.percentages(pixel=True)
+    for i, name in enumerate(HOLE_CAUSES):
+        colour = np.array(CAUSE_COLOURS[name], dtype=np.float64)
+        mask = causes.cause == i
+        out[mask & ~causes.pixel_holes] = (0.5 * colour).astype(np.uint8)
+        out[mask & causes.pixel_holes] = colour.astype(np.uint8)
+    h, w = out.shape[:2]
+    row = 14
+    legend = Image.new("RGB", (w, row * (len(HOLE_CAUSES) + 1) + 4), (20, 20, 20))
+    draw = ImageDraw.Draw(legend)
+    draw.text((4, 2), "hole cause: pixel holes % / cell holes % of object pixels",
+              fill=(230, 230, 230))
+    for i, name in enumerate(HOLE_CAUSES):
+        y = row * (i + 1) + 2
+        draw.rectangle([4, y + 2, 14, y + 11], fill=CAUSE_COLOURS[name])
+        draw.text((20, y), f"{name}: {pct_pix[name]:.3f} / {pct_cell[name]:.3f}",
+                  fill=(230, 230, 230))
+    return np.concatenate([out, np.asarray(legend)], axis=0)
 
 
 def run(args) -> int:
@@ -225,7 +260,7 @@ def run(args) -> int:
         if args.holes_out:
             job.renderer.set_triangles(None)
             full = job.renderer.render(camera)
-            save_png(args.holes_out, hole_map(full, result.extra["holes"]))
+            save_png(args.holes_out, hole_map(full, result.extra["causes"]))
             print(f"wrote {args.holes_out}")
     finally:
         job.close()
