@@ -95,7 +95,7 @@ def test_render_lightfield_channels(tmp_path, capsys):
         assert img.shape == (32, 32, 3) and img.max() > 0
     assert main(["render", "sphere", *SMALL, "--mode", "lightfield", "--channel", "alpha",
                  "--size", "32x32", "--out", str(tmp_path / "x.png")]) == 2
-    assert "--channel: invalid choice: 'alpha'" in capsys.readouterr().err
+    assert "--channel: expected one of radiance, kd, depth" in capsys.readouterr().err
 
 
 def test_bench_relight_rows(tmp_path, capsys):

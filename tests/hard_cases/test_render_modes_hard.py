@@ -177,8 +177,8 @@ def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
 @pytest.mark.parametrize("extra, fragment", [
     (["--frame", "99"], "--frame: expected 0 .. 2, got 99"),
     (["--size", "0x3"], "--size: size: expected WIDTHxHEIGHT with positive integers"),
-    (["--mode", "relight", "--method", "A9"], "unknown method 'A9'"),
-    (["--mode", "relight", "--channel", "nope"], "channel: expected one of"),
+    (["--mode", "relight", "--method", "A9"], "--method: expected one of A0, A1.1, "),
+    (["--mode", "relight", "--channel", "nope"], "--channel: expected one of radiance, "),
     (["--camera", "same"], "focal_point: must differ from the position"),
     (["--camera", "nan"], "position: expected finite numbers"),
     (["--camera", "text"], "position: expected 3 numbers"),

@@ -7,15 +7,17 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf.cli._common import RenderOutput, positive_float, positive_int
-from vizlf.vocabulary import CHANNEL_IMAGES, METHODS
+from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, check_choice
 
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
-    p.add_argument("--method", default=method_default, choices=METHODS,
-                   help="relight: the relighting method (default %(default)s)")
-    p.add_argument("--channel", default="radiance", choices=CHANNEL_IMAGES,
-                   help="lightfield/relight: the stored channel to show "
-                        "(default %(default)s)")
+    # Checked by the command, not by argparse choices: a bad name is then one
+    # error line, not argparse's usage block.
+    p.add_argument("--method", default=method_default, metavar="M",
+                   help=f"relight: {', '.join(METHODS)} (default %(default)s)")
+    p.add_argument("--channel", default="radiance", metavar="C",
+                   help=f"lightfield/relight: {', '.join(CHANNEL_IMAGES)} "
+                        f"(default %(default)s)")
     p.add_argument("--n-lights", type=int, default=None, metavar="N",
                    help="relight: number of new lights (the scene's, completed with "
                         "generated ones; default: the scene's)")
@@ -88,7 +90,8 @@ def _render(job, *, relight: bool):
     from vizlf.relighting import relight as run_method
 
     args, scene, camera = job.args, job.scene, job.camera
-    method = args.method if relight else "A0"
+    check_choice("--channel", args.channel, CHANNEL_IMAGES)
+    method = check_choice("--method", args.method, METHODS) if relight else "A0"
     filt = args.filter or "none"
     methods = None if not relight else sorted({method, *plan_methods(scene)})
     if relight:  # bad options are refused before the light field is built
