@@ -5,6 +5,11 @@ every page but does not execute the gallery scripts: ``tests/test_gallery.py``
 runs each of them and checks its images, so running them twice would only
 double the build time.
 
+Build with ``python docs/build.py [OUTDIR]``: it copies the sources to
+``OUTDIR/_src`` and runs Sphinx there, so every generated file (below,
+sphinx-gallery's ``auto_examples/``, the doctrees) stays under OUTDIR and the
+checkout may be read-only.  Run on ``docs/`` itself, this file stops.
+
 Some pages are generated here, at configuration time, so that they can never
 go stale:
 
@@ -35,7 +40,15 @@ import pyvista  # noqa: E402
 pyvista.OFF_SCREEN = True
 pyvista.BUILDING_GALLERY = True
 
-DOCS = Path(__file__).resolve().parent
+if not os.environ.get("VIZLF_DOCS_SOURCE"):
+    # Sphinx and sphinx-gallery write their generated pages into the source
+    # folder: build docs/build.py's copy of it, so that docs/ stays clean
+    # (and may be read-only).
+    from sphinx.errors import ConfigError
+
+    raise ConfigError("build the documentation with 'python docs/build.py [OUTDIR]' "
+                      "(it copies the sources under OUTDIR), not on docs/ itself")
+DOCS = Path(os.environ["VIZLF_DOCS_SOURCE"])  # the checkout's docs/, not the copy
 ROOT = DOCS.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(DOCS / "_ext"))
@@ -79,7 +92,10 @@ napoleon_use_ivar = True
 napoleon_use_rtype = False
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"
-autodoc_default_options = {"members": True, "show-inheritance": True}
+# Members defined in each module only: a package re-exporting its modules' names
+# in __all__ would document every class twice (ambiguous cross-references).
+autodoc_default_options = {"members": True, "show-inheritance": True,
+                           "ignore-module-all": True}
 
 html_theme = "alabaster"
 html_title = "vizlf"

@@ -29,16 +29,59 @@ pytest.importorskip("sphinx_gallery")
 pytest.importorskip("myst_parser")
 
 
+def _tree(root: Path) -> dict:
+    return {str(p.relative_to(root)): p.stat().st_mtime_ns
+            for p in root.rglob("*") if not p.is_symlink()}
+
+
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    out = tmp_path_factory.mktemp("html")
-    env = dict(os.environ, VIZLF_DOCS_QUICK="1", MPLBACKEND="Agg",
-               VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
+def checkout(tmp_path_factory):
+    """A read-only copy of what the docs build reads (docs, README, the
+    package, the bundled scenes), and the listing of its files."""
+    import shutil
+
+    root = tmp_path_factory.mktemp("checkout")
+    ignore = shutil.ignore_patterns("_build", "__pycache__", "generated", "gen_modules",
+                                    "auto_examples", "sg_execution_times.rst", ".work")
+    for name in ("docs", "vizlf", "data"):
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, root / name, ignore=ignore)
+    shutil.copy(ROOT / "README.md", root / "README.md")
+    for p in [root, *root.rglob("*")]:
+        p.chmod(p.stat().st_mode & ~0o222)
+    return root, _tree(root)
+
+
+@pytest.fixture(scope="module")
+def built(checkout, tmp_path_factory):
+    root, _ = checkout
+    out = tmp_path_factory.mktemp("site")
+    # Root writes through the read-only bits; what Python and numba do in a
+    # truly read-only checkout (no bytecode there, the numba cache elsewhere)
+    # is said explicitly.
+    env = dict(os.environ, VIZLF_DOCS_QUICK="1", MPLBACKEND="Agg", PYTHONDONTWRITEBYTECODE="1",
+               NUMBA_CACHE_DIR=str(out / "numba"), VTK_DEFAULT_OPENGL_WINDOW="vtkEGLRenderWindow")
     proc = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
-         "-d", str(out / ".doctrees"), str(DOCS), str(out)],
-        env=env, capture_output=True, text=True, timeout=600)
-    return proc, out
+        [sys.executable, str(root / "docs" / "build.py"), str(out), "-W", "--keep-going",
+         "-q"], env=env, capture_output=True, text=True, timeout=600)
+    return proc, out / "html"
+
+
+def test_the_build_writes_nothing_into_the_checkout(checkout, built):
+    root, before = checkout
+    proc, _ = built
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-4000:]
+    after = _tree(root)
+    assert sorted(set(after) - set(before)) == []
+    assert [p for p in before if after[p] != before[p]] == []
+
+
+def test_a_build_on_docs_itself_is_refused(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-q", "-b", "html", str(DOCS),
+                           str(tmp_path / "html")], capture_output=True, text=True,
+                          timeout=300, env=dict(os.environ, VIZLF_DOCS_QUICK="1"))
+    assert proc.returncode != 0
+    assert "build the documentation with 'python docs/build.py [OUTDIR]'" in proc.stderr
 
 
 def test_docs_build_without_warnings(built):

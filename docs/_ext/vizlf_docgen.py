@@ -1,6 +1,8 @@
 """Pages generated from the code at build time (a small Sphinx extension).
 
-``builder-inited`` writes three include files under ``docs/generated/``:
+``builder-inited`` writes include files under ``generated/`` of the Sphinx
+source folder -- the staging folder of ``docs/build.py``, never ``docs/``
+itself, so that the checkout may be read-only:
 
 ``cli.inc``
     ``vizlf --help`` and the help of every subcommand, taken from the argparse
@@ -8,7 +10,7 @@
 ``api.inc``
     A table of every public module of the package (first paragraph of its
     docstring), grouped by layer, found by walking the package; one
-    ``automodule`` page per module under ``docs/gen_modules/``.
+    ``automodule`` page per module under ``gen_modules/``.
 ``readme-commands.inc``
     The shell blocks of the README (the two commands a newcomer runs), so
     that the getting-started page shows exactly what the README says.
@@ -36,8 +38,8 @@ import pkgutil
 import re
 from pathlib import Path
 
-DOCS = Path(__file__).resolve().parent.parent
-GENERATED = DOCS / "generated"
+# The checkout's docs/ (docs/build.py runs Sphinx on a copy of it).
+DOCS = Path(os.environ.get("VIZLF_DOCS_SOURCE") or Path(__file__).resolve().parent.parent)
 
 #: Pages the site's own toctrees already hold (stem paths relative to docs/).
 OWN_PAGES = {"index", "getting-started", "api", "architecture", "scene-format",
@@ -155,13 +157,14 @@ def summary(module: str) -> str:
     return " ".join(para.split()) or "(no docstring)"
 
 
-def api_reference() -> str:
-    """Write one stub page per module under ``gen_modules/`` and return the
-    reST of the API index: per layer a summary table and a hidden toctree."""
+def api_reference(srcdir: Path) -> str:
+    """Write one stub page per module under ``srcdir/gen_modules/`` and return
+    the reST of the API index: per layer a summary table and a hidden
+    toctree."""
     modules = public_modules()
     for name in modules:
-        write_if_changed(DOCS / "gen_modules" / f"{name}.rst", module_stub(name))
-    for old in (DOCS / "gen_modules").glob("*.rst"):
+        write_if_changed(srcdir / "gen_modules" / f"{name}.rst", module_stub(name))
+    for old in (srcdir / "gen_modules").glob("*.rst"):
         if old.stem not in modules:
             old.unlink()
     subs = {layer[2] for layer in LAYERS if layer[2]}
@@ -260,14 +263,14 @@ def bundled_scenes(folder: Path = DOCS.parent / "data" / "scenes") -> str:
     return "\n".join(out) if out else "No bundled scene was found.\n"
 
 
-def app_screenshot(quick: bool, logger=None) -> str:
+def app_screenshot(quick: bool, generated: Path, logger=None) -> str:
     """The viewer window as the app page's picture.
 
     A full build renders it with ``vizlf snapshot`` (off-screen, Xvfb started
     by the command) whenever the app or viz sources are newer than the PNG;
     a quick build only shows a PNG left by an earlier full build.
     """
-    png = GENERATED / "app-window.png"
+    png = generated / "app-window.png"
     sources = [p for d in ("app", "viz") for p in (DOCS.parent / "vizlf" / d).glob("*.py")]
     stale = not png.exists() or any(p.stat().st_mtime > png.stat().st_mtime for p in sources)
     if stale and not quick:
@@ -299,18 +302,20 @@ def app_screenshot(quick: bool, logger=None) -> str:
     return text
 
 
-def generate(app=None) -> None:
+def generate(app) -> None:
     from sphinx.util import logging
 
-    quick = bool(app and app.config.sphinx_gallery_conf.get("plot_gallery") == "False")
-    write_if_changed(GENERATED / "app-window.inc",
-                     app_screenshot(quick, logging.getLogger(__name__)))
-    write_if_changed(GENERATED / "scenes.inc", bundled_scenes())
-    write_if_changed(GENERATED / "readme-commands.inc", readme_commands())
-    write_if_changed(GENERATED / "cli.inc", cli_reference())
-    write_if_changed(GENERATED / "api.inc", api_reference())
-    write_if_changed(GENERATED / "results.inc", results_toctree())
-    write_if_changed(GENERATED / "scene-format.inc", scene_format_toctree())
+    srcdir = Path(app.srcdir)
+    generated = srcdir / "generated"
+    quick = app.config.sphinx_gallery_conf.get("plot_gallery") == "False"
+    write_if_changed(generated / "app-window.inc",
+                     app_screenshot(quick, generated, logging.getLogger(__name__)))
+    write_if_changed(generated / "scenes.inc", bundled_scenes())
+    write_if_changed(generated / "readme-commands.inc", readme_commands())
+    write_if_changed(generated / "cli.inc", cli_reference())
+    write_if_changed(generated / "api.inc", api_reference(srcdir))
+    write_if_changed(generated / "results.inc", results_toctree())
+    write_if_changed(generated / "scene-format.inc", scene_format_toctree())
 
 
 def setup(app):
