@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
+import importlib
 import inspect
 import json
 import math
@@ -176,6 +177,13 @@ class Scene:
 
     def cameras(self) -> list[Camera]:
         return self.camera_path.cameras()
+
+    def plot(self, camera=None, **options):
+        """A pyvista plotter of the scene: meshes, uv/st planes and grids,
+        camera frustum, lights, cells (:func:`vizlf.viz.api.plot_scene`;
+        ``.show()`` it, inline in Jupyter)."""
+        # Imported by name: the core must not depend on the viz layer.
+        return importlib.import_module("vizlf.viz.api").plot_scene(self, camera, **options)
 
 
 def _union_bounds(meshes) -> np.ndarray:
