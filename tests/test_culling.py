@@ -271,8 +271,9 @@ def test_bench_variants_side_by_side_with_the_new_keys(tiny, tmp_path, capsys):
         assert r["pixel_holes_pct"] <= r["holes_pct"] + 1e-9
     thesis, complete = data["rows"][1], data["rows"][4]
     assert thesis["lines_per_sample"] == 16 and complete["lines_per_sample"] > 16  # 2x2 x 2x2
-    # Fitted slabs cover every object pixel; the fallback casts the rest.
-    assert complete["outside_pct"] == 0.0 and complete["fallback_pct"] > 0
+    # Fitted slabs cover every line from the path's cameras through the
+    # bounding box: no object pixel is outside, no ray is left to the fallback.
+    assert complete["outside_pct"] == 0.0 and complete["fallback_pct"] == 0.0
     assert complete["pixel_holes_pct"] <= thesis["pixel_holes_pct"]
     for r in data["rows"][1:]:
         split = r["causes"]["cells"]

@@ -486,10 +486,12 @@ REDUCED = {
     "turtles": {f"objects[{i}].decimate": 500 for i in range(6)},
     "cows": {f"objects[{i}].decimate": 400 for i in range(10)},
     "bunny-hd": {"objects[0].decimate": 1000, "objects[0].subdivide": 1},
+    "turtles-hd": {**{f"objects[{i}].decimate": 250 for i in range(9)},
+                   **{f"objects[{i}].subdivide": 1 for i in range(9)}},
     "knot": {"objects[0].params.resolution": [100, 8]},
     "sphere": {"objects[0].params.resolution": 16},
 }
-EXPECTED_TRIANGLES = {"turtles": 3000, "cows": 4000, "bunny-hd": 4000, "knot": 1600,
+EXPECTED_TRIANGLES = {"turtles": 3000, "turtles-hd": 9 * 1000, "cows": 4000, "bunny-hd": 4000, "knot": 1600,
                       "sphere": 16 * 8 * 2 - 2 * 16, "city": 12 * 12 * 12 + 2,
                       "default": 3072 + 528 + 12}
 

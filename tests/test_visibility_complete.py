@@ -121,8 +121,24 @@ def test_fallback_marks_what_tracing_marks_for_uncovered_rays():
     assert plain.covered == 0 and not plain.marks.any() and plain.fallback == 0
     fm = V.mark_field([field], cam, cells.n_cells, ratio=2, fallback=(caster, cells))
     traced = V.trace_marks(caster, cells, cam, ratio=2)
-    assert fm.fallback == fm.rays == 400 and fm.fallback_seconds > 0
+    # Only the rays that meet the bounding box are cast: all that hit.
+    assert traced.covered <= fm.fallback < fm.rays == 400 and fm.fallback_seconds > 0
     np.testing.assert_array_equal(fm.marks, traced.marks)
+
+
+def test_fallback_box_test_keeps_every_ray_that_hits():
+    from vizlf.visibility.lookup import _meets_box
+
+    meshes, cells, caster = objects_scene()
+    rng = np.random.default_rng(5)
+    origin = np.array([0.3, 0.2, 6.0])
+    d = rng.normal(size=(5000, 3)) * [0.3, 0.3, 1.0] - [0, 0, 1.0]
+    d[:10] = [0.0, 0.0, -1.0]  # parallel to four faces, through the box
+    d[10:20] = [1.0, 0.0, 0.0]  # parallel, beside it
+    hit = caster.cast(np.broadcast_to(origin, d.shape), d).hit
+    meets = _meets_box(origin, d, caster.lo, caster.hi)
+    assert hit.any() and not np.any(hit & ~meets)
+    assert meets[:10].all() and not meets[10:20].any() and not meets.all()
 
 
 def test_nmax_caps_complete_sets_at_lookup():

@@ -37,6 +37,8 @@ COMMON = {"parameterizations[0].uv.resolution": [2, 2],
 SHRINK = {
     "turtles": {f"objects[{i}].decimate": 300 for i in range(6)},
     "bunny-hd": {"objects[0].decimate": 300, "objects[0].subdivide": 0},
+    "turtles-hd": {**{f"objects[{i}].decimate": 100 for i in range(9)},
+                   **{f"objects[{i}].subdivide": 0 for i in range(9)}},
     "city": {"objects[0].params.blocks": [3, 3]},
     "knot": {"objects[0].params.resolution": [48, 8]},
     "sphere": {"objects[0].params.resolution": 12},

@@ -131,8 +131,8 @@ class FrameMarks:
     marks : (n_cells,) bool
     rays : resampling rays generated (the whole image at 1:ratio).
     covered : rays that crossed some parameterization (and were looked up).
-    fallback : rays no parameterization covers, cast with Embree instead
-        (0 without a fallback).
+    fallback : rays no parameterization covers that meet the objects'
+        bounding box, cast with Embree instead (0 without a fallback).
     fallback_seconds : time spent casting them.
     """
 
@@ -186,11 +186,31 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
     origins, directions = camera.pixel_rays(
         camera.block_centres(rows, camera.height, ratio)[r],
         camera.block_centres(cols, camera.width, ratio)[c])
-    hits = caster.cast(origins, directions)
+    # Only rays that meet the objects' bounding box can hit anything: with
+    # slabs fitted to the path that leaves almost none to cast.
+    near = _meets_box(camera.position, directions, caster.lo, caster.hi)
+    hits = caster.cast(origins[near], directions[near])
     ids = np.asarray(scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point))
     marks[ids[ids >= 0]] = True
-    return FrameMarks(marks, rows * cols, int(covered), int(np.count_nonzero(todo)),
+    return FrameMarks(marks, rows * cols, int(covered), int(np.count_nonzero(near)),
                       time.perf_counter() - t0)
+
+
+def _meets_box(origin: np.ndarray, directions: np.ndarray, lo: np.ndarray, hi: np.ndarray
+               ) -> np.ndarray:
+    """Whether rays from ``origin`` meet the box ``[lo, hi]`` (padded by a
+    millionth of its diagonal, so that rays grazing a face are kept)."""
+    pad = 1e-6 * float(np.linalg.norm(hi - lo)) + 1e-300
+    lo, hi = lo - pad, hi + pad
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - origin) / directions
+        t2 = (hi - origin) / directions
+    flat = directions == 0
+    # Parallel to a pair of faces: inside that slab or not at all.
+    inside = (origin >= lo) & (origin <= hi)
+    t_in = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=1)
+    t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=1)
+    return (t_out >= np.maximum(t_in, 0.0))
 
 
 class MarkRing:
