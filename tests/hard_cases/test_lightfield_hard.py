@@ -20,9 +20,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vizlf.geometry.camera import Camera
-from vizlf.lightfield import (CHANNELS, DEPTH_EMPTY, build_lightfield, neighbours,
-                              plan_lightfield, resample_channel, view_of)
+from vizlf.lightfield import (DEPTH_EMPTY, build_lightfield, neighbours, plan_lightfield,
+                              resample_channel, view_of)
 from vizlf.shading import FLOAT16_MAX, Light, Material
+from vizlf.vocabulary import CHANNELS
 
 from .conftest import analytic_meshes, finite, front_twoplane
 
