@@ -255,7 +255,8 @@ def test_bench_variants_side_by_side_with_the_new_keys(tiny, tmp_path, capsys):
     assert main(["bench", "visibility", str(tiny), "--frames", "2", "--nmax", "1",
                  "--filters", "none,uvst", "--trace-ratios", "1,3",
                  "--variants", "thesis,complete", "--explain", "--json", str(js),
-                 "--set", "fields.visibility.memory_limit_mib=1024"]) == 0
+                 "--set", "fields.visibility.memory_limit_mib=1024",
+                 "--profile-build", "32"]) == 0
     text = capsys.readouterr().out
     assert "hole pixels by cause" in text and "complete field:" in text
     data = json.loads(js.read_text())
@@ -283,6 +284,11 @@ def test_bench_variants_side_by_side_with_the_new_keys(tiny, tmp_path, capsys):
     assert f["variant"] == "complete" and f["new_cells_per_round"][0] > 0
     assert f["entries"] > 0 and f["fixed_layout_bytes"] > 0
     assert data["field"] == data["fields"]["thesis"]
+    prof = data["build_profile"]
+    assert prof["samples"] == 32 and prof["lines"] == 32 * 16 and "build profile" in text
+    stages = ("lines", "cast (wrapper)", "cells of hits", "ranking")
+    assert abs(sum(prof["seconds"][k] for k in stages) - prof["seconds"]["build total"]) < 1e-9
+    assert prof["overhead"] > prof["cast_overhead"] > 0
 
 
 def test_bench_rejects_unknown_variants(tiny, capsys):
@@ -290,6 +296,8 @@ def test_bench_rejects_unknown_variants(tiny, capsys):
     assert "expected distinct variants among thesis, complete" in capsys.readouterr().err
     assert main(["bench", "visibility", str(tiny), "--fit-samples", "4"]) == 2
     assert "--fit-samples: expected two numbers ST,UV, got 4" in capsys.readouterr().err
+    assert main(["bench", "visibility", str(tiny), "--frames", "1", "--profile-build", "0"]) == 2
+    assert "--profile-build: expected a positive number, got 0" in capsys.readouterr().err
 
 
 def test_bench_command_needs_qualifying_frames(tiny, capsys):

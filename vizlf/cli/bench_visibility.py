@@ -84,6 +84,10 @@ def register(subparsers) -> None:
                    help="complete variant: samples along the longer side of each fitted st "
                         "and uv rectangle (default: the scene's first parameterization's "
                         "largest st and uv resolutions)")
+    p.add_argument("--profile-build", type=int, default=None, metavar="N",
+                   help="also time each stage of the thesis build on N samples of the "
+                        "scene's slab (lines, the Embree wrapper, cells, ranking) against "
+                        "bare embreex casting the same lines, medians of --repeats")
     p.add_argument("--explain", action="store_true",
                    help="split the hole pixels by cause (outside every slab, truncation "
                         "by nmax, resampling ratio, never sampled) and print the split")
@@ -125,6 +129,9 @@ def run(args) -> int:
     trace_ratios = args.trace_ratios or [ratio]
     if args.repeats < 1:
         raise VizlfError(f"--repeats: expected a positive number, got {args.repeats}")
+    if args.profile_build is not None and args.profile_build < 1:
+        raise VizlfError(f"--profile-build: expected a positive number, got "
+                         f"{args.profile_build}")
     if args.fit_samples is not None and len(args.fit_samples) != 2:
         raise VizlfError(f"--fit-samples: expected two numbers ST,UV, got "
                          f"{','.join(map(str, args.fit_samples))}")
@@ -163,7 +170,12 @@ def run(args) -> int:
     result["fields"] = {v: _field_json(sf) for v, sf in sets.items()}
     # The first variant's field under the key the thesis rows always had.
     result["field"] = result["fields"][variants[0]]
+    if args.profile_build is not None:
+        result["build_profile"] = profile_build(scene, caster, cells, args.profile_build,
+                                                args.repeats)
     print(format_table(result))
+    if "build_profile" in result:
+        print(format_profile(result["build_profile"]))
     if args.explain:
         print(format_causes(result))
     if args.json:
@@ -199,6 +211,53 @@ def _variant_field(scene, caster, cells, variant, *, nmax, path, rebuild, fit_sa
           f"{sf.report.stored_bytes / 2**20:.1f} MiB stored, compression "
           f"{sf.report.ratio:.1f}:1")
     return sf
+
+
+def profile_build(scene, caster, cells, samples: int, repeats: int) -> dict:
+    """Seconds per stage of the thesis build loop on ``samples`` samples, and
+    bare embreex on the same float32 lines (what the wrapper adds to it)."""
+    from vizlf.geometry.raycast import _unit_rows
+    from vizlf.visibility.build import top_cells
+
+    cfg_sub = [int(k) for k in scene.fields.get("visibility", {}).get("supersampling", (3, 3))]
+    p = scene.parameterizations[0]
+    idx = p.sample_index_grid()[:samples]
+    k = cfg_sub[0] ** 2 * cfg_sub[1] ** 2
+
+    def timed(fn):
+        ts, out = [], None
+        for _ in range(max(repeats, 1)):
+            t0 = time.perf_counter()
+            out = fn()
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts)), out
+
+    t_lines, (o, d) = timed(lambda: p.sample_lines(idx, *cfg_sub))
+    caster.cast(o[:8], d[:8])  # compiled kernels outside the timing
+    t_cast, hits = timed(lambda: caster.cast(o, d))
+    du, _ = _unit_rows(d)
+    o32 = np.ascontiguousarray((o - caster.centre) / caster.scale, dtype=np.float32)
+    d32 = np.ascontiguousarray(du, dtype=np.float32)
+    t_bare, _ = timed(lambda: caster.run_raw(o32, d32))
+    t_cells, hit_cells = timed(lambda: cells.cell_of_hits(hits.object_id, hits.tri_id,
+                                                          hits.point))
+    t_rank, _ = timed(lambda: top_cells(np.asarray(hit_cells).reshape(-1, k), 5))
+    total = t_lines + t_cast + t_cells + t_rank
+    return {"samples": len(idx), "lines": len(o), "seconds": {
+        "lines": t_lines, "cast (wrapper)": t_cast, "cells of hits": t_cells,
+        "ranking": t_rank, "build total": total, "bare embreex": t_bare},
+        "overhead": total / max(t_bare, 1e-12), "cast_overhead": t_cast / max(t_bare, 1e-12)}
+
+
+def format_profile(prof: dict) -> str:
+    bare = prof["seconds"]["bare embreex"]
+    lines = [f"build profile: {prof['samples']:,} samples, {prof['lines']:,} lines; build "
+             f"{prof['overhead']:.2f}x bare embreex (its cast alone "
+             f"{prof['cast_overhead']:.2f}x)"]
+    for stage, sec in prof["seconds"].items():
+        lines.append(f"  {stage:>16}: {1e3 * sec:8.1f} ms  {sec / max(bare, 1e-12):5.2f}x bare  "
+                     f"{prof['lines'] / max(sec, 1e-12) / 1e6:6.2f} M lines/s")
+    return "\n".join(lines)
 
 
 def _field_json(sf) -> dict:
