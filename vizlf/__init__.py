@@ -19,8 +19,19 @@ Qt (an import-linter contract in ``pyproject.toml`` checks it).
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 
 __version__ = "0.1.0"
+
+# The compiled parallel kernels may run from several threads at once (the
+# viewer renders on its GUI thread while a worker thread builds a field);
+# numba's "workqueue" layer aborts the process on concurrent launches, so only
+# a thread-safe layer (tbb or omp) may be picked.  An explicit choice of the
+# user's (NUMBA_THREADING_LAYER) stands.
+os.environ.setdefault("NUMBA_THREADING_LAYER", "threadsafe")
+if "numba" in sys.modules:  # imported before vizlf: its config is already read
+    sys.modules["numba"].config.THREADING_LAYER = os.environ["NUMBA_THREADING_LAYER"]
 
 #: Public name -> module that defines it.
 _API = {
