@@ -45,5 +45,104 @@ def plot_scene(scene, camera=None, *, parameterization: int = 0, cells: bool = T
     return plotter
 
 
+def render(scene, mode: str = "full", camera=None, *, frame: int = 0, size=None,
+           filter: str | None = None, ratio: int | None = None, nmax: int | None = None,
+           method: str | None = None, channel: str = "radiance") -> np.ndarray:
+    """One view of ``scene`` as an ``(height, width, 3)`` uint8 RGB image, in
+    the scene's colours (materials, lights, background), row 0 at the top.
+
+    Parameters
+    ----------
+    scene : vizlf.scene.Scene (``vizlf.load_scene(name, mesh or file)``).
+    mode : ``full`` (every triangle, z-buffer), ``culled`` (the cells the
+        visibility field marks, thesis ch. 3), ``trace`` (the cells rays
+        cast at 1:ratio hit), ``lightfield`` (a stored channel, resampled),
+        ``relight`` (the light field relit by ``method`` under the scene's
+        new lights, thesis ch. 4).
+    camera : vizlf.geometry.camera.Camera; default: frame ``frame`` of the
+        camera path.
+    size : (width, height) replacing the camera's.
+    filter, ratio, nmax : the lookup's resampling filter, ray ratio and
+        cells per sample (default: the scene's ``fields.visibility``; for the
+        light field, ``filter`` defaults to ``none``).
+    method : relighting method (default: the scene's last requested one).
+    channel : what the ``lightfield`` and ``relight`` modes show
+        (``radiance``, ``kd``, ``depth``, ``normal_x``...).
+
+    Fields are built (and stored in the vizlf cache) the first time, reused
+    afterwards.
+    """
+    from vizlf.errors import VizlfError
+    from vizlf.vocabulary import RENDER_MODES, check_choice
+
+    check_choice("mode", mode, RENDER_MODES)
+    if camera is None:
+        cams = scene.cameras()
+        if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) \
+                or not 0 <= frame < len(cams):
+            raise VizlfError(f"frame: expected 0 .. {len(cams) - 1}, got {frame!r}")
+        camera = cams[int(frame)]
+    if size is not None:
+        camera = camera.with_size(size)
+    if mode in ("lightfield", "relight"):
+        return _lightfield_image(scene, mode, camera, filter or "none", method, channel)
+    return _geometry_image(scene, mode, camera, filter, ratio, nmax)
+
+
+def _geometry_image(scene, mode, camera, filter, ratio, nmax) -> np.ndarray:
+    from vizlf import visibility as V
+    from vizlf.geometry.raycast import RayCaster
+    from vizlf.viz.culling import CulledRenderer
+
+    cfg = V.scene_settings(scene)
+    cells = scene.build_cells()
+    ratio = int(cfg["ratio"]) if ratio is None else ratio
+    marks = None
+    if mode != "full":
+        caster = RayCaster(scene.meshes)
+        try:
+            if mode == "trace":
+                marks = V.trace_marks(caster, cells, camera, ratio=ratio).marks
+            else:
+                nmax = int(cfg["nmax"]) if nmax is None else nmax
+                sf = V.scene_visibility(scene, caster, cells, nmax=max(nmax, int(cfg["nmax"])))
+                marks = V.mark_field(sf.fields, camera, cells.n_cells, ratio=ratio,
+                                     filter=filter or cfg["filters"][0], nmax=nmax).marks
+        finally:
+            caster.close()
+    renderer = CulledRenderer(scene.meshes, cells, camera.size,
+                              colors=[o.material.color for o in scene.objects],
+                              background=tuple(scene.background))
+    try:
+        return _as_image(renderer.frame(camera, marks).image)
+    finally:
+        renderer.close()
+
+
+def _lightfield_image(scene, mode, camera, filter, method, channel) -> np.ndarray:
+    from vizlf.lightfield import (display_image, plan_from_scene, scene_bounds,
+                                  scene_lightfield, view_of)
+    from vizlf.relighting import Illumination, channel_image, relight
+
+    requested = list((scene.fields.get("lightfield") or {}).get("methods", ["A0"]))
+    method = requested[-1] if method is None else method
+    methods = sorted({method, *requested}) if mode == "relight" else None
+    lf, _, _ = scene_lightfield(scene, plan_from_scene(scene, methods))
+    view = view_of(lf.twoplane, camera)
+    bounds = scene_bounds(scene)
+    if mode == "lightfield" or channel not in ("radiance", "normal_x", "normal_y",
+                                               "normal_z", "point_x", "point_y", "point_z"):
+        return _as_image(channel_image(lf, view, channel, filter, bounds))
+    res = relight(method, lf, camera, scene.new_lights(), Illumination.from_scene(scene),
+                  filter=filter)
+    if channel == "radiance":
+        values = res.image.reshape(-1, 3)[view.sel]
+        return _as_image(display_image("radiance", values, np.ones(len(values), bool), view,
+                                       lf.background))
+    src = res.normal if channel.startswith("normal_") else res.point
+    return _as_image(display_image(channel, src.reshape(-1, 3)[view.sel],
+                                   res.mask.reshape(-1)[view.sel], view, lf.background, bounds))
+
+
 def _as_image(image) -> np.ndarray:
     return np.ascontiguousarray(np.asarray(image, dtype=np.uint8))
