@@ -126,3 +126,14 @@ def test_render_refuses_bad_modes_and_frames(tiny_scene):
         render(tiny_scene, "holes")
     with pytest.raises(VizlfError, match=r"frame: expected 0 \.\. 2, got 3"):
         render(tiny_scene, frame=3)
+
+
+def test_vizlf_render_is_the_lazy_public_name_and_takes_a_session(tiny_scene):
+    import vizlf
+    from vizlf.viz.api import render
+
+    assert vizlf.render is render and "render" in vizlf.__all__
+    session = vizlf.Session(tiny_scene)
+    a = vizlf.render(session, "culled", size=(48, 40))
+    assert session.cached_visibility(2) is not None  # kept for the next call
+    assert np.array_equal(a, vizlf.render(tiny_scene, "culled", size=(48, 40)))

@@ -26,6 +26,8 @@ __version__ = "0.1.0"
 _API = {
     "Session": "vizlf.session",
     "load_scene": "vizlf.scene",
+    # The pictures draw with pyvista: the viz layer, imported on first use.
+    "render": "vizlf.viz.api",
     "Scene": "vizlf.scene",
     "bundled_scenes": "vizlf.scenes",
     "VizlfError": "vizlf.errors",

@@ -53,7 +53,9 @@ def render(scene, mode: str = "full", camera=None, *, frame: int = 0, size=None,
 
     Parameters
     ----------
-    scene : vizlf.scene.Scene (``vizlf.load_scene(name, mesh or file)``).
+    scene : vizlf.scene.Scene (``vizlf.load_scene(name, mesh or file)``), or a
+        :class:`vizlf.session.Session` of one, which keeps the cells, the ray
+        caster and the fields between calls.
     mode : ``full`` (every triangle, z-buffer), ``culled`` (the cells the
         visibility field marks, thesis ch. 3), ``trace`` (the cells rays
         cast at 1:ratio hit), ``lightfield`` (a stored channel, resampled),
@@ -69,13 +71,17 @@ def render(scene, mode: str = "full", camera=None, *, frame: int = 0, size=None,
     channel : what the ``lightfield`` and ``relight`` modes show
         (``radiance``, ``kd``, ``depth``, ``normal_x``...).
 
-    Fields are built (and stored in the vizlf cache) the first time, reused
-    afterwards.
+    Fields are built (and stored in the vizlf cache) the first time, read
+    back afterwards (kept in memory too when ``scene`` is a session).
     """
+    from vizlf.session import Session
+
     from vizlf.errors import VizlfError
     from vizlf.vocabulary import RENDER_MODES, check_choice
 
     check_choice("mode", mode, RENDER_MODES)
+    session = scene if isinstance(scene, Session) else Session(scene)
+    scene = session.scene
     if camera is None:
         cams = scene.cameras()
         if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) \
@@ -85,49 +91,43 @@ def render(scene, mode: str = "full", camera=None, *, frame: int = 0, size=None,
     if size is not None:
         camera = camera.with_size(size)
     if mode in ("lightfield", "relight"):
-        return _lightfield_image(scene, mode, camera, filter or "none", method, channel)
-    return _geometry_image(scene, mode, camera, filter, ratio, nmax)
+        return _lightfield_image(session, mode, camera, filter or "none", method, channel)
+    return _geometry_image(session, mode, camera, filter, ratio, nmax)
 
 
-def _geometry_image(scene, mode, camera, filter, ratio, nmax) -> np.ndarray:
-    from vizlf import visibility as V
-    from vizlf.geometry.raycast import RayCaster
+def _geometry_image(session, mode, camera, filter, ratio, nmax) -> np.ndarray:
+    from vizlf.evaluation.frames import field_lookup, trace_lookup
     from vizlf.viz.culling import CulledRenderer
 
-    cfg = V.scene_settings(scene)
-    cells = scene.build_cells()
+    scene, cfg = session.scene, session.settings("visibility")
     ratio = int(cfg["ratio"]) if ratio is None else ratio
-    marks = None
-    if mode != "full":
-        caster = RayCaster(scene.meshes)
-        try:
-            if mode == "trace":
-                marks = V.trace_marks(caster, cells, camera, ratio=ratio).marks
-            else:
-                nmax = int(cfg["nmax"]) if nmax is None else nmax
-                sf = V.scene_visibility(scene, caster, cells, nmax=max(nmax, int(cfg["nmax"])))
-                marks = V.mark_field(sf.fields, camera, cells.n_cells, ratio=ratio,
-                                     filter=filter or cfg["filters"][0], nmax=nmax).marks
-        finally:
-            caster.close()
-    renderer = CulledRenderer(scene.meshes, cells, camera.size,
+    lookup = None  # full: every triangle
+    if mode == "trace":
+        lookup = trace_lookup(session, ratio=ratio)
+    elif mode == "culled":
+        nmax = int(cfg["nmax"]) if nmax is None else nmax
+        sf = session.visibility(max(nmax, int(cfg["nmax"])))
+        lookup = field_lookup(session, sf.fields, ratio=ratio,
+                              filter=filter or cfg["filters"][0], nmax=nmax)
+    renderer = CulledRenderer(scene.meshes, session.cells, camera.size,
                               colors=[o.material.color for o in scene.objects],
                               background=tuple(scene.background))
     try:
-        return _as_image(renderer.frame(camera, marks).image)
+        return _as_image(renderer.frame(camera, None if lookup is None
+                                        else lookup(camera)[0]).image)
     finally:
         renderer.close()
 
 
-def _lightfield_image(scene, mode, camera, filter, method, channel) -> np.ndarray:
-    from vizlf.lightfield import (display_image, plan_from_scene, scene_bounds,
-                                  scene_lightfield, view_of)
+def _lightfield_image(session, mode, camera, filter, method, channel) -> np.ndarray:
+    from vizlf.lightfield import display_image, scene_bounds, view_of
     from vizlf.relighting import Illumination, channel_image, relight
 
+    scene = session.scene
     requested = list((scene.fields.get("lightfield") or {}).get("methods", ["A0"]))
     method = requested[-1] if method is None else method
     methods = sorted({method, *requested}) if mode == "relight" else None
-    lf, _, _ = scene_lightfield(scene, plan_from_scene(scene, methods))
+    lf, _, _ = session.lightfield(methods)
     view = view_of(lf.twoplane, camera)
     bounds = scene_bounds(scene)
     if mode == "lightfield" or channel not in ("radiance", "normal_x", "normal_y",
