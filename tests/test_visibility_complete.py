@@ -127,18 +127,23 @@ def test_fallback_marks_what_tracing_marks_for_uncovered_rays():
 
 
 def test_fallback_box_test_keeps_every_ray_that_hits():
-    from vizlf.visibility.lookup import _meets_box
+    from vizlf.visibility.lookup import _drop_missing_box
 
     meshes, cells, caster = objects_scene()
-    rng = np.random.default_rng(5)
-    origin = np.array([0.3, 0.2, 6.0])
-    d = rng.normal(size=(5000, 3)) * [0.3, 0.3, 1.0] - [0, 0, 1.0]
-    d[:10] = [0.0, 0.0, -1.0]  # parallel to four faces, through the box
-    d[10:20] = [1.0, 0.0, 0.0]  # parallel, beside it
-    hit = caster.cast(np.broadcast_to(origin, d.shape), d).hit
-    meets = _meets_box(origin, d, caster.lo, caster.hi)
-    assert hit.any() and not np.any(hit & ~meets)
-    assert meets[:10].all() and not meets[10:20].any() and not meets.all()
+    # A camera looking along -z with rays exactly parallel to two axes (the
+    # image centre's column and row) and rays beside the box.
+    for pos in ((0.3, 0.2, 6.0), (0.0, 0.0, 6.0), (9.0, 0.0, -0.5)):
+        cam = Camera.create(pos, (pos[0], pos[1], -1.0) if pos[0] < 5 else (0, 0, -0.5),
+                            (0, 1, 0), 60.0, (41, 41))
+        hx, hy = cam.half_extent()
+        xs = (2.0 * cam.block_centres(41, 41, 1) / 41 - 1.0) * hx
+        ys = (1.0 - 2.0 * cam.block_centres(41, 41, 1) / 41) * hy
+        todo = np.ones(41 * 41, dtype=bool)
+        _drop_missing_box(cam.position, cam.forward, cam.right, cam.up, xs, ys, todo,
+                          caster.lo, caster.hi)
+        o, d, _ = cam.rays(1)
+        hit = caster.cast(o, d).hit
+        assert hit.any() and not np.any(hit & ~todo) and not todo.all()
 
 
 def test_nmax_caps_complete_sets_at_lookup():

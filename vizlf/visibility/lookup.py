@@ -22,9 +22,11 @@ from vizlf.visibility.field import (
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, marks):
+def _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, marks, seen):
     """Mark the first ``nmax`` cells of the samples around continuous
-    ``(u, v, s, t)``; a sample's cells are ``ids[offsets[i]:offsets[i+1]]``."""
+    ``(u, v, s, t)``; a sample's cells are ``ids[offsets[i]:offsets[i+1]]``.
+    ``seen`` flags the samples already marked this frame: neighbouring rays
+    look up mostly the same samples, and a sample's cells need marking once."""
     nu, nv, ns, nt = shape
     # Filtering takes the union of the samples a bilinear filter would blend.
     u0, u1, _ = bilinear_axis(u, nu, filter_uv)
@@ -36,6 +38,9 @@ def _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, ma
             for js in range(s0, s1 + 1):
                 for jt in range(t0, t1 + 1):
                     flat = ((iu * nv + iv) * ns + js) * nt + jt
+                    if seen[flat]:
+                        continue
+                    seen[flat] = True
                     a = offsets[flat]
                     b = min(offsets[flat + 1], a + nmax)
                     for e in range(a, b):
@@ -43,16 +48,16 @@ def _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, ma
 
 
 @numba.njit(cache=True, nogil=True)
-def _mark_kernel(coords, valid, offsets, ids, shape, filter_uv, filter_st, nmax, marks):
+def _mark_kernel(coords, valid, offsets, ids, shape, filter_uv, filter_st, nmax, marks, seen):
     for i in range(coords.shape[0]):
         if valid[i]:
             _mark_sample(offsets, ids, shape, coords[i, 0], coords[i, 1], coords[i, 2],
-                         coords[i, 3], filter_uv, filter_st, nmax, marks)
+                         coords[i, 3], filter_uv, filter_st, nmax, marks, seen)
 
 
 @numba.njit(cache=True, nogil=True)
 def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, offsets, ids, shape,
-                        filter_uv, filter_st, nmax, marks):
+                        filter_uv, filter_st, nmax, marks, seen):
     """Fused Fig. 3.3 loop: block ray -> (u, v, s, t) -> mark.  ``planes`` is
     the packed 2PP (:func:`vizlf.geometry.kernels.pack_twoplane`); rays
     looked up are cleared in ``todo``; returns their count."""
@@ -71,7 +76,8 @@ def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, offsets, id
                 continue
             todo[r] = False
             covered += 1
-            _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, marks)
+            _mark_sample(offsets, ids, shape, u, v, s, t, filter_uv, filter_st, nmax, marks,
+                         seen)
     return covered
 
 
@@ -119,7 +125,8 @@ def mark_coords(field: VisibilityField, coords: np.ndarray, valid: np.ndarray,
     _mark_kernel(np.ascontiguousarray(coords, dtype=np.float64),
                  np.ascontiguousarray(valid, dtype=np.bool_), field.offsets, field.ids,
                  field.parameterization.shape, filter in ("uv", "uvst"),
-                 filter in ("st", "uvst"), nmax, marks)
+                 filter in ("st", "uvst"), nmax, marks,
+                 np.zeros(field.parameterization.n_samples, dtype=np.bool_))
 
 
 @dataclass(frozen=True)
@@ -177,40 +184,50 @@ def mark_field(fields: Sequence[VisibilityField], camera, n_cells: int, *,
             camera.position, camera.forward, camera.right, camera.up, xs, ys, todo,
             pack_twoplane(field.parameterization), field.offsets, field.ids,
             field.parameterization.shape, filter in ("uv", "uvst"),
-            filter in ("st", "uvst"), _check_use(field, nmax), marks)
+            filter in ("st", "uvst"), _check_use(field, nmax), marks,
+            np.zeros(field.parameterization.n_samples, dtype=np.bool_))
     if fallback is None or not todo.any():
         return FrameMarks(marks, rows * cols, int(covered))
     t0 = time.perf_counter()
     caster, scene_cells = fallback
+    # Only rays that meet the objects' bounding box (padded by a millionth of
+    # its diagonal) can hit anything: with slabs fitted to the path that
+    # leaves almost none to cast.
+    pad = 1e-6 * float(np.linalg.norm(caster.hi - caster.lo))
+    _drop_missing_box(camera.position, camera.forward, camera.right, camera.up, xs, ys, todo,
+                      caster.lo - pad, caster.hi + pad)
     r, c = np.divmod(np.flatnonzero(todo), cols)
     origins, directions = camera.pixel_rays(
         camera.block_centres(rows, camera.height, ratio)[r],
         camera.block_centres(cols, camera.width, ratio)[c])
-    # Only rays that meet the objects' bounding box can hit anything: with
-    # slabs fitted to the path that leaves almost none to cast.
-    near = _meets_box(camera.position, directions, caster.lo, caster.hi)
-    hits = caster.cast(origins[near], directions[near])
+    hits = caster.cast(origins, directions)
     ids = np.asarray(scene_cells.cell_of_hits(hits.object_id, hits.tri_id, hits.point))
     marks[ids[ids >= 0]] = True
-    return FrameMarks(marks, rows * cols, int(covered), int(np.count_nonzero(near)),
-                      time.perf_counter() - t0)
+    return FrameMarks(marks, rows * cols, int(covered), len(r), time.perf_counter() - t0)
 
 
-def _meets_box(origin: np.ndarray, directions: np.ndarray, lo: np.ndarray, hi: np.ndarray
-               ) -> np.ndarray:
-    """Whether rays from ``origin`` meet the box ``[lo, hi]`` (padded by a
-    millionth of its diagonal, so that rays grazing a face are kept)."""
-    pad = 1e-6 * float(np.linalg.norm(hi - lo)) + 1e-300
-    lo, hi = lo - pad, hi + pad
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo - origin) / directions
-        t2 = (hi - origin) / directions
-    flat = directions == 0
-    # Parallel to a pair of faces: inside that slab or not at all.
-    inside = (origin >= lo) & (origin <= hi)
-    t_in = np.where(flat, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=1)
-    t_out = np.where(flat, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=1)
-    return (t_out >= np.maximum(t_in, 0.0))
+@numba.njit(cache=True, nogil=True)
+def _drop_missing_box(o, forward, right, up, xs, ys, todo, lo, hi):
+    """Clear ``todo`` for the block rays that miss the box ``[lo, hi]`` (slab
+    test): they cannot hit anything, so the fallback need not cast them."""
+    for i in range(ys.shape[0]):
+        for j in range(xs.shape[0]):
+            r = i * xs.shape[0] + j
+            if not todo[r]:
+                continue
+            t_in, t_out = 0.0, np.inf
+            for k in range(3):
+                dk = forward[k] + xs[j] * right[k] + ys[i] * up[k]
+                if dk == 0.0:
+                    if o[k] < lo[k] or o[k] > hi[k]:
+                        t_in, t_out = 1.0, 0.0
+                    continue
+                t1 = (lo[k] - o[k]) / dk
+                t2 = (hi[k] - o[k]) / dk
+                t_in = max(t_in, min(t1, t2))
+                t_out = min(t_out, max(t1, t2))
+            if t_in > t_out:
+                todo[r] = False
 
 
 class MarkRing:
