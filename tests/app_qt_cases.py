@@ -225,7 +225,7 @@ def test_camera_frame_change_updates_render_side_and_stats(window):
 
 
 def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
-                                                              monkeypatch):
+                                                              monkeypatch, tmp_path):
     from PySide6.QtCore import QTimer
 
     wb = window.workbench
@@ -246,7 +246,9 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
     monkeypatch.setattr(wb, "build_visibility", gated_build)
     wb.batch_rays = 16  # one sample per caster call
     n_max = window.state.offer.nmax
-    wb._visibility.clear()  # as if it had never been built
+    # As if it had never been built: nothing in memory, an empty store.
+    monkeypatch.setenv("VIZLF_CACHE", str(tmp_path / "cache"))
+    wb.session._visibility.clear()
     window.ensure_fields()
     assert window.job is not None and window.cancel_button.isVisible()
     qtbot.waitUntil(in_build.is_set, timeout=30000)
@@ -371,7 +373,7 @@ def test_export_without_content_is_an_error(window, tmp_path):
     from vizlf.app.window import write_png
 
     window.state.slice_channel = "radiance"
-    window.workbench._lightfields.clear()  # as if the light field was not built
+    window.workbench.session._lightfields.clear()  # as if the light field was not built
     window.cancel_build(wait=True)
     window.uv_view.refresh()
     assert window.uv_view.image is None

@@ -20,7 +20,7 @@ import pytest
 
 from vizlf import visibility as V
 from vizlf.geometry.camera import Camera
-from vizlf.cli._common import SCENES_DIR, bundled_scenes
+from vizlf.scenes import bundled_scenes, scene_file
 from vizlf.lightfield import build_lightfield, plan_from_scene
 from vizlf.vocabulary import METHODS
 from vizlf.geometry.raycast import RayCaster
@@ -49,7 +49,7 @@ SHRINK = {
 
 @functools.cache
 def reduced(name):
-    path = SCENES_DIR / f"{name}.toml"
+    path = scene_file(name)
     overrides = dict(COMMON)
     overrides.update(SHRINK.get(name, {}))
     scene = load_scene(path, overrides)
@@ -179,8 +179,8 @@ def test_cli_render_modes_from_hard_cameras(tmp_path, mode, cam):
 @pytest.mark.parametrize("extra, fragment", [
     (["--frame", "99"], "--frame: expected 0 .. 2, got 99"),
     (["--size", "0x3"], "--size: size: expected WIDTHxHEIGHT with positive integers"),
-    (["--mode", "relight", "--method", "A9"], "unknown method 'A9'"),
-    (["--mode", "relight", "--channel", "nope"], "channel: expected one of"),
+    (["--mode", "relight", "--method", "A9"], "--method: expected one of A0, A1.1, "),
+    (["--mode", "relight", "--channel", "nope"], "--channel: expected one of radiance, "),
     (["--camera", "same"], "focal_point: must differ from the position"),
     (["--camera", "nan"], "position: expected finite numbers"),
     (["--camera", "text"], "position: expected 3 numbers"),

@@ -119,7 +119,7 @@ def select_frames(cameras, parameterizations, *, all_frames: bool, n: int | None
 def run(args) -> int:
     from vizlf import visibility as V
     from vizlf._io import atomic_write_json
-    from vizlf.geometry.raycast import RayCaster
+    from vizlf.session import Session
 
     scene = load_scene_args(args)
     cfg = V.scene_settings(scene)
@@ -144,8 +144,8 @@ def run(args) -> int:
     frames, qualified = select_frames(cameras, scene.parameterizations,
                                       all_frames=args.all_frames, n=args.frames)
 
-    cells = scene.build_cells()
-    caster = RayCaster(scene.meshes)
+    session = Session(scene)
+    cells, caster = session.cells, session.caster
     variants = args.variants or [cfg["variant"]]
     sets = {}
     for variant in variants:
