@@ -37,6 +37,8 @@ if "numba" in sys.modules:  # imported before vizlf: its config is already read
 _API = {
     "Session": "vizlf.session",
     "load_scene": "vizlf.scene",
+    # The pictures draw with pyvista: the viz layer, imported on first use.
+    "render": "vizlf.viz.api",
     "Scene": "vizlf.scene",
     "bundled_scenes": "vizlf.scenes",
     "VizlfError": "vizlf.errors",
