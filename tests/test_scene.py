@@ -8,7 +8,7 @@ import pytest
 
 from vizlf.geometry import mesh as M
 from vizlf.errors import SceneError
-from vizlf.cli._common import SCENES_DIR, bundled_scenes
+from vizlf.scenes import bundled_scenes
 from vizlf.scene import apply_overrides, kelvin_to_rgb, load_scene, parse_key
 from vizlf.geometry.twoplane import TwoPlane
 
@@ -127,6 +127,12 @@ direction = [0, 0, -3]
     assert np.allclose(s.ambient, [0.1, 0.2, 0.3])
     assert [lt.name for lt in s.capture_lights()] == ["light0"]
     assert len(s.new_lights()) == 2
+
+
+def test_specular_exponent_zero_is_a_constant_highlight(tmp_path):
+    # The API and shade() take e = 0 (ks everywhere N.L > 0); scene files did not.
+    s = load_text(tmp_path, MINIMAL, {"objects[0].material.e": 0})
+    assert s.objects[0].material.e == 0.0
 
 
 def test_kelvin_follows_the_planckian_locus():
@@ -298,7 +304,8 @@ ERRORS = [
                                           r"in \[1667, 25000\], got 500"),
     ({"objects[0].material.ka": -0.1}, r"objects\[0\]\.material\.ka: expected a finite "
                                        r"non-negative number"),
-    ({"objects[0].material.e": 0}, r"objects\[0\]\.material\.e: expected a finite positive"),
+    ({"objects[0].material.e": -1}, r"objects\[0\]\.material\.e: expected a finite "
+                                     r"non-negative number, got -1"),
     ({"ambient": [0.1, -1, 0]}, r"ambient: expected 3 non-negative numbers"),
     ({"cell_grid": "world"}, r"cell_grid: expected one of object, scene, got 'world'"),
     ({"scene_grid": [4, 4]}, r"scene_grid: expected 3 positive integers"),
@@ -486,10 +493,12 @@ REDUCED = {
     "turtles": {f"objects[{i}].decimate": 500 for i in range(6)},
     "cows": {f"objects[{i}].decimate": 400 for i in range(10)},
     "bunny-hd": {"objects[0].decimate": 1000, "objects[0].subdivide": 1},
+    "turtles-hd": {**{f"objects[{i}].decimate": 250 for i in range(9)},
+                   **{f"objects[{i}].subdivide": 1 for i in range(9)}},
     "knot": {"objects[0].params.resolution": [100, 8]},
     "sphere": {"objects[0].params.resolution": 16},
 }
-EXPECTED_TRIANGLES = {"turtles": 3000, "cows": 4000, "bunny-hd": 4000, "knot": 1600,
+EXPECTED_TRIANGLES = {"turtles": 3000, "turtles-hd": 9 * 1000, "cows": 4000, "bunny-hd": 4000, "knot": 1600,
                       "sphere": 16 * 8 * 2 - 2 * 16, "city": 12 * 12 * 12 + 2,
                       "default": 3072 + 528 + 12}
 
@@ -500,7 +509,7 @@ def test_every_bundled_scene_is_tested():
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_TRIANGLES))
 def test_bundled_scene_loads_reduced(name):
-    s = load_scene(SCENES_DIR / f"{name}.toml", REDUCED.get(name))
+    s = load_scene(name, REDUCED.get(name))
     assert s.n_triangles == EXPECTED_TRIANGLES[name]
     cams = s.cameras()
     assert len(cams) >= 8
@@ -520,21 +529,21 @@ def test_bundled_scene_shapes():
     shapes = {"turtles": (16, 16, 16, 16), "cows": (12, 12, 48, 48), "bunny-hd": (8, 8, 32, 32),
               "sphere": (15, 15, 30, 30), "knot": (24, 24, 48, 48)}
     for name, shape in shapes.items():
-        s = load_scene(SCENES_DIR / f"{name}.toml", REDUCED.get(name))
+        s = load_scene(name, REDUCED.get(name))
         assert s.parameterizations[0].shape == shape
-    knot = load_scene(SCENES_DIR / "knot.toml", REDUCED["knot"])
+    knot = load_scene("knot", REDUCED["knot"])
     assert len(knot.capture_lights()) == 10
     assert set(knot.fields["lightfield"]["methods"]) == {"A0", "A1.2", "A2.2"}
-    turtles = load_scene(SCENES_DIR / "turtles.toml", REDUCED["turtles"])
+    turtles = load_scene("turtles", REDUCED["turtles"])
     assert [o.grid for o in turtles.objects] == [(12, 12, 12)] * 6
     assert turtles.build_cells().n_cells == 10368
-    default = load_scene(SCENES_DIR / "default.toml")
+    default = load_scene("default")
     assert {"visibility", "lightfield"} <= set(default.fields)
 
 
 @pytest.mark.slow
 def test_turtles_full_resolution():
-    s = load_scene(SCENES_DIR / "turtles.toml")
+    s = load_scene("turtles")
     assert [o.mesh.n_triangles for o in s.objects] == [38510] * 6
     assert s.n_triangles == 231060
     cells = s.build_cells()

@@ -121,8 +121,29 @@ def test_fallback_marks_what_tracing_marks_for_uncovered_rays():
     assert plain.covered == 0 and not plain.marks.any() and plain.fallback == 0
     fm = V.mark_field([field], cam, cells.n_cells, ratio=2, fallback=(caster, cells))
     traced = V.trace_marks(caster, cells, cam, ratio=2)
-    assert fm.fallback == fm.rays == 400 and fm.fallback_seconds > 0
+    # Only the rays that meet the bounding box are cast: all that hit.
+    assert traced.covered <= fm.fallback < fm.rays == 400 and fm.fallback_seconds > 0
     np.testing.assert_array_equal(fm.marks, traced.marks)
+
+
+def test_fallback_box_test_keeps_every_ray_that_hits():
+    from vizlf.visibility.lookup import _drop_missing_box
+
+    meshes, cells, caster = objects_scene()
+    # A camera looking along -z with rays exactly parallel to two axes (the
+    # image centre's column and row) and rays beside the box.
+    for pos in ((0.3, 0.2, 6.0), (0.0, 0.0, 6.0), (9.0, 0.0, -0.5)):
+        cam = Camera.create(pos, (pos[0], pos[1], -1.0) if pos[0] < 5 else (0, 0, -0.5),
+                            (0, 1, 0), 60.0, (41, 41))
+        hx, hy = cam.half_extent()
+        xs = (2.0 * cam.block_centres(41, 41, 1) / 41 - 1.0) * hx
+        ys = (1.0 - 2.0 * cam.block_centres(41, 41, 1) / 41) * hy
+        todo = np.ones(41 * 41, dtype=bool)
+        _drop_missing_box(cam.position, cam.forward, cam.right, cam.up, xs, ys, todo,
+                          caster.lo, caster.hi)
+        o, d, _ = cam.rays(1)
+        hit = caster.cast(o, d).hit
+        assert hit.any() and not np.any(hit & ~todo) and not todo.all()
 
 
 def test_nmax_caps_complete_sets_at_lookup():

@@ -10,48 +10,35 @@ import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-import vizlf
 from vizlf._io import not_a_file
-from vizlf._validation import check_positive
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
-
-SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
-
-
-def bundled_scenes() -> list[str]:
-    """Names of the scenes in ``data/scenes``."""
-    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
-
+from vizlf._validation import check_positive
 
 def resolve_scene(name_or_path: str):
     """A bundled scene name (``turtles``), a path to a ``.toml`` file, or a
     mesh (a file pymeshlab reads, or ``sample:NAME``) around which
     :func:`vizlf.scene.load_scene` builds a scene.  Paths come back as
     :class:`~pathlib.Path`, samples as the string."""
-    from vizlf.scene import is_mesh_source
+    from vizlf.scenes import scene_file
 
     text = str(name_or_path)
     if text.startswith("sample:"):
         return text
-    p = Path(text)
-    if p.suffix or len(p.parts) > 1 or p.is_file():
-        if not p.is_file():
-            why = not_a_file(p)
-            what = "scene file" if p.suffix.lower() == ".toml" else "file"
-            raise SceneError(f"{name_or_path}: {what} not found" if why == "file not found"
-                             else f"{name_or_path}: {why}")
-        return p
-    bundled = SCENES_DIR / f"{name_or_path}.toml"
-    if not bundled.is_file():
-        raise SceneError(f"{name_or_path}: no such bundled scene (expected one of "
-                         f"{', '.join(bundled_scenes())}, a path to a .toml scene or a "
-                         f"mesh file, or sample:NAME)")
-    assert not is_mesh_source(bundled)
-    return bundled
+    p = scene_file(text)
+    if not p.is_file():
+        why = not_a_file(p)
+        what = "scene file" if p.suffix.lower() == ".toml" else "file"
+        raise SceneError(f"{name_or_path}: {what} not found" if why == "file not found"
+                         else f"{name_or_path}: {why}")
+    return p
+
+
+def _bundled() -> list[str]:
+    from vizlf.scenes import bundled_scenes
+    return bundled_scenes()
 
 
 def add_scene_argument(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +46,7 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
     ``--set KEY=VALUE``."""
     parser.add_argument("scene", nargs="?", default="default", metavar="SCENE",
                         help="bundled scene name (%(default)s, " + ", ".join(
-                            n for n in bundled_scenes() if n != "default")
+                            n for n in _bundled() if n != "default")
                         + "), path to a scene .toml, or a mesh (any file pymeshlab "
                           "reads, or sample:NAME) to build a scene around")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
