@@ -390,33 +390,6 @@ def test_open_scene_reports_errors_and_loads_scenes(window, tiny_scene_path, tmp
     assert window.state.scene.hash == window.workbench.scene.hash
 
 
-def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_display,
-                                                        monkeypatch):
-    from PySide6.QtCore import QTimer
-
-    from vizlf.app import window as window_module
-    from vizlf.app.main import run_app
-
-    shown = []
-    show = window_module.MainWindow.show
-
-    def record_show(self):
-        shown.append(self)
-        show(self)
-
-    monkeypatch.setattr(window_module.MainWindow, "show", record_show)
-    visible = []
-
-    def check_and_quit():
-        visible.extend(w.isVisible() for w in shown)
-        qapp.quit()
-
-    QTimer.singleShot(1500, check_and_quit)
-    assert run_app(tiny_scene) == 0
-    assert visible == [True] and shown[0].state.scene is tiny_scene
-    shown[0].close()
-
-
 @pytest.mark.parametrize("size", [(1366, 768), (1360, 700)])
 def test_every_control_is_on_screen_at_1366x768(qapp, qtbot, tiny_scene, xvfb_display,
                                                 size):
@@ -512,3 +485,31 @@ def test_false_colour_and_scalar_images_have_a_legend(window):
     window.state.slice_channel = "radiance"
     _idle(window)
     assert not slices.isVisible()
+
+
+# Last: QApplication.quit() closes every window, the module's one too.
+def test_run_app_opens_the_window_and_returns_when_quit(qapp, tiny_scene, xvfb_display,
+                                                        monkeypatch):
+    from PySide6.QtCore import QTimer
+
+    from vizlf.app import window as window_module
+    from vizlf.app.main import run_app
+
+    shown = []
+    show = window_module.MainWindow.show
+
+    def record_show(self):
+        shown.append(self)
+        show(self)
+
+    monkeypatch.setattr(window_module.MainWindow, "show", record_show)
+    visible = []
+
+    def check_and_quit():
+        visible.extend(w.isVisible() for w in shown)
+        qapp.quit()
+
+    QTimer.singleShot(1500, check_and_quit)
+    assert run_app(tiny_scene) == 0
+    assert visible == [True] and shown[0].state.scene is tiny_scene
+    shown[0].close()
