@@ -82,7 +82,7 @@ def image_stats(path: Path) -> tuple[int, float]:
     return colours, float(rgb.std())
 
 
-# Each script is a few seconds (numba compiles on a cold cache); the seven
+# Each script is a few seconds (numba compiles on a cold cache); the eight
 # together pass a minute on a loaded machine.
 @pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=[s.stem for s in SCRIPTS])
@@ -100,9 +100,10 @@ def test_gallery_script_makes_images(script, tmp_path):
             f"{img.name} looks blank: {colours} colours, std {std:.1f}"
 
 
-def test_gallery_has_the_seven_steps():
-    # The order of ideas: one script per step, numbered.
-    assert [s.name[:7] for s in SCRIPTS] == [f"plot_{i:02d}" for i in range(1, 8)]
+def test_gallery_has_the_eight_steps():
+    # The order of ideas, one script per step, numbered; the eighth is
+    # the notebook-style tour of the Python API on a mesh of one's own.
+    assert [s.name[:7] for s in SCRIPTS] == [f"plot_{i:02d}" for i in range(1, 9)]
 
 
 def test_blank_images_are_rejected(tmp_path):

@@ -235,3 +235,10 @@ def test_mesh_scene_data_is_valid_toml_data(ball_obj):
 
     data = mesh_scene_data("ball.obj", meshlib.load_mesh(ball_obj))
     assert tomllib.loads(tomlkit.dumps(data)) == data
+
+
+def test_the_file_dialog_suffixes_are_all_read_as_meshes():
+    from vizlf.scene import MESH_SUFFIXES
+
+    assert ".obj" in MESH_SUFFIXES and ".ply" in MESH_SUFFIXES and ".stl" in MESH_SUFFIXES
+    assert all(is_mesh_source(f"x{s}") for s in MESH_SUFFIXES)

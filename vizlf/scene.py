@@ -812,6 +812,12 @@ def _read_parameterization_ref(r: _Reader, value, key, parameterizations):
 
 # --------------------------------------------------------------------------
 
+#: Mesh formats pymeshlab reads that a file dialog offers (File > Open):
+#: :func:`load_scene` takes any other file it reads too.
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".3ds", ".dae", ".gltf", ".glb", ".wrl",
+                 ".x3d", ".ptx", ".vmi", ".ctm", ".gts", ".tri", ".xyz")
+
+
 def is_mesh_source(source) -> bool:
     """Whether ``source`` names a mesh (``sample:NAME`` or a file not ending
     in ``.toml``) rather than a scene file."""

@@ -5,14 +5,17 @@ them all.  Some vizlf objects own an off-screen plotter as their rendering
 window (:class:`vizlf.viz.culling.CulledRenderer`): it is not a figure, and
 closing it between two code blocks would break the next block.  This
 scraper hides the plotters owned by vizlf objects of the example's namespace
-from PyVista's scraper and leaves them open.
+from PyVista's scraper and leaves them open, and those marked
+``_vizlf_owned`` (a renderer made and closed inside a call such as
+``vizlf.render``: while a gallery builds, pyvista keeps closed plotters).
 """
 
 from __future__ import annotations
 
 
 def library_plotter_keys(namespace: dict) -> list[str]:
-    """Registry keys of the plotters held as ``.plotter`` by vizlf objects."""
+    """Registry keys of the plotters held as ``.plotter`` by vizlf objects
+    of ``namespace`` or marked ``_vizlf_owned``."""
     import pyvista as pv
     from pyvista.plotting import plotter as pv_plotter
 
@@ -23,7 +26,8 @@ def library_plotter_keys(namespace: dict) -> list[str]:
         p = getattr(value, "plotter", None)
         if isinstance(p, pv.BasePlotter):
             owned.add(id(p))
-    return [k for k, p in pv_plotter._ALL_PLOTTERS.items() if id(p) in owned]
+    return [k for k, p in pv_plotter._ALL_PLOTTERS.items()
+            if id(p) in owned or getattr(p, "_vizlf_owned", False)]
 
 
 class hidden_library_plotters:

@@ -93,6 +93,9 @@ class CulledRenderer:
         self.scene_cells = scene_cells
         self.size = (int(size[0]), int(size[1]))
         self.plotter = pv.Plotter(off_screen=True, window_size=list(self.size))
+        # A rendering window, not a figure: gallery scrapers skip it
+        # (docs/_ext/vizlf_gallery.py), even when its owner is gone.
+        self.plotter._vizlf_owned = True
         self.plotter.disable_anti_aliasing()
         self.plotter.set_background(background)
         self.polydata: list[vtkPolyData] = []  # the culled actors' inputs
