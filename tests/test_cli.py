@@ -251,3 +251,15 @@ def test_tables_keep_their_columns_with_missing_cells():
     assert cells == [["A1.2", "1.50", "12,345"], ["A0", "-", "7"], ["A2.2-long", "123.25", "-"]]
     # Numbers align right: "7" and "-" end where "12,345" does.
     assert lines[3].rindex("7") == lines[2].rindex("5") == lines[4].rindex("-")
+
+
+def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path):
+    import json
+
+    proc = run_cli("render", str(tiny_scene_path), "--mode", "full", "--out",
+                   str(tmp_path / "x.png"), "--json", "-", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    stats = json.loads(proc.stdout)
+    assert stats["mode"] == "full" and "outside_pct" in stats
+    assert "wrote " in proc.stderr and "mode=full" in proc.stderr
+    assert not (tmp_path / "-").exists()

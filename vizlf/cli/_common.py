@@ -209,6 +209,16 @@ def warn(message: str) -> None:
     print(f"vizlf: warning: {message}", file=sys.stderr, flush=True)
 
 
+def report_stream(args):
+    """Where a command prints its human-readable lines: stderr when its
+    ``--json`` goes to stdout (``--json -``), so that stdout is the JSON
+    alone, else stdout."""
+    from vizlf._io import STREAMS
+
+    return sys.stderr if STREAMS.get(str(getattr(args, "json", None))) == "stdout" \
+        else sys.stdout
+
+
 def _bar_disabled() -> bool | None:
     # None: tqdm shows the bar only when stderr is a terminal.
     return True if VERBOSITY < 0 else None

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf._io import atomic_write_json
-from vizlf.cli._common import add_scene_argument, format_table, load_scene_args, size_arg
+from vizlf.cli._common import (add_scene_argument, format_table, load_scene_args,
+                               report_stream, size_arg)
 
 
 def register(subparsers) -> None:
@@ -21,7 +22,9 @@ def register(subparsers) -> None:
     parser.add_argument("--samples", type=int, default=4096, metavar="N",
                         help="field samples whose 81 lines are cast (default %(default)s)")
     parser.add_argument("--repeats", type=int, default=5, metavar="R")
-    parser.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    parser.add_argument("--json", metavar="FILE",
+                        help="write the rows as JSON to FILE ('-': stdout; the table then "
+                             "goes to stderr)")
     parser.set_defaults(func=run)
 
 
@@ -51,14 +54,15 @@ def run(args) -> int:
     for name, (o, d) in ray_sets(scene, args.size, args.samples).items():
         for row in benchmark(scene.meshes, o, d, repeats=args.repeats):
             rows.append({"rays_set": name, **row})
+    out = report_stream(args)
     print(f"scene {scene.name}: {scene.n_triangles:,} triangles, "
-          f"median of {args.repeats} repeats")
+          f"median of {args.repeats} repeats", file=out)
     print(format_table([
         ("rays", lambda r: r["rays_set"], ""), ("engine", lambda r: r["engine"], ""),
         ("threads", lambda r: r["threads"], "d"), ("rays", lambda r: r["rays"], ",d"),
         ("ms", lambda r: 1e3 * r["median_s"], ".1f"),
         ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".2f"),
-        ("overhead", lambda r: r.get("overhead"), ".2f")], rows))
+        ("overhead", lambda r: r.get("overhead"), ".2f")], rows), file=out)
     if args.json:
         atomic_write_json(args.json, {"scene": scene.name, "triangles": scene.n_triangles,
                                       "repeats": args.repeats, "rows": rows})

@@ -25,7 +25,8 @@ from vizlf._validation import parsing
 from vizlf.errors import VizlfError
 from vizlf.vocabulary import FILTERS, HOLE_CAUSES, VARIANTS
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
-                               positive_int, progress, size_arg, warn)
+                               positive_int, progress, report_stream, size_arg,
+                               warn)
 
 
 @dataclass
@@ -149,7 +150,9 @@ def register(subparsers) -> None:
     p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
                    help="image size (default: the camera path's or the camera file's)")
     p.add_argument("--out", required=True, metavar="IMAGE.png", help="the image")
-    p.add_argument("--json", default=None, metavar="FILE", help="write the stats here")
+    p.add_argument("--json", default=None, metavar="FILE",
+                   help="write the stats as JSON to FILE ('-': stdout; the other lines "
+                        "then go to stderr)")
     p.add_argument("--side-out", default=None, metavar="IMAGE.png",
                    help="geometry modes: side view of the triangles sent")
     p.add_argument("--holes-out", default=None, metavar="IMAGE.png",
@@ -246,6 +249,7 @@ def run(args) -> int:
             check_output(name)
     if args.json:
         check_output(args.json)
+    out = report_stream(args)
     job = RenderJob(args, Session(scene), camera)
     try:
         result = MODES[args.mode](job)
@@ -253,15 +257,15 @@ def run(args) -> int:
             raise VizlfError(f"--side-out/--holes-out: only for geometry modes, "
                              f"not {args.mode}")
         save_png(args.out, result.image)
-        print(f"wrote {args.out}")
+        print(f"wrote {args.out}", file=out)
         if args.side_out:
             save_png(args.side_out, job.renderer.side_view(camera))
-            print(f"wrote {args.side_out}")
+            print(f"wrote {args.side_out}", file=out)
         if args.holes_out:
             job.renderer.set_triangles(None)
             full = job.renderer.render(camera)
             save_png(args.holes_out, hole_map(full, result.extra["causes"]))
-            print(f"wrote {args.holes_out}")
+            print(f"wrote {args.holes_out}", file=out)
     finally:
         job.close()
     from vizlf.cli.cmd_info import coverage_warning
@@ -271,7 +275,7 @@ def run(args) -> int:
     stats = {"mode": args.mode, "scene": scene.name, "camera": camera.to_dict(),
              **result.stats, "outside_pct": 100.0 * coverage.share_outside}
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                   for k, v in stats.items() if k != "camera"))
+                   for k, v in stats.items() if k != "camera"), file=out)
     if args.json:
         atomic_write_json(args.json, stats)
     message = coverage_warning(scene, coverage, "this view")
