@@ -3,6 +3,7 @@ bounding-box defaults of parameterizations and the coverage of object
 pixels (vizlf.geometry.coverage)."""
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -242,3 +243,26 @@ def test_the_file_dialog_suffixes_are_all_read_as_meshes():
 
     assert ".obj" in MESH_SUFFIXES and ".ply" in MESH_SUFFIXES and ".stl" in MESH_SUFFIXES
     assert all(is_mesh_source(f"x{s}") for s in MESH_SUFFIXES)
+
+
+FACING_Z = ("parameterizations[0]={facing = [0, 0, 1], uv = {resolution = [4, 4]}, "
+            "st = {resolution = [8, 8]}}")
+
+
+def test_render_and_snapshot_warn_for_their_view(ball_obj, tmp_path, capsys):
+    from vizlf.cli import cmd_snapshot
+
+    assert cli.main(["render", str(ball_obj), "--mode", "full", "--frame", "1",
+                     "--size", "64x64", "--out", str(tmp_path / "x.png"), "--set",
+                     "camera_path.orbit.azimuth=[70.0, 90.0]", "--set", FACING_Z]) == 0
+    out, err = capsys.readouterr()
+    share = float(re.search(r" outside_pct=([\d.]+)", out).group(1))
+    assert share > 50.0
+    assert f"vizlf: warning: {share:.1f}% of the object pixels of this view are outside" in err
+    scene = load_scene(ball_obj, {"camera_path.orbit.azimuth": [70.0, 90.0],
+                                  "parameterizations[0]": tomllib.loads(
+                                      "p = " + FACING_Z.split("=", 1)[1])["p"]})
+    cmd_snapshot._warn_outside(scene, None, 1)
+    assert "% of the object pixels of this view are outside" in capsys.readouterr().err
+    cmd_snapshot._warn_outside(load_scene(ball_obj), None, 1)
+    assert capsys.readouterr().err == ""

@@ -29,7 +29,7 @@ def run(args) -> int:
     from vizlf._io import atomic_write_json
 
     scene = load_scene_args(args)
-    data = describe(scene)
+    data, message = describe(scene)
     if args.json is None:
         print("\n".join(summary(scene, data)))
     elif args.json == "-":
@@ -37,46 +37,27 @@ def run(args) -> int:
         print()
     else:
         atomic_write_json(args.json, data)
-    message = coverage_warning(scene, data["coverage"])
     if message:
         warn(message)
     return 0
 
 
-def coverage_of(scene, cameras, ratio: int = 4):
-    """:func:`vizlf.geometry.coverage.object_coverage` of ``cameras`` over the
-    scene's parameterizations."""
-    from vizlf.geometry.coverage import object_coverage
+def describe(scene) -> tuple[dict, str | None]:
+    """The scene summary as JSON-able data (``vizlf info --json``), and the
+    warning when object pixels of the camera path fall outside every
+    parameterization."""
+    from vizlf.geometry.coverage import check_scene
     from vizlf.geometry.raycast import RayCaster
 
-    caster = RayCaster(scene.meshes)
-    try:
-        return object_coverage(caster, scene.parameterizations, cameras, ratio)
-    finally:
-        caster.close()
-
-
-def coverage_warning(scene, coverage, what: str = "the camera path") -> str | None:
-    """The warning line when object pixels fall outside every
-    parameterization (``coverage``: a :class:`Coverage` or its
-    :func:`describe` dict)."""
-    from vizlf.geometry.coverage import Coverage
-
-    if isinstance(coverage, dict):
-        coverage = Coverage(coverage["object_pixels"], coverage["outside"],
-                            coverage["miss_st"], coverage["miss_uv"],
-                            np.array(coverage["side"], dtype=float))
-    names = [f"parameterizations[{k}]" for k in range(len(scene.parameterizations))]
-    return coverage.warning(names, what)
-
-
-def describe(scene) -> dict:
-    """The scene summary as JSON-able data (``vizlf info --json``)."""
     with step("cell grids"):
         cells = scene.build_cells()
     cams = scene.cameras()
     with step("coverage of the camera path"):
-        cov = coverage_of(scene, cams)
+        caster = RayCaster(scene.meshes)
+        try:
+            cov, message = check_scene(scene, caster, cams)
+        finally:
+            caster.close()
     per_object = cells.per_object_nonempty
     cp = scene.camera_path
     return {
@@ -104,7 +85,7 @@ def describe(scene) -> dict:
                      "outside_pct": 100.0 * cov.share_outside, "miss_st": cov.miss_st,
                      "miss_uv": cov.miss_uv, "side": cov.side.tolist(), "ratio": 4},
         "fields": _field_data(scene),
-    }
+    }, message
 
 
 def _mib(n: int) -> str:
@@ -117,7 +98,7 @@ def _vec(v) -> str:
 
 def summary(scene, data: dict | None = None) -> list[str]:
     """The lines ``vizlf info`` prints (``data``: :func:`describe`'s)."""
-    d = describe(scene) if data is None else data
+    d = describe(scene)[0] if data is None else data
     out = [f"scene {scene.name}  ({scene.path})  hash {scene.hash[:16]}",
            f"bounds {_vec(scene.bounds[0])} .. {_vec(scene.bounds[1])}", ""]
     out.append(f"objects: {len(scene.objects)}, {scene.n_triangles:,} triangles")

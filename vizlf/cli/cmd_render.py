@@ -268,17 +268,15 @@ def run(args) -> int:
             print(f"wrote {args.holes_out}", file=out)
     finally:
         job.close()
-    from vizlf.cli.cmd_info import coverage_warning
-    from vizlf.geometry.coverage import object_coverage
+    from vizlf.geometry.coverage import check_scene
 
-    coverage = object_coverage(job.caster, scene.parameterizations, [camera])
+    coverage, message = check_scene(scene, job.caster, [camera], "this view")
     stats = {"mode": args.mode, "scene": scene.name, "camera": camera.to_dict(),
              **result.stats, "outside_pct": 100.0 * coverage.share_outside}
     print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                    for k, v in stats.items() if k != "camera"), file=out)
     if args.json:
         atomic_write_json(args.json, stats)
-    message = coverage_warning(scene, coverage, "this view")
     if message:
         warn(message)
     return 0

@@ -65,6 +65,7 @@ def run(args) -> int:
     scene = load_scene_args(args)
     camera = None if args.camera is None else camera_of(
         argparse.Namespace(camera=args.camera, frame=None, size=None), scene)
+    _warn_outside(scene, camera, args.frame)
     options = {k: v for k, v in (("filter", args.filter), ("channel", args.channel),
                                  ("method", args.method), ("n_max", args.nmax))
                if v is not None}
@@ -83,3 +84,24 @@ def run(args) -> int:
         exit_now(130)
     print(f"wrote {args.out} ({w}x{h})")
     return 0
+
+
+def _warn_outside(scene, camera, frame) -> None:
+    """Warn when object pixels of the shown view fall outside every
+    parameterization (what to change included)."""
+    from vizlf.cli._common import warn
+    from vizlf.geometry.coverage import check_scene
+    from vizlf.geometry.raycast import RayCaster
+
+    if camera is None:
+        cams, k = scene.cameras(), frame or 0
+        if not 0 <= k < len(cams):
+            return  # the snapshot refuses the frame, in one line
+        camera = cams[k]
+    caster = RayCaster(scene.meshes)
+    try:
+        message = check_scene(scene, caster, [camera], "this view")[1]
+    finally:
+        caster.close()
+    if message:
+        warn(message)

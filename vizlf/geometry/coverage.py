@@ -101,6 +101,17 @@ def _side(towards, parameterizations) -> np.ndarray:
     return side
 
 
+def check_scene(scene, caster, cameras, what: str = "the camera path", ratio: int = 4
+                ) -> tuple[Coverage, str | None]:
+    """:func:`object_coverage` of ``cameras`` over ``scene``'s
+    parameterizations, and the warning line (None when covered) naming the
+    scene keys to change; ``what`` names the views in it.  The CLI's
+    ``info``/``render``/``snapshot`` and the viewer print it."""
+    cov = object_coverage(caster, scene.parameterizations, cameras, ratio)
+    names = [f"parameterizations[{k}]" for k in range(len(scene.parameterizations))]
+    return cov, cov.warning(names, what)
+
+
 def _crosses(rect, o, d) -> np.ndarray:
     with np.errstate(all="ignore"):
         t, ok = intersect_plane(o, d, rect.centre, rect.normal)
