@@ -110,15 +110,24 @@ def check_build(parameterizations: Sequence[TwoPlane], nmax, sub_uv, sub_st,
     if k > np.iinfo(np.uint16).max:
         raise VisibilityError(f"sub_uv, sub_st: {k} lines per sample do not fit the "
                               f"uint16 hit counts (at most 65535)")
+    _check_parameterizations(parameterizations)
+    est = estimate_build(parameterizations, nmax, sub_uv, sub_st, batch_rays)
+    _check_limit(est, memory_limit, "visibility build needs about", "nmax")
+    return est
+
+
+def _check_parameterizations(parameterizations) -> None:
     if not parameterizations:
         raise VisibilityError("parameterizations: expected at least one")
-    est = estimate_build(parameterizations, nmax, sub_uv, sub_st, batch_rays)
+
+
+def _check_limit(est: BuildEstimate, memory_limit, what: str, knob: str) -> None:
+    """Refuse a build whose estimate exceeds ``memory_limit`` (bytes)."""
     if memory_limit is not None and est.total_bytes > memory_limit:
         raise MemoryLimitError(
-            f"visibility build needs about {_mib(est.total_bytes)} "
-            f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
-            f"lower the resolutions, the supersampling or nmax, or raise the limit")
-    return est
+            f"{what} {_mib(est.total_bytes)} ({est.describe()}), above the limit of "
+            f"{_mib(int(memory_limit))}; lower the resolutions, the supersampling or "
+            f"{knob}, or raise the limit")
 
 
 def visibility_samples(caster, scene_cells, parameterization: TwoPlane, idx: np.ndarray,
@@ -482,15 +491,10 @@ def check_complete(parameterizations: Sequence[TwoPlane], sub_uv, sub_st,
     if k + (ad.max_lines if ad.enabled else 0) > np.iinfo(np.uint16).max:
         raise VisibilityError(f"sub_uv, sub_st: {k} lines per sample plus the adaptive "
                               f"ones do not fit the uint16 hit counts (at most 65535)")
-    if not parameterizations:
-        raise VisibilityError("parameterizations: expected at least one")
+    _check_parameterizations(parameterizations)
     est = estimate_complete(parameterizations, sub_uv, sub_st, ad, batch_rays)
-    if memory_limit is not None and est.total_bytes > memory_limit:
-        raise MemoryLimitError(
-            f"complete visibility build needs up to {_mib(est.total_bytes)} "
-            f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
-            f"lower the resolutions, the supersampling or adaptive.max_lines, or raise "
-            f"the limit")
+    _check_limit(est, memory_limit, "complete visibility build needs up to",
+                 "adaptive.max_lines")
     return est, ad
 
 
