@@ -39,7 +39,9 @@ for scene in ("turtles", "cows", "city", "turtles-hd"):
             extra = (f"; {f['entries']:,} entries, largest set {f['nmax_largest_set']} "
                      f"(a fixed array of that width: {f['fixed_layout_bytes'] / 2**20:.1f} MiB); "
                      f"new cells per round {f['new_cells_per_round']}")
+        built = (f"build {f['build_seconds']:.1f} s ({f['rays_per_second'] / 1e6:.2f} M lines/s)"
+                 if f["built"] else "reused from an earlier build")
         print(f"\n{v}: {f['samples']:,} samples, {f['lines_per_sample']:.0f} lines/sample, "
-              f"build {f['build_seconds']:.1f} s ({f['rays_per_second'] / 1e6:.2f} M lines/s), "
+              f"{built}, "
               f"{f['raw_bytes'] / 2**20:.2f} MiB raw, {f['stored_bytes'] / 2**20:.2f} MiB stored "
               f"({f['compression_ratio']:.1f}:1){extra}")

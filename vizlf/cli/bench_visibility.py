@@ -294,7 +294,7 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
     splits every row's hole pixels by cause (:mod:`vizlf.visibility.holes`).
     """
     from vizlf import visibility as V
-    from vizlf.evaluation.metrics import hole_pixels, set_metrics
+    from vizlf.evaluation.frames import visibility_errors
     from vizlf.geometry.fitting import covering_slab
     from vizlf.viz.culling import CulledRenderer
 
@@ -337,7 +337,6 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
         with progress("frames", "frames") as cb:
             for i, cam in enumerate(cameras):
                 ib = V.item_buffer(caster, cells, cam)
-                visible = ib.visible_cells(n_cells)
                 first = next(iter(variants.values()), None)
                 if first is not None:
                     fm = V.mark_field(first, cam, n_cells, ratio=ratio)
@@ -346,8 +345,7 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                                            covering_slab)
                            for v, f in variants.items()}
                 brute.add(cells.nonempty_mask, _frame(renderer, cam, None, repeats), 0.0,
-                          dict(_errors(ib, cells, cells.nonempty_mask, hole_pixels),
-                               visible=visible))
+                          visibility_errors(cells, ib, cells.nonempty_mask))
                 for (row, lookup), ring in zip(methods, rings):
                     times = []
                     for _ in range(repeats):
@@ -357,8 +355,7 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                     t0 = time.perf_counter()
                     marks = ring.push(frame_marks.marks)
                     ms_lookup = 1e3 * (float(np.median(times)) + time.perf_counter() - t0)
-                    err = _errors(ib, cells, marks, hole_pixels)
-                    err["visible"] = visible
+                    err = visibility_errors(cells, ib, marks)
                     err["outside_pct"] = outside.get(row.variant, 0.0)
                     err["fallback_pct"] = 100.0 * frame_marks.fallback / frame_marks.rays \
                         if row.method == "field" else 0.0
@@ -370,20 +367,13 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                     row.add(marks, _frame(renderer, cam, marks, repeats), ms_lookup, err)
                 cb(i + 1, len(cameras))
     brute_ms = float(np.median(brute.ms_total))
-    rows = [brute.summary(nonempty, brute_ms, set_metrics)]
-    rows += [row.summary(nonempty, brute_ms, set_metrics) for row, _ in methods]
+    rows = [brute.summary(nonempty, brute_ms)]
+    rows += [row.summary(nonempty, brute_ms) for row, _ in methods]
     shown = fields if fields is not None else complete
     return {"scene": scene.name, "triangles": int(scene.n_triangles),
             "cells_total": int(n_cells), "cells_nonempty": int(nonempty),
             "parameterizations": [list(f.parameterization.shape) for f in shown],
             "coverage": [float(c) for c in coverage], "rows": rows}
-
-
-def _errors(ib, cells, marks, hole_pixels) -> dict:
-    from vizlf.visibility.holes import pixel_holes
-
-    return {"holes_pct": hole_pixels(ib.cell, marks)[1],
-            "pixel_holes_pct": pixel_holes(ib, cells, marks)[1]}
 
 
 def _outside_pct(ib, camera, parameterizations, covering_slab) -> float:
@@ -437,7 +427,7 @@ class _Row:
                             errors))
         self.ms_total.append(ms_lookup + fr.ms_list + fr.ms_render)
 
-    def summary(self, nonempty, brute_ms, set_metrics) -> dict:
+    def summary(self, nonempty, brute_ms) -> dict:
         method, filt, ratio, nmax, temporal = self.key
         per = {"cells": [], "triangles": [], "missed_cells": [], "overdraw_cells": [],
                "holes_pct": [], "pixel_holes_pct": [], "outside_pct": [],
@@ -447,9 +437,8 @@ class _Row:
         for marks, tris, ms_lookup, ms_list, ms_render, err in self.frames:
             per["cells"].append(int(marks.sum()))
             per["triangles"].append(int(tris))
-            s = set_metrics(err["visible"], marks)
-            per["missed_cells"].append(s["missed"])
-            per["overdraw_cells"].append(s["overdraw"])
+            per["missed_cells"].append(err["missed_cells"])
+            per["overdraw_cells"].append(err["overdraw_cells"])
             for k in ("holes_pct", "pixel_holes_pct"):
                 per[k].append(err[k])
             for k in ("outside_pct", "fallback_pct", "ms_fallback"):
