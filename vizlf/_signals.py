@@ -16,10 +16,12 @@ Three ways code cooperates:
   slot; inside it the handler only records, and the loop polls
   :func:`pending` (e.g. from a 100 ms QTimer, which also gives Python the
   chance to run the handler), quits, then calls :func:`check`;
-- a watchdog thread: when the main thread has not finished 0.9 s after the
-  signal (stuck in native code, or in a long deferred section), it removes
-  the live temporaries (:data:`vizlf._io.LIVE_TEMPORARIES`) and ends the
-  process with the exit code.
+- a watchdog thread, woken through :func:`signal.set_wakeup_fd` (written by
+  the C-level handler even while the main thread is stuck in native code or
+  a Qt event loop, where Python handlers do not run): when the command has
+  not finished 0.7 s after the signal, it removes the live temporaries
+  (:data:`vizlf._io.LIVE_TEMPORARIES`) and ends the process with the exit
+  code.  It also makes :func:`pending` true at once.
 
 A child process calls :func:`die_with_parent` so that it never outlives a
 parent killed with SIGKILL (Linux ``PR_SET_PDEATHSIG``).
@@ -37,7 +39,7 @@ from pathlib import Path
 #: Exit code per signal: 128 + the signal number.
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 #: Seconds between a signal and the forced exit of a command still running.
-GRACE_SECONDS = 0.9
+GRACE_SECONDS = 0.7
 
 
 class Interrupted(KeyboardInterrupt):
@@ -55,7 +57,7 @@ class _State:
     received: int | None = None  # the first signal of this command
     held: list[int] = []
     finished = threading.Event()
-    watchdog: threading.Thread | None = None
+    wakeup: tuple[int, int, int] | None = None  # read end, write end, previous fd
 
 
 _S = _State()
@@ -68,21 +70,30 @@ def _main_thread() -> bool:
 def _handler(signum, frame):
     if _S.received is None:
         _S.received = signum
-        _start_watchdog()
     if _S.deferring or _S.polling:
         _S.held.append(signum)
         return
     raise Interrupted(signum)
 
 
-def install() -> dict:
+def install(*, watchdog: bool = True) -> dict:
     """Give SIGINT and SIGTERM vizlf's handler (main thread only; elsewhere
-    nothing happens).  Returns the previous handlers for :func:`uninstall`."""
+    nothing happens) and, with ``watchdog``, start the watchdog (a command
+    owns its process; a test inside pytest does not).  Returns the previous
+    handlers for :func:`uninstall`."""
     if not _main_thread():
         return {}
     previous = {s: signal.signal(s, _handler) for s in EXIT_CODES}
     _S.installed, _S.received, _S.held = True, None, []
-    _S.finished.clear()
+    _S.finished = threading.Event()
+    if not watchdog:
+        return previous
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    _S.wakeup = (read_end, write_end, signal.set_wakeup_fd(write_end,
+                                                           warn_on_full_buffer=False))
+    threading.Thread(target=_watch, args=(read_end, _S.finished),
+                     name="vizlf-signal-watchdog", daemon=True).start()
     return previous
 
 
@@ -93,6 +104,11 @@ def uninstall(previous: dict) -> None:
         signal.signal(s, h if h is not None else signal.SIG_DFL)
     if previous:
         _S.installed = False
+    if _S.wakeup is not None and _main_thread():
+        read_end, write_end, old = _S.wakeup
+        _S.wakeup = None
+        signal.set_wakeup_fd(old)
+        os.close(write_end)  # the watchdog's read returns: it ends
 
 
 def exit_code(exc: BaseException | None = None) -> int:
@@ -173,24 +189,29 @@ def deferred():
         raise Interrupted(signum)
 
 
-def _start_watchdog() -> None:
-    if not _S.installed or _S.watchdog is not None and _S.watchdog.is_alive():
-        return
-    _S.watchdog = threading.Thread(target=_watch, name="vizlf-signal-watchdog", daemon=True)
-    _S.watchdog.start()
+def _watch(read_end: int, finished: threading.Event) -> None:
+    try:
+        while True:
+            data = os.read(read_end, 64)
+            if not data:
+                return  # uninstalled
+            signums = [b for b in data if b in EXIT_CODES]
+            if signums:
+                break
+        if _S.received is None:
+            _S.received = signums[0]
+        if finished.wait(GRACE_SECONDS):
+            return
+        from vizlf import _io
 
-
-def _watch() -> None:
-    if _S.finished.wait(GRACE_SECONDS):
-        return
-    from vizlf import _io
-
-    for name in list(_io.LIVE_TEMPORARIES):
-        _io.remove_tree(Path(name))
-    with contextlib.suppress(Exception):
-        sys.stderr.write("vizlf: interrupted\n")
-        sys.stderr.flush()
-    os._exit(exit_code())
+        for name in list(_io.LIVE_TEMPORARIES):
+            _io.remove_tree(Path(name))
+        with contextlib.suppress(Exception):
+            sys.stderr.write("vizlf: interrupted\n")
+            sys.stderr.flush()
+        os._exit(exit_code())
+    finally:
+        os.close(read_end)
 
 
 def die_with_parent(parent_pid: int) -> None:
