@@ -182,6 +182,15 @@ class Camera:
         for key in ("position", "focal_point"):
             if key not in data:
                 raise GeometryError(f"{name}: missing key {key!r}")
+        # JSON is typed: "30" or true where a number belongs is a mistake,
+        # not a value to coerce.
+        for key, value in data.items():
+            items = value if isinstance(value, list) else [value]
+            bad = [v for v in items if isinstance(v, bool) or not isinstance(v, (int, float))]
+            if bad:
+                raise GeometryError(f"{name}: {key}: expected "
+                                    f"{'numbers' if isinstance(value, list) else 'a number'}"
+                                    f", got {bad[0]!r}")
         return cls.create(data["position"], data["focal_point"],
                           data.get("view_up", (0, 1, 0)), data.get("view_angle", 30.0),
                           size if size is not None else data.get("size", (512, 512)),
