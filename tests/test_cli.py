@@ -132,10 +132,14 @@ def test_parse_size():
 def test_image_size_limit():
     side, pixels = _common.MAX_IMAGE_SIDE, _common.MAX_IMAGE_PIXELS
     assert _common.parse_size(f"{side}x{pixels // side}") == (side, pixels // side)
-    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: an image this large "
-                                               r"would need about 1,280\.0 GB; the limit is "
-                                               r"16384 pixels per side and 67,108,864 pixels"):
+    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: a side of 100,000 "
+                                               r"pixels is beyond the render window's limit "
+                                               r"of 16,384 pixels per side$"):
         _common.parse_size("100000x100000")
+    with pytest.raises(MemoryLimitError, match=r"^size 16000x16000: an image this large "
+                                               r"would need about 30\.5 GiB; the limit is "
+                                               r"67,108,864 pixels in all$"):
+        _common.parse_size("16000x16000")
     with pytest.raises(MemoryLimitError, match=f"size {side + 1}x1: "):
         _common.parse_size(f"{side + 1}x1")
     with pytest.raises(MemoryLimitError, match=f"--size {side}x{side}: "):
@@ -149,7 +153,7 @@ def test_huge_size_is_one_line_before_loading(capsys, tmp_path):
     assert cli.main(["render", "default", "--size", "100000x100000",
                      "--out", str(tmp_path / "o.png")]) == 2
     assert capsys.readouterr().err.startswith(
-        "vizlf: error: --size 100000x100000: an image this large would need about")
+        "vizlf: error: --size 100000x100000: a side of 100,000 pixels is beyond")
     assert cli.main(["render", "default", "--set", "camera_path.size=[20000, 8]",
                      "--out", str(tmp_path / "o.png")]) == 2
     assert capsys.readouterr().err.startswith("vizlf: error: image size 20000x8: ")

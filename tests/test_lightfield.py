@@ -411,7 +411,7 @@ def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatc
     with pytest.raises(MemoryLimitError, match="for 100,000,000 lines per chunk"):
         build_lightfield(fine, meshes)
     small = plan(["A0"])
-    with pytest.raises(MemoryLimitError, match="above the limit of 0.0 MiB"):
+    with pytest.raises(MemoryLimitError, match="above the limit of 1,000 B;"):
         build_lightfield(small, meshes, memory_limit=1000)
     with pytest.raises(VizlfError, match="memory_limit: expected a finite positive"):
         build_lightfield(small, meshes, memory_limit=-1)

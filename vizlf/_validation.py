@@ -34,6 +34,18 @@ def parsing(name: str, error: type[VizlfError] = VizlfError):
         raise error(f"{name}: {one_line(exc)}") from None
 
 
+def format_bytes(n: float) -> str:
+    """``n`` bytes for a message, in the largest binary unit below it
+    (``"912 B"``, ``"1.0 KiB"``, ``"2,794.3 GiB"``): a small limit or estimate
+    never reads as ``0.0 MiB``."""
+    value, unit = float(n), "B"
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if abs(value) < 1024 or unit == "GiB":
+            break
+        value /= 1024
+    return f"{value:,.0f} B" if unit == "B" else f"{value:,.1f} {unit}"
+
+
 #: Longest message an error line shows (a value of megabytes is cut).
 MAX_MESSAGE = 400
 

@@ -42,8 +42,10 @@ def test_visibility_build_is_refused_before_allocating(res):
         tracemalloc.stop()
     assert peak < 1 << 20  # nothing field-sized was allocated
     msg = str(info.value)
-    mib = float(re.search(r"needs about ([\d.]+) MiB", msg).group(1))
-    assert mib == pytest.approx(est.total_bytes / 2**20, rel=1e-3, abs=0.1)
+    value, unit = re.search(r"needs about ([\d.,]+) (B|KiB|MiB|GiB)", msg).groups()
+    scale = 1024 ** ["B", "KiB", "MiB", "GiB"].index(unit)
+    assert float(value.replace(",", "")) * scale == pytest.approx(est.total_bytes, rel=1e-3,
+                                                                  abs=0.1 * scale)
     assert f"{est.samples:,} samples" in msg and "above the limit of" in msg
 
 
@@ -60,8 +62,9 @@ def test_scene_limit_is_applied(small_scene_path):
 
     scene = load_scene(small_scene_path, {"fields.visibility.memory_limit_mib": 1e-3,
                                           "parameterizations[0].uv.resolution": [40, 40]})
+    # The limit reads as what it is (1.0 KiB), never "0.0 MiB" (issue 13, class 7).
     with pytest.raises(MemoryLimitError, match=r"needs about [\d.]+ MiB .* above the "
-                                               r"limit of 0\.0 MiB"):
+                                               r"limit of 1\.0 KiB"):
         V.scene_visibility(scene, RayCaster(scene.meshes), scene.build_cells(),
                            path=small_scene_path.parent / "never.zarr")
     assert not (small_scene_path.parent / "never.zarr").exists()

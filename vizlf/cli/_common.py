@@ -16,7 +16,7 @@ import numpy as np
 
 import vizlf
 from vizlf._io import not_a_file
-from vizlf._validation import check_positive
+from vizlf._validation import check_positive, format_bytes
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 
 SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
@@ -148,11 +148,16 @@ def check_image_size(size, name: str = "size") -> tuple[int, int]:
     :data:`MAX_IMAGE_SIDE` per side or :data:`MAX_IMAGE_PIXELS` in all, with
     the memory estimate in the message."""
     w, h = (int(v) for v in size)
-    if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
-        gb = w * h * IMAGE_BYTES_PER_PIXEL / 1e9
+    if max(w, h) > MAX_IMAGE_SIDE:
+        # A long thin image needs little memory, but VTK's window cannot be
+        # wider or taller than this: say so rather than quote a tiny estimate.
         raise MemoryLimitError(
-            f"{name} {w}x{h}: an image this large would need about {gb:,.1f} GB; "
-            f"the limit is {MAX_IMAGE_SIDE} pixels per side and "
+            f"{name} {w}x{h}: a side of {max(w, h):,} pixels is beyond the render "
+            f"window's limit of {MAX_IMAGE_SIDE:,} pixels per side")
+    if w * h > MAX_IMAGE_PIXELS:
+        raise MemoryLimitError(
+            f"{name} {w}x{h}: an image this large would need about "
+            f"{format_bytes(w * h * IMAGE_BYTES_PER_PIXEL)}; the limit is "
             f"{MAX_IMAGE_PIXELS:,} pixels in all")
     return w, h
 

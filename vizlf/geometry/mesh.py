@@ -347,6 +347,9 @@ def process(mesh: Mesh, *, decimate: int | None = None, subdivide: int = 0,
     ops = _ops(decimate, subdivide, mesh.name)
     if not ops:
         return mesh
+    if subdivide:
+        check_processed_size(f"{mesh.name}: subdivide", subdivide,
+                             min(decimate or mesh.n_triangles, mesh.n_triangles))
     digest = hashlib.sha256(mesh.vertices.tobytes() + b"|" + mesh.faces.tobytes()).hexdigest()
     with _temporary_dir("vizlf-mesh-in-") as tmp:
         src = Path(tmp) / "in.npz"
@@ -476,6 +479,10 @@ def _child_pipeline(source: str, ops: list, arrays: bool):
         if op == "decimate":
             _decimate_exact(ms, value)
         else:  # "subdivide", the only other step _ops produces
+            try:
+                check_processed_size("subdivide", value, ms.current_mesh().face_number())
+            except MeshError as exc:
+                raise _ChildError(str(exc)) from None
             ms.meshing_surface_subdivision_loop(iterations=value,
                                                 threshold=pymeshlab.PercentageValue(0))
             ms.meshing_remove_unreferenced_vertices()
@@ -678,6 +685,19 @@ def _check_budget(name: str, value, n_triangles: int) -> None:
         gb = n_triangles * _GENERATED_BYTES_PER_TRIANGLE / 1e9
         raise MeshError(f"{name}: {value!r} would generate {n_triangles:,} triangles "
                         f"(about {gb:,.3g} GB); at most {MAX_GENERATED_TRIANGLES:,}")
+
+
+def check_processed_size(name: str, subdivide: int, n_triangles: int) -> None:
+    """Refuse ``subdivide`` Loop iterations of ``n_triangles`` triangles (each
+    makes four of one) beyond :data:`MAX_GENERATED_TRIANGLES`, before any
+    work, with the estimate in the message."""
+    # 4**k of a huge k would itself take long to compute, and any k above
+    # 12 exceeds the limit from a single triangle (4**12 = MAX / 1).
+    if subdivide > 12:
+        raise MeshError(f"{name}: {subdivide!r} would multiply the triangles by 4**{subdivide} "
+                        f"(more than {4 ** 13:,}); at most {MAX_GENERATED_TRIANGLES:,} "
+                        f"triangles")
+    _check_budget(name, subdivide, int(n_triangles) * 4 ** int(subdivide))
 
 
 def _grid_faces(na: int, nb: int) -> np.ndarray:

@@ -51,7 +51,7 @@ import numba
 import numpy as np
 
 from vizlf.errors import FieldFileError, MemoryLimitError, SceneError, VizlfError
-from vizlf._validation import check_positive
+from vizlf._validation import check_positive, format_bytes
 from vizlf.shading import (Light, Material, ShadingTerms, decode_lut,
                            encode_srgb8, shade, to_float16)
 from vizlf.vocabulary import CHANNEL_IMAGES, CHANNELS, METHOD_CHANNELS, METHODS, filter_axes
@@ -451,10 +451,6 @@ def dequantize_normals(q: np.ndarray) -> np.ndarray:
     return np.where(length > 0, n / np.where(length > 0, length, 1), 0).astype(np.float32)
 
 
-def _mib(n: float) -> str:
-    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
-
-
 def check_build_memory(plan: LightFieldPlan, memory_limit: float) -> None:
     """Refuse (before anything is allocated) a build whose
     :attr:`LightFieldPlan.build_bytes` exceed ``memory_limit`` bytes.
@@ -467,10 +463,10 @@ def check_build_memory(plan: LightFieldPlan, memory_limit: float) -> None:
     limit = check_positive("memory_limit", memory_limit, error=VizlfError)
     if plan.build_bytes > limit:
         raise MemoryLimitError(
-            f"light field build needs about {_mib(plan.build_bytes)} "
-            f"({_mib(plan.total_bytes)} of channels for {plan.n_samples:,} samples, "
-            f"{_mib(plan.chunk_rays * BUILD_BYTES_PER_RAY)} for "
-            f"{plan.chunk_rays:,} lines per chunk), above the limit of {_mib(limit)}; "
+            f"light field build needs about {format_bytes(plan.build_bytes)} "
+            f"({format_bytes(plan.total_bytes)} of channels for {plan.n_samples:,} samples, "
+            f"{format_bytes(plan.chunk_rays * BUILD_BYTES_PER_RAY)} for "
+            f"{plan.chunk_rays:,} lines per chunk), above the limit of {format_bytes(limit)}; "
             f"lower the resolutions or the prefilter, or raise "
             f"fields.lightfield.memory_limit_mib")
 
@@ -1267,13 +1263,19 @@ def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
     """
     plan = plan_from_scene(scene) if plan is None else plan
     path = default_lightfield_path(scene, plan) if path is None else path
-    cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
-    limit = check_positive("fields.lightfield.memory_limit_mib",
-                           cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
-                           error=SceneError)
     return load_or_build_lightfield(plan, scene.meshes, path, scene.hash, rebuild=rebuild,
-                                    progress=progress, memory_limit=limit * 2**20,
+                                    progress=progress, memory_limit=scene_memory_limit(scene),
                                     builder=builder)
+
+
+def scene_memory_limit(scene) -> float:
+    """The scene's ``fields.lightfield.memory_limit_mib`` in bytes (default
+    :data:`DEFAULT_MEMORY_LIMIT_MIB`): the bound of every light-field build
+    of the scene (CLI, app, API)."""
+    cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
+    return check_positive("fields.lightfield.memory_limit_mib",
+                          cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
+                          error=SceneError) * 2**20
 
 
 # --------------------------------------------------------------------------

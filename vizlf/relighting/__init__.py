@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from vizlf.errors import VizlfError
+from vizlf.errors import MemoryLimitError, VizlfError
 from vizlf._validation import check_positive
 from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, check_choice, filter_axes
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend,
@@ -964,11 +964,22 @@ def reference_render(caster, camera, illum: Illumination, lights, *,
                           "total": time.perf_counter() - t0})
 
 
+#: Most lights :func:`extra_lights` makes: every light is shaded at every
+#: pixel, and each takes about this many bytes (measured with tracemalloc).
+MAX_LIGHTS = 4096
+LIGHT_BYTES = 800
+
+
 def extra_lights(lights, n: int, centre, radius: float, toward) -> list[Light]:
     """``n`` new lights: the first ``n`` given ones, completed with white
     point lights on a golden-angle spiral over the hemisphere facing
     ``toward`` (the viewers' side), at 3 radii from ``centre``, each of
-    intensity ``0.8 / n``.  Deterministic, so benchmarks are repeatable."""
+    intensity ``0.8 / n``.  Deterministic, so benchmarks are repeatable.
+    More than :data:`MAX_LIGHTS` is refused before any is made."""
+    if n > MAX_LIGHTS:
+        raise MemoryLimitError(f"n-lights: {n:,} lights would take about "
+                               f"{n * LIGHT_BYTES / 2**30:,.1f} GiB and be shaded at "
+                               f"every pixel; at most {MAX_LIGHTS:,}")
     lights = list(lights)[:n]
     w = np.asarray(toward, float)
     w = w / np.linalg.norm(w)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vizlf._validation import format_bytes
 from vizlf.errors import MemoryLimitError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.visibility.field import (
@@ -16,7 +17,6 @@ from vizlf.visibility.field import (
     VisibilityField,
     _check_nmax,
     _check_sub,
-    _mib,
 )
 
 # Working memory per ray in flight during a build: float64 lines and their
@@ -115,8 +115,8 @@ def check_build(parameterizations: Sequence[TwoPlane], nmax, sub_uv, sub_st,
     est = estimate_build(parameterizations, nmax, sub_uv, sub_st, batch_rays)
     if memory_limit is not None and est.total_bytes > memory_limit:
         raise MemoryLimitError(
-            f"visibility build needs about {_mib(est.total_bytes)} "
-            f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
+            f"visibility build needs about {format_bytes(est.total_bytes)} "
+            f"({est.describe()}), above the limit of {format_bytes(int(memory_limit))}; "
             f"lower the resolutions, the supersampling or nmax, or raise the limit")
     return est
 
@@ -487,8 +487,8 @@ def check_complete(parameterizations: Sequence[TwoPlane], sub_uv, sub_st,
     est = estimate_complete(parameterizations, sub_uv, sub_st, ad, batch_rays)
     if memory_limit is not None and est.total_bytes > memory_limit:
         raise MemoryLimitError(
-            f"complete visibility build needs up to {_mib(est.total_bytes)} "
-            f"({est.describe()}), above the limit of {_mib(int(memory_limit))}; "
+            f"complete visibility build needs up to {format_bytes(est.total_bytes)} "
+            f"({est.describe()}), above the limit of {format_bytes(int(memory_limit))}; "
             f"lower the resolutions, the supersampling or adaptive.max_lines, or raise "
             f"the limit")
     return est, ad

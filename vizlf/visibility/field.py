@@ -23,6 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
+from vizlf._validation import format_bytes
 from vizlf.errors import VisibilityError
 from vizlf.vocabulary import FILTERS, check_choice
 from vizlf.geometry.twoplane import TwoPlane
@@ -179,11 +180,7 @@ class BuildEstimate:
 
     def describe(self) -> str:
         return (f"{self.samples:,} samples, {self.rays:,} rays, field "
-                f"{_mib(self.field_bytes)} + working memory {_mib(self.work_bytes)}")
-
-
-def _mib(n: int) -> str:
-    return f"{n / 2**20:.1f} MiB"
+                f"{format_bytes(self.field_bytes)} + working memory {format_bytes(self.work_bytes)}")
 
 
 def _check_nmax(nmax) -> int:

@@ -133,15 +133,18 @@ class Workbench:
         :class:`BuildCancelled`.  A small ``batch_rays`` gives frequent
         progress calls (see :attr:`batch_rays`), so that cancelling is quick.
         """
-        from vizlf.visibility import build_visibility
+        from vizlf.visibility import build_visibility, scene_settings
 
         cached = self.visibility_fields(n_max)
         if cached is not None:
             return cached
         sub = self._vis_params()
+        # The scene's limit, as for `vizlf build`: refused before allocating.
+        limit = float(scene_settings(self.scene)["memory_limit_mib"]) * 2**20
         fields = build_visibility(self.caster, self.cells, self.scene.parameterizations,
                                   nmax=n_max, sub_uv=sub[0], sub_st=sub[1],
-                                  progress=progress, batch_rays=self.batch_rays)
+                                  progress=progress, batch_rays=self.batch_rays,
+                                  memory_limit=limit)
         with self._lock:
             self._visibility[(n_max, sub)] = fields
         return fields
@@ -154,13 +157,14 @@ class Workbench:
     def build_lightfield(self, param_index: int = 0, progress=None):
         """Build (and cache) the scene's light field (its own methods, hence
         channels) sampled on parameterization ``param_index``."""
-        from vizlf.lightfield import build_lightfield, plan_from_scene
+        from vizlf.lightfield import build_lightfield, plan_from_scene, scene_memory_limit
 
         cached = self.lightfield(param_index)
         if cached is not None:
             return cached
         plan = plan_from_scene(self.scene, parameterization=param_index)
-        lf = build_lightfield(plan, self.meshes, caster=self.caster, progress=progress)
+        lf = build_lightfield(plan, self.meshes, caster=self.caster, progress=progress,
+                              memory_limit=scene_memory_limit(self.scene))
         with self._lock:
             self._lightfields[(param_index,)] = lf
         return lf
