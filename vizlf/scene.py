@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
+import importlib
 import inspect
 import json
 import math
@@ -176,6 +177,13 @@ class Scene:
 
     def cameras(self) -> list[Camera]:
         return self.camera_path.cameras()
+
+    def plot(self, camera=None, **options):
+        """A pyvista plotter of the scene: meshes, uv/st planes and grids,
+        camera frustum, lights, cells (:func:`vizlf.viz.api.plot_scene`;
+        ``.show()`` it, inline in Jupyter)."""
+        # Imported by name: the core must not depend on the viz layer.
+        return importlib.import_module("vizlf.viz.api").plot_scene(self, camera, **options)
 
 
 def _union_bounds(meshes) -> np.ndarray:
@@ -520,7 +528,8 @@ def _read_material(r: _Reader, data, key) -> Material:
                     ka=r.positive(data.get("ka", 0.1), f"{key}.ka", allow_zero=True),
                     kd=r.positive(data.get("kd", 0.7), f"{key}.kd", allow_zero=True),
                     ks=r.positive(data.get("ks", 0.0), f"{key}.ks", allow_zero=True),
-                    e=r.positive(data.get("e", 20.0), f"{key}.e"))
+                    # e = 0 is a constant highlight (shade() handles it).
+                    e=r.positive(data.get("e", 20.0), f"{key}.e", allow_zero=True))
 
 
 _EXPLICIT_PLANE_KEYS = ("centre", "normal", "up", "width", "height", "resolution")
