@@ -490,7 +490,8 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     exception, or a signal, the temporary is removed and ``path`` keeps what
     it held."""
     path = Path(path)
-    _refuse_foreign(path)
+    with directory_lock(path.parent, shared=True):  # not while another swaps
+        _refuse_foreign(path)
     tag = _io.owner_tag()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

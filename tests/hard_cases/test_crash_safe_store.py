@@ -52,11 +52,13 @@ def write_array(*args, **kwargs):
 store._write_array = write_array
 lock = store.directory_lock
 def directory_lock(directory, shared):
-    if stage == "before-swap" and not shared and renames == [] and calls:
-        die()
-    calls.append(1)
+    # The second exclusive lock is the swap's (the first recovers).
+    if not shared:
+        exclusive.append(1)
+        if stage == "before-swap" and len(exclusive) == 2:
+            die()
     return lock(directory, shared=shared)
-calls = []
+exclusive = []
 store.directory_lock = directory_lock
 arrays = {"a": np.full((2, 2, 3, 3), value, np.int32), "b": np.full((4,), value, np.float32)}
 store.save_field(path, arrays, kind="visibility", params={"v": value}, scene_hash="h")
