@@ -7,15 +7,17 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf.cli._common import RenderOutput, positive_float, positive_int
-from vizlf.vocabulary import CHANNEL_IMAGES, METHODS
+from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, check_choice
 
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
-    p.add_argument("--method", default=method_default, choices=METHODS,
-                   help="relight: the relighting method (default %(default)s)")
-    p.add_argument("--channel", default="radiance", choices=CHANNEL_IMAGES,
-                   help="lightfield/relight: the stored channel to show "
-                        "(default %(default)s)")
+    # Checked by the command, not by argparse choices: a bad name is then one
+    # error line, not argparse's usage block.
+    p.add_argument("--method", default=method_default, metavar="M",
+                   help=f"relight: {', '.join(METHODS)} (default %(default)s)")
+    p.add_argument("--channel", default="radiance", metavar="C",
+                   help=f"lightfield/relight: {', '.join(CHANNEL_IMAGES)} "
+                        f"(default %(default)s)")
     p.add_argument("--n-lights", type=int, default=None, metavar="N",
                    help="relight: number of new lights (the scene's, completed with "
                         "generated ones; default: the scene's)")
@@ -31,17 +33,16 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
 
 
-def load_lightfield(scene, methods=None, *, path=None, rebuild=False, builder=None):
-    """The scene's light field for ``methods`` (the scene's own by default),
-    built with a progress bar when needed (by ``builder``, see
+def load_lightfield(session, methods=None, *, path=None, rebuild=False, builder=None):
+    """The session's light field for ``methods`` (the scene's own by
+    default), built with a progress bar when needed (by ``builder``, see
     :func:`vizlf.lightfield.load_or_build_lightfield`)."""
     from vizlf.cli._common import progress
-    from vizlf.lightfield import plan_from_scene, scene_lightfield
 
-    plan = plan_from_scene(scene, methods)
-    with progress(f"{scene.name}: light field", "samples") as cb:
-        lf, report, built = scene_lightfield(scene, plan, path=path, rebuild=rebuild,
-                                             progress=cb, builder=builder)
+    plan = session.lightfield_plan(methods)
+    with progress(f"{session.scene.name}: light field", "samples") as cb:
+        lf, report, built = session.lightfield(plan=plan, path=path, rebuild=rebuild,
+                                               progress=cb, builder=builder)
     return lf, plan, report, built
 
 
@@ -89,12 +90,13 @@ def _render(job, *, relight: bool):
     from vizlf.relighting import relight as run_method
 
     args, scene, camera = job.args, job.scene, job.camera
-    method = args.method if relight else "A0"
+    check_choice("--channel", args.channel, CHANNEL_IMAGES)
+    method = check_choice("--method", args.method, METHODS) if relight else "A0"
     filt = args.filter or "none"
     methods = None if not relight else sorted({method, *plan_methods(scene)})
     if relight:  # bad options are refused before the light field is built
         lights, opts = lights_for(scene, args.n_lights), options_of(args, scene)
-    lf, plan, report, built = load_lightfield(scene, methods, path=args.lf_field,
+    lf, plan, report, built = load_lightfield(job.session, methods, path=args.lf_field,
                                               rebuild=args.rebuild)
     bounds = scene_bounds(scene)
     stats = {"method": method, "filter": filt, "channel": args.channel,
@@ -134,10 +136,11 @@ def plan_methods(scene):
     return list(lf.get("methods", ["A0"]))
 
 
-def build_command(scene, args, builder=None) -> int:
+def build_command(session, args, builder=None) -> int:
     """``vizlf build --field lightfield``: build (or reuse) the scene's light
     field and report its plan, build time, rays/s and storage."""
-    lf, plan, report, built = load_lightfield(scene, path=args.out, rebuild=args.rebuild,
+    scene = session.scene
+    lf, plan, report, built = load_lightfield(session, path=args.out, rebuild=args.rebuild,
                                               builder=builder)
     print(f"{scene.name}: light field {'x'.join(map(str, plan.shape))} for "
           f"{', '.join(plan.methods)}; channels {', '.join(plan.channels)}; "
