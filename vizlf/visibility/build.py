@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vizlf._validation import format_bytes
 from vizlf.errors import MemoryLimitError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.visibility.field import (
@@ -16,7 +17,6 @@ from vizlf.visibility.field import (
     VisibilityField,
     _check_nmax,
     _check_sub,
-    _mib,
 )
 
 # Working memory per ray in flight during a build: float64 lines and their
@@ -125,9 +125,9 @@ def _check_limit(est: BuildEstimate, memory_limit, what: str, knob: str) -> None
     """Refuse a build whose estimate exceeds ``memory_limit`` (bytes)."""
     if memory_limit is not None and est.total_bytes > memory_limit:
         raise MemoryLimitError(
-            f"{what} {_mib(est.total_bytes)} ({est.describe()}), above the limit of "
-            f"{_mib(int(memory_limit))}; lower the resolutions, the supersampling or "
-            f"{knob}, or raise the limit")
+            f"{what} {format_bytes(est.total_bytes)} ({est.describe()}), above the limit "
+            f"of {format_bytes(int(memory_limit))}; lower the resolutions, the "
+            f"supersampling or {knob}, or raise the limit")
 
 
 def visibility_samples(caster, scene_cells, parameterization: TwoPlane, idx: np.ndarray,
