@@ -267,3 +267,15 @@ def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path
     assert stats["mode"] == "full" and "outside_pct" in stats
     assert "wrote " in proc.stderr and "mode=full" in proc.stderr
     assert not (tmp_path / "-").exists()
+
+
+def test_the_readme_command_table_lists_every_command():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    rows = re.findall(r"^\| `vizlf (\w+)", readme, flags=re.M)
+    commands = [m.__name__.rsplit("cmd_", 1)[1] for m in cli.discover("cmd_")]
+    assert sorted(set(rows)) == sorted(commands)
+    benches = [m.__name__.rsplit("bench_", 1)[1] for m in cli.discover("bench_")]
+    bench_row = next(ln for ln in readme.splitlines() if ln.startswith("| `vizlf bench"))
+    assert all(f"`{b}`" in bench_row for b in benches), bench_row
