@@ -223,6 +223,7 @@ def test_quiet_and_verbose_before_or_after_the_command(tiny_scene_path, capsys):
     assert cli.main(["info", "-q", str(tiny_scene_path)]) == 0
     # Only the warning that the tiny scene's slab misses some object pixels.
     assert capsys.readouterr().err.startswith("vizlf: warning: ")
+    assert _common.VERBOSITY == 0  # the next command starts from the default
 
 
 def test_progress_bars_are_off_under_quiet(monkeypatch):
@@ -279,3 +280,41 @@ def test_the_readme_command_table_lists_every_command():
     benches = [m.__name__.rsplit("bench_", 1)[1] for m in cli.discover("bench_")]
     bench_row = next(ln for ln in readme.splitlines() if ln.startswith("| `vizlf bench"))
     assert all(f"`{b}`" in bench_row for b in benches), bench_row
+
+
+class _Terminal:
+    """A stderr that says it is a terminal (tqdm then draws), 100 columns."""
+
+    def __init__(self):
+        import io
+        self.buffer, self.text = io.BytesIO(), io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def fileno(self):
+        raise OSError("no descriptor")  # tqdm falls back to COLUMNS
+
+    def write(self, s):
+        return self.text.write(s)
+
+    def flush(self):
+        pass
+
+
+def test_a_step_shows_its_elapsed_time_while_it_runs(monkeypatch):
+    import time
+
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    monkeypatch.setenv("COLUMNS", "100")
+    monkeypatch.setattr(_common, "VERBOSITY", 0)
+    with _common.step("processing mesh"):
+        time.sleep(1.3)  # the work reports nothing; the bar ticks by itself
+    assert "processing mesh: 00:01" in term.text.getvalue()
+    monkeypatch.setattr(_common, "VERBOSITY", -1)
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    with _common.step("processing mesh"):
+        pass
+    assert quiet.text.getvalue() == ""

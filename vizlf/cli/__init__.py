@@ -106,6 +106,7 @@ def main(argv=None) -> int:
     finally:
         _signals.uninstall(previous)
         _io.forget_inputs()
+        set_verbosity(0)  # -q/-v hold for one command (main runs many in tests)
 
 
 def _error(message: str) -> int:
