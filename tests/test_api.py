@@ -62,7 +62,9 @@ def exact(tiny_scene):
 
 
 def _background(scene, image) -> np.ndarray:
-    bg = np.round(255 * np.asarray(scene.background)).astype(int)
+    from vizlf.shading import encode_srgb8
+    # Every mode shows the scene's linear background sRGB-encoded.
+    bg = encode_srgb8(np.asarray(scene.background, float)).astype(int)
     return np.all(np.abs(image.astype(int) - bg) <= 2, axis=-1)
 
 

@@ -299,12 +299,10 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
     from vizlf.viz.culling import CulledRenderer
 
     n_cells, nonempty = cells.n_cells, cells.n_nonempty
-    colors = [o.material.color for o in scene.objects]
     size = cameras[0].size
     lines = lines_per_sample or {}
     variants = {v: f for v, f in (("thesis", fields), ("complete", complete)) if f is not None}
-    with CulledRenderer(scene.meshes, cells, size, colors=colors,
-                        background=tuple(scene.background)) as renderer:
+    with CulledRenderer.of_scene(scene, cells, size) as renderer:
         # Warm-up: shader compilation, the compiled lookup, Embree's first call.
         renderer.frame(cameras[0])
         renderer.frame(cameras[0], cells.nonempty_mask)

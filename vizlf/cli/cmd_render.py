@@ -53,9 +53,7 @@ class RenderJob:
     @cached_property
     def renderer(self):
         from vizlf.viz.culling import CulledRenderer
-        return CulledRenderer(self.scene.meshes, self.cells, self.camera.size,
-                              colors=[o.material.color for o in self.scene.objects],
-                              background=tuple(self.scene.background))
+        return CulledRenderer.of_scene(self.scene, self.cells, self.camera.size)
 
     def close(self) -> None:
         if "renderer" in self.__dict__:

@@ -109,9 +109,7 @@ def _geometry_image(session, mode, camera, filter, ratio, nmax) -> np.ndarray:
         sf = session.visibility(max(nmax, int(cfg["nmax"])))
         lookup = field_lookup(session, sf.fields, ratio=ratio,
                               filter=filter or cfg["filters"][0], nmax=nmax)
-    renderer = CulledRenderer(scene.meshes, session.cells, camera.size,
-                              colors=[o.material.color for o in scene.objects],
-                              background=tuple(scene.background))
+    renderer = CulledRenderer.of_scene(scene, session.cells, camera.size)
     try:
         return _as_image(renderer.frame(camera, None if lookup is None
                                         else lookup(camera)[0]).image)

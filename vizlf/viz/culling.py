@@ -87,6 +87,19 @@ class CulledRenderer:
     colors : one RGB (0..1) per object (default: a fixed palette).
     """
 
+    @classmethod
+    def of_scene(cls, scene, scene_cells, size) -> CulledRenderer:
+        """The renderer of a scene in its own colours: materials' colours
+        clipped to [0, 1], and the scene's (linear) background sRGB-encoded,
+        as the light fields store it, so that every mode of the CLI, the
+        viewer and the API shows the same background."""
+        from vizlf.shading import encode_srgb8
+
+        colors = [np.clip(np.asarray(o.material.color, float), 0, 1) for o in scene.objects]
+        bg = encode_srgb8(np.clip(np.asarray(scene.background, float), 0, 1)) / 255.0
+        return cls(scene.meshes, scene_cells, size, colors=colors,
+                   background=tuple(float(c) for c in bg))
+
     def __init__(self, meshes, scene_cells, size, colors=None,
                  background=(1.0, 1.0, 1.0)):
         self.meshes = list(meshes)

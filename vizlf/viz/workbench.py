@@ -88,8 +88,7 @@ class Workbench:
         # store it sRGB-encoded): every mode shows it encoded.
         self.background = encode_srgb8(np.clip(np.asarray(scene.background, float), 0, 1))
         size = scene.camera_path.size
-        self.renderer = CulledRenderer(self.meshes, self.cells, size, colors=self.colors,
-                                       background=tuple(self.background / 255.0))
+        self.renderer = CulledRenderer.of_scene(scene, self.cells, size)
         self._ring = None
         self._ring_key = None
         self._illum = None
