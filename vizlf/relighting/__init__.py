@@ -17,6 +17,6 @@ from vizlf.lightfield.surface import (approximated_normals, check_depth_threshol
 from vizlf.relighting.methods import (Illumination, RelightOptions, RelightResult, relight,
                                       relight_a0, relight_a1_1, relight_a1_2, relight_a1_3,
                                       relight_a2_1, relight_a2_2, relight_a2_3)
-from vizlf.relighting.reference import (compare_to_reference, extra_lights, reference_lights,
-                                        reference_render)
+from vizlf.relighting.reference import (MAX_LIGHTS, compare_to_reference, extra_lights,
+                                        reference_lights, reference_render)
 
