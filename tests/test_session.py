@@ -74,7 +74,7 @@ def test_memory_held_fields_serve_smaller_nmax_without_rebuilding(tiny_scene, ca
 def test_the_scene_memory_limit_bounds_every_build(tiny_scene_path, cache):
     scene = load_scene(tiny_scene_path, {"fields.visibility.memory_limit_mib": 0.001})
     with pytest.raises(MemoryLimitError, match=r"visibility build needs about .* above the "
-                                               r"limit of 0\.0 MiB"):
+                                               r"limit of 1\.0 KiB"):
         Session(scene).visibility()
     assert not any(cache.rglob("*.zarr"))
 
