@@ -397,3 +397,31 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+# --------------------------------------------------------------------------
+# The benchmark
+
+def test_bench_distributed_table_and_json(occluder, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
+    out = tmp_path / "b.json"
+    r = subprocess.run([sys.executable, "-m", "vizlf", "bench", "distributed", str(occluder),
+                        "--workers", "2", "--repeats", "1", "--sweep-param", "uv=2,4",
+                        "--frames", "1", "--size", "32x32", "--json", str(out)],
+                       capture_output=True, text=True, env=env, timeout=400)
+    assert r.returncode == 0, r.stderr
+    assert "| in process" in r.stdout and "| 2 workers" in r.stdout
+    data = json.loads(out.read_text())
+    builds = {b["setting"]: b for b in data["builds"]}
+    assert set(builds) == {"in process", "2 workers"}
+    assert all(b["identical"] and b["median_s"] > 0 and b["rays"] == 4 * 4 * 8 * 8 * 16
+               for b in builds.values())
+    sweeps = {s["setting"]: s for s in data["sweep"]}
+    assert sweeps["2 workers"]["points"] == 2 and sweeps["2 workers"]["identical"]
+    assert sweeps["in process"]["workers_used"] == 1
+    bad = subprocess.run([sys.executable, "-m", "vizlf", "bench", "distributed",
+                          str(occluder), "--workers", "2,x"], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == ("vizlf: error: --workers: expected N,M,... positive "
+                                  "integers, got '2,x'")

@@ -62,19 +62,20 @@ PARTS_FORMAT = "vizlf-build-parts"
 class ClusterSpec:
     """Where work runs.
 
-    ``workers == 1`` and no ``scheduler``: in the calling process (no Dask);
-    ``workers > 1``: a local cluster of that many worker processes with
-    ``threads`` threads each; ``scheduler``: an existing cluster at that
-    address (``workers`` is then ignored).
+    ``workers == 1`` and no ``scheduler``: in the calling process (no Dask)
+    unless ``cluster``; ``workers > 1``: a local cluster of that many worker
+    processes with ``threads`` threads each; ``scheduler``: an existing
+    cluster at that address (``workers`` is then ignored).
     """
 
     workers: int = 1
     scheduler: str | None = None
     threads: int = 1
+    cluster: bool = False  # a local cluster even for one worker (benchmarks)
 
     @property
     def in_process(self) -> bool:
-        return self.scheduler is None and self.workers == 1
+        return self.scheduler is None and self.workers == 1 and not self.cluster
 
 
 def check_cluster(workers=1, scheduler=None, threads=1) -> ClusterSpec:

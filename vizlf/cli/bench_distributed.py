@@ -1,0 +1,227 @@
+"""``vizlf bench distributed SCENE``: field builds and sweeps on Dask workers
+against the same work in one process (issue 14, ``docs/scaling.md``)."""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from vizlf._io import atomic_write_json
+from vizlf.cli._common import (
+    add_scene_argument, format_table, load_scene_args, parse_overrides, resolve_scene,
+    size_arg)
+
+#: The sweep's accuracy columns, which must not depend on where a point ran.
+SWEEP_ACCURACY = ("holes_pct", "missed_cells", "overdraw_cells", "cells", "triangles",
+                  "trace_holes_pct")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "distributed", help="builds and sweeps on 1, 2, ... Dask workers vs one process",
+        description="Build the scene's field in this process (Embree on every core) and "
+                    "on local Dask clusters of each --workers count (one thread per "
+                    "worker): median build time and rays/s over --repeats, speed-up "
+                    "against one worker of the same run, and whether the field is "
+                    "bit-identical to the one-process build.  With --sweep-param, also "
+                    "a visibility sweep in this process and on each cluster: wall time, "
+                    "speed-up and whether every accuracy value is identical.")
+    add_scene_argument(p)
+    p.add_argument("--field", choices=("visibility", "lightfield"), default="visibility")
+    p.add_argument("--workers", default="1,2", metavar="N,M,...",
+                   help="cluster sizes to measure (default %(default)s)")
+    p.add_argument("--repeats", type=int, default=3, metavar="R",
+                   help="builds per setting; medians (default %(default)s)")
+    p.add_argument("--sweep-param", action="append", default=[], metavar="NAME=V1,..",
+                   help="a visibility sweep parameter (repeatable); none = no sweep")
+    p.add_argument("--frames", type=int, default=2, metavar="N",
+                   help="camera frames per sweep point (default %(default)s)")
+    p.add_argument("--size", type=size_arg, default=(64, 64), metavar="WxH",
+                   help="sweep image size (default 64x64)")
+    p.add_argument("--json", metavar="FILE", help="write the rows as JSON")
+    p.set_defaults(func=run)
+
+
+def _counts(text: str) -> list[int]:
+    from vizlf.distributed import check_cluster
+    from vizlf.errors import DistributedError
+
+    try:
+        counts = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        counts = []
+    if not counts:
+        raise DistributedError(f"--workers: expected N,M,... positive integers, got {text!r}")
+    for n in counts:
+        check_cluster(n)
+    return counts
+
+
+def _spec(n):
+    """None: in this process; n: a local cluster of n workers, one thread each."""
+    from vizlf.distributed import ClusterSpec
+
+    return ClusterSpec() if n is None else ClusterSpec(workers=n, cluster=True)
+
+
+def _arrays(scene, field: str, path):
+    """The stored arrays of a built field (for the bit-identity check)."""
+    from vizlf import store
+
+    kind = "visibility" if field == "visibility" else "lightfield"
+    arrays, _, _ = store.load_field(path, kind=kind)
+    return arrays
+
+
+def _build(scene, field: str, path, builder=None) -> float:
+    """Build (rebuild) the field at ``path``; returns the build seconds."""
+    if field == "visibility":
+        from vizlf import visibility as V
+        from vizlf.geometry.raycast import RayCaster
+
+        caster = RayCaster(scene.meshes) if builder is None else None
+        sf = V.scene_visibility(scene, caster, scene.build_cells(), path=path, rebuild=True,
+                                builder=builder)
+        return sf.build_seconds
+    from vizlf.lightfield import plan_from_scene, scene_lightfield
+
+    lf, _, _ = scene_lightfield(scene, plan_from_scene(scene), path=path, rebuild=True,
+                                builder=builder)
+    return lf.build_seconds
+
+
+def _rays(scene, field: str) -> int:
+    if field == "visibility":
+        from vizlf.visibility import estimate_build, scene_settings
+        cfg = scene_settings(scene)
+        return estimate_build(scene.parameterizations, int(cfg["nmax"]),
+                              *(int(k) for k in cfg["supersampling"])).rays
+    from vizlf.lightfield import plan_from_scene
+    return plan_from_scene(scene).n_rays
+
+
+def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path) -> list:
+    """One row per setting: in process, then each cluster size."""
+    from vizlf import distributed as D
+
+    rays = _rays(scene, field)
+    ref = D.SceneRef.of(scene, overrides)
+    rows = []
+    base = None
+    for n in [None, *counts]:
+        times, same, startup = [], True, None
+        t0 = time.perf_counter()
+        with D.connect(_spec(n)) as c:
+            if c is not None:
+                startup = time.perf_counter() - t0
+            # Round -1 is the cold one (each worker loads the scene, builds its
+            # caster and cells, compiles its kernels): reported, not in the median.
+            for r in range(-1, repeats):
+                path = work / f"{n or 0}-{r + 1}.zarr"
+                builder = None
+                if c is not None:
+                    maker = D.visibility_builder if field == "visibility" \
+                        else D.lightfield_builder
+                    builder = maker(c, ref, path)
+                times.append(_build(scene, field, path, builder))
+                if r < 0:
+                    cold = times.pop()
+                if builder is not None:
+                    builder.finish()
+                got = _arrays(scene, field, path)
+                if base is None:
+                    base = got
+                same &= got.keys() == base.keys() and all(
+                    np.array_equal(got[k], base[k]) for k in base)
+        med = statistics.median(times)
+        rows.append({"what": "build", "setting": "in process" if n is None
+                     else f"{n} worker{'s' if n > 1 else ''}", "workers": n,
+                     "repeats": repeats, "median_s": med, "first_s": cold,
+                     "startup_s": startup, "rays": rays, "rays_per_s": rays / med,
+                     "identical": bool(same)})
+    one = next((r for r in rows if r["workers"] == 1), None)
+    for r in rows:
+        r["speedup"] = one["median_s"] / r["median_s"] if one else None
+    return rows
+
+
+def bench_sweep(scene_path, overrides, params, counts, frames, size, work: Path) -> list:
+    """A visibility sweep in this process, then on each cluster size."""
+    from vizlf import distributed as D
+    from vizlf.cli.cmd_sweep import sweep
+    from vizlf.evaluation import sweep as S
+
+    tech = S.technique("visibility")
+    grid = S.parse_grid(tech, params)
+    rows, base = [], None
+    for n in [None, *counts]:
+        out = work / f"sweep-{n or 0}"
+        t0 = time.perf_counter()
+        res = sweep(scene_path, overrides, tech, grid, out, frames=frames, size=size,
+                    plots=False, progress=lambda d, t: None, cluster=_spec(n))
+        wall = time.perf_counter() - t0
+        acc = [(r["id"], [r["values"].get(k) for k in SWEEP_ACCURACY])
+               for r in res["points"]]
+        base = acc if base is None else base
+        rows.append({"what": "sweep", "setting": "in process" if n is None
+                     else f"{n} worker{'s' if n > 1 else ''}", "workers": n,
+                     "points": len(res["points"]), "wall_s": wall,
+                     "workers_used": len({r["worker"]["pid"] for r in res["points"]}),
+                     "identical": acc == base})
+    one = next((r for r in rows if r["workers"] == 1), None)
+    for r in rows:
+        r["speedup"] = one["wall_s"] / r["wall_s"] if one else None
+    return rows
+
+
+def run(args) -> int:
+    from vizlf.errors import VizlfError
+
+    if args.repeats < 1 or args.frames < 1:
+        raise VizlfError("--repeats and --frames: expected positive integers")
+    counts = _counts(args.workers)
+    scene = load_scene_args(args)
+    overrides = parse_overrides(args.overrides)
+    load = os.getloadavg()
+    print(f"load average before: {load[0]:.1f} on {os.cpu_count()} cores (parallel "
+          f"speed-ups need idle cores)")
+    with tempfile.TemporaryDirectory(prefix="vizlf-bench-distributed-") as tmp:
+        rows = bench_builds(scene, overrides, args.field, counts, args.repeats, Path(tmp))
+        print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
+              f"median of {args.repeats} after a cold build (cold s); start s = cluster "
+              f"start; speed-up against 1 worker")
+        print(format_table([
+            ("setting", lambda r: r["setting"], ""),
+            ("build s", lambda r: r["median_s"], ".2f"),
+            ("cold s", lambda r: r["first_s"], ".2f"),
+            ("start s", lambda r: r["startup_s"], ".2f"),
+            ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
+            ("speed-up", lambda r: r["speedup"], ".2f"),
+            ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows))
+        sweep_rows = []
+        if args.sweep_param:
+            sweep_rows = bench_sweep(resolve_scene(args.scene), overrides, args.sweep_param,
+                                     counts, args.frames, args.size, Path(tmp))
+            print(f"\nvisibility sweep of {sweep_rows[0]['points']} points, {args.frames} "
+                  f"frames each; speed-up against 1 worker")
+            print(format_table([
+                ("setting", lambda r: r["setting"], ""),
+                ("wall s", lambda r: r["wall_s"], ".1f"),
+                ("processes", lambda r: r["workers_used"], "d"),
+                ("speed-up", lambda r: r["speedup"], ".2f"),
+                ("same accuracy", lambda r: "yes" if r["identical"] else "NO", "")],
+                sweep_rows))
+    if args.json:
+        atomic_write_json(args.json, {"scene": scene.name, "field": args.field,
+                                      "cores": os.cpu_count(), "load_before": load[0],
+                                      "load_after": os.getloadavg()[0],
+                                      "triangles": scene.n_triangles,
+                                      "repeats": args.repeats, "builds": rows,
+                                      "sweep_params": args.sweep_param,
+                                      "sweep": sweep_rows})
+    return 0
