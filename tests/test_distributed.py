@@ -236,22 +236,56 @@ def test_interrupted_distributed_build_resumes_from_finished_blocks(client, occl
     np.testing.assert_array_equal(resumed.fields[0].counts, local.fields[0].counts)
 
 
-def test_build_command_with_workers(occluder, tmp_path):
+def test_build_command_interrupted_then_resumed(occluder, tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it)
+    during ``vizlf build --workers 2``: exit 130 with one line, every process
+    gone, finished blocks kept; the next run casts only the others and gives
+    the one-process field."""
+    import signal
+
+    from vizlf import visibility as V
+    from vizlf.scene import load_scene
+
     env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
     out = tmp_path / "cli.zarr"
-    r = subprocess.run([sys.executable, "-m", "vizlf", "build", str(occluder), "--out",
-                        str(out), "--workers", "2"], capture_output=True, text=True,
-                       env=env, timeout=240)
+    cmd = [sys.executable, "-m", "vizlf", "build", str(occluder), "--set",
+           "parameterizations[0].uv.resolution=[16, 16]", "--set",
+           "parameterizations[0].st.resolution=[32, 32]", "--out", str(out), "--workers", "2"]
+    p = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    parts = tmp_path / "cli.zarr.parts"
+    deadline = time.monotonic() + 240
+    while len(list(parts.glob("block-*.npz"))) < 2:
+        assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    t0 = time.monotonic()
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130
+    assert time.monotonic() - t0 < 10
+    assert err.strip().splitlines()[-1] == "vizlf: interrupted" and "Traceback" not in err
+    for _ in range(100):  # the workers go with the client
+        if subprocess.run(["pgrep", "-g", str(p.pid)], capture_output=True).returncode:
+            break
+        time.sleep(0.1)
+    else:
+        pytest.fail("worker processes outlived the interrupted build")
+    kept = len(list(parts.glob("block-*.npz")))
+    assert not out.exists() and 2 <= kept < 16
+
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "Dask: 2 workers, 2 threads at tcp://127.0.0.1:" in r.stderr
-    assert "blocks: 4 (4 cast on the cluster, 0 reused" in r.stdout
-    assert "M rays/s" in r.stdout
-    local = _local_visibility(_scene(occluder), tmp_path / "local.zarr")
-    from vizlf import visibility as V
-    got = V.load_visibility(out, _scene(occluder).parameterizations,
-                            V.field_hash(_scene(occluder).hash, 1, 2, 2))
-    np.testing.assert_array_equal(got[0].cells, local.fields[0].cells)
-    bad = subprocess.run([sys.executable, "-m", "vizlf", "build", str(occluder),
+    assert f"blocks: 16 ({16 - kept} cast on the cluster, {kept} reused" in r.stdout
+    assert "M rays/s" in r.stdout and not parts.exists()
+    scene = load_scene(occluder, {"parameterizations[0].uv.resolution": [16, 16],
+                                  "parameterizations[0].st.resolution": [32, 32]})
+    local = _local_visibility(scene, tmp_path / "local.zarr")
+    got = V.scene_visibility(scene, None, None, path=out)  # reused, not rebuilt
+    assert not got.built
+    np.testing.assert_array_equal(got.fields[0].cells, local.fields[0].cells)
+    np.testing.assert_array_equal(got.fields[0].counts, local.fields[0].counts)
+    bad = subprocess.run([sys.executable, "-m", "vizlf", "build", "default",
                           "--workers", "0"], capture_output=True, text=True, env=env,
                          timeout=120)
     assert bad.returncode == 2

@@ -313,7 +313,11 @@ def test_interrupted_sweep_resumes_without_recomputing(tmp_path):
     assert [S.point_id(p) for p in first.calls + second.calls] == \
         [r["id"] for r in full["points"]]
     assert (part / "results.csv").read_text() == (tmp_path / "full" / "results.csv").read_text()
-    assert res["points"] == full["points"]
+    # The same records but for who measured them (and how long it took).
+    assert [{k: v for k, v in r.items() if k != "worker"} for r in res["points"]] == \
+        [{k: v for k, v in r.items() if k != "worker"} for r in full["points"]]
+    assert all(r["worker"]["worker"] == "local" and r["worker"]["seconds"] >= 0
+               for r in res["points"])
     third = Fake()
     S.run_sweep(VIS, GRID, third, part, meta=META)
     assert third.calls == []

@@ -38,10 +38,13 @@ import io
 import json
 import os
 import re
+import signal
 import socket
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -112,25 +115,61 @@ def connect(spec: ClusterSpec) -> Iterator:
                     raise DistributedError(f"--scheduler {spec.scheduler}: cannot connect "
                                            f"({' '.join(str(exc).split())[:200]})") from None
             else:
-                cluster = LocalCluster(
-                    n_workers=spec.workers, threads_per_worker=spec.threads,
-                    processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                    # Compiled kernels and BLAS would otherwise start one thread
-                    # per core in every worker.
-                    env={"NUMBA_NUM_THREADS": str(spec.threads),
-                         "OMP_NUM_THREADS": str(spec.threads)},
-                    silence_logs=40)
+                with _workers_ignore_sigint():
+                    cluster = LocalCluster(
+                        n_workers=spec.workers, threads_per_worker=spec.threads,
+                        processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                        # Compiled kernels and BLAS would otherwise start one
+                        # thread per core in every worker.
+                        env={"NUMBA_NUM_THREADS": str(spec.threads),
+                             "OMP_NUM_THREADS": str(spec.threads)},
+                        silence_logs=40)
                 client = Client(cluster, timeout=CONNECT_TIMEOUT_S)
     except BaseException:
         if cluster is not None:
+            _kill_workers(cluster)
             cluster.close()
         raise
     try:
         yield client
+    except BaseException:
+        # Interrupted or failed: the tasks still running are of no use, and a
+        # graceful shutdown would wait for them (seconds); stop at once.
+        if cluster is not None:
+            _kill_workers(cluster)
+        raise
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+@contextlib.contextmanager
+def _workers_ignore_sigint():
+    """Start local workers with SIGINT ignored (they inherit it): a Ctrl-C
+    reaches the whole process group, and only the client should act on it
+    (it cancels the tasks and stops the workers) instead of every worker
+    printing a traceback.  Only the main thread can change handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _kill_workers(cluster) -> None:
+    """SIGKILL the worker processes of a local cluster (ours, and they write
+    no file: results only reach files through the client)."""
+    for nanny in list(getattr(cluster, "workers", {}).values()):
+        nanny.auto_restart = False  # else the nanny starts them again
+        proc = getattr(getattr(nanny, "process", None), "process", None)
+        pid = getattr(proc, "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
 
 
 def describe(client) -> str:
@@ -348,12 +387,22 @@ class BlockStore:
 
 @dataclass
 class BlockBuild:
-    """What a block build did (for the CLI and the tests)."""
+    """What a block build did: blocks in all, reused from an interrupted
+    build, computed now; ``seconds`` the client's wall time,
+    ``busy_seconds`` the sum of the blocks' times inside their workers."""
 
     blocks: int = 0
     reused: int = 0
     computed: int = 0
     seconds: float = 0.0
+    busy_seconds: float = 0.0
+
+
+def _timed(fn: Callable, item) -> tuple[dict, float]:
+    """``fn(item)`` and its wall time in the process that ran it."""
+    t0 = time.perf_counter()
+    out = fn(item)
+    return out, time.perf_counter() - t0
 
 
 def run_blocks(client, store: BlockStore, fn: Callable, items: Sequence,
@@ -375,19 +424,22 @@ def run_blocks(client, store: BlockStore, fn: Callable, items: Sequence,
         if progress is not None:
             progress(i)
 
-    def done(j: int, values: dict) -> None:
+    def done(j: int, result: tuple[dict, float]) -> None:
         i = todo[j]
+        values, seconds = result
+        stats.busy_seconds += seconds
         store.write(i, values)
         place(i, values)
         stats.computed += 1
         if progress is not None:
             progress(i)
 
+    task = partial(_timed, fn)
     if client is None:
         for j, i in enumerate(todo):
-            done(j, fn(items[i]))
+            done(j, task(items[i]))
     else:
-        run_tasks(client, fn, [items[i] for i in todo], done)
+        run_tasks(client, task, [items[i] for i in todo], done)
 
 
 def parts_dir(field_path) -> Path:

@@ -114,7 +114,7 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
     rows = []
     base = None
     for n in [None, *counts]:
-        times, same, startup = [], True, None
+        times, busy, same, startup = [], [], True, None
         t0 = time.perf_counter()
         with D.connect(_spec(n)) as c:
             if c is not None:
@@ -129,10 +129,12 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                         else D.lightfield_builder
                     builder = maker(c, ref, path)
                 times.append(_build(scene, field, path, builder))
-                if r < 0:
-                    cold = times.pop()
                 if builder is not None:
                     builder.finish()
+                    busy.append(builder.stats.busy_seconds)
+                if r < 0:
+                    cold = times.pop()
+                    busy = []
                 got = _arrays(scene, field, path)
                 if base is None:
                     base = got
@@ -143,6 +145,11 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                      else f"{n} worker{'s' if n > 1 else ''}", "workers": n,
                      "repeats": repeats, "median_s": med, "first_s": cold,
                      "startup_s": startup, "rays": rays, "rays_per_s": rays / med,
+                     # The workers' share of the wall time spent casting blocks:
+                     # 1 = all busy; below, the client, transfers or the machine's
+                     # other load kept them waiting.
+                     "busy_s": statistics.median(busy) if busy else None,
+                     "efficiency": statistics.median(busy) / (med * n) if busy else None,
                      "identical": bool(same)})
     one = next((r for r in rows if r["workers"] == 1), None)
     for r in rows:
@@ -171,11 +178,13 @@ def bench_sweep(scene_path, overrides, params, counts, frames, size, work: Path)
         rows.append({"what": "sweep", "setting": "in process" if n is None
                      else f"{n} worker{'s' if n > 1 else ''}", "workers": n,
                      "points": len(res["points"]), "wall_s": wall,
+                     "busy_s": sum(r["worker"]["seconds"] for r in res["points"]),
                      "workers_used": len({r["worker"]["pid"] for r in res["points"]}),
                      "identical": acc == base})
     one = next((r for r in rows if r["workers"] == 1), None)
     for r in rows:
         r["speedup"] = one["wall_s"] / r["wall_s"] if one else None
+        r["efficiency"] = r["busy_s"] / (r["wall_s"] * (r["workers"] or 1))
     return rows
 
 
@@ -194,13 +203,15 @@ def run(args) -> int:
         rows = bench_builds(scene, overrides, args.field, counts, args.repeats, Path(tmp))
         print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
               f"median of {args.repeats} after a cold build (cold s); start s = cluster "
-              f"start; speed-up against 1 worker")
+              f"start; busy = workers' casting time / (build s x workers); speed-up "
+              f"against 1 worker")
         print(format_table([
             ("setting", lambda r: r["setting"], ""),
             ("build s", lambda r: r["median_s"], ".2f"),
             ("cold s", lambda r: r["first_s"], ".2f"),
             ("start s", lambda r: r["startup_s"], ".2f"),
             ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
+            ("busy", lambda r: r["efficiency"], ".2f"),
             ("speed-up", lambda r: r["speedup"], ".2f"),
             ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows))
         sweep_rows = []
@@ -208,11 +219,16 @@ def run(args) -> int:
             sweep_rows = bench_sweep(resolve_scene(args.scene), overrides, args.sweep_param,
                                      counts, args.frames, args.size, Path(tmp))
             print(f"\nvisibility sweep of {sweep_rows[0]['points']} points, {args.frames} "
-                  f"frames each; speed-up against 1 worker")
+                  f"frames each; wall s includes the cluster start and each worker's "
+                  f"first scene load; points s = sum of the points' times in their "
+                  f"processes; busy = points s / (wall s x workers); speed-up against "
+                  f"1 worker")
             print(format_table([
                 ("setting", lambda r: r["setting"], ""),
                 ("wall s", lambda r: r["wall_s"], ".1f"),
                 ("processes", lambda r: r["workers_used"], "d"),
+                ("points s", lambda r: r["busy_s"], ".1f"),
+                ("busy", lambda r: r["efficiency"], ".2f"),
                 ("speed-up", lambda r: r["speedup"], ".2f"),
                 ("same accuracy", lambda r: "yes" if r["identical"] else "NO", "")],
                 sweep_rows))

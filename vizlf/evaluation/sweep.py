@@ -432,10 +432,15 @@ def finished(out_dir) -> dict[str, dict]:
 
 def measure_point(measure: Callable[[dict], Mapping], params: dict) -> tuple[dict, dict]:
     """One point's measurements and who measured them
-    (:func:`vizlf.distributed.worker_info`): the task of a distributed sweep."""
+    (:func:`vizlf.distributed.worker_info`, plus ``seconds``: the point's
+    wall time in that process): the task of a distributed sweep."""
+    import time
+
     from vizlf.distributed import worker_info
 
-    return dict(measure(dict(params))), worker_info()
+    t0 = time.perf_counter()
+    values = dict(measure(dict(params)))
+    return values, {**worker_info(), "seconds": time.perf_counter() - t0}
 
 
 def run_sweep(tech: Technique, grid: Mapping[str, list],
