@@ -162,7 +162,13 @@ def _workers_ignore_sigint():
 
 def _kill_workers(cluster) -> None:
     """SIGKILL the worker processes of a local cluster (ours, and they write
-    no file: results only reach files through the client)."""
+    no file: results only reach files through the client).  The scheduler
+    and nannies of this process would log each closed connection with a
+    traceback; the user asked for the stop, so they are silenced."""
+    import logging
+
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     for nanny in list(getattr(cluster, "workers", {}).values()):
         nanny.auto_restart = False  # else the nanny starts them again
         proc = getattr(getattr(nanny, "process", None), "process", None)
