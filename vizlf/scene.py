@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
+import importlib
 import inspect
 import json
 import math
@@ -24,9 +25,11 @@ from types import MappingProxyType
 
 import numpy as np
 
+from vizlf._io import not_a_file, note_input
 from vizlf.geometry import mesh as meshlib
+from vizlf._validation import _show, check_int_tuple, check_positive, check_vector, parsing
+from vizlf.scenes import scene_file
 from vizlf.errors import GeometryError, MeshError, SceneError
-from vizlf._validation import _show, check_int_tuple, check_positive, check_vector
 from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
@@ -143,6 +146,13 @@ class Scene:
     fields: Mapping[str, Mapping]
     hash: str
 
+    def __repr__(self) -> str:
+        n = len(self.parameterizations)
+        fields = ", ".join(self.fields) or "none"
+        return (f"Scene({self.name!r}, {len(self.objects)} objects, "
+                f"{self.n_triangles:,} triangles, {n} parameterization{'s' * (n != 1)}, "
+                f"fields: {fields})")
+
     @property
     def meshes(self) -> list[meshlib.Mesh]:
         return [o.mesh for o in self.objects]
@@ -175,6 +185,13 @@ class Scene:
 
     def cameras(self) -> list[Camera]:
         return self.camera_path.cameras()
+
+    def plot(self, camera=None, **options):
+        """A pyvista plotter of the scene: meshes, uv/st planes and grids,
+        camera frustum, lights, cells (:func:`vizlf.viz.api.plot_scene`;
+        ``.show()`` it, inline in Jupyter)."""
+        # Imported by name: the core must not depend on the viz layer.
+        return importlib.import_module("vizlf.viz.api").plot_scene(self, camera, **options)
 
 
 def _union_bounds(meshes) -> np.ndarray:
@@ -476,7 +493,7 @@ def _load_source(r, source, key, decimate, subdivide, memo) -> meshlib.Mesh:
     else:
         target = (r.base_dir / source)
         if not target.is_file():
-            raise r.error(key, f"file not found: {source}")
+            raise r.error(key, f"{source}: {not_a_file(target)}")
     memo_key = mesh_memo_key(target, decimate, subdivide)
     if memo_key not in memo:
         try:
@@ -519,7 +536,8 @@ def _read_material(r: _Reader, data, key) -> Material:
                     ka=r.positive(data.get("ka", 0.1), f"{key}.ka", allow_zero=True),
                     kd=r.positive(data.get("kd", 0.7), f"{key}.kd", allow_zero=True),
                     ks=r.positive(data.get("ks", 0.0), f"{key}.ks", allow_zero=True),
-                    e=r.positive(data.get("e", 20.0), f"{key}.e"))
+                    # e = 0 is a constant highlight (shade() handles it).
+                    e=r.positive(data.get("e", 20.0), f"{key}.e", allow_zero=True))
 
 
 _EXPLICIT_PLANE_KEYS = ("centre", "normal", "up", "width", "height", "resolution")
@@ -794,6 +812,12 @@ def _read_parameterization_ref(r: _Reader, value, key, parameterizations):
 
 # --------------------------------------------------------------------------
 
+#: Mesh formats pymeshlab reads that a file dialog offers (File > Open):
+#: :func:`load_scene` takes any other file it reads too.
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".3ds", ".dae", ".gltf", ".glb", ".wrl",
+                 ".x3d", ".ptx", ".vmi", ".ctm", ".gts", ".tri", ".xyz")
+
+
 def is_mesh_source(source) -> bool:
     """Whether ``source`` names a mesh (``sample:NAME`` or a file not ending
     in ``.toml``) rather than a scene file."""
@@ -804,10 +828,16 @@ def is_mesh_source(source) -> bool:
 def load_scene(path, overrides: Mapping | None = None) -> Scene:
     """Read, override, validate and build a scene.
 
+    >>> from vizlf.scene import load_scene
+    >>> scene = load_scene("turtles")
+    >>> scene
+    Scene('turtles', 6 objects, 231,060 triangles, 1 parameterization, fields: visibility)
+
     Parameters
     ----------
-    path : path of a ``.toml`` scene file (mesh paths in it are relative to
-        the file's directory), or a mesh: any file pymeshlab reads, or
+    path : a bundled scene name (:func:`vizlf.scenes.bundled_scenes`), the
+        path of a ``.toml`` scene file (mesh paths in it are relative to the
+        file's directory), or a mesh: any file pymeshlab reads, or
         ``"sample:NAME"``; a mesh gets the scene of :func:`mesh_scene_data`.
     overrides : mapping of dotted keys (``"objects[1].decimate"``,
         ``"parameterizations[0].uv.resolution"``) to values, applied to the
@@ -818,12 +848,16 @@ def load_scene(path, overrides: Mapping | None = None) -> Scene:
     SceneError
         One line: ``file.toml: key.path: what was expected, got what``.
     """
+    if not str(path).startswith("sample:"):
+        path = scene_file(path)
     if is_mesh_source(path):
         return load_mesh_scene(path, overrides)
-    path = Path(path)
     file = path.name
+    note_input(path, "scene file")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise SceneError(f"{file}: values nested too deeply to read") from None
     except FileNotFoundError:
         raise SceneError(f"{path}: scene file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -839,10 +873,17 @@ def scene_from_data(raw: Mapping, overrides: Mapping | None = None, *, path,
 
     ``path`` names the scene in messages and resolves relative mesh paths
     (its directory); ``memo`` maps already loaded meshes by
-    :func:`mesh_memo_key`.
+    :func:`mesh_memo_key`.  Values nested hundreds deep (in the file or in
+    ``--set``), or integers beyond a float, fail inside the readers: one
+    SceneError naming the file.
     """
     path = Path(path)
     file = path.name
+    with parsing(file, SceneError):
+        return _build_scene(raw, overrides, path, file, memo)
+
+
+def _build_scene(raw: Mapping, overrides, path: Path, file: str, memo) -> Scene:
     data = apply_overrides(dict(raw), overrides, file)
     r = _Reader(file, path.parent)
     r.table(data, "", _TOP_KEYS)

@@ -5,8 +5,10 @@ spaced), every method, filter, light count and option set: render the view
 from the light field, ray-trace the same view through Embree with the same
 lights, materials and shading function, and compare.  Times are medians
 over frames of per-frame medians over ``--repeats`` renders (after one
-warm-up render per configuration); errors are means over frames.  The reference time includes the same ray generation as the
-light-field render (its ``ms_rays`` stage).
+warm-up render per configuration); errors are means over frames, taken
+over the whole ray-traced image (object pixels outside the light field's
+projected overlap count as errors; ``uncovered_pct`` says how many).  The
+reference time includes its own ray generation, as the light-field render's.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
           "point_err_mean", "point_err_p95", "deltaE_mean_band", "deltaE_mean_interior",
           "normal_err_mean_band", "normal_err_mean_interior", "point_err_mean_band",
-          "point_err_mean_interior", "coverage_mismatch_frac")
+          "point_err_mean_interior", "coverage_mismatch_frac", "uncovered_pct")
 
 
 def register(subparsers) -> None:
@@ -107,9 +109,9 @@ def run(args) -> int:
     # must be set before the first compiled parallel call.
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from vizlf.cli._relight import lights_for, load_lightfield
-    from vizlf.lightfield import scene_size, view_of
+    from vizlf.lightfield import scene_size
     from vizlf.vocabulary import FILTERS, METHODS, check_choices
-    from vizlf.geometry.raycast import RayCaster
+    from vizlf.session import Session
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
 
@@ -138,7 +140,8 @@ def run(args) -> int:
     field_methods = sorted(set(methods) | set(scene.fields.get("lightfield", {})
                                               .get("methods", [])))
     t0 = time.perf_counter()
-    lf, plan, report, built = load_lightfield(scene, field_methods, path=args.lf_field,
+    session = Session(scene, threads=args.threads)
+    lf, plan, report, built = load_lightfield(session, field_methods, path=args.lf_field,
                                               rebuild=args.rebuild)
     load_s = time.perf_counter() - t0
     illum = Illumination.from_scene(scene)
@@ -148,8 +151,7 @@ def run(args) -> int:
             raise VizlfError(f"--threads: expected 1 .. {numba.config.NUMBA_NUM_THREADS}, "
                              f"got {args.threads}")
         numba.set_num_threads(args.threads)
-    caster = RayCaster(scene.meshes, threads=args.threads)
-    views = [view_of(lf.twoplane, c) for c in cams]
+    caster = session.caster
     refs = {}
 
     def reference(k, lights, highlights, key):
@@ -157,12 +159,11 @@ def run(args) -> int:
             walls, cpus = [], []
             for _ in range(args.repeats):
                 c0 = time.process_time()
-                ref = reference_render(caster, cams[k], illum, lights, view=views[k],
+                ref = reference_render(caster, cams[k], illum, lights,
                                        highlights=highlights)
                 cpus.append(1e3 * (time.process_time() - c0))
                 walls.append(1e3 * ref.timings["total"])
-            refs[k, key] = (ref, statistics.median(walls) + 1e3 * views[k].seconds,
-                            statistics.median(cpus) + 1e3 * views[k].cpu_seconds)
+            refs[k, key] = (ref, statistics.median(walls), statistics.median(cpus))
         return refs[k, key][:2]
 
     rows = []
@@ -178,7 +179,7 @@ def run(args) -> int:
                     relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
                             staged=True)
                     if (0, key) not in refs:
-                        reference_render(caster, cams[0], illum, L, view=views[0],
+                        reference_render(caster, cams[0], illum, L,
                                          highlights=H)
                     per = []
                     for k, cam in enumerate(cams):
@@ -222,6 +223,11 @@ def _row(method, filt, n, label, per) -> dict:
     for name in ERRORS:
         vals = [e[name] for _, _, e in per if e.get(name) is not None]
         row[name] = float(np.mean(vals)) if vals else None
+    row["deltaE_by_distance"] = {}
+    for band in per[0][2]["deltaE_by_distance"]:
+        vals = [e["deltaE_by_distance"][band] for _, _, e in per
+                if e["deltaE_by_distance"][band] is not None]
+        row["deltaE_by_distance"][band] = float(np.mean(vals)) if vals else None
     row["ms_total"] = med(1e3 * t["total"] for t, _, _ in per)
     row["ms_reference"] = med(ms for _, ms, _ in per)
     for s in STAGES:
@@ -259,6 +265,7 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
         ("dE95", key("deltaE_p95"), ".2f"), ("PSNR", key("psnr"), ".2f"),
         ("nErr", key("normal_err_mean"), ".2f"), ("nErr95", key("normal_err_p95"), ".2f"),
         ("ptErr%", point_err, ".3f"), ("cov%", key("coverage_mismatch_frac", 100.0), ".2f"),
+        ("unc%", key("uncovered_pct"), ".1f"),
         ("ms", key("ms_total"), ".1f"), ("ref ms", key("ms_reference"), ".1f"),
         ("x ref", key("speedup"), ".2f"), ("cpu", key("cpu_ms_total"), ".1f"),
         ("refcpu", key("cpu_ms_reference"), ".1f"),

@@ -10,20 +10,11 @@ from vizlf.cli._common import (
     parse_overrides, progress)
 
 
-def _build_visibility(scene, args, builder=None) -> int:
-    from vizlf import visibility as V
-
-    cells = scene.build_cells()
-    if builder is None:
-        from vizlf.geometry.raycast import RayCaster
-        caster, kw = RayCaster(scene.meshes), {}
-    else:
-        # The workers build their own casters; the cells are still needed here
-        # for the summary below.
-        caster, kw = None, {"builder": builder}
+def _build_visibility(session, args, builder=None) -> int:
+    scene, cells = session.scene, session.cells
     with progress(f"{scene.name}: visibility field", "samples") as cb:
-        sf = V.scene_visibility(scene, caster, cells, path=args.out, rebuild=args.rebuild,
-                                progress=cb, **kw)
+        sf = session.visibility(path=args.out, rebuild=args.rebuild, progress=cb,
+                                builder=builder)
     est = sf.estimate
     f = sf.fields[0]
     shapes = ", ".join("x".join(map(str, g.cells.shape)) for g in sf.fields)
@@ -45,13 +36,13 @@ def _build_visibility(scene, args, builder=None) -> int:
     return 0
 
 
-def _build_lightfield(scene, args, builder=None) -> int:
+def _build_lightfield(session, args, builder=None) -> int:
     from vizlf.cli._relight import build_command
-    return build_command(scene, args, builder=builder)
+    return build_command(session, args, builder=builder)
 
 
-# Field kind -> command(scene, args, builder) and the distributed builder class
-# (vizlf.distributed) of that field; other fields register here.
+# Field kind -> command(session, args, builder) and the distributed builder
+# class (vizlf.distributed) of that field; other fields register here.
 FIELDS = {"visibility": _build_visibility, "lightfield": _build_lightfield}
 
 
@@ -74,9 +65,12 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     spec = cluster_spec(args)
-    scene = load_scene_args(args)
+    from vizlf.session import Session
+
+    session = Session(load_scene_args(args))
+    scene = session.scene
     if spec.in_process:
-        return FIELDS[args.field](scene, args)
+        return FIELDS[args.field](session, args)
     from vizlf import distributed as D
 
     out = args.out
@@ -88,7 +82,7 @@ def run(args) -> int:
         print(D.describe(client), file=sys.stderr)
         builder = make[args.field](client, D.SceneRef.of(scene, parse_overrides(
             args.overrides)), out)
-        code = FIELDS[args.field](scene, args, builder)
+        code = FIELDS[args.field](session, args, builder)
         st = builder.stats
         if st.blocks:
             print(f"blocks: {st.blocks} ({st.computed} cast on the cluster, {st.reused} "

@@ -14,36 +14,41 @@ a new mode adds one handler and one entry.
 from __future__ import annotations
 
 import json
-import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
+from vizlf._io import check_output, image_format, note_input
+from vizlf._validation import parsing
 from vizlf.errors import VizlfError
-from vizlf.vocabulary import FILTERS
+from vizlf.vocabulary import FILTERS, HOLE_CAUSES, VARIANTS
 from vizlf.cli._common import (RenderOutput, add_scene_argument, check_image_size, load_scene_args,
                                positive_int, progress, size_arg, warn)
 
 
 @dataclass
 class RenderJob:
-    """What a mode handler gets: the parsed arguments, the scene, the camera,
-    and lazily built shared resources."""
+    """What a mode handler gets: the parsed arguments, the scene's session
+    (meshes, cells, caster, stored fields), the camera, and a lazily built
+    z-buffer renderer."""
 
     args: object
-    scene: object
+    session: object
     camera: object
 
-    @cached_property
-    def cells(self):
-        return self.scene.build_cells()
+    @property
+    def scene(self):
+        return self.session.scene
 
-    @cached_property
+    @property
+    def cells(self):
+        return self.session.cells
+
+    @property
     def caster(self):
-        from vizlf.geometry.raycast import RayCaster
-        return RayCaster(self.scene.meshes)
+        return self.session.caster
 
     @cached_property
     def renderer(self):
@@ -58,31 +63,14 @@ class RenderJob:
 
 
 def _geometry(job: RenderJob, lookup, brute: bool = False) -> RenderOutput:
-    """Render the cells chosen by ``lookup(job) -> (marks, stats)`` (or, with
-    ``brute``, every triangle through the static brute-force actors) and
-    compare them with the exact item buffer."""
-    from vizlf import visibility as V
-    from vizlf.evaluation.metrics import hole_pixels, set_metrics
+    """Render the cells chosen by ``lookup(camera) -> (marks, stats)`` (or,
+    with ``brute``, every triangle) and compare them with the exact item
+    buffer (:func:`vizlf.evaluation.frames.geometry_frame`)."""
+    from vizlf.evaluation.frames import geometry_frame
 
-    # Build the shared resources, load the compiled kernels and the shaders
-    # before timing.
-    job.renderer.frame(job.camera, None if brute else lookup(job)[0])
-    t0 = time.perf_counter()
-    marks, stats = lookup(job)
-    ms_lookup = 1e3 * (time.perf_counter() - t0)
-    fr = job.renderer.frame(job.camera, None if brute else marks)
-    ib = V.item_buffer(job.caster, job.cells, job.camera)
-    s = set_metrics(ib.visible_cells(job.cells.n_cells), marks)
-    holes, pct = hole_pixels(ib.cell, marks)
-    stats.update({"cells": int(marks.sum()),
-                  "cells_pct": 100.0 * int(marks.sum()) / max(job.cells.n_nonempty, 1),
-                  "cells_nonempty": job.cells.n_nonempty, "triangles": fr.triangles,
-                  "triangles_total": job.renderer.n_triangles,
-                  "visible_cells": s["exact"], "missed_cells": s["missed"],
-                  "overdraw_cells": s["overdraw"], "holes_pct": pct,
-                  "ms_lookup": ms_lookup, "ms_list": fr.ms_list,
-                  "ms_render": fr.ms_render})
-    return RenderOutput(fr.image, stats, marks, {"holes": holes})
+    fr = geometry_frame(job.session, job.renderer, job.camera, lookup, brute=brute)
+    return RenderOutput(fr.image, fr.summary(job.session), fr.marks,
+                        {"holes": fr.holes, "causes": fr.causes})
 
 
 def _given_or(value, default) -> int:
@@ -90,39 +78,33 @@ def _given_or(value, default) -> int:
 
 
 def _full(job: RenderJob) -> RenderOutput:
-    return _geometry(job, lambda j: (j.cells.nonempty_mask.copy(), {}), brute=True)
+    from vizlf.evaluation.frames import brute_lookup
+    return _geometry(job, brute_lookup(job.session), brute=True)
 
 
 def _culled(job: RenderJob) -> RenderOutput:
-    from vizlf import visibility as V
+    from vizlf.evaluation.frames import field_lookup
 
-    cfg = V.scene_settings(job.scene)
+    cfg = job.session.settings("visibility")
     filt = job.args.filter or cfg["filters"][0]
     ratio = _given_or(positive_int("--ratio", job.args.ratio), cfg["ratio"])
     nmax = _given_or(positive_int("--nmax", job.args.nmax), cfg["nmax"])
+    variant = job.args.variant or cfg["variant"]
+    if variant == "complete" and job.args.nmax is None:
+        nmax = None  # complete sets are used whole unless capped
     with progress("building visibility field", "samples") as cb:
-        sf = V.scene_visibility(job.scene, job.caster, job.cells,
-                                nmax=max(nmax, int(cfg["nmax"])), path=job.args.field,
-                                progress=cb)
-
-    def lookup(j):
-        fm = V.mark_field(sf.fields, j.camera, j.cells.n_cells, ratio=ratio, filter=filt,
-                          nmax=nmax)
-        return fm.marks, {"filter": filt, "ratio": ratio, "nmax": nmax,
-                          "coverage": fm.covered / fm.rays}
-    return _geometry(job, lookup)
+        sf = job.session.visibility(max(nmax or 1, int(cfg["nmax"])), variant=variant,
+                                    path=job.args.field, progress=cb)
+    return _geometry(job, field_lookup(job.session, sf.fields, ratio=ratio, filter=filt,
+                                       nmax=nmax))
 
 
 def _trace(job: RenderJob) -> RenderOutput:
-    from vizlf import visibility as V
+    from vizlf.evaluation.frames import trace_lookup
 
     ratio = _given_or(positive_int("--ratio", job.args.ratio),
-                      V.scene_settings(job.scene)["ratio"])
-
-    def lookup(j):
-        return V.trace_marks(j.caster, j.cells, j.camera, ratio=ratio).marks, \
-            {"ratio": ratio}
-    return _geometry(job, lookup)
+                      job.session.settings("visibility")["ratio"])
+    return _geometry(job, trace_lookup(job.session, ratio=ratio))
 
 
 def _lightfield(job: RenderJob) -> RenderOutput:
@@ -153,6 +135,9 @@ def register(subparsers) -> None:
                    help="culled/trace: one ray per RxR pixels (default: the scene's)")
     p.add_argument("--nmax", type=int, default=None, metavar="N",
                    help="culled: cells per sample used (default: the scene's)")
+    p.add_argument("--variant", default=None, choices=VARIANTS,
+                   help="culled: field variant (default: the scene's); complete also casts "
+                        "the rays no parameterization covers")
     p.add_argument("--field", default=None, metavar="PATH",
                    help="visibility field file (default: in the vizlf cache)")
     from vizlf.cli._relight import add_relight_options
@@ -168,7 +153,8 @@ def register(subparsers) -> None:
     p.add_argument("--side-out", default=None, metavar="IMAGE.png",
                    help="geometry modes: side view of the triangles sent")
     p.add_argument("--holes-out", default=None, metavar="IMAGE.png",
-                   help="geometry modes: hole pixels in red over the full render")
+                   help="geometry modes: hole pixels over the full render, coloured by "
+                        "cause (legend below the image)")
     p.set_defaults(func=run)
 
 
@@ -187,13 +173,17 @@ def _camera_of(args, scene):
         path = Path(args.camera)
         if not path.is_file():
             raise VizlfError(f"--camera {path}: camera file not found")
+        note_input(path, "camera file")
         try:
             data = json.loads(path.read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise VizlfError(f"--camera {path}: not a JSON camera file ({exc})") from None
+        except RecursionError:
+            raise VizlfError(f"--camera {path}: values nested too deeply to read") from None
         if not isinstance(data, dict):
             raise VizlfError(f"--camera {path}: expected a JSON object")
-        return Camera.from_dict(data, size=args.size, name=str(path))
+        with parsing(f"--camera {path}"):
+            return Camera.from_dict(data, size=args.size, name=str(path))
     cams = scene.cameras()
     k = 0 if args.frame is None else args.frame
     if not 0 <= k < len(cams):
@@ -202,27 +192,61 @@ def _camera_of(args, scene):
 
 
 def save_png(path, image: np.ndarray) -> None:
-    """Write an (h, w, 3) uint8 image atomically."""
-    from PIL import Image
-
-    from vizlf._io import atomic_path
-    with atomic_path(path) as tmp:
-        Image.fromarray(np.ascontiguousarray(image)).save(tmp, format="PNG")
+    """Write an (h, w, 3) uint8 image (PNG, or JPEG for ``.jpg``) atomically."""
+    from vizlf._io import write_image
+    write_image(path, image)
 
 
-def hole_map(full_image: np.ndarray, holes: np.ndarray) -> np.ndarray:
-    """Hole pixels in pure red over a (dimmed) full render."""
-    out = (0.6 * full_image.astype(np.float64)).astype(np.uint8)
-    out[holes] = (255, 0, 0)
-    return out
+#: Colour of each hole cause in ``--holes-out`` (order of HOLE_CAUSES).
+CAUSE_COLOURS = {"outside": (255, 0, 255), "resampling": (255, 210, 0),
+                 "truncation": (255, 40, 40), "never_sampled": (0, 200, 255)}
+assert tuple(CAUSE_COLOURS) == HOLE_CAUSES
+
+
+def hole_map(full_image: np.ndarray, causes) -> np.ndarray:
+    """Hole pixels over a dimmed full render, coloured by cause: pixel holes
+    (the visible triangle is missing) in the cause's colour, cell holes that
+    another cell draws correctly at half its brightness; a legend strip
+    below gives each cause's share of the object pixels."""
+    from PIL import Image, ImageDraw
+
+    out = (0.45 * full_image.astype(np.float64)).astype(np.uint8)
+    pct_cell, pct_pix = causes.percentages(), causes.percentages(pixel=True)
+    for i, name in enumerate(HOLE_CAUSES):
+        colour = np.array(CAUSE_COLOURS[name], dtype=np.float64)
+        mask = causes.cause == i
+        out[mask & ~causes.pixel_holes] = (0.5 * colour).astype(np.uint8)
+        out[mask & causes.pixel_holes] = colour.astype(np.uint8)
+    h, w = out.shape[:2]
+    row = 14
+    legend = Image.new("RGB", (w, row * (len(HOLE_CAUSES) + 1) + 4), (20, 20, 20))
+    draw = ImageDraw.Draw(legend)
+    draw.text((4, 2), "hole cause: pixel holes % / cell holes % of object pixels",
+              fill=(230, 230, 230))
+    for i, name in enumerate(HOLE_CAUSES):
+        y = row * (i + 1) + 2
+        draw.rectangle([4, y + 2, 14, y + 11], fill=CAUSE_COLOURS[name])
+        draw.text((20, y), f"{name}: {pct_pix[name]:.3f} / {pct_cell[name]:.3f}",
+                  fill=(230, 230, 230))
+    return np.concatenate([out, np.asarray(legend)], axis=0)
 
 
 def run(args) -> int:
     from vizlf._io import atomic_write_json
 
+    from vizlf.session import Session
+
     scene = load_scene_args(args)
     camera = camera_of(args, scene)
-    job = RenderJob(args, scene, camera)
+    # Refused before the work: a name vizlf may not write, or an image type
+    # it would mislabel.
+    for name in (args.out, args.side_out, args.holes_out):
+        if name is not None:
+            image_format(name)
+            check_output(name)
+    if args.json:
+        check_output(args.json)
+    job = RenderJob(args, Session(scene), camera)
     try:
         result = MODES[args.mode](job)
         if (args.side_out or args.holes_out) and result.marks is None:
@@ -236,7 +260,7 @@ def run(args) -> int:
         if args.holes_out:
             job.renderer.set_triangles(None)
             full = job.renderer.render(camera)
-            save_png(args.holes_out, hole_map(full, result.extra["holes"]))
+            save_png(args.holes_out, hole_map(full, result.extra["causes"]))
             print(f"wrote {args.holes_out}")
     finally:
         job.close()
