@@ -581,6 +581,79 @@ def is_cache_entry(path: Path) -> bool:
         bool(_ENTRY.match(path.name[:-len(suffix)]))
 
 
+@dataclass(frozen=True)
+class CacheEntry:
+    """One entry of the cache: its kind, path, size on disk and last
+    modification time (seconds since the epoch)."""
+
+    kind: str
+    path: Path
+    bytes: int
+    mtime: float
+
+
+_TEMPORARY = re.compile(r"^\.(?P<name>[^./]+\.[a-z]+)\.(?P<tag>[A-Za-z0-9-]+@[0-9]+)\.")
+
+
+def cache_entries() -> list[CacheEntry]:
+    """Every entry under :func:`cache_root` (only names :func:`cache_entry`
+    gives, in the kind folders), oldest first."""
+    out = []
+    for kind in CACHE_KINDS:
+        folder = cache_root() / kind
+        if not folder.is_dir():
+            continue
+        for path in folder.iterdir():
+            if not is_cache_entry(path):
+                continue
+            try:
+                size = _tree_size(path) if path.is_dir() else path.stat().st_size
+                out.append(CacheEntry(kind, path, size, path.stat().st_mtime))
+            except OSError:  # removed meanwhile
+                continue
+    return sorted(out, key=lambda e: (e.mtime, str(e.path)))
+
+
+def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None,
+                dry_run: bool = False, now: float | None = None) -> list[CacheEntry]:
+    """Remove cache entries: those not modified for ``older_than`` seconds,
+    then the oldest until the rest take at most ``max_bytes``; and the
+    temporaries of dead writers.  Returns the entries removed (or, with
+    ``dry_run``, that would be).  Each removal holds the exclusive lock of
+    its folder, so a reader never loses a field it is reading; nothing but
+    vizlf's own entry names is ever removed (a field hidden by a writer
+    killed mid-swap is restored first, as on any open)."""
+    if max_bytes is not None and (isinstance(max_bytes, bool) or max_bytes < 0):
+        raise VizlfError(f"max_bytes: expected a non-negative size, got {max_bytes!r}")
+    if older_than is not None and not older_than >= 0:
+        raise VizlfError(f"older_than: expected a non-negative age, got {older_than!r}")
+    now = time.time() if now is None else now
+    entries = cache_entries()
+    doomed = [e for e in entries if older_than is not None and now - e.mtime > older_than]
+    if max_bytes is not None:
+        kept = [e for e in entries if e not in doomed]
+        total = sum(e.bytes for e in kept)
+        for e in kept:  # oldest first
+            if total <= max_bytes:
+                break
+            doomed.append(e)
+            total -= e.bytes
+    if dry_run:
+        return doomed
+    for e in doomed:
+        with directory_lock(e.path.parent, shared=False):
+            _io.remove_tree(e.path)
+    for kind in CACHE_KINDS:
+        folder = cache_root() / kind
+        if folder.is_dir():
+            with directory_lock(folder, shared=False):
+                names = {m.group("name") for m in map(_TEMPORARY.match, os.listdir(folder))
+                         if m}
+                for name in names:
+                    _recover(folder / name)
+    return doomed
+
+
 def choose_shuffle(a: np.ndarray, chunks: tuple[int, ...]) -> str:
     """The Blosc shuffle that compresses the first chunk of ``a`` best.
 
