@@ -102,10 +102,16 @@ def scene_lightfield(scene, plan: LightFieldPlan | None = None, *, path=None,
     """
     plan = plan_from_scene(scene) if plan is None else plan
     path = default_lightfield_path(scene, plan) if path is None else path
-    cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
-    limit = check_positive("fields.lightfield.memory_limit_mib",
-                           cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
-                           error=SceneError)
     return load_or_build_lightfield(plan, scene.meshes, path, scene.hash, rebuild=rebuild,
-                                    progress=progress, memory_limit=limit * 2**20,
+                                    progress=progress, memory_limit=scene_memory_limit(scene),
                                     builder=builder)
+
+
+def scene_memory_limit(scene) -> float:
+    """The scene's ``fields.lightfield.memory_limit_mib`` in bytes (default
+    :data:`DEFAULT_MEMORY_LIMIT_MIB`): the bound of every light-field build
+    of the scene (CLI, app, API)."""
+    cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
+    return check_positive("fields.lightfield.memory_limit_mib",
+                          cfg.get("memory_limit_mib", DEFAULT_MEMORY_LIMIT_MIB),
+                          error=SceneError) * 2**20
