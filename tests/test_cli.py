@@ -136,10 +136,14 @@ def test_parse_size():
 def test_image_size_limit():
     side, pixels = _common.MAX_IMAGE_SIDE, _common.MAX_IMAGE_PIXELS
     assert _common.parse_size(f"{side}x{pixels // side}") == (side, pixels // side)
-    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: an image this large "
-                                               r"would need about 1,280\.0 GB; the limit is "
-                                               r"16384 pixels per side and 67,108,864 pixels"):
+    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: a side of 100,000 "
+                                               r"pixels is beyond the render window's limit "
+                                               r"of 16,384 pixels per side$"):
         _common.parse_size("100000x100000")
+    with pytest.raises(MemoryLimitError, match=r"^size 16000x16000: an image this large "
+                                               r"would need about 30\.5 GiB; the limit is "
+                                               r"67,108,864 pixels in all$"):
+        _common.parse_size("16000x16000")
     with pytest.raises(MemoryLimitError, match=f"size {side + 1}x1: "):
         _common.parse_size(f"{side + 1}x1")
     with pytest.raises(MemoryLimitError, match=f"--size {side}x{side}: "):
@@ -153,7 +157,7 @@ def test_huge_size_is_one_line_before_loading(capsys, tmp_path):
     assert cli.main(["render", "default", "--size", "100000x100000",
                      "--out", str(tmp_path / "o.png")]) == 2
     assert capsys.readouterr().err.startswith(
-        "vizlf: error: --size 100000x100000: an image this large would need about")
+        "vizlf: error: --size 100000x100000: a side of 100,000 pixels is beyond")
     assert cli.main(["render", "default", "--set", "camera_path.size=[20000, 8]",
                      "--out", str(tmp_path / "o.png")]) == 2
     assert capsys.readouterr().err.startswith("vizlf: error: image size 20000x8: ")
@@ -219,6 +223,7 @@ def test_quiet_and_verbose_before_or_after_the_command(tiny_scene_path, capsys):
     assert cli.main(["info", "-q", str(tiny_scene_path)]) == 0
     # Only the warning that the tiny scene's slab misses some object pixels.
     assert capsys.readouterr().err.startswith("vizlf: warning: ")
+    assert _common.VERBOSITY == 0  # the next command starts from the default
 
 
 def test_progress_bars_are_off_under_quiet(monkeypatch):
@@ -251,3 +256,65 @@ def test_tables_keep_their_columns_with_missing_cells():
     assert cells == [["A1.2", "1.50", "12,345"], ["A0", "-", "7"], ["A2.2-long", "123.25", "-"]]
     # Numbers align right: "7" and "-" end where "12,345" does.
     assert lines[3].rindex("7") == lines[2].rindex("5") == lines[4].rindex("-")
+
+
+def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path):
+    import json
+
+    proc = run_cli("render", str(tiny_scene_path), "--mode", "full", "--out",
+                   str(tmp_path / "x.png"), "--json", "-", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    stats = json.loads(proc.stdout)
+    assert stats["mode"] == "full" and "outside_pct" in stats
+    assert "wrote " in proc.stderr and "mode=full" in proc.stderr
+    assert not (tmp_path / "-").exists()
+
+
+def test_the_readme_command_table_lists_every_command():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    rows = re.findall(r"^\| `vizlf (\w+)", readme, flags=re.M)
+    commands = [m.__name__.rsplit("cmd_", 1)[1] for m in cli.discover("cmd_")]
+    assert sorted(set(rows)) == sorted(commands)
+    benches = [m.__name__.rsplit("bench_", 1)[1] for m in cli.discover("bench_")]
+    bench_row = next(ln for ln in readme.splitlines() if ln.startswith("| `vizlf bench"))
+    assert all(f"`{b}`" in bench_row for b in benches), bench_row
+
+
+class _Terminal:
+    """A stderr that says it is a terminal (tqdm then draws), 100 columns."""
+
+    def __init__(self):
+        import io
+        self.buffer, self.text = io.BytesIO(), io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def fileno(self):
+        raise OSError("no descriptor")  # tqdm falls back to COLUMNS
+
+    def write(self, s):
+        return self.text.write(s)
+
+    def flush(self):
+        pass
+
+
+def test_a_step_shows_its_elapsed_time_while_it_runs(monkeypatch):
+    import time
+
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    monkeypatch.setenv("COLUMNS", "100")
+    monkeypatch.setattr(_common, "VERBOSITY", 0)
+    with _common.step("processing mesh"):
+        time.sleep(1.3)  # the work reports nothing; the bar ticks by itself
+    assert "processing mesh: 00:01" in term.text.getvalue()
+    monkeypatch.setattr(_common, "VERBOSITY", -1)
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    with _common.step("processing mesh"):
+        pass
+    assert quiet.text.getvalue() == ""

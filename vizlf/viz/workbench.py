@@ -92,8 +92,7 @@ class Workbench:
         #: Hole pixels of the ``holes`` mode: unlike every colour of the scene.
         self.hole_color = hole_color(self.colors, self.background)
         size = scene.camera_path.size
-        self.renderer = CulledRenderer(self.meshes, self.cells, size, colors=self.colors,
-                                       background=tuple(self.background / 255.0))
+        self.renderer = CulledRenderer.of_scene(scene, self.cells, size)
         self._ring = None
         self._ring_key = None
         self._illum = None
