@@ -266,7 +266,8 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
     wb.batch_rays = 81 * 256
     window.ensure_fields()
     qtbot.waitUntil(lambda: window.job is None, timeout=60000)
-    assert window.statusBar().currentMessage() == "built visibility"
+    assert window.statusBar().currentMessage() in ("built visibility",
+                                                   "read stored visibility")
     assert wb.visibility_fields(n_max) is not None
 
 

@@ -283,6 +283,35 @@ def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
             proc.kill()
             proc.wait()
     assert code == 143, err.read_text()[-3000:]
-    assert seconds < 1.0, f"took {seconds:.2f} s"
+    # The GUI thread may be inside one long VTK render when the signal comes;
+    # vizlf._signals' watchdog then ends the process at 0.9 s.  On this
+    # shared machine (load 10-18 on 2 cores) exits measured 0.2-1.9 s, so
+    # the bound here is looser than the idle app's (before: never, the
+    # snapshot ran to its end).
+    assert seconds < 3.0, f"took {seconds:.2f} s"
     assert not out.exists() and not list(tmp_path.glob(".*tmp*"))
     assert not Path(f"/tmp/.X11-unix/X{display}").exists()
+
+
+@pytest.mark.qt
+def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp_path,
+                                                                          tiny_scene_path):
+    env = dict(_no_display_env(), VIZLF_CACHE=str(tmp_path / "cache"))
+    r = _cli("build", str(tiny_scene_path), env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+
+    def files():
+        return {p: p.stat().st_mtime_ns for p in (tmp_path / "cache").rglob("*")
+                if p.is_file()}
+
+    stored = files()
+    assert any("visibility" in str(p) for p in stored)
+    r = _cli("snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
+             "--mode", "culled", env=env)
+    assert r.returncode == 0, r.stderr[-3000:]
+    # The visibility field was read, not rebuilt (no file rewritten), and the
+    # light field, which neither the culled mode nor the cells slices need,
+    # was not built.
+    assert files() == stored
+    assert "vizlf: snapshot: read stored visibility" in r.stderr
+    assert "built" not in r.stderr

@@ -82,7 +82,8 @@ class _BuildSignals(QtCore.QObject):
 
 class BuildJob(QtCore.QRunnable):
     """Runs ``work(progress)`` on a pool thread; ``cancel()`` makes the next
-    progress call raise :class:`BuildCancelled`."""
+    progress call raise :class:`BuildCancelled`.  ``done`` carries what
+    ``work`` returns (a status message), else ``built NAME``."""
 
     def __init__(self, name: str, work):
         super().__init__()
@@ -102,13 +103,13 @@ class BuildJob(QtCore.QRunnable):
 
     def run(self) -> None:
         try:
-            self.work(self._progress)
+            message = self.work(self._progress)
         except BuildCancelled:
             self.signals.cancelled.emit()
         except Exception as exc:  # reported in the status bar, never lost
             self.signals.failed.emit(f"{self.name}: {exc}")
         else:
-            self.signals.done.emit(self.name)
+            self.signals.done.emit(message or f"built {self.name}")
 
 
 def _interactor(parent) -> QtInteractor:
@@ -763,11 +764,17 @@ class MainWindow(QtWidgets.QMainWindow):
         n_max, param = st.offer.nmax, st.param_index
 
         def work(progress):
+            # Say whether each field was built or read from the store that
+            # the CLI's commands share (vizlf.session.Session).
+            done = []
             for name in need:
                 if name == "visibility":
                     wb.build_visibility(n_max, progress)
+                    built = wb.session.cached_visibility(n_max).built
                 else:
-                    wb.build_lightfield(param, progress)
+                    built = wb.build_lightfield(param, progress).build_seconds > 0
+                done.append(f"{'built' if built else 'read stored'} {name}")
+            return ", ".join(done)
 
         self.start_job(BuildJob(" + ".join(need), work))
 
@@ -803,8 +810,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().showMessage(message)
         self.job_ended.emit(message)
 
-    def _on_job_done(self, name: str) -> None:
-        self._end_job(f"built {name}")
+    def _on_job_done(self, message: str) -> None:
+        self._end_job(message)
         if self.workbench is None:  # finished while the window was closing
             return
         self.uv_view.refresh()
