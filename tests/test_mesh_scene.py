@@ -266,3 +266,12 @@ def test_render_and_snapshot_warn_for_their_view(ball_obj, tmp_path, capsys):
     assert "% of the object pixels of this view are outside" in capsys.readouterr().err
     cmd_snapshot._warn_outside(load_scene(ball_obj), None, 1)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_build_on_a_mesh_builds_both_fields_and_reuses_them(ball_obj, capsys):
+    for field in ("visibility", "lightfield"):
+        assert cli.main(["build", str(ball_obj), "--field", field]) == 0
+        assert "built in " in capsys.readouterr().out
+        assert cli.main(["build", str(ball_obj), "--field", field]) == 0
+        assert "reused" in capsys.readouterr().out
