@@ -318,3 +318,19 @@ def test_a_step_shows_its_elapsed_time_while_it_runs(monkeypatch):
     with _common.step("processing mesh"):
         pass
     assert quiet.text.getvalue() == ""
+
+
+@pytest.mark.parametrize("argv", [
+    ["bench", "raycast", "default", "--repeats", "1", "--samples", "16", "--size", "16x16"],
+    ["bench", "relight", "sphere", "--set", "parameterizations[0].uv.resolution=[4, 4]",
+     "--set", "parameterizations[0].st.resolution=[8, 8]", "--methods", "A0",
+     "--filters", "none", "--frames", "1", "--size", "16x16", "--repeats", "1"],
+], ids=["raycast", "relight"])
+def test_bench_json_dash_is_the_rows_alone_on_stdout(argv, tmp_path):
+    import json
+
+    proc = run_cli(*argv, "--json", "-", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["rows"]
+    assert "|" in proc.stderr  # the table went to stderr
+    assert not (tmp_path / "-").exists()

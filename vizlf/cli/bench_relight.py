@@ -13,6 +13,7 @@ reference time includes its own ray generation, as the light-field render's.
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 
@@ -20,7 +21,8 @@ import numpy as np
 
 from vizlf._io import atomic_write_json
 from vizlf.errors import VizlfError
-from vizlf.cli._common import add_scene_argument, format_table, load_scene_args, size_arg
+from vizlf.cli._common import (add_scene_argument, format_table, load_scene_args,
+                               report_stream, size_arg)
 
 STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
@@ -204,7 +206,8 @@ def run(args) -> int:
                                      "cpu": cpu, "cpu_reference": refs[k, key][2]},
                                     ms_ref, err))
                     rows.append(_row(method, filt, n, label, per))
-    _print(scene, lf, plan, report, built, load_s, cams, rows)
+    with contextlib.redirect_stdout(report_stream(args)):  # --json -: stdout is the JSON
+        _print(scene, lf, plan, report, built, load_s, cams, rows)
     if args.json:
         atomic_write_json(args.json, {
             "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),

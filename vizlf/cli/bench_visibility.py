@@ -14,7 +14,8 @@ import time
 import numpy as np
 
 from vizlf.errors import VizlfError
-from vizlf.cli._common import add_scene_argument, load_scene_args, progress, size_arg
+from vizlf.cli._common import (add_scene_argument, load_scene_args, progress, report_stream,
+                               size_arg)
 
 
 def _int_list(text: str) -> list[int]:
@@ -173,17 +174,18 @@ def run(args) -> int:
     if args.profile_build is not None:
         result["build_profile"] = profile_build(scene, caster, cells, args.profile_build,
                                                 args.repeats)
-    print(format_table(result))
+    out = report_stream(args)  # --json -: stdout is the JSON alone
+    print(format_table(result), file=out)
     if "build_profile" in result:
-        print(format_profile(result["build_profile"]))
+        print(format_profile(result["build_profile"]), file=out)
     if args.explain:
-        print(format_causes(result))
+        print(format_causes(result), file=out)
     if args.json:
         atomic_write_json(args.json, result)
-        print(f"wrote {args.json}")
+        print(f"wrote {args.json}", file=out)
     if args.plot:
         plot(result, args.plot)
-        print(f"wrote {args.plot}")
+        print(f"wrote {args.plot}", file=out)
     return 0
 
 
