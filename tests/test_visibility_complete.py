@@ -288,3 +288,13 @@ def test_consistent_but_foreign_csr_layouts_are_refused(tmp_path):
     missing = {k: v for k, v in arrays.items() if k != "ids_0"}
     with pytest.raises(FieldFileError, match="missing the arrays of parameterization 0"):
         V.fields_from_arrays(path, missing, params, [p])
+
+
+def test_info_states_the_complete_variant_and_its_bounds(tmp_path, capsys):
+    from vizlf.cli import main
+
+    path = scene_file(tmp_path, 'variant = "complete"\nadaptive = { max_lines = 300 }\n')
+    assert main(["info", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "variant complete: every cell any line hits, adaptive sampling up to 300" in out
+    assert "(every sample at its line cap)" in out

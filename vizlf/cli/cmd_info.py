@@ -193,7 +193,20 @@ def _field_lines(scene) -> list[str]:
         out.append(f"visibility field: nmax {vis['nmax']}, supersampling {su}x{su} x {ss}x{ss} "
                    f"= {su**2 * ss**2} rays/sample, filters {', '.join(vis['filters'])}, "
                    f"resampling 1:{vis['ratio']}")
+        complete = vis.get("variant") == "complete"
+        if complete:
+            from vizlf.visibility import Adaptive, estimate_complete
+
+            adaptive = Adaptive(**dict(vis.get("adaptive", {})))
+            out.append(f"  variant complete: every cell any line hits, adaptive sampling up "
+                       f"to {adaptive.max_lines} lines/sample; nmax caps the lookup")
         for tp in scene.parameterizations:
+            if complete:
+                est = estimate_complete([tp], su, ss, adaptive)
+                out.append(f"  {tp.name}: {tp.n_samples:,} samples; at most "
+                           f"{_mib(est.field_bytes)} and {est.rays:,} rays (every sample at "
+                           f"its line cap)")
+                continue
             est = estimate_build([tp], vis["nmax"], su, ss)
             out.append(f"  {tp.name}: {tp.n_samples:,} samples x {vis['nmax']} x (4 + 2) B = "
                        f"{_mib(est.field_bytes)}; build casts {est.rays:,} rays")
