@@ -391,6 +391,23 @@ def test_open_scene_reports_errors_and_loads_scenes(window, tiny_scene_path, tmp
     assert window.state.scene.hash == window.workbench.scene.hash
 
 
+def test_open_takes_a_mesh_file(window, tmp_path, tiny_scene):
+    # An octahedron: the viewer builds the scene around it (both fields).
+    v = ["v 1 0 0", "v -1 0 0", "v 0 1 0", "v 0 -1 0", "v 0 0 1", "v 0 0 -1"]
+    f = ["f 1 3 5", "f 3 2 5", "f 2 4 5", "f 4 1 5", "f 3 1 6", "f 2 3 6", "f 4 2 6",
+         "f 1 4 6"]
+    (tmp_path / "octa.obj").write_text("\n".join(v + f) + "\n")
+    try:
+        window.open_scene(tmp_path / "octa.obj")
+        st = window.state
+        assert st.scene.n_triangles == 8 and st.offer.visibility
+        assert st.offer.lightfield_param is not None
+        _idle(window)
+        assert window.image_view.image is not None
+    finally:
+        window.load(tiny_scene)
+
+
 @pytest.mark.parametrize("size", [(1366, 768), (1360, 700)])
 def test_every_control_is_on_screen_at_1366x768(qapp, qtbot, tiny_scene, xvfb_display,
                                                 size):

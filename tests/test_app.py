@@ -271,7 +271,7 @@ def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
                                 cwd=ROOT, env=_no_display_env(), stdout=subprocess.DEVNULL,
                                 stderr=f)
     try:
-        _wait_for(err, "snapshot: building visibility", proc)
+        _wait_for(err, "snapshot: getting visibility", proc)
         display = re.search(r"started Xvfb on :(\d+)", err.read_text()).group(1)
         time.sleep(0.5)
         t0 = time.monotonic()

@@ -121,8 +121,9 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
     bundle, the slices mark it and the inspector lists it.  ``panel`` (one
     of :data:`~vizlf.appstate.PANELS`) writes that panel alone;
     ``deterministic`` hides the timings so that two runs write the same
-    bytes.  ``note(text)`` is told when a field build starts and ends.  SIGINT/SIGTERM stop the wait (``KeyboardInterrupt``) and the
-    window and Xvfb are closed.
+    bytes.  ``note(text)`` is told when a field build starts and ends.
+    SIGINT/SIGTERM stop the wait (:class:`vizlf._signals.Interrupted`): the
+    worker is cancelled and the Xvfb stopped.
 
     Returns
     -------
@@ -150,11 +151,13 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
                 window.resize(width, height)
                 window.show()
                 if note is not None:
-                    window.job_started.connect(
-                        lambda name: note(f"snapshot: building {name}..."))
+                    def started(name):
+                        note(f"snapshot: getting {name} (stored, else built)...")
+
+                    window.job_started.connect(started)
                     window.job_ended.connect(lambda message: note(f"snapshot: {message}"))
                     if window.job is not None:  # started by the constructor
-                        note(f"snapshot: building {window.job.name}...")
+                        started(window.job.name)
                 state = window.state
                 if frame is not None:
                     window.frame_spin.setValue(frame)

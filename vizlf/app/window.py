@@ -377,7 +377,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _build_menus(self) -> None:
         menu = self.menuBar().addMenu("&File")
-        for text, slot in (("&Open scene...", self._open_dialog),
+        for text, slot in (("&Open scene or mesh...", self._open_dialog),
                            ("Export &render PNG...", lambda: self._export_dialog("render")),
                            ("Export uv &slice PNG...", lambda: self._export_dialog("uv")),
                            ("Export s&t slice PNG...", lambda: self._export_dialog("st")),
@@ -833,8 +833,12 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # -- files ---------------------------------------------------------------
     def _open_dialog(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open scene", "",
-                                                        "Scenes (*.toml)")
+        from vizlf.scene import MESH_SUFFIXES
+
+        meshes = " ".join(f"*{x}" for x in MESH_SUFFIXES)
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(
+            self, "Open a scene or a mesh", "",
+            f"Scenes and meshes (*.toml {meshes});;Scenes (*.toml);;Meshes ({meshes})")
         if path:
             self.open_scene(path)
 
