@@ -34,6 +34,7 @@ import numpy as np
 
 from vizlf.errors import VisibilityError
 from vizlf.geometry.kernels import bilinear_axis
+from vizlf.visibility.field import check_filter
 from vizlf.vocabulary import HOLE_CAUSES
 
 
@@ -170,6 +171,7 @@ def explain(fields: Sequence, item_buffer, camera, scene_cells, marks: np.ndarra
     -------
     HoleCauses
     """
+    check_filter(filter)
     cell_img = item_buffer.cell
     obj = cell_img >= 0
     holes = np.zeros(cell_img.shape, dtype=bool)
