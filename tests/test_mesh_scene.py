@@ -275,3 +275,13 @@ def test_build_on_a_mesh_builds_both_fields_and_reuses_them(ball_obj, capsys):
         assert "built in " in capsys.readouterr().out
         assert cli.main(["build", str(ball_obj), "--field", field]) == 0
         assert "reused" in capsys.readouterr().out
+
+
+def test_the_path_estimate_stays_within_its_ray_budget():
+    from vizlf.geometry.coverage import RAY_BUDGET, path_ratio
+
+    small = [Camera.create([0, 0, 8], [0, 0, 0], [0, 1, 0], 30.0, (96, 80))] * 3
+    assert path_ratio(small) == 4
+    big = [Camera.create([0, 0, 8], [0, 0, 0], [0, 1, 0], 30.0, (512, 512))] * 60
+    r = path_ratio(big)
+    assert 60 * (512 // r + 1) ** 2 <= 1.1 * RAY_BUDGET and path_ratio(big, 10**9) == 4

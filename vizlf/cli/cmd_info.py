@@ -46,7 +46,7 @@ def describe(scene) -> tuple[dict, str | None]:
     """The scene summary as JSON-able data (``vizlf info --json``), and the
     warning when object pixels of the camera path fall outside every
     parameterization."""
-    from vizlf.geometry.coverage import check_scene
+    from vizlf.geometry.coverage import check_scene, path_ratio
     from vizlf.geometry.raycast import RayCaster
 
     with step("cell grids"):
@@ -55,7 +55,8 @@ def describe(scene) -> tuple[dict, str | None]:
     with step("coverage of the camera path"):
         caster = RayCaster(scene.meshes)
         try:
-            cov, message = check_scene(scene, caster, cams)
+            ratio = path_ratio(cams)
+            cov, message = check_scene(scene, caster, cams, ratio=ratio)
         finally:
             caster.close()
     per_object = cells.per_object_nonempty
@@ -83,7 +84,7 @@ def describe(scene) -> tuple[dict, str | None]:
                         "view_angle": cp.view_angle},
         "coverage": {"object_pixels": cov.object_pixels, "outside": cov.outside,
                      "outside_pct": 100.0 * cov.share_outside, "miss_st": cov.miss_st,
-                     "miss_uv": cov.miss_uv, "side": cov.side.tolist(), "ratio": 4},
+                     "miss_uv": cov.miss_uv, "side": cov.side.tolist(), "ratio": ratio},
         "fields": _field_data(scene),
     }, message
 

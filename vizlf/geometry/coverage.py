@@ -10,6 +10,7 @@ field, whatever its resolution; :func:`object_coverage` counts them and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,15 @@ from vizlf.geometry.twoplane import intersect_plane, rescale_directions
 
 # Below this share of object pixels outside every slab, say nothing.
 WARN_SHARE = 0.005
+#: Rays a whole camera path's estimate casts at most (one per ``r x r``
+#: pixels, ``r`` >= 4 grown to fit): a few seconds on a 3.4M-triangle mesh.
+RAY_BUDGET = 250_000
+
+
+def path_ratio(cameras, budget: int = RAY_BUDGET) -> int:
+    """The smallest ``ratio`` >= 4 whose rays over ``cameras`` fit ``budget``."""
+    pixels = sum(c.width * c.height for c in cameras)
+    return max(4, math.ceil(math.sqrt(pixels / budget)))
 
 
 @dataclass(frozen=True)
@@ -101,12 +111,14 @@ def _side(towards, parameterizations) -> np.ndarray:
     return side
 
 
-def check_scene(scene, caster, cameras, what: str = "the camera path", ratio: int = 4
-                ) -> tuple[Coverage, str | None]:
+def check_scene(scene, caster, cameras, what: str = "the camera path",
+                ratio: int | None = None) -> tuple[Coverage, str | None]:
     """:func:`object_coverage` of ``cameras`` over ``scene``'s
-    parameterizations, and the warning line (None when covered) naming the
-    scene keys to change; ``what`` names the views in it.  The CLI's
-    ``info``/``render``/``snapshot`` and the viewer print it."""
+    parameterizations (``ratio`` default: :func:`path_ratio`), and the
+    warning line (None when covered) naming the scene keys to change;
+    ``what`` names the views in it.  The CLI's ``info``/``render``/
+    ``snapshot`` and the viewer print it."""
+    ratio = path_ratio(cameras) if ratio is None else ratio
     cov = object_coverage(caster, scene.parameterizations, cameras, ratio)
     names = [f"parameterizations[{k}]" for k in range(len(scene.parameterizations))]
     return cov, cov.warning(names, what)
