@@ -368,9 +368,9 @@ def test_bad_input_messages():
         relative_point_error(img, img, float("inf"))
     with pytest.raises(VizlfError, match="object_mask: expected an \\(h, w\\) bool array"):
         silhouette_band(np.zeros((2, 2), int), 1)
-    with pytest.raises(VizlfError, match="width_px: expected an integer >= 0"):
+    with pytest.raises(VizlfError, match="width_px: expected a non-negative integer"):
         silhouette_band(np.zeros((2, 2), bool), -1)
-    with pytest.raises(VizlfError, match="width_px: expected an integer >= 0"):
+    with pytest.raises(VizlfError, match="width_px: expected a non-negative integer"):
         silhouette_band(np.zeros((2, 2), bool), 1.5)
     with pytest.raises(VizlfError, match="mask_a and mask_b: shapes differ"):
         coverage_mismatch(np.zeros((2, 2), bool), np.zeros((2, 1), bool))

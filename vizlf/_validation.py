@@ -87,6 +87,19 @@ def check_positive(name: str, value, *, allow_zero: bool = False,
     return x
 
 
+def check_int(name: str, value, *, minimum: int = 1, error=GeometryError) -> int:
+    """Return ``value`` as an int >= ``minimum`` (bools are not integers).
+
+    The message says "a positive integer" for ``minimum=1``, "a non-negative
+    integer" for 0, else "an integer >= minimum".
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        word = {1: "a positive integer", 0: "a non-negative integer"}.get(
+            minimum, f"an integer >= {minimum}")
+        raise error(f"{name}: expected {word}, got {value!r}")
+    return int(value)
+
+
 def check_int_tuple(name: str, value, size: int, *, minimum: int = 1,
                     error=GeometryError) -> tuple[int, ...]:
     """Return ``value`` as a tuple of ``size`` integers >= ``minimum``."""

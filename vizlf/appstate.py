@@ -22,6 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from vizlf.errors import VizlfError
+from vizlf._validation import check_int
 from vizlf.geometry.camera import Camera
 from vizlf.vocabulary import FILTERS, METHOD_CHANNELS, METHODS, VIEWER_MODES
 
@@ -187,9 +188,7 @@ def _choice(name, value, allowed):
 
 
 def _positive_int(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise VizlfError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
+    return check_int(name, value, error=VizlfError)
 
 
 def check_options(options: Options, n_lights: int | None = None) -> Options:

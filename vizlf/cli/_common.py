@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vizlf._io import not_a_file
-from vizlf._validation import check_positive, format_bytes
+from vizlf._validation import check_int, check_positive, format_bytes
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 
 
@@ -182,9 +182,7 @@ def positive_int(name: str, value) -> int | None:
     """An optional command-line integer (``None``: not given) that must be >= 1."""
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise VizlfError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
+    return check_int(name, value, error=VizlfError)
 
 
 def positive_float(name: str, value) -> float | None:

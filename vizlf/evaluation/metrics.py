@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vizlf.errors import VizlfError
-from vizlf._validation import check_positive
+from vizlf._validation import check_int, check_positive
 
 PSNR_CAP_DB = 100.0
 """PSNR of identical images (and of an empty mask): a finite stand-in for +inf."""
@@ -231,10 +231,7 @@ def silhouette_band(object_mask, width_px: int) -> tuple[np.ndarray, np.ndarray]
         Object pixels not in the band.
     """
     m = _bool_image("object_mask", object_mask)
-    if isinstance(width_px, bool) or not isinstance(width_px, (int, np.integer)) \
-            or width_px < 0:
-        raise VizlfError(f"width_px: expected an integer >= 0, got {width_px!r}")
-    grown = _dilate(m, int(width_px))
+    grown = _dilate(m, check_int("width_px", width_px, minimum=0, error=VizlfError))
     interior = ~_dilate(~m, int(width_px))
     return grown & ~interior, interior
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vizlf.errors import GeometryError
-from vizlf._validation import check_int_tuple, check_positive, check_vector
+from vizlf._validation import check_int, check_int_tuple, check_positive, check_vector
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,10 +114,7 @@ class Camera:
         origins, directions : (rows * cols, 3) float64, row-major blocks.
         shape : ``(rows, cols)`` of the block grid.
         """
-        if (isinstance(ratio, bool) or not isinstance(ratio, (int, np.integer))
-                or ratio < 1):
-            raise GeometryError(f"ratio: expected a positive integer, got {ratio!r}")
-        ratio = int(ratio)
+        ratio = check_int("ratio", ratio)
         rows, cols = self.block_shape(ratio)
         rc = self.block_centres(rows, self.height, ratio)
         cc = self.block_centres(cols, self.width, ratio)

@@ -34,7 +34,7 @@ import numpy as np
 
 from vizlf.errors import GeometryError
 
-from vizlf._validation import check_positive, check_vector
+from vizlf._validation import check_int, check_positive, check_vector
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
 #: A camera must lie this fraction of the box diagonal in front of a face's
@@ -87,10 +87,7 @@ def _samples(name: str, spacing, samples, extent: float) -> int:
         spacing = check_positive(f"{name}.spacing", spacing)
         n = math.ceil(extent / spacing - 1e-9)
     else:
-        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) \
-                or samples < 1:
-            raise GeometryError(f"{name}.samples: expected a positive integer, got {samples!r}")
-        n = int(samples)
+        n = check_int(f"{name}.samples", samples)
     if n > MAX_SAMPLES_PER_SIDE:
         raise GeometryError(f"{name}: {n} samples per side, above the limit of "
                             f"{MAX_SAMPLES_PER_SIDE}; use a larger spacing")

@@ -38,7 +38,7 @@ import numpy as np
 from vizlf import _io
 from vizlf._io import atomic_path
 from vizlf.errors import MeshError
-from vizlf._validation import check_int_tuple, check_positive, check_vector
+from vizlf._validation import check_int, check_int_tuple, check_positive, check_vector
 
 # Bump when loading, cleaning or processing changes what a cache entry holds.
 CACHE_VERSION = "mesh-2"  # mesh-2: files the reader silently truncated are refused
@@ -179,14 +179,8 @@ def sample_path(name: str) -> Path:
 def _ops(decimate, subdivide, label) -> list:
     ops = []
     if decimate is not None:
-        if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) \
-                or decimate < 1:
-            raise MeshError(f"{label}: decimate: expected a positive integer, got {decimate!r}")
-        ops.append(["decimate", int(decimate)])
-    if isinstance(subdivide, bool) or not isinstance(subdivide, (int, np.integer)) \
-            or subdivide < 0:
-        raise MeshError(f"{label}: subdivide: expected a non-negative integer, "
-                        f"got {subdivide!r}")
+        ops.append(["decimate", check_int(f"{label}: decimate", decimate, error=MeshError)])
+    check_int(f"{label}: subdivide", subdivide, minimum=0, error=MeshError)
     if subdivide:
         ops.append(["subdivide", int(subdivide)])
     return ops
@@ -657,6 +651,7 @@ def merge(meshes: list[Mesh], name: str = "merged") -> Mesh:
 # argument's name, so a caller can prefix its own key path.
 
 def _check_int(name, value, minimum):
+    # "an integer >= N" whatever N: the generators' messages name the bound.
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise MeshError(f"{name}: expected an integer >= {minimum}, got {value!r}")
     return int(value)

@@ -23,7 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
-from vizlf._validation import format_bytes
+from vizlf._validation import check_int, format_bytes
 from vizlf.errors import VisibilityError
 from vizlf.vocabulary import FILTERS, check_choice
 from vizlf.geometry.twoplane import TwoPlane
@@ -184,15 +184,11 @@ class BuildEstimate:
 
 
 def _check_nmax(nmax) -> int:
-    if isinstance(nmax, bool) or not isinstance(nmax, (int, np.integer)) or nmax < 1:
-        raise VisibilityError(f"nmax: expected a positive integer, got {nmax!r}")
-    return int(nmax)
+    return check_int("nmax", nmax, error=VisibilityError)
 
 
 def _check_sub(name: str, k) -> int:
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise VisibilityError(f"{name}: expected a positive integer, got {k!r}")
-    return int(k)
+    return check_int(name, k, error=VisibilityError)
 
 
 def check_filter(name) -> str:

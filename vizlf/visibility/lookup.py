@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from vizlf._validation import check_int
 from vizlf.geometry.kernels import bilinear_axis, pack_twoplane
 from vizlf.geometry.kernels import ray_coords as _ray_coords
 from vizlf.visibility.field import (
@@ -82,9 +83,7 @@ def _mark_camera_kernel(o, forward, right, up, xs, ys, todo, planes, offsets, id
 
 
 def _check_ratio(ratio) -> int:
-    if isinstance(ratio, bool) or not isinstance(ratio, (int, np.integer)) or ratio < 1:
-        raise VisibilityError(f"ratio: expected a positive integer, got {ratio!r}")
-    return int(ratio)
+    return check_int("ratio", ratio, error=VisibilityError)
 
 
 def _check_use(field: VisibilityField, nmax) -> int:
