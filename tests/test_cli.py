@@ -223,6 +223,7 @@ def test_quiet_and_verbose_before_or_after_the_command(tiny_scene_path, capsys):
     assert cli.main(["info", "-q", str(tiny_scene_path)]) == 0
     # Only the warning that the tiny scene's slab misses some object pixels.
     assert capsys.readouterr().err.startswith("vizlf: warning: ")
+    assert _common.VERBOSITY == 0  # the next command starts from the default
 
 
 def test_progress_bars_are_off_under_quiet(monkeypatch):
@@ -266,4 +267,70 @@ def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path
     stats = json.loads(proc.stdout)
     assert stats["mode"] == "full" and "outside_pct" in stats
     assert "wrote " in proc.stderr and "mode=full" in proc.stderr
+    assert not (tmp_path / "-").exists()
+
+
+def test_the_readme_command_table_lists_every_command():
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    rows = re.findall(r"^\| `vizlf (\w+)", readme, flags=re.M)
+    commands = [m.__name__.rsplit("cmd_", 1)[1] for m in cli.discover("cmd_")]
+    assert sorted(set(rows)) == sorted(commands)
+    benches = [m.__name__.rsplit("bench_", 1)[1] for m in cli.discover("bench_")]
+    bench_row = next(ln for ln in readme.splitlines() if ln.startswith("| `vizlf bench"))
+    assert all(f"`{b}`" in bench_row for b in benches), bench_row
+
+
+class _Terminal:
+    """A stderr that says it is a terminal (tqdm then draws), 100 columns."""
+
+    def __init__(self):
+        import io
+        self.buffer, self.text = io.BytesIO(), io.StringIO()
+
+    def isatty(self):
+        return True
+
+    def fileno(self):
+        raise OSError("no descriptor")  # tqdm falls back to COLUMNS
+
+    def write(self, s):
+        return self.text.write(s)
+
+    def flush(self):
+        pass
+
+
+def test_a_step_shows_its_elapsed_time_while_it_runs(monkeypatch):
+    import time
+
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    monkeypatch.setenv("COLUMNS", "100")
+    monkeypatch.setattr(_common, "VERBOSITY", 0)
+    with _common.step("processing mesh"):
+        time.sleep(1.3)  # the work reports nothing; the bar ticks by itself
+    assert "processing mesh: 00:01" in term.text.getvalue()
+    monkeypatch.setattr(_common, "VERBOSITY", -1)
+    quiet = _Terminal()
+    monkeypatch.setattr(sys, "stderr", quiet)
+    with _common.step("processing mesh"):
+        pass
+    assert quiet.text.getvalue() == ""
+
+
+@pytest.mark.parametrize("argv", [
+    ["bench", "raycast", "default", "--repeats", "1", "--samples", "16", "--size", "16x16"],
+    ["bench", "relight", "sphere", "--set", "parameterizations[0].uv.resolution=[4, 4]",
+     "--set", "parameterizations[0].st.resolution=[8, 8]", "--methods", "A0",
+     "--filters", "none", "--frames", "1", "--size", "16x16", "--repeats", "1"],
+], ids=["raycast", "relight"])
+def test_bench_json_dash_is_the_rows_alone_on_stdout(argv, tmp_path):
+    import json
+
+    proc = run_cli(*argv, "--json", "-", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout)["rows"]
+    assert "|" in proc.stderr  # the table went to stderr
     assert not (tmp_path / "-").exists()
