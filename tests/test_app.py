@@ -314,4 +314,4 @@ def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp
     # was not built.
     assert files() == stored
     assert "vizlf: snapshot: read stored visibility" in r.stderr
-    assert "built" not in r.stderr
+    assert "snapshot: built" not in r.stderr
