@@ -78,8 +78,9 @@ def _arrays(scene, field: str, path):
     return arrays
 
 
-def _build(scene, field: str, path, builder=None) -> float:
-    """Build (rebuild) the field at ``path``; returns the build seconds."""
+def _build(scene, field: str, path, builder=None) -> tuple[float, int, dict]:
+    """Build (rebuild) the field at ``path``: seconds, rays cast (the
+    complete variant's adaptive lines counted) and what the field holds."""
     if field == "visibility":
         from vizlf import visibility as V
         from vizlf.geometry.raycast import RayCaster
@@ -87,29 +88,26 @@ def _build(scene, field: str, path, builder=None) -> float:
         caster = RayCaster(scene.meshes) if builder is None else None
         sf = V.scene_visibility(scene, caster, scene.build_cells(), path=path, rebuild=True,
                                 builder=builder)
-        return sf.build_seconds
+        if sf.stats is None:
+            return sf.build_seconds, sf.estimate.rays, {"variant": "thesis"}
+        f = sf.fields
+        return sf.build_seconds, sf.stats.rays, {
+            "variant": "complete", "samples": sf.stats.samples,
+            "lines_per_sample": sf.stats.lines_per_sample,
+            "lines_max": sf.stats.lines_histogram_max,
+            "entries_per_sample": sum(len(x.ids) for x in f) / max(sf.stats.samples, 1),
+            "raw_bytes": sf.report.raw_bytes}
     from vizlf.lightfield import plan_from_scene, scene_lightfield
 
-    lf, _, _ = scene_lightfield(scene, plan_from_scene(scene), path=path, rebuild=True,
-                                builder=builder)
-    return lf.build_seconds
-
-
-def _rays(scene, field: str) -> int:
-    if field == "visibility":
-        from vizlf.visibility import estimate_build, scene_settings
-        cfg = scene_settings(scene)
-        return estimate_build(scene.parameterizations, int(cfg["nmax"]),
-                              *(int(k) for k in cfg["supersampling"])).rays
-    from vizlf.lightfield import plan_from_scene
-    return plan_from_scene(scene).n_rays
+    plan = plan_from_scene(scene)
+    lf, _, _ = scene_lightfield(scene, plan, path=path, rebuild=True, builder=builder)
+    return lf.build_seconds, plan.n_rays, {"channels": list(plan.channels)}
 
 
 def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path) -> list:
     """One row per setting: in process, then each cluster size."""
     from vizlf import distributed as D
 
-    rays = _rays(scene, field)
     ref = D.SceneRef.of(scene, overrides)
     rows = []
     base = None
@@ -128,7 +126,8 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                     maker = D.visibility_builder if field == "visibility" \
                         else D.lightfield_builder
                     builder = maker(c, ref, path)
-                times.append(_build(scene, field, path, builder))
+                seconds, rays, held = _build(scene, field, path, builder)
+                times.append(seconds)
                 if builder is not None:
                     builder.finish()
                     busy.append(builder.stats.busy_seconds)
@@ -150,7 +149,7 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                      # other load kept them waiting.
                      "busy_s": statistics.median(busy) if busy else None,
                      "efficiency": statistics.median(busy) / (med * n) if busy else None,
-                     "identical": bool(same)})
+                     "identical": bool(same), "field": held})
     one = next((r for r in rows if r["workers"] == 1), None)
     for r in rows:
         r["speedup"] = one["median_s"] / r["median_s"] if one else None
