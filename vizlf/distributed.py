@@ -119,10 +119,12 @@ def connect(spec: ClusterSpec) -> Iterator:
                     cluster = LocalCluster(
                         n_workers=spec.workers, threads_per_worker=spec.threads,
                         processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                        # Compiled kernels and BLAS would otherwise start one
-                        # thread per core in every worker.
+                        # Compiled kernels, BLAS and Mesa's software renderer
+                        # would otherwise start one thread per core in every
+                        # worker.
                         env={"NUMBA_NUM_THREADS": str(spec.threads),
-                             "OMP_NUM_THREADS": str(spec.threads)},
+                             "OMP_NUM_THREADS": str(spec.threads),
+                             "LP_NUM_THREADS": str(spec.threads)},
                         silence_logs=40)
                 client = Client(cluster, timeout=CONNECT_TIMEOUT_S)
     except BaseException:

@@ -43,6 +43,8 @@ def register(subparsers) -> None:
                    help="camera frames per sweep point (default %(default)s)")
     p.add_argument("--size", type=size_arg, default=(64, 64), metavar="WxH",
                    help="sweep image size (default 64x64)")
+    p.add_argument("--no-build", action="store_true",
+                   help="only the sweep (with --sweep-param)")
     p.add_argument("--json", metavar="FILE", help="write the rows as JSON")
     p.set_defaults(func=run)
 
@@ -158,7 +160,6 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
 
 def bench_sweep(scene_path, overrides, params, counts, frames, size, work: Path) -> list:
     """A visibility sweep in this process, then on each cluster size."""
-    from vizlf import distributed as D
     from vizlf.cli.cmd_sweep import sweep
     from vizlf.evaluation import sweep as S
 
@@ -199,20 +200,22 @@ def run(args) -> int:
     print(f"load average before: {load[0]:.1f} on {os.cpu_count()} cores (parallel "
           f"speed-ups need idle cores)")
     with tempfile.TemporaryDirectory(prefix="vizlf-bench-distributed-") as tmp:
-        rows = bench_builds(scene, overrides, args.field, counts, args.repeats, Path(tmp))
-        print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
-              f"median of {args.repeats} after a cold build (cold s); start s = cluster "
-              f"start; busy = workers' casting time / (build s x workers); speed-up "
-              f"against 1 worker")
-        print(format_table([
-            ("setting", lambda r: r["setting"], ""),
-            ("build s", lambda r: r["median_s"], ".2f"),
-            ("cold s", lambda r: r["first_s"], ".2f"),
-            ("start s", lambda r: r["startup_s"], ".2f"),
-            ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
-            ("busy", lambda r: r["efficiency"], ".2f"),
-            ("speed-up", lambda r: r["speedup"], ".2f"),
-            ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows))
+        rows = [] if args.no_build else bench_builds(scene, overrides, args.field, counts,
+                                                     args.repeats, Path(tmp))
+        if rows:
+            print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
+                  f"median of {args.repeats} after a cold build (cold s); start s = cluster "
+                  f"start; busy = workers' casting time / (build s x workers); speed-up "
+                  f"against 1 worker")
+            print(format_table([
+                ("setting", lambda r: r["setting"], ""),
+                ("build s", lambda r: r["median_s"], ".2f"),
+                ("cold s", lambda r: r["first_s"], ".2f"),
+                ("start s", lambda r: r["startup_s"], ".2f"),
+                ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
+                ("busy", lambda r: r["efficiency"], ".2f"),
+                ("speed-up", lambda r: r["speedup"], ".2f"),
+                ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows))
         sweep_rows = []
         if args.sweep_param:
             sweep_rows = bench_sweep(resolve_scene(args.scene), overrides, args.sweep_param,
