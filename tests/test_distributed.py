@@ -335,6 +335,13 @@ def test_sweep_on_a_cluster_equals_the_sweep_in_process(client, tmp_path):
     assert all(r["worker"]["threads"] == 1 and r["worker"]["pid"] != os.getpid()
                for r in there["points"])
     assert {r["worker"]["worker"] for r in here["points"]} == {"local"}
+    # The points of one build key (uv) went to one worker, so that it builds
+    # their field once; the three keys over both workers.
+    by_key: dict = {}
+    for r in there["points"]:
+        by_key.setdefault(r["params"]["uv"][0], set()).add(r["worker"]["pid"])
+    assert all(len(pids) == 1 for pids in by_key.values()), by_key
+    assert len(set().union(*by_key.values())) == 2
 
 
 def test_worker_killed_mid_sweep_its_point_is_retried(tmp_path):

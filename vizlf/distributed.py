@@ -209,9 +209,16 @@ def worker_threads() -> int | None:
     return worker_info()["threads"]
 
 
-def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable) -> None:
+def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable,
+              groups: Sequence | None = None) -> None:
     """Run ``fn(item)`` for every item on the cluster; ``on_result(i, result)``
     in the client, in completion order.
+
+    ``groups`` (one hashable per item): items of one group prefer one
+    worker, in their order, so that what a worker keeps between tasks (a
+    sweep's field built for one build key) serves the whole group; groups
+    are spread over the workers, largest first, and any worker may take a
+    task whose preferred worker is gone or busy elsewhere.
 
     Any exception (a task's own, Ctrl-C, one raised by ``on_result``) cancels
     the futures not yet finished before it propagates; results handled so far
@@ -221,7 +228,23 @@ def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable) -> Non
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
-    futures = client.map(fn, list(items), pure=False)
+    items = list(items)
+    workers = sorted(client.scheduler_info().get("workers", {}))
+    if groups is None or len(workers) < 2:
+        futures = client.map(fn, items, pure=False)
+    else:
+        members: dict = {}
+        for i, g in enumerate(groups):
+            members.setdefault(g, []).append(i)
+        load = dict.fromkeys(workers, 0)
+        futures = [None] * len(items)
+        for g in sorted(members, key=lambda g: -len(members[g])):
+            w = min(workers, key=lambda w: (load[w], w))
+            load[w] += len(members[g])
+            mine = members[g]
+            for i, f in zip(mine, client.map(fn, [items[i] for i in mine], pure=False,
+                                             workers=[w], allow_other_workers=True)):
+                futures[i] = f
     index = {f.key: i for i, f in enumerate(futures)}
     try:
         for fut, result in as_completed(futures, with_results=True):

@@ -512,7 +512,9 @@ def run_sweep(tech: Technique, grid: Mapping[str, list],
         from functools import partial
 
         from vizlf.distributed import run_tasks
-        run_tasks(client, partial(measure_point, measure), [p for _, p in pending], finish)
+        # Points of one build key on one worker: it builds their field once.
+        run_tasks(client, partial(measure_point, measure), [p for _, p in pending], finish,
+                  groups=[build_key(tech, p) for _, p in pending])
     return write_results(out, tech, grid, [recs[i] for i in ids], full_meta, base)
 
 
