@@ -266,3 +266,22 @@ def test_render_and_snapshot_warn_for_their_view(ball_obj, tmp_path, capsys):
     assert "% of the object pixels of this view are outside" in capsys.readouterr().err
     cmd_snapshot._warn_outside(load_scene(ball_obj), None, 1)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_build_on_a_mesh_builds_both_fields_and_reuses_them(ball_obj, capsys):
+    for field in ("visibility", "lightfield"):
+        assert cli.main(["build", str(ball_obj), "--field", field]) == 0
+        assert "built in " in capsys.readouterr().out
+        assert cli.main(["build", str(ball_obj), "--field", field]) == 0
+        assert "reused" in capsys.readouterr().out
+
+
+def test_the_path_estimate_stays_within_its_ray_budget():
+    from vizlf.geometry.coverage import RAY_BUDGET, path_ratio
+
+    small = [Camera.create([0, 0, 8], [0, 0, 0], [0, 1, 0], 30.0, (96, 80))] * 3
+    assert path_ratio(small) == 4
+    big = [Camera.create([0, 0, 8], [0, 0, 0], [0, 1, 0], 30.0, (512, 512))] * 60
+    r = path_ratio(big)
+    assert 60 * (512 // r + 1) ** 2 <= 1.1 * RAY_BUDGET and path_ratio(big, 10**9) == 4
