@@ -43,3 +43,17 @@ def test_a_violation_is_reported(tmp_path, module, line):
     proc = lint_imports(tmp_path)
     assert proc.returncode != 0
     assert "BROKEN" in proc.stdout
+
+
+def test_every_core_module_is_under_the_no_gui_contract():
+    """A new core module or package cannot escape the forbidden contract."""
+    import tomllib
+
+    cfg = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]
+    (forbidden,) = [c for c in cfg["contracts"] if c["type"] == "forbidden"]
+    listed = set(forbidden["source_modules"])
+    pkg = ROOT / "vizlf"
+    core = {f"vizlf.{p.stem}" for p in pkg.glob("*.py") if p.stem not in ("__init__", "__main__")}
+    core |= {f"vizlf.{p.name}" for p in pkg.iterdir()
+             if (p / "__init__.py").exists() and p.name not in ("viz", "app", "cli")}
+    assert core <= listed, sorted(core - listed)
