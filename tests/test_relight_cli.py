@@ -119,6 +119,39 @@ def test_bench_relight_rows(tmp_path, capsys):
     assert "A2.1" in capsys.readouterr().out
 
 
+def test_bench_relight_reconstructions(tmp_path, capsys):
+    # Rows per reconstruction, with the whole-image numbers; depth needs the
+    # depth channel, which the field then has even for A0 alone.
+    js = tmp_path / "r.json"
+    assert main(["bench", "relight", "sphere", *SMALL, "--methods", "A0,A2.2",
+                 "--filters", "uvst", "--lights", "1", "--reconstructions",
+                 "thesis,focal,depth", "--frames", "1", "--size", "32x32", "--repeats", "1",
+                 "--json", str(js)]) == 0
+    data = json.loads(js.read_text())
+    assert "depth" in data["field"]["channels"]
+    rows = data["rows"]
+    assert [(r["method"], r["reconstruction"]) for r in rows] == [
+        (m, rc) for m in ("A0", "A2.2") for rc in ("thesis", "focal", "depth")]
+    for r in rows:
+        assert 0.0 <= r["uncovered_pct"] <= 100.0 and r["clamped_pixels"] >= 0
+        assert set(r["deltaE_by_distance"]) == {"0-2", "2-5", "5-10", "10-20", ">20"}
+    assert "recon" in capsys.readouterr().out
+    assert main(["bench", "relight", "sphere", *SMALL, "--size", "8x8",
+                 "--reconstructions", "sharp"]) == 2
+    assert "--reconstructions: expected one of thesis, focal, depth, got 'sharp'" in \
+        capsys.readouterr().err
+
+
+def test_render_with_a_reconstruction(tmp_path, capsys):
+    out = tmp_path / "r.png"
+    js = tmp_path / "r.json"
+    assert main(["render", "sphere", *SMALL, "--mode", "relight", "--method", "A2.2",
+                 "--reconstruction", "depth", "--normal-fit", "plane", "--size", "32x32",
+                 "--out", str(out), "--json", str(js)]) == 0
+    stats = json.loads(js.read_text())
+    assert stats["reconstruction"] == "depth" and "uncovered_pct" in stats
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--methods", "A9"], "--methods: expected one of A0, A1.1, A1.2, A1.3, A2.1, A2.2, A2.3, got 'A9'"),
     (["--methods", ","], "--methods: expected a comma-separated list"),

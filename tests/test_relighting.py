@@ -12,6 +12,7 @@ from vizlf.geometry.mesh import Mesh, sphere
 from vizlf.evaluation.metrics import (angular_error_deg, delta_e_2000, relative_point_error,
                            silhouette_band)
 from vizlf.geometry.raycast import RayCaster
+from vizlf.lightfield import point_error_bound
 from vizlf.relighting import (Illumination, RelightOptions, diagonal_normals,
                               reference_lights, reference_render, relight, relight_a0,
                               relight_a1_1, relight_a1_2, relight_a1_3, relight_a2_1,
@@ -286,11 +287,43 @@ def test_lights_at_the_surface_and_inside_the_object_stay_finite(ball):
                        attenuation=(0.0, 1.0, 0.0))
         res = relight(method, lf, cam, [on_surface, inside], illum(), filter="uvst")
         assert_finite(res)
-        # d = 0: L = N and f_att = 1 / ATTENUATION_FLOOR, large but finite.
-        assert res.image[12, 12].min() > 1e4
+        # d = 0: the light is kept at the estimate's error bound e, along the
+        # normal (L = N): bright, and at most f_att(e) = 1 / e^2 times the
+        # material's response (the near-light policy).
+        e = point_error_bound(lf, res.point[12, 12])[0]
+        assert 10 < res.image[12, 12].max() <= (MAT.kd + MAT.ks) / e**2 + 1
         dark = relight(method, lf, cam, [inside], illum(), filter="uvst")
         base = relight(method, lf, cam, [], illum(), filter="uvst")
         np.testing.assert_allclose(dark.image, base.image)
+
+
+def test_a_light_nearer_than_the_estimates_error_is_bounded(ball):
+    # A light 0.2 e in front of one pixel's estimated point (e: the
+    # estimate's error bound there) with 1/d^2 attenuation.  Shaded at the
+    # estimated points' own distances, that pixel would get 25 / e^2; the
+    # policy keeps the light at least e from every point it lights, so no
+    # pixel exceeds the exact image by more than (kd + ks) / e^2.
+    lf, caster = ball
+    cam = Camera.create((0.0, 0.0, 5.0), (0, 0, 0), size=(48, 48), view_angle=30)
+    il = illum()
+    for method in ("A1.2", "A2.2"):
+        probe = relight(method, lf, cam, [], il, filter="uvst")
+        p, n = probe.point[24, 24], probe.normal[24, 24]
+        e0 = point_error_bound(lf, p)[0]
+        near = Light("point", np.ones(3), p + 0.2 * e0 * n, np.zeros(3), np.zeros(3),
+                     attenuation=(0.0, 0.0, 1.0))
+        res = relight(method, lf, cam, [near], il, filter="uvst")
+        ref = reference_render(caster, cam, il, [near])
+        assert_finite(res)
+        m = res.mask & ref.mask
+        e = point_error_bound(lf, res.point[m])
+        bound = (MAT.kd * MAT.color.max() + MAT.ks) / e**2
+        excess = (res.image[m] - ref.image[m]).max(axis=1)
+        assert np.all(excess <= bound), method
+        P = res.point[m]
+        V = (cam.position - P) / np.linalg.norm(cam.position - P, axis=1)[:, None]
+        raw = shade(P, res.normal[m], V, [MAT], np.zeros(len(P), int), [near], AMBIENT)
+        assert raw.max() > 10 * bound.max(), method  # what the policy holds back
 
 
 def test_coincident_points_fall_back_to_facing_the_viewer():

@@ -31,7 +31,7 @@ from vizlf.errors import GeometryError, MeshError, SceneError
 from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
-from vizlf.vocabulary import CHANNELS, FILTERS, METHODS, VARIANTS
+from vizlf.vocabulary import CHANNELS, FILTERS, METHODS, RECONSTRUCTIONS, VARIANTS
 
 # fields.visibility.adaptive: (minimum, maximum) of each integer setting of
 # vizlf.visibility.build.Adaptive; the maxima bound the build's work.
@@ -758,7 +758,7 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         k = "fields.lightfield"
         v = r.table(f["lightfield"], k, ("methods", "prefilter", "hdr", "parameterization",
                                          "extra_channels", "depth_tolerance", "neutral",
-                                         "memory_limit_mib"))
+                                         "memory_limit_mib", "reconstruction"))
         lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
                                    METHODS),
               "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
@@ -770,6 +770,9 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
                                              CHANNELS)
         if "memory_limit_mib" in v:
             lf["memory_limit_mib"] = r.positive(v["memory_limit_mib"], f"{k}.memory_limit_mib")
+        if "reconstruction" in v:
+            lf["reconstruction"] = r.string(v["reconstruction"], f"{k}.reconstruction",
+                                            RECONSTRUCTIONS)
         if "depth_tolerance" in v:
             lf["depth_tolerance"] = r.positive(v["depth_tolerance"], f"{k}.depth_tolerance")
         if "neutral" in v:

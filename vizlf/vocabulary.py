@@ -80,6 +80,12 @@ HOLE_CAUSES: tuple[str, ...] = get_args(HoleCause)
 Reconstruction = Literal["thesis", "focal", "depth"]
 RECONSTRUCTIONS: tuple[str, ...] = get_args(Reconstruction)
 
+#: How A2.x approximates normals from the estimated points: the thesis's
+#: cross product of the 2x2 st neighbours' diagonals (§4.2.7), or a
+#: least-squares plane through the 3x3 st neighbourhood.
+NormalFit = Literal["diagonal", "plane"]
+NORMAL_FITS: tuple[str, ...] = get_args(NormalFit)
+
 #: The two precomputed fields a scene can ask for.
 FieldKind = Literal["visibility", "lightfield"]
 FIELD_KINDS: tuple[str, ...] = get_args(FieldKind)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf.cli._common import RenderOutput, positive_float, positive_int
-from vizlf.vocabulary import CHANNEL_IMAGES, METHODS
+from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, NORMAL_FITS, RECONSTRUCTIONS
 
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
@@ -26,19 +26,28 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
                    help="relight: interpolate colours after lighting")
     p.add_argument("--highlights-only", action="store_true",
                    help="relight: no diffuse term for the new lights")
+    p.add_argument("--reconstruction", default=None, choices=RECONSTRUCTIONS,
+                   help="lightfield/relight: which samples a ray reads: the thesis's "
+                        "quadrilinear filter, a focal plane at the optimal depth, or "
+                        "per-pixel depth correction (default: the scene's, else thesis)")
+    p.add_argument("--normal-fit", default="diagonal", choices=NORMAL_FITS,
+                   help="relight A2.x: normals from the diagonals' cross product or a "
+                        "least-squares plane (default %(default)s)")
     p.add_argument("--lf-field", default=None, metavar="PATH",
                    help="light field file (default: in the vizlf cache)")
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
 
 
-def load_lightfield(scene, methods=None, *, path=None, rebuild=False, builder=None):
+def load_lightfield(scene, methods=None, *, path=None, rebuild=False, builder=None,
+                    reconstruction=None):
     """The scene's light field for ``methods`` (the scene's own by default),
     built with a progress bar when needed (by ``builder``, see
-    :func:`vizlf.lightfield.load_or_build_lightfield`)."""
+    :func:`vizlf.lightfield.load_or_build_lightfield`); with the depth channel
+    for the ``depth`` reconstruction."""
     from vizlf.cli._common import progress
     from vizlf.lightfield import plan_from_scene, scene_lightfield
 
-    plan = plan_from_scene(scene, methods)
+    plan = plan_from_scene(scene, methods, reconstruction=reconstruction)
     with progress(f"{scene.name}: light field", "samples") as cb:
         lf, report, built = scene_lightfield(scene, plan, path=path, rebuild=rebuild,
                                              progress=cb, builder=builder)
@@ -62,11 +71,32 @@ def lights_for(scene, n=None):
 
 def options_of(args, scene):
     from vizlf.lightfield import scene_size
+    from vizlf.lightfield.plan import scene_reconstruction
     from vizlf.relighting import RelightOptions
 
     rel = positive_float("--depth-threshold", args.depth_threshold)
     thr = None if rel is None else rel * scene_size(scene)
-    return RelightOptions(thr, bool(args.after_lighting), bool(args.highlights_only))
+    return RelightOptions(thr, bool(args.after_lighting), bool(args.highlights_only),
+                          args.reconstruction or scene_reconstruction(scene),
+                          normal_fit=args.normal_fit)
+
+
+def with_focal_depth(scene, lf, options):
+    """``options`` with the focal depth of the scene's bounding box (Chai et
+    al.'s ``z_opt``) when the reconstruction needs one and the field has no
+    depth channel to take it from."""
+    import dataclasses
+
+    from vizlf.lightfield import scene_bounds
+    from vizlf.lightfield.sampling import box_depth_range, optimal_focal_depth, slab_distance
+
+    if options.reconstruction == "thesis" or lf.has("depth") or options.focal_depth is not None:
+        return options
+    z0, z1 = box_depth_range(lf.twoplane, *scene_bounds(scene))
+    # A box reaching the uv plane has no optimal depth: focus on st (the
+    # thesis's implicit focal plane).
+    z = optimal_focal_depth(z0, z1) if z0 > 0 else slab_distance(lf.twoplane)
+    return dataclasses.replace(options, focal_depth=z)
 
 
 def render_lightfield(job):
@@ -92,12 +122,17 @@ def _render(job, *, relight: bool):
     method = args.method if relight else "A0"
     filt = args.filter or "none"
     methods = None if not relight else sorted({method, *plan_methods(scene)})
-    if relight:  # bad options are refused before the light field is built
-        lights, opts = lights_for(scene, args.n_lights), options_of(args, scene)
+    # bad options are refused before the light field is built
+    opts = options_of(args, scene)
+    if relight:
+        lights = lights_for(scene, args.n_lights)
     lf, plan, report, built = load_lightfield(scene, methods, path=args.lf_field,
-                                              rebuild=args.rebuild)
+                                              rebuild=args.rebuild,
+                                              reconstruction=opts.reconstruction)
+    opts = with_focal_depth(scene, lf, opts)
     bounds = scene_bounds(scene)
     stats = {"method": method, "filter": filt, "channel": args.channel,
+             "reconstruction": opts.reconstruction,
              "field_built": built, "field_mb": report.stored_bytes / 1e6,
              "field_ratio": report.ratio}
     view = view_of(lf.twoplane, camera)

@@ -13,6 +13,7 @@ reference time includes its own ray generation, as the light-field render's.
 
 from __future__ import annotations
 
+import itertools
 import statistics
 import time
 
@@ -45,6 +46,10 @@ def register(subparsers) -> None:
                    help="option sets: 'none', 'thr=REL' (depth threshold, times the "
                         "scene diagonal), 'after' (interpolate after lighting), "
                         "'highlights'; combine with '+', e.g. none,thr=0.02+after")
+    p.add_argument("--reconstructions", default="thesis", metavar="R1,R2",
+                   help="light-field reconstructions: thesis (quadrilinear), focal (focal "
+                        "plane at the optimal depth), depth (per-pixel depth correction) "
+                        "(default %(default)s)")
     p.add_argument("--size", type=size_arg, default=None, metavar="WxH",
                    help="image size (default: the camera path's)")
     p.add_argument("--frames", type=int, default=None, metavar="N",
@@ -110,7 +115,8 @@ def run(args) -> int:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from vizlf.cli._relight import lights_for, load_lightfield
     from vizlf.lightfield import scene_size
-    from vizlf.vocabulary import FILTERS, METHODS, check_choices
+    from vizlf.cli._relight import with_focal_depth
+    from vizlf.vocabulary import FILTERS, METHODS, RECONSTRUCTIONS, check_choices
     from vizlf.geometry.raycast import RayCaster
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
@@ -120,6 +126,8 @@ def run(args) -> int:
         list(scene.fields.get("lightfield", {}).get("methods", ["A0"]))
     check_choices("--methods", methods, METHODS)
     filters = check_choices("--filters", _list(args.filters, "filters"), FILTERS)
+    recons = check_choices("--reconstructions", _list(args.reconstructions,
+                                                      "reconstructions"), RECONSTRUCTIONS)
     counts = _list(args.lights, "lights", int) if args.lights else [len(scene.new_lights())]
     if any(n < 0 for n in counts):
         raise VizlfError("--lights: expected non-negative integers")
@@ -140,8 +148,9 @@ def run(args) -> int:
     field_methods = sorted(set(methods) | set(scene.fields.get("lightfield", {})
                                               .get("methods", [])))
     t0 = time.perf_counter()
-    lf, plan, report, built = load_lightfield(scene, field_methods, path=args.lf_field,
-                                              rebuild=args.rebuild)
+    lf, plan, report, built = load_lightfield(
+        scene, field_methods, path=args.lf_field, rebuild=args.rebuild,
+        reconstruction="depth" if "depth" in recons else None)
     load_s = time.perf_counter() - t0
     illum = Illumination.from_scene(scene)
     if args.threads is not None:
@@ -165,44 +174,47 @@ def run(args) -> int:
             refs[k, key] = (ref, statistics.median(walls), statistics.median(cpus))
         return refs[k, key][:2]
 
+    import dataclasses
+
     rows = []
-    for method in methods:
-        for filt in filters:
-            for n in ([0] if method == "A0" else counts):
-                lights = lights_for(scene, n) if method != "A0" else []
-                for label, opts in (option_sets[:1] if method == "A0" else option_sets):
-                    L, H = reference_lights(method, illum, lights, opts)
-                    key = (tuple(id(x) for x in L), tuple(id(x) for x in H))
-                    # Warm-up: compiled kernels, field caches, Embree, page faults.
-                    relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
-                    relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
-                            staged=True)
-                    if (0, key) not in refs:
-                        reference_render(caster, cams[0], illum, L,
-                                         highlights=H)
-                    per = []
-                    for k, cam in enumerate(cams):
-                        walls, cpus = [], []
-                        for _ in range(args.repeats):
-                            c0 = time.process_time()
-                            res = relight(method, lf, cam, lights, illum, filter=filt,
-                                          options=opts)
-                            cpus.append(1e3 * (time.process_time() - c0))
-                            walls.append(res.timings["total"])
-                        cpu = statistics.median(cpus)
-                        res.timings["total"] = statistics.median(walls)
-                        # The stage profile comes from the staged path (same
-                        # result, each stage over all rays before the next).
-                        prof = res.timings if method == "A0" else relight(
-                            method, lf, cam, lights, illum, filter=filt, options=opts,
-                            staged=True).timings
-                        ref, ms_ref = reference(k, L, H, key)
-                        err = compare_to_reference(res, ref, size)
-                        per.append(({**prof, "total": res.timings["total"],
-                                     "geometry": res.timings.get("geometry", 0.0),
-                                     "cpu": cpu, "cpu_reference": refs[k, key][2]},
-                                    ms_ref, err))
-                    rows.append(_row(method, filt, n, label, per))
+    for method, filt, recon in itertools.product(methods, filters, recons):
+        for n in ([0] if method == "A0" else counts):
+            lights = lights_for(scene, n) if method != "A0" else []
+            for label, opts in (option_sets[:1] if method == "A0" else option_sets):
+                opts = with_focal_depth(scene, lf, dataclasses.replace(
+                    opts, reconstruction=recon))
+                L, H = reference_lights(method, illum, lights, opts)
+                key = (tuple(id(x) for x in L), tuple(id(x) for x in H))
+                # Warm-up: compiled kernels, field caches, Embree, page faults.
+                relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
+                relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
+                        staged=True)
+                if (0, key) not in refs:
+                    reference_render(caster, cams[0], illum, L,
+                                     highlights=H)
+                per = []
+                for k, cam in enumerate(cams):
+                    walls, cpus = [], []
+                    for _ in range(args.repeats):
+                        c0 = time.process_time()
+                        res = relight(method, lf, cam, lights, illum, filter=filt,
+                                      options=opts)
+                        cpus.append(1e3 * (time.process_time() - c0))
+                        walls.append(res.timings["total"])
+                    cpu = statistics.median(cpus)
+                    res.timings["total"] = statistics.median(walls)
+                    # The stage profile comes from the staged path (same
+                    # result, each stage over all rays before the next).
+                    prof = res.timings if method == "A0" else relight(
+                        method, lf, cam, lights, illum, filter=filt, options=opts,
+                        staged=True).timings
+                    ref, ms_ref = reference(k, L, H, key)
+                    err = compare_to_reference(res, ref, size)
+                    per.append(({**prof, "total": res.timings["total"],
+                                 "geometry": res.timings.get("geometry", 0.0),
+                                 "cpu": cpu, "cpu_reference": refs[k, key][2]},
+                                ms_ref, err))
+                rows.append(_row(method, filt, recon, n, label, per))
     _print(scene, lf, plan, report, built, load_s, cams, rows)
     if args.json:
         atomic_write_json(args.json, {
@@ -216,9 +228,11 @@ def run(args) -> int:
     return 0
 
 
-def _row(method, filt, n, label, per) -> dict:
+def _row(method, filt, recon, n, label, per) -> dict:
     med = statistics.median
-    row = {"method": method, "filter": filt, "lights": n, "options": label}
+    row = {"method": method, "filter": filt, "reconstruction": recon, "lights": n,
+           "options": label}
+    row["clamped_pixels"] = int(np.mean([e["clamped_pixels"] for _, _, e in per]))
     for name in ERRORS:
         vals = [e[name] for _, _, e in per if e.get(name) is not None]
         row[name] = float(np.mean(vals)) if vals else None
@@ -259,7 +273,8 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
         return lambda r: r[k] if r[k] is None or scale is None else scale * r[k]
 
     print(format_table([
-        ("method", key("method"), ""), ("filter", key("filter"), ""), ("L", key("lights"), "d"),
+        ("method", key("method"), ""), ("filter", key("filter"), ""),
+        ("recon", key("reconstruction"), ""), ("L", key("lights"), "d"),
         ("options", key("options"), ""), ("dE", key("deltaE_mean"), ".2f"),
         ("dE95", key("deltaE_p95"), ".2f"), ("PSNR", key("psnr"), ".2f"),
         ("nErr", key("normal_err_mean"), ".2f"), ("nErr95", key("normal_err_p95"), ".2f"),

@@ -29,10 +29,11 @@ from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
 from vizlf.lightfield.plan import (BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB, NEUTRAL,
                                    LightFieldPlan, plan_from_scene, plan_lightfield,
                                    scene_bounds, scene_size, select_parameterization)
-from vizlf.lightfield.resampling import (CHUNK, View, blend, neighbours, pixel_neighbours,
-                                         render_samples, resample, resample_channel, scatter,
-                                         view_of)
+from vizlf.lightfield.resampling import (CHUNK, DEPTH_ITERATIONS, DEPTH_REJECT, THESIS, Recon,
+                                         View, blend, neighbours, ray_neighbours,
+                                         reconstruction, render_samples, resample,
+                                         resample_channel, scatter, view_of)
 from vizlf.lightfield.surface import (approximated_normals, check_depth_threshold,
-                                      diagonal_normals, intersect, sample_normals_approx,
-                                      stored_normals)
+                                      diagonal_normals, intersect, point_error_bound,
+                                      sample_normals_approx, stored_normals)
 

@@ -229,14 +229,17 @@ def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
                           capture_terms, float(tol), neutral)
 
 
-def plan_from_scene(scene, methods=None, *, parameterization=None) -> LightFieldPlan:
+def plan_from_scene(scene, methods=None, *, parameterization=None, reconstruction=None
+                    ) -> LightFieldPlan:
     """The plan of a loaded :class:`vizlf.scene.Scene`.
 
     Reads ``scene.fields["lightfield"]``: ``methods`` (list), ``prefilter``
     (k), ``hdr`` (bool), ``parameterization`` (index or name),
     ``extra_channels`` (list), ``depth_tolerance`` (relative to the scene's
-    diagonal) and ``neutral`` (a table with ``color``, ``ka``, ``kd``, ``ks``,
-    ``e``).  ``methods`` given here replaces the scene's list.
+    diagonal), ``neutral`` (a table with ``color``, ``ka``, ``kd``, ``ks``,
+    ``e``) and ``reconstruction`` (the ``depth`` reconstruction adds the
+    depth channel).  ``methods`` and ``reconstruction`` given here replace
+    the scene's.
     """
     cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
     tp = select_parameterization(scene, parameterization if parameterization is not None
@@ -259,9 +262,16 @@ def plan_from_scene(scene, methods=None, *, parameterization=None) -> LightField
         [lt for lt in scene.lights if lt.role == "capture"], methods=methods,
         prefilter=cfg.get("prefilter", 1), hdr=bool(cfg.get("hdr", False)),
         ambient=scene.ambient, background=scene.background,
-        extra_channels=tuple(cfg.get("extra_channels", ())),
+        extra_channels=tuple(cfg.get("extra_channels", ()))
+        + (("depth",) if (reconstruction or scene_reconstruction(scene)) == "depth" else ()),
         depth_tolerance=None if rel_tol is None else float(rel_tol) * size,
         scene_size=size, neutral=neutral)
+
+
+def scene_reconstruction(scene) -> str:
+    """The scene's ``fields.lightfield.reconstruction`` (default ``thesis``)."""
+    return (getattr(scene, "fields", {}).get("lightfield", {}) or {}).get("reconstruction",
+                                                                           "thesis")
 
 
 def select_parameterization(scene, which) -> TwoPlane:

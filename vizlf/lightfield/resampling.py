@@ -1,5 +1,33 @@
 """Resampling (thesis §2.4.3): a camera's rays to ``(u, v, s, t)``, the
-filter's neighbouring samples and their weights, blended channels."""
+filter's neighbouring samples and their weights, blended channels.
+
+Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
+``depth``; :data:`vizlf.vocabulary.RECONSTRUCTIONS`):
+
+``thesis``
+    the samples around the ray's own ``(u, v, s, t)``: quadrilinear
+    interpolation (Levoy & Hanrahan 1996), which blurs and doubles
+    everything away from the st plane.
+``focal``
+    a focal plane at constant depth ``z_f`` (Isaksen, McMillan & Gortler
+    2000, *Dynamically Reparameterized Light Fields*), by default Chai et
+    al. 2000's optimal depth (:mod:`vizlf.lightfield.sampling`): for each uv
+    neighbour, the st samples around the point where the line from that uv
+    sample's centre through the ray's point at ``z_f`` meets st.
+``depth``
+    per-pixel depth correction (Gortler, Grzeszczuk, Szeliski & Cohen 1996,
+    *The Lumigraph*, §3.5): the surface point is estimated from the stored
+    depths of the focal neighbours (the depth most of their weight agrees
+    with, so that an edge's pixel is put on one of its surfaces, not between
+    them), then each uv neighbour reads the st
+    samples where the line from it through that point meets st; a neighbour
+    whose stored depth differs from the estimate by more than
+    :data:`DEPTH_REJECT` st footprints sees another surface (occluded, or
+    the estimate is behind a silhouette) and is rejected, the others
+    renormalized.  Estimate and correction are repeated
+    :data:`DEPTH_ITERATIONS` times.  Colour, depth, normal and kd are all
+    read from the corrected samples.
+"""
 
 from __future__ import annotations
 
@@ -11,20 +39,53 @@ import numba
 import numpy as np
 
 from vizlf.errors import VizlfError
-from vizlf.geometry.kernels import bilinear_axis, pack_twoplane, pixel_direction, ray_coords
+from collections import namedtuple
+
+from vizlf.geometry.kernels import (bilinear_axis, pack_twoplane, pixel_direction,
+                                    plane_crossing, ray_coords)
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
-from vizlf.vocabulary import CHANNELS, filter_axes
+from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
+from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, check_choice, filter_axes
+
+#: A depth-corrected neighbour is rejected when its stored depth differs from
+#: the estimated point's by more than this many st sample footprints at that
+#: depth: a surface's own slope across one footprint stays well inside, the
+#: next strand of a knot or an occluder in front (several samples thick)
+#: does not.
+DEPTH_REJECT = 2.5
+
+#: Rounds of estimate-then-correct of the ``depth`` reconstruction: the first
+#: estimate comes from the focal neighbours; the second from the corrected,
+#: occlusion-free ones.
+DEPTH_ITERATIONS = 2
+
+#: What the compiled neighbour search reads about a reconstruction: ``mode``
+#: (0 thesis, 1 focal, 2 depth), the packed planes, the uv sample frame
+#: (corner, step along a, step along b), the focal depth and the st step
+#: (world), the uv->st distance, and per sample the distance to the uv
+#: plane and emptiness (depth only; one-element dummies otherwise).
+Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z empty")
 
 
-@numba.njit(cache=True, inline="always")
-def pixel_neighbours(c, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
-    """Fill ``idx``/``w`` (length >= 16) with one ray's neighbours; returns M."""
+@numba.njit(cache=True)
+def _point_at_depth(rc, o, q, qn, z):
+    """The point of ray ``o + t q`` at distance ``z`` from the uv plane
+    (along its normal, the sign of the stored depths)."""
+    pk = rc.planes[0]
+    t = ((pk[0] - o[0]) * pk[3] + (pk[1] - o[1]) * pk[4] + (pk[2] - o[2]) * pk[5] + z) / qn
+    return o[0] + t * q[0], o[1] + t * q[1], o[2] + t * q[2]
+
+
+@numba.njit(cache=True)
+def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
+    """Neighbours whose st coordinates are, per uv neighbour, where the line
+    from its centre through ``F`` meets st (the ray's own ``(s, t)`` for the
+    thesis); fills ``stc[a]`` with them; returns M."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
-    s0, s1, fs = bilinear_axis(c[2], ns, st_bil)
-    t0, t1, ft = bilinear_axis(c[3], nt, st_bil)
     m_st = 4 if st_bil else 1
+    f = rc.uv_frame
     j = 0
     for a in range(4 if uv_bil else 1):
         iu = u1 if a >= 2 else u0
@@ -32,9 +93,30 @@ def pixel_neighbours(c, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
         wuv = 1.0
         if uv_bil:
             wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
+        s = c[2]
+        t = c[3]
+        if rc.mode != 0:
+            ux = f[0, 0] + (iu + 0.5) * f[1, 0] + (iv + 0.5) * f[2, 0]
+            uy = f[0, 1] + (iu + 0.5) * f[1, 1] + (iv + 0.5) * f[2, 1]
+            uz = f[0, 2] + (iu + 0.5) * f[1, 2] + (iv + 0.5) * f[2, 2]
+            ex = fx - ux
+            ey = fy - uy
+            ez = fz - uz
+            en = math.sqrt(ex * ex + ey * ey + ez * ez)
+            # F on the uv plane (or at the sample's centre) names no line:
+            # keep the ray's own st coordinates.
+            if en > 0.0:
+                ok, _tt, s1, t1 = plane_crossing(rc.planes[1], ux, uy, uz, ex, ey, ez, en)
+                if ok:
+                    s = s1
+                    t = t1
+        stc[a, 0] = s
+        stc[a, 1] = t
+        s0, s1_, fs = bilinear_axis(s, ns, st_bil)
+        t0, t1_, ft = bilinear_axis(t, nt, st_bil)
         for b in range(m_st):
-            is_ = s1 if b >= 2 else s0
-            it = t1 if b % 2 == 1 else t0
+            is_ = s1_ if b >= 2 else s0
+            it = t1_ if b % 2 == 1 else t0
             wst = 1.0
             if st_bil:
                 wst = (fs if b >= 2 else 1.0 - fs) * (ft if b % 2 == 1 else 1.0 - ft)
@@ -44,30 +126,155 @@ def pixel_neighbours(c, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     return j
 
 
+@numba.njit(cache=True)
+def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
+    """One ray's neighbours under reconstruction ``rc`` (module docstring):
+    fills ``idx``/``w`` (length >= 16) and ``stc`` ((4, 2), the st
+    coordinates read per uv neighbour); returns M."""
+    if rc.mode == 0:
+        return _through(rc, c, 0.0, 0.0, 0.0, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    pk = rc.planes[0]
+    qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
+    fx, fy, fz = _point_at_depth(rc, o, q, qn, rc.z_focal)
+    M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    if rc.mode == 1:
+        return M
+    for _it in range(DEPTH_ITERATIONS):
+        zp = _depth_mode(rc, idx, w, M)
+        if math.isnan(zp):
+            return M  # background: no depth to correct with
+        fx, fy, fz = _point_at_depth(rc, o, q, qn, zp)
+        M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+        tol = _reject_tolerance(rc, zp)
+        kept = 0.0
+        for j in range(M):
+            r = idx[j]
+            if not rc.empty[r] and abs(rc.z[r] - zp) > tol:
+                w[j] = 0.0
+            kept += w[j]
+        if kept > 0.0:
+            for j in range(M):
+                w[j] /= kept
+        else:
+            # Every corrected neighbour disagrees: the estimate was on the
+            # wrong surface (behind a silhouette, in front of an edge); keep
+            # them all, and the next round estimates from them.
+            M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    return M
+
+
+@numba.njit(cache=True)
+def _reject_tolerance(rc, z):
+    return rc.reject * rc.st_step * max(abs(z) / rc.slab, 1.0)
+
+
+@numba.njit(cache=True)
+def _depth_mode(rc, idx, w, M):
+    """The depth most of the neighbours' weight agrees with: each non-empty
+    neighbour's depth is a candidate, supported by the weights of the
+    neighbours within the rejection tolerance of it; the best supported
+    (the nearest on a tie) gives the weighted mean of its supporters.  A mean
+    over all neighbours would put an edge's pixels between the two surfaces,
+    where neither is.  NaN when every neighbour is empty."""
+    best = -1.0
+    zbest = math.nan
+    for j in range(M):
+        rj = idx[j]
+        if not (w[j] > 0.0) or rc.empty[rj]:
+            continue
+        zj = rc.z[rj]
+        tol = _reject_tolerance(rc, zj)
+        sup = 0.0
+        acc = 0.0
+        for k in range(M):
+            rk = idx[k]
+            if w[k] > 0.0 and not rc.empty[rk] and abs(rc.z[rk] - zj) <= tol:
+                sup += w[k]
+                acc += w[k] * rc.z[rk]
+        if sup > best * (1.0 + 1e-12) or (sup >= best * (1.0 - 1e-12)
+                                            and abs(acc / sup) < abs(zbest)):
+            best = sup
+            zbest = acc / sup
+    return zbest
+
+
+_DUMMY_Z = np.zeros(1)
+_DUMMY_EMPTY = np.zeros(1, np.bool_)
+
+#: The thesis's reconstruction, for resampling without a light field.
+THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1.0, _DUMMY_Z,
+               _DUMMY_EMPTY)
+
+
+def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
+                   ) -> Recon:
+    """The :class:`Recon` of reconstruction ``name`` for ``lf``.
+
+    ``focal_depth`` is the focal plane's distance from uv, positive toward st
+    (:mod:`vizlf.lightfield.sampling`'s convention); by default Chai et al.'s
+    ``z_opt`` of the depths the field stores.
+
+    Raises
+    ------
+    VizlfError
+        An unknown name; ``focal`` without ``focal_depth`` on a field with no
+        depth channel; ``depth`` without a depth channel; a non-finite focal
+        depth.
+    """
+    from vizlf.lightfield.sampling import _toward_st, slab_distance
+
+    check_choice("reconstruction", name, RECONSTRUCTIONS)
+    tp = lf.twoplane
+    uv = tp.uv
+    frame = np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
+                      uv.axis_b * (uv.height / uv.resolution[1])])
+    mode = RECONSTRUCTIONS.index(name)
+    z_f = 0.0
+    if mode:
+        if name == "depth":
+            lf.require("depth", method="reconstruction 'depth'")
+        if focal_depth is None:
+            if not lf.has("depth"):
+                raise VizlfError("reconstruction 'focal': needs a focal depth or a light "
+                                 "field with a depth channel")
+            focal_depth = optimal_focal_depth(*field_depth_range(lf))
+        if not math.isfinite(float(focal_depth)):
+            raise VizlfError(f"focal_depth: expected a finite number, got {focal_depth!r}")
+        z_f = float(focal_depth) * _toward_st(tp)
+    depth = name == "depth"
+    return Recon(mode, pack_twoplane(tp), frame, z_f, DEPTH_REJECT,
+                 float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300),
+                 lf.plane_distance() if depth else _DUMMY_Z,
+                 lf.empty() if depth else _DUMMY_EMPTY)
+
+
 #: Pixels per parallel chunk of the fused kernels (each chunk owns one row
 #: of scratch neighbours, so no per-pixel allocation).
 CHUNK = 64
 
 
 @numba.njit(parallel=True, cache=True)
-def _neighbours_kernel(coords, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
+def _neighbours_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     n = coords.shape[0]
     for i in numba.prange(n):
-        pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx[i], w[i])
+        ray_neighbours(rc, coords[i], origin, dirs[i], nu, nv, ns, nt, uv_bil, st_bil,
+                       idx[i], w[i], stc[i])
 
 
 @numba.njit(parallel=True, cache=True)
-def _resample_kernel(coords, nu, nv, ns, nt, uv_bil, st_bil, values, out):
+def _resample_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, values, out):
     n = coords.shape[0]
     C = values.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
     sidx = np.empty((n_chunks, 16), np.int64)
     sw = np.empty((n_chunks, 16))
+    sst = np.empty((n_chunks, 4, 2))
     for ch in numba.prange(n_chunks):
         idx = sidx[ch]
         w = sw[ch]
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
-            M = pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            M = ray_neighbours(rc, coords[i], origin, dirs[i], nu, nv, ns, nt, uv_bil, st_bil,
+                               idx, w, sst[ch])
             for c in range(C):
                 out[i, c] = 0.0
             for j in range(M):
@@ -85,7 +292,21 @@ def _check_coords(coords) -> np.ndarray:
     return c
 
 
-def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.ndarray:
+def _rays(coords, recon, origin, directions):
+    """Checked coordinates, the reconstruction, and the rays it needs."""
+    coords = _check_coords(coords)
+    recon = THESIS if recon is None else recon
+    if recon.mode and (origin is None or directions is None):
+        raise VizlfError("origin, directions: the focal and depth reconstructions need the "
+                         "rays, not only their coordinates")
+    o = np.zeros(3) if origin is None else np.ascontiguousarray(origin, float).reshape(3)
+    d = (np.zeros((len(coords), 3)) if directions is None else
+         np.ascontiguousarray(directions, float).reshape(len(coords), 3))
+    return coords, recon, o, d
+
+
+def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str, recon=None,
+             origin=None, directions=None) -> np.ndarray:
     """Resample per-sample rows at continuous coordinates in one pass
     (same result as :func:`blend` of :func:`neighbours`, without the
     ``(n, M)`` index and weight arrays).
@@ -94,21 +315,25 @@ def resample(values: np.ndarray, coords: np.ndarray, shape, filter: str) -> np.n
     ----------
     values : (N, C) float array, one row per sample (C order of ``shape``).
     coords : (n, 4) continuous coordinates.
+    recon : :class:`Recon` (default the thesis's), with the rays' common
+        ``origin`` (3,) and unit ``directions`` (n, 3) for the others.
 
     Returns
     -------
     (n, C) float64.
     """
     uv_bil, st_bil = filter_axes(filter)
-    coords = _check_coords(coords)
+    coords, recon, o, d = _rays(coords, recon, origin, directions)
     _check_rows(values, shape)
     out = np.empty((len(coords), values.shape[1]))
     if len(coords):
-        _resample_kernel(coords, *[int(x) for x in shape], uv_bil, st_bil, values, out)
+        _resample_kernel(recon, coords, o, d, *[int(x) for x in shape], uv_bil, st_bil,
+                         values, out)
     return out
 
 
-def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.ndarray]:
+def neighbours(coords: np.ndarray, shape, filter: str, recon=None, origin=None,
+               directions=None, *, with_st: bool = False):
     """Samples and weights of a resampling filter.
 
     Bilinear axes interpolate between the two sample centres around the
@@ -123,10 +348,16 @@ def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.n
     shape : ``(nu, nv, ns, nt)``.
     filter : ``none``, ``uv``, ``st`` or ``uvst``.
 
+    recon, origin, directions : as for :func:`resample`.
+    with_st : also return the st coordinates read per uv neighbour.
+
     Returns
     -------
     idx : (n, M) int64 flat sample indices (C order of ``shape``), M = 1, 4, 16.
-    w : (n, M) float64 weights summing to 1.
+    w : (n, M) float64 weights summing to 1 (a depth-corrected neighbour
+        rejected as occluded has weight 0).
+    stc : (n, 4, 2) with ``with_st``: per uv neighbour ``a`` (neighbours
+        ``a * M_st .. (a + 1) * M_st - 1``), the st coordinates interpolated.
 
     Raises
     ------
@@ -135,12 +366,14 @@ def neighbours(coords: np.ndarray, shape, filter: str) -> tuple[np.ndarray, np.n
     """
     uv_bil, st_bil = filter_axes(filter)
     M = (4 if uv_bil else 1) * (4 if st_bil else 1)
-    c = _check_coords(coords)
+    c, recon, o, d = _rays(coords, recon, origin, directions)
     idx = np.empty((len(c), M), np.int64)
     w = np.empty((len(c), M), np.float64)
+    stc = np.empty((len(c), 4, 2))
     if len(c):
-        _neighbours_kernel(c, *[int(x) for x in shape], uv_bil, st_bil, idx, w)
-    return idx, w
+        _neighbours_kernel(recon, c, o, d, *[int(x) for x in shape], uv_bil, st_bil, idx, w,
+                           stc)
+    return (idx, w, stc) if with_st else (idx, w)
 
 
 @numba.njit(parallel=True, cache=True)
@@ -223,10 +456,15 @@ class View:
     cpu_seconds: float = 0.0
     _nb: dict = field(default_factory=dict)
 
-    def neighbours(self, shape, filter: str):
-        if filter not in self._nb:
-            self._nb[filter] = neighbours(self.coords, shape, filter)
-        return self._nb[filter]
+    def neighbours(self, shape, filter: str, recon=None, *, with_st: bool = False):
+        recon = THESIS if recon is None else recon
+        key = (filter, recon.mode, recon.z_focal, id(recon.z))
+        if key not in self._nb:
+            self._nb[key] = neighbours(self.coords, shape, filter, recon,
+                                       self.origin[0] if len(self.origin) else None,
+                                       self.direction, with_st=True)
+        idx, w, stc = self._nb[key]
+        return (idx, w, stc) if with_st else (idx, w)
 
 
 @numba.njit(cache=True, inline="always")
@@ -275,23 +513,29 @@ def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, valid, star
 
 @numba.njit(parallel=True, cache=True)
 def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
-                  st_bil, values, bg, image, valid):
+                  st_bil, rc, values, bg, image, valid):
     # A0 in one pass per pixel: ray, coordinates, neighbours, weighted sum,
     # background outside the overlap; nothing but the image is stored.
     C = values.shape[1]
     for i in numba.prange(H):
         idx = np.empty(16, np.int64)
         w = np.empty(16)
+        stc = np.empty((4, 2))
+        q = np.empty(3)
         for j in range(W):
             p = i * W + j
-            ok, a0, b0, a1, b1, _x, _y, _z = _pixel_ray(i, j, W, H, pos, fwd, right, up,
+            ok, a0, b0, a1, b1, dx, dy, dz = _pixel_ray(i, j, W, H, pos, fwd, right, up,
                                                         hx, hy, planes)
+            q[0] = dx
+            q[1] = dy
+            q[2] = dz
             valid[p] = ok
             if not ok:
                 for c in range(C):
                     image[p, c] = bg[c]
                 continue
-            M = pixel_neighbours((a0, b0, a1, b1), nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            M = ray_neighbours(rc, (a0, b0, a1, b1), pos, q, nu, nv, ns, nt, uv_bil, st_bil,
+                               idx, w, stc)
             for c in range(C):
                 acc = 0.0
                 for k in range(M):
@@ -307,8 +551,8 @@ def _camera_planes(twoplane: TwoPlane, camera):
             pack_twoplane(twoplane))
 
 
-def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, background
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, background,
+                   recon=None) -> tuple[np.ndarray, np.ndarray]:
     """Resample per-sample rows along every pixel ray of ``camera`` in one
     compiled pass (A0's fast path: the same rays as :func:`view_of`, the
     same weights as :func:`resample`).
@@ -317,6 +561,7 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     ----------
     values : (N, C) float array, one row per sample.
     background : (C,) value outside the projected overlap.
+    recon : :class:`Recon` (default the thesis's).
 
     Returns
     -------
@@ -331,8 +576,8 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     valid = np.empty(W * H, np.bool_)
     bg = np.zeros(C)
     bg[:] = np.asarray(background, float).reshape(-1)[:C]
-    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, uv_bil, st_bil, values,
-                  bg, image, valid)
+    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, uv_bil, st_bil,
+                  THESIS if recon is None else recon, values, bg, image, valid)
     return image.reshape(H, W, C), valid.reshape(H, W)
 
 

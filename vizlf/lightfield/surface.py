@@ -22,7 +22,8 @@ from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.resampling import View
-from vizlf.vocabulary import filter_axes
+from vizlf.tolerances import COLLINEAR_EPS
+from vizlf.vocabulary import NORMAL_FITS, check_choice, filter_axes
 
 
 def check_depth_threshold(value) -> float | None:
@@ -131,7 +132,7 @@ def _diag_normal(a0, a1, a2, b0, b1, b2, c0, c1, c2, e0, e1, e2, qx, qy, qz):
     cn = math.sqrt(cx * cx + cy * cy + cz * cz)
     scale = math.sqrt((d1x * d1x + d1y * d1y + d1z * d1z)
                       * (d2x * d2x + d2y * d2y + d2z * d2z))
-    if not (cn > 1e-9 * scale and cn > 0.0):
+    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
         return -qx, -qy, -qz, False
     if cx * qx + cy * qy + cz * qz > 0.0:
         cn = -cn
@@ -165,14 +166,78 @@ def diagonal_normals(p00, p01, p10, p11, q) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
+@numba.njit(cache=True)
+def _plane_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy, qz):
+    """Least-squares plane through the accepted points of the 3x3 st
+    neighbourhood of ``(sc, tc)`` at one uv sample: ``P(i, j) ~ c + i A + j B``
+    over the offsets ``i, j`` in {-1, 0, 1}, normal ``A x B`` facing ``-q``.
+    Empty and depth-rejected points are left out of the fit (not replaced);
+    returns ``ok = False`` when fewer than three non-collinear remain."""
+    i0 = min(max(math.floor(sc), 0), ns - 1)
+    j0 = min(max(math.floor(tc), 0), nt - 1)
+    n = 0.0
+    si = 0.0
+    sj = 0.0
+    sii = 0.0
+    sjj = 0.0
+    sij = 0.0
+    p0 = np.zeros(3)
+    pi = np.zeros(3)
+    pj = np.zeros(3)
+    for di in range(-1, 2):
+        ii = i0 + di
+        if ii < 0 or ii >= ns:
+            continue
+        for dj in range(-1, 2):
+            jj = j0 + dj
+            if jj < 0 or jj >= nt:
+                continue
+            r = (base + ii) * nt + jj
+            if empty[r] or (thr >= 0.0 and abs(z[r] / qn - delta) > thr):
+                continue
+            n += 1.0
+            si += di
+            sj += dj
+            sii += di * di
+            sjj += dj * dj
+            sij += di * dj
+            for k in range(3):
+                p0[k] += points[r, k]
+                pi[k] += di * points[r, k]
+                pj[k] += dj * points[r, k]
+    # Normal equations [[n, si, sj], [si, sii, sij], [sj, sij, sjj]]; only
+    # the A and B rows of the inverse are needed (cofactors / det).
+    c11 = sii * sjj - sij * sij
+    c12 = sj * sij - si * sjj
+    c13 = si * sij - sj * sii
+    det = n * c11 + si * c12 + sj * c13
+    if not det > 0.5:  # integer-valued: 0 when the offsets are collinear
+        return -qx, -qy, -qz, False
+    c22 = n * sjj - sj * sj
+    c23 = si * sj - n * sij
+    c33 = n * sii - si * si
+    A = (c12 * p0 + c22 * pi + c23 * pj) / det
+    B = (c13 * p0 + c23 * pi + c33 * pj) / det
+    cx = A[1] * B[2] - A[2] * B[1]
+    cy = A[2] * B[0] - A[0] * B[2]
+    cz = A[0] * B[1] - A[1] * B[0]
+    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = math.sqrt((A @ A) * (B @ B))
+    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
+        return -qx, -qy, -qz, False
+    if cx * qx + cy * qy + cz * qz > 0.0:
+        cn = -cn
+    return cx / cn, cy / cn, cz / cn, True
+
+
 @numba.njit(cache=True, inline="always")
-def _pixel_approx_normal(c, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta, thr,
-                         px, py, pz, qx, qy, qz):
-    """One ray's stage 3 for A2.x (see the module docstring)."""
+def _pixel_approx_normal(c, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
+                         thr, px, py, pz, qx, qy, qz):
+    """One ray's stage 3 for A2.x (see the module docstring): per uv
+    neighbour, at the st coordinates it was read at (``stc``), the diagonal
+    cross product (``fit`` 0) or the least-squares plane (``fit`` 1)."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
-    s0, s1, _fs = bilinear_axis(c[2], ns, True)
-    t0, t1, _ft = bilinear_axis(c[3], nt, True)
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -185,6 +250,16 @@ def _pixel_approx_normal(c, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
             if wuv == 0.0:
                 continue
         base = (iu * nv + iv) * ns
+        if fit == 1:
+            nx, ny, nz, ok = _plane_normal(base, ns, nt, stc[a, 0], stc[a, 1], points, empty,
+                                           z, qn, delta, thr, qx, qy, qz)
+            if ok:
+                ax += wuv * nx
+                ay += wuv * ny
+                az += wuv * nz
+            continue
+        s0, s1, _fs = bilinear_axis(stc[a, 0], ns, True)
+        t0, t1, _ft = bilinear_axis(stc[a, 1], nt, True)
         # P00 (s0, t0), P01 (s0, t1), P10 (s1, t0), P11 (s1, t1).
         a0, a1, a2 = _corner((base + s0) * nt + t0, points, empty, z, qn, delta, thr,
                              px, py, pz)
@@ -207,12 +282,12 @@ def _pixel_approx_normal(c, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
 
 
 @numba.njit(parallel=True, cache=True)
-def _approx_normal_kernel(coords, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
-                          thr, P, q, out):
+def _approx_normal_kernel(coords, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, qn,
+                          delta, thr, P, q, out):
     for i in numba.prange(coords.shape[0]):
-        x, y, zz = _pixel_approx_normal(coords[i], nu, nv, ns, nt, uv_bil, points, empty, z,
-                                        qn[i], delta[i], thr, P[i, 0], P[i, 1], P[i, 2],
-                                        q[i, 0], q[i, 1], q[i, 2])
+        x, y, zz = _pixel_approx_normal(coords[i], stc[i], fit, nu, nv, ns, nt, uv_bil,
+                                        points, empty, z, qn[i], delta[i], thr, P[i, 0],
+                                        P[i, 1], P[i, 2], q[i, 0], q[i, 1], q[i, 2])
         out[i, 0] = x
         out[i, 1] = y
         out[i, 2] = zz
@@ -307,8 +382,9 @@ def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
     return lf._cached(("approx_normals", depth_threshold), make)
 
 
-def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
-    """Stage 2: estimated intersection of every inside ray.
+def intersect(lf: LightField, view: View, filter: str, depth_threshold=None, recon=None):
+    """Stage 2: estimated intersection of every inside ray, from the
+    neighbours of reconstruction ``recon`` (default the thesis's).
 
     Returns
     -------
@@ -319,7 +395,7 @@ def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
     point : (m, 3) estimated intersection.
     """
     lf.require("depth")
-    idx, w = view.neighbours(lf.shape, filter)
+    idx, w = view.neighbours(lf.shape, filter, recon)
     n_uv = lf.twoplane.uv.normal
     qn = view.direction @ n_uv
     m, M = idx.shape
@@ -341,6 +417,22 @@ def intersect(lf: LightField, view: View, filter: str, depth_threshold=None):
     return wacc, delta, occ, ref, point, qn, t_uv
 
 
+def point_error_bound(lf: LightField, points) -> np.ndarray:
+    """Per estimated point, the bound of its distance to the true surface used
+    by relighting's near-light policy: one st sample footprint at the
+    point's depth, ``st sample size * max(|z| / D, 1)`` (``z`` the point's
+    distance from uv, ``D`` the uv->st distance): the estimate interpolates
+    the depths of lines that far apart, so it can be off by that much
+    where the surface bends between them (the sphere's estimated points lie
+    up to about that inside it)."""
+    from vizlf.lightfield.sampling import slab_distance
+
+    tp = lf.twoplane
+    z = np.abs((np.asarray(points, float).reshape(-1, 3) - tp.uv.centre) @ tp.uv.normal)
+    D = max(slab_distance(tp), 1e-300)
+    return max(tp.st.sample_size) * np.maximum(z / D, 1.0)
+
+
 def _orient(n: np.ndarray, q: np.ndarray) -> np.ndarray:
     flip = np.einsum("ij,ij->i", n, q) > 0
     return np.where(flip[:, None], -n, n)
@@ -357,14 +449,22 @@ def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
 
 
 def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
-                         depth_threshold=None) -> np.ndarray:
-    """Stage 3 for A2.x: normals from the diagonals' cross product."""
+                         depth_threshold=None, stc=None, fit: str = "diagonal") -> np.ndarray:
+    """Stage 3 for A2.x: normals from the diagonals' cross product (``fit =
+    "diagonal"``, the thesis) or a least-squares plane (``"plane"``), at the
+    st coordinates each uv neighbour was read at (``stc`` (n, 4, 2) from
+    :func:`~vizlf.lightfield.resampling.neighbours`; default the rays' own)."""
     uv_bil, _st_bil = filter_axes(filter)
+    check_choice("normal_fit", fit, NORMAL_FITS)
     out = np.empty((len(coords), 3))
     depth_threshold = check_depth_threshold(depth_threshold)
     thr = -1.0 if depth_threshold is None else depth_threshold
+    coords = np.ascontiguousarray(coords, dtype=np.float64).reshape(-1, 4)
+    if stc is None:
+        stc = np.repeat(coords[:, None, 2:], 4, axis=1)
     if len(coords):
-        _approx_normal_kernel(np.ascontiguousarray(coords), *lf.shape, uv_bil,
+        _approx_normal_kernel(coords, np.ascontiguousarray(stc, dtype=np.float64),
+                              NORMAL_FITS.index(fit), *lf.shape, uv_bil,
                               lf.hit_points(), lf.empty(), lf.plane_distance(),
                               np.ascontiguousarray(qn), np.ascontiguousarray(delta), thr,
                               np.ascontiguousarray(point), np.ascontiguousarray(q), out)

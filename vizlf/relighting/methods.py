@@ -50,20 +50,22 @@ diagonal st neighbours, :func:`sample_normals_approx`), ``highlights_only``
 from __future__ import annotations
 
 import time
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
 from vizlf.errors import VizlfError
-from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, pixel_neighbours,
-                              render_samples, resample, scatter, view_of)
+from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
+                              scatter, view_of)
+from vizlf.lightfield.resampling import ray_neighbours, reconstruction
 from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
                                       _pixel_stored_normal, approximated_normals,
-                                      check_depth_threshold, intersect,
+                                      check_depth_threshold, intersect, point_error_bound,
                                       sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade
-from vizlf.vocabulary import METHODS, check_choice, filter_axes
+from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
 
 
 _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
@@ -90,18 +92,35 @@ class RelightOptions:
         interpolating geometry before shading.
     highlights_only : bool
         Drop the diffuse term of the new lights (add highlights only).
+    reconstruction : ``thesis`` | ``focal`` | ``depth``
+        Which samples each ray reads (:mod:`vizlf.lightfield.resampling`).
+    focal_depth : float or None
+        ``focal``/``depth``: the focal plane's distance from uv toward st
+        (default Chai et al. 2000's optimal depth of the stored depths).
+    normal_fit : ``diagonal`` | ``plane``
+        A2.x: the thesis's diagonal cross product or a least-squares plane
+        through the 3x3 st neighbourhood.
     """
 
     depth_threshold: float | None = None
     after_lighting: bool = False
     highlights_only: bool = False
+    reconstruction: str = "thesis"
+    focal_depth: float | None = None
+    normal_fit: str = "diagonal"
 
     def __post_init__(self):
         object.__setattr__(self, "depth_threshold",
                            check_depth_threshold(self.depth_threshold))
+        check_choice("reconstruction", self.reconstruction, RECONSTRUCTIONS)
+        check_choice("normal_fit", self.normal_fit, NORMAL_FITS)
 
     def label(self) -> str:
         parts = []
+        if self.reconstruction != "thesis":
+            parts.append(self.reconstruction)
+        if self.normal_fit != "diagonal":
+            parts.append(self.normal_fit)
         if self.depth_threshold is not None:
             parts.append(f"thr={self.depth_threshold:g}")
         if self.after_lighting:
@@ -156,6 +175,8 @@ class RelightResult:
     inside : (rows, cols) bool, the projected overlap.
     timings : seconds per stage: ``rays``, ``resample``, ``intersection``,
         ``normal``, ``shading``, ``total``.
+    clamped : object pixels whose shaded value was negative in some channel
+        and was clamped to 0.
     """
 
     image: np.ndarray
@@ -164,6 +185,7 @@ class RelightResult:
     _normal: object
     inside: np.ndarray
     timings: dict = field(default_factory=dict)
+    clamped: int = 0
 
     # Point and normal images are scattered on first use (metrics, channel
     # images): a render that only shows colour does not pay for them.
@@ -181,28 +203,34 @@ class RelightResult:
 
 
 @numba.njit(parallel=True, cache=True)
-def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, alpha, thr,
-                    c_uv, n_uv, normal_mode, normals, points, want_kd, kd, want_rad, rad,
-                    objects, want_obj, obj_out, point_out, normal_out, kd_out, rad_out,
-                    objid_out):
+def _relight_kernel(rc, coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, f, thr, c_uv, n_uv,
+                    normal_mode, want_kd, want_rad, rad_accepted, want_obj, obj_out,
+                    point_out, normal_out, kd_out, rad_out, objid_out):
     # The fused stages 1-3 of one ray per iteration, on per-chunk scratch
     # rows (no (n, 16) arrays); same per-ray functions as the staged path.
+    # f: the field's arrays (_FieldArrays); normal_mode 1 stored, 2 diagonal,
+    # 3 least-squares plane.
+    z = f.z
+    empty = f.empty
     n = coords.shape[0]
     n_chunks = (n + CHUNK - 1) // CHUNK
     sidx = np.empty((n_chunks, 16), np.int64)
     sw = np.empty((n_chunks, 16))
     swacc = np.empty((n_chunks, 16))
+    sst = np.empty((n_chunks, 4, 2))
     for ch in numba.prange(n_chunks):
         idx = sidx[ch]
         w = sw[ch]
         wacc = swacc[ch]
+        stc = sst[ch]
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
-            M = pixel_neighbours(coords[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+            M = ray_neighbours(rc, coords[i], pos, q[i], nu, nv, ns, nt, uv_bil, st_bil, idx,
+                               w, stc)
             qx = q[i, 0]
             qy = q[i, 1]
             qz = q[i, 2]
             qn = qx * n_uv[0] + qy * n_uv[1] + qz * n_uv[2]
-            ref, delta, occ = _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc)
+            ref, delta, occ = _pixel_intersect(qn, idx, w, M, z, empty, f.alpha, thr, wacc)
             ok = occ >= 0.5 and ref >= 0
             obj_out[i] = ok
             if not ok:
@@ -216,13 +244,11 @@ def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, al
             point_out[i, 1] = py
             point_out[i, 2] = pz
             if normal_mode == 1:
-                a, b, c = _pixel_stored_normal(idx, wacc, M, ref, normals, qx, qy, qz)
-            elif normal_mode == 2:
-                a, b, c = _pixel_approx_normal(coords[i], nu, nv, ns, nt, uv_bil, points,
-                                               empty, z, qn, delta, thr, px, py, pz,
-                                               qx, qy, qz)
+                a, b, c = _pixel_stored_normal(idx, wacc, M, ref, f.normals, qx, qy, qz)
             else:
-                a, b, c = -qx, -qy, -qz
+                a, b, c = _pixel_approx_normal(coords[i], stc, normal_mode - 2, nu, nv, ns, nt,
+                                               uv_bil, f.points, empty, z, qn, delta, thr,
+                                               px, py, pz, qx, qy, qz)
             normal_out[i, 0] = a
             normal_out[i, 1] = b
             normal_out[i, 2] = c
@@ -231,17 +257,18 @@ def _relight_kernel(coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, z, empty, al
                     acc = 0.0
                     for j in range(M):
                         if wacc[j] != 0.0:
-                            acc += wacc[j] * kd[idx[j], k]
+                            acc += wacc[j] * f.kd[idx[j], k]
                     kd_out[i, k] = acc
             if want_rad:
                 for k in range(3):
                     acc = 0.0
                     for j in range(M):
-                        if w[j] != 0.0:
-                            acc += w[j] * rad[idx[j], k]
+                        wj = wacc[j] if rad_accepted else w[j]
+                        if wj != 0.0:
+                            acc += wj * f.rad[idx[j], k]
                     rad_out[i, k] = acc
             if want_obj:
-                objid_out[i] = objects[ref]
+                objid_out[i] = f.objects[ref]
 
 
 def _check_method(method: str) -> None:
@@ -278,8 +305,9 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     _check_method(method)
     filter_axes(filter)
     t0 = time.perf_counter()
+    recon = reconstruction(lf, options.reconstruction, options.focal_depth)
     if method == "A0" and not isinstance(camera, View):
-        return _a0_image(lf, camera, filter, t0)
+        return _a0_image(lf, camera, filter, t0, recon)
     view = _view(lf, camera)
     timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
     bg = lf.background
@@ -289,7 +317,8 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     if method == "A0":
         lf.require("radiance", method=method)
         t1 = time.perf_counter()
-        rgba = resample(lf.radiance_alpha(), view.coords, lf.shape, filter)
+        rgba = resample(lf.radiance_alpha(), view.coords, lf.shape, filter, recon,
+                        view.origin[0] if len(view.sel) else None, view.direction)
         timings["resample"] = time.perf_counter() - t1
         mask = (scatter(view, rgba[:, 3] >= 0.5, False)
                 if {"depth", "object", "coverage"} & set(lf.channels) else None)
@@ -312,11 +341,11 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
 
     lights = list(lights)
     if staged or options.after_lighting:
-        sel, P, N, kd, rad, objid, extra = _staged(method, lf, view, filter, options,
+        sel, P, N, kd, rad, objid, extra = _staged(method, lf, view, filter, options, recon,
                                                    timings)
     else:
         t1 = time.perf_counter()
-        sel, P, N, kd, rad, objid = _fused(method, lf, view, filter, options.depth_threshold)
+        sel, P, N, kd, rad, objid = _fused(method, lf, view, filter, options, recon)
         timings["geometry"] = time.perf_counter() - t1
     q = view.direction[sel]
 
@@ -324,7 +353,15 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     if options.after_lighting:
         col = _shade_after(method, lf, illum, lights, options, *extra, q)
     else:
-        col = _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid)
+        col = _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid,
+                            point_error_bound(lf, P))
+    # Negative results (A1.3/A2.3: more capture light removed than the
+    # radiance holds, e.g. a highlight clipped by 8-bit storage) are clamped
+    # to 0, and counted: the metrics report them.
+    negative = (col < 0.0).any(axis=1)
+    clamped = int(negative.sum())
+    if clamped:
+        col = np.maximum(col, 0.0)
     timings["shading"] = time.perf_counter() - t1
 
     n = rows * cols
@@ -336,18 +373,18 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     mask[pix] = True
     res = RelightResult(image.reshape(rows, cols, 3), mask.reshape(rows, cols),
                         _lazy_image(pix, P, (rows, cols)), _lazy_image(pix, N, (rows, cols)),
-                        inside, timings)
+                        inside, timings, clamped)
     timings["total"] = time.perf_counter() - t0
     return res
 
 
-def _a0_image(lf, camera, filter, t0):
+def _a0_image(lf, camera, filter, t0, recon):
     """A0 from a camera: one compiled pass per pixel (no ray arrays)."""
     lf.require("radiance", method="A0")
     with_mask = bool({"depth", "object", "coverage"} & set(lf.channels))
     values = lf.radiance_alpha() if with_mask else lf.colour_linear("radiance")
     bg = np.concatenate([lf.background, [0.0]])
-    img, inside = render_samples(lf.twoplane, camera, values, filter, bg)
+    img, inside = render_samples(lf.twoplane, camera, values, filter, bg, recon)
     mask = img[..., 3] >= 0.5 if with_mask else None
     elapsed = time.perf_counter() - t0
     return RelightResult(img[..., :3], mask, None, None, inside,
@@ -364,12 +401,17 @@ def _lazy_image(pix, values, shape):
 
 _DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3))}
 
+#: The field arrays the fused kernel reads (one-row dummies for the channels
+#: a method does not use, so that one compiled kernel serves all methods).
+_FieldArrays = namedtuple("_FieldArrays", "z empty alpha normals points kd rad objects")
 
-def _fused(method, lf, view, filter, thr):
+
+def _fused(method, lf, view, filter, options, recon):
     """Stages 1-3 in one compiled pass; returns the object rays' data."""
     uv_bil, st_bil = filter_axes(filter)
+    thr = options.depth_threshold
     m = len(view.sel)
-    normal_mode = 1 if method in _STORED_NORMAL else 2
+    normal_mode = 1 if method in _STORED_NORMAL else 2 + NORMAL_FITS.index(options.normal_fit)
     want_kd = method in _SPECIFIED
     want_rad = not want_kd
     want_obj = method not in _ADDITIVE
@@ -381,30 +423,33 @@ def _fused(method, lf, view, filter, thr):
     objid = np.empty(m if want_obj else 1, np.int16)
     if m:
         tp = lf.twoplane
+        arrays = _FieldArrays(
+            lf.plane_distance(), lf.empty(), lf.alpha(),
+            lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
+            lf.hit_points() if normal_mode >= 2 else _DUMMY3[np.float64],
+            lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
+            lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
+            lf.objects() if want_obj else np.zeros(1, np.int16))
         _relight_kernel(
-            view.coords, np.ascontiguousarray(view.direction), np.asarray(view.origin[0]),
-            *lf.shape, uv_bil, st_bil, lf.plane_distance(), lf.empty(),
-            lf.alpha(), -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal,
-            normal_mode, lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
-            lf.hit_points() if normal_mode == 2 else _DUMMY3[np.float64],
-            want_kd, lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
-            want_rad, lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
-            lf.objects() if want_obj else np.zeros(1, np.int16), want_obj,
-            obj, point, normal, kd, rad, objid)
+            recon, view.coords, np.ascontiguousarray(view.direction),
+            np.asarray(view.origin[0]), *lf.shape, uv_bil, st_bil, arrays,
+            -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal, normal_mode,
+            want_kd, want_rad, method in _REMOVING, want_obj, obj, point, normal, kd, rad,
+            objid)
     sel = np.flatnonzero(obj)
     return (sel, point[sel], normal[sel], kd[sel] if want_kd else None,
             rad[sel] if want_rad else None,
             objid[sel].astype(np.int64) if want_obj else np.zeros(len(sel), np.int64))
 
 
-def _staged(method, lf, view, filter, options, timings):
+def _staged(method, lf, view, filter, options, recon, timings):
     """Stages 1-3 one at a time over all rays (timed separately)."""
     t1 = time.perf_counter()
-    idx, w = view.neighbours(lf.shape, filter)
+    idx, w, stc = view.neighbours(lf.shape, filter, recon, with_st=True)
     timings["resample"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     thr = options.depth_threshold
-    wacc, delta, occ, ref, point, qn, t_uv = intersect(lf, view, filter, thr)
+    wacc, delta, occ, ref, point, qn, t_uv = intersect(lf, view, filter, thr, recon)
     sel = np.flatnonzero((occ >= 0.5) & (ref >= 0))
     q = view.direction[sel]
     P = point[sel]
@@ -414,10 +459,15 @@ def _staged(method, lf, view, filter, options, timings):
     if method in _STORED_NORMAL:
         N = stored_normals(lf, idx_o, wacc_o, ref_o, q)
     else:
-        N = approximated_normals(lf, view.coords[sel], filter, qn[sel], delta[sel], P, q, thr)
+        N = approximated_normals(lf, view.coords[sel], filter, qn[sel], delta[sel], P, q, thr,
+                                 stc[sel], options.normal_fit)
     timings["normal"] = time.perf_counter() - t1
     kd = blend(lf.colour_linear("kd"), idx_o, wacc_o) if method in _SPECIFIED else None
-    rad = (blend(lf.colour_linear("radiance"), idx_o, w[sel])
+    # A1.3/A2.3 remove the capture term of the accepted neighbours' surface,
+    # so their radiance is blended over those same neighbours (the
+    # background's share of empty ones would be subtracted at full strength).
+    rad = (blend(lf.colour_linear("radiance"), idx_o,
+                 wacc_o if method in _REMOVING else w[sel])
            if method not in _SPECIFIED else None)
     objid = (lf.objects()[ref_o].astype(np.int64) if method not in _ADDITIVE
              else np.zeros(len(sel), np.int64))
@@ -429,23 +479,52 @@ def _terms(materials, lights, ambient, options):
     return ShadingTerms.needed(materials, lights, ambient, diffuse=not options.highlights_only)
 
 
-def _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid):
+def _shade_bounded(P, N, V, mats, objid, lights, ambient, terms, bound, kd=None):
+    """:func:`~vizlf.shading.shade` with every positional light kept at least
+    ``bound`` (per point, the estimate's error bound) from the point it
+    lights: closer points are shaded as if moved away from the light to that
+    distance (same light direction, so only the attenuation changes; a
+    light on the point lights it along its normal).  An estimated point in
+    front of a light that the true surface hides cannot then be brighter
+    than ``f_att(bound)`` allows (docs/reliability.md)."""
+    col = shade(P, N, V, mats, objid, lights, ambient, kd=kd, terms=terms)
+    zero = np.zeros(3)
+    for lt in lights:
+        if lt.kind == "directional":
+            continue
+        d = np.linalg.norm(P - lt.position, axis=1)
+        near = np.flatnonzero(d < bound)
+        if not len(near):
+            continue
+        toward = np.where((d[near] > 0)[:, None], (P[near] - lt.position)
+                          / np.where(d[near] > 0, d[near], 1.0)[:, None], -N[near])
+        moved = lt.position + bound[near, None] * toward
+        k = None if kd is None else kd[near]
+        col[near] += (shade(moved, N[near], V[near], mats, objid[near], [lt], zero, kd=k,
+                            terms=terms)
+                      - shade(P[near], N[near], V[near], mats, objid[near], [lt], zero, kd=k,
+                              terms=terms))
+    return col
+
+
+def _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid, bound):
     V = -q
     zero = np.zeros(3)
     if method in _SPECIFIED:
         mats = list(illum.materials)
-        return shade(P, N, V, mats, objid, lights, illum.ambient, kd=kd,
-                     terms=_terms(mats, lights, illum.ambient, options))
+        return _shade_bounded(P, N, V, mats, objid, lights, illum.ambient,
+                              _terms(mats, lights, illum.ambient, options), bound, kd=kd)
     # A1.1/A2.1 add to the radiance as A0 resamples it (the stored prefilter
     # already blends silhouettes with the background).
     if method in _ADDITIVE:
         mats = [illum.neutral]
-        return rad + shade(P, N, V, mats, np.zeros(len(P), np.int64), lights, zero,
-                           terms=_terms(mats, lights, None, options))
+        return rad + _shade_bounded(P, N, V, mats, np.zeros(len(P), np.int64), lights, zero,
+                                    _terms(mats, lights, None, options), bound)
     mats = list(illum.materials)
-    added = shade(P, N, V, mats, objid, lights, zero, terms=_terms(mats, lights, None, options))
-    captured = shade(P, N, V, mats, objid, illum.capture_lights, zero,
-                     terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
+    added = _shade_bounded(P, N, V, mats, objid, lights, zero,
+                           _terms(mats, lights, None, options), bound)
+    captured = _shade_bounded(P, N, V, mats, objid, illum.capture_lights, zero,
+                              _terms(mats, illum.capture_lights, None, RelightOptions()), bound)
     return rad - captured + added
 
 

@@ -120,7 +120,9 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     band (``band_px`` pixels each side); ``deltaE_by_distance`` gives the
     colour error by distance from the silhouette
     (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`).  Coverage mismatch
-    counts pixels that are object in one image only.
+    counts pixels that are object in one image only; ``clamped_pixels`` /
+    ``clamped_pct`` the rendered object pixels whose negative value was
+    clamped to 0 (:attr:`RelightResult.clamped`).
     """
     from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
                                           mean_by_silhouette_distance, psnr,
@@ -158,5 +160,7 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
         out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
                    point_err_p95=None)
     count, frac = coverage_mismatch(mine, ref.mask)
-    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj)
+    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj,
+               clamped_pixels=res.clamped,
+               clamped_pct=100.0 * res.clamped / max(int(mine.sum()), 1))
     return out

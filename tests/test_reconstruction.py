@@ -1,0 +1,211 @@
+"""Light-field reconstructions (thesis quadrilinear, focal plane, per-pixel
+depth correction) on analytic scenes whose answers are known without the
+implementation: planes at known depths, a sphere, a depth discontinuity."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vizlf.errors import VizlfError
+from vizlf.evaluation.metrics import delta_e_2000, silhouette_band
+from vizlf.geometry.camera import Camera
+from vizlf.geometry.mesh import Mesh, sphere
+from vizlf.geometry.raycast import RayCaster
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
+from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
+                              view_of)
+from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference,
+                              reference_lights, reference_render, relight)
+from vizlf.shading import Light, Material
+
+BG = np.array([0.05, 0.05, 0.1])
+AMBIENT = np.array([0.02, 0.02, 0.02])
+CAPTURE = (Light("point", np.array([0.9, 0.9, 0.9]), np.array([1.0, 2.0, 8.0]), np.zeros(3),
+                 np.zeros(3), role="capture"),)
+RED = Material(np.array([0.9, 0.2, 0.1]), ka=0.1, kd=0.8, ks=0.0)
+TEAL = Material(np.array([0.1, 0.7, 0.6]), ka=0.1, kd=0.8, ks=0.0)
+
+
+def quad(x0, x1, y0, y1, z, name="quad"):
+    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
+    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
+
+
+def slab(uv_res=(4, 4), st_res=(16, 16)):
+    # uv 8 wide at z = 6, st 3 wide at z = 0.5 (5.5 apart).
+    uv = Rectangle.create((0, 0, 6.0), (0, 0, 1), (0, 1, 0), 8.0, 8.0, uv_res)
+    st = Rectangle.create((0, 0, 0.5), (0, 0, 1), (0, 1, 0), 3.0, 3.0, st_res)
+    return TwoPlane(uv, st, "slab")
+
+
+def checkerboard(z, n=6, size=20.0):
+    """A plane at height z of n x n alternating red / teal tiles."""
+    step = size / n
+    meshes, mats = [], []
+    for i in range(n):
+        for j in range(n):
+            x0, y0 = -size / 2 + i * step, -size / 2 + j * step
+            meshes.append(quad(x0, x0 + step, y0, y0 + step, z, f"t{i}{j}"))
+            mats.append(RED if (i + j) % 2 else TEAL)
+    return meshes, mats
+
+
+def build(meshes, mats, tp, methods=("A0", "A2.2"), hdr=False):
+    p = plan_lightfield(tp, mats, CAPTURE, methods=list(methods), ambient=AMBIENT,
+                        background=BG, hdr=hdr)
+    return build_lightfield(p, meshes)
+
+
+def group_points(lf, idx, w, m_st):
+    """Per uv neighbour, the weighted mean of its st samples' stored hit
+    points: (n, groups, 3), and which groups carry weight."""
+    P = lf.hit_points()
+    n, M = idx.shape
+    g = M // m_st
+    pts = np.zeros((n, g, 3))
+    used = np.zeros((n, g), bool)
+    for a in range(g):
+        ww = w[:, a * m_st:(a + 1) * m_st]
+        s = ww.sum(axis=1)
+        used[:, a] = s > 0
+        pts[:, a] = np.einsum("nk,nkc->nc", ww, P[idx[:, a * m_st:(a + 1) * m_st]]) \
+            / np.where(s > 0, s, 1)[:, None]
+    return pts, used
+
+
+@pytest.mark.parametrize("position", [(0.3, -0.2, 9.0), (1.5, 1.0, 3.0), (-0.7, 0.4, 1.2)])
+def test_a_plane_at_constant_depth_is_seen_at_one_point(position):
+    # Plane at z = -2: 8 from uv, 2.5 beyond st.  With the focal plane on it
+    # (or the depth estimated), every uv neighbour's st samples interpolate
+    # exactly the point the pixel ray hits (bilinear interpolation of an
+    # affine map is exact); quadrilinear blends points up to about a uv-cell
+    # footprint apart (2 * 2.5 / 5.5 = 0.9).  Cameras outside the slab and
+    # between its planes.
+    meshes, mats = checkerboard(-2.0)
+    tp = slab()
+    lf = build(meshes, mats, tp)
+    cam = Camera.create(position, (0, 0, -2), size=(48, 48), view_angle=25)
+    view = view_of(tp, cam)
+    assert len(view.sel) > 500
+    o, q = cam.position, view.direction
+    hit = o + ((-2.0 - o[2]) / q[:, 2])[:, None] * q  # the exact point of each ray
+    spread = {}
+    for name, focal in (("thesis", None), ("focal", 8.0), ("depth", None)):
+        rc = reconstruction(lf, name, focal)
+        idx, w, stc = neighbours(view.coords, lf.shape, "uvst", rc, o, q, with_st=True)
+        inner = np.all((stc >= 0.5) & (stc <= np.array(tp.st.resolution) - 0.5),
+                       axis=(1, 2))  # st bilinear unclamped
+        pts, used = group_points(lf, idx, w, 4)
+        err = np.linalg.norm(pts - hit[:, None], axis=2)[inner][used[inner]]
+        spread[name] = err.max()
+    assert spread["focal"] < 1e-5 and spread["depth"] < 1e-5, spread
+    assert spread["thesis"] > 0.3, spread
+
+
+def test_focal_and_depth_colours_beat_quadrilinear_on_a_textured_plane():
+    meshes, mats = checkerboard(-2.0)
+    tp = slab()
+    lf = build(meshes, mats, tp)
+    il = Illumination(tuple(mats), AMBIENT, CAPTURE, BG)
+    caster = RayCaster(meshes)
+    cam = Camera.create((0.3, -0.2, 9.0), (0, 0, -2), size=(64, 64), view_angle=20)
+    ref = reference_render(caster, cam, il, list(CAPTURE))
+    err = {}
+    for name in ("thesis", "focal", "depth"):
+        res = relight("A0", lf, cam, filter="uvst",
+                      options=RelightOptions(reconstruction=name, focal_depth=8.0))
+        err[name] = compare_to_reference(res, ref, 20.0)["deltaE_mean"]
+    assert err["focal"] < 0.5 * err["thesis"] and err["depth"] < 0.5 * err["thesis"], err
+
+
+def test_occluded_neighbours_are_rejected_at_a_depth_discontinuity():
+    # A near half-plane (x < 0 at z = -1) over a far plane (z = -3), seen from
+    # the left.  Rays that hit the far plane right of the edge have uv
+    # neighbours further left whose lines through the far point cross the
+    # near half-plane first (up to 2 * 2 / 9 = 0.44 beside the ray at z = -1,
+    # uv samples being 2 apart): the focal
+    # reconstruction reads those near samples, the depth one rejects them.
+    # Rays passing within one st footprint of the edge (0.25 at z = -1)
+    # cannot be told apart by the samples and are left out.
+    near = quad(-20, 0, -20, 20, -1.0, "near")
+    far = quad(-20, 20, -20, 20, -3.0, "far")
+    tp = slab()
+    lf = build([near, far], [RED, TEAL], tp)
+    cam = Camera.create((-2.5, 0.0, 9.0), (0.6, 0, -3), size=(64, 64), view_angle=14)
+    view = view_of(tp, cam)
+    o, q = cam.position, view.direction
+    hits = RayCaster([near, far]).cast(np.broadcast_to(o, q.shape), q)
+    x_edge = o[0] + ((-1.0 - o[2]) / q[:, 2]) * q[:, 0]  # where the ray passes z = -1
+    judged = (hits.object_id == 1) & (x_edge > 3 / 16 * 7 / 5.5)
+    assert judged.sum() > 200
+    z = lf.plane_distance()
+    z_near, z_far = -7.0, -9.0  # distances from uv (z = 6) along its normal
+    read_near = {}
+    for name in ("focal", "depth"):
+        idx, w = neighbours(view.coords, lf.shape, "uvst", reconstruction(lf, name, 8.5), o, q)
+        kept = (w > 0) & ~lf.empty()[idx]
+        read_near[name] = int(((kept & (np.abs(z[idx] - z_near) < 0.1)).any(axis=1)
+                               & judged).sum())
+        if name == "depth":  # what is kept is the far plane
+            assert np.all(np.abs(z[idx] - z_far)[kept & judged[:, None]] < 0.1)
+    assert read_near["focal"] > 20 and read_near["depth"] == 0, read_near
+
+
+def sphere_interior_error(res_scale, name):
+    m = [sphere(radius=1.0, resolution=64)]
+    tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(4 * res_scale, 4 * res_scale),
+                         st_resolution=(12 * res_scale, 12 * res_scale))
+    mat = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.0)
+    # float16 radiance: 8-bit storage would put a floor (about 0.1 dE) under
+    # both errors and flatten the slopes.
+    lf = build(m, [mat], tp, methods=("A0",) if name == "thesis" else ("A0", "A2.2"),
+               hdr=True)
+    il = Illumination((mat,), AMBIENT, CAPTURE, BG)
+    cam = Camera.create((0.6, 0.5, 5.0), (0, 0, 0), size=(72, 72), view_angle=30)
+    ref = reference_render(RayCaster(m), cam, il, list(CAPTURE))
+    res = relight("A0", lf, cam, filter="uvst", options=RelightOptions(reconstruction=name))
+    _, interior = silhouette_band(ref.mask, 3)
+    return delta_e_2000(res.image, ref.image, interior).mean
+
+
+def test_depth_correction_converges_at_least_as_fast_as_quadrilinear(capsys):
+    # The sample spacing h halves twice (uv and st together); the interior
+    # error's slope log(e(h)) / log(h) over the three is reported and
+    # compared.
+    errs = {name: [sphere_interior_error(k, name) for k in (1, 2, 4)]
+            for name in ("thesis", "depth")}
+    slope = {name: math.log(e[0] / e[2]) / math.log(4.0) for name, e in errs.items()}
+    with capsys.disabled():
+        print(f"\ninterior dE by h, h/2, h/4: {errs}; slopes {slope}")
+    assert all(e[2] < e[0] for e in errs.values()), errs
+    assert slope["depth"] >= slope["thesis"] - 0.1, (slope, errs)
+    assert errs["depth"][2] <= errs["thesis"][2], errs
+
+
+def test_reconstruction_arguments_are_checked():
+    meshes, mats = checkerboard(-2.0, n=2)
+    tp = slab((2, 2), (4, 4))
+    radiance_only = build(meshes, mats, tp, methods=("A0",))
+    with pytest.raises(VizlfError, match=r"reconstruction: expected one of thesis, focal, "
+                                         r"depth, got 'sharp'"):
+        reconstruction(radiance_only, "sharp")
+    with pytest.raises(VizlfError, match=r"reconstruction 'focal': needs a focal depth or a "
+                                         r"light field with a depth channel"):
+        reconstruction(radiance_only, "focal")
+    with pytest.raises(VizlfError, match=r"reconstruction 'depth': the light field has no "
+                                         r"depth channel"):
+        reconstruction(radiance_only, "depth", 8.0)
+    with pytest.raises(VizlfError, match=r"focal_depth: expected a finite number, got nan"):
+        reconstruction(radiance_only, "focal", float("nan"))
+    rc = reconstruction(radiance_only, "focal", 8.0)
+    with pytest.raises(VizlfError, match=r"origin, directions: the focal and depth "
+                                         r"reconstructions need the rays"):
+        neighbours(np.ones((3, 4)), tp.shape, "uvst", rc)
+    with pytest.raises(VizlfError, match=r"normal_fit: expected one of diagonal, plane, "
+                                         r"got 'cubic'"):
+        RelightOptions(normal_fit="cubic")
+    with pytest.raises(VizlfError, match=r"reconstruction: expected one of thesis, focal, "
+                                         r"depth, got 'x'"):
+        RelightOptions(reconstruction="x")
