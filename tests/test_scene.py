@@ -135,6 +135,16 @@ def test_specular_exponent_zero_is_a_constant_highlight(tmp_path):
     assert s.objects[0].material.e == 0.0
 
 
+def test_depth_reconstruction_plans_the_depth_channel(tmp_path):
+    from vizlf.lightfield import plan_from_scene
+
+    s = load_text(tmp_path, MINIMAL, {"fields.lightfield": {"methods": ["A0"],
+                                                            "reconstruction": "depth"}})
+    assert s.fields["lightfield"]["reconstruction"] == "depth"
+    assert plan_from_scene(s).channels == ("radiance", "depth")
+    assert plan_from_scene(s, reconstruction="thesis").channels == ("radiance",)
+
+
 def test_kelvin_follows_the_planckian_locus():
     d65 = kelvin_to_rgb(6504)
     assert np.allclose(d65, 1.0, atol=0.06)  # close to the sRGB white point
@@ -293,6 +303,8 @@ ERRORS = [
     ({"objects": {"a": 1}}, r"objects: expected an array of tables"),
     ({"objects[0].generator": 5}, r"objects\[0\]\.generator: expected a non-empty string"),
     ({"fields.lightfield.hdr": "yes"}, r"fields\.lightfield\.hdr: expected true or false"),
+    ({"fields.lightfield.reconstruction": "sharp"}, r"fields\.lightfield\.reconstruction: "
+                                                    r"expected one of thesis, focal, depth"),
     ({"camera_path.orbit.elevation": 10}, r"camera_path\.orbit\.elevation: expected "
                                           r"\[min, max\], got 10"),
     # out of range

@@ -388,7 +388,7 @@ class LightFieldMeasure(_Measure):
                   "ms_total", "ms_reference")
         acc = ("deltaE_mean", "deltaE_p95", "deltaE_mean_band", "deltaE_mean_interior",
                "psnr", "normal_err_mean", "normal_err_p95", "point_err_mean",
-               "point_err_p95")
+               "point_err_p95", "uncovered_pct")
         cov = row.get("coverage_mismatch_frac")
         return {"build_s": f.get("build_s"), "field_mib": f["raw_mb"] * 1e6 / 2**20,
                 "disk_mib": f["stored_mb"] * 1e6 / 2**20,
@@ -417,6 +417,8 @@ class LightFieldMeasure(_Measure):
             argv += ["--frames", str(self.n_frames)]
         if "lights" in params:
             argv += ["--lights", str(params["lights"])]
+        if "reconstruction" in params:
+            argv += ["--reconstructions", params["reconstruction"]]
         if self.threads is not None:
             argv += ["--threads", str(self.threads)]
         for k, v in overrides.items():

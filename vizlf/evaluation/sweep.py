@@ -36,7 +36,7 @@ from typing import Callable, Mapping, Sequence
 
 from vizlf._io import atomic_write_json, atomic_write_text
 from vizlf.errors import SweepError
-from vizlf.vocabulary import FILTERS, METHODS
+from vizlf.vocabulary import FILTERS, METHODS, RECONSTRUCTIONS
 
 
 # --------------------------------------------------------------------------
@@ -160,6 +160,9 @@ _RELIGHT_PARAMS = {
                                  "reject neighbours whose depth differs by more than "
                                  "this times the scene diagonal (none = off)"),
     "lights": ParamSpec("lights", "int", False, "number of new lights"),
+    "reconstruction": ParamSpec("reconstruction", "choice", True, "which samples a ray "
+                                "reads (the depth reconstruction needs the depth channel)",
+                                RECONSTRUCTIONS),
 }
 _LF_METRICS = (
     Metric("build_s", "cost", "s", "field build time"),
@@ -185,6 +188,8 @@ _LF_METRICS = (
     Metric("point_err_mean", "accuracy", "of scene size", "intersection error mean"),
     Metric("point_err_p95", "accuracy", "of scene size", "intersection error 95th pct."),
     Metric("coverage_mismatch_pct", "accuracy", "% of pixels", "coverage mismatch"),
+    Metric("uncovered_pct", "accuracy", "% of object pixels",
+           "object pixels outside the light field's overlap (counted as errors)"),
 )
 _LF_STAGES = ("ms_rays", "ms_resample", "ms_intersection", "ms_normal", "ms_shading")
 
