@@ -3,6 +3,7 @@ bounding-box defaults of parameterizations and the coverage of object
 pixels (vizlf.geometry.coverage)."""
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -235,3 +236,52 @@ def test_mesh_scene_data_is_valid_toml_data(ball_obj):
 
     data = mesh_scene_data("ball.obj", meshlib.load_mesh(ball_obj))
     assert tomllib.loads(tomlkit.dumps(data)) == data
+
+
+def test_the_file_dialog_suffixes_are_all_read_as_meshes():
+    from vizlf.scene import MESH_SUFFIXES
+
+    assert ".obj" in MESH_SUFFIXES and ".ply" in MESH_SUFFIXES and ".stl" in MESH_SUFFIXES
+    assert all(is_mesh_source(f"x{s}") for s in MESH_SUFFIXES)
+
+
+FACING_Z = ("parameterizations[0]={facing = [0, 0, 1], uv = {resolution = [4, 4]}, "
+            "st = {resolution = [8, 8]}}")
+
+
+def test_render_and_snapshot_warn_for_their_view(ball_obj, tmp_path, capsys):
+    from vizlf.cli import cmd_snapshot
+
+    assert cli.main(["render", str(ball_obj), "--mode", "full", "--frame", "1",
+                     "--size", "64x64", "--out", str(tmp_path / "x.png"), "--set",
+                     "camera_path.orbit.azimuth=[70.0, 90.0]", "--set", FACING_Z]) == 0
+    out, err = capsys.readouterr()
+    share = float(re.search(r" outside_pct=([\d.]+)", out).group(1))
+    assert share > 50.0
+    assert f"vizlf: warning: {share:.1f}% of the object pixels of this view are outside" in err
+    scene = load_scene(ball_obj, {"camera_path.orbit.azimuth": [70.0, 90.0],
+                                  "parameterizations[0]": tomllib.loads(
+                                      "p = " + FACING_Z.split("=", 1)[1])["p"]})
+    cmd_snapshot._warn_outside(scene, None, 1)
+    assert "% of the object pixels of this view are outside" in capsys.readouterr().err
+    cmd_snapshot._warn_outside(load_scene(ball_obj), None, 1)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.slow
+def test_build_on_a_mesh_builds_both_fields_and_reuses_them(ball_obj, capsys):
+    for field in ("visibility", "lightfield"):
+        assert cli.main(["build", str(ball_obj), "--field", field]) == 0
+        assert "built in " in capsys.readouterr().out
+        assert cli.main(["build", str(ball_obj), "--field", field]) == 0
+        assert "reused" in capsys.readouterr().out
+
+
+def test_the_path_estimate_stays_within_its_ray_budget():
+    from vizlf.geometry.coverage import RAY_BUDGET, path_ratio
+
+    small = [Camera.create([0, 0, 8], [0, 0, 0], [0, 1, 0], 30.0, (96, 80))] * 3
+    assert path_ratio(small) == 4
+    big = [Camera.create([0, 0, 8], [0, 0, 0], [0, 1, 0], 30.0, (512, 512))] * 60
+    r = path_ratio(big)
+    assert 60 * (512 // r + 1) ** 2 <= 1.1 * RAY_BUDGET and path_ratio(big, 10**9) == 4

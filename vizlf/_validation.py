@@ -34,6 +34,18 @@ def parsing(name: str, error: type[VizlfError] = VizlfError):
         raise error(f"{name}: {one_line(exc)}") from None
 
 
+def format_bytes(n: float) -> str:
+    """``n`` bytes for a message, in the largest binary unit below it
+    (``"912 B"``, ``"1.0 KiB"``, ``"2,794.3 GiB"``): a small limit or estimate
+    never reads as ``0.0 MiB``."""
+    value, unit = float(n), "B"
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if abs(value) < 1024 or unit == "GiB":
+            break
+        value /= 1024
+    return f"{value:,.0f} B" if unit == "B" else f"{value:,.1f} {unit}"
+
+
 #: Longest message an error line shows (a value of megabytes is cut).
 MAX_MESSAGE = 400
 
@@ -73,6 +85,19 @@ def check_positive(name: str, value, *, allow_zero: bool = False,
         bound = "non-negative" if allow_zero else "positive"
         raise error(f"{name}: expected a finite {bound} number, got {value!r}")
     return x
+
+
+def check_int(name: str, value, *, minimum: int = 1, error=GeometryError) -> int:
+    """Return ``value`` as an int >= ``minimum`` (bools are not integers).
+
+    The message says "a positive integer" for ``minimum=1``, "a non-negative
+    integer" for 0, else "an integer >= minimum".
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        word = {1: "a positive integer", 0: "a non-negative integer"}.get(
+            minimum, f"an integer >= {minimum}")
+        raise error(f"{name}: expected {word}, got {value!r}")
+    return int(value)
 
 
 def check_int_tuple(name: str, value, size: int, *, minimum: int = 1,

@@ -10,21 +10,12 @@ import threading
 import time
 import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-import vizlf
 from vizlf._io import not_a_file
-from vizlf._validation import check_positive
+from vizlf._validation import check_int, check_positive, format_bytes
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
-
-SCENES_DIR = Path(vizlf.__file__).resolve().parent.parent / "data" / "scenes"
-
-
-def bundled_scenes() -> list[str]:
-    """Names of the scenes in ``data/scenes``."""
-    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
 
 
 def resolve_scene(name_or_path: str):
@@ -32,26 +23,23 @@ def resolve_scene(name_or_path: str):
     mesh (a file pymeshlab reads, or ``sample:NAME``) around which
     :func:`vizlf.scene.load_scene` builds a scene.  Paths come back as
     :class:`~pathlib.Path`, samples as the string."""
-    from vizlf.scene import is_mesh_source
+    from vizlf.scenes import scene_file
 
     text = str(name_or_path)
     if text.startswith("sample:"):
         return text
-    p = Path(text)
-    if p.suffix or len(p.parts) > 1 or p.is_file():
-        if not p.is_file():
-            why = not_a_file(p)
-            what = "scene file" if p.suffix.lower() == ".toml" else "file"
-            raise SceneError(f"{name_or_path}: {what} not found" if why == "file not found"
-                             else f"{name_or_path}: {why}")
-        return p
-    bundled = SCENES_DIR / f"{name_or_path}.toml"
-    if not bundled.is_file():
-        raise SceneError(f"{name_or_path}: no such bundled scene (expected one of "
-                         f"{', '.join(bundled_scenes())}, a path to a .toml scene or a "
-                         f"mesh file, or sample:NAME)")
-    assert not is_mesh_source(bundled)
-    return bundled
+    p = scene_file(text)
+    if not p.is_file():
+        why = not_a_file(p)
+        what = "scene file" if p.suffix.lower() == ".toml" else "file"
+        raise SceneError(f"{name_or_path}: {what} not found" if why == "file not found"
+                         else f"{name_or_path}: {why}")
+    return p
+
+
+def _bundled() -> list[str]:
+    from vizlf.scenes import bundled_scenes
+    return bundled_scenes()
 
 
 def add_scene_argument(parser: argparse.ArgumentParser) -> None:
@@ -59,7 +47,7 @@ def add_scene_argument(parser: argparse.ArgumentParser) -> None:
     ``--set KEY=VALUE``."""
     parser.add_argument("scene", nargs="?", default="default", metavar="SCENE",
                         help="bundled scene name (%(default)s, " + ", ".join(
-                            n for n in bundled_scenes() if n != "default")
+                            n for n in _bundled() if n != "default")
                         + "), path to a scene .toml, or a mesh (any file pymeshlab "
                           "reads, or sample:NAME) to build a scene around")
     parser.add_argument("--set", dest="overrides", action="append", default=[],
@@ -148,11 +136,16 @@ def check_image_size(size, name: str = "size") -> tuple[int, int]:
     :data:`MAX_IMAGE_SIDE` per side or :data:`MAX_IMAGE_PIXELS` in all, with
     the memory estimate in the message."""
     w, h = (int(v) for v in size)
-    if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
-        gb = w * h * IMAGE_BYTES_PER_PIXEL / 1e9
+    if max(w, h) > MAX_IMAGE_SIDE:
+        # A long thin image needs little memory, but VTK's window cannot be
+        # wider or taller than this: say so rather than quote a tiny estimate.
         raise MemoryLimitError(
-            f"{name} {w}x{h}: an image this large would need about {gb:,.1f} GB; "
-            f"the limit is {MAX_IMAGE_SIDE} pixels per side and "
+            f"{name} {w}x{h}: a side of {max(w, h):,} pixels is beyond the render "
+            f"window's limit of {MAX_IMAGE_SIDE:,} pixels per side")
+    if w * h > MAX_IMAGE_PIXELS:
+        raise MemoryLimitError(
+            f"{name} {w}x{h}: an image this large would need about "
+            f"{format_bytes(w * h * IMAGE_BYTES_PER_PIXEL)}; the limit is "
             f"{MAX_IMAGE_PIXELS:,} pixels in all")
     return w, h
 
@@ -189,9 +182,7 @@ def positive_int(name: str, value) -> int | None:
     """An optional command-line integer (``None``: not given) that must be >= 1."""
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise VizlfError(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
+    return check_int(name, value, error=VizlfError)
 
 
 def positive_float(name: str, value) -> float | None:
@@ -220,6 +211,16 @@ def warn(message: str) -> None:
     """``vizlf: warning: message`` on stderr, whatever the verbosity: a
     warning says the result is not what the user probably wants."""
     print(f"vizlf: warning: {message}", file=sys.stderr, flush=True)
+
+
+def report_stream(args):
+    """Where a command prints its human-readable lines: stderr when its
+    ``--json`` goes to stdout (``--json -``), so that stdout is the JSON
+    alone, else stdout."""
+    from vizlf._io import STREAMS
+
+    return sys.stderr if STREAMS.get(str(getattr(args, "json", None))) == "stdout" \
+        else sys.stdout
 
 
 def _bar_disabled() -> bool | None:

@@ -13,6 +13,7 @@ reference time includes its own ray generation, as the light-field render's.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import statistics
 import time
@@ -21,7 +22,8 @@ import numpy as np
 
 from vizlf._io import atomic_write_json
 from vizlf.errors import VizlfError
-from vizlf.cli._common import add_scene_argument, format_table, load_scene_args, size_arg
+from vizlf.cli._common import (add_scene_argument, format_table, load_scene_args,
+                               report_stream, size_arg)
 
 STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
@@ -116,8 +118,8 @@ def run(args) -> int:
     from vizlf.cli._relight import lights_for, load_lightfield
     from vizlf.lightfield import scene_size
     from vizlf.cli._relight import with_focal_depth
+    from vizlf.session import Session
     from vizlf.vocabulary import FILTERS, METHODS, RECONSTRUCTIONS, check_choices
-    from vizlf.geometry.raycast import RayCaster
     from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
                                   reference_render, relight)
 
@@ -148,8 +150,9 @@ def run(args) -> int:
     field_methods = sorted(set(methods) | set(scene.fields.get("lightfield", {})
                                               .get("methods", [])))
     t0 = time.perf_counter()
+    session = Session(scene, threads=args.threads)
     lf, plan, report, built = load_lightfield(
-        scene, field_methods, path=args.lf_field, rebuild=args.rebuild,
+        session, field_methods, path=args.lf_field, rebuild=args.rebuild,
         reconstruction="depth" if "depth" in recons else None)
     load_s = time.perf_counter() - t0
     illum = Illumination.from_scene(scene)
@@ -159,7 +162,7 @@ def run(args) -> int:
             raise VizlfError(f"--threads: expected 1 .. {numba.config.NUMBA_NUM_THREADS}, "
                              f"got {args.threads}")
         numba.set_num_threads(args.threads)
-    caster = RayCaster(scene.meshes, threads=args.threads)
+    caster = session.caster
     refs = {}
 
     def reference(k, lights, highlights, key):
@@ -215,7 +218,8 @@ def run(args) -> int:
                                  "cpu": cpu, "cpu_reference": refs[k, key][2]},
                                 ms_ref, err))
                 rows.append(_row(method, filt, recon, n, label, per))
-    _print(scene, lf, plan, report, built, load_s, cams, rows)
+    with contextlib.redirect_stdout(report_stream(args)):  # --json -: stdout is the JSON
+        _print(scene, lf, plan, report, built, load_s, cams, rows)
     if args.json:
         atomic_write_json(args.json, {
             "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),

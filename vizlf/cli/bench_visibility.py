@@ -14,7 +14,8 @@ import time
 import numpy as np
 
 from vizlf.errors import VizlfError
-from vizlf.cli._common import add_scene_argument, load_scene_args, progress, size_arg
+from vizlf.cli._common import (add_scene_argument, load_scene_args, progress, report_stream,
+                               size_arg)
 
 
 def _int_list(text: str) -> list[int]:
@@ -84,6 +85,10 @@ def register(subparsers) -> None:
                    help="complete variant: samples along the longer side of each fitted st "
                         "and uv rectangle (default: the scene's first parameterization's "
                         "largest st and uv resolutions)")
+    p.add_argument("--profile-build", type=int, default=None, metavar="N",
+                   help="also time each stage of the thesis build on N samples of the "
+                        "scene's slab (lines, the Embree wrapper, cells, ranking) against "
+                        "bare embreex casting the same lines, medians of --repeats")
     p.add_argument("--explain", action="store_true",
                    help="split the hole pixels by cause (outside every slab, truncation "
                         "by nmax, resampling ratio, never sampled) and print the split")
@@ -115,7 +120,7 @@ def select_frames(cameras, parameterizations, *, all_frames: bool, n: int | None
 def run(args) -> int:
     from vizlf import visibility as V
     from vizlf._io import atomic_write_json
-    from vizlf.geometry.raycast import RayCaster
+    from vizlf.session import Session
 
     scene = load_scene_args(args)
     cfg = V.scene_settings(scene)
@@ -125,6 +130,9 @@ def run(args) -> int:
     trace_ratios = args.trace_ratios or [ratio]
     if args.repeats < 1:
         raise VizlfError(f"--repeats: expected a positive number, got {args.repeats}")
+    if args.profile_build is not None and args.profile_build < 1:
+        raise VizlfError(f"--profile-build: expected a positive number, got "
+                         f"{args.profile_build}")
     if args.fit_samples is not None and len(args.fit_samples) != 2:
         raise VizlfError(f"--fit-samples: expected two numbers ST,UV, got "
                          f"{','.join(map(str, args.fit_samples))}")
@@ -137,8 +145,8 @@ def run(args) -> int:
     frames, qualified = select_frames(cameras, scene.parameterizations,
                                       all_frames=args.all_frames, n=args.frames)
 
-    cells = scene.build_cells()
-    caster = RayCaster(scene.meshes)
+    session = Session(scene)
+    cells, caster = session.cells, session.caster
     variants = args.variants or [cfg["variant"]]
     sets = {}
     for variant in variants:
@@ -163,15 +171,21 @@ def run(args) -> int:
     result["fields"] = {v: _field_json(sf) for v, sf in sets.items()}
     # The first variant's field under the key the thesis rows always had.
     result["field"] = result["fields"][variants[0]]
-    print(format_table(result))
+    if args.profile_build is not None:
+        result["build_profile"] = profile_build(scene, caster, cells, args.profile_build,
+                                                args.repeats)
+    out = report_stream(args)  # --json -: stdout is the JSON alone
+    print(format_table(result), file=out)
+    if "build_profile" in result:
+        print(format_profile(result["build_profile"]), file=out)
     if args.explain:
-        print(format_causes(result))
+        print(format_causes(result), file=out)
     if args.json:
         atomic_write_json(args.json, result)
-        print(f"wrote {args.json}")
+        print(f"wrote {args.json}", file=out)
     if args.plot:
         plot(result, args.plot)
-        print(f"wrote {args.plot}")
+        print(f"wrote {args.plot}", file=out)
     return 0
 
 
@@ -199,6 +213,53 @@ def _variant_field(scene, caster, cells, variant, *, nmax, path, rebuild, fit_sa
           f"{sf.report.stored_bytes / 2**20:.1f} MiB stored, compression "
           f"{sf.report.ratio:.1f}:1")
     return sf
+
+
+def profile_build(scene, caster, cells, samples: int, repeats: int) -> dict:
+    """Seconds per stage of the thesis build loop on ``samples`` samples, and
+    bare embreex on the same float32 lines (what the wrapper adds to it)."""
+    from vizlf.geometry.raycast import _unit_rows
+    from vizlf.visibility.build import top_cells
+
+    cfg_sub = [int(k) for k in scene.fields.get("visibility", {}).get("supersampling", (3, 3))]
+    p = scene.parameterizations[0]
+    idx = p.sample_index_grid()[:samples]
+    k = cfg_sub[0] ** 2 * cfg_sub[1] ** 2
+
+    def timed(fn):
+        ts, out = [], None
+        for _ in range(max(repeats, 1)):
+            t0 = time.perf_counter()
+            out = fn()
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts)), out
+
+    t_lines, (o, d) = timed(lambda: p.sample_lines(idx, *cfg_sub))
+    caster.cast(o[:8], d[:8])  # compiled kernels outside the timing
+    t_cast, hits = timed(lambda: caster.cast(o, d))
+    du, _ = _unit_rows(d)
+    o32 = np.ascontiguousarray((o - caster.centre) / caster.scale, dtype=np.float32)
+    d32 = np.ascontiguousarray(du, dtype=np.float32)
+    t_bare, _ = timed(lambda: caster.run_raw(o32, d32))
+    t_cells, hit_cells = timed(lambda: cells.cell_of_hits(hits.object_id, hits.tri_id,
+                                                          hits.point))
+    t_rank, _ = timed(lambda: top_cells(np.asarray(hit_cells).reshape(-1, k), 5))
+    total = t_lines + t_cast + t_cells + t_rank
+    return {"samples": len(idx), "lines": len(o), "seconds": {
+        "lines": t_lines, "cast (wrapper)": t_cast, "cells of hits": t_cells,
+        "ranking": t_rank, "build total": total, "bare embreex": t_bare},
+        "overhead": total / max(t_bare, 1e-12), "cast_overhead": t_cast / max(t_bare, 1e-12)}
+
+
+def format_profile(prof: dict) -> str:
+    bare = prof["seconds"]["bare embreex"]
+    lines = [f"build profile: {prof['samples']:,} samples, {prof['lines']:,} lines; build "
+             f"{prof['overhead']:.2f}x bare embreex (its cast alone "
+             f"{prof['cast_overhead']:.2f}x)"]
+    for stage, sec in prof["seconds"].items():
+        lines.append(f"  {stage:>16}: {1e3 * sec:8.1f} ms  {sec / max(bare, 1e-12):5.2f}x bare  "
+                     f"{prof['lines'] / max(sec, 1e-12) / 1e6:6.2f} M lines/s")
+    return "\n".join(lines)
 
 
 def _field_json(sf) -> dict:
@@ -235,17 +296,15 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
     splits every row's hole pixels by cause (:mod:`vizlf.visibility.holes`).
     """
     from vizlf import visibility as V
-    from vizlf.evaluation.metrics import hole_pixels, set_metrics
+    from vizlf.evaluation.frames import visibility_errors
     from vizlf.geometry.fitting import covering_slab
     from vizlf.viz.culling import CulledRenderer
 
     n_cells, nonempty = cells.n_cells, cells.n_nonempty
-    colors = [o.material.color for o in scene.objects]
     size = cameras[0].size
     lines = lines_per_sample or {}
     variants = {v: f for v, f in (("thesis", fields), ("complete", complete)) if f is not None}
-    with CulledRenderer(scene.meshes, cells, size, colors=colors,
-                        background=tuple(scene.background)) as renderer:
+    with CulledRenderer.of_scene(scene, cells, size) as renderer:
         # Warm-up: shader compilation, the compiled lookup, Embree's first call.
         renderer.frame(cameras[0])
         renderer.frame(cameras[0], cells.nonempty_mask)
@@ -278,7 +337,6 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
         with progress("frames", "frames") as cb:
             for i, cam in enumerate(cameras):
                 ib = V.item_buffer(caster, cells, cam)
-                visible = ib.visible_cells(n_cells)
                 first = next(iter(variants.values()), None)
                 if first is not None:
                     fm = V.mark_field(first, cam, n_cells, ratio=ratio)
@@ -287,8 +345,7 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                                            covering_slab)
                            for v, f in variants.items()}
                 brute.add(cells.nonempty_mask, _frame(renderer, cam, None, repeats), 0.0,
-                          dict(_errors(ib, cells, cells.nonempty_mask, hole_pixels),
-                               visible=visible))
+                          visibility_errors(cells, ib, cells.nonempty_mask))
                 for (row, lookup), ring in zip(methods, rings):
                     times = []
                     for _ in range(repeats):
@@ -298,8 +355,7 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                     t0 = time.perf_counter()
                     marks = ring.push(frame_marks.marks)
                     ms_lookup = 1e3 * (float(np.median(times)) + time.perf_counter() - t0)
-                    err = _errors(ib, cells, marks, hole_pixels)
-                    err["visible"] = visible
+                    err = visibility_errors(cells, ib, marks)
                     err["outside_pct"] = outside.get(row.variant, 0.0)
                     err["fallback_pct"] = 100.0 * frame_marks.fallback / frame_marks.rays \
                         if row.method == "field" else 0.0
@@ -311,20 +367,13 @@ def measure(scene, cells, caster, fields, cameras, *, filters, ratio, nmaxes, te
                     row.add(marks, _frame(renderer, cam, marks, repeats), ms_lookup, err)
                 cb(i + 1, len(cameras))
     brute_ms = float(np.median(brute.ms_total))
-    rows = [brute.summary(nonempty, brute_ms, set_metrics)]
-    rows += [row.summary(nonempty, brute_ms, set_metrics) for row, _ in methods]
+    rows = [brute.summary(nonempty, brute_ms)]
+    rows += [row.summary(nonempty, brute_ms) for row, _ in methods]
     shown = fields if fields is not None else complete
     return {"scene": scene.name, "triangles": int(scene.n_triangles),
             "cells_total": int(n_cells), "cells_nonempty": int(nonempty),
             "parameterizations": [list(f.parameterization.shape) for f in shown],
             "coverage": [float(c) for c in coverage], "rows": rows}
-
-
-def _errors(ib, cells, marks, hole_pixels) -> dict:
-    from vizlf.visibility.holes import pixel_holes
-
-    return {"holes_pct": hole_pixels(ib.cell, marks)[1],
-            "pixel_holes_pct": pixel_holes(ib, cells, marks)[1]}
 
 
 def _outside_pct(ib, camera, parameterizations, covering_slab) -> float:
@@ -378,7 +427,7 @@ class _Row:
                             errors))
         self.ms_total.append(ms_lookup + fr.ms_list + fr.ms_render)
 
-    def summary(self, nonempty, brute_ms, set_metrics) -> dict:
+    def summary(self, nonempty, brute_ms) -> dict:
         method, filt, ratio, nmax, temporal = self.key
         per = {"cells": [], "triangles": [], "missed_cells": [], "overdraw_cells": [],
                "holes_pct": [], "pixel_holes_pct": [], "outside_pct": [],
@@ -388,9 +437,8 @@ class _Row:
         for marks, tris, ms_lookup, ms_list, ms_render, err in self.frames:
             per["cells"].append(int(marks.sum()))
             per["triangles"].append(int(tris))
-            s = set_metrics(err["visible"], marks)
-            per["missed_cells"].append(s["missed"])
-            per["overdraw_cells"].append(s["overdraw"])
+            per["missed_cells"].append(err["missed_cells"])
+            per["overdraw_cells"].append(err["overdraw_cells"])
             for k in ("holes_pct", "pixel_holes_pct"):
                 per[k].append(err[k])
             for k in ("outside_pct", "fallback_pct", "ms_fallback"):

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vizlf.errors import GeometryError
-from vizlf._validation import check_int_tuple, check_positive, check_vector
+from vizlf._validation import check_int, check_int_tuple, check_positive, check_vector
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,10 +114,7 @@ class Camera:
         origins, directions : (rows * cols, 3) float64, row-major blocks.
         shape : ``(rows, cols)`` of the block grid.
         """
-        if (isinstance(ratio, bool) or not isinstance(ratio, (int, np.integer))
-                or ratio < 1):
-            raise GeometryError(f"ratio: expected a positive integer, got {ratio!r}")
-        ratio = int(ratio)
+        ratio = check_int("ratio", ratio)
         rows, cols = self.block_shape(ratio)
         rc = self.block_centres(rows, self.height, ratio)
         cc = self.block_centres(cols, self.width, ratio)
@@ -182,6 +179,15 @@ class Camera:
         for key in ("position", "focal_point"):
             if key not in data:
                 raise GeometryError(f"{name}: missing key {key!r}")
+        # JSON is typed: "30" or true where a number belongs is a mistake,
+        # not a value to coerce.
+        for key, value in data.items():
+            items = value if isinstance(value, list) else [value]
+            bad = [v for v in items if isinstance(v, bool) or not isinstance(v, (int, float))]
+            if bad:
+                raise GeometryError(f"{name}: {key}: expected "
+                                    f"{'numbers' if isinstance(value, list) else 'a number'}"
+                                    f", got {bad[0]!r}")
         return cls.create(data["position"], data["focal_point"],
                           data.get("view_up", (0, 1, 0)), data.get("view_angle", 30.0),
                           size if size is not None else data.get("size", (512, 512)),

@@ -38,7 +38,7 @@ import numpy as np
 from vizlf import _io
 from vizlf._io import atomic_path
 from vizlf.errors import MeshError
-from vizlf._validation import check_int_tuple, check_positive, check_vector
+from vizlf._validation import check_int, check_int_tuple, check_positive, check_vector
 
 # Bump when loading, cleaning or processing changes what a cache entry holds.
 CACHE_VERSION = "mesh-2"  # mesh-2: files the reader silently truncated are refused
@@ -115,6 +115,14 @@ class Mesh:
         return _safe_unit(acc)
 
 
+def triangle_base(face_counts) -> np.ndarray:
+    """The scene-wide triangle numbering: object ``k``'s triangle ``j`` is
+    ``base[k] + j``; ``base`` has one more entry than objects and ends with
+    the total.  The caster's hits, the cell grids' triangle lists and the
+    culled renderer's draw flags all use this numbering."""
+    return np.concatenate([[0], np.cumsum(np.asarray(face_counts, np.int64))]).astype(np.int64)
+
+
 def _safe_unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=1, keepdims=True)
     out = np.zeros_like(v)
@@ -171,14 +179,8 @@ def sample_path(name: str) -> Path:
 def _ops(decimate, subdivide, label) -> list:
     ops = []
     if decimate is not None:
-        if isinstance(decimate, bool) or not isinstance(decimate, (int, np.integer)) \
-                or decimate < 1:
-            raise MeshError(f"{label}: decimate: expected a positive integer, got {decimate!r}")
-        ops.append(["decimate", int(decimate)])
-    if isinstance(subdivide, bool) or not isinstance(subdivide, (int, np.integer)) \
-            or subdivide < 0:
-        raise MeshError(f"{label}: subdivide: expected a non-negative integer, "
-                        f"got {subdivide!r}")
+        ops.append(["decimate", check_int(f"{label}: decimate", decimate, error=MeshError)])
+    check_int(f"{label}: subdivide", subdivide, minimum=0, error=MeshError)
     if subdivide:
         ops.append(["subdivide", int(subdivide)])
     return ops
@@ -347,6 +349,9 @@ def process(mesh: Mesh, *, decimate: int | None = None, subdivide: int = 0,
     ops = _ops(decimate, subdivide, mesh.name)
     if not ops:
         return mesh
+    if subdivide:
+        check_processed_size(f"{mesh.name}: subdivide", subdivide,
+                             min(decimate or mesh.n_triangles, mesh.n_triangles))
     digest = hashlib.sha256(mesh.vertices.tobytes() + b"|" + mesh.faces.tobytes()).hexdigest()
     with _temporary_dir("vizlf-mesh-in-") as tmp:
         src = Path(tmp) / "in.npz"
@@ -476,6 +481,10 @@ def _child_pipeline(source: str, ops: list, arrays: bool):
         if op == "decimate":
             _decimate_exact(ms, value)
         else:  # "subdivide", the only other step _ops produces
+            try:
+                check_processed_size("subdivide", value, ms.current_mesh().face_number())
+            except MeshError as exc:
+                raise _ChildError(str(exc)) from None
             ms.meshing_surface_subdivision_loop(iterations=value,
                                                 threshold=pymeshlab.PercentageValue(0))
             ms.meshing_remove_unreferenced_vertices()
@@ -642,6 +651,7 @@ def merge(meshes: list[Mesh], name: str = "merged") -> Mesh:
 # argument's name, so a caller can prefix its own key path.
 
 def _check_int(name, value, minimum):
+    # "an integer >= N" whatever N: the generators' messages name the bound.
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise MeshError(f"{name}: expected an integer >= {minimum}, got {value!r}")
     return int(value)
@@ -678,6 +688,19 @@ def _check_budget(name: str, value, n_triangles: int) -> None:
         gb = n_triangles * _GENERATED_BYTES_PER_TRIANGLE / 1e9
         raise MeshError(f"{name}: {value!r} would generate {n_triangles:,} triangles "
                         f"(about {gb:,.3g} GB); at most {MAX_GENERATED_TRIANGLES:,}")
+
+
+def check_processed_size(name: str, subdivide: int, n_triangles: int) -> None:
+    """Refuse ``subdivide`` Loop iterations of ``n_triangles`` triangles (each
+    makes four of one) beyond :data:`MAX_GENERATED_TRIANGLES`, before any
+    work, with the estimate in the message."""
+    # 4**k of a huge k would itself take long to compute, and any k above
+    # 12 exceeds the limit from a single triangle (4**12 = MAX / 1).
+    if subdivide > 12:
+        raise MeshError(f"{name}: {subdivide!r} would multiply the triangles by 4**{subdivide} "
+                        f"(more than {4 ** 13:,}); at most {MAX_GENERATED_TRIANGLES:,} "
+                        f"triangles")
+    _check_budget(name, subdivide, int(n_triangles) * 4 ** int(subdivide))
 
 
 def _grid_faces(na: int, nb: int) -> np.ndarray:

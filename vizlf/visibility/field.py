@@ -23,6 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
+from vizlf._validation import check_int, format_bytes
 from vizlf.errors import VisibilityError
 from vizlf.vocabulary import FILTERS, check_choice
 from vizlf.geometry.twoplane import TwoPlane
@@ -179,23 +180,15 @@ class BuildEstimate:
 
     def describe(self) -> str:
         return (f"{self.samples:,} samples, {self.rays:,} rays, field "
-                f"{_mib(self.field_bytes)} + working memory {_mib(self.work_bytes)}")
-
-
-def _mib(n: int) -> str:
-    return f"{n / 2**20:.1f} MiB"
+                f"{format_bytes(self.field_bytes)} + working memory {format_bytes(self.work_bytes)}")
 
 
 def _check_nmax(nmax) -> int:
-    if isinstance(nmax, bool) or not isinstance(nmax, (int, np.integer)) or nmax < 1:
-        raise VisibilityError(f"nmax: expected a positive integer, got {nmax!r}")
-    return int(nmax)
+    return check_int("nmax", nmax, error=VisibilityError)
 
 
 def _check_sub(name: str, k) -> int:
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise VisibilityError(f"{name}: expected a positive integer, got {k!r}")
-    return int(k)
+    return check_int(name, k, error=VisibilityError)
 
 
 def check_filter(name) -> str:

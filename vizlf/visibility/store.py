@@ -221,7 +221,7 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                      variant: str | None = None, parameterizations=None,
                      path=None, rebuild: bool = False,
                      progress: Callable[[int, int], None] | None = None,
-                     builder=None) -> SceneField:
+                     builder=None, batch_rays: int = 1 << 20) -> SceneField:
     """Load the scene's visibility field from ``path``, or build and save it.
 
     ``variant`` (default the scene's ``fields.visibility.variant``):
@@ -260,7 +260,8 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
         else:
             fields, stats = b.build_visibility(caster, scene_cells, params, nmax=nmax,
                                                sub_uv=sub_uv, sub_st=sub_st,
-                                               memory_limit=limit, progress=progress), None
+                                               memory_limit=limit, progress=progress,
+                                               batch_rays=batch_rays), None
         timing["seconds"] = time.perf_counter() - t0
         out = field_params(fields, stats, adaptive if variant == "complete" else None)
         out["build_seconds"] = timing["seconds"]
