@@ -127,6 +127,9 @@ def connect(spec: ClusterSpec) -> Iterator:
                              "LP_NUM_THREADS": str(spec.threads)},
                         silence_logs=40)
                 client = Client(cluster, timeout=CONNECT_TIMEOUT_S)
+                # Also those a nanny restarts: none outlives this process, even
+                # one killed by SIGKILL or ended by vizlf's signal watchdog.
+                client.register_plugin(_die_with_client(os.getpid()))
     except BaseException:
         if cluster is not None:
             _kill_workers(cluster)
@@ -144,6 +147,22 @@ def connect(spec: ClusterSpec) -> Iterator:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _die_with_client(pid: int):
+    """A worker plugin: each local worker is killed when the client process
+    dies (:func:`vizlf._signals.die_with_parent`).  Made on use, so that
+    importing this module does not import Dask."""
+    from distributed import WorkerPlugin
+
+    class DieWithClient(WorkerPlugin):
+        name = "vizlf-die-with-client"
+
+        def setup(self, worker) -> None:
+            from vizlf._signals import die_with_parent
+            die_with_parent(pid)
+
+    return DieWithClient()
 
 
 @contextlib.contextmanager
