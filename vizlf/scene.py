@@ -631,8 +631,10 @@ def _read_facing(r, p, key, name, bounds) -> TwoPlane:
                  required=("resolution",))
     # Default: the uv plane one bounding-box diagonal in front of st, the
     # default orbit's cameras (two diagonals from the centre) just beyond it.
+    # No floor: a 1e-12 scene gets 1e-12 distances, not a camera 1000 times
+    # too far (it rendered black with perfect metrics).
     distance = uv["distance"] if "distance" in uv else \
-        max(float(np.linalg.norm(bounds[1] - bounds[0])), 1e-9)
+        max(float(np.linalg.norm(bounds[1] - bounds[0])), np.finfo(float).tiny)
     st = r.table(p["st"], f"{key}.st", ("resolution",), required=("resolution",))
     tp = TwoPlane.facing(
         bounds, facing, up=up,
@@ -694,6 +696,10 @@ def _read_lights(r: _Reader, data) -> tuple[Light, ...]:
                                      allow_zero=True),
             role=r.string(lt.get("role", "new"), f"{key}.role", ("capture", "new")),
             name=r.string(lt.get("name", f"light{i}"), f"{key}.name")))
+        # Lights are chosen by name (the viewer's list, --set): two of one
+        # name would make that ambiguous, as for objects.
+        if out[-1].name in [lt_.name for lt_ in out[:-1]]:
+            raise r.error(f"{key}.name", f"two lights are named {out[-1].name!r}")
     return tuple(out)
 
 
@@ -734,7 +740,7 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
                     ("centre", "radius", "elevation", "azimuth"))
     diag = float(np.linalg.norm(bounds[1] - bounds[0]))
     radius = r.positive(orbit["radius"], "camera_path.orbit.radius", length=True) \
-        if "radius" in orbit else 2.0 * max(diag, 1e-9)
+        if "radius" in orbit else 2.0 * max(diag, np.finfo(float).tiny)
     path = CameraPath(
         "orbit", size, view_angle, up,
         r.integer(cp.get("frames", 36), "camera_path.frames", maximum=MAX_FRAMES),

@@ -424,9 +424,11 @@ def encode_srgb8(linear) -> np.ndarray:
     sampled at 65536 linear levels.
     """
     enc, _ = _luts()
-    x = np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0, posinf=1.0,
-                      neginf=0.0)
-    i = np.clip(x * _ENCODE_STEPS + 0.5, 0, _ENCODE_STEPS).astype(np.int64)
+    # Clipped before scaling: a radiance near float64's maximum (intensity
+    # 1e308) would overflow the multiplication (a RuntimeWarning, then inf).
+    x = np.clip(np.nan_to_num(np.asarray(linear, dtype=np.float64), nan=0.0, posinf=1.0,
+                              neginf=0.0), 0.0, 1.0)
+    i = (x * _ENCODE_STEPS + 0.5).astype(np.int64)
     return enc[i]
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf.cli._common import RenderOutput, positive_float, positive_int
+from vizlf.cli._common import RenderOutput, positive_float, positive_int, warn
 from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, check_choice
 
 
@@ -116,8 +116,11 @@ def _render(job, *, relight: bool):
     stats.update({f"ms_{k}": 1e3 * v for k, v in res.timings.items()})
     stats["ms_reference"] = 1e3 * ref.timings["total"]
     stats["lights"] = len(lights)
-    stats.update({k: v for k, v in compare_to_reference(res, ref, scene_size(scene)).items()
-                  if v is not None})
+    errors = compare_to_reference(res, ref, scene_size(scene))
+    if errors["psnr"] is None:
+        warn("no object pixel in this view (an object too small to cover a pixel, or out "
+             "of view): the error metrics are undefined")
+    stats.update({k: v for k, v in errors.items() if v is not None})
     ch = args.channel
     m = res.mask.reshape(-1)[view.sel]
     if ch == "radiance":

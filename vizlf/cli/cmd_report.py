@@ -12,7 +12,7 @@ import resource
 import time
 from pathlib import Path
 
-from vizlf.cli._common import size_arg
+from vizlf.cli._common import positive_int, size_arg
 
 # (name, technique, {param: values}); the first value of each is the baseline.
 # A scene gets the visibility sweeps if it declares [fields.visibility], the
@@ -95,7 +95,8 @@ def run(args) -> int:
     from vizlf.scene import load_scene
 
     mode = MODES[args.mode]
-    frames = args.frames or mode["frames"]
+    # 0 is refused as by every other command, not read as "the default".
+    frames = positive_int("--frames", args.frames) or mode["frames"]
     size = args.size or mode["size"]
     only = None if args.only is None else {t.strip() for t in args.only.split(",")}
     if only is not None:

@@ -158,6 +158,11 @@ def intersect_plane(origins: np.ndarray, directions: np.ndarray,
     return t, valid
 
 
+#: Smallest distance between parallel uv and st planes, relative to their
+#: smallest sample side.
+MIN_GAP_RATIO = 1e-7
+
+
 @dataclass(frozen=True, eq=False)
 class TwoPlane:
     """A two-plane parameterization: a uv rectangle and an st rectangle."""
@@ -172,6 +177,16 @@ class TwoPlane:
                 np.allclose(self.uv.normal, -self.st.normal):
             if gap <= 1e-12 * max(self.st.width, self.st.height):
                 raise GeometryError(f"{self.name}: the uv and st planes coincide")
+            # A line joins a uv and an st sample about a sample apart sideways:
+            # with planes much closer than that it runs within gap/sample
+            # radians of them and misses the scene: an empty field, silently.
+            sample = min(*self.uv.sample_size, *self.st.sample_size)
+            if gap < MIN_GAP_RATIO * sample:
+                raise GeometryError(
+                    f"{self.name}: the uv and st planes are {gap:.3g} apart, "
+                    f"{gap / sample:.2g} of a sample ({sample:.3g}): the lines between "
+                    f"samples would run almost along the planes (at least "
+                    f"{MIN_GAP_RATIO:g} of a sample); move them apart")
 
     @classmethod
     def facing(cls, bounds, direction, *, up=(0.0, 1.0, 0.0), uv_distance,

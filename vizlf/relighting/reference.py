@@ -132,6 +132,10 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     colour error by distance from the silhouette
     (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`).  Coverage mismatch
     counts pixels that are object in one image only.
+
+    An error over no pixel is undefined (None), never a perfect 0: with no
+    object pixel in either image (an object too small to cover a pixel, or
+    out of view) every error is None and ``object_pixels`` is 0.
     """
     from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
                                           mean_by_silhouette_distance, psnr,
@@ -152,7 +156,7 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     de = delta_e_2000(res.image, ref.image, union)
     out.update(deltaE_mean=de.mean, deltaE_p95=de.p95)
     for name, m in (("band", band & union), ("interior", interior & union)):
-        out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else 0.0
+        out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else None
     out["deltaE_by_distance"] = mean_by_silhouette_distance(de.per_pixel, union, ref.mask)
     a = encode_srgb8(res.image) / 255.0
     b = encode_srgb8(ref.image) / 255.0
@@ -163,9 +167,15 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
         out.update(normal_err_mean=ne.mean, normal_err_p95=ne.p95,
                    point_err_mean=pe.mean, point_err_p95=pe.p95)
         for name, m in (("band", band & both), ("interior", interior & both)):
-            out[f"normal_err_mean_{name}"] = float(ne.per_pixel[m].mean()) if m.any() else 0.0
-            out[f"point_err_mean_{name}"] = float(pe.per_pixel[m].mean()) if m.any() else 0.0
+            out[f"normal_err_mean_{name}"] = float(ne.per_pixel[m].mean()) if m.any() else None
+            out[f"point_err_mean_{name}"] = float(pe.per_pixel[m].mean()) if m.any() else None
     else:
+        out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
+                   point_err_p95=None)
+    if not union.any():
+        out = {k: None for k in out} | {"deltaE_by_distance": {
+            band: None for band in out["deltaE_by_distance"]}}
+    if not both.any():
         out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
                    point_err_p95=None)
     count, frac = coverage_mismatch(mine, ref.mask)
