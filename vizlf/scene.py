@@ -112,14 +112,16 @@ class CameraPath:
         if self.frames == len(keys):
             return list(keys)
         cams = []
-        for x in np.linspace(0.0, len(keys) - 1, self.frames):
+        for n, x in enumerate(np.linspace(0.0, len(keys) - 1, self.frames)):
             i = min(int(x), len(keys) - 2)
             w = x - i
             a, b = keys[i], keys[i + 1]
             cams.append(Camera.create((1 - w) * a.position + w * b.position,
                                       (1 - w) * a.focal_point + w * b.focal_point,
                                       (1 - w) * a.view_up + w * b.view_up,
-                                      (1 - w) * a.view_angle + w * b.view_angle, self.size))
+                                      (1 - w) * a.view_angle + w * b.view_angle, self.size,
+                                      name=f"camera_path frame {n} (between "
+                                           f"keyframes[{i}] and keyframes[{i + 1}])"))
         return cams
 
 
@@ -735,7 +737,12 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
                            maximum=MAX_FRAMES)
         if len(cams) == 1 and frames != 1:
             raise r.error("camera_path.frames", f"one keyframe gives one frame, got {frames}")
-        return CameraPath("keyframes", size, view_angle, up, frames, keyframes=tuple(cams))
+        path = CameraPath("keyframes", size, view_angle, up, frames, keyframes=tuple(cams))
+        try:  # an interpolated view can degenerate (opposite view_ups, say): now, named
+            path.cameras()
+        except GeometryError as exc:
+            raise SceneError(f"{r.file}: {exc}") from None
+        return path
     orbit = r.table(cp.get("orbit", {}), "camera_path.orbit",
                     ("centre", "radius", "elevation", "azimuth"))
     diag = float(np.linalg.norm(bounds[1] - bounds[0]))

@@ -88,3 +88,18 @@ def test_the_viewer_honours_the_scene_memory_limits(small_scene_path):
     with pytest.raises(MemoryLimitError, match=r"light field build needs about .* above the "
                                                r"limit of 1\.0 KiB"):
         wb.build_lightfield(0)
+
+
+def test_snapshot_refuses_a_build_beyond_the_scene_limit(small_scene_path, tmp_path):
+    """`vizlf snapshot` exits 2 with the estimate, as `vizlf build` (it wrote
+    the window with the refusal in the status bar and exited 0)."""
+    from .conftest import assert_one_line_error, run_cli
+
+    out = tmp_path / "s.png"
+    proc = run_cli(["snapshot", small_scene_path, "--size", "400x300", "--slice-channel",
+                    "cells", "--set", "fields.visibility.memory_limit_mib=0.001",
+                    "--out", out], timeout=300)
+    err = [ln for ln in proc.stderr.splitlines() if ln.startswith("vizlf: error")]
+    assert proc.returncode == 2 and len(err) == 1, proc.stderr
+    assert "visibility build needs about" in err[0] and "above the limit of 1.0 KiB" in err[0]
+    assert "Traceback" not in proc.stderr and not out.exists()

@@ -152,3 +152,23 @@ def test_a_mesh_path_that_is_not_a_file_says_what_it_is(capsys, tmp_path, what):
     word = {"directory": "is a directory", "fifo": "is a FIFO"}[what]
     assert code == 2 and f"m.obj: {word}, not a regular file" in err[0], err
     assert "not found" not in err[0]
+
+
+def test_a_degenerate_interpolated_keyframe_names_file_and_keys(capsys, tmp_path):
+    scene = tmp_path / "kf.toml"
+    scene.write_text("""
+[[objects]]
+generator = "sphere"
+[[parameterizations]]
+facing = [0, 0, 1]
+uv = { resolution = [2, 2] }
+st = { resolution = [2, 2] }
+[camera_path]
+frames = 3
+keyframes = [ { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, 1, 0] },
+              { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, -1, 0] } ]
+""")
+    code, _, err = run(capsys, "info", scene)
+    assert code == 2 and len(err) == 1, err
+    assert err[0].startswith("vizlf: error: kf.toml: camera_path frame 1 (between "
+                             "keyframes[0] and keyframes[1]).view_up: expected a non-zero"), err

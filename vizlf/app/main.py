@@ -158,6 +158,8 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
                     cam = state.camera
                     state.select_pixel(cam.height / 2, cam.width / 2)
                 wait_idle(app, window, timeout, stop=lambda: bool(received))
+                if window.build_error is not None:
+                    raise VizlfError(window.build_error)
                 image = window.snapshot(panel)
             write_png(out, image)
         finally:

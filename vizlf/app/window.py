@@ -143,6 +143,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pool = QtCore.QThreadPool(self)
         self.pool.setMaxThreadCount(1)
         self.job: BuildJob | None = None
+        #: The message of the last build that failed (a memory limit...), for
+        #: ``vizlf snapshot``, which must not exit 0 on a refused build.
+        self.build_error: str | None = None
         self.workbench: Workbench | None = None
         self._workbenches: dict[str, Workbench] = {}
         self.last_result = None
@@ -787,6 +790,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.ensure_fields()
 
     def _on_job_failed(self, message: str) -> None:
+        self.build_error = message
         self._end_job(message)
 
     def _on_job_cancelled(self) -> None:
@@ -881,14 +885,12 @@ class MainWindow(QtWidgets.QMainWindow):
 
 
 def write_png(path, image: np.ndarray) -> None:
-    """Write an (h, w, 3) uint8 image as PNG, atomically."""
-    from PIL import Image
-
+    """Write an (h, w, 3) uint8 image atomically: PNG, or JPEG for a ``.jpg``
+    name (:func:`vizlf._io.write_image`: the output policy and the type
+    by suffix)."""
     if image is None:
         raise VizlfError("export: no image to write yet")
-    with _io.atomic_path(path) as tmp:
-        Image.fromarray(np.ascontiguousarray(image[..., :3], dtype=np.uint8)).save(
-            tmp, format="PNG")
+    _io.write_image(path, image[..., :3])
 
 
 def _jsonable(stats: dict) -> dict:
