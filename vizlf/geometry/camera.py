@@ -184,9 +184,12 @@ class Camera:
                 raise GeometryError(f"{name}: missing key {key!r}")
         # JSON is typed: "30" or true where a number belongs is a mistake,
         # not a value to coerce.
+        def number(v) -> bool:
+            return isinstance(v, (int, float)) and not isinstance(v, bool)
+
         for key, value in data.items():
-            items = value if isinstance(value, list) else [value]
-            bad = [v for v in items if isinstance(v, bool) or not isinstance(v, (int, float))]
+            bad = [v for v in value if not number(v)] if isinstance(value, list) else \
+                [value] if key == "view_angle" and not number(value) else []
             if bad:
                 raise GeometryError(f"{name}: {key}: expected "
                                     f"{'numbers' if isinstance(value, list) else 'a number'}"
