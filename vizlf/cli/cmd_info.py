@@ -46,7 +46,7 @@ def describe(scene) -> tuple[dict, str | None]:
     """The scene summary as JSON-able data (``vizlf info --json``), and the
     warning when object pixels of the camera path fall outside every
     parameterization."""
-    from vizlf.geometry.coverage import check_scene
+    from vizlf.geometry.coverage import check_scene, path_ratio
     from vizlf.geometry.raycast import RayCaster
 
     with step("cell grids"):
@@ -55,7 +55,8 @@ def describe(scene) -> tuple[dict, str | None]:
     with step("coverage of the camera path"):
         caster = RayCaster(scene.meshes)
         try:
-            cov, message = check_scene(scene, caster, cams)
+            ratio = path_ratio(cams)
+            cov, message = check_scene(scene, caster, cams, ratio=ratio)
         finally:
             caster.close()
     per_object = cells.per_object_nonempty
@@ -83,7 +84,7 @@ def describe(scene) -> tuple[dict, str | None]:
                         "view_angle": cp.view_angle},
         "coverage": {"object_pixels": cov.object_pixels, "outside": cov.outside,
                      "outside_pct": 100.0 * cov.share_outside, "miss_st": cov.miss_st,
-                     "miss_uv": cov.miss_uv, "side": cov.side.tolist(), "ratio": 4},
+                     "miss_uv": cov.miss_uv, "side": cov.side.tolist(), "ratio": ratio},
         "fields": _field_data(scene),
     }, message
 
@@ -193,7 +194,20 @@ def _field_lines(scene) -> list[str]:
         out.append(f"visibility field: nmax {vis['nmax']}, supersampling {su}x{su} x {ss}x{ss} "
                    f"= {su**2 * ss**2} rays/sample, filters {', '.join(vis['filters'])}, "
                    f"resampling 1:{vis['ratio']}")
+        complete = vis.get("variant") == "complete"
+        if complete:
+            from vizlf.visibility import Adaptive, estimate_complete
+
+            adaptive = Adaptive(**dict(vis.get("adaptive", {})))
+            out.append(f"  variant complete: every cell any line hits, adaptive sampling up "
+                       f"to {adaptive.max_lines} lines/sample; nmax caps the lookup")
         for tp in scene.parameterizations:
+            if complete:
+                est = estimate_complete([tp], su, ss, adaptive)
+                out.append(f"  {tp.name}: {tp.n_samples:,} samples; at most "
+                           f"{_mib(est.field_bytes)} and {est.rays:,} rays (every sample at "
+                           f"its line cap)")
+                continue
             est = estimate_build([tp], vis["nmax"], su, ss)
             out.append(f"  {tp.name}: {tp.n_samples:,} samples x {vis['nmax']} x (4 + 2) B = "
                        f"{_mib(est.field_bytes)}; build casts {est.rays:,} rays")
