@@ -166,6 +166,15 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
+def kind_of(path) -> str:
+    """What ``path`` is, for messages: "a regular file", "a directory", "a
+    FIFO", "a character device"... (the link's target for a symlink)."""
+    try:
+        return _kind(os.stat(path).st_mode)
+    except OSError:
+        return "unreadable"
+
+
 def not_a_file(path) -> str:
     """Why ``path`` cannot be read as a file: "file not found", "is a
     directory", "is a FIFO, not a regular file"... (for input errors)."""

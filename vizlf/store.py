@@ -454,7 +454,8 @@ def _refuse_foreign(path: Path) -> None:
         raise OutputError(f"{path}: is a symlink; give the field directory itself "
                           f"(vizlf never replaces a link)")
     if not path.is_dir():
-        raise OutputError(f"{path}: is a file, not a vizlf field; refusing to replace it")
+        raise OutputError(f"{path}: is {_io.kind_of(path)}, not a vizlf field; refusing to "
+                          f"replace it")
     if not is_field_directory(path):
         raise OutputError(f"{path}: is a directory that is not a vizlf field; "
                           f"refusing to replace it (give a new name or remove it yourself)")

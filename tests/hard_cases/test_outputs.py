@@ -73,9 +73,15 @@ def test_a_regular_file_is_not_turned_into_a_field(capsys, small_scene_path, tmp
     f = tmp_path / "f.txt"
     f.write_text("keep")
     assert_refused(cli(capsys, "build", small_scene_path, "--out", f),
-                   str(f), "is a file, not a vizlf field")
+                   str(f), "is a regular file, not a vizlf field")
     assert f.read_text() == "keep"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt"]  # nothing hidden
+
+
+def test_a_device_is_not_a_field_output(capsys, small_scene_path):
+    assert_refused(cli(capsys, "build", small_scene_path, "--out", "/dev/null"),
+                   "/dev/null: is a character device, not a vizlf field")
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
 
 def test_the_current_directory_as_field_output_is_one_line(capsys, small_scene_path,
