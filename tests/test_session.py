@@ -106,3 +106,15 @@ def test_the_viewer_workbench_reads_the_cli_fields(tiny_scene_path, cache, monke
         assert cast == []
     finally:
         wb.close()
+
+
+def test_depth_thresholds_are_fractions_of_the_scene_size_everywhere(tiny_scene):
+    """The CLI, the sweeps, bench relight and the viewer give the threshold as
+    a fraction of the scene's size; the core takes world units."""
+    from vizlf.lightfield.plan import depth_threshold_of, scene_size
+
+    assert depth_threshold_of(tiny_scene, None) is None
+    assert depth_threshold_of(tiny_scene, 0) is None  # the viewer's "off"
+    assert depth_threshold_of(tiny_scene, 0.05) == pytest.approx(0.05 * scene_size(tiny_scene))
+    with pytest.raises(VizlfError, match="depth_threshold: expected a finite positive number"):
+        depth_threshold_of(tiny_scene, -1.0)

@@ -176,6 +176,7 @@ class Options:
     channel: str = "radiance"
     method: str = "A0"
     lights: tuple[int, ...] = ()
+    #: A fraction of the scene's size, as on the CLI; 0 = off (no rejection).
     depth_threshold: float = 0.0
     after_lighting: bool = False
     highlights_only: bool = False

@@ -73,13 +73,11 @@ def lights_for(scene, n=None):
 
 
 def options_of(args, scene):
-    from vizlf.lightfield import scene_size
-    from vizlf.lightfield.plan import scene_reconstruction
+    from vizlf.lightfield.plan import depth_threshold_of, scene_reconstruction
     from vizlf.relighting import RelightOptions
 
     rel = positive_float("--depth-threshold", args.depth_threshold)
-    thr = None if rel is None else rel * scene_size(scene)
-    return RelightOptions(thr, bool(args.after_lighting), bool(args.highlights_only),
+    return RelightOptions(depth_threshold_of(scene, rel), bool(args.after_lighting), bool(args.highlights_only),
                           args.reconstruction or scene_reconstruction(scene),
                           normal_fit=args.normal_fit)
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vizlf._validation import check_positive
-from vizlf.errors import SceneError
+from vizlf.errors import SceneError, VizlfError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import twoplane_to_dict
 from vizlf.shading import Light, Material, ShadingTerms
@@ -298,3 +298,15 @@ def scene_bounds(scene) -> tuple[np.ndarray, np.ndarray]:
 def scene_size(scene) -> float:
     lo, hi = scene_bounds(scene)
     return float(max(np.linalg.norm(hi - lo), 1e-12))
+
+
+def depth_threshold_of(scene, fraction) -> float | None:
+    """The depth threshold in world units (what
+    :class:`vizlf.relighting.RelightOptions` takes) of a threshold given as a
+    fraction of the scene's size, as every user-facing control gives it (the
+    CLI's ``--depth-threshold``, ``bench relight --options thr=``, sweeps,
+    the viewer's spin box).  ``None`` or 0 means no rejection: 0 is the
+    viewer's "off"."""
+    if fraction is None or fraction == 0:
+        return None
+    return check_positive("depth_threshold", fraction, error=VizlfError) * scene_size(scene)

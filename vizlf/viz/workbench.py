@@ -247,6 +247,7 @@ class Workbench:
         reference of the same view (same lights, materials, equations)."""
         from vizlf.lightfield import view_of
         from vizlf.evaluation.metrics import delta_e_2000
+        from vizlf.lightfield.plan import depth_threshold_of
         from vizlf.relighting import (Illumination, RelightOptions, reference_lights,
                                       reference_render, relight)
         cam, opt = state.camera, state.options
@@ -258,7 +259,8 @@ class Workbench:
         lights = [self.scene.lights[i] for i in opt.lights
                   if self.scene.lights[i].role == "new"]
         view = view_of(lf.twoplane, cam)
-        variants = RelightOptions(depth_threshold=opt.depth_threshold or None,
+        variants = RelightOptions(depth_threshold=depth_threshold_of(self.scene,
+                                                                     opt.depth_threshold),
                                   after_lighting=opt.after_lighting,
                                   highlights_only=opt.highlights_only)
         try:
