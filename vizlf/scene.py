@@ -112,14 +112,16 @@ class CameraPath:
         if self.frames == len(keys):
             return list(keys)
         cams = []
-        for x in np.linspace(0.0, len(keys) - 1, self.frames):
+        for n, x in enumerate(np.linspace(0.0, len(keys) - 1, self.frames)):
             i = min(int(x), len(keys) - 2)
             w = x - i
             a, b = keys[i], keys[i + 1]
             cams.append(Camera.create((1 - w) * a.position + w * b.position,
                                       (1 - w) * a.focal_point + w * b.focal_point,
                                       (1 - w) * a.view_up + w * b.view_up,
-                                      (1 - w) * a.view_angle + w * b.view_angle, self.size))
+                                      (1 - w) * a.view_angle + w * b.view_angle, self.size,
+                                      name=f"camera_path frame {n} (between "
+                                           f"keyframes[{i}] and keyframes[{i + 1}])"))
         return cams
 
 
@@ -631,8 +633,10 @@ def _read_facing(r, p, key, name, bounds) -> TwoPlane:
                  required=("resolution",))
     # Default: the uv plane one bounding-box diagonal in front of st, the
     # default orbit's cameras (two diagonals from the centre) just beyond it.
+    # No floor: a 1e-12 scene gets 1e-12 distances, not a camera 1000 times
+    # too far (it rendered black with perfect metrics).
     distance = uv["distance"] if "distance" in uv else \
-        max(float(np.linalg.norm(bounds[1] - bounds[0])), 1e-9)
+        max(float(np.linalg.norm(bounds[1] - bounds[0])), np.finfo(float).tiny)
     st = r.table(p["st"], f"{key}.st", ("resolution",), required=("resolution",))
     tp = TwoPlane.facing(
         bounds, facing, up=up,
@@ -694,6 +698,10 @@ def _read_lights(r: _Reader, data) -> tuple[Light, ...]:
                                      allow_zero=True),
             role=r.string(lt.get("role", "new"), f"{key}.role", ("capture", "new")),
             name=r.string(lt.get("name", f"light{i}"), f"{key}.name")))
+        # Lights are chosen by name (the viewer's list, --set): two of one
+        # name would make that ambiguous, as for objects.
+        if out[-1].name in [lt_.name for lt_ in out[:-1]]:
+            raise r.error(f"{key}.name", f"two lights are named {out[-1].name!r}")
     return tuple(out)
 
 
@@ -729,12 +737,17 @@ def _read_camera_path(r: _Reader, data, bounds) -> CameraPath:
                            maximum=MAX_FRAMES)
         if len(cams) == 1 and frames != 1:
             raise r.error("camera_path.frames", f"one keyframe gives one frame, got {frames}")
-        return CameraPath("keyframes", size, view_angle, up, frames, keyframes=tuple(cams))
+        path = CameraPath("keyframes", size, view_angle, up, frames, keyframes=tuple(cams))
+        try:  # an interpolated view can degenerate (opposite view_ups, say): now, named
+            path.cameras()
+        except GeometryError as exc:
+            raise SceneError(f"{r.file}: {exc}") from None
+        return path
     orbit = r.table(cp.get("orbit", {}), "camera_path.orbit",
                     ("centre", "radius", "elevation", "azimuth"))
     diag = float(np.linalg.norm(bounds[1] - bounds[0]))
     radius = r.positive(orbit["radius"], "camera_path.orbit.radius", length=True) \
-        if "radius" in orbit else 2.0 * max(diag, 1e-9)
+        if "radius" in orbit else 2.0 * max(diag, np.finfo(float).tiny)
     path = CameraPath(
         "orbit", size, view_angle, up,
         r.integer(cp.get("frames", 36), "camera_path.frames", maximum=MAX_FRAMES),
