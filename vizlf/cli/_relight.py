@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf.cli._common import RenderOutput, positive_float, positive_int
+from vizlf.cli._common import RenderOutput, positive_float, positive_int, warn
 from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice
 
 
@@ -73,13 +73,11 @@ def lights_for(scene, n=None):
 
 
 def options_of(args, scene):
-    from vizlf.lightfield import scene_size
-    from vizlf.lightfield.plan import scene_reconstruction
+    from vizlf.lightfield.plan import depth_threshold_of, scene_reconstruction
     from vizlf.relighting import RelightOptions
 
     rel = positive_float("--depth-threshold", args.depth_threshold)
-    thr = None if rel is None else rel * scene_size(scene)
-    return RelightOptions(thr, bool(args.after_lighting), bool(args.highlights_only),
+    return RelightOptions(depth_threshold_of(scene, rel), bool(args.after_lighting), bool(args.highlights_only),
                           args.reconstruction or scene_reconstruction(scene),
                           normal_fit=args.normal_fit)
 
@@ -153,8 +151,11 @@ def _render(job, *, relight: bool):
     stats.update({f"ms_{k}": 1e3 * v for k, v in res.timings.items()})
     stats["ms_reference"] = 1e3 * ref.timings["total"]
     stats["lights"] = len(lights)
-    stats.update({k: v for k, v in compare_to_reference(res, ref, scene_size(scene)).items()
-                  if v is not None})
+    errors = compare_to_reference(res, ref, scene_size(scene))
+    if errors["psnr"] is None:
+        warn("no object pixel in this view (an object too small to cover a pixel, or out "
+             "of view): the error metrics are undefined")
+    stats.update({k: v for k, v in errors.items() if v is not None})
     ch = args.channel
     m = res.mask.reshape(-1)[view.sel]
     if ch == "radiance":
