@@ -204,3 +204,11 @@ def test_getting_started_example_runs():
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert re.search(r"\d+ of \d+ non-empty cells marked, \d+\.\d% of the object's",
                      proc.stdout), proc.stdout
+
+
+def test_a_quick_build_renders_no_window_snapshot(built):
+    # The quick build must not start the viewer (a minute under load): the
+    # app page then says the picture comes from the full build.
+    proc, out = built
+    assert proc.returncode == 0
+    assert "rendered by the full" in page(out, "user-guide/app.html")

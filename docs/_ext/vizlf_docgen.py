@@ -307,7 +307,9 @@ def generate(app) -> None:
 
     srcdir = Path(app.srcdir)
     generated = srcdir / "generated"
-    quick = app.config.sphinx_gallery_conf.get("plot_gallery") == "False"
+    # conf.py's quick mode (sphinx-gallery turns its "False" into a bool by
+    # now, so the environment is the one reliable signal).
+    quick = os.environ.get("VIZLF_DOCS_QUICK", "") not in ("", "0")
     write_if_changed(generated / "app-window.inc",
                      app_screenshot(quick, generated, logging.getLogger(__name__)))
     write_if_changed(generated / "scenes.inc", bundled_scenes())
