@@ -119,12 +119,17 @@ def connect(spec: ClusterSpec) -> Iterator:
                     cluster = LocalCluster(
                         n_workers=spec.workers, threads_per_worker=spec.threads,
                         processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                        # Compiled kernels and BLAS would otherwise start one
-                        # thread per core in every worker.
+                        # Compiled kernels, BLAS and Mesa's software renderer
+                        # would otherwise start one thread per core in every
+                        # worker.
                         env={"NUMBA_NUM_THREADS": str(spec.threads),
-                             "OMP_NUM_THREADS": str(spec.threads)},
+                             "OMP_NUM_THREADS": str(spec.threads),
+                             "LP_NUM_THREADS": str(spec.threads)},
                         silence_logs=40)
                 client = Client(cluster, timeout=CONNECT_TIMEOUT_S)
+                # Also those a nanny restarts: none outlives this process, even
+                # one killed by SIGKILL or ended by vizlf's signal watchdog.
+                client.register_plugin(_die_with_client(os.getpid()))
     except BaseException:
         if cluster is not None:
             _kill_workers(cluster)
@@ -142,6 +147,22 @@ def connect(spec: ClusterSpec) -> Iterator:
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _die_with_client(pid: int):
+    """A worker plugin: each local worker is killed when the client process
+    dies (:func:`vizlf._signals.die_with_parent`).  Made on use, so that
+    importing this module does not import Dask."""
+    from distributed import WorkerPlugin
+
+    class DieWithClient(WorkerPlugin):
+        name = "vizlf-die-with-client"
+
+        def setup(self, worker) -> None:
+            from vizlf._signals import die_with_parent
+            die_with_parent(pid)
+
+    return DieWithClient()
 
 
 @contextlib.contextmanager
@@ -207,9 +228,16 @@ def worker_threads() -> int | None:
     return worker_info()["threads"]
 
 
-def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable) -> None:
+def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable,
+              groups: Sequence | None = None) -> None:
     """Run ``fn(item)`` for every item on the cluster; ``on_result(i, result)``
     in the client, in completion order.
+
+    ``groups`` (one hashable per item): items of one group prefer one
+    worker, in their order, so that what a worker keeps between tasks (a
+    sweep's field built for one build key) serves the whole group; groups
+    are spread over the workers, largest first, and any worker may take a
+    task whose preferred worker is gone or busy elsewhere.
 
     Any exception (a task's own, Ctrl-C, one raised by ``on_result``) cancels
     the futures not yet finished before it propagates; results handled so far
@@ -219,7 +247,23 @@ def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable) -> Non
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
-    futures = client.map(fn, list(items), pure=False)
+    items = list(items)
+    workers = sorted(client.scheduler_info().get("workers", {}))
+    if groups is None or len(workers) < 2:
+        futures = client.map(fn, items, pure=False)
+    else:
+        members: dict = {}
+        for i, g in enumerate(groups):
+            members.setdefault(g, []).append(i)
+        load = dict.fromkeys(workers, 0)
+        futures = [None] * len(items)
+        for g in sorted(members, key=lambda g: -len(members[g])):
+            w = min(workers, key=lambda w: (load[w], w))
+            load[w] += len(members[g])
+            mine = members[g]
+            for i, f in zip(mine, client.map(fn, [items[i] for i in mine], pure=False,
+                                             workers=[w], allow_other_workers=True)):
+                futures[i] = f
     index = {f.key: i for i, f in enumerate(futures)}
     try:
         for fut, result in as_completed(futures, with_results=True):
