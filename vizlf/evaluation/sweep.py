@@ -121,12 +121,16 @@ _VIS_PARAMS = {
     "ratio": ParamSpec("ratio", "int", False, "resampling ratio 1:R"),
     "temporal": ParamSpec("temporal", "int", False, "keep the marks of the last N frames"),
 }
-_VIS_METRICS = (
+#: What any field costs to build and keep.
+_FIELD_COSTS = (
     Metric("build_s", "cost", "s", "field build time"),
-    Metric("cells_s", "cost", "s", "cell grid build time"),
-    Metric("rays", "cost", "rays", "rays cast to build the field"),
     Metric("field_mib", "cost", "MiB", "field size in memory"),
     Metric("disk_mib", "cost", "MiB", "field size on disk (compressed)"),
+)
+_VIS_METRICS = (
+    *_FIELD_COSTS,
+    Metric("cells_s", "cost", "s", "cell grid build time"),
+    Metric("rays", "cost", "rays", "rays cast to build the field"),
     Metric("ms_lookup", "cost", "ms", "resample + mark"),
     Metric("ms_list", "cost", "ms", "triangle list"),
     Metric("ms_render", "cost", "ms", "VTK render + read-back"),
@@ -165,9 +169,7 @@ _RELIGHT_PARAMS = {
                                 RECONSTRUCTIONS),
 }
 _LF_METRICS = (
-    Metric("build_s", "cost", "s", "field build time"),
-    Metric("field_mib", "cost", "MiB", "field size in memory"),
-    Metric("disk_mib", "cost", "MiB", "field size on disk (compressed)"),
+    *_FIELD_COSTS,
     Metric("ms_rays", "cost", "ms", "camera rays"),
     Metric("ms_resample", "cost", "ms", "resample"),
     Metric("ms_intersection", "cost", "ms", "intersection"),
