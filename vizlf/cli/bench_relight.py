@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     p.add_argument("--options", default="none", metavar="O1,O2",
                    help="option sets: 'none', 'thr=REL' (depth threshold, times the "
                         "scene diagonal), 'after' (interpolate after lighting), "
-                        "'highlights'; combine with '+', e.g. none,thr=0.02+after")
+                        "'highlights', 'plane' (A2.x least-squares plane normals); "
+                        "combine with '+', e.g. none,thr=0.02+after")
     p.add_argument("--reconstructions", default="thesis", metavar="R1,R2",
                    help="light-field reconstructions: thesis (quadrilinear), focal (focal "
                         "plane at the optimal depth), depth (per-pixel depth correction) "
@@ -86,7 +87,7 @@ def parse_options(text: str, scene_size: float):
 
     out = []
     for item in _list(text, "options"):
-        thr, after, hl = None, False, False
+        thr, after, hl, fit = None, False, False, "diagonal"
         for part in item.split("+"):
             if part in ("-", "none"):
                 continue
@@ -101,10 +102,12 @@ def parse_options(text: str, scene_size: float):
                 after = True
             elif part == "highlights":
                 hl = True
+            elif part == "plane":
+                fit = "plane"
             else:
                 raise VizlfError(f"--options: unknown option {part!r} (expected -, thr=REL, "
-                                 f"after, highlights)")
-        out.append((item, RelightOptions(thr, after, hl)))
+                                 f"after, highlights, plane)")
+        out.append((item, RelightOptions(thr, after, hl, normal_fit=fit)))
     return out
 
 
