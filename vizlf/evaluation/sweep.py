@@ -36,7 +36,7 @@ from typing import Callable, Mapping, Sequence
 
 from vizlf._io import atomic_write_json, atomic_write_text
 from vizlf.errors import SweepError
-from vizlf.vocabulary import FILTERS, METHODS
+from vizlf.vocabulary import FILTERS, METHODS, RECONSTRUCTIONS
 
 
 # --------------------------------------------------------------------------
@@ -121,12 +121,16 @@ _VIS_PARAMS = {
     "ratio": ParamSpec("ratio", "int", False, "resampling ratio 1:R"),
     "temporal": ParamSpec("temporal", "int", False, "keep the marks of the last N frames"),
 }
-_VIS_METRICS = (
+#: What any field costs to build and keep.
+_FIELD_COSTS = (
     Metric("build_s", "cost", "s", "field build time"),
-    Metric("cells_s", "cost", "s", "cell grid build time"),
-    Metric("rays", "cost", "rays", "rays cast to build the field"),
     Metric("field_mib", "cost", "MiB", "field size in memory"),
     Metric("disk_mib", "cost", "MiB", "field size on disk (compressed)"),
+)
+_VIS_METRICS = (
+    *_FIELD_COSTS,
+    Metric("cells_s", "cost", "s", "cell grid build time"),
+    Metric("rays", "cost", "rays", "rays cast to build the field"),
     Metric("ms_lookup", "cost", "ms", "resample + mark"),
     Metric("ms_list", "cost", "ms", "triangle list"),
     Metric("ms_render", "cost", "ms", "VTK render + read-back"),
@@ -160,11 +164,12 @@ _RELIGHT_PARAMS = {
                                  "reject neighbours whose depth differs by more than "
                                  "this times the scene diagonal (none = off)"),
     "lights": ParamSpec("lights", "int", False, "number of new lights"),
+    "reconstruction": ParamSpec("reconstruction", "choice", True, "which samples a ray "
+                                "reads (the depth reconstruction needs the depth channel)",
+                                RECONSTRUCTIONS),
 }
 _LF_METRICS = (
-    Metric("build_s", "cost", "s", "field build time"),
-    Metric("field_mib", "cost", "MiB", "field size in memory"),
-    Metric("disk_mib", "cost", "MiB", "field size on disk (compressed)"),
+    *_FIELD_COSTS,
     Metric("ms_rays", "cost", "ms", "camera rays"),
     Metric("ms_resample", "cost", "ms", "resample"),
     Metric("ms_intersection", "cost", "ms", "intersection"),
@@ -185,6 +190,8 @@ _LF_METRICS = (
     Metric("point_err_mean", "accuracy", "of scene size", "intersection error mean"),
     Metric("point_err_p95", "accuracy", "of scene size", "intersection error 95th pct."),
     Metric("coverage_mismatch_pct", "accuracy", "% of pixels", "coverage mismatch"),
+    Metric("uncovered_pct", "accuracy", "% of object pixels",
+           "object pixels outside the light field's overlap (counted as errors)"),
 )
 _LF_STAGES = ("ms_rays", "ms_resample", "ms_intersection", "ms_normal", "ms_shading")
 
@@ -512,7 +519,9 @@ def run_sweep(tech: Technique, grid: Mapping[str, list],
         from functools import partial
 
         from vizlf.distributed import run_tasks
-        run_tasks(client, partial(measure_point, measure), [p for _, p in pending], finish)
+        # Points of one build key on one worker: it builds their field once.
+        run_tasks(client, partial(measure_point, measure), [p for _, p in pending], finish,
+                  groups=[build_key(tech, p) for _, p in pending])
     return write_results(out, tech, grid, [recs[i] for i in ids], full_meta, base)
 
 
