@@ -208,10 +208,18 @@ def _watch(read_end: int, finished: threading.Event) -> None:
             _io.remove_tree(Path(name))
         with contextlib.suppress(Exception):
             sys.stderr.write("vizlf: interrupted\n")
-            sys.stderr.flush()
-        os._exit(exit_code())
+        exit_now(exit_code())
     finally:
         os.close(read_end)
+
+
+def exit_now(code: int) -> None:
+    """End the process with ``code`` after flushing the standard streams,
+    skipping the interpreter's teardown (the cleanup is done by then)."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
 
 
 def die_with_parent(parent_pid: int) -> None:

@@ -119,6 +119,9 @@ ctypes.CDLL(None).sleep(60)
     p = subprocess.Popen([sys.executable, "-c", code, str(tmp)], env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "ready"
+    # Into the native sleep first: a Python handler would still run (in the
+    # main thread) while it executes bytecode.
+    time.sleep(0.5)
     t0 = time.monotonic()
     p.send_signal(signal.SIGTERM)
     p.wait(timeout=30)

@@ -76,8 +76,18 @@ def _subcommands(parser):
 
 
 def main(argv=None) -> int:
-    """Run the command line; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    """Run the command line; returns the exit code.
+
+    Called as the program (``argv`` None), an interrupted command ends the
+    process at once after its cleanup: the interpreter's teardown of numba,
+    Embree and VTK would otherwise take the signal past its second."""
+    code = _run(list(sys.argv[1:] if argv is None else argv))
+    if argv is None and code in _signals.EXIT_CODES.values():
+        _signals.exit_now(code)
+    return code
+
+
+def _run(argv: list) -> int:
     previous = _signals.install()
     try:
         parser = build_parser()
