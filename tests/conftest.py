@@ -1,10 +1,15 @@
-"""Suite-wide test configuration: headless rendering and the Qt display.
+"""Suite-wide test configuration: headless rendering, the Qt display and an
+isolated vizlf cache (fixtures and hooks only: helpers are in
+``tests/_support.py``).
 
 * Off-screen pyvista plotters use EGL (no X needed).  pyvistaqt 0.14 renders
   its widgets into a Qt framebuffer object (``vtkGenericOpenGLRenderWindow``),
   so the EGL default does not interfere with the Qt tests in the same process.
 * Tests marked ``qt`` get an X server: the session's ``DISPLAY`` if there is
   one, otherwise a private Xvfb started here and stopped at the end.
+* ``VIZLF_CACHE`` points to a directory of the session for every test and
+  every child process (they inherit it): no test reads or writes the user's
+  cache.
 * pytest-pyvista compares images against ``tests/image_cache`` (refresh with
   ``--reset_image_cache``; keep new images with ``--add_missing_images``).
 """
@@ -19,6 +24,8 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 import pytest  # noqa: E402
 
+from tests._support import TINY_SCENE  # noqa: E402
+
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "qt: needs an X server (started by the suite)")
@@ -27,6 +34,17 @@ def pytest_configure(config):
             config.pluginmanager.hasplugin("pyvista"):
         if getattr(config.option, "image_cache_dir", None) is None:
             config.option.image_cache_dir = "tests/image_cache"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _isolated_cache(tmp_path_factory):
+    # Field files and mesh cache entries stay in this session's directory
+    # (meshes are reused across the suite); a test that needs a cache of its
+    # own sets VIZLF_CACHE itself, and this value comes back after it.
+    patch = pytest.MonkeyPatch()
+    patch.setenv("VIZLF_CACHE", str(tmp_path_factory.mktemp("vizlf-cache")))
+    yield
+    patch.undo()
 
 
 @pytest.fixture(scope="session")
@@ -49,63 +67,6 @@ def qapp(xvfb_display):
     app.processEvents()
     # Let go of the X server before a private Xvfb is stopped.
     app.shutdown()
-
-
-TINY_SCENE = """
-name = "tiny"
-ambient = [0.05, 0.05, 0.05]
-background = [0.1, 0.1, 0.12]
-
-[[objects]]
-name = "ball"
-generator = "sphere"
-params = { radius = 0.5, resolution = 12 }
-translate = [0.3, 0.0, 0.5]
-grid = [4, 4, 4]
-material = { color = [0.2, 0.5, 0.9], ks = 0.4, e = 30 }
-
-[[objects]]
-name = "block"
-generator = "box"
-params = { size = [0.8, 1.0, 0.6] }
-translate = [-0.4, 0.0, -0.4]
-grid = [3, 3, 3]
-material = { color = [0.8, 0.3, 0.2] }
-
-[[parameterizations]]
-name = "front"
-facing = [0.0, 0.0, 1.0]
-up = [0.0, 1.0, 0.0]
-uv = { resolution = [4, 4], distance = 8.0, scale = 8.0 }
-st = { resolution = [8, 8] }
-
-[[lights]]
-name = "key"
-role = "capture"
-kind = "point"
-position = [3.0, 4.0, 5.0]
-color = [1.0, 1.0, 1.0]
-
-[[lights]]
-name = "added"
-role = "new"
-kind = "point"
-position = [-3.0, 1.0, 4.0]
-color = [1.0, 0.8, 0.6]
-
-[camera_path]
-size = [96, 80]
-view_angle = 30.0
-frames = 3
-orbit = { radius = 5.0, elevation = [5.0, 10.0], azimuth = [-10.0, 10.0] }
-
-[fields.visibility]
-nmax = 2
-supersampling = [2, 2]
-
-[fields.lightfield]
-methods = ["A0", "A1.1"]
-"""
 
 
 @pytest.fixture(scope="session")

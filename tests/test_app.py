@@ -17,12 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-
-
-def _cli(*args, env=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "vizlf", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=timeout)
+from tests._support import ROOT, run_cli
 
 
 def _no_display_env():
@@ -44,8 +39,8 @@ def test_qt_cases_in_a_clean_process():
 @pytest.mark.qt
 def test_snapshot_command_starts_and_stops_its_own_xvfb(tmp_path, tiny_scene_path):
     out = tmp_path / "window.png"
-    r = _cli("snapshot", str(tiny_scene_path), "--out", str(out), "--size", "900x600",
-             "--mode", "culled", env=_no_display_env())
+    r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(out), "--size", "900x600",
+                 "--mode", "culled"], env=_no_display_env())
     assert r.returncode == 0, r.stderr[-3000:]
     assert f"wrote {out} (900x600)" in r.stdout
     m = re.search(r"started Xvfb on :(\d+)", r.stderr)
@@ -61,13 +56,13 @@ def test_snapshot_command_starts_and_stops_its_own_xvfb(tmp_path, tiny_scene_pat
 
 
 def test_snapshot_rejects_bad_size(tmp_path):
-    r = _cli("snapshot", "--out", str(tmp_path / "x.png"), "--size", "0x5")
+    r = run_cli(["snapshot", "--out", str(tmp_path / "x.png"), "--size", "0x5"])
     assert r.returncode == 2
     assert "size: expected WIDTHxHEIGHT with positive integers, got '0x5'" in r.stderr
 
 
 def test_app_command_without_display_says_what_to_do():
-    r = _cli("app", env=_no_display_env(), timeout=120)
+    r = run_cli(["app"], env=_no_display_env(), timeout=120)
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1].startswith(
         "vizlf: error: app: no X display (DISPLAY is unset); use 'vizlf snapshot")
@@ -168,9 +163,9 @@ def test_xvfb_dies_with_a_killed_parent():
 def test_deterministic_snapshots_are_byte_identical(tmp_path, tiny_scene_path):
     outs = [tmp_path / "a.png", tmp_path / "b.png"]
     for out in outs:
-        r = _cli("snapshot", str(tiny_scene_path), "--out", str(out), "--size", "900x600",
-                 "--mode", "culled", "--frame", "1", "--deterministic",
-                 env=_no_display_env())
+        r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(out), "--size", "900x600",
+                     "--mode", "culled", "--frame", "1", "--deterministic"],
+                     env=_no_display_env())
         assert r.returncode == 0, r.stderr[-3000:]
     assert outs[0].read_bytes() == outs[1].read_bytes()
     from PIL import Image
@@ -188,9 +183,9 @@ def test_snapshot_of_one_panel_from_a_camera_file(tmp_path, tiny_scene_path, tin
     cam = tiny_scene.cameras()[2]
     (tmp_path / "cam.json").write_text(json.dumps(cam.to_dict()))
     out = tmp_path / "render.png"
-    r = _cli("snapshot", str(tiny_scene_path), "--out", str(out), "--panel", "render",
-             "--camera", str(tmp_path / "cam.json"), "--size", "1000x700",
-             env=_no_display_env())
+    r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(out), "--panel", "render",
+                 "--camera", str(tmp_path / "cam.json"), "--size", "1000x700"],
+                 env=_no_display_env())
     assert r.returncode == 0, r.stderr[-3000:]
     w, h = map(int, re.search(r"\((\d+)x(\d+)\)", r.stdout).groups())
     img = np.asarray(Image.open(out).convert("RGB"))
@@ -200,16 +195,16 @@ def test_snapshot_of_one_panel_from_a_camera_file(tmp_path, tiny_scene_path, tin
 
 
 def test_snapshot_rejects_a_frame_outside_the_path(tmp_path, tiny_scene_path):
-    r = _cli("snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
-             "--frame", "3", env=_no_display_env())
+    r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
+                 "--frame", "3"], env=_no_display_env())
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1] == "vizlf: error: frame: expected 0 .. 2, got 3"
     assert not (tmp_path / "x.png").exists()
 
 
 def test_snapshot_rejects_what_the_scene_does_not_build(tmp_path, tiny_scene_path):
-    r = _cli("snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
-             "--nmax", "5", env=_no_display_env())
+    r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
+                 "--nmax", "5"], env=_no_display_env())
     assert r.returncode == 2
     assert "vizlf: error: n_max: the scene's visibility field holds 2 cells per " \
            "sample, got 5" in r.stderr

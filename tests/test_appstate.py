@@ -197,7 +197,7 @@ def test_appstate_imports_no_gui():
 
 # -- the scene decides the settings and what can be shown (issue 12) ---------
 def _tiny(tmp_path, fields):
-    from tests.conftest import TINY_SCENE
+    from tests._support import TINY_SCENE
     from vizlf.scene import load_scene
 
     text = TINY_SCENE[:TINY_SCENE.index("[fields.visibility]")] + fields
@@ -250,7 +250,7 @@ def test_a_scene_without_fields_offers_the_meshes_only(tmp_path):
 
 
 def test_switching_to_a_parameterization_without_the_light_field_falls_back(tmp_path):
-    from tests.conftest import TINY_SCENE
+    from tests._support import TINY_SCENE
 
     scene = _tiny(tmp_path, TINY_SCENE[TINY_SCENE.index("[fields.visibility]"):]
                   + '\n[[parameterizations]]\nname = "side"\nfacing = [1.0, 0.0, 0.0]\n'

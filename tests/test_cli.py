@@ -3,8 +3,6 @@
 import argparse
 import math
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,10 +12,7 @@ import vizlf.cli as cli
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 from vizlf.cli import _common, cmd_info
 
-
-def run_cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "vizlf", *args], capture_output=True,
-                          text=True, timeout=300, **kw)
+from tests._support import run_cli
 
 
 def test_help_lists_the_discovered_subcommands(capsys):
@@ -38,11 +33,11 @@ def test_bench_lists_benchmark_modules(capsys):
 
 
 def test_entry_point_help_and_bad_scene(tmp_path):
-    proc = run_cli("--help")
+    proc = run_cli(["--help"])
     assert proc.returncode == 0 and "info" in proc.stdout
     bad = tmp_path / "bad.toml"
     bad.write_text('[[objects]]\ngenerator = "box"\ngrid = [12, 0, 12]\n')
-    proc = run_cli("info", str(bad))
+    proc = run_cli(["info", bad])
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("vizlf: error: bad.toml: objects[0].grid: expected 3 "
                                    "positive integers, got [12, 0, 12]")

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.test_sweep import OCCLUDER
+from tests._support import OCCLUDER, ROOT, run_cli
 from vizlf import distributed as D
 from vizlf.errors import DistributedError
 from vizlf.evaluation import sweep as S
@@ -26,7 +26,6 @@ from vizlf.evaluation import sweep as S
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 VIS = S.technique("visibility")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -237,11 +236,10 @@ def test_interrupted_distributed_build_resumes_from_finished_blocks(client, occl
 
 
 def test_build_command_with_workers(occluder, tmp_path):
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
+    cache = {"VIZLF_CACHE": str(tmp_path / "cache")}
     out = tmp_path / "cli.zarr"
-    r = subprocess.run([sys.executable, "-m", "vizlf", "build", str(occluder), "--out",
-                        str(out), "--workers", "2"], capture_output=True, text=True,
-                       env=env, timeout=240)
+    r = run_cli(["build", occluder, "--out", out, "--workers", "2"], env_extra=cache,
+                timeout=240)
     assert r.returncode == 0, r.stderr
     assert "Dask: 2 workers, 2 threads at tcp://127.0.0.1:" in r.stderr
     assert "blocks: 4 (4 cast on the cluster, 0 reused" in r.stdout
@@ -251,9 +249,7 @@ def test_build_command_with_workers(occluder, tmp_path):
     got = V.load_visibility(out, _scene(occluder).parameterizations,
                             V.field_hash(_scene(occluder).hash, 1, 2, 2))
     np.testing.assert_array_equal(got[0].cells, local.fields[0].cells)
-    bad = subprocess.run([sys.executable, "-m", "vizlf", "build", str(occluder),
-                          "--workers", "0"], capture_output=True, text=True, env=env,
-                         timeout=120)
+    bad = run_cli(["build", occluder, "--workers", "0"], env_extra=cache, timeout=120)
     assert bad.returncode == 2
     assert bad.stderr.strip() == ("vizlf: error: --workers: expected an integer from 1 to "
                                   "256, got 0")
@@ -375,11 +371,9 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
                                        "--no-dashboard", "--host", "127.0.0.1"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         out = tmp_path / "sweep"
-        r = subprocess.run([sys.executable, "-m", "vizlf", "sweep", str(occluder),
-                            "--technique", "visibility", "--param", "uv=2,4",
-                            "--out", str(out), "--frames", "1", "--size", "32x32",
-                            "--no-plots", "--scheduler", address], capture_output=True,
-                           text=True, env=env, timeout=300)
+        r = run_cli(["sweep", occluder, "--technique", "visibility", "--param", "uv=2,4",
+                     "--out", out, "--frames", "1", "--size", "32x32", "--no-plots",
+                     "--scheduler", address], env=env)
         assert r.returncode == 0, r.stderr
         assert f"at {address}" in r.stderr
         res = json.loads((out / "results.json").read_text())

@@ -11,15 +11,11 @@ from vizlf.geometry.camera import Camera
 from vizlf.lightfield import (DEPTH_EMPTY, LightField, blend, build_lightfield,
                               neighbours, plan_from_scene, plan_lightfield,
                               resample_channel, view_of)
-from vizlf.geometry.mesh import Mesh
 from vizlf.shading import FLOAT16_MAX, Light, Material, encode_srgb8
 from vizlf.vocabulary import CHANNELS
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
-
-def quad(x0, x1, y0, y1, z, name="quad"):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
-    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
+from tests._support import quad
 
 
 def parameterization(uv_res=(4, 4), st_res=(8, 8), st_size=3.0, uv_size=6.0):

@@ -3,8 +3,6 @@ bounding-box defaults of parameterizations and the coverage of object
 pixels (vizlf.geometry.coverage)."""
 
 import json
-import subprocess
-import sys
 import tomllib
 
 import numpy as np
@@ -18,6 +16,8 @@ from vizlf.geometry.coverage import object_coverage
 from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.scene import is_mesh_source, load_scene, mesh_grid, mesh_scene_data, scene_from_data
+
+from tests._support import run_cli
 
 
 def write_obj(path, mesh) -> None:
@@ -33,11 +33,6 @@ def ball_obj(tmp_path_factory):
     write_obj(path, meshlib.transform(meshlib.sphere(radius=1.0, resolution=24),
                                       translate=[3.0, 1.0, -2.0]))
     return path
-
-
-def run_cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "vizlf", *args], capture_output=True,
-                          text=True, timeout=300, **kw)
 
 
 def test_mesh_sources_are_anything_but_toml():
@@ -184,13 +179,13 @@ def test_info_warns_with_the_share_and_what_to_change(ball_obj, capsys):
 
 
 def test_info_json_to_stdout(ball_obj):
-    proc = run_cli("info", str(ball_obj), "--json")
+    proc = run_cli(["info", ball_obj, "--json"])
     assert proc.returncode == 0, proc.stderr
     data = json.loads(proc.stdout)
     assert data["scene"] == "ball" and data["coverage"]["outside"] == 0
     assert data["objects"][0]["grid"] == mesh_grid(data["triangles"])
     assert set(data["fields"]) == {"visibility", "lightfield"}
-    same = json.loads(run_cli("info", str(ball_obj), "--json", "-").stdout)
+    same = json.loads(run_cli(["info", ball_obj, "--json", "-"]).stdout)
     assert same == data
 
 

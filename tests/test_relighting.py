@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from vizlf.errors import VizlfError
 from vizlf.geometry.camera import Camera
 from vizlf.lightfield import LightField, build_lightfield, plan_lightfield, view_of
-from vizlf.geometry.mesh import Mesh, sphere
+from vizlf.geometry.mesh import sphere
 from vizlf.evaluation.metrics import (angular_error_deg, delta_e_2000, relative_point_error,
                            silhouette_band)
 from vizlf.geometry.raycast import RayCaster
@@ -18,6 +18,8 @@ from vizlf.relighting import (Illumination, RelightOptions, diagonal_normals,
                               relight_a2_2, relight_a2_3)
 from vizlf.shading import Light, Material, ShadingTerms, decode_srgb8, shade
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
+
+from tests._support import quad
 
 ALL = ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]
 MAT = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.4, e=20.0)
@@ -29,11 +31,6 @@ NEW = [Light("point", np.array([1.0, 0.8, 0.6]), np.array([0.5, 0.5, 2.0]), np.z
              np.array([2.0, 0.0, -3.0]), np.zeros(3), cutoff=40.0, spot_exponent=5.0)]
 AMBIENT = np.array([0.01, 0.01, 0.02])
 BG = np.array([0.05, 0.05, 0.1])
-
-
-def quad(x0, x1, y0, y1, z, name="quad"):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
-    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
 
 
 def parameterization(uv_res=(4, 4), st_res=(16, 16), st_size=3.0, st_z=0.5):

@@ -7,17 +7,13 @@ import numpy as np
 import pytest
 
 from vizlf.errors import VizlfError
-from vizlf.geometry.mesh import Mesh
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import build_lightfield, plan_lightfield
 from vizlf.lightfield.sampling import (box_depth_range, field_depth_range,
                                        optimal_focal_depth, plenoptic_sampling)
 from vizlf.shading import Material
 
-
-def quad(x0, x1, y0, y1, z, name="quad"):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
-    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
+from tests._support import quad
 
 
 def slab(uv_res=(6, 6), st_res=(20, 20)):

@@ -10,46 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests._support import OCCLUDER
 from vizlf.evaluation import sweep as S
 
 VIS = S.technique("visibility")
 
-# A wall in front of a ball, both facing the parameterization: coarse fields
-# miss the ball's cells around the wall's edge, fine ones do not.
-OCCLUDER = """
-name = "occluder"
-
-[[objects]]
-name = "wall"
-generator = "box"
-params = { size = [1.0, 1.0, 0.1] }
-translate = [0.0, 0.0, 0.6]
-grid = [4, 4, 1]
-
-[[objects]]
-name = "ball"
-generator = "sphere"
-params = { radius = 0.5, resolution = 16 }
-translate = [0.6, 0.0, -0.4]
-grid = [4, 4, 4]
-
-[[parameterizations]]
-name = "front"
-facing = [0.0, 0.0, 1.0]
-up = [0.0, 1.0, 0.0]
-uv = { resolution = [4, 4], distance = 8.0, scale = 8.0 }
-st = { resolution = [8, 8] }
-
-[camera_path]
-size = [48, 48]
-view_angle = 30.0
-frames = 4
-orbit = { radius = 5.0, elevation = [0.0, 8.0], azimuth = [-10.0, 10.0] }
-
-[fields.visibility]
-nmax = 1
-supersampling = [2, 2]
-"""
 
 ACCURACY = ("holes_pct", "missed_cells", "overdraw_cells", "cells", "cells_pct", "triangles",
             "trace_holes_pct")

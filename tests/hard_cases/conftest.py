@@ -1,119 +1,13 @@
-"""Shared fixtures of the hard-case suite: an isolated vizlf cache, a small
-analytic scene at any scale, and a TOML scene small enough to build every
-field in a fraction of a second."""
+"""Fixtures of the hard-case suite: the small TOML scene on disk (the
+helpers the cases share are in ``tests/_support.py``)."""
 
 from __future__ import annotations
 
-import functools
-import os
-import subprocess
-import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="session")
-def hard_cache(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("vizlf-cache")
-
-
-@pytest.fixture(autouse=True)
-def _isolated_cache(hard_cache, monkeypatch):
-    # Field files and mesh cache entries of these tests never touch the
-    # user's cache; meshes stay cached across the suite (same directory).
-    monkeypatch.setenv("VIZLF_CACHE", str(hard_cache))
-
-
-def finite(*arrays) -> bool:
-    """Whether every array is free of NaN and inf."""
-    return all(np.all(np.isfinite(np.asarray(a, dtype=np.float64))) for a in arrays)
-
-
-@functools.cache
-def analytic_meshes(scale: float = 1.0):
-    """A closed box (centred at the origin, side 1) and a sphere behind it,
-    both scaled by ``scale``: small enough for the numpy reference."""
-    from vizlf.geometry import mesh as M
-
-    box = M.transform(M.box(size=1.0), scale=scale, name="box")
-    ball = M.transform(M.sphere(radius=0.6, resolution=10),
-                       translate=(0.4, 0.3, -1.5), name="ball")
-    ball = M.transform(ball, scale=scale, name="ball")
-    return box, ball
-
-
-def front_twoplane(scale: float = 1.0, uv_distance: float = 10.0, uv_res=(4, 4),
-                   st_res=(8, 8), st_size: float = 3.0, uv_size: float = 30.0):
-    """A 2PP facing +z: st just in front of the box (z = 0.6), uv at
-    ``uv_distance`` further along +z; every length times ``scale``."""
-    from vizlf.geometry.twoplane import Rectangle, TwoPlane
-
-    st = Rectangle.create((0, 0, 0.6 * scale), (0, 0, 1), (0, 1, 0), st_size * scale,
-                          st_size * scale, st_res)
-    uv = Rectangle.create((0, 0, (0.6 + uv_distance) * scale), (0, 0, 1), (0, 1, 0),
-                          uv_size * scale, uv_size * scale, uv_res)
-    return TwoPlane(uv, st, "front")
-
-
-SMALL_SCENE = """
-name = "hard"
-ambient = [0.05, 0.05, 0.05]
-background = [0.1, 0.1, 0.12]
-
-[[objects]]
-name = "ball"
-generator = "sphere"
-params = { radius = 0.5, resolution = 10 }
-translate = [0.3, 0.0, 0.5]
-grid = [3, 3, 3]
-material = { color = [0.2, 0.5, 0.9], ks = 0.4, e = 30 }
-
-[[objects]]
-name = "block"
-generator = "box"
-params = { size = [0.8, 1.0, 0.6] }
-translate = [-0.4, 0.0, -0.4]
-grid = [2, 2, 2]
-material = { color = [0.8, 0.3, 0.2] }
-
-[[parameterizations]]
-name = "front"
-facing = [0.0, 0.0, 1.0]
-up = [0.0, 1.0, 0.0]
-uv = { resolution = [3, 3], distance = 8.0, scale = 8.0 }
-st = { resolution = [6, 6] }
-
-[[lights]]
-name = "key"
-role = "capture"
-kind = "point"
-position = [3.0, 4.0, 5.0]
-
-[[lights]]
-name = "added"
-role = "new"
-kind = "point"
-position = [-3.0, 1.0, 4.0]
-color = [1.0, 0.8, 0.6]
-attenuation = [0.5, 0.1, 0.05]
-
-[camera_path]
-size = [24, 20]
-view_angle = 30.0
-frames = 3
-orbit = { radius = 5.0, elevation = [5.0, 10.0], azimuth = [-10.0, 10.0] }
-
-[fields.visibility]
-nmax = 2
-supersampling = [1, 1]
-
-[fields.lightfield]
-methods = ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]
-"""
+from tests._support import SMALL_SCENE
 
 
 @pytest.fixture(scope="session")
@@ -121,27 +15,3 @@ def small_scene_path(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("hard-scenes") / "hard.toml"
     path.write_text(SMALL_SCENE)
     return path
-
-
-def run_cli(args, *, env_extra=None, timeout=120, cwd=None) -> subprocess.CompletedProcess:
-    """``python -m vizlf ARGS`` in a child process (the real entry point)."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")
-    env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", "vizlf", *map(str, args)],
-                          capture_output=True, text=True, env=env, timeout=timeout,
-                          cwd=cwd or ROOT)
-
-
-def assert_one_line_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:
-    """Exit code 2, exactly one stderr line ``vizlf: error: ...`` holding every
-    fragment, and no traceback."""
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert "Traceback" not in proc.stderr, proc.stderr
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("vizlf: error: "), lines[0]
-    for frag in fragments:
-        assert frag in lines[0], (frag, lines[0])
-    return lines[0]

@@ -17,7 +17,7 @@ import pytest
 from vizlf.geometry import mesh as M
 from vizlf.errors import MeshError
 
-from .conftest import SMALL_SCENE, assert_one_line_error, run_cli
+from tests._support import SMALL_SCENE, assert_one_line_error, run_cli
 
 PLY_HEAD = ("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
             "property float z\nelement face 1\nproperty list uchar int vertex_indices\n"

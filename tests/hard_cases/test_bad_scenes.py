@@ -27,7 +27,7 @@ from vizlf.errors import SceneError
 from vizlf.cli import main
 from vizlf.scene import load_scene
 
-from .conftest import SMALL_SCENE, assert_one_line_error, run_cli
+from tests._support import SMALL_SCENE, assert_one_line_error, run_cli
 
 BASE = tomllib.loads(SMALL_SCENE)
 

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from vizlf.errors import GeometryError
 from vizlf.geometry.camera import Camera
 
-from .conftest import finite, front_twoplane
+from tests._support import finite, front_twoplane
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 7), (7, 1), (3, 2)])

@@ -21,7 +21,7 @@ from vizlf.geometry import mesh as M
 from vizlf.errors import GeometryError
 from vizlf.geometry.cellgrid import SceneCells, triangle_box_overlap
 
-from .conftest import analytic_meshes
+from tests._support import analytic_meshes
 
 SCALES = [1e-4, 1.0, 1e4]
 

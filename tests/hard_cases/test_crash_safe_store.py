@@ -23,7 +23,7 @@ import pytest
 
 from vizlf import _io, store
 
-from .conftest import ROOT
+from tests._support import ROOT
 
 DRIVER = r"""
 import os, signal, sys

@@ -27,7 +27,7 @@ from vizlf.lightfield import load_or_build_lightfield, plan_from_scene
 from vizlf.geometry.raycast import RayCaster
 from vizlf.scene import load_scene
 
-from .conftest import assert_one_line_error, run_cli
+from tests._support import assert_one_line_error, run_cli
 
 
 @pytest.fixture(scope="module")

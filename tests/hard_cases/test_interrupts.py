@@ -25,7 +25,7 @@ import pytest
 from vizlf import store
 from vizlf import visibility as V
 
-from .conftest import ROOT, run_cli
+from tests._support import ROOT, run_cli
 
 DRIVER = r"""
 import os, signal, sys

@@ -25,7 +25,7 @@ from vizlf.lightfield import (DEPTH_EMPTY, build_lightfield, neighbours, plan_li
 from vizlf.shading import FLOAT16_MAX, Light, Material
 from vizlf.vocabulary import CHANNELS
 
-from .conftest import analytic_meshes, finite, front_twoplane
+from tests._support import analytic_meshes, finite, front_twoplane
 
 MAT = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.4, e=1000.0)
 
@@ -174,7 +174,7 @@ def test_blend_checks_its_indices():
     import subprocess
     import sys
 
-    from .conftest import ROOT
+    from tests._support import ROOT
 
     proc = subprocess.run([sys.executable, "-c", BLEND], capture_output=True, text=True,
                           env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=120)

@@ -18,7 +18,7 @@ import pytest
 from vizlf import visibility as V
 from vizlf.errors import MemoryLimitError
 
-from .conftest import analytic_meshes, assert_one_line_error, front_twoplane, run_cli
+from tests._support import analytic_meshes, assert_one_line_error, front_twoplane, run_cli
 
 
 class NoCaster:
@@ -120,7 +120,7 @@ def test_huge_cell_grid_is_refused_before_allocating(small_scene_path):
     import subprocess
     import sys
 
-    from .conftest import ROOT
+    from tests._support import ROOT
 
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run([sys.executable, "-c", LIMITED, "info", str(small_scene_path),

@@ -19,7 +19,7 @@ from hypothesis.extra import numpy as hnp
 
 from vizlf.evaluation import metrics as MT
 
-from .conftest import finite
+from tests._support import finite
 
 HOSTILE = [np.nan, np.inf, -np.inf, 0.0, 5e-324, -5e-324, 1e-310, 65504.0, 6.1e-5,
            1.0, -1.0, 1e308, -1e308, 0.5]

@@ -22,21 +22,15 @@ from hypothesis import strategies as st
 from vizlf import relighting as R
 from vizlf.geometry.camera import Camera
 from vizlf.lightfield import build_lightfield, plan_lightfield, view_of
-from vizlf.geometry.mesh import Mesh
 from vizlf.relighting import Illumination, RelightOptions, diagonal_normals, relight
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
-from .conftest import finite
+from tests._support import finite, quad
 
 METHODS = ("A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3")
 FILTERS = ("none", "uv", "st", "uvst")
 MAT = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.3, e=20.0)
-
-
-def quad(x0, x1, y0, y1, z, scale):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float) * scale
-    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), "quad")
 
 
 def twoplane(scale, uv_distance=3.5):
@@ -57,9 +51,10 @@ def light(scale, role="new"):
 def field(scale, meshes_key="plane", uv_distance=3.5):
     # "plane" is large enough that no sample line misses it (no empty
     # neighbour, whose documented fallback would tilt the A2 normal).
-    meshes = {"plane": [quad(-4, 4, -4, 4, 0.0, scale)],
-              "steps": [quad(-1, 0.02, -1, 1, 0.0, scale), quad(0.0, 1, -1, 1, -0.5, scale)],
-              "small": [quad(-0.3, 0.3, -0.3, 0.3, 0.0, scale)]}[meshes_key]
+    meshes = {"plane": [quad(-4, 4, -4, 4, 0.0, scale=scale)],
+              "steps": [quad(-1, 0.02, -1, 1, 0.0, scale=scale),
+                        quad(0.0, 1, -1, 1, -0.5, scale=scale)],
+              "small": [quad(-0.3, 0.3, -0.3, 0.3, 0.0, scale=scale)]}[meshes_key]
     mats = [MAT] * len(meshes)
     plan = plan_lightfield(twoplane(scale, uv_distance), mats, [light(scale, "capture")],
                            methods=METHODS, ambient=(0.02, 0.02, 0.02))

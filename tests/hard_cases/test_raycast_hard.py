@@ -22,7 +22,7 @@ from vizlf.geometry import mesh as M
 from vizlf.errors import GeometryError
 from vizlf.geometry.raycast import RayCaster, reference_cast
 
-from .conftest import analytic_meshes, finite
+from tests._support import analytic_meshes, finite
 
 SCALES = [1e-4, 1.0, 1e4]
 

@@ -27,7 +27,7 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.relighting import Illumination, reference_render, relight
 from vizlf.scene import load_scene
 
-from .conftest import assert_one_line_error, finite, run_cli
+from tests._support import assert_one_line_error, finite, run_cli
 
 SCENES = bundled_scenes()
 COMMON = {"parameterizations[0].uv.resolution": [2, 2],

@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from vizlf.shading import (ATTENUATION_FLOOR, FLOAT16_MAX, Light, Material,
                            decode_srgb8, encode_srgb8, shade, to_float16)
 
-from .conftest import finite
+from tests._support import finite
 
 
 def point_light(pos, att=(1.0, 0.0, 0.0), colour=(1.0, 1.0, 1.0), ambient=(0, 0, 0)):

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from vizlf.errors import GeometryError
 from vizlf.geometry.twoplane import PARALLEL_EPS, Rectangle, TwoPlane
 
-from .conftest import finite, front_twoplane
+from tests._support import finite, front_twoplane
 
 coord = st.floats(0.0, 1.0, exclude_max=True)
 unit_coords = st.tuples(coord, coord, coord, coord)

@@ -25,7 +25,7 @@ from vizlf.geometry.camera import Camera
 from vizlf.geometry.cellgrid import SceneCells
 from vizlf.geometry.raycast import RayCaster, reference_cast
 
-from .conftest import analytic_meshes, front_twoplane
+from tests._support import analytic_meshes, front_twoplane
 
 
 class ReferenceCaster:
@@ -173,7 +173,7 @@ except V.VisibilityError as exc:
 
 
 def test_too_small_marking_grid_is_refused_not_a_crash():
-    from .conftest import ROOT
+    from tests._support import ROOT
 
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run([sys.executable, "-c", CRASH], capture_output=True, text=True,
