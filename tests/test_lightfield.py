@@ -387,32 +387,55 @@ def test_non_finite_coordinates_are_rejected(u):
         resample(np.ones((16, 1)), c, (2, 2, 2, 2), "none")
 
 
+class _NumpyWithoutZeros:
+    """numpy as one module sees it, except that ``zeros`` (the allocation of
+    a field's channels) fails the test."""
+
+    def __getattr__(self, name):
+        return getattr(np, name)
+
+    @staticmethod
+    def zeros(*a, **kw):
+        raise AssertionError("allocated")
+
+
 def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatch):
     # lightfield-2: 1000^4 samples (2,794 GiB of radiance) went to np.zeros,
     # and a prefilter of k = 100 puts 1e8 lines of one sample in a chunk.
+    # The channels are allocated in vizlf.lightfield.build: its name ``np``
+    # is patched (numpy itself is not), and tracemalloc sees any other
+    # allocation, by any module, while the builds are refused.
+    import tracemalloc
+
     from vizlf.errors import MemoryLimitError
 
-    def no_allocation(*a, **kw):
-        raise AssertionError("allocated")
-
-    monkeypatch.setattr(lfm.build.np, "zeros", no_allocation)
+    monkeypatch.setattr(lfm.build, "np", _NumpyWithoutZeros())
     meshes = [quad(-3, 3, -3, 3, 0.0)]
-    huge = plan(["A0"], parameterization((1000, 1000), (1000, 1000)))
-    assert huge.total_bytes == 3 * 10**12
-    with pytest.raises(MemoryLimitError, match=r"light field build needs about 2,794\.3 GiB "
-                                               r"\(2,794\.0 GiB of channels for "
-                                               r"1,000,000,000,000 samples"):
-        build_lightfield(huge, meshes)
-    fine = plan(["A0"], prefilter=100)
-    assert fine.chunk_rays == 10**8
-    with pytest.raises(MemoryLimitError, match="for 100,000,000 lines per chunk"):
-        build_lightfield(fine, meshes)
-    small = plan(["A0"])
-    with pytest.raises(MemoryLimitError, match="above the limit of 0.0 MiB"):
-        build_lightfield(small, meshes, memory_limit=1000)
-    with pytest.raises(VizlfError, match="memory_limit: expected a finite positive"):
-        build_lightfield(small, meshes, memory_limit=-1)
+    tracemalloc.start()
+    try:
+        huge = plan(["A0"], parameterization((1000, 1000), (1000, 1000)))
+        assert huge.total_bytes == 3 * 10**12
+        with pytest.raises(MemoryLimitError, match=r"light field build needs about 2,794\.3 GiB "
+                                                   r"\(2,794\.0 GiB of channels for "
+                                                   r"1,000,000,000,000 samples"):
+            build_lightfield(huge, meshes)
+        fine = plan(["A0"], prefilter=100)
+        assert fine.chunk_rays == 10**8
+        with pytest.raises(MemoryLimitError, match="for 100,000,000 lines per chunk"):
+            build_lightfield(fine, meshes)
+        small = plan(["A0"])
+        with pytest.raises(MemoryLimitError, match="above the limit of 0.0 MiB"):
+            build_lightfield(small, meshes, memory_limit=1000)
+        with pytest.raises(VizlfError, match="memory_limit: expected a finite positive"):
+            build_lightfield(small, meshes, memory_limit=-1)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # Imports and plans take about a MiB; the refused builds would take
+    # 2,794 GiB and at least 10**8 bytes (one per line of the chunk).
+    assert peak < 32 * 2**20, peak
     monkeypatch.undo()
+    assert lfm.build.np is np
     assert build_lightfield(small, meshes, memory_limit=small.build_bytes).shape == small.shape
 
 
