@@ -66,6 +66,21 @@ def quad(x0, x1, y0, y1, z, name="quad", *, scale=1.0):
     return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
 
 
+def icosphere(radius=1.0, centre=(0, 0, 0)):
+    """A regular icosahedron on the sphere of ``radius`` at ``centre``:
+    ``(vertices, faces)``."""
+    t = (1 + 5 ** 0.5) / 2
+    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]],
+                 float)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return v * radius + np.asarray(centre, float), f
+
+
 @functools.cache
 def analytic_meshes(scale: float = 1.0):
     """A closed box (centred at the origin, side 1) and a sphere behind it,
@@ -96,7 +111,11 @@ def front_twoplane(scale: float = 1.0, uv_distance: float = 10.0, uv_res=(4, 4),
 # --------------------------------------------------------------------------
 # Scene texts
 
-TINY_SCENE = """
+# The one scene text of the suite: two objects, one parameterization, a
+# capture and a new light, every field small.  The scenes the tests use are
+# this text with dotted-key overrides (the keys of ``--set`` and
+# vizlf.scene.load_scene), written back as TOML.
+SCENE = """
 name = "tiny"
 ambient = [0.05, 0.05, 0.05]
 background = [0.1, 0.1, 0.12]
@@ -129,7 +148,6 @@ name = "key"
 role = "capture"
 kind = "point"
 position = [3.0, 4.0, 5.0]
-color = [1.0, 1.0, 1.0]
 
 [[lights]]
 name = "added"
@@ -153,61 +171,44 @@ methods = ["A0", "A1.1"]
 """
 
 
-SMALL_SCENE = """
-name = "hard"
-ambient = [0.05, 0.05, 0.05]
-background = [0.1, 0.1, 0.12]
+def scene_text(overrides=None) -> str:
+    """:data:`SCENE` with each dotted key (``"objects[0].grid"``) set to its
+    value, as TOML text: the layout of :data:`SCENE` is kept (tests edit
+    these texts), values are replaced in place and new keys appended to
+    their table."""
+    import tomlkit
 
-[[objects]]
-name = "ball"
-generator = "sphere"
-params = { radius = 0.5, resolution = 10 }
-translate = [0.3, 0.0, 0.5]
-grid = [3, 3, 3]
-material = { color = [0.2, 0.5, 0.9], ks = 0.4, e = 30 }
+    from vizlf.scene import parse_key
 
-[[objects]]
-name = "block"
-generator = "box"
-params = { size = [0.8, 1.0, 0.6] }
-translate = [-0.4, 0.0, -0.4]
-grid = [2, 2, 2]
-material = { color = [0.8, 0.3, 0.2] }
+    doc = tomlkit.parse(SCENE)
+    for key, value in (overrides or {}).items():
+        *path, last = parse_key(key)
+        node = doc
+        for token in path:
+            node = node[token]
+        node[last] = value
+    return tomlkit.dumps(doc)
 
-[[parameterizations]]
-name = "front"
-facing = [0.0, 0.0, 1.0]
-up = [0.0, 1.0, 0.0]
-uv = { resolution = [3, 3], distance = 8.0, scale = 8.0 }
-st = { resolution = [6, 6] }
 
-[[lights]]
-name = "key"
-role = "capture"
-kind = "point"
-position = [3.0, 4.0, 5.0]
+# ``tiny_scene`` (tests/conftest.py): fields of every kind in a second.  The
+# key light's colour is the default, written out as the scene always had it
+# (the scene hash covers what the file says).
+TINY = {"lights[0].color": [1.0, 1.0, 1.0]}
+# ``small_scene_path`` (tests/hard_cases): coarser still, every relighting
+# method, an attenuated new light.
+HARD = {"name": "hard",
+        "objects[0].params.resolution": 10,
+        "objects[0].grid": [3, 3, 3],
+        "objects[1].grid": [2, 2, 2],
+        "parameterizations[0].uv.resolution": [3, 3],
+        "parameterizations[0].st.resolution": [6, 6],
+        "lights[1].attenuation": [0.5, 0.1, 0.05],
+        "camera_path.size": [24, 20],
+        "fields.visibility.supersampling": [1, 1],
+        "fields.lightfield.methods": ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]}
 
-[[lights]]
-name = "added"
-role = "new"
-kind = "point"
-position = [-3.0, 1.0, 4.0]
-color = [1.0, 0.8, 0.6]
-attenuation = [0.5, 0.1, 0.05]
-
-[camera_path]
-size = [24, 20]
-view_angle = 30.0
-frames = 3
-orbit = { radius = 5.0, elevation = [5.0, 10.0], azimuth = [-10.0, 10.0] }
-
-[fields.visibility]
-nmax = 2
-supersampling = [1, 1]
-
-[fields.lightfield]
-methods = ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]
-"""
+TINY_SCENE = scene_text(TINY)
+SMALL_SCENE = scene_text(HARD)
 
 
 # A wall in front of a ball, both facing the parameterization: coarse fields
@@ -246,3 +247,26 @@ orbit = { radius = 5.0, elevation = [0.0, 8.0], azimuth = [-10.0, 10.0] }
 nmax = 1
 supersampling = [2, 2]
 """
+
+
+# --------------------------------------------------------------------------
+# Sweeps
+
+class Fake:
+    """A sweep measure with made-up values that depend on the point (uv, filter);
+    it records the points it was called with."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, p):
+        self.calls.append(p)
+        n = p["uv"][0] * (2 if p["filter"] == "uvst" else 1)
+        return {"ms_total": 1.0 + n, "holes_pct": 100.0 / n, "build_s": 0.1 * n,
+                "field_mib": n / 8, "disk_mib": n / 32, "ms_lookup": 0.5, "ms_list": 0.2,
+                "ms_render": 0.3 + n, "missed_cells": 10.0 / n, "cells_pct": None,
+                "ms_brute": 20.0}
+
+
+GRID = {"uv": [4, 2, 8], "filter": ["none", "uvst"]}
+META = {"scene": "fake", "frames": 2, "size": [8, 8]}
