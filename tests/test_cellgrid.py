@@ -6,7 +6,7 @@ from hypothesis import strategies as st
 from vizlf.errors import GeometryError
 from vizlf.geometry.cellgrid import SceneCells, triangle_box_overlap
 from vizlf.geometry.raycast import RayCaster
-from tests.test_raycast import icosphere
+from tests._support import icosphere
 
 
 def sampled_overlap(tri, lo, hi, n=60):

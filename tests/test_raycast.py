@@ -6,18 +6,7 @@ from hypothesis import strategies as st
 from vizlf.errors import GeometryError
 from vizlf.geometry.raycast import RayCaster, reference_cast
 
-
-def icosphere(radius=1.0, centre=(0, 0, 0)):
-    t = (1 + 5 ** 0.5) / 2
-    v = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]],
-                 float)
-    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
-                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
-                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-                  [8, 6, 7], [9, 8, 1]])
-    v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    return v * radius + np.asarray(centre, float), f
+from tests._support import icosphere
 
 
 def random_rays(rng, n, target, spread=1.0, dist=10.0):

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from tests.test_sweep import GRID, META, OCCLUDER, Fake
+from tests._support import GRID, META, OCCLUDER, Fake
 from vizlf.evaluation import report as R
 from vizlf.evaluation import sweep as S
 

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests._support import OCCLUDER
+from tests._support import GRID, META, OCCLUDER, Fake
 from vizlf.evaluation import sweep as S
 
 VIS = S.technique("visibility")
@@ -197,23 +197,6 @@ def test_knob_effects_against_the_baseline():
 
 # --------------------------------------------------------------------------
 # The engine with a deterministic fake measurement
-
-class Fake:
-    def __init__(self):
-        self.calls = []
-
-    def __call__(self, p):
-        self.calls.append(p)
-        n = p["uv"][0] * (2 if p["filter"] == "uvst" else 1)
-        return {"ms_total": 1.0 + n, "holes_pct": 100.0 / n, "build_s": 0.1 * n,
-                "field_mib": n / 8, "disk_mib": n / 32, "ms_lookup": 0.5, "ms_list": 0.2,
-                "ms_render": 0.3 + n, "missed_cells": 10.0 / n, "cells_pct": None,
-                "ms_brute": 20.0}
-
-
-GRID = {"uv": [4, 2, 8], "filter": ["none", "uvst"]}
-META = {"scene": "fake", "frames": 2, "size": [8, 8]}
-
 
 def test_run_sweep_writes_one_finite_row_per_point(tmp_path):
     res = S.run_sweep(VIS, GRID, Fake(), tmp_path, meta=META)
