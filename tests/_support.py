@@ -19,21 +19,24 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_cli(args, *, env=None, env_extra=None, timeout=300, cwd=None
-            ) -> subprocess.CompletedProcess:
-    """``python -m vizlf ARGS`` in a child process (the real entry point).
-
-    The child sees this checkout first on its ``PYTHONPATH`` and runs in the
-    repository root unless ``cwd`` says otherwise; ``env`` replaces the
-    inherited environment, ``env_extra`` adds to it.
-    """
+def child_env(env=None, extra=None) -> dict:
+    """The environment of a child Python: ``env`` (default: this process's)
+    with this checkout first on ``PYTHONPATH``, and ``extra`` added."""
     env = dict(os.environ if env is None else env)
     env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
                                      if env.get("PYTHONPATH") else "")
-    env.update(env_extra or {})
+    env.update(extra or {})
+    return env
+
+
+def run_cli(args, *, env=None, env_extra=None, timeout=300, cwd=None
+            ) -> subprocess.CompletedProcess:
+    """``python -m vizlf ARGS`` in a child process (the real entry point), in
+    the repository root unless ``cwd`` says otherwise; ``env`` replaces the
+    inherited environment, ``env_extra`` adds to it (:func:`child_env`)."""
     return subprocess.run([sys.executable, "-m", "vizlf", *map(str, args)],
-                          capture_output=True, text=True, env=env, timeout=timeout,
-                          cwd=cwd or ROOT)
+                          capture_output=True, text=True, env=child_env(env, env_extra),
+                          timeout=timeout, cwd=cwd or ROOT)
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:

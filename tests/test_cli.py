@@ -131,10 +131,14 @@ def test_parse_size():
 def test_image_size_limit():
     side, pixels = _common.MAX_IMAGE_SIDE, _common.MAX_IMAGE_PIXELS
     assert _common.parse_size(f"{side}x{pixels // side}") == (side, pixels // side)
-    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: an image this large "
-                                               r"would need about 1,280\.0 GB; the limit is "
-                                               r"16384 pixels per side and 67,108,864 pixels"):
+    with pytest.raises(MemoryLimitError, match=r"^size 100000x100000: a side of 100,000 "
+                                               r"pixels is beyond the render window's limit "
+                                               r"of 16,384 pixels per side$"):
         _common.parse_size("100000x100000")
+    with pytest.raises(MemoryLimitError, match=r"^size 16000x16000: an image this large "
+                                               r"would need about 30\.5 GiB; the limit is "
+                                               r"67,108,864 pixels in all$"):
+        _common.parse_size("16000x16000")
     with pytest.raises(MemoryLimitError, match=f"size {side + 1}x1: "):
         _common.parse_size(f"{side + 1}x1")
     with pytest.raises(MemoryLimitError, match=f"--size {side}x{side}: "):
@@ -148,7 +152,7 @@ def test_huge_size_is_one_line_before_loading(capsys, tmp_path):
     assert cli.main(["render", "default", "--size", "100000x100000",
                      "--out", str(tmp_path / "o.png")]) == 2
     assert capsys.readouterr().err.startswith(
-        "vizlf: error: --size 100000x100000: an image this large would need about")
+        "vizlf: error: --size 100000x100000: a side of 100,000 pixels is beyond")
     assert cli.main(["render", "default", "--set", "camera_path.size=[20000, 8]",
                      "--out", str(tmp_path / "o.png")]) == 2
     assert capsys.readouterr().err.startswith("vizlf: error: image size 20000x8: ")
@@ -246,3 +250,15 @@ def test_tables_keep_their_columns_with_missing_cells():
     assert cells == [["A1.2", "1.50", "12,345"], ["A0", "-", "7"], ["A2.2-long", "123.25", "-"]]
     # Numbers align right: "7" and "-" end where "12,345" does.
     assert lines[3].rindex("7") == lines[2].rindex("5") == lines[4].rindex("-")
+
+
+def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path):
+    import json
+
+    proc = run_cli("render", str(tiny_scene_path), "--mode", "full", "--out",
+                   str(tmp_path / "x.png"), "--json", "-", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    stats = json.loads(proc.stdout)
+    assert stats["mode"] == "full" and "outside_pct" in stats
+    assert "wrote " in proc.stderr and "mode=full" in proc.stderr
+    assert not (tmp_path / "-").exists()

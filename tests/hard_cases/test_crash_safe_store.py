@@ -23,7 +23,7 @@ import pytest
 
 from vizlf import _io, store
 
-from tests._support import ROOT
+from tests._support import child_env
 
 DRIVER = r"""
 import os, signal, sys
@@ -52,11 +52,13 @@ def write_array(*args, **kwargs):
 store._write_array = write_array
 lock = store.directory_lock
 def directory_lock(directory, shared):
-    if stage == "before-swap" and not shared and renames == [] and calls:
-        die()
-    calls.append(1)
+    # The second exclusive lock is the swap's (the first recovers).
+    if not shared:
+        exclusive.append(1)
+        if stage == "before-swap" and len(exclusive) == 2:
+            die()
     return lock(directory, shared=shared)
-calls = []
+exclusive = []
 store.directory_lock = directory_lock
 arrays = {"a": np.full((2, 2, 3, 3), value, np.int32), "b": np.full((4,), value, np.float32)}
 store.save_field(path, arrays, kind="visibility", params={"v": value}, scene_hash="h")
@@ -75,9 +77,7 @@ for i in range(n):
 
 
 def python(code, *args, wait=True):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")
+    env = child_env()
     cmd = [sys.executable, "-c", code, *map(str, args)]
     if not wait:
         return subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True)

@@ -14,8 +14,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vizlf._io import not_a_file
+from vizlf._validation import check_positive, format_bytes
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
-from vizlf._validation import check_positive
+
 
 def resolve_scene(name_or_path: str):
     """A bundled scene name (``turtles``), a path to a ``.toml`` file, or a
@@ -135,11 +136,16 @@ def check_image_size(size, name: str = "size") -> tuple[int, int]:
     :data:`MAX_IMAGE_SIDE` per side or :data:`MAX_IMAGE_PIXELS` in all, with
     the memory estimate in the message."""
     w, h = (int(v) for v in size)
-    if max(w, h) > MAX_IMAGE_SIDE or w * h > MAX_IMAGE_PIXELS:
-        gb = w * h * IMAGE_BYTES_PER_PIXEL / 1e9
+    if max(w, h) > MAX_IMAGE_SIDE:
+        # A long thin image needs little memory, but VTK's window cannot be
+        # wider or taller than this: say so rather than quote a tiny estimate.
         raise MemoryLimitError(
-            f"{name} {w}x{h}: an image this large would need about {gb:,.1f} GB; "
-            f"the limit is {MAX_IMAGE_SIDE} pixels per side and "
+            f"{name} {w}x{h}: a side of {max(w, h):,} pixels is beyond the render "
+            f"window's limit of {MAX_IMAGE_SIDE:,} pixels per side")
+    if w * h > MAX_IMAGE_PIXELS:
+        raise MemoryLimitError(
+            f"{name} {w}x{h}: an image this large would need about "
+            f"{format_bytes(w * h * IMAGE_BYTES_PER_PIXEL)}; the limit is "
             f"{MAX_IMAGE_PIXELS:,} pixels in all")
     return w, h
 
@@ -207,6 +213,16 @@ def warn(message: str) -> None:
     """``vizlf: warning: message`` on stderr, whatever the verbosity: a
     warning says the result is not what the user probably wants."""
     print(f"vizlf: warning: {message}", file=sys.stderr, flush=True)
+
+
+def report_stream(args):
+    """Where a command prints its human-readable lines: stderr when its
+    ``--json`` goes to stdout (``--json -``), so that stdout is the JSON
+    alone, else stdout."""
+    from vizlf._io import STREAMS
+
+    return sys.stderr if STREAMS.get(str(getattr(args, "json", None))) == "stdout" \
+        else sys.stdout
 
 
 def _bar_disabled() -> bool | None:

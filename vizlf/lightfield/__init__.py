@@ -21,7 +21,8 @@ Everything public is re-exported here (and documented in its own module).
 from vizlf.lightfield.build import (CHANNEL_BUILDERS, build_lightfield, channel_layout,
                                     check_build_memory, lightfield_samples)
 from vizlf.lightfield.cache import (default_lightfield_path, lightfield_key,
-                                    load_or_build_lightfield, scene_lightfield)
+                                    load_or_build_lightfield, scene_lightfield,
+                                    scene_memory_limit)
 from vizlf.lightfield.display import channel_image, display_image
 from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
                                     quantize_normals, st_distances, twoplane_from_dict,

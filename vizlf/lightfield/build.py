@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vizlf._validation import check_positive
+from vizlf._validation import check_positive, format_bytes
 from vizlf.errors import MemoryLimitError, VizlfError
 from vizlf.lightfield.field import DEPTH_EMPTY, LightField, quantize_normals, st_distances
 from vizlf.lightfield.plan import (_BUILD_CHUNK_RAYS, BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB,
@@ -118,10 +118,6 @@ def _encode_colour(linear: np.ndarray, hdr: bool) -> np.ndarray:
     return to_float16(linear) if hdr else encode_srgb8(linear)
 
 
-def _mib(n: float) -> str:
-    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
-
-
 def check_build_memory(plan: LightFieldPlan, memory_limit: float) -> None:
     """Refuse (before anything is allocated) a build whose
     :attr:`LightFieldPlan.build_bytes` exceed ``memory_limit`` bytes.
@@ -134,10 +130,10 @@ def check_build_memory(plan: LightFieldPlan, memory_limit: float) -> None:
     limit = check_positive("memory_limit", memory_limit, error=VizlfError)
     if plan.build_bytes > limit:
         raise MemoryLimitError(
-            f"light field build needs about {_mib(plan.build_bytes)} "
-            f"({_mib(plan.total_bytes)} of channels for {plan.n_samples:,} samples, "
-            f"{_mib(plan.chunk_rays * BUILD_BYTES_PER_RAY)} for "
-            f"{plan.chunk_rays:,} lines per chunk), above the limit of {_mib(limit)}; "
+            f"light field build needs about {format_bytes(plan.build_bytes)} "
+            f"({format_bytes(plan.total_bytes)} of channels for {plan.n_samples:,} samples, "
+            f"{format_bytes(plan.chunk_rays * BUILD_BYTES_PER_RAY)} for "
+            f"{plan.chunk_rays:,} lines per chunk), above the limit of {format_bytes(limit)}; "
             f"lower the resolutions or the prefilter, or raise "
             f"fields.lightfield.memory_limit_mib")
 
