@@ -7,9 +7,9 @@ isolated vizlf cache (fixtures and hooks only: helpers are in
   so the EGL default does not interfere with the Qt tests in the same process.
 * Tests marked ``qt`` get an X server: the session's ``DISPLAY`` if there is
   one, otherwise a private Xvfb started here and stopped at the end.
-* ``VIZLF_CACHE`` points to a directory of the session for every test and
-  every child process (they inherit it): no test reads or writes the user's
-  cache.
+* ``VIZLF_CACHE``, ``XDG_CACHE_HOME`` and ``XDG_CONFIG_HOME`` point to
+  directories of the session for every test and every child process (they
+  inherit them): no test reads or writes the user's cache or settings.
 * pytest-pyvista compares images against ``tests/image_cache`` (refresh with
   ``--reset_image_cache``; keep new images with ``--add_missing_images``).
 """
@@ -40,9 +40,14 @@ def pytest_configure(config):
 def _isolated_cache(tmp_path_factory):
     # Field files and mesh cache entries stay in this session's directory
     # (meshes are reused across the suite); a test that needs a cache of its
-    # own sets VIZLF_CACHE itself, and this value comes back after it.
+    # own sets VIZLF_CACHE itself, and this value comes back after it.  The
+    # XDG folders hold what Qt writes for the viewer and `vizlf snapshot`
+    # (shader cache, viewer.conf), which would land in ~/.cache/vizlf and
+    # ~/.config/vizlf.
     patch = pytest.MonkeyPatch()
     patch.setenv("VIZLF_CACHE", str(tmp_path_factory.mktemp("vizlf-cache")))
+    patch.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("xdg-cache")))
+    patch.setenv("XDG_CONFIG_HOME", str(tmp_path_factory.mktemp("xdg-config")))
     yield
     patch.undo()
 

@@ -255,8 +255,8 @@ def test_tables_keep_their_columns_with_missing_cells():
 def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path):
     import json
 
-    proc = run_cli("render", str(tiny_scene_path), "--mode", "full", "--out",
-                   str(tmp_path / "x.png"), "--json", "-", cwd=tmp_path)
+    proc = run_cli(["render", tiny_scene_path, "--mode", "full", "--out", tmp_path / "x.png",
+                    "--json", "-"], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     stats = json.loads(proc.stdout)
     assert stats["mode"] == "full" and "outside_pct" in stats
