@@ -26,11 +26,12 @@ os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkXOpenGLRenderWindow"
 from PySide6 import QtCore, QtGui, QtWidgets  # noqa: E402
 from pyvistaqt import QtInteractor  # noqa: E402
 
-from vizlf import _io  # noqa: E402
+from vizlf import _io, _signals  # noqa: E402
 from vizlf.errors import VizlfError  # noqa: E402
 from vizlf.appstate import (FILTERS, METHODS, MODE_FIELDS, MODES,  # noqa: E402
                             RENDER_CHANNELS, SLICE_CHANNELS, SLICE_LAYOUTS, AppState)
-from vizlf.viz.channels import field_channel_rgb  # noqa: E402
+from vizlf.app.legend import LegendBar  # noqa: E402
+from vizlf.viz.channels import field_channel_legend, field_channel_rgb  # noqa: E402
 from vizlf.viz.convert import apply_camera, camera_from_vtk  # noqa: E402
 from vizlf.viz.views import ImageView, SceneView, SideView, SliceView, mesh_polydata  # noqa: E402
 from vizlf.viz.workbench import STAT_KEYS, BuildCancelled, Workbench  # noqa: E402
@@ -120,6 +121,9 @@ def _interactor(parent) -> QtInteractor:
 class MainWindow(QtWidgets.QMainWindow):
     """The viewer.
 
+    ``job_started(name)`` and ``job_ended(message)`` tell what the build
+    worker does (the status bar shows the same).
+
     Parameters
     ----------
     scene : vizlf.scene.Scene
@@ -133,6 +137,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     #: QSettings keys of the saved layout.
     SETTINGS_KEYS = ("window/geometry", "window/state")
+    job_started = QtCore.Signal(str)
+    job_ended = QtCore.Signal(str)
 
     def __init__(self, scene, state: AppState | None = None, parent=None, *,
                  settings: QtCore.QSettings | None = None, deterministic: bool = False):
@@ -143,6 +149,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.pool = QtCore.QThreadPool(self)
         self.pool.setMaxThreadCount(1)
         self.job: BuildJob | None = None
+        #: The message of the last build that failed (a memory limit...), for
+        #: ``vizlf snapshot``, which must not exit 0 on a refused build.
+        self.build_error: str | None = None
         self.workbench: Workbench | None = None
         self._workbenches: dict[str, Workbench] = {}
         self.last_result = None
@@ -173,6 +182,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.st_plotter = _interactor(slices)
         sl.addWidget(self.uv_plotter)
         sl.addWidget(self.st_plotter)
+        #: Keys of the render view's and the slices' colours.
+        self.legends: dict[str, LegendBar] = {}
         #: What ``vizlf snapshot --panel NAME`` can grab alone.
         self.panels = {"uv": self.uv_plotter, "st": self.st_plotter}
         for (r, c), (title, w) in {(0, 0): ("Scene", self.scene_plotter),
@@ -183,6 +194,9 @@ class MainWindow(QtWidgets.QMainWindow):
             lay = QtWidgets.QVBoxLayout(box)
             lay.setContentsMargins(2, 2, 2, 2)
             lay.addWidget(w)
+            if title in ("Render", "Slices"):
+                self.legends[title.lower()] = LegendBar(box)
+                lay.addWidget(self.legends[title.lower()])
             grid.addWidget(box, r, c)
             self.panels[title.split()[0].lower()] = box
         self.setCentralWidget(central)
@@ -233,7 +247,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.param_box = QtWidgets.QComboBox()
         self.param_box.currentIndexChanged.connect(self._on_param)
         self.lights_list = QtWidgets.QListWidget()
-        self.lights_list.setMaximumHeight(64)
+        self.lights_list.setMaximumHeight(48)
         self.lights_list.itemChanged.connect(self._on_lights)
         self.frame_spin = self._spin(0, 0, self._on_frame)
         self.use_scene_cam = QtWidgets.QPushButton("Render from scene-view camera")
@@ -303,6 +317,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.controls_scroll = scroll = QtWidgets.QScrollArea()
         scroll.setWidget(panel)
         scroll.setWidgetResizable(True)
+        # The controls get the height they need; the stats and sample docks
+        # below take what is left (the scroll bar only on tiny screens).
+        scroll.setMinimumHeight(min(panel.sizeHint().height() + 4, 480))
         controls.setWidget(scroll)
         stats = QtWidgets.QDockWidget("Stats", self)
         stats.setObjectName("stats")
@@ -452,6 +469,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._setup_render_scene(scene)
         self._sync_widgets()
         self._connect_state_once()
+        self._show_slice_legend()
         self.schedule_render()
         self.ensure_fields()
 
@@ -479,10 +497,19 @@ class MainWindow(QtWidgets.QMainWindow):
             getattr(ev, name).connect(lambda _v: self._on_render_inputs())
         ev.stats.connect(self._show_stats)
         ev.selected.connect(lambda _v: self.show_sample())
+        for name in ("slice_channel", "param_index"):
+            getattr(ev, name).connect(lambda _v: self._show_slice_legend())
         ev.selected.connect(lambda v: v is not None and self.docks["sample"].raise_())
         for name in ("mode", "options", "slice_channel", "slice_layout",
                      "slice_indices", "show_cells", "param_index"):
             getattr(ev, name).connect(lambda _v: self._sync_widgets())
+
+    def _show_slice_legend(self) -> None:
+        st, wb = self.state, self.workbench
+        shown = wb is not None and self.uv_view.image is not None
+        self.legends["slices"].set_legend(
+            field_channel_legend(st.slice_channel, wb.lightfield(st.param_index))
+            if shown else None)
 
     def _channel(self, name):
         wb, st = self.workbench, self.state
@@ -659,6 +686,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.last_result = result
         self.render_count += 1
         self.image_view.show(result.image)
+        self.legends["render"].set_legend(result.legend)
         self.render_plotter.add_text(result.message, position="upper_left", font_size=9,
                                      color="white", name="render-message")
         self.render_plotter.render()
@@ -756,6 +784,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.progress.setVisible(True)
         self.cancel_button.setVisible(True)
         self.statusBar().showMessage(f"building {job.name}...")
+        self.job_started.emit(job.name)
         self.pool.start(job)
 
     def cancel_build(self, wait: bool = False) -> None:
@@ -775,6 +804,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.progress.setVisible(False)
         self.cancel_button.setVisible(False)
         self.statusBar().showMessage(message)
+        self.job_ended.emit(message)
 
     def _on_job_done(self, name: str) -> None:
         self._end_job(f"built {name}")
@@ -782,11 +812,13 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         self.uv_view.refresh()
         self.st_view.refresh()
+        self._show_slice_legend()
         self.show_sample()
         self.schedule_render()
         self.ensure_fields()
 
     def _on_job_failed(self, message: str) -> None:
+        self.build_error = message
         self._end_job(message)
 
     def _on_job_cancelled(self) -> None:
@@ -869,7 +901,11 @@ class MainWindow(QtWidgets.QMainWindow):
                                                        self.saveState())):
                 self.settings.setValue(key, value)
             self.settings.sync()
-        self.cancel_build(wait=True)
+        # After SIGINT/SIGTERM the process ends within the second: the worker
+        # may be inside a long compiled call with no progress call to stop
+        # at, so it is cancelled but not waited for (it only builds in
+        # memory; exit_now removes live temporaries of any file write).
+        self.cancel_build(wait=_signals.pending() is None)
         self.job = None
         for p in self.plotters.values():
             p.close()
@@ -881,14 +917,12 @@ class MainWindow(QtWidgets.QMainWindow):
 
 
 def write_png(path, image: np.ndarray) -> None:
-    """Write an (h, w, 3) uint8 image as PNG, atomically."""
-    from PIL import Image
-
+    """Write an (h, w, 3) uint8 image atomically: PNG, or JPEG for a ``.jpg``
+    name (:func:`vizlf._io.write_image`: the output policy and the type
+    by suffix)."""
     if image is None:
         raise VizlfError("export: no image to write yet")
-    with _io.atomic_path(path) as tmp:
-        Image.fromarray(np.ascontiguousarray(image[..., :3], dtype=np.uint8)).save(
-            tmp, format="PNG")
+    _io.write_image(path, image[..., :3])
 
 
 def _jsonable(stats: dict) -> dict:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vizlf.errors import GeometryError
-from vizlf._validation import check_int_tuple, check_positive, check_vector
+from vizlf._validation import check_int, check_int_tuple, check_positive, check_vector
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,10 +114,7 @@ class Camera:
         origins, directions : (rows * cols, 3) float64, row-major blocks.
         shape : ``(rows, cols)`` of the block grid.
         """
-        if (isinstance(ratio, bool) or not isinstance(ratio, (int, np.integer))
-                or ratio < 1):
-            raise GeometryError(f"ratio: expected a positive integer, got {ratio!r}")
-        ratio = int(ratio)
+        ratio = check_int("ratio", ratio)
         rows, cols = self.block_shape(ratio)
         rc = self.block_centres(rows, self.height, ratio)
         cc = self.block_centres(cols, self.width, ratio)
@@ -184,9 +181,12 @@ class Camera:
                 raise GeometryError(f"{name}: missing key {key!r}")
         # JSON is typed: "30" or true where a number belongs is a mistake,
         # not a value to coerce.
+        def number(v) -> bool:
+            return isinstance(v, (int, float)) and not isinstance(v, bool)
+
         for key, value in data.items():
-            items = value if isinstance(value, list) else [value]
-            bad = [v for v in items if isinstance(v, bool) or not isinstance(v, (int, float))]
+            bad = [v for v in value if not number(v)] if isinstance(value, list) else \
+                [value] if key == "view_angle" and not number(value) else []
             if bad:
                 raise GeometryError(f"{name}: {key}: expected "
                                     f"{'numbers' if isinstance(value, list) else 'a number'}"
