@@ -3,6 +3,7 @@
 import argparse
 import math
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -324,7 +325,7 @@ def test_a_step_shows_its_elapsed_time_while_it_runs(monkeypatch):
 def test_bench_json_dash_is_the_rows_alone_on_stdout(argv, tmp_path):
     import json
 
-    proc = run_cli(*argv, "--json", "-", cwd=tmp_path)
+    proc = run_cli([*argv, "--json", "-"], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["rows"]
     assert "|" in proc.stderr  # the table went to stderr

@@ -10,7 +10,7 @@ import pytest
 from vizlf.errors import VizlfError
 from vizlf.evaluation.metrics import delta_e_2000, silhouette_band
 from vizlf.geometry.camera import Camera
-from vizlf.geometry.mesh import Mesh, sphere
+from vizlf.geometry.mesh import sphere
 from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
@@ -19,17 +19,14 @@ from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference
                               reference_lights, reference_render, relight)
 from vizlf.shading import Light, Material
 
+from tests._support import quad
+
 BG = np.array([0.05, 0.05, 0.1])
 AMBIENT = np.array([0.02, 0.02, 0.02])
 CAPTURE = (Light("point", np.array([0.9, 0.9, 0.9]), np.array([1.0, 2.0, 8.0]), np.zeros(3),
                  np.zeros(3), role="capture"),)
 RED = Material(np.array([0.9, 0.2, 0.1]), ka=0.1, kd=0.8, ks=0.0)
 TEAL = Material(np.array([0.1, 0.7, 0.6]), ka=0.1, kd=0.8, ks=0.0)
-
-
-def quad(x0, x1, y0, y1, z, name="quad"):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
-    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
 
 
 def slab(uv_res=(4, 4), st_res=(16, 16)):

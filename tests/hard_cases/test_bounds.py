@@ -93,7 +93,7 @@ def test_the_viewer_honours_the_scene_memory_limits(small_scene_path):
 def test_snapshot_refuses_a_build_beyond_the_scene_limit(small_scene_path, tmp_path):
     """`vizlf snapshot` exits 2 with the estimate, as `vizlf build` (it wrote
     the window with the refusal in the status bar and exited 0)."""
-    from .conftest import assert_one_line_error, run_cli
+    from tests._support import run_cli
 
     out = tmp_path / "s.png"
     proc = run_cli(["snapshot", small_scene_path, "--size", "400x300", "--slice-channel",
