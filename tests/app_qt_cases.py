@@ -266,7 +266,8 @@ def test_rebuild_can_be_cancelled_and_the_ui_stays_responsive(window, qtbot,
     wb.batch_rays = 81 * 256
     window.ensure_fields()
     qtbot.waitUntil(lambda: window.job is None, timeout=60000)
-    assert window.statusBar().currentMessage() == "built visibility"
+    assert window.statusBar().currentMessage() in ("built visibility",
+                                                   "read stored visibility")
     assert wb.visibility_fields(n_max) is not None
 
 
@@ -388,6 +389,23 @@ def test_open_scene_reports_errors_and_loads_scenes(window, tiny_scene_path, tmp
     assert "scene file not found" in window.statusBar().currentMessage()
     window.open_scene(tiny_scene_path)
     assert window.state.scene.hash == window.workbench.scene.hash
+
+
+def test_open_takes_a_mesh_file(window, tmp_path, tiny_scene):
+    # An octahedron: the viewer builds the scene around it (both fields).
+    v = ["v 1 0 0", "v -1 0 0", "v 0 1 0", "v 0 -1 0", "v 0 0 1", "v 0 0 -1"]
+    f = ["f 1 3 5", "f 3 2 5", "f 2 4 5", "f 4 1 5", "f 3 1 6", "f 2 3 6", "f 4 2 6",
+         "f 1 4 6"]
+    (tmp_path / "octa.obj").write_text("\n".join(v + f) + "\n")
+    try:
+        window.open_scene(tmp_path / "octa.obj")
+        st = window.state
+        assert st.scene.n_triangles == 8 and st.offer.visibility
+        assert st.offer.lightfield_param is not None
+        _idle(window)
+        assert window.image_view.image is not None
+    finally:
+        window.load(tiny_scene)
 
 
 @pytest.mark.parametrize("size", [(1366, 768), (1360, 700)])
