@@ -292,7 +292,7 @@ def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
 def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp_path,
                                                                           tiny_scene_path):
     env = dict(_no_display_env(), VIZLF_CACHE=str(tmp_path / "cache"))
-    r = _cli("build", str(tiny_scene_path), env=env)
+    r = run_cli(["build", tiny_scene_path], env=env)
     assert r.returncode == 0, r.stderr[-3000:]
 
     def files():
@@ -301,8 +301,8 @@ def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp
 
     stored = files()
     assert any("visibility" in str(p) for p in stored)
-    r = _cli("snapshot", str(tiny_scene_path), "--out", str(tmp_path / "x.png"),
-             "--mode", "culled", env=env)
+    r = run_cli(["snapshot", tiny_scene_path, "--out", tmp_path / "x.png", "--mode", "culled"],
+                env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     # The visibility field was read, not rebuilt (no file rewritten), and the
     # light field, which neither the culled mode nor the cells slices need,
