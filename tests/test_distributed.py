@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tests.test_sweep import OCCLUDER
+from tests._support import OCCLUDER, ROOT, run_cli
 from vizlf import distributed as D
 from vizlf.errors import DistributedError
 from vizlf.evaluation import sweep as S
@@ -26,7 +26,6 @@ from vizlf.evaluation import sweep as S
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 VIS = S.technique("visibility")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -248,9 +247,10 @@ def test_build_command_interrupted_then_resumed(occluder, tmp_path):
 
     env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
     out = tmp_path / "cli.zarr"
-    cmd = [sys.executable, "-m", "vizlf", "build", str(occluder), "--set",
-           "parameterizations[0].uv.resolution=[16, 16]", "--set",
-           "parameterizations[0].st.resolution=[32, 32]", "--out", str(out), "--workers", "2"]
+    args = ["build", str(occluder), "--set", "parameterizations[0].uv.resolution=[16, 16]",
+            "--set", "parameterizations[0].st.resolution=[32, 32]", "--out", str(out),
+            "--workers", "2"]
+    cmd = [sys.executable, "-m", "vizlf", *args]
     p = subprocess.Popen(cmd, env=env, start_new_session=True, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     parts = tmp_path / "cli.zarr.parts"
@@ -273,7 +273,7 @@ def test_build_command_interrupted_then_resumed(occluder, tmp_path):
     kept = len(list(parts.glob("block-*.npz")))
     assert not out.exists() and 2 <= kept < 16
 
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    r = run_cli(args, env=env)
     assert r.returncode == 0, r.stderr
     assert "Dask: 2 workers, 2 threads at tcp://127.0.0.1:" in r.stderr
     assert f"blocks: 16 ({16 - kept} cast on the cluster, {kept} reused" in r.stdout
@@ -285,9 +285,7 @@ def test_build_command_interrupted_then_resumed(occluder, tmp_path):
     assert not got.built
     np.testing.assert_array_equal(got.fields[0].cells, local.fields[0].cells)
     np.testing.assert_array_equal(got.fields[0].counts, local.fields[0].counts)
-    bad = subprocess.run([sys.executable, "-m", "vizlf", "build", "default",
-                          "--workers", "0"], capture_output=True, text=True, env=env,
-                         timeout=120)
+    bad = run_cli(["build", "default", "--workers", "0"], env=env, timeout=120)
     assert bad.returncode == 2
     assert bad.stderr.strip() == ("vizlf: error: --workers: expected an integer from 1 to "
                                   "256, got 0")
@@ -416,11 +414,9 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
                                        "--no-dashboard", "--host", "127.0.0.1"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         out = tmp_path / "sweep"
-        r = subprocess.run([sys.executable, "-m", "vizlf", "sweep", str(occluder),
-                            "--technique", "visibility", "--param", "uv=2,4",
-                            "--out", str(out), "--frames", "1", "--size", "32x32",
-                            "--no-plots", "--scheduler", address], capture_output=True,
-                           text=True, env=env, timeout=300)
+        r = run_cli(["sweep", occluder, "--technique", "visibility", "--param", "uv=2,4",
+                     "--out", out, "--frames", "1", "--size", "32x32", "--no-plots",
+                     "--scheduler", address], env=env)
         assert r.returncode == 0, r.stderr
         assert f"at {address}" in r.stderr
         res = json.loads((out / "results.json").read_text())
@@ -446,10 +442,9 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
 def test_bench_distributed_table_and_json(occluder, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
     out = tmp_path / "b.json"
-    r = subprocess.run([sys.executable, "-m", "vizlf", "bench", "distributed", str(occluder),
-                        "--workers", "2", "--repeats", "1", "--sweep-param", "uv=2,4",
-                        "--frames", "1", "--size", "32x32", "--json", str(out)],
-                       capture_output=True, text=True, env=env, timeout=400)
+    r = run_cli(["bench", "distributed", occluder, "--workers", "2", "--repeats", "1",
+                 "--sweep-param", "uv=2,4", "--frames", "1", "--size", "32x32", "--json", out],
+                env=env, timeout=400)
     assert r.returncode == 0, r.stderr
     assert "| in process" in r.stdout and "| 2 workers" in r.stdout
     data = json.loads(out.read_text())
@@ -460,9 +455,7 @@ def test_bench_distributed_table_and_json(occluder, tmp_path):
     sweeps = {s["setting"]: s for s in data["sweep"]}
     assert sweeps["2 workers"]["points"] == 2 and sweeps["2 workers"]["identical"]
     assert sweeps["in process"]["workers_used"] == 1
-    bad = subprocess.run([sys.executable, "-m", "vizlf", "bench", "distributed",
-                          str(occluder), "--workers", "2,x"], capture_output=True, text=True,
-                         env=env, timeout=120)
+    bad = run_cli(["bench", "distributed", occluder, "--workers", "2,x"], env=env, timeout=120)
     assert bad.returncode == 2
     assert bad.stderr.strip() == ("vizlf: error: --workers: expected N,M,... positive "
                                   "integers, got '2,x'")

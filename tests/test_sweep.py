@@ -10,46 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests._support import GRID, META, OCCLUDER, Fake
 from vizlf.evaluation import sweep as S
 
 VIS = S.technique("visibility")
 
-# A wall in front of a ball, both facing the parameterization: coarse fields
-# miss the ball's cells around the wall's edge, fine ones do not.
-OCCLUDER = """
-name = "occluder"
-
-[[objects]]
-name = "wall"
-generator = "box"
-params = { size = [1.0, 1.0, 0.1] }
-translate = [0.0, 0.0, 0.6]
-grid = [4, 4, 1]
-
-[[objects]]
-name = "ball"
-generator = "sphere"
-params = { radius = 0.5, resolution = 16 }
-translate = [0.6, 0.0, -0.4]
-grid = [4, 4, 4]
-
-[[parameterizations]]
-name = "front"
-facing = [0.0, 0.0, 1.0]
-up = [0.0, 1.0, 0.0]
-uv = { resolution = [4, 4], distance = 8.0, scale = 8.0 }
-st = { resolution = [8, 8] }
-
-[camera_path]
-size = [48, 48]
-view_angle = 30.0
-frames = 4
-orbit = { radius = 5.0, elevation = [0.0, 8.0], azimuth = [-10.0, 10.0] }
-
-[fields.visibility]
-nmax = 1
-supersampling = [2, 2]
-"""
 
 ACCURACY = ("holes_pct", "missed_cells", "overdraw_cells", "cells", "cells_pct", "triangles",
             "trace_holes_pct")
@@ -232,23 +197,6 @@ def test_knob_effects_against_the_baseline():
 
 # --------------------------------------------------------------------------
 # The engine with a deterministic fake measurement
-
-class Fake:
-    def __init__(self):
-        self.calls = []
-
-    def __call__(self, p):
-        self.calls.append(p)
-        n = p["uv"][0] * (2 if p["filter"] == "uvst" else 1)
-        return {"ms_total": 1.0 + n, "holes_pct": 100.0 / n, "build_s": 0.1 * n,
-                "field_mib": n / 8, "disk_mib": n / 32, "ms_lookup": 0.5, "ms_list": 0.2,
-                "ms_render": 0.3 + n, "missed_cells": 10.0 / n, "cells_pct": None,
-                "ms_brute": 20.0}
-
-
-GRID = {"uv": [4, 2, 8], "filter": ["none", "uvst"]}
-META = {"scene": "fake", "frames": 2, "size": [8, 8]}
-
 
 def test_run_sweep_writes_one_finite_row_per_point(tmp_path):
     res = S.run_sweep(VIS, GRID, Fake(), tmp_path, meta=META)

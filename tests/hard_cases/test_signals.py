@@ -19,7 +19,7 @@ import pytest
 
 from vizlf import _io, _signals
 
-from .conftest import ROOT
+from tests._support import ROOT, child_env
 
 # Wall time allowed between the signal and the exit: the second of the
 # contract plus the scheduling noise of a loaded CI machine.
@@ -39,10 +39,7 @@ st = { resolution = [6, 6] }
 
 
 def start(args, *, ignore_sigint: bool, cache):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")
-    env["VIZLF_CACHE"] = str(cache)
+    env = child_env(extra={"VIZLF_CACHE": str(cache)})
 
     def preexec():
         os.setpgrp()  # its own group: the signal reaches this process alone
