@@ -3,7 +3,6 @@
 import argparse
 import math
 import re
-import subprocess
 import sys
 
 import numpy as np
@@ -14,10 +13,7 @@ import vizlf.cli as cli
 from vizlf.errors import MemoryLimitError, SceneError, VizlfError
 from vizlf.cli import _common, cmd_info
 
-
-def run_cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "vizlf", *args], capture_output=True,
-                          text=True, timeout=300, **kw)
+from tests._support import run_cli
 
 
 def test_help_lists_the_discovered_subcommands(capsys):
@@ -38,11 +34,11 @@ def test_bench_lists_benchmark_modules(capsys):
 
 
 def test_entry_point_help_and_bad_scene(tmp_path):
-    proc = run_cli("--help")
+    proc = run_cli(["--help"])
     assert proc.returncode == 0 and "info" in proc.stdout
     bad = tmp_path / "bad.toml"
     bad.write_text('[[objects]]\ngenerator = "box"\ngrid = [12, 0, 12]\n')
-    proc = run_cli("info", str(bad))
+    proc = run_cli(["info", bad])
     assert proc.returncode == 2
     assert proc.stderr.strip() == ("vizlf: error: bad.toml: objects[0].grid: expected 3 "
                                    "positive integers, got [12, 0, 12]")
@@ -261,8 +257,8 @@ def test_tables_keep_their_columns_with_missing_cells():
 def test_render_json_dash_is_the_stats_alone_on_stdout(tiny_scene_path, tmp_path):
     import json
 
-    proc = run_cli("render", str(tiny_scene_path), "--mode", "full", "--out",
-                   str(tmp_path / "x.png"), "--json", "-", cwd=tmp_path)
+    proc = run_cli(["render", tiny_scene_path, "--mode", "full", "--out", tmp_path / "x.png",
+                    "--json", "-"], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     stats = json.loads(proc.stdout)
     assert stats["mode"] == "full" and "outside_pct" in stats
@@ -329,7 +325,7 @@ def test_a_step_shows_its_elapsed_time_while_it_runs(monkeypatch):
 def test_bench_json_dash_is_the_rows_alone_on_stdout(argv, tmp_path):
     import json
 
-    proc = run_cli(*argv, "--json", "-", cwd=tmp_path)
+    proc = run_cli([*argv, "--json", "-"], cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads(proc.stdout)["rows"]
     assert "|" in proc.stderr  # the table went to stderr

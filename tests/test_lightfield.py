@@ -11,15 +11,11 @@ from vizlf.geometry.camera import Camera
 from vizlf.lightfield import (DEPTH_EMPTY, LightField, blend, build_lightfield,
                               neighbours, plan_from_scene, plan_lightfield,
                               resample_channel, view_of)
-from vizlf.geometry.mesh import Mesh
 from vizlf.shading import FLOAT16_MAX, Light, Material, encode_srgb8
 from vizlf.vocabulary import CHANNELS
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 
-
-def quad(x0, x1, y0, y1, z, name="quad"):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], float)
-    return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]], np.int32), name)
+from tests._support import quad
 
 
 def parameterization(uv_res=(4, 4), st_res=(8, 8), st_size=3.0, uv_size=6.0):
@@ -391,32 +387,55 @@ def test_non_finite_coordinates_are_rejected(u):
         resample(np.ones((16, 1)), c, (2, 2, 2, 2), "none")
 
 
+class _NumpyWithoutZeros:
+    """numpy as one module sees it, except that ``zeros`` (the allocation of
+    a field's channels) fails the test."""
+
+    def __getattr__(self, name):
+        return getattr(np, name)
+
+    @staticmethod
+    def zeros(*a, **kw):
+        raise AssertionError("allocated")
+
+
 def test_builds_beyond_the_memory_limit_are_refused_before_allocating(monkeypatch):
     # lightfield-2: 1000^4 samples (2,794 GiB of radiance) went to np.zeros,
     # and a prefilter of k = 100 puts 1e8 lines of one sample in a chunk.
+    # The channels are allocated in vizlf.lightfield.build: its name ``np``
+    # is patched (numpy itself is not), and tracemalloc sees any other
+    # allocation, by any module, while the builds are refused.
+    import tracemalloc
+
     from vizlf.errors import MemoryLimitError
 
-    def no_allocation(*a, **kw):
-        raise AssertionError("allocated")
-
-    monkeypatch.setattr(lfm.build.np, "zeros", no_allocation)
+    monkeypatch.setattr(lfm.build, "np", _NumpyWithoutZeros())
     meshes = [quad(-3, 3, -3, 3, 0.0)]
-    huge = plan(["A0"], parameterization((1000, 1000), (1000, 1000)))
-    assert huge.total_bytes == 3 * 10**12
-    with pytest.raises(MemoryLimitError, match=r"light field build needs about 2,794\.3 GiB "
-                                               r"\(2,794\.0 GiB of channels for "
-                                               r"1,000,000,000,000 samples"):
-        build_lightfield(huge, meshes)
-    fine = plan(["A0"], prefilter=100)
-    assert fine.chunk_rays == 10**8
-    with pytest.raises(MemoryLimitError, match="for 100,000,000 lines per chunk"):
-        build_lightfield(fine, meshes)
-    small = plan(["A0"])
-    with pytest.raises(MemoryLimitError, match="above the limit of 1,000 B;"):
-        build_lightfield(small, meshes, memory_limit=1000)
-    with pytest.raises(VizlfError, match="memory_limit: expected a finite positive"):
-        build_lightfield(small, meshes, memory_limit=-1)
+    tracemalloc.start()
+    try:
+        huge = plan(["A0"], parameterization((1000, 1000), (1000, 1000)))
+        assert huge.total_bytes == 3 * 10**12
+        with pytest.raises(MemoryLimitError, match=r"light field build needs about 2,794\.3 GiB "
+                                                   r"\(2,794\.0 GiB of channels for "
+                                                   r"1,000,000,000,000 samples"):
+            build_lightfield(huge, meshes)
+        fine = plan(["A0"], prefilter=100)
+        assert fine.chunk_rays == 10**8
+        with pytest.raises(MemoryLimitError, match="for 100,000,000 lines per chunk"):
+            build_lightfield(fine, meshes)
+        small = plan(["A0"])
+        with pytest.raises(MemoryLimitError, match="above the limit of 1,000 B;"):
+            build_lightfield(small, meshes, memory_limit=1000)
+        with pytest.raises(VizlfError, match="memory_limit: expected a finite positive"):
+            build_lightfield(small, meshes, memory_limit=-1)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # Imports and plans take about a MiB; the refused builds would take
+    # 2,794 GiB and at least 10**8 bytes (one per line of the chunk).
+    assert peak < 32 * 2**20, peak
     monkeypatch.undo()
+    assert lfm.build.np is np
     assert build_lightfield(small, meshes, memory_limit=small.build_bytes).shape == small.shape
 
 

@@ -82,7 +82,8 @@ class _BuildSignals(QtCore.QObject):
 
 class BuildJob(QtCore.QRunnable):
     """Runs ``work(progress)`` on a pool thread; ``cancel()`` makes the next
-    progress call raise :class:`BuildCancelled`."""
+    progress call raise :class:`BuildCancelled`.  ``done`` carries what
+    ``work`` returns (a status message), else ``built NAME``."""
 
     def __init__(self, name: str, work):
         super().__init__()
@@ -102,13 +103,13 @@ class BuildJob(QtCore.QRunnable):
 
     def run(self) -> None:
         try:
-            self.work(self._progress)
+            message = self.work(self._progress)
         except BuildCancelled:
             self.signals.cancelled.emit()
         except Exception as exc:  # reported in the status bar, never lost
             self.signals.failed.emit(f"{self.name}: {exc}")
         else:
-            self.signals.done.emit(self.name)
+            self.signals.done.emit(message or f"built {self.name}")
 
 
 def _interactor(parent) -> QtInteractor:
@@ -379,7 +380,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def _build_menus(self) -> None:
         menu = self.menuBar().addMenu("&File")
-        for text, slot in (("&Open scene...", self._open_dialog),
+        for text, slot in (("&Open scene or mesh...", self._open_dialog),
                            ("Export &render PNG...", lambda: self._export_dialog("render")),
                            ("Export uv &slice PNG...", lambda: self._export_dialog("uv")),
                            ("Export s&t slice PNG...", lambda: self._export_dialog("st")),
@@ -766,11 +767,17 @@ class MainWindow(QtWidgets.QMainWindow):
         n_max, param = st.offer.nmax, st.param_index
 
         def work(progress):
+            # Say whether each field was built or read from the store that
+            # the CLI's commands share (vizlf.session.Session).
+            done = []
             for name in need:
                 if name == "visibility":
                     wb.build_visibility(n_max, progress)
+                    built = wb.session.cached_visibility(n_max).built
                 else:
-                    wb.build_lightfield(param, progress)
+                    built = wb.build_lightfield(param, progress).build_seconds > 0
+                done.append(f"{'built' if built else 'read stored'} {name}")
+            return ", ".join(done)
 
         self.start_job(BuildJob(" + ".join(need), work))
 
@@ -806,8 +813,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().showMessage(message)
         self.job_ended.emit(message)
 
-    def _on_job_done(self, name: str) -> None:
-        self._end_job(f"built {name}")
+    def _on_job_done(self, message: str) -> None:
+        self._end_job(message)
         if self.workbench is None:  # finished while the window was closing
             return
         self.uv_view.refresh()
@@ -830,8 +837,12 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # -- files ---------------------------------------------------------------
     def _open_dialog(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open scene", "",
-                                                        "Scenes (*.toml)")
+        from vizlf.scene import MESH_SUFFIXES
+
+        meshes = " ".join(f"*{x}" for x in MESH_SUFFIXES)
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(
+            self, "Open a scene or a mesh", "",
+            f"Scenes and meshes (*.toml {meshes});;Scenes (*.toml);;Meshes ({meshes})")
         if path:
             self.open_scene(path)
 
