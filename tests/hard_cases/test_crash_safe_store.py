@@ -23,7 +23,7 @@ import pytest
 
 from vizlf import _io, store
 
-from .conftest import ROOT
+from tests._support import child_env
 
 DRIVER = r"""
 import os, signal, sys
@@ -77,9 +77,7 @@ for i in range(n):
 
 
 def python(code, *args, wait=True):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")
+    env = child_env()
     cmd = [sys.executable, "-c", code, *map(str, args)]
     if not wait:
         return subprocess.Popen(cmd, env=env, stderr=subprocess.PIPE, text=True)

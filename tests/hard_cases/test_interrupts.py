@@ -14,7 +14,6 @@ next run measures only the missing points (finished ones are untouched).
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -25,7 +24,7 @@ import pytest
 from vizlf import store
 from vizlf import visibility as V
 
-from .conftest import ROOT, run_cli
+from tests._support import ROOT, child_env, run_cli
 
 DRIVER = r"""
 import os, signal, sys
@@ -59,9 +58,7 @@ sys.exit(main(sys.argv[3:]))
 
 
 def child(args, *, sig=None, where=None, popen=False):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")
+    env = child_env()
     cmd = ([sys.executable, "-c", DRIVER, sig, where] if sig else
            [sys.executable, "-m", "vizlf"]) + [str(a) for a in args]
     if popen:

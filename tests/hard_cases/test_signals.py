@@ -19,7 +19,7 @@ import pytest
 
 from vizlf import _io, _signals
 
-from .conftest import ROOT
+from tests._support import ROOT, child_env
 
 # Wall time allowed between the signal and the exit: the second of the
 # contract plus the scheduling noise of a loaded CI machine.
@@ -39,10 +39,7 @@ st = { resolution = [6, 6] }
 
 
 def start(args, *, ignore_sigint: bool, cache):
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
-                                     if env.get("PYTHONPATH") else "")
-    env["VIZLF_CACHE"] = str(cache)
+    env = child_env(extra={"VIZLF_CACHE": str(cache)})
 
     def preexec():
         os.setpgrp()  # its own group: the signal reaches this process alone
@@ -119,6 +116,9 @@ ctypes.CDLL(None).sleep(60)
     p = subprocess.Popen([sys.executable, "-c", code, str(tmp)], env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "ready"
+    # Into the native sleep first: a Python handler would still run (in the
+    # main thread) while it executes bytecode.
+    time.sleep(0.5)
     t0 = time.monotonic()
     p.send_signal(signal.SIGTERM)
     p.wait(timeout=30)
