@@ -115,6 +115,20 @@ def extra_lights(lights, n: int, centre, radius: float, toward) -> list[Light]:
     return lights
 
 
+def drawn_mask(res: RelightResult, ref: RelightResult):
+    """The object pixels a relit view draws.  Without a mask (A0 of a
+    radiance-only field) the method draws the object wherever the reference
+    has it, inside the overlap only."""
+    return ref.mask & res.inside if res.mask is None else res.mask
+
+
+def error_mask(res: RelightResult, ref: RelightResult):
+    """The pixels a view's colour errors are taken over: the object pixels of
+    either image, so an object pixel the light field leaves empty counts
+    with the background the method drew there."""
+    return drawn_mask(res, ref) | ref.mask
+
+
 def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: float, *,
                          band_px: int = 2) -> dict:
     """Image-space errors of a rendered view against its ray-traced reference,
@@ -147,9 +161,7 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     if res.image.shape != ref.image.shape:
         raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
                          f"{ref.image.shape}")
-    # Without a mask (A0 of a radiance-only field) the method draws the object
-    # wherever the reference has it, inside the overlap only.
-    mine = ref.mask & res.inside if res.mask is None else res.mask
+    mine = drawn_mask(res, ref)
     union = mine | ref.mask
     both = mine & ref.mask
     band, interior = silhouette_band(ref.mask, band_px)

@@ -60,12 +60,14 @@ STAT_KEYS = (("mode", "mode"), ("triangles", "triangles sent"),
              ("triangles_total", "triangles in scene"),
              ("cells_marked", "cells marked"), ("cells_nonempty", "cells non-empty"),
              ("cells_pct", "% of non-empty cells"), ("holes_pct", "hole pixels %"),
+             ("pixel_holes_pct", "pixels not drawn %"),
              ("missed_cells", "missed visible cells"),
              ("ms_lookup", "ms lookup + mark"), ("ms_list", "ms triangle list"),
              ("ms_render", "ms render"), ("ms_total", "ms total"),
              ("ms_brute", "ms brute force"), ("ms_trace", "ms visibility tracing"),
              ("time_pct", "% of brute force"), ("ms_reference", "ms ray-traced reference"),
-             ("deltaE_mean", "ΔE mean"), ("deltaE_p95", "ΔE p95"))
+             ("deltaE_mean", "ΔE mean"), ("deltaE_p95", "ΔE p95"),
+             ("uncovered_pct", "% object pixels outside the 2PP"))
 
 
 class Workbench:
@@ -209,6 +211,7 @@ class Workbench:
         return RenderResult(image, marks, triangles, {
             **base, "triangles": fr.triangles, "cells_marked": err["cells"],
             "cells_pct": err["cells_pct"], "holes_pct": err["holes_pct"],
+            "pixel_holes_pct": err["pixel_holes_pct"],
             "missed_cells": err["missed_cells"],
             "ms_lookup": ms_lookup, "ms_list": fr.ms_list, "ms_render": fr.ms_render,
             "ms_total": ms_total, "ms_brute": ms_brute,
@@ -245,11 +248,12 @@ class Workbench:
         """``relit``: a relighting method of Table 4.1 with the selected new
         lights; ``deltae``: its CIEDE2000 map against the Embree-traced
         reference of the same view (same lights, materials, equations)."""
-        from vizlf.lightfield import view_of
         from vizlf.evaluation.metrics import delta_e_2000
-        from vizlf.lightfield.plan import depth_threshold_of
-        from vizlf.relighting import (Illumination, RelightOptions, reference_lights,
-                                      reference_render, relight)
+        from vizlf.lightfield import view_of
+        from vizlf.lightfield.plan import depth_threshold_of, scene_reconstruction, scene_size
+        from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference,
+                                      reference_lights, reference_render, relight)
+        from vizlf.relighting.reference import error_mask
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
         if lf is None:
@@ -262,7 +266,8 @@ class Workbench:
         variants = RelightOptions(depth_threshold=depth_threshold_of(self.scene,
                                                                      opt.depth_threshold),
                                   after_lighting=opt.after_lighting,
-                                  highlights_only=opt.highlights_only)
+                                  highlights_only=opt.highlights_only,
+                                  reconstruction=scene_reconstruction(self.scene))
         try:
             rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter,
                          options=variants)
@@ -271,11 +276,12 @@ class Workbench:
         full, highlights = reference_lights(opt.method, self._illum, lights, variants)
         ref = reference_render(self.caster, cam, self._illum, full,
                                highlights=highlights)
-        # Over the whole image: object pixels outside the overlap are errors.
-        mask = ref.mask | (rr.mask if rr.mask is not None else ref.mask & rr.inside)
-        de = delta_e_2000(rr.image, ref.image, mask)
+        # The numbers the CLI and the benchmarks report, over the whole image.
+        err = compare_to_reference(rr, ref, scene_size(self.scene))
         legend = None
         if state.mode == "deltae":
+            mask = error_mask(rr, ref)
+            de = delta_e_2000(rr.image, ref.image, mask)
             hi = max(10.0, de.p95)
             image = heat_rgb(de.per_pixel, mask, hi=hi)
             legend = heat_legend(hi)
@@ -285,7 +291,8 @@ class Workbench:
         return RenderResult(image, None, None, {
             **base, "ms_total": ms, "ms_render": ms,
             "ms_reference": 1e3 * ref.timings.get("total", 0.0),
-            "deltaE_mean": de.mean, "deltaE_p95": de.p95}, legend=legend)
+            "deltaE_mean": err["deltaE_mean"], "deltaE_p95": err["deltaE_p95"],
+            "uncovered_pct": err["uncovered_pct"]}, legend=legend)
 
     def side_camera(self, main_camera):
         """The default side camera for ``main_camera`` (culling's choice)."""
