@@ -115,3 +115,15 @@ def bilinear_axis(a, n, bilinear):
         return i0, i1, f
     i = min(max(math.floor(a), 0), n - 1)
     return i, i, 0.0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def bilinear_corner(k, i0, i1, f, j0, j1, g, bilinear):
+    """Corner ``k`` (0..3: ``(0,0), (0,1), (1,0), (1,1)``) of the bilinear
+    cell given by two :func:`bilinear_axis` results: its indices and weight
+    (1 without ``bilinear``, where only corner 0 is used)."""
+    i = i1 if k >= 2 else i0
+    j = j1 if k % 2 == 1 else j0
+    if not bilinear:
+        return i, j, 1.0
+    return i, j, (f if k >= 2 else 1.0 - f) * (g if k % 2 == 1 else 1.0 - g)

@@ -41,7 +41,7 @@ import numpy as np
 from vizlf.errors import VizlfError
 from collections import namedtuple
 
-from vizlf.geometry.kernels import (bilinear_axis, pack_twoplane, pixel_direction,
+from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, pack_twoplane, pixel_direction,
                                     plane_crossing, ray_coords)
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
@@ -88,11 +88,7 @@ def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     f = rc.uv_frame
     j = 0
     for a in range(4 if uv_bil else 1):
-        iu = u1 if a >= 2 else u0
-        iv = v1 if a % 2 == 1 else v0
-        wuv = 1.0
-        if uv_bil:
-            wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
+        iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
         s = c[2]
         t = c[3]
         if rc.mode != 0:
@@ -115,11 +111,7 @@ def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
         s0, s1_, fs = bilinear_axis(s, ns, st_bil)
         t0, t1_, ft = bilinear_axis(t, nt, st_bil)
         for b in range(m_st):
-            is_ = s1_ if b >= 2 else s0
-            it = t1_ if b % 2 == 1 else t0
-            wst = 1.0
-            if st_bil:
-                wst = (fs if b >= 2 else 1.0 - fs) * (ft if b % 2 == 1 else 1.0 - ft)
+            is_, it, wst = bilinear_corner(b, s0, s1_, fs, t0, t1_, ft, st_bil)
             idx[j] = ((iu * nv + iv) * ns + is_) * nt + it
             w[j] = wuv * wst
             j += 1

@@ -19,7 +19,7 @@ import numpy as np
 
 from vizlf._validation import check_positive
 from vizlf.errors import VizlfError
-from vizlf.geometry.kernels import bilinear_axis
+from vizlf.geometry.kernels import bilinear_axis, bilinear_corner
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.resampling import View
 from vizlf.tolerances import COLLINEAR_EPS
@@ -242,13 +242,9 @@ def _pixel_approx_normal(c, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, 
     ay = 0.0
     az = 0.0
     for a in range(4 if uv_bil else 1):
-        iu = u1 if a >= 2 else u0
-        iv = v1 if a % 2 == 1 else v0
-        wuv = 1.0
-        if uv_bil:
-            wuv = (fu if a >= 2 else 1.0 - fu) * (fv if a % 2 == 1 else 1.0 - fv)
-            if wuv == 0.0:
-                continue
+        iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
+        if wuv == 0.0:
+            continue
         base = (iu * nv + iv) * ns
         if fit == 1:
             nx, ny, nz, ok = _plane_normal(base, ns, nt, stc[a, 0], stc[a, 1], points, empty,
