@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vizlf._io import atomic_write_bytes, atomic_write_json
+from vizlf._io import atomic_write_bytes, atomic_write_json, remove_tree
 from vizlf.errors import DistributedError
 
 #: Bounds of what a command line may ask for (each worker is a process).
@@ -373,11 +373,14 @@ def block_tiles(layout: dict[str, tuple[tuple, np.dtype]], rows: bool = False) -
 
 
 class BlockStore:
-    """Finished blocks of one build, one atomically written ``.npz`` each
-    (no pickle), under a directory that names the build it belongs to.
+    """The working directory of one build (``<field>.parts``), named by a
+    manifest of the build's inputs: finished blocks held as atomically
+    written ``.npz`` files (no pickle), markers of the blocks already
+    written into the field being built, and that field's staging directory
+    (:class:`vizlf.store.FieldWriter`).
 
     A directory without vizlf's manifest is refused, never emptied; one of
-    another build (other inputs) is emptied of its own block files.
+    another build (other inputs) is emptied of its own files.
     """
 
     def __init__(self, directory, key: str, arrays: dict[str, tuple[tuple, np.dtype]]):
@@ -397,13 +400,20 @@ class BlockStore:
                 raise DistributedError(f"{self.dir}: exists and is not a vizlf build "
                                        f"directory; move it away")
             if old != manifest:
-                for p in self.dir.glob("block-*.npz"):
-                    p.unlink()
+                self._clear()
         if not path.is_file() or json.loads(path.read_text(encoding="utf-8")) != manifest:
             atomic_write_json(path, manifest)
 
+    @property
+    def staging(self) -> Path:
+        """Where the field is written chunk by chunk before it is published."""
+        return self.dir / "field"
+
     def _path(self, block: int) -> Path:
         return self.dir / f"block-{block:06d}.npz"
+
+    def _marker(self, block: int) -> Path:
+        return self.dir / f"done-{block:06d}"
 
     def write(self, block: int, values: dict[str, np.ndarray]) -> None:
         buf = io.BytesIO()
@@ -426,13 +436,41 @@ class BlockStore:
                 return None
         return out
 
-    def remove(self) -> None:
-        """Delete this build's files (after the field is saved)."""
-        for p in self.dir.glob("block-*.npz"):
+    def drop(self, block: int) -> None:
+        """Forget a block's ``.npz`` (its values are in the field now)."""
+        self._path(block).unlink(missing_ok=True)
+
+    def mark(self, block: int) -> None:
+        """Record that a block's values are in the staged field."""
+        atomic_write_bytes(self._marker(block), b"")
+
+    def unmark(self, block: int) -> None:
+        self._marker(block).unlink(missing_ok=True)
+
+    def marked(self) -> set[int]:
+        return {int(p.name[5:]) for p in self.dir.glob("done-[0-9]*")}
+
+    def held(self) -> int:
+        """Blocks finished so far (held as ``.npz`` or written to the field)."""
+        return len(list(self.dir.glob("block-*.npz"))) + len(self.marked())
+
+    def _clear(self) -> None:
+        for p in [*self.dir.glob("block-*.npz"), *self.dir.glob("done-[0-9]*")]:
             p.unlink()
+        remove_tree(self.staging)
+
+    def remove(self) -> None:
+        """Delete this build's files (after the field is published)."""
+        self._clear()
         (self.dir / "build.json").unlink(missing_ok=True)
         with contextlib.suppress(OSError):
             self.dir.rmdir()
+
+
+def finished_blocks(field_path) -> int:
+    """Blocks an interrupted build of ``field_path`` has kept."""
+    d = parts_dir(field_path)
+    return len(list(d.glob("block-*.npz"))) + len(list(d.glob("done-[0-9]*")))
 
 
 @dataclass
@@ -455,34 +493,17 @@ def _timed(fn: Callable, item) -> tuple[dict, float]:
     return out, time.perf_counter() - t0
 
 
-def run_blocks(client, store: BlockStore, fn: Callable, items: Sequence,
-               expected: Sequence[dict], place: Callable[[int, dict], None],
-               progress: Callable[[int], None] | None, stats: BlockBuild) -> None:
-    """Every block ``i``: read from ``store`` if finished, else ``fn(items[i])``
-    on the cluster (or here when ``client`` is None) and written to the store
-    as it arrives; ``place(i, values)`` puts it into the field;
-    ``progress(i)`` after each block."""
-    stats.blocks = len(items)
-    todo = []
-    for i in range(len(items)):
-        values = store.read(i, expected[i])
-        if values is None:
-            todo.append(i)
-            continue
-        place(i, values)
-        stats.reused += 1
-        if progress is not None:
-            progress(i)
+def run_blocks(client, fn: Callable, items: Sequence, todo: Sequence[int],
+               place: Callable[[int, dict], None], stats: BlockBuild) -> None:
+    """``fn(items[i])`` for every block ``i`` of ``todo`` on the cluster (or
+    here when ``client`` is None); ``place(i, values)`` in the client as each
+    arrives (it writes the block, so the client holds one block at a time)."""
 
     def done(j: int, result: tuple[dict, float]) -> None:
-        i = todo[j]
         values, seconds = result
         stats.busy_seconds += seconds
-        store.write(i, values)
-        place(i, values)
+        place(todo[j], values)
         stats.computed += 1
-        if progress is not None:
-            progress(i)
 
     task = partial(_timed, fn)
     if client is None:
@@ -502,6 +523,170 @@ def _key(*parts) -> str:
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
 
 
+def _region(tile) -> tuple[slice, slice]:
+    u0, u1, v0, v1 = tile
+    return slice(u0, u1), slice(v0, v1)
+
+
+def _overlaps(tile, chunks) -> bool:
+    """Whether a tile meets the first chunk (``[0:c0, 0:c1]``) of an array."""
+    return tile[0] < chunks[0] and tile[2] < chunks[1]
+
+
+class _Builder:
+    """Shared part of the block builders: the cluster, the parts directory,
+    the stats, the field written chunk by chunk (:attr:`writer`, published
+    by :func:`vizlf.store.load_or_build`) and the parts' removal once it is.
+
+    ``load``: whether the caller gets the published field back in memory
+    (False for ``vizlf build``, whose client then never holds more than a
+    block, whatever the field's size)."""
+
+    def __init__(self, client, ref: SceneRef, field_path, *, load: bool = True):
+        self.client = client
+        self.ref = ref
+        self.dir = parts_dir(field_path)
+        self.load = load
+        self.stats = BlockBuild()
+        self.store: BlockStore | None = None
+        self.writer = None
+
+    def finish(self) -> None:
+        """Remove the build's working files (call after the field is saved)."""
+        if self.store is not None:
+            self.store.remove()
+
+    def _start(self, key, layout, n_blocks: int) -> BlockStore:
+        self.stats = BlockBuild(blocks=n_blocks)
+        self.store = BlockStore(self.dir, key, layout)
+        return self.store
+
+    def _counter(self, samples_of, n_samples, progress):
+        done = {"samples": 0}
+
+        def advance(i: int) -> None:
+            done["samples"] += samples_of[i]
+            if progress is not None:
+                progress(done["samples"], n_samples)
+        return advance
+
+    def _write_tiles(self, key, layout, fn, tasks, tiles_of, expected, samples_of,
+                     n_samples, progress) -> None:
+        """Cast the tiles (block ``i`` holds the arrays named in
+        ``expected[i]`` at ``tiles_of[i]``) and write each into its chunks of
+        the staged field as it arrives.  The shuffle of each array is chosen
+        from its first chunk (as :func:`vizlf.store.save_field` does), so
+        the blocks that arrive before the first chunk of every array is
+        complete wait as ``.npz`` files; an interrupted build keeps what it
+        wrote (markers) and checks that it decodes before it resumes."""
+        from vizlf._signals import deferred
+        from vizlf.store import FieldWriter, default_chunks
+
+        t0 = time.perf_counter()
+        store = self._start(key, layout, len(tasks))
+        writer = FieldWriter(store.staging, load=self.load)
+        writer.names = list(layout)
+        chunks = {n: default_chunks(s, d.itemsize) for n, (s, d) in layout.items()}
+        first = {n: [i for i, t in enumerate(tiles_of) if n in expected[i]
+                     and _overlaps(t, chunks[n])] for n in layout}
+        ready = all(writer.has(n) for n in layout)
+        done = store.marked() if ready else set()
+        for i in sorted(done):
+            try:
+                for n in expected[i]:
+                    writer.read(n, _region(tiles_of[i]))
+            except Exception:  # a damaged chunk: its blocks are cast again
+                store.unmark(i)
+                done.discard(i)
+        waiting = {i for i in range(len(tasks)) if i not in done
+                   and store.read(i, expected[i]) is not None}
+        advance = self._counter(samples_of, n_samples, progress)
+
+        def put(i: int, values: dict) -> None:
+            with deferred():  # a block is in the field and marked, or not at all
+                for n, v in values.items():
+                    writer.write(n, _region(tiles_of[i]), v)
+                store.mark(i)
+            store.drop(i)
+
+        def settle() -> None:
+            """Once the first chunk of every array can be made: create the
+            arrays, then write the waiting blocks."""
+            nonlocal ready
+            if not ready:
+                missing = [n for n in layout if not writer.has(n)]
+                if any(i not in waiting for n in missing for i in first[n]):
+                    return
+                for n in missing:
+                    shape, dtype = layout[n]
+                    head = tuple(min(c, s) for c, s in zip(chunks[n], shape))
+                    a = np.zeros(head, dtype)
+                    for i in first[n]:
+                        u0, u1, v0, v1 = tiles_of[i]
+                        part = store.read(i, {n: expected[i][n]})[n]
+                        a[u0:min(u1, head[0]), v0:min(v1, head[1])] = \
+                            part[:head[0] - u0, :head[1] - v0]
+                    writer.create(n, shape, dtype, a)
+                ready = True
+            for i in sorted(waiting):
+                put(i, store.read(i, expected[i]))
+            waiting.clear()
+
+        def place(i: int, values: dict) -> None:
+            if ready:
+                put(i, values)
+            else:
+                store.write(i, values)
+                waiting.add(i)
+                settle()
+            advance(i)
+
+        for i in sorted(done | waiting):
+            advance(i)
+        self.stats.reused = len(done | waiting)
+        todo = [i for i in range(len(tasks)) if i not in done and i not in waiting]
+        settle()
+        run_blocks(self.client, fn, tasks, todo, place, self.stats)
+        self.writer = writer
+        self.stats.seconds = time.perf_counter() - t0
+
+
+class _Appender:
+    """Values of a 1-D array of known length appended in order and written
+    to the staged field one whole chunk at a time (the first chosing the
+    shuffle): memory of one chunk plus what one append brings."""
+
+    def __init__(self, writer, name: str, n: int, dtype):
+        from vizlf.store import default_chunks
+
+        self.writer, self.name, self.n, self.dtype = writer, name, int(n), np.dtype(dtype)
+        self.chunk = default_chunks((self.n,), self.dtype.itemsize)[0]
+        self.parts: list = []
+        self.buffered = 0
+        self.at = 0
+
+    def add(self, values: np.ndarray) -> None:
+        self.parts.append(np.asarray(values, self.dtype))
+        self.buffered += len(values)
+        while self.buffered >= self.chunk:
+            a = np.concatenate(self.parts)
+            self._put(a[:self.chunk])
+            self.parts, self.buffered = [a[self.chunk:]], len(a) - self.chunk
+
+    def _put(self, a: np.ndarray) -> None:
+        if self.at == 0:
+            self.writer.create(self.name, (self.n,), self.dtype, a[:self.chunk])
+        if len(a):
+            self.writer.write(self.name, (slice(self.at, self.at + len(a)),), a)
+        self.at += len(a)
+
+    def close(self) -> None:
+        if self.at == 0 or self.buffered:
+            self._put(np.concatenate(self.parts or [np.zeros(0, self.dtype)]))
+        if self.at != self.n:
+            raise DistributedError(f"{self.name}: {self.at} values for {self.n}")
+
+
 def _visibility_block(task) -> dict:
     """Worker side: the cells and counts of one tile of one parameterization."""
     from vizlf.visibility.build import visibility_samples
@@ -514,37 +699,6 @@ def _visibility_block(task) -> dict:
                                        sub_uv=sub_uv, sub_st=sub_st)
     shape = (tile[1] - tile[0], tile[3] - tile[2]) + p.shape[2:] + (nmax,)
     return {f"cells_{i}": cells.reshape(shape), f"counts_{i}": counts.reshape(shape)}
-
-
-class _Builder:
-    """Shared part of the block builders: the cluster, the parts directory,
-    the stats, and the parts' removal once the caller has saved the field."""
-
-    def __init__(self, client, ref: SceneRef, field_path):
-        self.client = client
-        self.ref = ref
-        self.dir = parts_dir(field_path)
-        self.stats = BlockBuild()
-        self.store: BlockStore | None = None
-
-    def finish(self) -> None:
-        """Remove the finished blocks (call after the field is saved)."""
-        if self.store is not None:
-            self.store.remove()
-
-    def _run(self, key, layout, fn, tasks, expected, place, n_samples, samples_of,
-             progress) -> None:
-        t0 = time.perf_counter()
-        self.store = BlockStore(self.dir, key, layout)
-        done = {"samples": 0}
-
-        def advance(i: int) -> None:
-            done["samples"] += samples_of[i]
-            progress(done["samples"], n_samples)
-
-        run_blocks(self.client, self.store, fn, tasks, expected, place,
-                   advance if progress is not None else None, self.stats)
-        self.stats.seconds = time.perf_counter() - t0
 
 
 def _complete_block(task) -> dict:
@@ -561,20 +715,40 @@ def _complete_block(task) -> dict:
             "curve": np.asarray(curve, dtype=np.int64)}
 
 
+@dataclass(frozen=True)
+class StagedField:
+    """What the caller of a block build learns of each field without
+    reading it (:func:`vizlf.visibility.field_params` reads these)."""
+
+    parameterization: object
+    nmax: int
+    sub_uv: int
+    sub_st: int
+    variant: str
+
+
 class visibility_builder(_Builder):
     """The builder of :func:`vizlf.visibility.scene_visibility` that casts
     blocks on the cluster of ``client`` (None: in this process, still
-    resumable) for the scene ``ref``: drop-ins for
+    resumable) for the scene ``ref`` and writes them into the field's
+    chunks as they arrive: drop-ins for
     :func:`vizlf.visibility.build.build_visibility` and
-    :func:`~vizlf.visibility.build.build_complete`.  The caster and cells
-    they are given are not used (workers build their own)."""
+    :func:`~vizlf.visibility.build.build_complete` that return
+    :class:`StagedField` descriptions (the field itself is :attr:`writer`).
+    The caster and cells they are given are not used (workers build their
+    own)."""
 
     def build_complete(self, caster, scene_cells, parameterizations, *, sub_uv=3, sub_st=3,
                        adaptive=None, memory_limit=None, progress=None, batch_rays=1 << 20):
         """Complete sets in blocks of consecutive samples: the tiles of
-        :func:`block_tiles` cut to one u each, which are contiguous in C
-        order (the sets' CSR layout is joined in order)."""
-        from vizlf.visibility.build import check_complete, complete_stats, join_sets
+        :func:`block_tiles` cut to one u each, contiguous in C order.  Each
+        block's CSR piece waits as a ``.npz``; once all are cast (the
+        entries' total is then known, and with it the chunks), one pass in
+        order writes the offsets (shifted by the entries before), ids,
+        counts and lines chunk by chunk, holding one block and one chunk of
+        each array at a time."""
+        from vizlf.store import FieldWriter
+        from vizlf.visibility.build import BuildStats, check_complete
 
         est, ad = check_complete(parameterizations, sub_uv, sub_st, adaptive, memory_limit,
                                  batch_rays)
@@ -593,35 +767,71 @@ class visibility_builder(_Builder):
                                  "counts": ((None,), np.uint16), "lines": ((m,), np.uint16),
                                  "curve": ((None,), np.int64)})
                 samples.append(m)
-        parts: dict = {}
-
-        def place(j: int, values: dict) -> None:
-            parts[j] = values
-
         key = _key("complete", self.ref.hash, sub_uv, sub_st, sorted(dataclasses.asdict(ad).items()),
                    [list(p.shape) for p in parameterizations])
-        self._run(key, layout, _complete_block, tasks, expected, place, est.samples,
-                  samples, progress)
-        fields, curve = [], []
+        t0 = time.perf_counter()
+        store = self._start(key, layout, len(tasks))
+        advance = self._counter(samples, est.samples, progress)
+        todo = []
+        for i in range(len(tasks)):
+            if store.read(i, {"offsets": expected[i]["offsets"]}) is None:
+                todo.append(i)
+            else:
+                self.stats.reused += 1
+                advance(i)
+
+        def place(i: int, values: dict) -> None:
+            store.write(i, values)
+            advance(i)
+
+        run_blocks(self.client, _complete_block, tasks, todo, place, self.stats)
+        remove_tree(store.staging)  # an interrupted final pass starts again
+        writer = FieldWriter(store.staging, load=self.load)
+        fields, names, curve, rays, top = [], [], [], 0, 0
         for i, p in enumerate(parameterizations):
-            mine = [parts[j] for j, t in enumerate(tasks) if t[1] == i]
-            fields.append(join_sets(p, [(v["offsets"], v["ids"], v["counts"], v["lines"])
-                                        for v in mine], sub_uv, sub_st))
-            for v in mine:
+            mine = [j for j, t in enumerate(tasks) if t[1] == i]
+            entries = 0
+            for j in mine:
+                v = store.read(j, expected[j])
+                if v is None:
+                    raise DistributedError(f"{store.dir}: block {j} went missing during "
+                                           f"the build; run it again")
+                entries += int(v["offsets"][-1])
+            out = {"offsets": _Appender(writer, f"offsets_{i}", p.n_samples + 1, np.int64),
+                   "ids": _Appender(writer, f"ids_{i}", entries, np.int32),
+                   "counts": _Appender(writer, f"counts_{i}", entries, np.uint16),
+                   "lines": _Appender(writer, f"lines_{i}", p.n_samples, np.uint16)}
+            out["offsets"].add(np.zeros(1, np.int64))
+            base, widest = 0, 0
+            for j in mine:
+                v = store.read(j, expected[j])
+                out["offsets"].add(v["offsets"][1:] + base)
+                base += int(v["offsets"][-1])
+                widest = max(widest, int(np.diff(v["offsets"]).max(initial=0)))
+                for n in ("ids", "counts", "lines"):
+                    out[n].add(v[n])
+                rays += int(v["lines"].sum(dtype=np.int64))
+                top = max(top, int(v["lines"].max(initial=0)))
                 curve += [0] * (len(v["curve"]) - len(curve))
                 for r, n in enumerate(v["curve"]):
                     curve[r] += int(n)
-        return fields, complete_stats(fields, curve)
+            for a in out.values():
+                a.close()
+            names += [f"{n}_{i}" for n in ("offsets", "ids", "counts", "lines")]
+            fields.append(StagedField(p, widest, sub_uv, sub_st, "complete"))
+        writer.names = names
+        self.writer = writer
+        self.stats.seconds = time.perf_counter() - t0
+        return fields, BuildStats(rays, est.samples, tuple(curve), top)
 
     def build_visibility(self, caster, scene_cells, parameterizations, *, nmax=1, sub_uv=3,
                          sub_st=3, memory_limit=None, progress=None, batch_rays=1 << 20):
         """The thesis's fixed field in blocks of :func:`block_tiles`."""
-        from vizlf.visibility import VisibilityField
         from vizlf.visibility.build import check_build
 
         est = check_build(parameterizations, nmax, sub_uv, sub_st, memory_limit, batch_rays)
         nmax, sub_uv, sub_st = int(nmax), int(sub_uv), int(sub_st)
-        layout, tasks, expected, samples = {}, [], [], []
+        layout, tasks, tiles_of, expected, samples = {}, [], [], [], []
         for i, p in enumerate(parameterizations):
             shape = p.shape + (nmax,)
             layout[f"cells_{i}"] = (shape, np.dtype(np.int32))
@@ -629,22 +839,15 @@ class visibility_builder(_Builder):
             for tile in block_tiles({f"cells_{i}": layout[f"cells_{i}"]}):
                 tshape = (tile[1] - tile[0], tile[3] - tile[2]) + shape[2:]
                 tasks.append((self.ref, i, tile, nmax, sub_uv, sub_st))
+                tiles_of.append(tile)
                 expected.append({f"cells_{i}": (tshape, np.int32),
                                  f"counts_{i}": (tshape, np.uint16)})
                 samples.append(int(np.prod(tshape[:4])))
-        out = {n: np.zeros(s, d) for n, (s, d) in layout.items()}
-
-        def place(j: int, values: dict) -> None:
-            _, _, (u0, u1, v0, v1), *_ = tasks[j]
-            for n, v in values.items():
-                out[n][u0:u1, v0:v1] = v
-
         key = _key("visibility", self.ref.hash, nmax, sub_uv, sub_st,
                    [list(p.shape) for p in parameterizations])
-        self._run(key, layout, _visibility_block, tasks, expected, place, est.samples,
-                  samples, progress)
-        return [VisibilityField(p, out[f"cells_{i}"], out[f"counts_{i}"], sub_uv, sub_st)
-                for i, p in enumerate(parameterizations)]
+        self._write_tiles(key, layout, _visibility_block, tasks, tiles_of, expected, samples,
+                          est.samples, progress)
+        return [StagedField(p, nmax, sub_uv, sub_st, "thesis") for p in parameterizations]
 
 
 def _lightfield_block(task) -> dict:
@@ -662,7 +865,9 @@ def _lightfield_block(task) -> dict:
 class lightfield_builder(_Builder):
     """A drop-in for :func:`vizlf.lightfield.build_lightfield` (the
     ``builder`` of :func:`vizlf.lightfield.scene_lightfield`) that casts
-    blocks on the cluster of ``client`` for the scene ``ref``."""
+    blocks on the cluster of ``client`` for the scene ``ref`` and writes
+    them into the field's chunks as they arrive; it returns the field
+    without channels (they are in :attr:`writer`)."""
 
     def __call__(self, plan, meshes, *, caster=None, progress=None, memory_limit=None):
         from vizlf.lightfield import (
@@ -676,22 +881,16 @@ class lightfield_builder(_Builder):
         t0 = time.perf_counter()
         layout = {c: (plan.shape + extra, dtype)
                   for c, (extra, dtype) in channel_layout(plan).items()}
+        tiles_of = block_tiles(layout)
         tasks, expected, samples = [], [], []
-        for tile in block_tiles(layout):
+        for tile in tiles_of:
             head = (tile[1] - tile[0], tile[3] - tile[2]) + plan.shape[2:]
             tasks.append((self.ref, plan, tile))
             expected.append({c: (head + s[4:], d) for c, (s, d) in layout.items()})
             samples.append(int(np.prod(head)))
-        out = {n: np.zeros(s, d) for n, (s, d) in layout.items()}
-
-        def place(j: int, values: dict) -> None:
-            u0, u1, v0, v1 = tasks[j][2]
-            for n, v in values.items():
-                out[n][u0:u1, v0:v1] = v
-
-        key = _key("lightfield", self.ref.hash, plan.params())
-        self._run(key, layout, _lightfield_block, tasks, expected, place, plan.n_samples,
-                  samples, progress)
-        lf = LightField(plan.twoplane, out, plan.params())
+        self._write_tiles(_key("lightfield", self.ref.hash, plan.params()), layout,
+                          _lightfield_block, tasks, tiles_of, expected, samples,
+                          plan.n_samples, progress)
+        lf = LightField(plan.twoplane, {}, plan.params())
         lf.build_seconds = time.perf_counter() - t0
         return lf

@@ -216,13 +216,7 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
                    "chunks": list(chunk_shapes[name]),
                    "shuffle": choose_shuffle(a, chunk_shapes[name]), "sha256": _sha256(a)}
             for name, a in data.items()}
-    attrs = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind,
-             "params": params, "scene_hash": scene_hash, "vizlf_version": __version__,
-             "arrays": meta}
-    try:
-        attrs[ATTRS_DIGEST] = _attrs_sha256(attrs)
-    except (TypeError, ValueError) as exc:
-        raise FieldFileError(f"{path}: params are not JSON-able ({exc})") from None
+    attrs = _root_attrs(path, kind, params, scene_hash, meta)
 
     import zarr
     from zarr.storage import LocalStore
@@ -351,7 +345,10 @@ def load_or_build(path, *, kind: str, scene_hash: str,
     kind, scene_hash : str
         As for :func:`load_field`.
     build : callable
-        ``build() -> (arrays, params)``; called only when needed.
+        ``build() -> (arrays, params)``; called only when needed.  ``arrays``
+        may be a :class:`FieldWriter` the builder filled chunk by chunk: it is
+        published at ``path``, then loaded only if its ``load`` is true
+        (else the returned arrays are None).
     rebuild : bool
         Build even if a valid file exists.
     on_stale : {"rebuild", "error"}
@@ -397,6 +394,15 @@ def load_or_build(path, *, kind: str, scene_hash: str,
             report.reason = "reused"
             return arrays, params, report, False
     arrays, params = build()
+    if isinstance(arrays, FieldWriter):
+        # Written chunk by chunk by the builder (a field larger than memory):
+        # published as it is, and read back only when the caller wants it.
+        report = arrays.publish(path, kind=kind, params=params, scene_hash=scene_hash)
+        report.reason = reason
+        if not arrays.load:
+            return None, json.loads(json.dumps(params)), report, True
+        arrays, params, _ = load_field(path, kind=kind, scene_hash=scene_hash)
+        return arrays, params, report, True
     report = save_field(path, arrays, kind=kind, params=params, scene_hash=scene_hash)
     report.reason = reason
     # Return what a later load would return: contiguous little-endian arrays
@@ -506,16 +512,7 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     try:
         os.chmod(tmp, 0o777 & ~_io._umask())
         write(tmp)
-        with deferred(), directory_lock(path.parent, shared=False):
-            _recover(path)
-            _refuse_foreign(path)  # something may have appeared meanwhile
-            if os.path.lexists(path):
-                old = _hidden_old(path, tag)
-                os.rename(path, old)
-                os.rename(tmp, path)
-                _io.remove_tree(old)
-            else:
-                os.rename(tmp, path)
+        _swap_in(path, tmp, tag)
     except OSError as exc:
         if exc.filename is not None and not str(exc.filename).startswith(str(path.parent)):
             raise
@@ -523,6 +520,174 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     finally:
         _io.remove_tree(tmp)
         _io.LIVE_TEMPORARIES.discard(str(tmp))
+
+
+def _swap_in(path: Path, new: Path, tag: str) -> None:
+    """Make the complete field directory ``new`` (on ``path``'s file system)
+    visible as ``path`` under the exclusive lock: the old field is hidden
+    under a tagged name, ``new`` renamed in, the old removed (module docs)."""
+    with deferred(), directory_lock(path.parent, shared=False):
+        _recover(path)
+        _refuse_foreign(path)  # something may have appeared meanwhile
+        if os.path.lexists(path):
+            old = _hidden_old(path, tag)
+            os.rename(path, old)
+            os.rename(new, path)
+            _io.remove_tree(old)
+        else:
+            os.rename(new, path)
+
+
+# --------------------------------------------------------------------------
+# Fields written chunk by chunk
+
+#: Bytes a :class:`FieldWriter` reads at once while it hashes an array (a
+#: chunk is read whole when it is larger).
+STREAM_BYTES = 16 << 20
+_PARTIAL = ".partial"  # zarr's temporary chunk files (LocalStore writes atomically)
+
+
+class FieldWriter:
+    """A field file built piece by piece: arrays created one by one, values
+    written into their chunks as they are computed, then published at its
+    path in one step.  The memory it needs is a chunk or
+    :data:`STREAM_BYTES`, whatever the field's size.
+
+    ``staging`` is a directory of the caller's (created if missing, kept
+    across runs so that an interrupted build resumes from the chunks it
+    holds; it must be on the same file system as the field).  The file it
+    publishes is the one :func:`save_field` writes for the same arrays:
+    same chunks, codecs (the shuffle is chosen from each array's first
+    chunk), checksums and metadata; :meth:`publish` computes the SHA-256 of
+    each array by streaming it from its chunks, and swaps the staging
+    directory in with :func:`replace_directory`'s lock and recovery.
+    ``load`` tells :func:`load_or_build` whether to read the published
+    field back into memory; ``names`` is the order of the arrays in its
+    metadata (that of the arrays :func:`save_field` would be given).
+    """
+
+    def __init__(self, staging, *, load: bool = True, names=None):
+        import zarr
+        from zarr.storage import LocalStore
+
+        self.dir = Path(staging)
+        self.load = load
+        self.names = None if names is None else list(names)
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot write {self.dir}: {exc.strerror or exc}") from None
+        self._group = zarr.open_group(LocalStore(self.dir), mode="a", zarr_format=3)
+
+    def has(self, name: str) -> bool:
+        """Whether array ``name`` was created (here or by an interrupted run)."""
+        return (self.dir / name / "zarr.json").is_file()
+
+    def create(self, name: str, shape, dtype, first_chunk: np.ndarray) -> tuple[int, ...]:
+        """Create array ``name`` with :func:`default_chunks`; ``first_chunk``
+        is its values at ``[0:c0, 0:c1, ...]`` (they choose the shuffle, as
+        :func:`save_field` does).  Returns the chunk shape."""
+        path = self.dir
+        shape = tuple(int(n) for n in shape)
+        dtype = np.dtype(dtype).newbyteorder("<")
+        first = self._checked(name, first_chunk, dtype)
+        chunks = default_chunks(shape, dtype.itemsize)
+        head = tuple(min(c, n) for c, n in zip(chunks, shape))
+        if first.shape != head:
+            raise FieldFileError(f"{path}: first chunk of {name!r} has shape {first.shape}, "
+                                 f"expected {head}")
+        _write_array(self._group, name, None, chunks, choose_shuffle(first, head),
+                     shape=shape, dtype=dtype)
+        return chunks
+
+    def write(self, name: str, region: tuple, values: np.ndarray) -> None:
+        """Write ``values`` at ``region`` (a tuple of slices) of array ``name``
+        (zarr replaces each chunk file it touches atomically)."""
+        # Every chunk gets a file, as save_field writes them (the setting is
+        # not stored with the array).
+        z = self._group[name].with_config({"write_empty_chunks": True})
+        z[region] = self._checked(name, values, z.dtype)
+
+    def _checked(self, name: str, values, dtype) -> np.ndarray:
+        a = _check_arrays(self.dir, {name: values})[name]
+        if a.dtype != np.dtype(dtype).newbyteorder("<"):
+            raise FieldFileError(f"{self.dir}: values for {name!r} are {a.dtype}, the "
+                                 f"array is {np.dtype(dtype)}")
+        return a
+
+    def read(self, name: str, region: tuple) -> np.ndarray:
+        """The values at ``region`` of array ``name`` (decoded, CRC-checked)."""
+        return self._group[name][region]
+
+    def publish(self, path, *, kind: str, params: dict, scene_hash: str,
+                names=None) -> StoreReport:
+        """Check that every chunk of every array (``names``: in this order,
+        default :attr:`names`, else creation order) is written, hash each array chunk by chunk,
+        write the root metadata and make the staging directory the field at
+        ``path`` (an OutputError refuses a path that is not a vizlf field,
+        before any work).  The staging directory is gone afterwards."""
+        t0 = time.perf_counter()
+        path = Path(path)
+        kind = _check_label(path, "kind", kind)
+        scene_hash = _check_label(path, "scene_hash", scene_hash)
+        with directory_lock(path.parent, shared=True):
+            _refuse_foreign(path)
+        names = list(names or self.names or self._group.array_keys())
+        for p in self.dir.rglob(f"*{_PARTIAL}"):  # left by a write killed mid-way
+            p.unlink()
+        meta = {}
+        with deferred() as checkpoint:
+            for name in names:
+                meta[name] = self._meta(path, name)
+                checkpoint()
+        self._group.attrs.update(_root_attrs(path, kind, params, scene_hash, meta))
+        report = _report(path, kind, "write", 0.0, meta, root=self.dir)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            _swap_in(path, self.dir, _io.owner_tag())
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+        report.seconds = time.perf_counter() - t0
+        return report
+
+    def _meta(self, path: Path, name: str) -> dict:
+        if not self.has(name):
+            raise FieldFileError(f"{path}: array {name!r} was never written")
+        z = self._group[name]
+        missing = z.nchunks - z.nchunks_initialized
+        if missing:
+            raise FieldFileError(f"{path}: array {name!r} has {missing} of {z.nchunks} "
+                                 f"chunks not written (an incomplete build)")
+        h = hashlib.sha256()
+        try:
+            for piece in _c_order_pieces(z):
+                h.update(np.ascontiguousarray(piece, z.dtype.newbyteorder("<"))
+                         .view(np.uint8).reshape(-1))
+        except Exception as exc:  # decode failures come from blosc, crc32c or zarr
+            raise FieldFileError(f"{path}: array {name!r} has a damaged chunk "
+                                 f"({_one_line(exc)}); rebuild it") from None
+        shuffle = z.compressors[0].shuffle
+        return {"shape": list(z.shape), "dtype": np.dtype(z.dtype).newbyteorder("<").str,
+                "chunks": list(z.chunks), "shuffle": getattr(shuffle, "value", str(shuffle)),
+                "sha256": h.hexdigest()}
+
+
+def _c_order_pieces(z):
+    """The values of zarr array ``z`` as consecutive pieces in C order, each
+    at most :data:`STREAM_BYTES` or one chunk row of one (u) index."""
+    shape, chunks = tuple(z.shape), tuple(z.chunks)
+    row = z.dtype.itemsize * int(np.prod(shape[1:], dtype=np.int64))
+    if len(shape) == 1 or row * chunks[0] <= STREAM_BYTES:
+        step = chunks[0]
+    elif row <= STREAM_BYTES:
+        step = STREAM_BYTES // row
+    else:  # one u row is too large: its (v) chunks one by one
+        for i in range(shape[0]):
+            for j in range(0, shape[1], chunks[1]):
+                yield z[i, j:j + chunks[1]]
+        return
+    for a in range(0, shape[0], step):
+        yield z[a:a + step]
 
 
 # --------------------------------------------------------------------------
@@ -677,24 +842,28 @@ def _blocksize(chunk_bytes: int) -> int:
     return int(min(max(chunk_bytes, 1), MAX_BLOCK_BYTES))
 
 
-def _write_array(group, name: str, a: np.ndarray, chunks: tuple[int, ...],
-                 shuffle: str) -> None:
+def _write_array(group, name: str, a: np.ndarray | None, chunks: tuple[int, ...],
+                 shuffle: str, shape=None, dtype=None) -> None:
+    """Create array ``name`` and write ``a`` into it (None: only create it,
+    of ``shape`` and ``dtype``, for :class:`FieldWriter`)."""
     from zarr.codecs import BloscCodec, Crc32cCodec
 
-    chunk_bytes = a.dtype.itemsize * int(np.prod(chunks, dtype=np.int64))
+    shape, dtype = (a.shape, a.dtype) if a is not None else (shape, np.dtype(dtype))
+    chunk_bytes = dtype.itemsize * int(np.prod(chunks, dtype=np.int64))
     z = group.create_array(
-        name, shape=a.shape, dtype=a.dtype, chunks=chunks,
+        name, shape=shape, dtype=dtype, chunks=chunks,
         compressors=[BloscCodec(cname=BLOSC_CNAME, clevel=BLOSC_CLEVEL, shuffle=shuffle,
-                                typesize=a.dtype.itemsize,
+                                typesize=dtype.itemsize,
                                 blocksize=_blocksize(chunk_bytes)),
                      Crc32cCodec()],
-        fill_value=np.zeros((), a.dtype)[()],
+        fill_value=np.zeros((), dtype)[()],
         # Flat chunk files (<name>/c.0.0.0.0) rather than one directory level
         # per axis: a 4D field would otherwise make a directory per (u, v) tile.
         chunk_key_encoding={"name": "default", "separator": "."},
         # Every chunk gets a file, so a missing file always means damage.
         config={"write_empty_chunks": True})
-    z[...] = a
+    if a is not None:
+        z[...] = a
 
 
 def _read_array(path: Path, group, name: str, m) -> np.ndarray:
@@ -764,6 +933,19 @@ def _check_chunks(path: Path, name: str, a: np.ndarray, given) -> tuple[int, ...
         raise FieldFileError(f"{path}: chunks for {name!r} must be {a.ndim} "
                              f"positive integers, got {given!r}")
     return tuple(int(c) for c in given)
+
+
+def _root_attrs(path: Path, kind: str, params: dict, scene_hash: str, meta: dict) -> dict:
+    """The root metadata of a field: identity, inputs, array list and the
+    digest over them."""
+    attrs = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": kind,
+             "params": params, "scene_hash": scene_hash, "vizlf_version": __version__,
+             "arrays": meta}
+    try:
+        attrs[ATTRS_DIGEST] = _attrs_sha256(attrs)
+    except (TypeError, ValueError) as exc:
+        raise FieldFileError(f"{path}: params are not JSON-able ({exc})") from None
+    return attrs
 
 
 def _attrs_sha256(attrs: dict) -> str:

@@ -13,8 +13,8 @@ import numpy as np
 
 from vizlf._io import atomic_write_json
 from vizlf.cli._common import (
-    add_scene_argument, format_table, load_scene_args, parse_overrides, resolve_scene,
-    size_arg)
+    add_scene_argument, format_table, load_scene_args, parse_overrides, report_stream,
+    resolve_scene, size_arg)
 
 #: The sweep's accuracy columns, which must not depend on where a point ran.
 SWEEP_ACCURACY = ("holes_pct", "missed_cells", "overdraw_cells", "cells", "triangles",
@@ -196,9 +196,10 @@ def run(args) -> int:
     counts = _counts(args.workers)
     scene = load_scene_args(args)
     overrides = parse_overrides(args.overrides)
+    out = report_stream(args)  # --json -: stdout is the JSON alone
     load = os.getloadavg()
     print(f"load average before: {load[0]:.1f} on {os.cpu_count()} cores (parallel "
-          f"speed-ups need idle cores)")
+          f"speed-ups need idle cores)", file=out)
     with tempfile.TemporaryDirectory(prefix="vizlf-bench-distributed-") as tmp:
         rows = [] if args.no_build else bench_builds(scene, overrides, args.field, counts,
                                                      args.repeats, Path(tmp))
@@ -206,7 +207,7 @@ def run(args) -> int:
             print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
                   f"median of {args.repeats} after a cold build (cold s); start s = cluster "
                   f"start; busy = workers' casting time / (build s x workers); speed-up "
-                  f"against 1 worker")
+                  f"against 1 worker", file=out)
             print(format_table([
                 ("setting", lambda r: r["setting"], ""),
                 ("build s", lambda r: r["median_s"], ".2f"),
@@ -215,7 +216,8 @@ def run(args) -> int:
                 ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
                 ("busy", lambda r: r["efficiency"], ".2f"),
                 ("speed-up", lambda r: r["speedup"], ".2f"),
-                ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows))
+                ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows),
+                file=out)
         sweep_rows = []
         if args.sweep_param:
             sweep_rows = bench_sweep(resolve_scene(args.scene), overrides, args.sweep_param,
@@ -224,7 +226,7 @@ def run(args) -> int:
                   f"frames each; wall s includes the cluster start and each worker's "
                   f"first scene load; points s = sum of the points' times in their "
                   f"processes; busy = points s / (wall s x workers); speed-up against "
-                  f"1 worker")
+                  f"1 worker", file=out)
             print(format_table([
                 ("setting", lambda r: r["setting"], ""),
                 ("wall s", lambda r: r["wall_s"], ".1f"),
@@ -233,7 +235,7 @@ def run(args) -> int:
                 ("busy", lambda r: r["efficiency"], ".2f"),
                 ("speed-up", lambda r: r["speedup"], ".2f"),
                 ("same accuracy", lambda r: "yes" if r["identical"] else "NO", "")],
-                sweep_rows))
+                sweep_rows), file=out)
     if args.json:
         atomic_write_json(args.json, {"scene": scene.name, "field": args.field,
                                       "cores": os.cpu_count(), "load_before": load[0],

@@ -17,7 +17,10 @@ def _build_visibility(session, args, builder=None) -> int:
                                 builder=builder)
     est = sf.estimate
     f = sf.fields[0]
-    shapes = ", ".join("x".join(map(str, g.cells.shape)) for g in sf.fields)
+    # From the parameterization, not the arrays: a distributed build leaves
+    # the field on disk, and a complete one has no fixed array.
+    shapes = ", ".join("x".join(map(str, (*g.parameterization.shape, max(g.nmax, 1))))
+                       for g in sf.fields)
     print(f"{scene.name}: visibility field {shapes} (nmax {f.nmax}, "
           f"{f.sub_uv}x{f.sub_uv} x {f.sub_st}x{f.sub_st} lines per sample), "
           f"{scene.n_triangles:,} triangles, {cells.n_nonempty:,} non-empty cells "
@@ -80,8 +83,10 @@ def run(args) -> int:
     make = {"visibility": D.visibility_builder, "lightfield": D.lightfield_builder}
     with D.connect(spec) as client:
         print(D.describe(client), file=sys.stderr)
+        # load=False: the field goes from the blocks to its file, never whole
+        # into this process's memory.
         builder = make[args.field](client, D.SceneRef.of(scene, parse_overrides(
-            args.overrides)), out)
+            args.overrides)), out, load=False)
         code = FIELDS[args.field](session, args, builder)
         st = builder.stats
         if st.blocks:

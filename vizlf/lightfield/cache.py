@@ -21,7 +21,9 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     The plan's parameters are part of the hash, so another prefilter or
     another method set rebuilds.  ``builder`` takes :func:`build_lightfield`'s
     arguments and returns the same field (default :func:`build_lightfield`;
-    the distributed build, :func:`vizlf.distributed.lightfield_builder`).
+    the distributed build, :func:`vizlf.distributed.lightfield_builder`,
+    which writes the field chunk by chunk and may leave it on disk: the
+    returned field then has no channels).
     Returns ``(LightField, StoreReport, built)``.
     """
     import json
@@ -36,7 +38,9 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
         lf = (builder or build_lightfield)(plan, meshes, progress=progress,
                                            memory_limit=memory_limit)
         seconds["build"] = lf.build_seconds
-        return lf.channels, lf.params
+        # A builder that wrote the field chunk by chunk hands over its writer.
+        staged = getattr(builder, "writer", None)
+        return (lf.channels if staged is None else staged), lf.params
 
     want = json.loads(json.dumps(plan.params()))
 
@@ -51,7 +55,8 @@ def load_or_build_lightfield(plan: LightFieldPlan, meshes, path, scene_hash: str
     arrays, params, report, built = load_or_build(path, kind="lightfield", scene_hash=key,
                                                   build=build, rebuild=rebuild,
                                                   validate=validate)
-    lf = LightField(twoplane_from_dict(params["twoplane"]), arrays, params)
+    # Not read back (the builder's choice): the field without its channels.
+    lf = LightField(twoplane_from_dict(params["twoplane"]), arrays or {}, params)
     lf.build_seconds = seconds["build"]
     return lf, report, built
 

@@ -234,7 +234,10 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     one too.  The scene's ``memory_limit_mib`` bounds the build.
     ``builder`` has :func:`build_visibility` and :func:`build_complete` with
     their arguments and results (default :mod:`vizlf.visibility.build`
-    itself; the distributed build, :class:`vizlf.distributed.visibility_builder`).
+    itself; the distributed build, :class:`vizlf.distributed.visibility_builder`,
+    which writes the field chunk by chunk and may leave it on disk: the
+    fields are then its :class:`~vizlf.distributed.StagedField`
+    descriptions).
     """
     cfg = scene_settings(scene)
     variant = cfg["variant"] if variant is None else variant
@@ -250,6 +253,8 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
     est = (estimate_complete(params, sub_uv, sub_st, adaptive) if variant == "complete"
            else estimate_build(params, nmax, sub_uv, sub_st))
 
+    made = {}
+
     def build():
         t0 = time.perf_counter()
         b = builder or _build
@@ -263,13 +268,18 @@ def scene_visibility(scene, caster, scene_cells, *, nmax: int | None = None,
                                                memory_limit=limit, progress=progress,
                                                batch_rays=batch_rays), None
         timing["seconds"] = time.perf_counter() - t0
+        made["fields"] = fields
         out = field_params(fields, stats, adaptive if variant == "complete" else None)
         out["build_seconds"] = timing["seconds"]
-        return field_arrays(fields), out
+        # A builder that wrote the field chunk by chunk hands over its writer.
+        staged = getattr(b, "writer", None)
+        return (field_arrays(fields) if staged is None else staged), out
 
     arrays, stored_params, report, built = store.load_or_build(
         path, kind=KIND, scene_hash=key, build=build, rebuild=rebuild)
-    fields = fields_from_arrays(path, arrays, stored_params, params)
+    # Not read back (the builder's choice): the fields' descriptions.
+    fields = made["fields"] if arrays is None else \
+        fields_from_arrays(path, arrays, stored_params, params)
     stats = None
     if "stats" in stored_params:
         st = dict(stored_params["stats"])
