@@ -130,6 +130,91 @@ def test_worker_seeing_another_scene_refuses(occluder):
 
 
 # --------------------------------------------------------------------------
+# Fields written chunk by chunk
+
+def _files(path):
+    return {p.relative_to(path): p.read_bytes() for p in sorted(Path(path).rglob("*"))
+            if p.is_file()}
+
+
+def _first_chunk(a):
+    from vizlf.store import default_chunks
+    return a[tuple(slice(0, c) for c in default_chunks(a.shape, a.itemsize))]
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(1, 9), st.integers(1, 9), st.integers(1, 5), st.integers(1, 5),
+       st.sampled_from(["<i4", "<u2", "<f4", "|u1"]), st.integers(1, 300_000),
+       st.data())
+def test_field_writer_publishes_the_bytes_save_field_writes(nu, nv, cu, cv, dtype, n1, data):
+    """Tiles written in any order, a 1-D array in pieces: the published
+    directory is byte for byte what save_field writes for the whole arrays
+    (chunks, shuffle of the first chunk, checksums, root metadata)."""
+    import tempfile
+
+    from vizlf import store
+
+    rng = np.random.default_rng(nu * 100 + nv)
+    field = (rng.random((nu, nv, 12, 10, 3)) * 50).astype(dtype)
+    flat = rng.integers(0, 7, n1).astype(np.int32)  # low entropy: shuffles differ
+    arrays = {"field": field, "flat": flat}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        store.save_field(tmp / "whole.zarr", arrays, kind="k", params={"p": [1]},
+                         scene_hash="h")
+        w = store.FieldWriter(tmp / "parts" / "field", names=["field", "flat"])
+        w.create("flat", flat.shape, flat.dtype, _first_chunk(flat))  # out of order
+        w.create("field", field.shape, field.dtype, _first_chunk(field))
+        order = data.draw(st.permutations(D.tiles(field.shape, (cu, cv))))
+        for u0, u1, v0, v1 in order:
+            w.write("field", (slice(u0, u1), slice(v0, v1)), field[u0:u1, v0:v1])
+        cuts = sorted(data.draw(st.lists(st.integers(0, n1), max_size=4)))
+        for a, b in zip([0, *cuts], [*cuts, n1]):
+            w.write("flat", (slice(a, b),), flat[a:b])
+        report = w.publish(tmp / "streamed.zarr", kind="k", params={"p": [1]},
+                           scene_hash="h")
+        assert _files(tmp / "whole.zarr") == _files(tmp / "streamed.zarr")
+        assert not w.dir.exists() and report.raw_bytes == field.nbytes + flat.nbytes
+
+
+def test_field_writer_refuses_bad_values_and_incomplete_fields(tmp_path):
+    from vizlf import store
+    from vizlf.errors import FieldFileError, OutputError
+
+    a = np.arange(2 * 512 * 512, dtype=np.int32).reshape(2, 1, 512, 512)  # 2 chunks
+    w = store.FieldWriter(tmp_path / "s")
+    with pytest.raises(FieldFileError, match=r"first chunk of 'a' has shape \(2, 1, 512, 512\), "
+                                             r"expected \(1, 1, 512, 512\)"):
+        w.create("a", a.shape, a.dtype, a)
+    w.create("a", a.shape, a.dtype, a[:1])
+    with pytest.raises(FieldFileError, match=r"values for 'a' are float64, the array is int32"):
+        w.write("a", (slice(0, 1),), a[:1].astype(float))
+    with pytest.raises(FieldFileError, match=r"array 'b' was never written"):
+        w.publish(tmp_path / "f.zarr", kind="k", params={}, scene_hash="h", names=["b", "a"])
+    w.write("a", (slice(0, 1),), a[:1])
+    with pytest.raises(FieldFileError, match=r"array 'a' has 1 of 2 chunks not written "
+                                             r"\(an incomplete build\)"):
+        w.publish(tmp_path / "f.zarr", kind="k", params={}, scene_hash="h")
+    w.write("a", (slice(1, 2),), a[1:])
+    chunk = sorted((w.dir / "a").glob("c.*"))[0]
+    chunk.write_bytes(chunk.read_bytes()[:-3] + b"xyz")
+    with pytest.raises(FieldFileError, match=r"array 'a' has a damaged chunk \(.*\); "
+                                             r"rebuild it"):
+        w.publish(tmp_path / "f.zarr", kind="k", params={}, scene_hash="h")
+    w.write("a", (slice(0, 2),), a)
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("someone's")
+    with pytest.raises(OutputError, match=r"is a directory that is not a vizlf field"):
+        w.publish(tmp_path / "mine", kind="k", params={}, scene_hash="h")
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "someone's"
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(OutputError, match=r"cannot write .*file/s"):
+        store.FieldWriter(tmp_path / "file" / "s")
+    w.publish(tmp_path / "f.zarr", kind="k", params={}, scene_hash="h")
+    np.testing.assert_array_equal(store.load_field(tmp_path / "f.zarr", kind="k")[0]["a"], a)
+
+
+# --------------------------------------------------------------------------
 # Builds
 
 def _local_visibility(scene, path):
@@ -208,31 +293,100 @@ def test_distributed_light_field_build_is_bit_identical(client, occluder, tmp_pa
     assert _tree(tmp_path / "local.zarr") == _tree(tmp_path / "dist.zarr")
 
 
+#: A thesis field of 16 blocks, one zarr chunk of cells each (counts' chunks
+#: hold four): blocks go straight into the chunks once the first is made.
+BLOCKY = {"parameterizations[0].uv.resolution": [16, 16],
+          "parameterizations[0].st.resolution": [32, 32], "fields.visibility.nmax": 8,
+          "fields.visibility.supersampling": [1, 1]}
+
+
 def test_interrupted_distributed_build_resumes_from_finished_blocks(client, occluder,
                                                                    tmp_path):
+    """Interrupted after half its blocks: the blocks written into the staged
+    field (and those waiting for the first chunk) are kept; a damaged chunk
+    is found on resume and only its blocks are cast again; the field equals
+    the one-process build."""
     from vizlf import visibility as V
+    from vizlf.scene import load_scene
 
-    scene = _scene(occluder)
+    scene = load_scene(occluder, BLOCKY)
+    ref = D.SceneRef.of(scene, BLOCKY)
     path = tmp_path / "f.zarr"
 
     def stop(done, total):
-        if done >= 2 * total // 4:
+        if done >= total // 2:
             raise KeyboardInterrupt
 
-    first = D.visibility_builder(client, D.SceneRef.of(scene), path)
+    first = D.visibility_builder(client, ref, path)
     with pytest.raises(KeyboardInterrupt):
         V.scene_visibility(scene, None, None, path=path, builder=first, progress=stop)
     assert not path.exists()
-    kept = sorted((tmp_path / "f.zarr.parts").glob("block-*.npz"))
-    assert 2 <= len(kept) < 4
-    again = D.visibility_builder(client, D.SceneRef.of(scene), path)
+    parts = tmp_path / "f.zarr.parts"
+    written = sorted(parts.glob("done-*"))
+    kept = D.finished_blocks(path)
+    assert 8 <= kept < 16 and len(written) >= 4  # most went straight into the chunks
+    # A chunk file of the staged cells damaged while the build was stopped.
+    chunk = parts / "field" / "cells_0" / "c.0.1.0.0.0"
+    chunk.write_bytes(b"\0" * 64)
+    again = D.visibility_builder(client, ref, path)
     resumed = V.scene_visibility(scene, None, None, path=path, builder=again)
     again.finish()
-    assert again.stats.reused == len(kept)
-    assert again.stats.computed == again.stats.blocks - len(kept)
+    assert again.stats.reused == kept - 1  # the damaged chunk's one block is cast again
+    assert again.stats.computed == again.stats.blocks - kept + 1
     local = _local_visibility(scene, tmp_path / "local.zarr")
     np.testing.assert_array_equal(resumed.fields[0].cells, local.fields[0].cells)
     np.testing.assert_array_equal(resumed.fields[0].counts, local.fields[0].counts)
+    assert _tree(path) == _tree(tmp_path / "local.zarr")
+
+
+@pytest.mark.parametrize("variant, on_cluster, st_res, nmax", [("thesis", True, 16, 16),
+                                                           ("complete", False, 32, 1)])
+def test_client_memory_of_a_build_is_a_block_not_the_field(client, occluder, tmp_path,
+                                                           monkeypatch, variant, on_cluster,
+                                                           st_res, nmax):
+    """The peak Python/NumPy memory (tracemalloc) of the process that writes
+    a block build and publishes it: a field 4 times longer (same blocks)
+    raises the field by MiBs and the peak by far less than a quarter of
+    that (the first build, which compiles the kernels, is not measured).  The complete variant is built by the in-process builder (same
+    writing path; the casting of a block is then in the process too): a
+    LocalCluster's scheduler lives in the client process and keeps records
+    of recent tasks, which would blur the measure."""
+    import tracemalloc
+
+    from vizlf import store
+    from vizlf import visibility as V
+    from vizlf.scene import load_scene
+
+    # Chunks (the client's unit of work with blocks) of 128 KiB: both fields
+    # are many chunks long, so that only the field's length differs.
+    monkeypatch.setattr(store, "TARGET_CHUNK_BYTES", 128 << 10)
+    peaks, sizes = [], []
+    for nu in (8, 8, 32):
+        over = {**BLOCKY, "parameterizations[0].uv.resolution": [nu, 16],
+                "parameterizations[0].st.resolution": [st_res, st_res],
+                "fields.visibility.nmax": nmax, "fields.visibility.variant": variant,
+                "fields.visibility.adaptive.enabled": False}
+        scene = load_scene(occluder, over)
+        ref = D.SceneRef.of(scene, over)
+        D.scene_context(ref)  # this process's caster and cells, made before
+        path = tmp_path / f"{len(peaks)}.zarr"
+        builder = D.visibility_builder(client if on_cluster else None, ref, path, load=False)
+        tracemalloc.start()
+        try:
+            sf = V.scene_visibility(scene, None, None, path=path, builder=builder)
+            peaks.append(tracemalloc.get_traced_memory()[1])
+        finally:
+            tracemalloc.stop()
+        builder.finish()
+        assert sf.built and sf.fields[0].variant == variant
+        sizes.append(sf.report.raw_bytes)
+        # The published file is whole: reused, every checksum verified.
+        assert not V.scene_visibility(scene, None, None, path=path).built
+    peaks, sizes = peaks[1:], sizes[1:]
+    grew = sizes[1] - sizes[0]
+    assert grew > 4 << 20, sizes
+    assert peaks[1] - peaks[0] < grew / 4, (peaks, sizes)
+    assert peaks[1] < sizes[1] / 2, (peaks, sizes)
 
 
 def test_build_command_interrupted_then_resumed(occluder, tmp_path):
@@ -255,7 +409,7 @@ def test_build_command_interrupted_then_resumed(occluder, tmp_path):
                          stderr=subprocess.PIPE, text=True)
     parts = tmp_path / "cli.zarr.parts"
     deadline = time.monotonic() + 240
-    while len(list(parts.glob("block-*.npz"))) < 2:
+    while D.finished_blocks(out) < 2:
         assert p.poll() is None and time.monotonic() < deadline, p.stderr.read()
         time.sleep(0.05)
     os.killpg(p.pid, signal.SIGINT)
@@ -270,7 +424,7 @@ def test_build_command_interrupted_then_resumed(occluder, tmp_path):
         time.sleep(0.1)
     else:
         pytest.fail("worker processes outlived the interrupted build")
-    kept = len(list(parts.glob("block-*.npz")))
+    kept = D.finished_blocks(out)
     assert not out.exists() and 2 <= kept < 16
 
     r = run_cli(args, env=env)
@@ -440,14 +594,14 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
 # The benchmark
 
 def test_bench_distributed_table_and_json(occluder, tmp_path):
+    """``--json -``: stdout is the JSON alone, the tables go to stderr."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
-    out = tmp_path / "b.json"
     r = run_cli(["bench", "distributed", occluder, "--workers", "2", "--repeats", "1",
-                 "--sweep-param", "uv=2,4", "--frames", "1", "--size", "32x32", "--json", out],
+                 "--sweep-param", "uv=2,4", "--frames", "1", "--size", "32x32", "--json", "-"],
                 env=env, timeout=400)
     assert r.returncode == 0, r.stderr
-    assert "| in process" in r.stdout and "| 2 workers" in r.stdout
-    data = json.loads(out.read_text())
+    assert "| in process" in r.stderr and "| 2 workers" in r.stderr
+    data = json.loads(r.stdout)
     builds = {b["setting"]: b for b in data["builds"]}
     assert set(builds) == {"in process", "2 workers"}
     assert all(b["identical"] and b["median_s"] > 0 and b["rays"] == 4 * 4 * 8 * 8 * 16

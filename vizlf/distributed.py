@@ -229,9 +229,15 @@ def worker_threads() -> int | None:
 
 
 def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable,
-              groups: Sequence | None = None) -> None:
+              groups: Sequence | None = None, window: int | None = None) -> None:
     """Run ``fn(item)`` for every item on the cluster; ``on_result(i, result)``
     in the client, in completion order.
+
+    ``window``: at most that many tasks submitted and not yet handled, each
+    result fetched only when ``on_result`` is ready for it (a field's
+    blocks: the client then holds one block, the workers a window of them,
+    however fast they cast).  Otherwise all are submitted at once and their
+    results fetched as they finish.
 
     ``groups`` (one hashable per item): items of one group prefer one
     worker, in their order, so that what a worker keeps between tasks (a
@@ -248,6 +254,9 @@ def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable,
     from distributed.scheduler import KilledWorker
 
     items = list(items)
+    if window is not None:
+        _run_window(client, fn, items, on_result, window)
+        return
     workers = sorted(client.scheduler_info().get("workers", {}))
     if groups is None or len(workers) < 2:
         futures = client.map(fn, items, pure=False)
@@ -273,6 +282,41 @@ def run_tasks(client, fn: Callable, items: Sequence, on_result: Callable,
                                f"(workers died while running it): {exc}") from None
     finally:
         pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending, force=True)
+
+
+def _run_window(client, fn: Callable, items: list, on_result: Callable, window: int) -> None:
+    """:func:`run_tasks` with at most ``window`` tasks not yet handled."""
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    running: dict = {}
+    queue = as_completed()
+    following = iter(range(len(items)))
+
+    def submit() -> None:
+        i = next(following, None)
+        if i is not None:
+            f = client.submit(fn, items[i], pure=False)
+            running[f.key] = (i, f)
+            queue.add(f)
+
+    for _ in range(max(1, int(window))):
+        submit()
+    try:
+        for fut in queue:
+            i, _ = running.pop(fut.key)
+            result = fut.result()
+            fut.release()  # the worker may forget it
+            submit()
+            on_result(i, result)
+            del result
+    except KilledWorker as exc:
+        raise DistributedError(f"a task failed on every worker it was sent to "
+                               f"(workers died while running it): {exc}") from None
+    finally:
+        pending = [f for _, f in running.values() if not f.done()]
         if pending:
             client.cancel(pending, force=True)
 
@@ -348,6 +392,9 @@ def tile_indices(shape: Sequence[int], tile) -> np.ndarray:
     return np.stack([g.ravel() for g in grids], axis=1)
 
 
+#: Blocks submitted and not yet written, per worker thread: each thread has
+#: its next block queued while the client writes one.
+BLOCKS_IN_FLIGHT = 2
 #: Fewer chunk tiles than this and each is cut into rows of one u, so that a
 #: small field still spreads over a few workers (and resumes in steps).
 MIN_BLOCKS = 16
@@ -510,7 +557,10 @@ def run_blocks(client, fn: Callable, items: Sequence, todo: Sequence[int],
         for j, i in enumerate(todo):
             done(j, task(items[i]))
     else:
-        run_tasks(client, task, [items[i] for i in todo], done)
+        threads = sum(int(w.get("nthreads", 1))
+                      for w in client.scheduler_info().get("workers", {}).values())
+        run_tasks(client, task, [items[i] for i in todo], done,
+                  window=BLOCKS_IN_FLIGHT * max(threads, 1))
 
 
 def parts_dir(field_path) -> Path:

@@ -80,15 +80,16 @@ def _arrays(scene, field: str, path):
     return arrays
 
 
-def _build(scene, field: str, path, builder=None) -> tuple[float, int, dict]:
+def _build(scene, field: str, path, builder=None, here=None) -> tuple[float, int, dict]:
     """Build (rebuild) the field at ``path``: seconds, rays cast (the
-    complete variant's adaptive lines counted) and what the field holds."""
+    complete variant's adaptive lines counted) and what the field holds.
+    ``here``: the in-process ``(caster, cells)``, made once per setting as
+    each worker makes its own once (a large scene's BVH takes seconds)."""
     if field == "visibility":
         from vizlf import visibility as V
-        from vizlf.geometry.raycast import RayCaster
 
-        caster = RayCaster(scene.meshes) if builder is None else None
-        sf = V.scene_visibility(scene, caster, scene.build_cells(), path=path, rebuild=True,
+        caster, cells = here if builder is None else (None, None)
+        sf = V.scene_visibility(scene, caster, cells, path=path, rebuild=True,
                                 builder=builder)
         if sf.stats is None:
             return sf.build_seconds, sf.estimate.rays, {"variant": "thesis"}
@@ -119,6 +120,10 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
         with D.connect(_spec(n)) as c:
             if c is not None:
                 startup = time.perf_counter() - t0
+            here = None
+            if c is None and field == "visibility":
+                from vizlf.geometry.raycast import RayCaster
+                here = RayCaster(scene.meshes), scene.build_cells()
             # Round -1 is the cold one (each worker loads the scene, builds its
             # caster and cells, compiles its kernels): reported, not in the median.
             for r in range(-1, repeats):
@@ -128,7 +133,7 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                     maker = D.visibility_builder if field == "visibility" \
                         else D.lightfield_builder
                     builder = maker(c, ref, path)
-                seconds, rays, held = _build(scene, field, path, builder)
+                seconds, rays, held = _build(scene, field, path, builder, here)
                 times.append(seconds)
                 if builder is not None:
                     builder.finish()
