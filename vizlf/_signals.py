@@ -1,5 +1,9 @@
 """SIGINT and SIGTERM end any vizlf command within a second, children included.
 
+This module is the one signal mechanism of vizlf: it owns the handlers, the
+wakeup fd and the watchdog; an event loop (the Qt viewer,
+:mod:`vizlf.app.signals`) only plugs a notifier into it (:func:`listening`).
+
 The CLI calls :func:`install` once: both signals then get vizlf's handler,
 whatever disposition was inherited (a shell starting a job in the
 background gives it SIGINT ignored; ``kill PID`` must still work).  The
@@ -7,21 +11,35 @@ handler raises :class:`Interrupted` (a KeyboardInterrupt), so ``finally``
 blocks remove temporaries and ``subprocess.run`` kills its child; the exit
 code is 130 for SIGINT and 143 for SIGTERM (128 + the signal number).
 
+Python runs a handler only between bytecodes of the main thread, which may
+be never while it waits in native code (Embree, VTK, a Qt event loop).  So
+:func:`install` also sets :func:`signal.set_wakeup_fd`: the C-level handler
+writes the signal number to a pipe at once, and a watcher thread reading it
+
+- makes :func:`pending` true,
+- forwards the signal to every :func:`listening` descriptor (an event
+  loop's notifier wakes on it and stops the loop),
+- and, as the watchdog, when the command has not finished
+  :data:`GRACE_SECONDS` after the signal, removes the live temporaries
+  (:data:`vizlf._io.LIVE_TEMPORARIES`) and ends the process with the exit
+  code.
+
 Three ways code cooperates:
 
 - :func:`deferred`: a critical section (a field's arrays being written by
   zarr's own thread, the two renames of a swap) records the signal and acts
   on it at its checkpoints or at its end;
-- :func:`polling`: an event loop (Qt) cannot let an exception escape from a
-  slot; inside it the handler only records, and the loop polls
-  :func:`pending` (e.g. from a 100 ms QTimer, which also gives Python the
-  chance to run the handler), quits, then calls :func:`check`;
-- a watchdog thread, woken through :func:`signal.set_wakeup_fd` (written by
-  the C-level handler even while the main thread is stuck in native code or
-  a Qt event loop, where Python handlers do not run): when the command has
-  not finished 0.7 s after the signal, it removes the live temporaries
-  (:data:`vizlf._io.LIVE_TEMPORARIES`) and ends the process with the exit
-  code.  It also makes :func:`pending` true at once.
+- :func:`polling`: an event loop cannot let an exception escape from a
+  callback; inside it the handler only records, the loop watches a
+  :func:`listening` descriptor (or polls :func:`pending`), quits, and
+  leaving the block raises the signal;
+- :func:`exit_now` ends an interrupted command after its cleanup, without
+  the interpreter's teardown (numba, Embree, VTK, Qt: up to 2.5 s).
+
+With ``VIZLF_SIGNAL_TRACE=FILE`` in the environment, the arrival of a signal
+(as the watcher reads it) and the exit are appended to FILE with their
+``time.monotonic()`` (one clock for all processes of the machine): where the
+time between a ``kill`` and the exit goes (:func:`trace`).
 
 A child process calls :func:`die_with_parent` so that it never outlives a
 parent killed with SIGKILL (Linux ``PR_SET_PDEATHSIG``).
@@ -34,12 +52,15 @@ import os
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
+
+from vizlf import _io
 
 #: Exit code per signal: 128 + the signal number.
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
 #: Seconds between a signal and the forced exit of a command still running.
-GRACE_SECONDS = 0.7
+GRACE_SECONDS = 0.5
 
 
 class Interrupted(KeyboardInterrupt):
@@ -57,7 +78,9 @@ class _State:
     received: int | None = None  # the first signal of this command
     held: list[int] = []
     finished = threading.Event()
-    wakeup: tuple[int, int, int] | None = None  # read end, write end, previous fd
+    # read end, write end, previous wakeup fd, the handlers install() replaced
+    wakeup: tuple[int, int, int, dict] | None = None
+    listeners: list[int] = []  # write ends of the listening() pipes
 
 
 _S = _State()
@@ -69,6 +92,7 @@ def _main_thread() -> bool:
 
 def _handler(signum, frame):
     if _S.received is None:
+        trace(f"signal {signal.Signals(signum).name}")
         _S.received = signum
     if _S.deferring or _S.polling:
         _S.held.append(signum)
@@ -77,38 +101,41 @@ def _handler(signum, frame):
 
 
 def install(*, watchdog: bool = True) -> dict:
-    """Give SIGINT and SIGTERM vizlf's handler (main thread only; elsewhere
-    nothing happens) and, with ``watchdog``, start the watchdog (a command
-    owns its process; a test inside pytest does not).  Returns the previous
-    handlers for :func:`uninstall`."""
+    """Give SIGINT and SIGTERM vizlf's handler and start the watcher of the
+    wakeup fd (main thread only; elsewhere nothing happens).  With
+    ``watchdog`` the watcher also forces the exit :data:`GRACE_SECONDS`
+    after a signal (a command owns its process; a test inside pytest does
+    not).  Returns the previous handlers for :func:`uninstall`.  Installed
+    again inside (a command run by a test that installed), only the
+    handlers change: the outer watcher serves."""
     if not _main_thread():
         return {}
     previous = {s: signal.signal(s, _handler) for s in EXIT_CODES}
+    if _S.wakeup is not None:
+        return previous
     _S.installed, _S.received, _S.held = True, None, []
     _S.finished = threading.Event()
-    if not watchdog:
-        return previous
     read_end, write_end = os.pipe()
     os.set_blocking(write_end, False)
-    _S.wakeup = (read_end, write_end, signal.set_wakeup_fd(write_end,
-                                                           warn_on_full_buffer=False))
-    threading.Thread(target=_watch, args=(read_end, _S.finished),
+    old = signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+    _S.wakeup = (read_end, write_end, old, previous)
+    threading.Thread(target=_watch, args=(read_end, _S.finished, watchdog),
                      name="vizlf-signal-watchdog", daemon=True).start()
     return previous
 
 
 def uninstall(previous: dict) -> None:
-    """Restore the handlers :func:`install` replaced; stops the watchdog."""
-    _S.finished.set()
+    """Restore the handlers :func:`install` replaced; the outermost also
+    stops the watcher."""
     for s, h in previous.items():
         signal.signal(s, h if h is not None else signal.SIG_DFL)
-    if previous:
-        _S.installed = False
-    if _S.wakeup is not None and _main_thread():
-        read_end, write_end, old = _S.wakeup
+    if _S.wakeup is not None and _S.wakeup[3] is previous:
+        _, write_end, old, _ = _S.wakeup
         _S.wakeup = None
+        _S.installed = False
+        _S.finished.set()
         signal.set_wakeup_fd(old)
-        os.close(write_end)  # the watchdog's read returns: it ends
+        os.close(write_end)  # the watcher's read returns: it ends
 
 
 def exit_code(exc: BaseException | None = None) -> int:
@@ -142,6 +169,31 @@ def polling():
     if not _S.polling and _S.held and _main_thread():
         _S.held.clear()
         check()
+
+
+@contextlib.contextmanager
+def listening():
+    """For an event loop: yields a non-blocking file descriptor that becomes
+    readable with one byte (the signal number) per SIGINT/SIGTERM; inside,
+    the handler only records (:func:`polling`) and leaving the block raises
+    a signal received.  A signal received before the block is not written:
+    check :func:`pending` on entry.  Without :func:`install` (library use)
+    vizlf's handlers and watcher are installed for the block, without the
+    forced exit."""
+    own = install(watchdog=False) if _S.wakeup is None else {}
+    read_end, write_end = os.pipe()
+    os.set_blocking(read_end, False)
+    os.set_blocking(write_end, False)
+    _S.listeners.append(write_end)
+    try:
+        with polling():
+            yield read_end
+    finally:
+        _S.listeners.remove(write_end)
+        os.close(write_end)
+        os.close(read_end)
+        if own:
+            uninstall(own)
 
 
 @contextlib.contextmanager
@@ -189,23 +241,25 @@ def deferred():
         raise Interrupted(signum)
 
 
-def _watch(read_end: int, finished: threading.Event) -> None:
+def _watch(read_end: int, finished: threading.Event, watchdog: bool) -> None:
     try:
         while True:
             data = os.read(read_end, 64)
             if not data:
                 return  # uninstalled
-            signums = [b for b in data if b in EXIT_CODES]
-            if signums:
+            signums = bytes(b for b in data if b in EXIT_CODES)
+            if not signums:
+                continue
+            if _S.received is None:
+                trace(f"signal {signal.Signals(signums[0]).name}")
+                _S.received = signums[0]
+            for fd in list(_S.listeners):
+                with contextlib.suppress(OSError):
+                    os.write(fd, signums)
+            if watchdog:
                 break
-        if _S.received is None:
-            _S.received = signums[0]
         if finished.wait(GRACE_SECONDS):
             return
-        from vizlf import _io
-
-        for name in list(_io.LIVE_TEMPORARIES):
-            _io.remove_tree(Path(name))
         with contextlib.suppress(Exception):
             sys.stderr.write("vizlf: interrupted\n")
         exit_now(exit_code())
@@ -213,13 +267,78 @@ def _watch(read_end: int, finished: threading.Event) -> None:
         os.close(read_end)
 
 
+def trace(event: str) -> None:
+    """Append ``<time.monotonic()> <event>`` to ``$VIZLF_SIGNAL_TRACE`` when it
+    is set (module docs); one ``write`` of an ``O_APPEND`` file, so the lines
+    of threads and processes do not mix."""
+    name = os.environ.get("VIZLF_SIGNAL_TRACE")
+    if not name:
+        return
+    with contextlib.suppress(OSError):
+        fd = os.open(name, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, f"{time.monotonic():.6f} {os.getpid()} {event}\n".encode())
+        finally:
+            os.close(fd)
+
+
 def exit_now(code: int) -> None:
-    """End the process with ``code`` after flushing the standard streams,
-    skipping the interpreter's teardown (the cleanup is done by then)."""
+    """End the process with ``code`` once an interrupted command is cleaned
+    up: the temporaries still being written (by a worker thread that cannot
+    be stopped) are removed, every descendant process is sent SIGTERM (a
+    Dask worker started before it could learn to die with us, an Xvfb that
+    removes its socket on SIGTERM), the standard streams are flushed, and
+    the interpreter's teardown is skipped."""
+    for name in list(_io.LIVE_TEMPORARIES):
+        _io.remove_tree(Path(name))
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(OSError, ValueError):
             stream.flush()
+    for pid in descendants():
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGTERM)
+    trace(f"exit {code}")
     os._exit(code)
+
+
+def descendants(pid: int | None = None) -> list[int]:
+    """The processes below ``pid`` (default this one), children first, from
+    Linux's ``/proc/PID/task/TID/children`` (empty elsewhere)."""
+    found, todo = [], [os.getpid() if pid is None else pid]
+    while todo:
+        parent = todo.pop(0)
+        try:
+            tasks = os.listdir(f"/proc/{parent}/task")
+        except OSError:
+            continue
+        for tid in tasks:
+            try:
+                with open(f"/proc/{parent}/task/{tid}/children") as fh:
+                    kids = [int(k) for k in fh.read().split()]
+            except OSError:
+                continue
+            found += kids
+            todo += kids
+    return found
+
+
+@contextlib.contextmanager
+def sigint_blocked_for_children():
+    """Threads and processes started inside (a Dask cluster's event loop and
+    its workers) inherit SIGINT blocked, so that a Ctrl-C to the whole
+    process group reaches only this process, which stops them.  Blocking,
+    unlike ignoring, keeps this process responsive: the kernel gives a
+    SIGINT to a thread that does not block it (the watcher of
+    :func:`install`), whose C-level handler has the main thread raise at
+    its next bytecode.  Main thread only; elsewhere nothing changes."""
+    if not _main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def die_with_parent(parent_pid: int) -> None:

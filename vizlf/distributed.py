@@ -40,7 +40,6 @@ import os
 import re
 import signal
 import socket
-import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -50,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from vizlf._io import atomic_write_bytes, atomic_write_json
+from vizlf._signals import sigint_blocked_for_children
 from vizlf.errors import DistributedError
 
 #: Bounds of what a command line may ask for (each worker is a process).
@@ -115,7 +115,12 @@ def connect(spec: ClusterSpec) -> Iterator:
                     raise DistributedError(f"--scheduler {spec.scheduler}: cannot connect "
                                            f"({' '.join(str(exc).split())[:200]})") from None
             else:
-                with _workers_ignore_sigint():
+                # A Ctrl-C reaches the whole process group: only the client
+                # acts on it (it cancels the tasks and stops the workers)
+                # instead of every worker printing a traceback.  Blocked,
+                # not ignored, so that the client still ends at once on a
+                # SIGINT sent to it alone while the cluster starts.
+                with sigint_blocked_for_children():
                     cluster = LocalCluster(
                         n_workers=spec.workers, threads_per_worker=spec.threads,
                         processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
@@ -163,22 +168,6 @@ def _die_with_client(pid: int):
             die_with_parent(pid)
 
     return DieWithClient()
-
-
-@contextlib.contextmanager
-def _workers_ignore_sigint():
-    """Start local workers with SIGINT ignored (they inherit it): a Ctrl-C
-    reaches the whole process group, and only the client should act on it
-    (it cancels the tasks and stops the workers) instead of every worker
-    printing a traceback.  Only the main thread can change handlers."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def _kill_workers(cluster) -> None:

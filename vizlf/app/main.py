@@ -16,6 +16,17 @@ from vizlf.app.xvfb import virtual_display
 DEFAULT_SIZE = (1360, 700)
 
 
+def _window_module():
+    """``vizlf.app.window``, imported with SIGINT/SIGTERM held: a
+    KeyboardInterrupt raised inside shiboken's import bootstrap is a fatal
+    error (the process aborts with a core dump).  The signal is raised when
+    the import ends, or the watchdog of :mod:`vizlf._signals` ends the
+    process in time."""
+    with _signals.deferred():
+        from vizlf.app import window
+    return window
+
+
 def _application():
     from PySide6.QtWidgets import QApplication
 
@@ -74,10 +85,10 @@ def run_app(scene, announce=None) -> int:
     :class:`vizlf._signals.Interrupted`.  ``announce(text)`` is told when the
     window is open and its first fields and views are ready.
     """
+    MainWindow = _window_module().MainWindow
     from PySide6.QtCore import QTimer
 
     from vizlf.app.signals import qt_signals
-    from vizlf.app.window import MainWindow
 
     app = _application()
     window = MainWindow(scene, settings=settings())
@@ -140,8 +151,9 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
     width, height = size
     with virtual_display(size=(max(1920, width + 64), max(1200, height + 64)),
                          announce=announce):
+        window_module = _window_module()
+        MainWindow, write_png = window_module.MainWindow, window_module.write_png
         from vizlf.app.signals import qt_signals
-        from vizlf.app.window import MainWindow, write_png
 
         app = _application()
         window = MainWindow(scene, deterministic=deterministic)

@@ -30,13 +30,8 @@ def run(args) -> int:
                          "SCENE --out FILE.png' to render the window headless")
     import sys
 
-    from vizlf import _signals
     from vizlf.app.main import run_app
-    from vizlf.app.signals import exit_now
 
-    try:
-        return run_app(scene, announce=lambda text: print(text, file=sys.stderr,
-                                                          flush=True))
-    except KeyboardInterrupt as exc:  # closed by SIGINT/SIGTERM: leave now
-        print("vizlf: interrupted", file=sys.stderr)
-        exit_now(_signals.exit_code(exc))
+    # Closed by SIGINT/SIGTERM, it raises: the CLI exits 130/143 at once
+    # (vizlf._signals).
+    return run_app(scene, announce=lambda text: print(text, file=sys.stderr, flush=True))

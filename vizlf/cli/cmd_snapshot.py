@@ -57,7 +57,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     import argparse
-    import sys
 
     from vizlf.app.main import snapshot
     from vizlf.cli.cmd_render import camera_of
@@ -69,20 +68,14 @@ def run(args) -> int:
     options = {k: v for k, v in (("filter", args.filter), ("channel", args.channel),
                                  ("method", args.method), ("n_max", args.nmax))
                if v is not None}
-    from vizlf import _signals
-    from vizlf.app.signals import exit_now
-
-    try:
-        w, h = snapshot(scene, args.out, args.size, mode=args.mode, options=options,
-                        slice_channel=args.slice_channel, slice_layout=args.slice_layout,
-                        select_centre=not args.no_select, frame=args.frame, camera=camera,
-                        panel=args.panel, deterministic=args.deterministic,
-                        announce=lambda d: note(f"no display, started Xvfb on {d}"),
-                        note=note)
-    except KeyboardInterrupt as exc:
-        # SIGINT or SIGTERM: the window and Xvfb are closed, nothing written.
-        print("vizlf: interrupted", file=sys.stderr)
-        exit_now(_signals.exit_code(exc))
+    # SIGINT or SIGTERM raise out of it once the window and Xvfb are closed
+    # (nothing written): the CLI exits 130/143 (vizlf._signals).
+    w, h = snapshot(scene, args.out, args.size, mode=args.mode, options=options,
+                    slice_channel=args.slice_channel, slice_layout=args.slice_layout,
+                    select_centre=not args.no_select, frame=args.frame, camera=camera,
+                    panel=args.panel, deterministic=args.deterministic,
+                    announce=lambda d: note(f"no display, started Xvfb on {d}"),
+                    note=note)
     print(f"wrote {args.out} ({w}x{h})")
     return 0
 
