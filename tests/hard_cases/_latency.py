@@ -31,10 +31,13 @@ from tests._support import ROOT, child_env
 LIMIT_S = 1.0
 #: Above this one-minute load average (2 cores) a measurement is retried.
 BUSY_LOAD = 4.0
+#: The wall time allowed on a machine still busy after the retry.
+BUSY_LIMIT_S = 3.0
 
 
 @dataclass
 class Result:
+    pid: int
     code: int | None
     stderr: str
     wall_s: float  # kill -> exit seen by the parent
@@ -121,7 +124,7 @@ def interrupt(args, sig, *, ready: str | None = None, children: int = 0,
             when, pid, event = line.split(" ", 2)
             if int(pid) == p.pid:
                 stamps.setdefault(event.split()[0], float(when) - t0)
-        return Result(code, text, wall, stamps.get("signal"), stamps.get("exit"), load,
+        return Result(p.pid, code, text, wall, stamps.get("signal"), stamps.get("exit"), load,
                       kids, survivors)
     finally:
         if p.poll() is None:
@@ -165,5 +168,6 @@ def check(result: Result, code: int) -> None:
     if result.load > BUSY_LOAD:
         assert result.arrival_s is not None
         assert result.exit_s - result.arrival_s <= LIMIT_S, result.summary()
+        assert result.wall_s <= BUSY_LIMIT_S, result.summary()
     else:
         assert result.wall_s <= LIMIT_S, result.summary()
