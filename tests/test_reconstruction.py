@@ -206,3 +206,77 @@ def test_reconstruction_arguments_are_checked():
     with pytest.raises(VizlfError, match=r"reconstruction: expected one of thesis, focal, "
                                          r"depth, got 'x'"):
         RelightOptions(reconstruction="x")
+
+
+def exact_channel_image(caster, cam, mats, channel, bounds):
+    """The uint8 image :func:`channel_image` approximates, from one Embree
+    ray per pixel: the exact kd, hit point, normal or camera distance, shown
+    with the same encoding."""
+    from vizlf.shading import encode_srgb8
+
+    o, d, (rows, cols) = cam.rays(1)
+    hits = caster.cast(o, d)
+    h = hits.hit
+    if channel == "kd":
+        tab = np.array([m.kd * np.asarray(m.color, float) for m in mats])
+        rgb = np.where(h[:, None], tab[np.maximum(hits.object_id, 0)], BG)
+        return encode_srgb8(rgb).reshape(rows, cols, 3)
+    if channel == "depth":
+        # the bounds' distances from the camera: nearest face, farthest corner
+        p = cam.position
+        t = np.linalg.norm(hits.point - p, axis=1)
+        lo = np.linalg.norm(p - np.clip(p, *bounds))
+        hi = np.linalg.norm(np.maximum(np.abs(p - bounds[0]), np.abs(p - bounds[1])))
+        g = 0.15 + 0.85 * (hi - t) / (hi - lo)
+    elif channel.startswith("normal_"):
+        g = 0.5 * (hits.shading_normal[:, "xyz".index(channel[-1])] + 1.0)
+    else:
+        axis = "xyz".index(channel[-1])
+        g = (hits.point[:, axis] - bounds[0][axis]) / (bounds[1][axis] - bounds[0][axis])
+    g = np.where(h, np.clip(g, 0.0, 1.0), 0.0)
+    return np.repeat(np.round(255 * g).astype(np.uint8).reshape(rows, cols, 1), 3, axis=2)
+
+
+@pytest.mark.parametrize("channel", ["radiance", "kd", "depth", "point_z", "normal_z"])
+def test_channel_images_use_the_reconstruction(channel):
+    # The textured plane for the colours (its depth is constant, so the
+    # thesis's intersections are exact there), the sphere for depth, points
+    # and normals; every image is compared with the one Embree's hits give
+    # over the pixels the exact image shows the object at.
+    from vizlf.lightfield import channel_image
+    from vizlf.shading import encode_srgb8
+
+    if channel in ("radiance", "kd"):
+        meshes, mats = checkerboard(-2.0)
+        tp = slab()
+        cam = Camera.create((0.3, -0.2, 9.0), (0, 0, -2), size=(64, 64), view_angle=20)
+    else:
+        meshes = [sphere(radius=1.0, resolution=64)]
+        mats = [Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.0)]
+        tp = TwoPlane.facing(meshes[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                             uv_resolution=(4, 4), st_resolution=(12, 12))
+        cam = Camera.create((0.6, 0.5, 5.0), (0, 0, 0), size=(72, 72), view_angle=30)
+    lf = build(meshes, mats, tp, methods=("A0", "A1.2"))
+    caster = RayCaster(meshes)
+    bounds = (np.full(3, -1.0), np.full(3, 1.0))
+    if channel == "radiance":
+        il = Illumination(tuple(mats), AMBIENT, CAPTURE, BG)
+        exact = encode_srgb8(reference_render(caster, cam, il, list(CAPTURE)).image)
+    else:
+        exact = exact_channel_image(caster, cam, mats, channel, bounds)
+    obj = caster.cast(*cam.rays(1)[:2]).hit.reshape(exact.shape[:2])
+    view = view_of(tp, cam)
+    images = {name: channel_image(lf, view, channel, "uvst", bounds,
+                                  reconstruction(lf, name, 8.0 if tp.name == "slab" else None))
+              for name in ("thesis", "focal", "depth")}
+    if tp.name != "slab":
+        # The surface estimates are compared where every image shows the
+        # object (black elsewhere): the silhouettes differ by a few pixels.
+        obj &= np.all([img[..., 0] > 0 for img in images.values()], axis=0)
+    err = {name: float(np.abs(img.astype(float) - exact)[obj].mean())
+           for name, img in images.items()}
+    assert not np.array_equal(images["focal"], images["thesis"])
+    assert not np.array_equal(images["depth"], images["thesis"])
+    assert err["depth"] < err["thesis"], err
+    if channel in ("radiance", "kd"):  # the focal plane is on the surface
+        assert err["focal"] < err["thesis"], err

@@ -152,6 +152,24 @@ def test_render_with_a_reconstruction(tmp_path, capsys):
     assert stats["reconstruction"] == "depth" and "uncovered_pct" in stats
 
 
+@pytest.mark.parametrize("channel", ["radiance", "depth", "normal_z", "kd"])
+def test_lightfield_images_follow_the_reconstruction(tmp_path, channel):
+    # render --mode lightfield reads the samples --reconstruction names
+    # (the channel images' accuracy is tested in test_reconstruction.py).
+    from PIL import Image
+
+    images = {}
+    for name in ("thesis", "focal", "depth"):
+        out, js = tmp_path / f"{name}.png", tmp_path / f"{name}.json"
+        assert main(["render", "sphere", *SMALL, "--mode", "lightfield", "--channel", channel,
+                     "--filter", "uvst", "--reconstruction", name, "--size", "48x48",
+                     "--out", str(out), "--json", str(js)]) == 0
+        assert json.loads(js.read_text())["reconstruction"] == name
+        images[name] = np.asarray(Image.open(out))
+    assert not np.array_equal(images["thesis"], images["focal"])
+    assert not np.array_equal(images["thesis"], images["depth"])
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--methods", "A9"], "--methods: expected one of A0, A1.1, A1.2, A1.3, A2.1, A2.2, A2.3, got 'A9'"),
     (["--methods", ","], "--methods: expected a comma-separated list"),

@@ -83,21 +83,15 @@ def options_of(args, scene):
 
 
 def with_focal_depth(scene, lf, options):
-    """``options`` with the focal depth of the scene's bounding box (Chai et
-    al.'s ``z_opt``) when the reconstruction needs one and the field has no
-    depth channel to take it from."""
+    """``options`` with the focal depth of the scene's bounding box when the
+    reconstruction needs one and the field has no depth channel to take it
+    from (:func:`vizlf.lightfield.plan.scene_focal_depth`)."""
     import dataclasses
 
-    from vizlf.lightfield import scene_bounds
-    from vizlf.lightfield.sampling import box_depth_range, optimal_focal_depth, slab_distance
+    from vizlf.lightfield.plan import scene_focal_depth
 
-    if options.reconstruction == "thesis" or lf.has("depth") or options.focal_depth is not None:
-        return options
-    z0, z1 = box_depth_range(lf.twoplane, *scene_bounds(scene))
-    # A box reaching the uv plane has no optimal depth: focus on st (the
-    # thesis's implicit focal plane).
-    z = optimal_focal_depth(z0, z1) if z0 > 0 else slab_distance(lf.twoplane)
-    return dataclasses.replace(options, focal_depth=z)
+    return dataclasses.replace(options, focal_depth=scene_focal_depth(
+        scene, lf, options.reconstruction, options.focal_depth))
 
 
 def render_lightfield(job):
@@ -115,6 +109,7 @@ def _render(job, *, relight: bool):
     import time
 
     from vizlf.lightfield import display_image, scene_bounds, scene_size, view_of
+    from vizlf.lightfield.plan import scene_recon
     from vizlf.relighting import (Illumination, channel_image, compare_to_reference, reference_lights,
                                   reference_render)
     from vizlf.relighting import relight as run_method
@@ -138,9 +133,10 @@ def _render(job, *, relight: bool):
              "field_built": built, "field_mb": report.stored_bytes / 1e6,
              "field_ratio": report.ratio}
     view = view_of(lf.twoplane, camera)
+    recon = scene_recon(scene, lf, opts.reconstruction, opts.focal_depth)
     if not relight:
         t0 = time.perf_counter()
-        img = channel_image(lf, view, args.channel, filt, bounds)
+        img = channel_image(lf, view, args.channel, filt, bounds, recon)
         stats["ms_total"] = 1e3 * (time.perf_counter() - t0)
         return RenderOutput(img, stats)
     illum = Illumination.from_scene(scene)
@@ -165,7 +161,7 @@ def _render(job, *, relight: bool):
         src = res.normal if ch.startswith("normal_") else res.point
         img = display_image(ch, src.reshape(-1, 3)[view.sel], m, view, lf.background, bounds)
     else:
-        img = channel_image(lf, view, ch, filt, bounds)
+        img = channel_image(lf, view, ch, filt, bounds, recon)
     return RenderOutput(img, stats)
 
 

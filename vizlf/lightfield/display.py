@@ -13,14 +13,27 @@ from vizlf.shading import encode_srgb8
 from vizlf.vocabulary import CHANNEL_IMAGES
 
 
+def box_distance_range(position, bounds) -> tuple[float, float]:
+    """Nearest and farthest distance from ``position`` to the box
+    ``bounds = (lo, hi)`` (0 inside it)."""
+    lo, hi = (np.asarray(b, float).reshape(3) for b in bounds)
+    p = np.asarray(position, float).reshape(3)
+    near = float(np.linalg.norm(p - np.clip(p, lo, hi)))
+    far = float(np.linalg.norm(np.maximum(np.abs(p - lo), np.abs(p - hi))))
+    return near, far
+
+
 def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: View,
                   background, bounds=None) -> np.ndarray:
     """An (rows, cols, 3) uint8 image of a resampled channel.
 
     ``radiance``/``kd``: sRGB of linear RGB (background outside the object);
-    ``depth`` (distance from the camera): bright = near, scaled to the valid
-    pixels' range (black where invalid); ``normal_*``: ``(n + 1) / 2``; ``point_*``: scaled to
-    ``bounds`` (the scene's box); ``coverage``: as is.
+    ``depth`` (distance from the camera): bright = near, scaled to the
+    distances the box ``bounds`` spans from the camera (without bounds, to
+    the valid pixels' range), black where invalid; ``normal_*``:
+    ``(n + 1) / 2``; ``point_*``: scaled to ``bounds`` (the scene's box);
+    ``coverage``: as is.  With bounds, one scale serves every frame and
+    every reconstruction of a scene, so their images compare.
     """
     if channel not in CHANNEL_IMAGES:
         raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
@@ -32,7 +45,10 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     v = np.asarray(values, float).reshape(len(valid), -1)
     if channel == "depth":
         d = v[:, 0]
-        if valid.any():
+        if bounds is not None and len(view.origin):
+            lo, hi = box_distance_range(view.origin[0], bounds)
+            g = 0.15 + 0.85 * (hi - d) / max(hi - lo, 1e-300)
+        elif valid.any():
             lo, hi = d[valid].min(), d[valid].max()
             g = 0.15 + 0.85 * (hi - d) / (hi - lo) if hi > lo else np.ones_like(d)
         else:
@@ -53,27 +69,34 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
 
 
 def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
-                  bounds=None) -> np.ndarray:
+                  bounds=None, recon=None) -> np.ndarray:
     """Show a stored channel from any camera (no relighting): ``radiance`` is
-    A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
+    A0, ``point_*`` the intersection estimated from the depths (§4.2.5).
+
+    Every channel reads the samples of reconstruction ``recon`` (a
+    :class:`~vizlf.lightfield.resampling.Recon` from
+    :func:`~vizlf.lightfield.resampling.reconstruction`; default the
+    thesis's quadrilinear neighbours), through the same neighbour search as
+    relighting, so a channel image shows what the relit image is made of.
+    """
     if channel not in CHANNEL_IMAGES:
         raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
                          f"got {channel!r}")
     if channel == "radiance":
-        values, valid = resample_channel(lf, view, "radiance", filter)
+        values, valid = resample_channel(lf, view, "radiance", filter, recon)
         return display_image(channel, values, valid, view, lf.background, bounds)
     if channel.startswith("point_") or channel == "depth":
         # Depth is shown as the distance from the camera to the intersection
         # estimated from the stored depths (each stored depth is measured
         # along its own sample line, so raw values jump between uv samples).
-        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter)
+        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter, recon=recon)
         values = point if channel != "depth" else (t_uv + delta)[:, None]
         return display_image(channel, values, (occ >= 0.5) & (ref >= 0), view,
                              lf.background, bounds)
     source = channel.split("_")[0]
-    values, valid = resample_channel(lf, view, source, filter)
+    values, valid = resample_channel(lf, view, source, filter, recon)
     if source == "kd":
         obj = ~lf.empty()
-        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter))
+        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter, recon))
         valid = occ[:, 0] >= 0.5
     return display_image(channel, values, valid, view, lf.background, bounds)

@@ -274,6 +274,32 @@ def scene_reconstruction(scene) -> str:
                                                                            "thesis")
 
 
+def scene_focal_depth(scene, lf, reconstruction: str, focal_depth=None) -> float | None:
+    """The focal depth reconstruction ``reconstruction`` of ``lf`` uses:
+    ``focal_depth`` when given; else, for ``focal``/``depth`` on a field
+    without a depth channel to take it from, Chai et al.'s ``z_opt`` of the
+    scene's bounding box (:mod:`vizlf.lightfield.sampling`); else None (the
+    reconstruction's own default)."""
+    from vizlf.lightfield.sampling import box_depth_range, optimal_focal_depth, slab_distance
+
+    if reconstruction == "thesis" or lf.has("depth") or focal_depth is not None:
+        return focal_depth
+    z0, z1 = box_depth_range(lf.twoplane, *scene_bounds(scene))
+    # A box reaching the uv plane has no optimal depth: focus on st (the
+    # thesis's implicit focal plane).
+    return optimal_focal_depth(z0, z1) if z0 > 0 else slab_distance(lf.twoplane)
+
+
+def scene_recon(scene, lf, name: str | None = None, focal_depth=None):
+    """The :class:`~vizlf.lightfield.resampling.Recon` of reconstruction
+    ``name`` (default the scene's) for ``lf``, with
+    :func:`scene_focal_depth`."""
+    from vizlf.lightfield.resampling import reconstruction
+
+    name = name or scene_reconstruction(scene)
+    return reconstruction(lf, name, scene_focal_depth(scene, lf, name, focal_depth))
+
+
 def select_parameterization(scene, which) -> TwoPlane:
     tps = list(scene.parameterizations)
     if not tps:

@@ -614,9 +614,10 @@ def scatter(view: View, values: np.ndarray, fill) -> np.ndarray:
     return img.reshape(view.shape + ((C,) if values.ndim == 2 else ()))
 
 
-def resample_channel(lf: LightField, view: View, channel: str, filter: str = "none"
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Resample a stored channel along the view's rays.
+def resample_channel(lf: LightField, view: View, channel: str, filter: str = "none",
+                     recon=None) -> tuple[np.ndarray, np.ndarray]:
+    """Resample a stored channel along the view's rays, with the neighbours
+    of reconstruction ``recon`` (a :class:`Recon`, default the thesis's).
 
     ``radiance``/``kd`` are interpolated in linear RGB; ``depth`` and
     ``normal`` only over non-empty neighbours (weights renormalized) and
@@ -630,12 +631,16 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
     valid : (m,) bool.
     """
     ones = np.ones(len(view.sel), bool)
+    # An empty view has no origin row; its rays are none, so any will do.
+    origin = view.origin[0] if len(view.origin) else np.zeros(3)
     if channel in ("radiance", "kd"):
-        return resample(lf.colour_linear(channel), view.coords, lf.shape, filter), ones
+        return resample(lf.colour_linear(channel), view.coords, lf.shape, filter, recon,
+                        origin, view.direction), ones
     if channel == "coverage":
         lf.require("coverage")
-        return resample(lf.alpha()[:, None], view.coords, lf.shape, filter), ones
-    idx, w = view.neighbours(lf.shape, filter)
+        return resample(lf.alpha()[:, None], view.coords, lf.shape, filter, recon, origin,
+                        view.direction), ones
+    idx, w = view.neighbours(lf.shape, filter, recon)
     empty = lf.empty()
     occ = blend(lf.alpha()[:, None], idx, w)[:, 0]
     wn = np.where(empty[idx], 0.0, w)

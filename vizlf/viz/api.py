@@ -119,7 +119,8 @@ def _geometry_image(session, mode, camera, filter, ratio, nmax) -> np.ndarray:
 
 def _lightfield_image(session, mode, camera, filter, method, channel) -> np.ndarray:
     from vizlf.lightfield import display_image, scene_bounds, view_of
-    from vizlf.relighting import Illumination, channel_image, relight
+    from vizlf.lightfield.plan import scene_focal_depth, scene_reconstruction, scene_recon
+    from vizlf.relighting import Illumination, RelightOptions, channel_image, relight
 
     scene = session.scene
     requested = list((scene.fields.get("lightfield") or {}).get("methods", ["A0"]))
@@ -130,9 +131,12 @@ def _lightfield_image(session, mode, camera, filter, method, channel) -> np.ndar
     bounds = scene_bounds(scene)
     if mode == "lightfield" or channel not in ("radiance", "normal_x", "normal_y",
                                                "normal_z", "point_x", "point_y", "point_z"):
-        return _as_image(channel_image(lf, view, channel, filter, bounds))
+        return _as_image(channel_image(lf, view, channel, filter, bounds,
+                                       scene_recon(scene, lf)))
     res = relight(method, lf, camera, scene.new_lights(), Illumination.from_scene(scene),
-                  filter=filter)
+                  filter=filter, options=RelightOptions(
+                      reconstruction=scene_reconstruction(scene),
+                      focal_depth=scene_focal_depth(scene, lf, scene_reconstruction(scene))))
     if channel == "radiance":
         values = res.image.reshape(-1, 3)[view.sel]
         return _as_image(display_image("radiance", values, np.ones(len(values), bool), view,

@@ -225,6 +225,7 @@ class Workbench:
 
     def _render_lightfield(self, state, base) -> RenderResult:
         from vizlf.lightfield import resample_channel, scatter, view_of
+        from vizlf.lightfield.plan import scene_recon
 
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
@@ -234,7 +235,9 @@ class Workbench:
         view = view_of(lf.twoplane, cam)
         stored = opt.channel.split("_")[0]
         try:
-            values, valid = resample_channel(lf, view, stored, opt.filter)
+            # The scene's reconstruction, as the relit view and the CLI.
+            values, valid = resample_channel(lf, view, stored, opt.filter,
+                                             scene_recon(self.scene, lf))
         except VizlfError as exc:  # a channel this field was not built with
             return self._empty(cam, base, str(exc))
         rgb = resampled_rgb(opt.channel, values, valid)
