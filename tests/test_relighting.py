@@ -294,22 +294,31 @@ def test_lights_at_the_surface_and_inside_the_object_stay_finite(ball):
         np.testing.assert_allclose(dark.image, base.image)
 
 
-def test_a_light_nearer_than_the_estimates_error_is_bounded(ball):
-    # A light 0.2 e in front of one pixel's estimated point (e: the
-    # estimate's error bound there) with 1/d^2 attenuation.  Shaded at the
-    # estimated points' own distances, that pixel would get 25 / e^2; the
-    # policy keeps the light at least e from every point it lights, so no
-    # pixel exceeds the exact image by more than (kd + ks) / e^2.
+@pytest.mark.parametrize("after", [False, True], ids=["before", "after_lighting"])
+@pytest.mark.parametrize("where", ["estimate", "surface"])
+def test_a_light_nearer_than_the_estimates_error_is_bounded(ball, after, where):
+    # A light with 1/d^2 attenuation 0.2 e in front of one pixel's estimated
+    # point (e: the estimate's error bound there), or 0.001 under the true
+    # surface at that pixel (the exact image is then ambient only there,
+    # while the estimated points, up to e inside the sphere, face the light:
+    # shaded at their own distances they would get up to 1e6).  The policy
+    # keeps the light at least e from every point it lights (the
+    # interpolated point, or with after_lighting each neighbour's), so no
+    # pixel exceeds the exact image by more than (kd + ks) / e^2 (without it
+    # the after-lighting image exceeded that 2,000-fold).
     lf, caster = ball
     cam = Camera.create((0.0, 0.0, 5.0), (0, 0, 0), size=(48, 48), view_angle=30)
     il = illum()
+    opts = RelightOptions(after_lighting=after)
+    exact = reference_render(caster, cam, il, [])
     for method in ("A1.2", "A2.2"):
-        probe = relight(method, lf, cam, [], il, filter="uvst")
+        probe = relight(method, lf, cam, [], il, filter="uvst", options=opts)
         p, n = probe.point[24, 24], probe.normal[24, 24]
-        e0 = point_error_bound(lf, p)[0]
-        near = Light("point", np.ones(3), p + 0.2 * e0 * n, np.zeros(3), np.zeros(3),
+        pos = p + 0.2 * point_error_bound(lf, p)[0] * n if where == "estimate" else \
+            exact.point[24, 24] - 0.001 * exact.normal[24, 24]
+        near = Light("point", np.ones(3), pos, np.zeros(3), np.zeros(3),
                      attenuation=(0.0, 0.0, 1.0))
-        res = relight(method, lf, cam, [near], il, filter="uvst")
+        res = relight(method, lf, cam, [near], il, filter="uvst", options=opts)
         ref = reference_render(caster, cam, il, [near])
         assert_finite(res)
         m = res.mask & ref.mask
@@ -317,10 +326,40 @@ def test_a_light_nearer_than_the_estimates_error_is_bounded(ball):
         bound = (MAT.kd * MAT.color.max() + MAT.ks) / e**2
         excess = (res.image[m] - ref.image[m]).max(axis=1)
         assert np.all(excess <= bound), method
-        P = res.point[m]
-        V = (cam.position - P) / np.linalg.norm(cam.position - P, axis=1)[:, None]
-        raw = shade(P, res.normal[m], V, [MAT], np.zeros(len(P), int), [near], AMBIENT)
-        assert raw.max() > 10 * bound.max(), method  # what the policy holds back
+        if where == "estimate":  # what the policy holds back
+            V = (cam.position - p) / np.linalg.norm(cam.position - p)
+            raw = shade(p[None], n[None], V[None], [MAT], np.zeros(1, int), [near], AMBIENT)
+            assert raw.max() > 10 * bound.max(), method
+
+
+def test_after_lighting_fits_plane_normals_per_sample(plane, ball):
+    # Per-sample normals of interpolation after lighting: on a plane both
+    # fits are exact; on the unit sphere (true normal = the hit point) the
+    # least-squares plane of the 3x3 neighbourhood is closer than the
+    # thesis's diagonals, and so is the relit image.
+    from vizlf.lightfield import sample_normals_approx
+    from vizlf.relighting import compare_to_reference
+
+    flat, _ = plane
+    ok = ~flat.empty()
+    for fit in ("diagonal", "plane"):
+        n = sample_normals_approx(flat, None, fit)[ok]
+        np.testing.assert_allclose(np.abs(n), np.broadcast_to([0, 0, 1.0], n.shape), atol=1e-5)
+    lf, caster = ball
+    P = lf.hit_points()[~lf.empty()]
+    err = {}
+    for fit in ("diagonal", "plane"):
+        n = sample_normals_approx(lf, None, fit)[~lf.empty()].astype(float)
+        cos = np.abs(np.einsum("ij,ij->i", n, P / np.linalg.norm(P, axis=1)[:, None]))
+        err[fit] = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))).mean()
+    assert err["plane"] < 0.9 * err["diagonal"], err
+    cam = Camera.create((0.0, 0.0, 5.0), (0, 0, 0), size=(48, 48), view_angle=30)
+    de = {}
+    for fit in ("diagonal", "plane"):
+        opts = RelightOptions(after_lighting=True, normal_fit=fit)
+        res, ref = compare(lf, caster, "A2.2", "uvst", opts, cam=cam)
+        de[fit] = compare_to_reference(res, ref, 2.0 * np.sqrt(3.0))["deltaE_mean"]
+    assert de["plane"] < de["diagonal"], de
 
 
 def test_coincident_points_fall_back_to_facing_the_viewer():

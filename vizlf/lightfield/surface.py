@@ -332,22 +332,61 @@ def _unit_max(d: np.ndarray) -> np.ndarray:
     return d / np.where(m > 0, m, 1.0)
 
 
-def sample_normals_approx(lf: LightField, depth_threshold=None) -> np.ndarray:
+@numba.njit(parallel=True, cache=True)
+def _sample_plane_normals_kernel(nu, nv, ns, nt, points, empty, z, thr, out):
+    for a in numba.prange(nu * nv):
+        base = a * ns
+        for i in range(ns):
+            for j in range(nt):
+                r = (base + i) * nt + j
+                out[r, 0] = 0.0
+                out[r, 1] = 0.0
+                out[r, 2] = 0.0
+                if empty[r]:
+                    continue
+                # qn = 1, delta = the sample's own distance: the depth test
+                # compares the neighbours' distances to the uv plane with
+                # the sample's; q = 0 leaves the normal unoriented.
+                x, y, w, ok = _plane_normal(base, ns, nt, i + 0.5, j + 0.5, points, empty, z,
+                                            1.0, z[r], thr, 0.0, 0.0, 0.0)
+                if ok:
+                    out[r, 0] = x
+                    out[r, 1] = y
+                    out[r, 2] = w
+
+
+def sample_normals_approx(lf: LightField, depth_threshold=None,
+                          fit: str = "diagonal") -> np.ndarray:
     """Per-sample approximated normals (A2.x interpolated after lighting).
 
-    Each sample's normal is the diagonal cross product of the hit points of
-    its four diagonal st neighbours ``(s -+ 1, t -+ 1)`` at the same uv
-    (clamped at the border); a neighbour that is empty, or whose distance to
-    the uv plane differs from the sample's by more than ``depth_threshold``,
-    is replaced by the sample's own point.  Where the product vanishes (or
-    the sample is empty) the normal is 0, which shading treats as facing the
-    viewer.  Cached per threshold.
+    ``fit = "diagonal"`` (the thesis, §4.2.7): each sample's normal is the
+    diagonal cross product of the hit points of its four diagonal st
+    neighbours ``(s -+ 1, t -+ 1)`` at the same uv (clamped at the border); a
+    neighbour that is empty, or whose distance to the uv plane differs from
+    the sample's by more than ``depth_threshold``, is replaced by the
+    sample's own point.  ``fit = "plane"``: the least-squares plane through
+    the hit points of the sample's 3x3 st neighbourhood at the same uv
+    (:func:`_plane_normal`, the per-pixel fit), empty and rejected points
+    left out.  Where no normal is defined (a vanishing product, fewer than
+    three non-collinear points, an empty sample) the normal is 0, which
+    shading treats as facing the viewer.  Cached per threshold and fit.
 
     Returns
     -------
     (N, 3) float32, not oriented (shading turns it to the viewer).
     """
     depth_threshold = check_depth_threshold(depth_threshold)
+    check_choice("normal_fit", fit, NORMAL_FITS)
+
+    def make_plane():
+        out = np.empty((int(np.prod(lf.shape)), 3))
+        _sample_plane_normals_kernel(*lf.shape, lf.hit_points(), lf.empty(),
+                                     lf.plane_distance(),
+                                     -1.0 if depth_threshold is None else depth_threshold, out)
+        return out.astype(np.float32)
+
+    if fit == "plane":
+        return lf._cached(("approx_normals", depth_threshold, fit), make_plane)
 
     def make():
         nu, nv, ns, nt = lf.shape

@@ -43,7 +43,8 @@ Options (:class:`RelightOptions`): ``depth_threshold`` (world units),
 ``after_lighting`` (shade every accepted neighbour at its own distance
 along the query ray and with its own normal/kd/radiance, then interpolate
 the colours; for A2.x each neighbour's normal is approximated from its own
-diagonal st neighbours, :func:`sample_normals_approx`), ``highlights_only``
+st neighbours by ``normal_fit``, :func:`sample_normals_approx`; the
+near-light policy applies to every neighbour's point), ``highlights_only``
 (no diffuse term).
 """
 
@@ -537,8 +538,11 @@ def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn
     P = origin[rows] + (t_uv[rows] + dist)[:, None] * q[rows]
     V = -q[rows]
     normals = lf.normals() if method in _STORED_NORMAL else \
-        sample_normals_approx(lf, options.depth_threshold)
+        sample_normals_approx(lf, options.depth_threshold, options.normal_fit)
     Ni = _orient(normals[r].astype(np.float64), q[rows])
+    # Each neighbour's point is an estimate too: the same near-light policy
+    # as for the interpolated point.
+    bound = point_error_bound(lf, P)
     zero = np.zeros(3)
     if method in _ADDITIVE:
         mats, mi, kd = [illum.neutral], np.zeros(len(r), np.int64), None
@@ -547,14 +551,15 @@ def _shade_after(method, lf, illum, lights, options, idx, wacc, origin, t_uv, qn
         mi = lf.objects()[r].astype(np.int64)
         kd = lf.colour_linear("kd")[r].astype(np.float64) if method in _SPECIFIED else None
     if method in _SPECIFIED:
-        c = shade(P, Ni, V, mats, mi, lights, illum.ambient, kd=kd,
-                  terms=_terms(mats, lights, illum.ambient, options))
+        c = _shade_bounded(P, Ni, V, mats, mi, lights, illum.ambient,
+                           _terms(mats, lights, illum.ambient, options), bound, kd=kd)
     else:
-        c = lf.colour_linear("radiance")[r].astype(np.float64) + shade(
-            P, Ni, V, mats, mi, lights, zero, terms=_terms(mats, lights, None, options))
+        c = lf.colour_linear("radiance")[r].astype(np.float64) + _shade_bounded(
+            P, Ni, V, mats, mi, lights, zero, _terms(mats, lights, None, options), bound)
         if method in _REMOVING:
-            c -= shade(P, Ni, V, mats, mi, illum.capture_lights, zero,
-                       terms=_terms(mats, illum.capture_lights, None, RelightOptions()))
+            c -= _shade_bounded(P, Ni, V, mats, mi, illum.capture_lights, zero,
+                                _terms(mats, illum.capture_lights, None, RelightOptions()),
+                                bound)
     out = np.zeros((len(idx), 3))
     for ch in range(3):
         out[:, ch] = np.bincount(rows, weights=ww * c[:, ch], minlength=len(idx))
