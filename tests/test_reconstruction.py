@@ -15,7 +15,8 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
                               view_of)
-from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference,
+from vizlf.evaluation.frames import compare_to_reference
+from vizlf.relighting import (Illumination, RelightOptions,
                               reference_lights, reference_render, relight)
 from vizlf.shading import Light, Material
 

@@ -239,3 +239,18 @@ def test_build_lightfield_builds_then_reuses(tmp_path, capsys):
     assert out.is_dir()
     assert main(["build", "sphere", *SMALL, "--field", "lightfield", "--out", str(out)]) == 0
     assert "reused the stored field" in capsys.readouterr().out
+
+
+def test_render_and_bench_report_the_same_relight_frame(tmp_path):
+    # Both go through evaluation.frames.relight_frame: frame 0, the scene's
+    # lights, the same numbers.
+    js, bj = tmp_path / "r.json", tmp_path / "b.json"
+    common = [*SMALL, "--size", "32x32"]
+    assert main(["render", "sphere", *common, "--mode", "relight", "--method", "A1.2",
+                 "--filter", "uvst", "--out", str(tmp_path / "r.png"), "--json", str(js)]) == 0
+    assert main(["bench", "relight", "sphere", *common, "--methods", "A1.2", "--filters", "uvst",
+                 "--frames", "1", "--repeats", "1", "--json", str(bj)]) == 0
+    stats, row = json.loads(js.read_text()), json.loads(bj.read_text())["rows"][0]
+    for k in ("deltaE_mean", "deltaE_p95", "psnr", "uncovered_pct", "normal_err_mean"):
+        assert stats[k] == pytest.approx(row[k], rel=1e-12), k
+    assert stats["cpu_ms_total"] > 0 and stats["ms_reference"] > 0

@@ -177,7 +177,8 @@ def test_errors_are_counted_over_the_whole_ray_traced_image(plane):
     # field has nothing.  Those pixels are errors, so it cannot score better
     # than the narrow camera that sees only covered quad; a blank image
     # scores worse than either.
-    from vizlf.relighting import RelightResult, compare_to_reference
+    from vizlf.evaluation.frames import compare_to_reference
+    from vizlf.relighting import RelightResult
 
     lf, caster = plane
     wide = Camera.create((0.2, 0.1, 9.0), (0, 0, 0), size=(40, 40), view_angle=40)
@@ -338,7 +339,7 @@ def test_after_lighting_fits_plane_normals_per_sample(plane, ball):
     # least-squares plane of the 3x3 neighbourhood is closer than the
     # thesis's diagonals, and so is the relit image.
     from vizlf.lightfield import sample_normals_approx
-    from vizlf.relighting import compare_to_reference
+    from vizlf.evaluation.frames import compare_to_reference
 
     flat, _ = plane
     ok = ~flat.empty()
@@ -542,3 +543,25 @@ def test_highlights_only_is_compared_with_the_same_equations(plane):
     assert de.mean < 0.3  # as exact as the full model on a plane
     full = reference_render(caster, CAM, il, NEW)
     assert delta_e_2000(full.image, ref.image, res.mask).mean > 5  # the diffuse term is gone
+
+
+def test_relight_frame_is_the_render_its_reference_and_their_comparison(ball):
+    from vizlf.evaluation.frames import compare_to_reference, relight_frame, relight_reference
+
+    lf, caster = ball
+    cam = Camera.create((0.3, 0.2, 5.0), (0, 0, 0), size=(32, 32), view_angle=30)
+    opts = RelightOptions(highlights_only=True)
+    fr = relight_frame(lf, cam, "A1.1", NEW, illum(), caster=caster, scene_size=3.5,
+                       filter="uvst", options=opts, repeats=2, warm_up=True)
+    res, ref = compare(lf, caster, "A1.1", "uvst", opts, cam=cam)
+    np.testing.assert_array_equal(fr.result.image, res.image)
+    np.testing.assert_array_equal(fr.reference.image, ref.image)
+    assert fr.errors == compare_to_reference(res, ref, 3.5)
+    s = fr.summary()
+    assert s["deltaE_mean"] == fr.errors["deltaE_mean"] and "ms_cpu" not in s
+    assert s["cpu_ms_total"] > 0 and s["ms_reference"] == 1e3 * fr.reference.timings["total"]
+    again = relight_frame(lf, cam, "A1.1", NEW, illum(), caster=caster, scene_size=3.5,
+                          filter="uvst", options=opts, reference=fr.reference)
+    assert again.reference is fr.reference and again.errors == fr.errors
+    with pytest.raises(VizlfError, match=r"repeats: expected a positive integer, got 0"):
+        relight_reference(caster, cam, "A1.1", illum(), NEW, repeats=0)

@@ -87,7 +87,7 @@ def test_errors_over_no_object_pixel_are_undefined(capsys, tmp_path):
 
 
 def test_compare_to_reference_gives_none_for_empty_masks():
-    from vizlf.relighting import compare_to_reference
+    from vizlf.evaluation.frames import compare_to_reference
     from vizlf.relighting.methods import RelightResult
 
     empty = np.zeros((4, 4), bool)

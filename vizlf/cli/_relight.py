@@ -110,9 +110,8 @@ def _render(job, *, relight: bool):
 
     from vizlf.lightfield import display_image, scene_bounds, scene_size, view_of
     from vizlf.lightfield.plan import scene_recon
-    from vizlf.relighting import (Illumination, channel_image, compare_to_reference, reference_lights,
-                                  reference_render)
-    from vizlf.relighting import relight as run_method
+    from vizlf.evaluation.frames import relight_frame
+    from vizlf.relighting import Illumination, channel_image
 
     args, scene, camera = job.args, job.scene, job.camera
     check_choice("--channel", args.channel, CHANNEL_IMAGES)
@@ -139,19 +138,15 @@ def _render(job, *, relight: bool):
         img = channel_image(lf, view, args.channel, filt, bounds, recon)
         stats["ms_total"] = 1e3 * (time.perf_counter() - t0)
         return RenderOutput(img, stats)
-    illum = Illumination.from_scene(scene)
-    run_method(method, lf, view, lights, illum, filter=filt, options=opts)  # warm-up
-    res = run_method(method, lf, camera, lights, illum, filter=filt, options=opts)
-    L, H = reference_lights(method, illum, lights, opts)
-    ref = reference_render(job.caster, camera, illum, L, highlights=H)
-    stats.update({f"ms_{k}": 1e3 * v for k, v in res.timings.items()})
-    stats["ms_reference"] = 1e3 * ref.timings["total"]
+    fr = relight_frame(lf, camera, method, lights, Illumination.from_scene(scene),
+                       caster=job.caster, scene_size=scene_size(scene), filter=filt,
+                       options=opts, warm_up=True)
+    res = fr.result
+    stats.update(fr.summary())
     stats["lights"] = len(lights)
-    errors = compare_to_reference(res, ref, scene_size(scene))
-    if errors["psnr"] is None:
+    if fr.errors["psnr"] is None:
         warn("no object pixel in this view (an object too small to cover a pixel, or out "
              "of view): the error metrics are undefined")
-    stats.update({k: v for k, v in errors.items() if v is not None})
     ch = args.channel
     m = res.mask.reshape(-1)[view.sel]
     if ch == "radiance":

@@ -123,8 +123,8 @@ def run(args) -> int:
     from vizlf.cli._relight import with_focal_depth
     from vizlf.session import Session
     from vizlf.vocabulary import FILTERS, METHODS, RECONSTRUCTIONS, check_choices
-    from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,
-                                  reference_render, relight)
+    from vizlf.evaluation.frames import relight_frame, relight_reference
+    from vizlf.relighting import Illumination, reference_lights, relight
 
     scene = load_scene_args(args)
     methods = _list(args.methods, "methods") if args.methods else \
@@ -166,19 +166,7 @@ def run(args) -> int:
                              f"got {args.threads}")
         numba.set_num_threads(args.threads)
     caster = session.caster
-    refs = {}
-
-    def reference(k, lights, highlights, key):
-        if (k, key) not in refs:
-            walls, cpus = [], []
-            for _ in range(args.repeats):
-                c0 = time.process_time()
-                ref = reference_render(caster, cams[k], illum, lights,
-                                       highlights=highlights)
-                cpus.append(1e3 * (time.process_time() - c0))
-                walls.append(1e3 * ref.timings["total"])
-            refs[k, key] = (ref, statistics.median(walls), statistics.median(cpus))
-        return refs[k, key][:2]
+    refs = {}  # (frame, lights): the reference, shared by the methods that use it
 
     import dataclasses
 
@@ -192,34 +180,29 @@ def run(args) -> int:
                 L, H = reference_lights(method, illum, lights, opts)
                 key = (tuple(id(x) for x in L), tuple(id(x) for x in H))
                 # Warm-up: compiled kernels, field caches, Embree, page faults.
-                relight(method, lf, cams[0], lights, illum, filter=filt, options=opts)
                 relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
                         staged=True)
                 if (0, key) not in refs:
-                    reference_render(caster, cams[0], illum, L,
-                                     highlights=H)
+                    relight_reference(caster, cams[0], method, illum, lights, opts)
                 per = []
                 for k, cam in enumerate(cams):
-                    walls, cpus = [], []
-                    for _ in range(args.repeats):
-                        c0 = time.process_time()
-                        res = relight(method, lf, cam, lights, illum, filter=filt,
-                                      options=opts)
-                        cpus.append(1e3 * (time.process_time() - c0))
-                        walls.append(res.timings["total"])
-                    cpu = statistics.median(cpus)
-                    res.timings["total"] = statistics.median(walls)
+                    if (k, key) not in refs:
+                        refs[k, key] = relight_reference(caster, cam, method, illum, lights,
+                                                         opts, repeats=args.repeats)
+                    fr = relight_frame(lf, cam, method, lights, illum, caster=caster,
+                                       scene_size=size, filter=filt, options=opts,
+                                       repeats=args.repeats, warm_up=k == 0,
+                                       reference=refs[k, key])
+                    t = fr.result.timings
                     # The stage profile comes from the staged path (same
                     # result, each stage over all rays before the next).
-                    prof = res.timings if method == "A0" else relight(
+                    prof = t if method == "A0" else relight(
                         method, lf, cam, lights, illum, filter=filt, options=opts,
                         staged=True).timings
-                    ref, ms_ref = reference(k, L, H, key)
-                    err = compare_to_reference(res, ref, size)
-                    per.append(({**prof, "total": res.timings["total"],
-                                 "geometry": res.timings.get("geometry", 0.0),
-                                 "cpu": cpu, "cpu_reference": refs[k, key][2]},
-                                ms_ref, err))
+                    per.append(({**prof, "total": t["total"], "geometry": t.get("geometry", 0.0),
+                                 "cpu": 1e3 * t["cpu"],
+                                 "cpu_reference": 1e3 * fr.reference.timings["cpu"]},
+                                1e3 * fr.reference.timings["total"], fr.errors))
                 rows.append(_row(method, filt, recon, n, label, per))
     with contextlib.redirect_stdout(report_stream(args)):  # --json -: stdout is the JSON
         _print(scene, lf, plan, report, built, load_s, cams, rows)

@@ -1,8 +1,14 @@
 """One evaluation per technique and frame: render, exact reference, metrics.
 
 ``vizlf render``, the viewer's render and stats panels, ``vizlf bench
-visibility`` and the sweeps all call these, so that a number means the same
+visibility``, ``vizlf bench relight``, the results pages' scripts and the
+sweeps (through the benches) all call these, so that a number means the same
 thing wherever it is shown.
+
+Relighting (:func:`relight_frame`): the relit view against the same view
+ray traced through Embree with the same lights, materials and shading
+(:func:`vizlf.relighting.reference_render`), compared over the whole image
+(:func:`compare_to_reference`).
 
 The geometry techniques (full, culled, visibility tracing) are rendered by a
 z-buffer renderer of the visualization layer; it is passed in (anything with
@@ -14,12 +20,17 @@ pixel centre gives the visible triangle and cell of every pixel.
 
 from __future__ import annotations
 
+import statistics
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from vizlf.evaluation.metrics import hole_pixels, set_metrics
+from vizlf.errors import VizlfError
+from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
+                                      hole_pixels, mean_by_silhouette_distance, psnr,
+                                      relative_point_error, set_metrics, silhouette_band)
+from vizlf.shading import encode_srgb8
 
 
 def visibility_errors(cells, item_buffer, marks: np.ndarray) -> dict:
@@ -191,3 +202,175 @@ def trace_lookup(session, *, ratio: int):
         return trace_marks(session.caster, session.cells, camera, ratio=ratio).marks, \
             {"ratio": ratio}
     return lookup
+
+
+def drawn_mask(res, ref):
+    """The object pixels a relit view draws.  Without a mask (A0 of a
+    radiance-only field) the method draws the object wherever the reference
+    has it, inside the overlap only."""
+    return ref.mask & res.inside if res.mask is None else res.mask
+
+
+def error_mask(res, ref):
+    """The pixels a view's colour errors are taken over: the object pixels of
+    either image, so an object pixel the light field leaves empty counts
+    with the background the method drew there."""
+    return drawn_mask(res, ref) | ref.mask
+
+
+def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2) -> dict:
+    """Image-space errors of a rendered view against its ray-traced reference,
+    over the whole image.
+
+    Colour errors (CIEDE2000, PSNR on the displayed sRGB values) are taken
+    over the object pixels of either image, so an object pixel the light
+    field leaves empty (outside the projected overlap of its two rectangles,
+    or a hole) counts with the background the method drew there: a blank
+    image never scores better than a partial one.  ``uncovered_pct`` is the
+    percentage of the reference's object pixels outside the overlap.  Normal
+    and point errors are over the pixels that are object in both.
+    ``_band``/``_interior`` variants split them by the reference's silhouette
+    band (``band_px`` pixels each side); ``deltaE_by_distance`` gives the
+    colour error by distance from the silhouette
+    (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`).  Coverage mismatch
+    counts pixels that are object in one image only; ``clamped_pixels`` /
+    ``clamped_pct`` the rendered object pixels whose negative value was
+    clamped to 0 (:attr:`vizlf.relighting.RelightResult.clamped`).
+
+    An error over no pixel is undefined (None), never a perfect 0: with no
+    object pixel in either image (an object too small to cover a pixel, or
+    out of view) every error is None and ``object_pixels`` is 0.
+    """
+    if res.image.shape != ref.image.shape:
+        raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
+                         f"{ref.image.shape}")
+    mine = drawn_mask(res, ref)
+    union = mine | ref.mask
+    both = mine & ref.mask
+    band, interior = silhouette_band(ref.mask, band_px)
+    n_obj = int(ref.mask.sum())
+    out = {"uncovered_pct": 100.0 * int((ref.mask & ~res.inside).sum()) / max(n_obj, 1)}
+    de = delta_e_2000(res.image, ref.image, union)
+    out.update(deltaE_mean=de.mean, deltaE_p95=de.p95)
+    for name, m in (("band", band & union), ("interior", interior & union)):
+        out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else None
+    out["deltaE_by_distance"] = mean_by_silhouette_distance(de.per_pixel, union, ref.mask)
+    a = encode_srgb8(res.image) / 255.0
+    b = encode_srgb8(ref.image) / 255.0
+    out["psnr"] = psnr(a, b, union)
+    if res.normal is not None:
+        ne = angular_error_deg(res.normal, ref.normal, both)
+        pe = relative_point_error(res.point, ref.point, scene_size, both)
+        out.update(normal_err_mean=ne.mean, normal_err_p95=ne.p95,
+                   point_err_mean=pe.mean, point_err_p95=pe.p95)
+        for name, m in (("band", band & both), ("interior", interior & both)):
+            out[f"normal_err_mean_{name}"] = float(ne.per_pixel[m].mean()) if m.any() else None
+            out[f"point_err_mean_{name}"] = float(pe.per_pixel[m].mean()) if m.any() else None
+    else:
+        out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
+                   point_err_p95=None)
+    if not union.any():
+        out = {k: None for k in out} | {"deltaE_by_distance": {
+            band: None for band in out["deltaE_by_distance"]}}
+    if not both.any():
+        out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
+                   point_err_p95=None)
+    count, frac = coverage_mismatch(mine, ref.mask)
+    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj,
+               clamped_pixels=res.clamped,
+               clamped_pct=100.0 * res.clamped / max(int(mine.sum()), 1))
+    return out
+
+
+@dataclass
+class RelightFrame:
+    """One relit view measured against its ray-traced reference.
+
+    Attributes
+    ----------
+    result : vizlf.relighting.RelightResult of the method; ``timings`` as
+        :func:`vizlf.relighting.relight` gives them, ``total`` the median
+        over the timed renders and ``cpu`` their median process CPU time
+        (seconds, all threads).
+    reference : the Embree reference (:func:`relight_reference`).
+    errors : :func:`compare_to_reference` of the two.
+    """
+
+    result: object
+    reference: object
+    errors: dict
+
+    def summary(self) -> dict:
+        """JSON-able numbers of the frame: ``ms_<stage>`` of the render,
+        ``ms_reference``, ``cpu_ms_total``/``cpu_ms_reference`` and the
+        defined errors."""
+        t, rt = self.result.timings, self.reference.timings
+        out = {f"ms_{k}": 1e3 * v for k, v in t.items() if k != "cpu"}
+        out["ms_reference"] = 1e3 * rt["total"]
+        out["cpu_ms_total"] = 1e3 * t.get("cpu", 0.0)
+        out["cpu_ms_reference"] = 1e3 * rt.get("cpu", 0.0)
+        return out | {k: v for k, v in self.errors.items() if v is not None}
+
+
+def _timed(render, repeats: int):
+    """``render()`` ``repeats`` times; the last result, with ``total`` the
+    median wall time and ``cpu`` the median process CPU time (seconds)."""
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise VizlfError(f"repeats: expected a positive integer, got {repeats!r}")
+    walls, cpus = [], []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        res = render()
+        cpus.append(time.process_time() - c0)
+        walls.append(res.timings["total"])
+    res.timings["total"] = statistics.median(walls)
+    res.timings["cpu"] = statistics.median(cpus)
+    return res
+
+
+def relight_reference(caster, camera, method: str, illum, lights, options=None, *,
+                      repeats: int = 1):
+    """The exact image ``method`` approximates for ``camera``: the lights of
+    :func:`vizlf.relighting.reference_lights`, ray traced through Embree
+    (:func:`vizlf.relighting.reference_render`), timed like
+    :func:`relight_frame`'s render."""
+    from vizlf.relighting import RelightOptions, reference_lights, reference_render
+
+    full, highlights = reference_lights(method, illum, lights,
+                                        RelightOptions() if options is None else options)
+    return _timed(lambda: reference_render(caster, camera, illum, full,
+                                           highlights=highlights), repeats)
+
+
+def relight_frame(lf, camera, method: str, lights, illum, *, caster, scene_size: float,
+                  filter: str = "none", options=None, repeats: int = 1,
+                  warm_up: bool = False, reference=None) -> RelightFrame:
+    """Render a view by a relighting method and measure it.
+
+    Parameters
+    ----------
+    lf : vizlf.lightfield.LightField
+    camera : vizlf.geometry.camera.Camera of the view.
+    method, lights, illum, filter, options : as for
+        :func:`vizlf.relighting.relight` (``options`` default
+        ``RelightOptions()``).
+    caster : the scene's Embree caster (the reference).
+    scene_size : the scene's diagonal (point errors are relative to it).
+    repeats : timed renders (and reference renders); times are their medians.
+    warm_up : render once untimed first (compiled kernels, field caches).
+    reference : the view's reference when the caller already has it
+        (:func:`relight_reference`, e.g. shared by several methods).
+    """
+    from vizlf.relighting import RelightOptions, relight
+
+    options = RelightOptions() if options is None else options
+
+    def render():
+        return relight(method, lf, camera, lights, illum, filter=filter, options=options)
+
+    if warm_up:
+        render()
+    res = _timed(render, repeats)
+    ref = relight_reference(caster, camera, method, illum, lights, options,
+                            repeats=repeats) if reference is None else reference
+    return RelightFrame(res, ref, compare_to_reference(res, ref, scene_size))

@@ -4,7 +4,8 @@
   the fused per-ray kernel, dispatch, shading (its docstring describes the
   four stages);
 - :mod:`~vizlf.relighting.reference` — the ground truth: the same view ray
-  traced through Embree with the same shading, and the errors against it.
+  traced through Embree with the same shading (the errors against it, and
+  the one relit-frame evaluation: :mod:`vizlf.evaluation.frames`).
 
 The surface estimates the methods shade (intersections, normals) live in
 :mod:`vizlf.lightfield.surface`; they are re-exported here with the rest.
@@ -17,6 +18,6 @@ from vizlf.lightfield.surface import (approximated_normals, check_depth_threshol
 from vizlf.relighting.methods import (Illumination, RelightOptions, RelightResult, relight,
                                       relight_a0, relight_a1_1, relight_a1_2, relight_a1_3,
                                       relight_a2_1, relight_a2_2, relight_a2_3)
-from vizlf.relighting.reference import (MAX_LIGHTS, compare_to_reference, extra_lights,
-                                        reference_lights, reference_render)
+from vizlf.relighting.reference import (MAX_LIGHTS, extra_lights, reference_lights,
+                                        reference_render)
 

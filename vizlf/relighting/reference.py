@@ -1,6 +1,6 @@
 """Ground truth of the relighting methods: the same view ray traced through
-Embree and shaded by the same :func:`~vizlf.shading.shade`, and the
-image-space errors against it."""
+Embree and shaded by the same :func:`~vizlf.shading.shade` (the errors
+against it: :func:`vizlf.evaluation.frames.compare_to_reference`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from vizlf.errors import MemoryLimitError, VizlfError
+from vizlf.errors import MemoryLimitError
 from vizlf.lightfield.surface import _orient
 from vizlf.relighting.methods import (_ADDITIVE, Illumination, RelightOptions, RelightResult,
                                       _check_method, _lazy_image)
@@ -113,87 +113,3 @@ def extra_lights(lights, n: int, centre, radius: float, toward) -> list[Light]:
         lights.append(Light("point", np.full(3, 0.8 / n), np.asarray(centre, float)
                             + 3.0 * radius * d, np.zeros(3), np.zeros(3), name=f"extra{i}"))
     return lights
-
-
-def drawn_mask(res: RelightResult, ref: RelightResult):
-    """The object pixels a relit view draws.  Without a mask (A0 of a
-    radiance-only field) the method draws the object wherever the reference
-    has it, inside the overlap only."""
-    return ref.mask & res.inside if res.mask is None else res.mask
-
-
-def error_mask(res: RelightResult, ref: RelightResult):
-    """The pixels a view's colour errors are taken over: the object pixels of
-    either image, so an object pixel the light field leaves empty counts
-    with the background the method drew there."""
-    return drawn_mask(res, ref) | ref.mask
-
-
-def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: float, *,
-                         band_px: int = 2) -> dict:
-    """Image-space errors of a rendered view against its ray-traced reference,
-    over the whole image.
-
-    Colour errors (CIEDE2000, PSNR on the displayed sRGB values) are taken
-    over the object pixels of either image, so an object pixel the light
-    field leaves empty (outside the projected overlap of its two rectangles,
-    or a hole) counts with the background the method drew there: a blank
-    image never scores better than a partial one.  ``uncovered_pct`` is the
-    percentage of the reference's object pixels outside the overlap.  Normal
-    and point errors are over the pixels that are object in both.
-    ``_band``/``_interior`` variants split them by the reference's silhouette
-    band (``band_px`` pixels each side); ``deltaE_by_distance`` gives the
-    colour error by distance from the silhouette
-    (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`).  Coverage mismatch
-    counts pixels that are object in one image only; ``clamped_pixels`` /
-    ``clamped_pct`` the rendered object pixels whose negative value was
-    clamped to 0 (:attr:`RelightResult.clamped`).
-
-    An error over no pixel is undefined (None), never a perfect 0: with no
-    object pixel in either image (an object too small to cover a pixel, or
-    out of view) every error is None and ``object_pixels`` is 0.
-    """
-    from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
-                                          mean_by_silhouette_distance, psnr,
-                                          relative_point_error, silhouette_band)
-    from vizlf.shading import encode_srgb8
-
-    if res.image.shape != ref.image.shape:
-        raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
-                         f"{ref.image.shape}")
-    mine = drawn_mask(res, ref)
-    union = mine | ref.mask
-    both = mine & ref.mask
-    band, interior = silhouette_band(ref.mask, band_px)
-    n_obj = int(ref.mask.sum())
-    out = {"uncovered_pct": 100.0 * int((ref.mask & ~res.inside).sum()) / max(n_obj, 1)}
-    de = delta_e_2000(res.image, ref.image, union)
-    out.update(deltaE_mean=de.mean, deltaE_p95=de.p95)
-    for name, m in (("band", band & union), ("interior", interior & union)):
-        out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else None
-    out["deltaE_by_distance"] = mean_by_silhouette_distance(de.per_pixel, union, ref.mask)
-    a = encode_srgb8(res.image) / 255.0
-    b = encode_srgb8(ref.image) / 255.0
-    out["psnr"] = psnr(a, b, union)
-    if res.normal is not None:
-        ne = angular_error_deg(res.normal, ref.normal, both)
-        pe = relative_point_error(res.point, ref.point, scene_size, both)
-        out.update(normal_err_mean=ne.mean, normal_err_p95=ne.p95,
-                   point_err_mean=pe.mean, point_err_p95=pe.p95)
-        for name, m in (("band", band & both), ("interior", interior & both)):
-            out[f"normal_err_mean_{name}"] = float(ne.per_pixel[m].mean()) if m.any() else None
-            out[f"point_err_mean_{name}"] = float(pe.per_pixel[m].mean()) if m.any() else None
-    else:
-        out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
-                   point_err_p95=None)
-    if not union.any():
-        out = {k: None for k in out} | {"deltaE_by_distance": {
-            band: None for band in out["deltaE_by_distance"]}}
-    if not both.any():
-        out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
-                   point_err_p95=None)
-    count, frac = coverage_mismatch(mine, ref.mask)
-    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj,
-               clamped_pixels=res.clamped,
-               clamped_pct=100.0 * res.clamped / max(int(mine.sum()), 1))
-    return out

@@ -251,12 +251,11 @@ class Workbench:
         """``relit``: a relighting method of Table 4.1 with the selected new
         lights; ``deltae``: its CIEDE2000 map against the Embree-traced
         reference of the same view (same lights, materials, equations)."""
+        from vizlf.evaluation.frames import error_mask, relight_frame
         from vizlf.evaluation.metrics import delta_e_2000
-        from vizlf.lightfield import view_of
-        from vizlf.lightfield.plan import depth_threshold_of, scene_reconstruction, scene_size
-        from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference,
-                                      reference_lights, reference_render, relight)
-        from vizlf.relighting.reference import error_mask
+        from vizlf.lightfield.plan import (depth_threshold_of, scene_focal_depth,
+                                           scene_reconstruction, scene_size)
+        from vizlf.relighting import Illumination, RelightOptions
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
         if lf is None:
@@ -265,22 +264,21 @@ class Workbench:
             self._illum = Illumination.from_scene(self.scene)
         lights = [self.scene.lights[i] for i in opt.lights
                   if self.scene.lights[i].role == "new"]
-        view = view_of(lf.twoplane, cam)
+        recon = scene_reconstruction(self.scene)
         variants = RelightOptions(depth_threshold=depth_threshold_of(self.scene,
                                                                      opt.depth_threshold),
                                   after_lighting=opt.after_lighting,
                                   highlights_only=opt.highlights_only,
-                                  reconstruction=scene_reconstruction(self.scene))
+                                  reconstruction=recon,
+                                  focal_depth=scene_focal_depth(self.scene, lf, recon))
         try:
-            rr = relight(opt.method, lf, view, lights, self._illum, filter=opt.filter,
-                         options=variants)
+            # The numbers the CLI and the benchmarks report, over the whole image.
+            fr = relight_frame(lf, cam, opt.method, lights, self._illum, caster=self.caster,
+                               scene_size=scene_size(self.scene), filter=opt.filter,
+                               options=variants)
         except VizlfError as exc:  # a method the scene's light field was not built for
             return self._empty(cam, base, str(exc))
-        full, highlights = reference_lights(opt.method, self._illum, lights, variants)
-        ref = reference_render(self.caster, cam, self._illum, full,
-                               highlights=highlights)
-        # The numbers the CLI and the benchmarks report, over the whole image.
-        err = compare_to_reference(rr, ref, scene_size(self.scene))
+        rr, ref, err = fr.result, fr.reference, fr.errors
         legend = None
         if state.mode == "deltae":
             mask = error_mask(rr, ref)
