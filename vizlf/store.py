@@ -228,7 +228,11 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
     from zarr.storage import LocalStore
 
     def write(tmp: Path) -> None:
-        group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3)
+        # The root metadata in one write (setting the attributes one by one
+        # rewrites zarr.json each time: most of a small field's save time).
+        # Written first is no risk: readers only ever see a complete
+        # directory, swapped in after the arrays.
+        group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3, attributes=attrs)
         # zarr writes chunks on its own event-loop thread: a KeyboardInterrupt
         # raised while the main thread waits would not stop them, and they
         # could recreate files after the temporary was removed.  So signals
@@ -237,7 +241,6 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
             for name, a in data.items():
                 _write_array(group, name, a, chunk_shapes[name], meta[name]["shuffle"])
                 checkpoint()
-            group.attrs.update(attrs)
         # Measured before the swap: another writer may replace ``path`` at once.
         sizes.append(_report(path, kind, "write", 0.0, meta, root=tmp))
 
@@ -282,8 +285,7 @@ def load_field(path, *, kind: str, scene_hash: str | None = None
     """
     path = Path(path)
     if not path.exists() and path.parent.is_dir():
-        with directory_lock(path.parent, shared=False):
-            _recover(path)
+        _recover_if_needed(path)
     with directory_lock(path.parent, shared=True):
         return _load_field(path, kind, scene_hash)
 
@@ -465,23 +467,35 @@ def _hidden_old(path: Path, tag: str) -> Path:
     return path.with_name(f"{_io.temporary_prefix(path)}{tag}.old")
 
 
-def _recover(path: Path) -> None:
-    """Under the exclusive lock: restore a field hidden by a writer killed
-    mid-swap (when nothing is under its name) and remove the temporaries of
-    dead writers."""
+def _stale_entries(path: Path) -> list[str]:
+    """The entries beside ``path`` left by dead writers of it."""
     prefix = _io.temporary_prefix(path)
     try:
         entries = os.listdir(path.parent)
     except OSError:
-        return
-    for entry in sorted(entries):
-        tag = _io.owner_of(entry, prefix)
-        if tag is None or not _io.is_stale(tag):
-            continue
+        return []
+    return sorted(e for e in entries
+                  if (tag := _io.owner_of(e, prefix)) is not None and _io.is_stale(tag))
+
+
+def _recover(path: Path) -> None:
+    """Under the exclusive lock: restore a field hidden by a writer killed
+    mid-swap (when nothing is under its name) and remove the temporaries of
+    dead writers."""
+    for entry in _stale_entries(path):
         if entry.endswith(".old") and not os.path.lexists(path):
             os.rename(path.parent / entry, path)
         else:
             _io.remove_tree(path.parent / entry)
+
+
+def _recover_if_needed(path: Path) -> None:
+    """:func:`_recover`, taking the exclusive lock only when a dead writer
+    left something (the common case takes no lock: concurrent savers and
+    readers of one path would otherwise queue on it)."""
+    if _stale_entries(path):
+        with directory_lock(path.parent, shared=False):
+            _recover(path)
 
 
 def replace_directory(path, write: Callable[[Path], None]) -> None:
@@ -496,8 +510,7 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     tag = _io.owner_tag()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with directory_lock(path.parent, shared=False):
-            _recover(path)
+        _recover_if_needed(path)
         tmp = Path(tempfile.mkdtemp(prefix=f"{_io.temporary_prefix(path)}{tag}.",
                                     suffix=".tmp", dir=path.parent))
     except OSError as exc:
@@ -506,16 +519,18 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     try:
         os.chmod(tmp, 0o777 & ~_io._umask())
         write(tmp)
+        old = None
         with deferred(), directory_lock(path.parent, shared=False):
             _recover(path)
             _refuse_foreign(path)  # something may have appeared meanwhile
             if os.path.lexists(path):
                 old = _hidden_old(path, tag)
                 os.rename(path, old)
-                os.rename(tmp, path)
-                _io.remove_tree(old)
-            else:
-                os.rename(tmp, path)
+            os.rename(tmp, path)
+        if old is not None:
+            # Outside the lock: a live writer's tagged entry is never touched
+            # by the others, and a killed one's is removed by the next run.
+            _io.remove_tree(old)
     except OSError as exc:
         if exc.filename is not None and not str(exc.filename).startswith(str(path.parent)):
             raise
@@ -682,8 +697,10 @@ def _write_array(group, name: str, a: np.ndarray, chunks: tuple[int, ...],
     from zarr.codecs import BloscCodec, Crc32cCodec
 
     chunk_bytes = a.dtype.itemsize * int(np.prod(chunks, dtype=np.int64))
-    z = group.create_array(
-        name, shape=a.shape, dtype=a.dtype, chunks=chunks,
+    # The data given at creation: one round trip to zarr's event loop
+    # thread instead of two (what a small field's save time is made of).
+    group.create_array(
+        name, data=a, chunks=chunks,
         compressors=[BloscCodec(cname=BLOSC_CNAME, clevel=BLOSC_CLEVEL, shuffle=shuffle,
                                 typesize=a.dtype.itemsize,
                                 blocksize=_blocksize(chunk_bytes)),
@@ -694,7 +711,6 @@ def _write_array(group, name: str, a: np.ndarray, chunks: tuple[int, ...],
         chunk_key_encoding={"name": "default", "separator": "."},
         # Every chunk gets a file, so a missing file always means damage.
         config={"write_empty_chunks": True})
-    z[...] = a
 
 
 def _read_array(path: Path, group, name: str, m) -> np.ndarray:

@@ -45,20 +45,19 @@ def rename(src, dst):
         die()
 store.os.rename = rename
 write = store._write_array
+written = []
 def write_array(*args, **kwargs):
     if stage == "inside-array":
         die()
     write(*args, **kwargs)
+    written.append(1)
 store._write_array = write_array
 lock = store.directory_lock
 def directory_lock(directory, shared):
-    # The second exclusive lock is the swap's (the first recovers).
-    if not shared:
-        exclusive.append(1)
-        if stage == "before-swap" and len(exclusive) == 2:
-            die()
+    # The exclusive lock taken once the data is written is the swap's.
+    if not shared and written and stage == "before-swap":
+        die()
     return lock(directory, shared=shared)
-exclusive = []
 store.directory_lock = directory_lock
 arrays = {"a": np.full((2, 2, 3, 3), value, np.int32), "b": np.full((4,), value, np.float32)}
 store.save_field(path, arrays, kind="visibility", params={"v": value}, scene_hash="h")
@@ -140,7 +139,7 @@ def test_a_live_writers_temporaries_are_never_touched(tmp_path):
 
 def test_concurrent_writers_serialize_and_a_reader_always_finds_a_field(tmp_path):
     path = tmp_path / "f.zarr"
-    n = 500  # 1,000 saves; without the lock about one in six failed
+    n = 1500  # 3,000 saves; without the lock about one in six failed
     store.save_field(path, {"a": np.zeros((2, 2), np.int64)}, kind="visibility",
                      params={"v": 0}, scene_hash="h")
     writers = [python(SAVER, path, n, k, wait=False) for k in (1, 2)]
