@@ -4,8 +4,9 @@ import json, sys
 import numpy as np
 from vizlf.scene import load_scene
 from vizlf.cli._common import resolve_scene
-from vizlf.lightfield import plan_from_scene, build_lightfield
-from vizlf.relighting import Illumination, RelightOptions, relight, reference_lights, reference_render, compare_to_reference
+from vizlf.lightfield import build_lightfield, plan_from_scene, scene_size
+from vizlf.relighting import Illumination, RelightOptions, reference_render
+from vizlf.evaluation.frames import error_mask, relight_frame
 from vizlf.evaluation.metrics import delta_e_2000
 from vizlf.geometry.raycast import RayCaster
 from vizlf.cli._relight import lights_for
@@ -32,11 +33,10 @@ for hdr in (False, True):
         for cam in cams:
             cap = reference_render(caster, cam, il, list(il.capture_lights))
             clip = cap.mask & (cap.image.max(axis=2) >= 1.0)   # what 8-bit storage clips
-            res = relight("A1.3", lf, cam, lights, il, filter="uvst", options=o)
-            L, H = reference_lights("A1.3", il, lights, o)
-            ref = reference_render(caster, cam, il, L, highlights=H)
-            e = compare_to_reference(res, ref, 2 * np.sqrt(3))
-            de = delta_e_2000(res.image, ref.image, ref.mask | res.mask)
+            fr = relight_frame(lf, cam, "A1.3", lights, il, caster=caster,
+                               scene_size=scene_size(scene), filter="uvst", options=o)
+            res, ref, e = fr.result, fr.reference, fr.errors
+            de = delta_e_2000(res.image, ref.image, error_mask(res, ref))
             if clip.any():
                 des.append(float(de.per_pixel[clip].mean())); clipped += int(clip.sum())
             allde.append(e["deltaE_mean"]); bands.append(e["deltaE_by_distance"]); cl += e["clamped_pixels"]

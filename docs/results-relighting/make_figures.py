@@ -1,12 +1,15 @@
-"""Figures of docs/results-relighting.md (run from the repository root).
+"""Figures and tables of docs/results-relighting.md (run from the
+repository root; ``regenerate.sh`` beside it runs the benchmarks first).
 
-    .venv/bin/python docs/results-relighting/make_figures.py
+    .venv/bin/python docs/results-relighting/make_figures.py [sphere knot options timing page sizes]
 
 Reads the bench JSON files written beside this script (see the page for the
-commands) for the timing plot; renders every other figure itself: each
-light-field image beside the same view ray-traced through Embree with the
-same lights, materials and shading function, and the per-pixel CIEDE2000
-map between them.
+commands) for the timing plot and the tables (``page`` rewrites every
+generated table of the page; ``sizes`` also rebuilds the fields of the setup
+table); renders every figure itself: each light-field image beside the same
+view ray-traced through Embree with the same lights, materials and shading
+function (:func:`vizlf.evaluation.frames.relight_frame`), and the per-pixel
+CIEDE2000 map between them.
 """
 
 from __future__ import annotations
@@ -22,37 +25,38 @@ import numpy as np  # noqa: E402
 
 from vizlf.cli._common import resolve_scene  # noqa: E402
 from vizlf.cli._relight import load_lightfield  # noqa: E402
-from vizlf.lightfield import scene_size, view_of  # noqa: E402
-from vizlf.relighting import channel_image  # noqa: E402
+from vizlf.evaluation.frames import error_mask, relight_frame  # noqa: E402
 from vizlf.evaluation.metrics import delta_e_2000  # noqa: E402
-from vizlf.geometry.raycast import RayCaster  # noqa: E402
-from vizlf.relighting import (Illumination, compare_to_reference, reference_lights,  # noqa: E402
-                              reference_render, relight)
+from vizlf.lightfield import channel_image, scene_bounds, scene_size, view_of  # noqa: E402
+from vizlf.lightfield.display import box_distance_range  # noqa: E402
+from vizlf.relighting import Illumination, RelightOptions, reference_render  # noqa: E402
 from vizlf.scene import load_scene  # noqa: E402
+from vizlf.session import Session  # noqa: E402
 from vizlf.shading import encode_srgb8  # noqa: E402
 
 OUT = Path(__file__).resolve().parent
+PAGE = OUT.parent / "results-relighting.md"
 DE_MAX = 20.0
 
 
 def setup(name, methods, frame):
+    """Scene, light field (with the depth channel, so that every
+    reconstruction can be shown), report, camera, caster, illumination."""
     scene = load_scene(resolve_scene(name))
-    lf, plan, report, built = load_lightfield(scene, methods)
+    session = Session(scene)
+    lf, plan, report, built = load_lightfield(session, methods, reconstruction="depth")
     cam = scene.cameras()[frame]
-    return scene, lf, report, cam, RayCaster(scene.meshes), Illumination.from_scene(scene)
+    return scene, lf, report, cam, session.caster, Illumination.from_scene(scene)
 
 
-def render_pair(scene, lf, cam, caster, illum, method, filt, lights):
-    res = relight(method, lf, cam, lights, illum, filter=filt)
-    L, H = reference_lights(method, illum, lights)
-    ref = reference_render(caster, cam, illum, L, highlights=H)
-    err = compare_to_reference(res, ref, scene_size(scene))
-    return res, ref, err
+def render_pair(scene, lf, cam, caster, illum, method, filt, lights, options=None):
+    fr = relight_frame(lf, cam, method, lights, illum, caster=caster,
+                       scene_size=scene_size(scene), filter=filt, options=options)
+    return fr.result, fr.reference, fr.errors
 
 
 def panel_row(axes, res, ref, err, label):
-    union = ref.mask | (ref.mask if res.mask is None else res.mask)
-    de = delta_e_2000(res.image, ref.image, union)
+    de = delta_e_2000(res.image, ref.image, error_mask(res, ref))
     axes[0].imshow(encode_srgb8(res.image))
     axes[0].set_title(label, fontsize=9)
     axes[1].imshow(encode_srgb8(ref.image))
@@ -87,15 +91,15 @@ def sphere_figures():
         rows.append((res, ref, err, f"A1.1, no interpolation: + {names}"))
     grid(rows, OUT / "sphere-a11-lights.png",
          "Sphere 15x15x30x30, stored radiance + 1, 2, 3 new point lights (A1.1)")
-    # Fig. 4.5: depth image (bright = near) beside the exact distance.
+    # Fig. 4.5: depth image (bright = near) beside the exact distance, both
+    # on the distance scale of the scene's box seen from the camera.
     view = view_of(lf.twoplane, cam)
-    depth = channel_image(lf, view, "depth", "none")
+    bounds = scene_bounds(scene)
+    depth = channel_image(lf, view, "depth", "none", bounds)
     ref = reference_render(caster, cam, illum, [])
     dist = np.linalg.norm(ref.point - cam.position, axis=-1)
-    exact = np.zeros(dist.shape)
-    if ref.mask.any():
-        lo, hi = dist[ref.mask].min(), dist[ref.mask].max()
-        exact[ref.mask] = 0.15 + 0.85 * (hi - dist[ref.mask]) / max(hi - lo, 1e-12)
+    lo, hi = box_distance_range(cam.position, bounds)
+    exact = np.where(ref.mask, np.clip(0.15 + 0.85 * (hi - dist) / (hi - lo), 0, 1), 0.0)
     fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.4))
     axes[0].imshow(depth)
     axes[0].set_title("light field depth (no interpolation)", fontsize=9)
@@ -116,8 +120,11 @@ def knot_figures():
     new = scene.new_lights()
     for method, fig_no in (("A0", "4.9/4.10"), ("A1.2", "4.11/4.12"), ("A2.2", "4.13/4.14")):
         rows = []
-        for filt, word in (("none", "no interpolation"), ("uvst", "uv+st interpolation")):
-            res, ref, err = render_pair(scene, lf, cam, caster, illum, method, filt, new)
+        for filt, recon, word in (("none", "thesis", "no interpolation"),
+                                  ("uvst", "thesis", "uv+st (quadrilinear)"),
+                                  ("uvst", "depth", "uv+st, depth-corrected")):
+            res, ref, err = render_pair(scene, lf, cam, caster, illum, method, filt, new,
+                                        RelightOptions(reconstruction=recon))
             rows.append((res, ref, err, f"{method}, {word}"))
         what = "no relighting" if method == "A0" else f"{method}, {len(new)} new lights"
         grid(rows, OUT / f"knot-{method.replace('.', '')}.png",
@@ -126,8 +133,6 @@ def knot_figures():
 
 
 def options_figure():
-    from vizlf.relighting import RelightOptions
-
     scene, lf, report, cam, caster, illum = setup(
         "knot", ["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"], 18)
     new = scene.new_lights()
@@ -137,11 +142,11 @@ def options_figure():
                         ("A2.2 uvst, depth threshold 2%", RelightOptions(depth_threshold=thr)),
                         ("A2.2 uvst, interpolate after lighting",
                          RelightOptions(after_lighting=True)),
+                        ("A2.2 uvst, after lighting, plane normals",
+                         RelightOptions(after_lighting=True, normal_fit="plane")),
                         ("A2.2 uvst, threshold + after", RelightOptions(thr, True))):
-        res = relight("A2.2", lf, cam, new, illum, filter="uvst", options=opts)
-        L, _ = reference_lights("A2.2", illum, new, opts)
-        ref = reference_render(caster, cam, illum, L)
-        rows.append((res, ref, compare_to_reference(res, ref, scene_size(scene)), label))
+        rows.append((*render_pair(scene, lf, cam, caster, illum, "A2.2", "uvst", new, opts),
+                     label))
     grid(rows, OUT / "knot-options.png", "Knot: the silhouette options the thesis proposed")
 
 
@@ -181,59 +186,151 @@ def timing_plot():
     print(f"wrote {OUT / 'knot-time-vs-lights.png'}")
 
 
+SIZES = (("sphere", ["A1.1"], "sphere, A1.1 only"), ("sphere", None, None),
+         ("knot", None, None), ("knot", ["A2.2"], "knot, A2.2 only"))
+
+
 def sizes():
-    """Build each field of the setup table and store it in a temporary file."""
+    """The setup table: each field built and stored in a temporary file."""
     import tempfile
 
     from vizlf.lightfield import build_lightfield, plan_from_scene
 
-    for name, methods in (("sphere", "A1.1"), ("sphere", None), ("knot", None),
-                          ("knot", "A2.2")):
+    lines = ["| scene | field (uv × st) | prefilter | channels built | raw | stored | ratio "
+             "| build |", "|---|---|---|---|--:|--:|--:|--:|"]
+    for name, methods, label in SIZES:
         scene = load_scene(resolve_scene(name))
         plan = plan_from_scene(scene, methods)
         lf = build_lightfield(plan, scene.meshes)
         with tempfile.TemporaryDirectory() as d:
             rep = lf.save(Path(d) / "f.zarr", scene.hash)
-        print(f"{name} {','.join(plan.methods)}: {','.join(plan.channels)}; build "
-              f"{lf.build_seconds:.2f} s for {plan.n_rays} rays; {rep.raw_bytes / 1e6:.3f} MB "
-              f"raw -> {rep.stored_bytes / 1e6:.3f} MB stored ({rep.ratio:.1f}:1)")
         print(rep.summary())
+        tp = plan.twoplane
+        label = label or f"{name} ({', '.join(plan.methods)})"
+        uv, st = ("×".join(map(str, r.resolution)) for r in (tp.uv, tp.st))
+        lines.append(
+            f"| {label} | {uv} × {st} "
+            f"| {plan.prefilter} | {', '.join(plan.channels)} | {rep.raw_bytes / 1e6:.3f} MB | "
+            f"{rep.stored_bytes / 1e6:.3f} MB | {rep.ratio:.1f}:1 | {lf.build_seconds:.1f} s "
+            f"({plan.n_rays:,} rays) |")
+    return "\n".join(lines)
 
 
-def _cell(v, spec):
-    return "–" if v is None else format(v, spec)
+def _cell(v, spec, scale=1.0):
+    return "–" if v is None else format(scale * v, spec)
 
 
-def tables():
-    """Markdown tables of the bench JSON files (printed, pasted in the page)."""
-    for name in ("knot-methods", "sphere-methods", "knot-options", "knot-lights",
-                 "knot-aims-1thread", "knot-aims"):
-        path = OUT / f"{name}.json"
-        if not path.exists():
+def _load(name):
+    path = OUT / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _caption(name, data):
+    return (f"**{name}** ({data['scene']}, {data['frames']} frames, {data['size'][0]}×"
+            f"{data['size'][1]}, threads {data.get('threads') or 'all'}; "
+            f"[{name}.json](results-relighting/{name}.json))")
+
+
+def bench_table(name):
+    """One bench JSON as the page's standard table."""
+    data = _load(name)
+    if data is None:
+        return None
+    lines = [_caption(name, data), "",
+             "| method | filter | lights | options | ΔE mean | ΔE p95 | ΔE band | ΔE interior "
+             "| PSNR | normal° mean | normal° p95 | point err % | coverage mismatch % "
+             "| uncovered % | ms | ref ms | CPU ms | ref CPU ms |",
+             "|---|---|---|---|" + "--:|" * 14]
+    for r in data["rows"]:
+        lines.append(
+            f"| {r['method']} | {r['filter']} | {r['lights']} | {r['options']} | "
+            f"{_cell(r['deltaE_mean'], '.2f')} | {_cell(r['deltaE_p95'], '.1f')} | "
+            f"{_cell(r['deltaE_mean_band'], '.1f')} | "
+            f"{_cell(r['deltaE_mean_interior'], '.2f')} | {_cell(r['psnr'], '.1f')} | "
+            f"{_cell(r['normal_err_mean'], '.1f')} | {_cell(r['normal_err_p95'], '.1f')} | "
+            f"{_cell(r['point_err_mean'], '.2f', 100)} | "
+            f"{_cell(r['coverage_mismatch_frac'], '.2f', 100)} | "
+            f"{_cell(r.get('uncovered_pct'), '.2f')} | "
+            f"{r['ms_total']:.1f} | {r['ms_reference']:.1f} | {r['cpu_ms_total']:.1f} | "
+            f"{r['cpu_ms_reference']:.1f} |")
+    return "\n".join(lines)
+
+
+def reconstruction_tables():
+    """The reconstructions (and plane-normal) runs: errors and CPU, then ΔE
+    by distance from the silhouette."""
+    rows = []
+    for name in ("knot-reconstructions", "knot-plane-normals"):
+        data = _load(name)
+        if data is not None:
+            rows += [r for r in data["rows"] if name == "knot-reconstructions"
+                     or r["options"] != "none"]
+    if not rows:
+        return None, None
+    head = ("| method, lights | reconstruction | options | ΔE mean | ΔE p95 | PSNR "
+            "| normal° mean | cov. mismatch % | CPU ms | ray-traced CPU ms |")
+    main = [head, "|---|---|---|" + "--:|" * 7]
+    bands = ["| method, lights | reconstruction | options | "
+             + " | ".join(rows[0]["deltaE_by_distance"]) + " |",
+             "|---|---|---|" + "--:|" * len(rows[0]["deltaE_by_distance"])]
+    for r in rows:
+        what = r["method"] if r["method"] == "A0" else f"{r['method']}, {r['lights']}"
+        main.append(f"| {what} | {r['reconstruction']} | {r['options']} | "
+                    f"{_cell(r['deltaE_mean'], '.2f')} | {_cell(r['deltaE_p95'], '.1f')} | "
+                    f"{_cell(r['psnr'], '.1f')} | {_cell(r['normal_err_mean'], '.2f')} | "
+                    f"{_cell(r['coverage_mismatch_frac'], '.2f', 100)} | "
+                    f"{r['cpu_ms_total']:.0f} | {r['cpu_ms_reference']:.0f} |")
+        bands.append(f"| {what} | {r['reconstruction']} | {r['options']} | "
+                     + " | ".join(_cell(v, ".2f") for v in r["deltaE_by_distance"].values())
+                     + " |")
+    return "\n".join(main), "\n".join(bands)
+
+
+def clipped_table():
+    data = _load("sphere-a13-clipped")
+    if data is None:
+        return None
+    lines = ["| radiance storage | reconstruction | clipped pixels | ΔE at the clipped pixels "
+             "| ΔE mean (whole image) | clamped pixels |", "|---|---|--:|--:|--:|--:|"]
+    for key, v in data.items():
+        store, recon = key.split("-")
+        lines.append(f"| {'8-bit sRGB' if store == '8bit' else 'float16 (`hdr = true`)'} | "
+                     f"{recon} | {v['clipped_pixels']:,} | {_cell(v['deltaE_clipped'], '.2f')} | "
+                     f"{v['deltaE_mean']:.2f} | {v['clamped_pixels']:,} |")
+    return "\n".join(lines)
+
+
+def page(with_sizes: bool):
+    """Rewrite every generated table of results-relighting.md (between
+    ``<!-- table: NAME -->`` and ``<!-- end table -->``) from the JSON files
+    beside this script (and, with ``with_sizes``, the fields' sizes)."""
+    import re
+
+    recon, bands = reconstruction_tables()
+    tables = {name: bench_table(name) for name in (
+        "knot-methods", "sphere-methods", "knot-options", "knot-lights", "knot-aims-1thread",
+        "knot-aims")}
+    tables.update({"knot-reconstructions": recon, "knot-reconstructions-bands": bands,
+                   "sphere-a13-clipped": clipped_table()})
+    if with_sizes:
+        tables["sizes"] = sizes()
+    text = PAGE.read_text()
+    for name, table in tables.items():
+        if table is None:
             continue
-        data = json.loads(path.read_text())
-        print(f"\n### {name} ({data['scene']}, {data['frames']} frames, "
-              f"{data['size'][0]}x{data['size'][1]}, threads {data.get('threads') or 'all'})\n")
-        print("| method | filter | lights | options | ΔE mean | ΔE p95 | ΔE band | ΔE interior "
-              "| PSNR | normal° mean | normal° p95 | point err % | coverage mismatch % "
-              "| ms | ref ms | CPU ms | ref CPU ms |")
-        print("|" + "---|" * 17)
-        for r in data["rows"]:
-            pe = None if r["point_err_mean"] is None else 100 * r["point_err_mean"]
-            print(f"| {r['method']} | {r['filter']} | {r['lights']} | {r['options']} | "
-                  f"{_cell(r['deltaE_mean'], '.2f')} | {_cell(r['deltaE_p95'], '.1f')} | "
-                  f"{_cell(r['deltaE_mean_band'], '.1f')} | "
-                  f"{_cell(r['deltaE_mean_interior'], '.2f')} | {_cell(r['psnr'], '.1f')} | "
-                  f"{_cell(r['normal_err_mean'], '.1f')} | {_cell(r['normal_err_p95'], '.1f')} | "
-                  f"{_cell(pe, '.2f')} | {100 * r['coverage_mismatch_frac']:.2f} | "
-                  f"{r['ms_total']:.1f} | {r['ms_reference']:.1f} | {r['cpu_ms_total']:.1f} | "
-                  f"{r['cpu_ms_reference']:.1f} |")
+        pattern = re.compile(rf"(<!-- table: {re.escape(name)} -->\n).*?(\n<!-- end table -->)",
+                             re.S)
+        if not pattern.search(text):
+            raise SystemExit(f"{PAGE}: no marker for table {name}")
+        text = pattern.sub(lambda m: m.group(1) + table + m.group(2), text)
+    PAGE.write_text(text)
+    print(f"wrote {PAGE}")
 
 
 if __name__ == "__main__":
     import sys
 
-    which = set(sys.argv[1:]) or {"sphere", "knot", "options", "timing", "tables"}
+    which = set(sys.argv[1:]) or {"sphere", "knot", "options", "timing", "page"}
     if "sphere" in which:
         r = sphere_figures()
         print(f"sphere field: {r.raw_bytes / 1e6:.3f} MB raw, {r.stored_bytes / 1e6:.3f} MB "
@@ -246,7 +343,5 @@ if __name__ == "__main__":
         options_figure()
     if "timing" in which:
         timing_plot()
-    if "tables" in which:
-        tables()
-    if "sizes" in which:
-        sizes()
+    if "page" in which or "sizes" in which:
+        page(with_sizes="sizes" in which)
