@@ -16,7 +16,9 @@ What vizlf may do to a path it is asked to write (docs/reliability.md,
 
 Temporaries carry their writer's host and PID (``owner_tag``), so that the
 ones left by a killed writer are removed by the next write beside them
-(:func:`clean_stale`), and a live writer's are never touched.
+(:func:`clean_stale`), and a live writer's are never touched; those of the
+previous naming scheme, which recorded no host, once provably stale (a dead
+PID, or a day untouched when no PID was recorded).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import socket
 import stat
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from vizlf.errors import OutputError
@@ -88,20 +91,68 @@ def owner_of(entry: str, prefix: str) -> str | None:
     return tag if dot and rest and _TAG.match(tag) else None
 
 
-def clean_stale(directory: Path, prefix: str) -> list[str]:
-    """Remove the entries ``PREFIX<host@pid>.*`` of ``directory`` whose writer
-    is dead; returns their names."""
+#: Temporaries of the previous naming scheme recorded no owner: the prefix
+#: then tempfile's 8 random characters (``.NAME.k3j_x9q2.tmp[.SUFFIX]``
+#: beside an output, ``vizlf-mesh-k3j_x9q2`` for the mesh child).  With no
+#: PID to check, one is stale once nothing in it changed for this long (no
+#: write of vizlf lasts a day).
+LEGACY_TEMPORARY_AGE_S = 24 * 3600
+#: The part after the prefix of such a temporary beside an output.
+LEGACY_BESIDE = r"\.tmp(\.[A-Za-z0-9]+)?"
+# The old copy hidden by the previous scheme's swap: ``.NAME.old-PID``.
+_LEGACY_OLD = re.compile(r"^old-([0-9]+)$")
+
+
+def is_stale_entry(directory: Path, entry: str, prefix: str,
+                   legacy: str = LEGACY_BESIDE) -> bool:
+    """Whether ``entry`` of ``directory``, a temporary ``PREFIX...``, was left
+    by a dead writer: ``PREFIX<host@pid>.*`` of a dead PID of this host
+    (:func:`is_stale`); of the previous scheme, ``PREFIXold-PID`` of a dead
+    PID, or ``PREFIX<8 random characters><legacy>`` untouched for
+    :data:`LEGACY_TEMPORARY_AGE_S`."""
+    if not entry.startswith(prefix):
+        return False
+    tag = owner_of(entry, prefix)
+    if tag is not None:
+        return is_stale(tag)
+    rest = entry[len(prefix):]
+    m = _LEGACY_OLD.match(rest)
+    if m:
+        return not _alive(int(m.group(1)))
+    return re.fullmatch(r"[a-z0-9_]{8}" + legacy, rest) is not None \
+        and _untouched_for(Path(directory) / entry, LEGACY_TEMPORARY_AGE_S)
+
+
+def is_hidden_old(entry: str) -> bool:
+    """Whether a temporary's name is the old copy hidden during a swap
+    (``.NAME.<host@pid>.old``, or the previous scheme's ``.NAME.old-PID``)."""
+    return entry.endswith(".old") or re.search(r"\.old-[0-9]+$", entry) is not None
+
+
+def _untouched_for(path: Path, seconds: float) -> bool:
+    try:
+        newest = os.lstat(path).st_mtime
+        if path.is_dir() and not path.is_symlink():
+            for folder, dirs, files in os.walk(path):
+                for name in dirs + files:
+                    newest = max(newest, os.lstat(os.path.join(folder, name)).st_mtime)
+    except OSError:  # changing or gone: not provably stale
+        return False
+    return time.time() - newest > seconds
+
+
+def clean_stale(directory: Path, prefix: str, legacy: str = LEGACY_BESIDE) -> list[str]:
+    """Remove the temporaries ``PREFIX*`` of ``directory`` left by dead
+    writers (:func:`is_stale_entry`); returns their names."""
     try:
         entries = os.listdir(directory)
     except OSError:
         return []
     removed = []
     for entry in entries:
-        tag = owner_of(entry, prefix)
-        if tag is None or not is_stale(tag):
-            continue
-        remove_tree(Path(directory) / entry)
-        removed.append(entry)
+        if is_stale_entry(directory, entry, prefix, legacy):
+            remove_tree(Path(directory) / entry)
+            removed.append(entry)
     return removed
 
 

@@ -474,8 +474,7 @@ def _stale_entries(path: Path) -> list[str]:
         entries = os.listdir(path.parent)
     except OSError:
         return []
-    return sorted(e for e in entries
-                  if (tag := _io.owner_of(e, prefix)) is not None and _io.is_stale(tag))
+    return sorted(e for e in entries if _io.is_stale_entry(path.parent, e, prefix))
 
 
 def _recover(path: Path) -> None:
@@ -483,7 +482,7 @@ def _recover(path: Path) -> None:
     mid-swap (when nothing is under its name) and remove the temporaries of
     dead writers."""
     for entry in _stale_entries(path):
-        if entry.endswith(".old") and not os.path.lexists(path):
+        if _io.is_hidden_old(entry) and not os.path.lexists(path):
             os.rename(path.parent / entry, path)
         else:
             _io.remove_tree(path.parent / entry)
@@ -608,23 +607,54 @@ class CacheEntry:
     mtime: float
 
 
-_TEMPORARY = re.compile(r"^\.(?P<name>[^./]+\.[a-z]+)\.(?P<tag>[A-Za-z0-9-]+@[0-9]+)\.")
+# A temporary beside an entry: tagged with its writer, or of the previous
+# naming scheme (an old copy with the PID, or tempfile's random characters).
+_TEMPORARY = re.compile(r"^\.(?P<name>[^./]+\.[a-z]+)\."
+                        r"(?:[A-Za-z0-9-]+@[0-9]+\.|old-[0-9]+$|[a-z0-9_]{8}\.tmp)")
+#: Folders of the cache layout before entries were named by content hash:
+#: ``fields/<scene name>-*.zarr`` and ``meshes/<sha256>.npz``.  This vizlf
+#: never reads them; ``vizlf cache prune`` removes from them what vizlf
+#: wrote (checked by content: a vizlf field's metadata, a mesh's two
+#: arrays), then each folder if nothing else is left in it.
+LEGACY_FOLDERS = {"fields": ".zarr", "meshes": ".npz"}
+
+
+def _is_legacy_entry(path: Path) -> bool:
+    if path.parent.name == "fields":
+        if path.name.startswith(".") or not is_field_directory(path):
+            return False
+        try:
+            meta = json.loads((path / "zarr.json").read_text())
+            return meta.get("attributes", {}).get("format") == FORMAT
+        except (OSError, ValueError, AttributeError):
+            return False
+    if not re.fullmatch(r"[0-9a-f]{64}\.npz", path.name) or not path.is_file():
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return set(data.files) == {"vertices", "faces"}
+    except Exception:  # noqa: BLE001 - unreadable: not provably ours
+        return False
 
 
 def cache_entries() -> list[CacheEntry]:
     """Every entry under :func:`cache_root` (only names :func:`cache_entry`
-    gives, in the kind folders), oldest first."""
+    gives, in the kind folders, and what vizlf wrote in the
+    :data:`LEGACY_FOLDERS`, of kind ``"legacy fields"`` / ``"legacy
+    meshes"``), oldest first."""
     out = []
-    for kind in CACHE_KINDS:
+    for kind in [*CACHE_KINDS, *LEGACY_FOLDERS]:
         folder = cache_root() / kind
         if not folder.is_dir():
             continue
+        legacy = kind in LEGACY_FOLDERS
         for path in folder.iterdir():
-            if not is_cache_entry(path):
+            if not (_is_legacy_entry(path) if legacy else is_cache_entry(path)):
                 continue
+            kind_name = f"legacy {kind}" if legacy else kind
             try:
                 size = _tree_size(path) if path.is_dir() else path.stat().st_size
-                out.append(CacheEntry(kind, path, size, path.stat().st_mtime))
+                out.append(CacheEntry(kind_name, path, size, path.stat().st_mtime))
             except OSError:  # removed meanwhile
                 continue
     return sorted(out, key=lambda e: (e.mtime, str(e.path)))
@@ -632,7 +662,8 @@ def cache_entries() -> list[CacheEntry]:
 
 def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None,
                 dry_run: bool = False, now: float | None = None) -> list[CacheEntry]:
-    """Remove cache entries: those not modified for ``older_than`` seconds,
+    """Remove cache entries: those of the legacy layout
+    (:data:`LEGACY_FOLDERS`), those not modified for ``older_than`` seconds,
     then the oldest until the rest take at most ``max_bytes``; and the
     temporaries of dead writers.  Returns the entries removed (or, with
     ``dry_run``, that would be).  Each removal holds the exclusive lock of
@@ -645,7 +676,8 @@ def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None
         raise VizlfError(f"older_than: expected a non-negative age, got {older_than!r}")
     now = time.time() if now is None else now
     entries = cache_entries()
-    doomed = [e for e in entries if older_than is not None and now - e.mtime > older_than]
+    doomed = [e for e in entries if e.kind.startswith("legacy ")
+              or (older_than is not None and now - e.mtime > older_than)]
     if max_bytes is not None:
         kept = [e for e in entries if e not in doomed]
         total = sum(e.bytes for e in kept)
@@ -659,7 +691,7 @@ def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None
     for e in doomed:
         with directory_lock(e.path.parent, shared=False):
             _io.remove_tree(e.path)
-    for kind in CACHE_KINDS:
+    for kind in [*CACHE_KINDS, *LEGACY_FOLDERS]:
         folder = cache_root() / kind
         if folder.is_dir():
             with directory_lock(folder, shared=False):
@@ -667,6 +699,12 @@ def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None
                          if m}
                 for name in names:
                     _recover(folder / name)
+                    if kind in LEGACY_FOLDERS and (folder / name).exists() \
+                            and _is_legacy_entry(folder / name):
+                        _io.remove_tree(folder / name)  # a restored old copy
+            if kind in LEGACY_FOLDERS:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if nothing else is in it
     return doomed
 
 

@@ -32,7 +32,9 @@ def register(subparsers) -> None:
     pr = sub.add_parser("prune", help="remove old entries, or the oldest beyond a size",
                         description="Remove entries not modified for --older-than, then "
                                     "the oldest until the rest take at most --max-size; "
-                                    "and the temporaries of killed vizlf processes.")
+                                    "and the temporaries of killed vizlf processes, and "
+                                    "what vizlf wrote in the cache folders of older "
+                                    "versions (fields/, meshes/), which it never reads.")
     pr.add_argument("--older-than", default=None, metavar="AGE",
                     help="e.g. 30d, 12h, 90m, 3600 (seconds)")
     pr.add_argument("--max-size", default=None, metavar="SIZE",

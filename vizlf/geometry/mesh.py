@@ -200,7 +200,7 @@ def _read_npz(path: Path) -> tuple[np.ndarray, np.ndarray]:
 def _temporary_dir(prefix: str):
     """A temporary folder named ``<prefix><host@pid>.*`` in the system's
     temporary folder, after removing those of dead vizlf processes."""
-    _io.clean_stale(Path(tempfile.gettempdir()), prefix)
+    _io.clean_stale(Path(tempfile.gettempdir()), prefix, legacy="")
     return tempfile.TemporaryDirectory(prefix=f"{prefix}{_io.owner_tag()}.")
 
 
