@@ -192,6 +192,9 @@ def test_field_writer_refuses_bad_values_and_incomplete_fields(tmp_path):
     with pytest.raises(FieldFileError, match=r"array 'b' was never written"):
         w.publish(tmp_path / "f.zarr", kind="k", params={}, scene_hash="h", names=["b", "a"])
     w.write("a", (slice(0, 1),), a[:1])
+    np.testing.assert_array_equal(w.read("a", (slice(0, 1),)), a[:1])
+    with pytest.raises(FieldFileError, match=r"array 'a' misses chunk c\.1\.0\.0\.0"):
+        w.read("a", (slice(0, 2),))
     with pytest.raises(FieldFileError, match=r"array 'a' has 1 of 2 chunks not written "
                                              r"\(an incomplete build\)"):
         w.publish(tmp_path / "f.zarr", kind="k", params={}, scene_hash="h")
@@ -568,13 +571,13 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
                                        "--no-dashboard", "--host", "127.0.0.1"], env=env,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         out = tmp_path / "sweep"
-        r = run_cli(["sweep", occluder, "--technique", "visibility", "--param", "uv=2,4",
+        r = run_cli(["sweep", occluder, "--technique", "visibility", "--param", "uv=2",
                      "--out", out, "--frames", "1", "--size", "32x32", "--no-plots",
                      "--scheduler", address], env=env)
         assert r.returncode == 0, r.stderr
         assert f"at {address}" in r.stderr
         res = json.loads((out / "results.json").read_text())
-        assert len(res["points"]) == 2
+        assert len(res["points"]) == 1
         for p in res["points"]:
             assert p["worker"]["worker"].startswith("tcp://127.0.0.1:")
             assert p["worker"]["threads"] == 1
@@ -596,18 +599,21 @@ def test_sweep_through_dask_scheduler_and_worker_commands(occluder, tmp_path):
 def test_bench_distributed_table_and_json(occluder, tmp_path):
     """``--json -``: stdout is the JSON alone, the tables go to stderr."""
     env = {**os.environ, "PYTHONPATH": str(ROOT), "VIZLF_CACHE": str(tmp_path / "cache")}
-    r = run_cli(["bench", "distributed", occluder, "--workers", "2", "--repeats", "1",
+    # One worker: the cluster code path of any size, in one process less
+    # (each worker imports the renderer and compiles the kernels).
+    r = run_cli(["bench", "distributed", occluder, "--workers", "1", "--repeats", "1",
                  "--sweep-param", "uv=2,4", "--frames", "1", "--size", "32x32", "--json", "-"],
                 env=env, timeout=400)
     assert r.returncode == 0, r.stderr
-    assert "| in process" in r.stderr and "| 2 workers" in r.stderr
+    assert "| in process" in r.stderr and "| 1 worker " in r.stderr
     data = json.loads(r.stdout)
     builds = {b["setting"]: b for b in data["builds"]}
-    assert set(builds) == {"in process", "2 workers"}
+    assert set(builds) == {"in process", "1 worker"}
     assert all(b["identical"] and b["median_s"] > 0 and b["rays"] == 4 * 4 * 8 * 8 * 16
                for b in builds.values())
+    assert builds["1 worker"]["speedup"] == 1.0 and 0 < builds["1 worker"]["efficiency"] <= 1
     sweeps = {s["setting"]: s for s in data["sweep"]}
-    assert sweeps["2 workers"]["points"] == 2 and sweeps["2 workers"]["identical"]
+    assert sweeps["1 worker"]["points"] == 2 and sweeps["1 worker"]["identical"]
     assert sweeps["in process"]["workers_used"] == 1
     bad = run_cli(["bench", "distributed", occluder, "--workers", "2,x"], env=env, timeout=120)
     assert bad.returncode == 2

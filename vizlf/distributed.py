@@ -617,7 +617,7 @@ class _Builder:
         from its first chunk (as :func:`vizlf.store.save_field` does), so
         the blocks that arrive before the first chunk of every array is
         complete wait as ``.npz`` files; an interrupted build keeps what it
-        wrote (markers) and checks that it decodes before it resumes."""
+        wrote (markers) and checks that it is there and decodes before it resumes."""
         from vizlf._signals import deferred
         from vizlf.store import FieldWriter, default_chunks
 

@@ -39,6 +39,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import itertools
 import json
 import os
 import re
@@ -630,8 +631,16 @@ class FieldWriter:
         return a
 
     def read(self, name: str, region: tuple) -> np.ndarray:
-        """The values at ``region`` of array ``name`` (decoded, CRC-checked)."""
-        return self._group[name][region]
+        """The values at ``region`` (slices of the first axes) of array
+        ``name``, decoded and CRC-checked; a FieldFileError when a chunk
+        file of the region is missing (zarr would give the fill value)."""
+        z = self._group[name]
+        spans = [range(r.start // c, -(-r.stop // c)) for r, c in zip(region, z.chunks)]
+        for index in itertools.product(*spans):
+            key = ".".join(map(str, (*index, *[0] * (z.ndim - len(index)))))
+            if not (self.dir / name / f"c.{key}").is_file():
+                raise FieldFileError(f"{self.dir}: array {name!r} misses chunk c.{key}")
+        return z[region]
 
     def publish(self, path, *, kind: str, params: dict, scene_hash: str,
                 names=None) -> StoreReport:
