@@ -499,6 +499,30 @@ def test_sweep_on_a_cluster_equals_the_sweep_in_process(client, tmp_path):
     assert len(set().union(*by_key.values())) == 2
 
 
+def test_sweep_points_of_one_geometry_share_cells_and_caster(occluder, tmp_path):
+    """Two build keys (uv 2, 4) of one scene in one process: the second
+    point's session takes the first's cells and caster (built once, its
+    ``cells_s`` the time they took); a scene with other cell grids builds
+    its own."""
+    from vizlf.cli.cmd_sweep import make_measure
+    from vizlf.scene import load_scene
+    from vizlf.session import Session
+
+    m = make_measure(VIS, str(occluder), {}, frames=1, size=(16, 16), workdir=tmp_path,
+                     threads=1)
+    first = m.prepare({"uv": [2, 2]})
+    second = m.prepare({"uv": [4, 4]})
+    a, b = first["session"], second["session"]
+    assert a.scene.hash != b.scene.hash
+    assert b.cells is a.cells and b.caster is a.caster and second["cells_s"] == first["cells_s"]
+    assert second["sf"].fields[0].cells.shape[:2] == (4, 4)
+    other = Session(load_scene(occluder, {"objects[0].grid": [2, 2, 1]}), threads=1)
+    assert not other.share_geometry(a) and other.cells is not a.cells
+    fewer_threads = Session(load_scene(occluder, {"parameterizations[0].uv.resolution": [3, 3]}))
+    assert fewer_threads.share_geometry(a)
+    assert fewer_threads.cells is a.cells and fewer_threads.caster is not a.caster
+
+
 def test_worker_killed_mid_sweep_its_point_is_retried(tmp_path):
     with D.connect(D.ClusterSpec(workers=2)) as c:
         res = S.run_sweep(VIS, GRID, FakeMeasure(tmp_path, die_on=[4, 4]),

@@ -26,6 +26,8 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable, Mapping
 
+import numpy as np
+
 from vizlf.errors import VizlfError
 from vizlf.vocabulary import FIELD_KINDS, check_choice
 
@@ -92,6 +94,29 @@ class Session:
             if self._caster is None:
                 self._caster = RayCaster(self.meshes, threads=self.threads)
         return self._caster
+
+    def share_geometry(self, other: Session) -> bool:
+        """Take ``other``'s cell grids and caster (those it has built) when
+        both scenes hold the same geometry: the same meshes, cell grids and
+        cell-grid mode, and the caster the same threads.  A sweep's points
+        differ in slabs and field settings, not in geometry, and a large
+        scene's cells take minutes to build.  Returns whether they were
+        taken (nothing is taken from a scene with other geometry)."""
+        a, b = self.scene, other.scene
+        same = (a.cell_grid == b.cell_grid and tuple(a.scene_grid) == tuple(b.scene_grid)
+                and len(a.objects) == len(b.objects)
+                and all(tuple(x.grid) == tuple(y.grid) and (x.mesh is y.mesh or (
+                    np.array_equal(x.mesh.vertices, y.mesh.vertices)
+                    and np.array_equal(x.mesh.faces, y.mesh.faces)))
+                        for x, y in zip(a.objects, b.objects)))
+        if not same:
+            return False
+        with self._lock:
+            if self._cells is None:
+                self._cells = other._cells
+            if self._caster is None and self.threads == other.threads:
+                self._caster = other._caster
+        return True
 
     # -- what the scene asks for --------------------------------------------
     def wants(self, kind: str) -> bool:

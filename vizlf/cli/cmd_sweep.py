@@ -244,6 +244,9 @@ class _Measure:
         self.workdir = Path(workdir)
         self.key = None
         self.built: dict = {}
+        # The last point's session and its cells' build time: the geometry
+        # (cells, caster) that the next build key may share.
+        self.built_geometry = None
         self.warm = False
         # The scene's hash, not its path, identifies it: a sweep directory
         # stays usable from another checkout.
@@ -308,9 +311,16 @@ class VisibilityMeasure(_Measure):
 
         session = Session(self.scene_for(params), threads=self.threads)
         scene = session.scene
-        t0 = time.perf_counter()
-        cells = session.cells
-        cells_s = time.perf_counter() - t0
+        last = self.built_geometry
+        if last is not None and session.share_geometry(last[0]):
+            # Same objects as the previous build key: its cells and caster
+            # serve (``cells_s`` stays what they took to build).
+            cells, cells_s = session.cells, last[1]
+        else:
+            t0 = time.perf_counter()
+            cells = session.cells
+            cells_s = time.perf_counter() - t0
+        self.built_geometry = (session, cells_s)
         if not self.warm:
             # A one-sample build first, so that no point's build time holds the
             # compilation of the build's kernels or Embree's first call.
