@@ -489,7 +489,9 @@ def test_false_colour_and_scalar_images_have_a_legend(window):
     window.state.update(mode="lightfield")
     window.state.set_options(channel="depth")
     _idle(window)
-    assert legend.text().startswith("depth from uv; ") and "(near)" in legend.text()
+    # The render view shows what `vizlf render --channel depth` shows.
+    assert legend.text().startswith("distance from the camera; ") and \
+        "(near)" in legend.text()
     window.state.set_options(channel="radiance")
     _idle(window)
     assert not legend.isVisible()  # the scene's own colours need no key

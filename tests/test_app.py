@@ -301,8 +301,8 @@ def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp
 
     stored = files()
     assert any("visibility" in str(p) for p in stored)
-    r = run_cli(["snapshot", tiny_scene_path, "--out", tmp_path / "x.png", "--mode", "culled"],
-                env=env)
+    r = run_cli(["snapshot", tiny_scene_path, "--out", tmp_path / "x.png", "--mode", "culled",
+                 "--slice-channel", "cells"], env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     # The visibility field was read, not rebuilt (no file rewritten), and the
     # light field, which neither the culled mode nor the cells slices need,
@@ -310,3 +310,26 @@ def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp
     assert files() == stored
     assert "vizlf: snapshot: read stored visibility" in r.stderr
     assert "snapshot: built" not in r.stderr
+
+
+@pytest.mark.qt
+def test_snapshot_of_a_bare_mesh_builds_and_shows_both_fields(tmp_path):
+    from PIL import Image
+
+    from tests.test_mesh_scene import write_obj
+    from vizlf.geometry import mesh as meshlib
+
+    obj = tmp_path / "ball.obj"
+    write_obj(obj, meshlib.sphere(radius=1.0, resolution=12))
+    out = tmp_path / "x.png"
+    r = run_cli(["snapshot", obj, "--out", out, "--deterministic"],
+                env=dict(_no_display_env(), VIZLF_CACHE=str(tmp_path / "cache")))
+    assert r.returncode == 0, r.stderr[-3000:]
+    # No scene file: the scene built around the mesh asks for both fields,
+    # and the default view shows both (culled render, light-field slices).
+    assert "vizlf: snapshot: built visibility" in r.stderr
+    assert "vizlf: snapshot: built lightfield" in r.stderr
+    assert "vizlf: snapshot: showing the culled render and radiance slices" in r.stderr
+    assert "warning" not in r.stderr  # the fitted slab covers the ball
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (700, 1360, 3) and img.std() > 10

@@ -266,3 +266,16 @@ def test_switching_to_a_parameterization_without_the_light_field_falls_back(tmp_
         state.mode = "lightfield"
     state.param_index = 0
     state.mode = "lightfield"
+
+
+@pytest.mark.parametrize("fields, view", [
+    ('[fields.visibility]\nnmax = 1\n[fields.lightfield]\nmethods = ["A0"]\n',
+     ("culled", "radiance")),
+    ('[fields.visibility]\nnmax = 1\n', ("culled", "cells")),
+    ('[fields.lightfield]\nmethods = ["A0"]\n', ("full", "radiance")),
+    ("", ("full", None))])
+def test_the_first_view_shows_every_field_the_scene_builds(tmp_path, fields, view):
+    state = AppState(_tiny(tmp_path, fields))
+    first = state.offer.first_view(state.param_index)
+    assert (first["mode"], first["slice_channel"]) == view
+    state.update(**first)  # always offered

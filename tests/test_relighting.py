@@ -203,6 +203,14 @@ def test_errors_are_counted_over_the_whole_ray_traced_image(plane):
     with pytest.raises(VizlfError, match=r"res and ref: image shapes differ, \(20, 40, 3\) "
                                          r"vs \(40, 40, 3\)"):
         compare_to_reference(small, ref, 8.0)
+    # The per-pixel map the numbers come from: the blank image's errors are
+    # over every quad pixel of the wide view (its object pixels), and their
+    # mean is the reported one.
+    maps = compare_to_reference(blank, ref, 8.0, per_pixel=True)
+    np.testing.assert_array_equal(maps["error_mask"], ref.mask)
+    assert maps["deltaE_map"].shape == ref.mask.shape
+    assert maps["deltaE_map"][ref.mask].mean() == pytest.approx(b["deltaE_mean"])
+    assert "deltaE_map" not in b  # JSON-able without the flag
 
 
 def test_depth_threshold_keeps_points_on_their_surface():

@@ -203,6 +203,39 @@ def test_workbench_modes(bench, tiny_scene):
     assert results["relight"].stats["deltaE_mean"] == results["deltae"].stats["deltaE_mean"]
 
 
+def test_depth_and_deltae_maps_are_the_clis(bench, tiny_scene, monkeypatch):
+    from vizlf.evaluation import metrics
+    from vizlf.lightfield import channel_values, view_of
+    from vizlf.viz.channels import scalar_to_rgb, value_range
+
+    state = AppState(tiny_scene)
+    state.update(mode="lightfield")
+    state.set_options(channel="depth")
+    r = bench.render(state)
+    # The render view's depth is `vizlf render --channel depth`'s: the
+    # distance from the camera to the estimated point, which lies between
+    # the camera's distances to the nearest and farthest scene corner.
+    lf, cam = bench.lightfield(0), state.camera
+    values, valid = channel_values(lf, view_of(lf.twoplane, cam), "depth")
+    lo, hi = value_range(values[:, 0], valid)
+    corners = np.array(np.meshgrid(*tiny_scene.bounds.T)).reshape(3, -1).T
+    dist = np.linalg.norm(corners - cam.position, axis=1)
+    assert dist.min() - 1e-6 < lo < hi < dist.max() + 1e-6
+    assert r.legend.title == "distance from the camera"
+    assert r.legend.low == f"{lo:.3g} (near)" and r.legend.high == f"{hi:.3g} (far)"
+    grey = scalar_to_rgb(values[:, 0], valid, invert=True)
+    assert {tuple(c) for c in grey[valid]} <= {tuple(c) for c in r.image.reshape(-1, 3)}
+    # The ΔE map is computed once per frame, by compare_to_reference.
+    calls = []
+    real = metrics.delta_e_2000
+    monkeypatch.setattr(metrics, "delta_e_2000",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    state.update(mode="deltae")
+    de = bench.render(state)
+    assert len(calls) == 1 and de.stats["deltaE_mean"] > 0
+    assert de.legend.title == "ΔE 2000"
+
+
 def test_unbuilt_channel_gives_a_message(bench, tiny_scene):
     state = AppState(tiny_scene)
     state.update(mode="lightfield")

@@ -24,7 +24,7 @@ import numpy as np
 from vizlf.errors import VizlfError
 from vizlf._validation import check_int
 from vizlf.geometry.camera import Camera
-from vizlf.vocabulary import FILTERS, METHOD_CHANNELS, METHODS, VIEWER_MODES
+from vizlf.vocabulary import FILTERS, METHOD_CHANNELS, METHODS, VIEWER_MODES, check_choice
 
 #: Render modes of the render view (issue 5): full geometry, visibility-culled,
 #: visibility tracing, a light-field channel, a relit image, and the two error
@@ -112,6 +112,15 @@ class Offer:
                     f"[fields.lightfield] methods)")
         return None
 
+    def first_view(self, param_index: int = 0) -> dict:
+        """The ``mode`` and ``slice_channel`` of a first look that shows every
+        field the scene builds: the visibility-culled render when it builds
+        a visibility field (else the full geometry), and slices of the light
+        field's radiance when it builds one for ``param_index`` (else the
+        visibility field's cells; None when neither)."""
+        return {"mode": self.first("mode", ("culled", "full"), param_index),
+                "slice_channel": self.first("slice_channel", SLICE_CHANNELS, param_index)}
+
     def first(self, kind: str, values, param_index: int = 0, prefer=None):
         """``prefer`` if it can be shown, else the first of ``values`` that can
         (None when none can)."""
@@ -182,23 +191,17 @@ class Options:
     highlights_only: bool = False
 
 
-def _choice(name, value, allowed):
-    if value not in allowed:
-        raise VizlfError(f"{name}: expected one of {', '.join(allowed)}, got {value!r}")
-    return value
-
-
 def _positive_int(name, value):
     return check_int(name, value, error=VizlfError)
 
 
 def check_options(options: Options, n_lights: int | None = None) -> Options:
     """Validate every field of an :class:`Options`."""
-    _choice("filter", options.filter, FILTERS)
-    _choice("channel", options.channel, RENDER_CHANNELS)
+    check_choice("filter", options.filter, FILTERS)
+    check_choice("channel", options.channel, RENDER_CHANNELS)
     # Unavailable channels and methods are refused by AppState (it knows the
     # scene's offer); this checks the spelling only.
-    _choice("method", options.method, METHODS)
+    check_choice("method", options.method, METHODS)
     for key in ("ratio", "n_max", "temporal"):
         _positive_int(key, getattr(options, key))
     thr = options.depth_threshold
@@ -368,7 +371,7 @@ class AppState:
         return value
 
     def _check_mode(self, value):
-        return self._offered("mode", _choice("mode", value, MODES))
+        return self._offered("mode", check_choice("mode", value, MODES))
 
     def _check_options(self, value):
         if not isinstance(value, Options):
@@ -391,11 +394,11 @@ class AppState:
                     "slice_channel", SLICE_CHANNELS, self.param_index) is not None:
                 raise VizlfError("slice_channel: None only when the scene builds no field")
             return None
-        return self._offered("slice_channel", _choice("slice_channel", value,
+        return self._offered("slice_channel", check_choice("slice_channel", value,
                                                       SLICE_CHANNELS))
 
     def _check_slice_layout(self, value):
-        return _choice("slice_layout", value, SLICE_LAYOUTS)
+        return check_choice("slice_layout", value, SLICE_LAYOUTS)
 
     def _check_show_cells(self, value):
         return bool(value)

@@ -10,6 +10,7 @@ import time
 from vizlf import _signals
 from vizlf.appstate import MODES, PANELS
 from vizlf.errors import VizlfError
+from vizlf.vocabulary import check_choice
 from vizlf.app.xvfb import virtual_display
 
 #: Default window size: fits a 1366x768 screen with its panel and title bar.
@@ -87,6 +88,7 @@ def run_app(scene, announce=None) -> int:
         app.quit()
 
     with qt_signals(stop):
+        window.state.update(**window.state.offer.first_view(window.state.param_index))
         if not window.settings.contains(MainWindow.SETTINGS_KEYS[0]):
             window.resize(*DEFAULT_SIZE)
         window.show()
@@ -113,7 +115,9 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
     Uses the current X display, or a private Xvfb started for the call and
     always stopped (``announce(display)`` is told when one is started).
     ``mode``, ``options`` (:class:`~vizlf.appstate.Options` fields),
-    ``slice_channel`` and ``slice_layout`` are set on the state first;
+    ``slice_channel`` and ``slice_layout`` are set on the state first (the
+    mode and slice channel default to :meth:`~vizlf.appstate.Offer.first_view`:
+    every field the scene builds is shown);
     ``frame`` picks a camera of the scene's path, ``camera`` (a
     :class:`~vizlf.geometry.camera.Camera`) replaces it.  Waits until every
     field the views need is built.  With ``select_centre`` the centre pixel
@@ -129,10 +133,9 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
     -------
     the image's ``(width, height)``.
     """
-    if mode is not None and mode not in MODES:
-        raise VizlfError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    if panel is not None and panel not in PANELS:
-        raise VizlfError(f"panel: expected one of {', '.join(PANELS)}, got {panel!r}")
+    for name, value, words in (("mode", mode, MODES), ("panel", panel, PANELS)):
+        if value is not None:
+            check_choice(name, value, words)
     if frame is not None:
         n_frames = len(scene.cameras())
         if not 0 <= frame < n_frames:
@@ -163,13 +166,19 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
                     window.frame_spin.setValue(frame)
                 if camera is not None:
                     state.camera = camera
-                changes = {k: v for k, v in (("mode", mode),
-                                             ("slice_channel", slice_channel),
-                                             ("slice_layout", slice_layout))
-                           if v is not None}
+                # By default the picture shows every field the scene builds.
+                changes = {**state.offer.first_view(state.param_index),
+                           **{k: v for k, v in (("mode", mode),
+                                                ("slice_channel", slice_channel),
+                                                ("slice_layout", slice_layout))
+                              if v is not None}}
                 state.update(**changes)
                 if options:
                     state.set_options(**options)
+                if note is not None:
+                    slices = f"{state.slice_channel} slices" if state.slice_channel \
+                        else "no slices"
+                    note(f"snapshot: showing the {state.mode} render and {slices}")
                 wait_idle(app, window, timeout)
                 if select_centre:
                     cam = state.camera

@@ -13,7 +13,8 @@ def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "snapshot", help="render the whole viewer window to a PNG, headless",
         description="Open the viewer offscreen, wait until the fields the view needs "
-                    "are built (or read from the cache) and every view is drawn, select "
+                    "are built (or read from the cache) and every view is drawn (by "
+                    "default the views show every field the scene builds), select "
                     "the centre pixel of the render view, and save a screenshot of the "
                     "whole window or one panel.  Without a display an Xvfb server is "
                     "started for the command and stopped afterwards.  With "
@@ -35,7 +36,8 @@ def register(subparsers) -> None:
                         help="hide the timings (and anything else that varies between "
                              "runs), so that two runs write the same bytes")
     parser.add_argument("--mode", choices=VIEWER_MODES, default=None,
-                        help="render-view mode (default: the app's, 'full')")
+                        help="render-view mode (default: culled when the scene builds a "
+                             "visibility field, else full)")
     parser.add_argument("--filter", choices=FILTERS, default=None,
                         help="postfilter (default: the scene's first)")
     parser.add_argument("--channel", choices=RENDER_CHANNELS, default=None,
@@ -46,8 +48,8 @@ def register(subparsers) -> None:
     parser.add_argument("--nmax", type=int, default=None,
                         help="cells per sample (default: the scene's)")
     parser.add_argument("--slice-channel", choices=SLICE_CHANNELS, default=None,
-                        help="channel of the uv/st slices (default: cells when the scene "
-                             "builds a visibility field, else radiance)")
+                        help="channel of the uv/st slices (default: radiance when the "
+                             "scene builds a light field, else cells)")
     parser.add_argument("--slice-layout", choices=SLICE_LAYOUTS, default=None,
                         help="one slice or a 5x5 mosaic")
     parser.add_argument("--no-select", action="store_true",

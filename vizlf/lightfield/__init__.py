@@ -23,7 +23,7 @@ from vizlf.lightfield.build import (CHANNEL_BUILDERS, build_lightfield, channel_
 from vizlf.lightfield.cache import (default_lightfield_path, lightfield_key,
                                     load_or_build_lightfield, scene_lightfield,
                                     scene_memory_limit)
-from vizlf.lightfield.display import channel_image, display_image
+from vizlf.lightfield.display import channel_image, channel_values, display_image
 from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
                                     quantize_normals, st_distances, twoplane_from_dict,
                                     twoplane_to_dict)

@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from vizlf.errors import VizlfError
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.resampling import View, blend, resample_channel, scatter
 from vizlf.lightfield.surface import intersect
 from vizlf.shading import encode_srgb8
-from vizlf.vocabulary import CHANNEL_IMAGES
+from vizlf.vocabulary import CHANNEL_IMAGES, check_choice
 
 
 def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: View,
@@ -22,9 +21,7 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     pixels' range (black where invalid); ``normal_*``: ``(n + 1) / 2``; ``point_*``: scaled to
     ``bounds`` (the scene's box); ``coverage``: as is.
     """
-    if channel not in CHANNEL_IMAGES:
-        raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
-                         f"got {channel!r}")
+    check_choice("channel", channel, CHANNEL_IMAGES)
     bg = np.asarray(background, float)
     if channel in ("radiance", "kd"):
         rgb = np.where(valid[:, None], values, bg)
@@ -52,28 +49,35 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     return np.repeat(np.round(255 * img).astype(np.uint8)[..., None], 3, axis=2)
 
 
-def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
-                  bounds=None) -> np.ndarray:
-    """Show a stored channel from any camera (no relighting): ``radiance`` is
-    A0, ``point_*`` the intersection estimated from the depths (§4.2.5)."""
-    if channel not in CHANNEL_IMAGES:
-        raise VizlfError(f"channel: expected one of {', '.join(CHANNEL_IMAGES)}, "
-                         f"got {channel!r}")
-    if channel == "radiance":
-        values, valid = resample_channel(lf, view, "radiance", filter)
-        return display_image(channel, values, valid, view, lf.background, bounds)
+def channel_values(lf: LightField, view: View, channel: str, filter: str = "none"
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """A stored channel resampled along a view's rays, ``(values (m, C),
+    valid (m,))``: the one definition of each channel image, which
+    :func:`channel_image` and the viewer colour.
+
+    ``depth`` is the distance from the camera to the intersection estimated
+    from the stored depths (§4.2.5): each stored depth is measured along its
+    own sample line, so the raw values jump between uv samples.
+    ``point_*`` is that intersection; ``kd`` is valid where the neighbours
+    are mostly object (kd itself is 0 on empty samples).
+    """
+    check_choice("channel", channel, CHANNEL_IMAGES)
     if channel.startswith("point_") or channel == "depth":
-        # Depth is shown as the distance from the camera to the intersection
-        # estimated from the stored depths (each stored depth is measured
-        # along its own sample line, so raw values jump between uv samples).
         _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter)
         values = point if channel != "depth" else (t_uv + delta)[:, None]
-        return display_image(channel, values, (occ >= 0.5) & (ref >= 0), view,
-                             lf.background, bounds)
+        return values, (occ >= 0.5) & (ref >= 0)
     source = channel.split("_")[0]
     values, valid = resample_channel(lf, view, source, filter)
     if source == "kd":
         obj = ~lf.empty()
         occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter))
         valid = occ[:, 0] >= 0.5
+    return values, valid
+
+
+def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
+                  bounds=None) -> np.ndarray:
+    """Show a stored channel from any camera (no relighting): ``radiance`` is
+    A0, the rest as :func:`channel_values` defines them."""
+    values, valid = channel_values(lf, view, channel, filter)
     return display_image(channel, values, valid, view, lf.background, bounds)

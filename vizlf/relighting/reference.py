@@ -130,7 +130,7 @@ def error_mask(res: RelightResult, ref: RelightResult):
 
 
 def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: float, *,
-                         band_px: int = 2) -> dict:
+                         band_px: int = 2, per_pixel: bool = False) -> dict:
     """Image-space errors of a rendered view against its ray-traced reference,
     over the whole image.
 
@@ -152,6 +152,11 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     An error over no pixel is undefined (None), never a perfect 0: with no
     object pixel in either image (an object too small to cover a pixel, or
     out of view) every error is None and ``object_pixels`` is 0.
+
+    With ``per_pixel`` the result also holds the maps the numbers come from
+    (arrays, so not JSON): ``deltaE_map`` (rows, cols) CIEDE2000 and
+    ``error_mask`` (rows, cols) bool, the pixels it is taken over (the
+    viewer's ΔE map shows them without computing CIEDE2000 again).
     """
     from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
                                           mean_by_silhouette_distance, psnr,
@@ -162,7 +167,7 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
         raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
                          f"{ref.image.shape}")
     mine = drawn_mask(res, ref)
-    union = mine | ref.mask
+    union = error_mask(res, ref)
     both = mine & ref.mask
     band, interior = silhouette_band(ref.mask, band_px)
     n_obj = int(ref.mask.sum())
@@ -196,4 +201,6 @@ def compare_to_reference(res: RelightResult, ref: RelightResult, scene_size: flo
     out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj,
                clamped_pixels=res.clamped,
                clamped_pct=100.0 * res.clamped / max(int(mine.sum()), 1))
+    if per_pixel:
+        out.update(deltaE_map=de.per_pixel, error_mask=union)
     return out

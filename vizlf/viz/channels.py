@@ -176,13 +176,15 @@ def _number(x: float) -> str:
     return f"{x:.3g}"
 
 
-def channel_legend(name: str, values=None, valid=None) -> Legend | None:
+def channel_legend(name: str, values=None, valid=None, *,
+                   depth: str = "depth from uv") -> Legend | None:
     """The legend of a display channel (None for colours: they are the
     scene's own).
 
     ``values``/``valid``: the shown values of ``depth`` (their range labels
-    the ramp, as :func:`scalar_to_rgb` spans it); the other ramps have fixed
-    ranges.
+    the ramp, as :func:`scalar_to_rgb` spans it), which ``depth`` names (the
+    slices show the stored depths from uv, the render view the distance
+    from the camera); the other ramps have fixed ranges.
     """
     empty = (("empty", _EMPTY),)
     if name in ("radiance", "kd"):
@@ -192,7 +194,7 @@ def channel_legend(name: str, values=None, valid=None) -> Legend | None:
                       swatches=empty)
     if name == "depth":
         lo, hi = value_range(values, valid) if values is not None else (0.0, 1.0)
-        return Legend("depth from uv", _RAMP[::-1], f"{_number(lo)} (near)",
+        return Legend(depth, _RAMP[::-1], f"{_number(lo)} (near)",
                       f"{_number(hi)} (far)", empty)
     if name.startswith("normal_"):
         return Legend(f"normal {name[-1]}", _RAMP, "-1", "+1", empty)

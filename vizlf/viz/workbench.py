@@ -224,7 +224,7 @@ class Workbench:
         return RenderResult(image, None, None, dict(base), message)
 
     def _render_lightfield(self, state, base) -> RenderResult:
-        from vizlf.lightfield import resample_channel, scatter, view_of
+        from vizlf.lightfield import channel_values, scatter, view_of
 
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
@@ -232,15 +232,17 @@ class Workbench:
             return self._empty(cam, base, "light field not built yet")
         t0 = time.perf_counter()
         view = view_of(lf.twoplane, cam)
-        stored = opt.channel.split("_")[0]
         try:
-            values, valid = resample_channel(lf, view, stored, opt.filter)
+            # The values `vizlf render --channel` shows (depth: from the
+            # camera to the estimated surface point), in the viewer's colours.
+            values, valid = channel_values(lf, view, opt.channel, opt.filter)
         except VizlfError as exc:  # a channel this field was not built with
             return self._empty(cam, base, str(exc))
         rgb = resampled_rgb(opt.channel, values, valid)
         image = scatter(view, rgb, self.background).astype(np.uint8)
         ms = 1e3 * (time.perf_counter() - t0)
-        legend = channel_legend(opt.channel, values[:, 0], valid)
+        legend = channel_legend(opt.channel, values[:, 0], valid,
+                                depth="distance from the camera")
         return RenderResult(image, None, None, {**base, "ms_lookup": ms, "ms_total": ms},
                             legend=legend)
 
@@ -248,12 +250,10 @@ class Workbench:
         """``relit``: a relighting method of Table 4.1 with the selected new
         lights; ``deltae``: its CIEDE2000 map against the Embree-traced
         reference of the same view (same lights, materials, equations)."""
-        from vizlf.evaluation.metrics import delta_e_2000
         from vizlf.lightfield import view_of
         from vizlf.lightfield.plan import depth_threshold_of, scene_reconstruction, scene_size
         from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference,
                                       reference_lights, reference_render, relight)
-        from vizlf.relighting.reference import error_mask
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
         if lf is None:
@@ -276,14 +276,14 @@ class Workbench:
         full, highlights = reference_lights(opt.method, self._illum, lights, variants)
         ref = reference_render(self.caster, cam, self._illum, full,
                                highlights=highlights)
-        # The numbers the CLI and the benchmarks report, over the whole image.
-        err = compare_to_reference(rr, ref, scene_size(self.scene))
+        # The numbers the CLI and the benchmarks report, over the whole image;
+        # the ΔE map is the one they are computed from.
+        err = compare_to_reference(rr, ref, scene_size(self.scene),
+                                   per_pixel=state.mode == "deltae")
         legend = None
         if state.mode == "deltae":
-            mask = error_mask(rr, ref)
-            de = delta_e_2000(rr.image, ref.image, mask)
-            hi = max(10.0, de.p95)
-            image = heat_rgb(de.per_pixel, mask, hi=hi)
+            hi = max(10.0, err["deltaE_p95"] or 0.0)
+            image = heat_rgb(err["deltaE_map"], err["error_mask"], hi=hi)
             legend = heat_legend(hi)
         else:
             image = encode_srgb8(np.clip(rr.image, 0.0, 1.0))
