@@ -408,6 +408,29 @@ def test_open_takes_a_mesh_file(window, tmp_path, tiny_scene):
         window.load(tiny_scene)
 
 
+def test_the_window_warns_when_the_view_is_outside_the_parameterization(
+        window, tiny_scene_path, tiny_scene):
+    from vizlf.scene import load_scene
+
+    banner = window.coverage_banner
+    assert not banner.isVisible() and window.check_coverage() is None
+    # A uv rectangle too small for the camera path: no field covers the view.
+    small = load_scene(tiny_scene_path, {"parameterizations[0].uv.scale": 0.5})
+    try:
+        window.load(small)
+        _idle(window)
+        assert banner.isVisible()
+        assert banner.text() == (
+            "⚠ 100.0% of the object pixels of this view are outside every "
+            "parameterization (no field can fill them): the cameras look from beyond "
+            "the uv rectangle: raise parameterizations[0].uv.scale or "
+            "parameterizations[0].uv.distance, or keep camera_path inside it")
+    finally:
+        window.load(tiny_scene)
+    _idle(window)
+    assert not banner.isVisible()
+
+
 @pytest.mark.parametrize("size", [(1366, 768), (1360, 700)])
 def test_every_control_is_on_screen_at_1366x768(qapp, qtbot, tiny_scene, xvfb_display,
                                                 size):
@@ -477,6 +500,17 @@ def test_a_deterministic_window_hides_the_timings(qtbot, tiny_scene, xvfb_displa
         w.snapshot("toolbar")
     render = w.snapshot("render")
     assert render.shape[:2] == (w.panels["render"].height(), w.panels["render"].width())
+    # One panel alone at the size asked for (the rest hidden), not blank.
+    for panel, size in (("controls", (420, 500)), ("st", (250, 230))):
+        w.show_panel_alone(panel, size)
+        _idle(w)
+        image = w.snapshot(panel)
+        assert image.shape == (size[1], size[0], 3) and image.std() > 10, panel
+    with pytest.raises(VizlfError, match=r"size: the render panel cannot be 50x40 pixels "
+                                         r"\(it keeps \d+x\d+: its controls' minimum"):
+        w.show_panel_alone("render", (50, 40))
+    with pytest.raises(VizlfError, match="panel: expected one of uv, st, scene"):
+        w.show_panel_alone("toolbar", (50, 40))
     w.close()
 
 

@@ -184,14 +184,13 @@ def test_snapshot_of_one_panel_from_a_camera_file(tmp_path, tiny_scene_path, tin
     (tmp_path / "cam.json").write_text(json.dumps(cam.to_dict()))
     out = tmp_path / "render.png"
     r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(out), "--panel", "render",
-                 "--camera", str(tmp_path / "cam.json"), "--size", "1000x700"],
+                 "--camera", str(tmp_path / "cam.json"), "--size", "500x300"],
                  env=_no_display_env())
     assert r.returncode == 0, r.stderr[-3000:]
-    w, h = map(int, re.search(r"\((\d+)x(\d+)\)", r.stdout).groups())
+    assert f"wrote {out} (500x300)" in r.stdout
+    # The panel alone, at the size asked for (not the window's).
     img = np.asarray(Image.open(out).convert("RGB"))
-    # The render panel is about a quarter of the window, not all of it.
-    assert img.shape == (h, w, 3) and w < 1000 / 1.5 and h < 700 / 1.5
-    assert img.std() > 10
+    assert img.shape == (300, 500, 3) and img.std() > 10
 
 
 def test_snapshot_rejects_a_frame_outside_the_path(tmp_path, tiny_scene_path):

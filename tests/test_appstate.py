@@ -186,6 +186,39 @@ def test_disconnect_and_decorator():
     assert calls == ["trace"] and len(state.events.mode) == 0
 
 
+def test_a_callbacks_error_reaches_the_caller_and_dropped_views_are_let_go():
+    import gc
+
+    state = AppState(make_scene())
+
+    def refuse(value):
+        raise VizlfError(f"view: cannot show {value}")
+
+    state.events.mode.connect(refuse)
+    # The view's own error, as the caller would catch it (not psygnal's
+    # EmitLoopError), after the value was stored.
+    with pytest.raises(VizlfError, match="^view: cannot show trace$"):
+        state.mode = "trace"
+    assert state.mode == "trace"
+    state.events.mode.disconnect(refuse)
+
+    class View:
+        def __init__(self):
+            self.seen = []
+            state.events.mode.connect(self.on_mode)
+
+        def on_mode(self, value):
+            self.seen.append(value)
+
+    view = View()
+    state.mode = "full"
+    assert view.seen == ["full"]
+    del view
+    gc.collect()
+    # Bound methods are held weakly: a replaced view is not called again.
+    assert len(state.events.mode) == 0
+
+
 def test_appstate_imports_no_gui():
     code = ("import sys, vizlf.appstate; "
             "bad = [m for m in ('pyvista', 'vtk', 'vtkmodules', 'PySide6', 'qtpy') "

@@ -3,23 +3,25 @@
 One :class:`AppState` holds everything the linked views show: the scene, the
 current camera, which parameterization is active, the fixed slice indices
 ``(u, v, s, t)``, the selected sample, the render mode and the method options.
-Views *observe* it (``state.events.<name>.connect(callback)``) and write back
-through it (``state.camera = ...``); a view never talks to another view.  The
-design follows napari's evented models (``napari/components/dims.py``): plain
+Views *observe* it (``state.events.<name>.connect(callback)``: psygnal
+signals, the event library of napari) and write back through it
+(``state.camera = ...``); a view never talks to another view.  The design
+follows napari's evented models (``napari/components/dims.py``): plain
 attributes, validated on assignment, one event per attribute, emitted only
-when the value actually changes, so that two views writing the same value to
-each other do not loop.
+when the value actually changes (and after a whole :meth:`AppState.update`
+is stored), so that two views writing the same value to each other do not
+loop.
 
-Only numpy and the core geometry are used here: the model is tested without
-Qt, and the Qt widgets are thin adapters around it.
+Only numpy, psygnal and the core geometry are used here: the model is tested
+without Qt, and the Qt widgets are thin adapters around it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+from psygnal import EmitLoopError, SignalInstance
 
 from vizlf.errors import VizlfError
 from vizlf._validation import check_int
@@ -130,41 +132,20 @@ class Offer:
         return None
 
 
-class Signal:
-    """A list of callbacks called with the new value."""
-
-    def __init__(self, name: str):
-        self.name = name
-        self._callbacks: list[Callable] = []
-
-    def connect(self, callback: Callable) -> Callable:
-        """Call ``callback(value)`` on every change; returns the callback so
-        that it can be used as a decorator."""
-        if callback not in self._callbacks:
-            self._callbacks.append(callback)
-        return callback
-
-    def disconnect(self, callback: Callable) -> None:
-        if callback in self._callbacks:
-            self._callbacks.remove(callback)
-
-    def emit(self, value) -> None:
-        # Iterate over a copy: a callback may connect or disconnect others.
-        for callback in list(self._callbacks):
-            callback(value)
-
-    def __len__(self) -> int:
-        return len(self._callbacks)
-
-
 class Events:
-    """One :class:`Signal` per field, plus ``changed`` emitted with the name
-    of every field that changed (for views that redraw on anything)."""
+    """One psygnal signal per field, emitted with the new value, plus
+    ``changed`` emitted with the name of every field that changed (for views
+    that redraw on anything).
+
+    psygnal (napari's event library) holds bound methods weakly, so a view
+    that is dropped stops receiving events; a callback may connect or
+    disconnect others while an event is emitted.
+    """
 
     def __init__(self, names):
-        self.changed = Signal("changed")
+        self.changed = SignalInstance((str,), name="changed")
         for name in names:
-            setattr(self, name, Signal(name))
+            setattr(self, name, SignalInstance((object,), name=name))
 
 
 @dataclass(frozen=True)
@@ -321,10 +302,15 @@ class AppState:
         except BaseException:
             self._values = old
             raise
-        for name in changed:
-            getattr(self.events, name).emit(self._values[name])
-        for name in changed:
-            self.events.changed.emit(name)
+        try:
+            for name in changed:
+                getattr(self.events, name).emit(self._values[name])
+            for name in changed:
+                self.events.changed.emit(name)
+        except EmitLoopError as exc:
+            # The callback's own error (a VizlfError a caller catches), not
+            # psygnal's wrapper around it.
+            raise exc.__cause__ from None
 
     # -- validators -------------------------------------------------------
     def _check_camera(self, camera):

@@ -123,7 +123,9 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
     field the views need is built.  With ``select_centre`` the centre pixel
     of the render view is selected, so the scene view shows its line and
     bundle, the slices mark it and the inspector lists it.  ``panel`` (one
-    of :data:`~vizlf.appstate.PANELS`) writes that panel alone;
+    of :data:`~vizlf.appstate.PANELS`) writes that panel alone, ``size``
+    pixels large (the rest of the window hidden), else ``size`` is the
+    window's;
     ``deterministic`` hides the timings so that two runs write the same
     bytes.  ``note(text)`` is told when a field build starts and ends.
     SIGINT/SIGTERM stop the wait (:class:`vizlf._signals.Interrupted`): the
@@ -141,7 +143,8 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
         if not 0 <= frame < n_frames:
             raise VizlfError(f"frame: expected 0 .. {n_frames - 1}, got {frame}")
     width, height = size
-    with virtual_display(size=(max(1920, width + 64), max(1200, height + 64)),
+    # Room for the window around a panel of that size (menus, docks...).
+    with virtual_display(size=(max(1920, width + 640), max(1200, height + 400)),
                          announce=announce):
         from vizlf.app.signals import qt_signals
         from vizlf.app.window import MainWindow, write_png
@@ -186,6 +189,9 @@ def snapshot(scene, out, size=DEFAULT_SIZE, *, mode: str | None = None,
                 wait_idle(app, window, timeout)
                 if window.build_error is not None:
                     raise VizlfError(window.build_error)
+                if panel is not None:
+                    window.show_panel_alone(panel, size)
+                    wait_idle(app, window, timeout)
                 image = window.snapshot(panel)
             write_png(out, image)
         except KeyboardInterrupt:

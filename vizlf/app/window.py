@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import os
 from pathlib import Path
 
@@ -187,10 +188,20 @@ class MainWindow(QtWidgets.QMainWindow):
         self.legends: dict[str, LegendBar] = {}
         #: What ``vizlf snapshot --panel NAME`` can grab alone.
         self.panels = {"uv": self.uv_plotter, "st": self.st_plotter}
-        for (r, c), (title, w) in {(0, 0): ("Scene", self.scene_plotter),
-                                   (0, 1): ("Render", self.render_plotter),
-                                   (1, 0): ("Side view", self.side_plotter),
-                                   (1, 1): ("Slices", slices)}.items():
+        #: Says, like `vizlf render`/`snapshot`, which share of the view's
+        #: object pixels no parameterization covers and what to change.
+        self.coverage_banner = QtWidgets.QLabel(central)
+        self.coverage_banner.setWordWrap(True)
+        self.coverage_banner.setStyleSheet(
+            "QLabel { background: #fff3b0; color: #4a3800; border: 1px solid #c9a400; "
+            "padding: 3px; }")
+        self.coverage_banner.setVisible(False)
+        self._coverage_key = None
+        grid.addWidget(self.coverage_banner, 0, 0, 1, 2)
+        for (r, c), (title, w) in {(1, 0): ("Scene", self.scene_plotter),
+                                   (1, 1): ("Render", self.render_plotter),
+                                   (2, 0): ("Side view", self.side_plotter),
+                                   (2, 1): ("Slices", slices)}.items():
             box = QtWidgets.QGroupBox(title, central)
             lay = QtWidgets.QVBoxLayout(box)
             lay.setContentsMargins(2, 2, 2, 2)
@@ -700,6 +711,25 @@ class MainWindow(QtWidgets.QMainWindow):
         self.side_plotter.render()
         for p in (self.scene_plotter, self.uv_plotter, self.st_plotter):
             p.render()
+        self.check_coverage()
+
+    def check_coverage(self) -> str | None:
+        """Show (or hide) the banner warning that object pixels of the current
+        view fall outside every parameterization, with the share and the
+        scene keys to change (:func:`vizlf.geometry.coverage.check_scene`,
+        as the CLI's commands warn); returns its text.  Checked once per
+        scene and camera."""
+        from vizlf.geometry.coverage import check_scene
+
+        st, wb = self.state, self.workbench
+        key = (wb.scene.hash, json.dumps(st.camera.to_dict()))
+        if key != self._coverage_key:
+            self._coverage_key = key
+            message = check_scene(wb.scene, wb.caster, [st.camera], "this view")[1]
+            self.coverage_banner.setText(f"⚠ {message}" if message else "")
+            self.coverage_banner.setVisible(message is not None)
+        text = self.coverage_banner.text()
+        return text[2:] if text else None
 
     def _show_stats(self, stats: dict) -> None:
         # Only the numbers the current mode measures are listed, and no
@@ -890,6 +920,44 @@ class MainWindow(QtWidgets.QMainWindow):
         else:
             raise VizlfError(f"export: expected render, uv, st, csv or json, got {what!r}")
         return path
+
+    def show_panel_alone(self, panel: str, size) -> None:
+        """Hide every other panel and resize the window so that ``panel`` (one
+        of :attr:`panels`) is ``size`` = ``(width, height)`` pixels, for
+        ``vizlf snapshot --panel NAME --size WxH``.
+
+        Raises :class:`~vizlf.errors.VizlfError` when the panel cannot take
+        that size (its widgets' minimum, or more than the screen allows).
+        """
+        if panel not in self.panels:
+            raise VizlfError(f"panel: expected one of {', '.join(self.panels)}, "
+                             f"got {panel!r}")
+        width, height = size
+        widget = self.panels[panel]
+        docked = panel in self.docks
+        for name, dock in self.docks.items():
+            dock.setVisible(name == panel)
+        self.centralWidget().setVisible(not docked)
+        inside = {"uv": "slices", "st": "slices"}.get(panel, panel)
+        for name in ("scene", "render", "side", "slices"):
+            self.panels[name].setVisible(name == inside)
+        for name in ("uv", "st"):
+            self.panels[name].setVisible(inside != "slices" or panel in ("slices", name))
+        app = QtWidgets.QApplication.instance()
+        # The window's frame, menus and margins around the panel are only
+        # known once laid out: correct the window by the difference until
+        # the panel has the size (a few rounds at most).
+        for _ in range(6):
+            app.processEvents()
+            got = widget.size()
+            if (got.width(), got.height()) == (width, height):
+                return
+            self.resize(self.width() + width - got.width(),
+                        self.height() + height - got.height())
+        got = widget.size()
+        raise VizlfError(f"size: the {panel} panel cannot be {width}x{height} pixels "
+                         f"(it keeps {got.width()}x{got.height()}: its controls' "
+                         f"minimum, or the screen's size)")
 
     def snapshot(self, panel: str | None = None) -> np.ndarray:
         """The whole window, or one of :attr:`panels` alone, as an (h, w, 3)

@@ -23,7 +23,8 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, metavar="FILE.png",
                         help="PNG file to write (atomically)")
     parser.add_argument("--size", type=size_arg, default=(1360, 700), metavar="WxH",
-                        help="window size (default 1360x700, fits a 1366x768 screen)")
+                        help="window size, or the panel's with --panel (default "
+                             "1360x700, fits a 1366x768 screen)")
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--frame", type=int, default=None, metavar="K",
                        help="camera K (from 0) of the scene's camera path (default 0)")
@@ -31,7 +32,8 @@ def register(subparsers) -> None:
                        help="camera file (JSON with position, focal_point, view_up, "
                             "view_angle), as for 'vizlf render'")
     parser.add_argument("--panel", choices=PANELS, default=None,
-                        help="write this panel alone (default: the whole window)")
+                        help="write this panel alone, --size large (default: the whole "
+                             "window)")
     parser.add_argument("--deterministic", action="store_true",
                         help="hide the timings (and anything else that varies between "
                              "runs), so that two runs write the same bytes")

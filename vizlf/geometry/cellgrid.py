@@ -26,8 +26,9 @@ from vizlf.geometry.mesh import triangle_base
 # Boxes are inflated by this fraction of a cell so that a triangle touching a
 # face (in exact arithmetic) is listed in both cells despite rounding.
 _INFLATE = 1e-9
-# Pairs tested per vectorized batch (bounds temporary memory).
-_BATCH = 1 << 20
+# Pairs tested per vectorized batch (bounds temporary memory: about 300 B
+# per pair in the overlap test).
+_BATCH = 1 << 18
 # Bytes per cell: CSR offsets and the per-cell count (int64 each), the
 # non-empty and marking masks.
 BYTES_PER_CELL = 8 + 8 + 1 + 1
@@ -114,20 +115,29 @@ class CellGrid:
         return np.stack([lo, lo + self.cell_size], axis=1)
 
 
-def build_grid(tri_vertices: np.ndarray, tri_ids: np.ndarray, resolution,
+def build_grid(vertices: np.ndarray, faces: np.ndarray, tri_ids: np.ndarray, resolution,
                bounds: np.ndarray | None = None) -> CellGrid:
     """Build a grid over triangles.
 
     Parameters
     ----------
-    tri_vertices : (m, 3, 3) float64
+    vertices : (n, 3) float64; faces : (m, 3) int vertex indices.
     tri_ids : (m,) int64 global triangle ids of those triangles.
     resolution : (nx, ny, nz)
     bounds : (2, 3) optional grid bounds (default: the triangles' bounds).
+
+    The triangles' corners are gathered per batch, never for the whole mesh
+    at once: a 3.4M-triangle mesh's (m, 3, 3) float64 copy alone is 250 MB.
     """
     res = np.array(resolution, dtype=np.int64)
+    ntri = len(faces)
+    chunks = [slice(a, min(a + _BATCH, ntri)) for a in range(0, ntri, _BATCH)]
     if bounds is None:
-        lo, hi = tri_vertices.reshape(-1, 3).min(0), tri_vertices.reshape(-1, 3).max(0)
+        used = np.zeros(len(vertices), bool)
+        used[faces.ravel()] = True
+        corners = vertices[used] if ntri else np.zeros((1, 3))
+        lo, hi = corners.min(0), corners.max(0)
+        del corners
     else:
         lo, hi = np.asarray(bounds[0], float), np.asarray(bounds[1], float)
     ext = hi - lo
@@ -137,14 +147,17 @@ def build_grid(tri_vertices: np.ndarray, tri_ids: np.ndarray, resolution,
     lo, ext = lo - pad, ext + 2 * pad
     size = ext / res
     half = 0.5 * size * (1 + _INFLATE)
-    tmin = np.floor((tri_vertices.min(axis=1) - lo) / size - _INFLATE).astype(np.int64)
-    tmax = np.floor((tri_vertices.max(axis=1) - lo) / size + _INFLATE).astype(np.int64)
-    tmin = np.clip(tmin, 0, res - 1)
-    tmax = np.clip(tmax, 0, res - 1)
+    # Each triangle's range of cells; int32 (a grid axis is far below 2**31).
+    tmin = np.empty((ntri, 3), np.int32)
+    tmax = np.empty((ntri, 3), np.int32)
+    for sl in chunks:
+        tri = vertices[faces[sl]]
+        tmin[sl] = np.clip(np.floor((tri.min(axis=1) - lo) / size - _INFLATE), 0, res - 1)
+        tmax[sl] = np.clip(np.floor((tri.max(axis=1) - lo) / size + _INFLATE), 0, res - 1)
     span = tmax - tmin + 1
-    total = np.prod(span, axis=1)
+    del tmax
+    total = np.prod(span, axis=1, dtype=np.int64)
     cells_out, tris_out = [], []
-    ntri = len(tri_vertices)
     start = 0
     while start < ntri:
         # Take as many triangles as fit in one batch of candidate pairs.
@@ -154,11 +167,11 @@ def build_grid(tri_vertices: np.ndarray, tri_ids: np.ndarray, resolution,
         cnt = total[sl]
         rep = np.repeat(np.arange(start, stop), cnt)
         k = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        sp = span[rep]
+        sp = span[rep].astype(np.int64)
         ijk = tmin[rep] + np.stack([k // (sp[:, 1] * sp[:, 2]), (k // sp[:, 2]) % sp[:, 1],
                                     k % sp[:, 2]], axis=1)
         centre = lo + (ijk + 0.5) * size
-        keep = triangle_box_overlap(tri_vertices[rep], centre, half)
+        keep = triangle_box_overlap(vertices[faces[rep]], centre, half)
         cells_out.append((ijk[keep, 0] * res[1] + ijk[keep, 1]) * res[2] + ijk[keep, 2])
         tris_out.append(tri_ids[rep[keep]])
         start = stop
@@ -212,7 +225,6 @@ class SceneCells:
         self.mode = mode
         self.n_objects = len(vf)
         self.tri_base = triangle_base([len(f) for _, f in vf])
-        tris = [v[f] for v, f in vf]
         if mode == "object":
             if len(resolutions) != len(vf):
                 raise GeometryError(f"resolutions: expected {len(vf)} grids, one per "
@@ -220,16 +232,18 @@ class SceneCells:
             names = names or [f"resolutions[{k}]" for k in range(len(vf))]
             res = [check_int_tuple(names[k], list(r), 3) for k, r in enumerate(resolutions)]
             _check_memory(names, res, memory_limit)
-            self.grids = [build_grid(t, self.tri_base[k] + np.arange(len(t)), r)
-                          for k, (t, r) in enumerate(zip(tris, res))]
+            self.grids = [build_grid(v, f, self.tri_base[k] + np.arange(len(f)), r)
+                          for k, ((v, f), r) in enumerate(zip(vf, res))]
         else:
             r = resolutions[0] if len(resolutions) and not np.isscalar(resolutions[0]) \
                 else resolutions
             names = names or ["resolutions"]
             r = check_int_tuple(names[0], list(r), 3)
             _check_memory(names, [r], memory_limit)
-            allt = np.concatenate(tris)
-            self.grids = [build_grid(allt, np.arange(len(allt)), r)]
+            vbase = np.cumsum([0] + [len(v) for v, _ in vf])
+            allf = np.concatenate([f + vbase[k] for k, (_, f) in enumerate(vf)])
+            self.grids = [build_grid(np.concatenate([v for v, _ in vf]), allf,
+                                     np.arange(len(allf)), r)]
         self.base = np.concatenate([[0], np.cumsum([g.n_cells for g in self.grids])])
         # All grids in flat arrays for the compiled hit -> cell lookup.
         self._packed = (

@@ -74,6 +74,10 @@ def _as_vf(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
             getattr(mesh, "vertex_normals", None))
 
 
+# Triangles per chunk of the geometry's normals (bounds their temporaries).
+_GEOMETRY_CHUNK = 1 << 18
+
+
 class _Geometry:
     """All objects' float64 triangles, concatenated, for refinement and normals."""
 
@@ -83,23 +87,33 @@ class _Geometry:
         self.faces = [f for _, f, _ in parts]
         vbase = np.concatenate([[0], np.cumsum([len(v) for v in self.vertices])])
         self.tri_base = triangle_base([len(f) for f in self.faces])
-        allv = np.concatenate(self.vertices)
-        allf = np.concatenate([f + vbase[k] for k, f in enumerate(self.faces)])
-        tri = allv[allf]
-        area_n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        fn, _ = _unit_rows(area_n)
-        vnorms = []
-        for k, (v, f, vn) in enumerate(parts):
-            if vn is None:
-                acc = np.zeros_like(v)
-                for j in range(3):
-                    np.add.at(acc, f[:, j], area_n[self.tri_base[k]:self.tri_base[k + 1]])
-                vn, _ = _unit_rows(acc)
-            vnorms.append(np.asarray(vn, np.float64))
+        # One mesh (the big ones) is used as is: no concatenated copies.
+        one = len(parts) == 1
+        allv = self.vertices[0] if one else np.concatenate(self.vertices)
+        allf = self.faces[0] if one else np.concatenate(
+            [f + vbase[k] for k, f in enumerate(self.faces)])
         self.all_faces = np.ascontiguousarray(allf)
-        self.p0 = np.ascontiguousarray(tri[:, 0])
-        self.face_normals = np.ascontiguousarray(fn)
-        self.vertex_normals = np.ascontiguousarray(np.concatenate(vnorms))
+        self.p0 = allv[self.all_faces[:, 0]]
+        self.face_normals = np.empty_like(self.p0)
+        # Vertex normals of meshes without their own: the area-weighted sum
+        # of their faces' normals.
+        need = [k for k, (_, _, vn) in enumerate(parts) if vn is None]
+        acc = np.zeros_like(allv) if need else None
+        # In chunks: the (m, 3, 3) corners of a 3.4M-triangle mesh and the
+        # temporaries around them would be a gigabyte at once.
+        for a in range(0, len(allf), _GEOMETRY_CHUNK):
+            sl = slice(a, a + _GEOMETRY_CHUNK)
+            f, p0 = self.all_faces[sl], self.p0[sl]
+            area_n = np.cross(allv[f[:, 1]] - p0, allv[f[:, 2]] - p0)
+            self.face_normals[sl] = _unit_rows(area_n)[0]
+            if acc is not None:
+                for j in range(3):
+                    np.add.at(acc, f[:, j], area_n)
+        vnorms = [np.asarray(vn, np.float64) if vn is not None
+                  else _unit_rows(acc[vbase[k]:vbase[k + 1]])[0]
+                  for k, (_, _, vn) in enumerate(parts)]
+        self.vertex_normals = np.ascontiguousarray(vnorms[0] if one
+                                                   else np.concatenate(vnorms))
 
 
 @njit(cache=True, nogil=True)
@@ -235,8 +249,8 @@ class RayCaster:
         if len(meshes) == 0:
             raise GeometryError("meshes: expected at least one mesh")
         self._geom = _Geometry(meshes)
-        allv = np.concatenate(self._geom.vertices)
-        self.lo, self.hi = allv.min(axis=0), allv.max(axis=0)
+        self.lo = np.min([v.min(axis=0) for v in self._geom.vertices], axis=0)
+        self.hi = np.max([v.max(axis=0) for v in self._geom.vertices], axis=0)
         self.centre = 0.5 * (self.lo + self.hi)
         self.scale = float(max(np.linalg.norm(self.hi - self.lo), 1e-30))
         # Clip box: the bounds, padded so that float32 rounding of vertices
