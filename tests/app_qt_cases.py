@@ -416,10 +416,12 @@ def test_the_window_warns_when_the_view_is_outside_the_parameterization(
     assert not banner.isVisible() and window.check_coverage() is None
     # A uv rectangle too small for the camera path: no field covers the view.
     small = load_scene(tiny_scene_path, {"parameterizations[0].uv.scale": 0.5})
+    render = window.render_plotter.geometry()
     try:
         window.load(small)
         _idle(window)
         assert banner.isVisible()
+        assert window.render_plotter.geometry() == render  # nothing moved
         assert banner.text() == (
             "⚠ 100.0% of the object pixels of this view are outside every "
             "parameterization (no field can fill them): the cameras look from beyond "

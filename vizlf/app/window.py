@@ -195,6 +195,14 @@ class MainWindow(QtWidgets.QMainWindow):
         self.coverage_banner.setStyleSheet(
             "QLabel { background: #fff3b0; color: #4a3800; border: 1px solid #c9a400; "
             "padding: 3px; }")
+        # Its room is kept when hidden and its height fixed (two lines; the
+        # tooltip has it all): the views never move when it comes and goes,
+        # so a click lands where the user aimed.
+        policy = self.coverage_banner.sizePolicy()
+        policy.setRetainSizeWhenHidden(True)
+        self.coverage_banner.setSizePolicy(policy)
+        self.coverage_banner.setFixedHeight(
+            2 * self.coverage_banner.fontMetrics().lineSpacing() + 10)
         self.coverage_banner.setVisible(False)
         self._coverage_key = None
         grid.addWidget(self.coverage_banner, 0, 0, 1, 2)
@@ -727,6 +735,7 @@ class MainWindow(QtWidgets.QMainWindow):
             self._coverage_key = key
             message = check_scene(wb.scene, wb.caster, [st.camera], "this view")[1]
             self.coverage_banner.setText(f"⚠ {message}" if message else "")
+            self.coverage_banner.setToolTip(message or "")
             self.coverage_banner.setVisible(message is not None)
         text = self.coverage_banner.text()
         return text[2:] if text else None

@@ -57,6 +57,8 @@ SAMPLES: dict[str, tuple[str, str]] = {
 }
 
 _CHILD_TIMEOUT_S = 1800
+# Faces per chunk of the normals computation (bounds its temporaries).
+_FACE_CHUNK = 1 << 18
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,8 +98,14 @@ class Mesh:
 
     @functools.cached_property
     def _face_cross(self) -> np.ndarray:
-        p = self.vertices[self.faces]
-        return np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        # In chunks of faces: the (F, 3, 3) corners of a 3.4M-triangle mesh
+        # and their differences would be 500 MB at once.
+        v, out = self.vertices, np.empty((len(self.faces), 3))
+        for a in range(0, len(self.faces), _FACE_CHUNK):
+            f = self.faces[a:a + _FACE_CHUNK]
+            p0 = v[f[:, 0]]
+            out[a:a + _FACE_CHUNK] = np.cross(v[f[:, 1]] - p0, v[f[:, 2]] - p0)
+        return out
 
     @functools.cached_property
     def face_normals(self) -> np.ndarray:
