@@ -204,7 +204,7 @@ def test_workbench_modes(bench, tiny_scene):
 
 
 def test_depth_and_deltae_maps_are_the_clis(bench, tiny_scene, monkeypatch):
-    from vizlf.evaluation import metrics
+    from vizlf.evaluation import frames
     from vizlf.lightfield import channel_values, view_of
     from vizlf.viz.channels import scalar_to_rgb, value_range
 
@@ -227,8 +227,8 @@ def test_depth_and_deltae_maps_are_the_clis(bench, tiny_scene, monkeypatch):
     assert {tuple(c) for c in grey[valid]} <= {tuple(c) for c in r.image.reshape(-1, 3)}
     # The ΔE map is computed once per frame, by compare_to_reference.
     calls = []
-    real = metrics.delta_e_2000
-    monkeypatch.setattr(metrics, "delta_e_2000",
+    real = frames.delta_e_2000
+    monkeypatch.setattr(frames, "delta_e_2000",
                         lambda *a, **k: calls.append(1) or real(*a, **k))
     state.update(mode="deltae")
     de = bench.render(state)

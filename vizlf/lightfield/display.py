@@ -12,14 +12,27 @@ from vizlf.shading import encode_srgb8
 from vizlf.vocabulary import CHANNEL_IMAGES, check_choice
 
 
+def box_distance_range(position, bounds) -> tuple[float, float]:
+    """Nearest and farthest distance from ``position`` to the box
+    ``bounds = (lo, hi)`` (0 inside it)."""
+    lo, hi = (np.asarray(b, float).reshape(3) for b in bounds)
+    p = np.asarray(position, float).reshape(3)
+    near = float(np.linalg.norm(p - np.clip(p, lo, hi)))
+    far = float(np.linalg.norm(np.maximum(np.abs(p - lo), np.abs(p - hi))))
+    return near, far
+
+
 def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: View,
                   background, bounds=None) -> np.ndarray:
     """An (rows, cols, 3) uint8 image of a resampled channel.
 
     ``radiance``/``kd``: sRGB of linear RGB (background outside the object);
-    ``depth`` (distance from the camera): bright = near, scaled to the valid
-    pixels' range (black where invalid); ``normal_*``: ``(n + 1) / 2``; ``point_*``: scaled to
-    ``bounds`` (the scene's box); ``coverage``: as is.
+    ``depth`` (distance from the camera): bright = near, scaled to the
+    distances the box ``bounds`` spans from the camera (without bounds, to
+    the valid pixels' range), black where invalid; ``normal_*``:
+    ``(n + 1) / 2``; ``point_*``: scaled to ``bounds`` (the scene's box);
+    ``coverage``: as is.  With bounds, one scale serves every frame and
+    every reconstruction of a scene, so their images compare.
     """
     check_choice("channel", channel, CHANNEL_IMAGES)
     bg = np.asarray(background, float)
@@ -29,7 +42,10 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     v = np.asarray(values, float).reshape(len(valid), -1)
     if channel == "depth":
         d = v[:, 0]
-        if valid.any():
+        if bounds is not None and len(view.origin):
+            lo, hi = box_distance_range(view.origin[0], bounds)
+            g = 0.15 + 0.85 * (hi - d) / max(hi - lo, 1e-300)
+        elif valid.any():
             lo, hi = d[valid].min(), d[valid].max()
             g = 0.15 + 0.85 * (hi - d) / (hi - lo) if hi > lo else np.ones_like(d)
         else:
@@ -49,8 +65,8 @@ def display_image(channel: str, values: np.ndarray, valid: np.ndarray, view: Vie
     return np.repeat(np.round(255 * img).astype(np.uint8)[..., None], 3, axis=2)
 
 
-def channel_values(lf: LightField, view: View, channel: str, filter: str = "none"
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def channel_values(lf: LightField, view: View, channel: str, filter: str = "none",
+                   recon=None) -> tuple[np.ndarray, np.ndarray]:
     """A stored channel resampled along a view's rays, ``(values (m, C),
     valid (m,))``: the one definition of each channel image, which
     :func:`channel_image` and the viewer colour.
@@ -60,24 +76,30 @@ def channel_values(lf: LightField, view: View, channel: str, filter: str = "none
     own sample line, so the raw values jump between uv samples.
     ``point_*`` is that intersection; ``kd`` is valid where the neighbours
     are mostly object (kd itself is 0 on empty samples).
+
+    Every channel reads the samples of reconstruction ``recon`` (a
+    :class:`~vizlf.lightfield.resampling.Recon` from
+    :func:`~vizlf.lightfield.resampling.reconstruction`; default the
+    thesis's quadrilinear neighbours), through the same neighbour search as
+    relighting, so a channel image shows what the relit image is made of.
     """
     check_choice("channel", channel, CHANNEL_IMAGES)
     if channel.startswith("point_") or channel == "depth":
-        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter)
+        _, delta, occ, ref, point, _, t_uv = intersect(lf, view, filter, recon=recon)
         values = point if channel != "depth" else (t_uv + delta)[:, None]
         return values, (occ >= 0.5) & (ref >= 0)
     source = channel.split("_")[0]
-    values, valid = resample_channel(lf, view, source, filter)
+    values, valid = resample_channel(lf, view, source, filter, recon)
     if source == "kd":
         obj = ~lf.empty()
-        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter))
+        occ = blend(obj.astype(np.float32)[:, None], *view.neighbours(lf.shape, filter, recon))
         valid = occ[:, 0] >= 0.5
     return values, valid
 
 
 def channel_image(lf: LightField, view: View, channel: str, filter: str = "none",
-                  bounds=None) -> np.ndarray:
+                  bounds=None, recon=None) -> np.ndarray:
     """Show a stored channel from any camera (no relighting): ``radiance`` is
-    A0, the rest as :func:`channel_values` defines them."""
-    values, valid = channel_values(lf, view, channel, filter)
+    A0, the rest as :func:`channel_values` defines them (with ``recon``)."""
+    values, valid = channel_values(lf, view, channel, filter, recon)
     return display_image(channel, values, valid, view, lf.background, bounds)
