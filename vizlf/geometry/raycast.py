@@ -69,9 +69,16 @@ def _unit_rows(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _as_vf(mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     if isinstance(mesh, tuple):
-        return np.asarray(mesh[0], np.float64), np.asarray(mesh[1], np.int64), None
-    return (np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int64),
+        return np.asarray(mesh[0], np.float64), _index_array(mesh[1]), None
+    return (np.asarray(mesh.vertices, np.float64), _index_array(mesh.faces),
             getattr(mesh, "vertex_normals", None))
+
+
+def _index_array(faces) -> np.ndarray:
+    # A mesh's int32 faces are used as they are (Embree takes int32): an
+    # int64 copy of a 3.4M-triangle mesh's is 83 MB more.
+    f = np.asarray(faces)
+    return f if f.dtype in (np.int32, np.int64) else f.astype(np.int64)
 
 
 # Triangles per chunk of the geometry's normals (bounds their temporaries).
