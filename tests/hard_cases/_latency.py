@@ -8,16 +8,21 @@ command's own timestamps (``VIZLF_SIGNAL_TRACE``, :func:`vizlf._signals.trace`):
 the signal's arrival in the process and its ``exit_now``.  It also lists
 the descendants alive at the kill and which of them outlived the command.
 
-Run as a script it measures every case of ``test_signals.py`` and prints a
-table (where the time goes), and writes it as JSON::
+Run as a script it runs ``test_signals.py`` ``--repeats`` times, each
+:func:`check` logging its measurement, and prints per case the medians of
+where the time goes (kill to arrival, to ``exit_now``, to the exit) and
+writes them as JSON::
 
     python -m tests.hard_cases._latency [--repeats N] [--json FILE]
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -160,6 +165,11 @@ def check(result: Result, code: int) -> None:
     no descendant left, and within :data:`LIMIT_S` of the kill; on a machine
     still busy after the retry, the process's own part (the signal's arrival
     to its exit, as it logged them) is held to the limit instead."""
+    log = os.environ.get("VIZLF_LATENCY_LOG")
+    if log:
+        with open(log, "a") as fh:
+            fh.write(json.dumps({"case": os.environ.get("PYTEST_CURRENT_TEST", "?").split(" ")[0],
+                                 **asdict(result), "stderr": ""}) + "\n")
     assert result.code == code, (result.code, result.stderr[-3000:])
     assert "Traceback" not in result.stderr, result.stderr[-3000:]
     assert "vizlf: interrupted" in result.stderr, result.stderr[-3000:]
@@ -171,3 +181,44 @@ def check(result: Result, code: int) -> None:
         assert result.wall_s <= BUSY_LIMIT_S, result.summary()
     else:
         assert result.wall_s <= LIMIT_S, result.summary()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="Signal latency of vizlf commands.")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--json", default=None, metavar="FILE")
+    args = parser.parse_args(argv)
+    log = Path(tempfile.mkstemp(prefix="vizlf-latency-", suffix=".jsonl")[1])
+    try:
+        for _ in range(args.repeats):
+            subprocess.run([sys.executable, "-m", "pytest", "-q",
+                            str(Path(__file__).with_name("test_signals.py"))], cwd=ROOT,
+                           env=dict(os.environ, VIZLF_LATENCY_LOG=str(log)), check=False)
+        runs = [json.loads(line) for line in log.read_text().splitlines()]
+    finally:
+        log.unlink(missing_ok=True)
+    rows = {}
+    for r in runs:
+        rows.setdefault(r["case"].split("::", 1)[1], []).append(r)
+
+    def median(values):
+        values = [v for v in values if v is not None]
+        return statistics.median(values) if values else None
+
+    table = [{"case": case, "runs": len(rs), "load": median([r["load"] for r in rs]),
+              **{key: median([r[key] for r in rs]) for key in ("arrival_s", "exit_s", "wall_s")},
+              "max_wall_s": max(r["wall_s"] for r in rs)} for case, rs in rows.items()]
+    print(f"{'case':70} {'runs':>4} {'load':>5} {'arrival':>8} {'exit_now':>8} "
+          f"{'exit':>8} {'max':>8}  (medians, ms after the kill)")
+    for row in table:
+        ms = ["-" if row[k] is None else f"{row[k] * 1000:.0f}"
+              for k in ("arrival_s", "exit_s", "wall_s", "max_wall_s")]
+        print(f"{row['case']:70} {row['runs']:>4} {row['load']:>5.1f} "
+              + " ".join(f"{m:>8}" for m in ms))
+    if args.json:
+        Path(args.json).write_text(json.dumps(table, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
