@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from tests._support import child_env
+from tests.hard_cases.test_silent_nonsense import KEYFRAMES_SCENE, PLANES_SCENE
 
 CASES = []
 
@@ -301,14 +302,7 @@ st = { resolution = [6, 6] }
 
 @case("an empty field built silently")
 def planes_a_hair_apart(c):
-    scene = c.write("planes.toml", """
-[[objects]]
-generator = "sphere"
-[[parameterizations]]
-name = "p"
-uv = { centre = [0, 0, 5], normal = [0, 0, -1], up = [0, 1, 0], width = 4, height = 4, resolution = [3, 3] }
-st = { centre = [0, 0, 4.999999999], normal = [0, 0, -1], up = [0, 1, 0], width = 4, height = 4, resolution = [6, 6] }
-""")
+    scene = c.write("planes.toml", PLANES_SCENE)
     r = c.vizlf("build", scene, "--out", "f.zarr")
     return one_line_error(r, "apart") and not (c.dir / "f.zarr").exists(), f"{r.returncode} {last(r)}"
 
@@ -351,18 +345,7 @@ def huge_value_in_an_error(c):
 
 @case("interpolated-keyframe errors named no file or key")
 def degenerate_keyframe(c):
-    scene = c.write("kf.toml", """
-[[objects]]
-generator = "sphere"
-[[parameterizations]]
-facing = [0, 0, 1]
-uv = { resolution = [2, 2] }
-st = { resolution = [2, 2] }
-[camera_path]
-frames = 3
-keyframes = [ { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, 1, 0] },
-              { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, -1, 0] } ]
-""")
+    scene = c.write("kf.toml", KEYFRAMES_SCENE)
     r = c.vizlf("info", scene)
     return one_line_error(r, "kf.toml", "keyframes[0]", "view_up"), f"{r.returncode} {last(r)}"
 

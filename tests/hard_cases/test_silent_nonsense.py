@@ -40,6 +40,29 @@ frames = 1
 """
 
 
+# Two planes 1e-9 apart (issue 13: built an empty field silently).
+PLANES_SCENE = """
+[[objects]]
+generator = "sphere"
+[[parameterizations]]
+name = "p"
+uv = { centre = [0, 0, 5], normal = [0, 0, -1], up = [0, 1, 0], width = 4, height = 4, resolution = [3, 3] }
+st = { centre = [0, 0, 4.999999999], normal = [0, 0, -1], up = [0, 1, 0], width = 4, height = 4, resolution = [6, 6] }
+"""
+# Keyframes whose interpolated view_up vanishes at frame 1.
+KEYFRAMES_SCENE = """
+[[objects]]
+generator = "sphere"
+[[parameterizations]]
+facing = [0, 0, 1]
+uv = { resolution = [2, 2] }
+st = { resolution = [2, 2] }
+[camera_path]
+frames = 3
+keyframes = [ { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, 1, 0] },
+              { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, -1, 0] } ]
+"""
+
 def scene_at(tmp_path, scale: float):
     path = tmp_path / f"s{scale:g}.toml"
     path.write_text(SPHERE.format(r=0.5 * scale, p3=3 * scale, p4=4 * scale, p5=5 * scale))
@@ -103,14 +126,7 @@ def test_compare_to_reference_gives_none_for_empty_masks():
 
 def test_planes_a_hair_apart_are_refused(capsys, tmp_path):
     scene = tmp_path / "planes.toml"
-    scene.write_text("""
-[[objects]]
-generator = "sphere"
-[[parameterizations]]
-name = "p"
-uv = { centre = [0, 0, 5], normal = [0, 0, -1], up = [0, 1, 0], width = 4, height = 4, resolution = [3, 3] }
-st = { centre = [0, 0, 4.999999999], normal = [0, 0, -1], up = [0, 1, 0], width = 4, height = 4, resolution = [6, 6] }
-""")
+    scene.write_text(PLANES_SCENE)
     code, _, err = run(capsys, "build", scene, "--out", tmp_path / "f.zarr")
     assert code == 2 and len(err) == 1, err
     assert "p: the uv and st planes are 1e-09 apart" in err[0] and "move them apart" in err[0]
@@ -156,18 +172,7 @@ def test_a_mesh_path_that_is_not_a_file_says_what_it_is(capsys, tmp_path, what):
 
 def test_a_degenerate_interpolated_keyframe_names_file_and_keys(capsys, tmp_path):
     scene = tmp_path / "kf.toml"
-    scene.write_text("""
-[[objects]]
-generator = "sphere"
-[[parameterizations]]
-facing = [0, 0, 1]
-uv = { resolution = [2, 2] }
-st = { resolution = [2, 2] }
-[camera_path]
-frames = 3
-keyframes = [ { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, 1, 0] },
-              { position = [0, 0, 5], focal_point = [0, 0, 0], view_up = [0, -1, 0] } ]
-""")
+    scene.write_text(KEYFRAMES_SCENE)
     code, _, err = run(capsys, "info", scene)
     assert code == 2 and len(err) == 1, err
     assert err[0].startswith("vizlf: error: kf.toml: camera_path frame 1 (between "
