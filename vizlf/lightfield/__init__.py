@@ -30,7 +30,7 @@ from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
 from vizlf.lightfield.plan import (BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB, NEUTRAL,
                                    LightFieldPlan, plan_from_scene, plan_lightfield,
                                    scene_bounds, scene_size, select_parameterization)
-from vizlf.lightfield.resampling import (CHUNK, DEPTH_ITERATIONS, DEPTH_REJECT, THESIS, Recon,
+from vizlf.lightfield.resampling import (CHUNK, DEPTH_REJECT, THESIS, Recon,
                                          View, blend, neighbours, ray_neighbours,
                                          reconstruction, render_samples, resample,
                                          resample_channel, scatter, view_of)

@@ -55,17 +55,13 @@ from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, check_choice, filter_axe
 #: does not.
 DEPTH_REJECT = 2.5
 
-#: Rounds of estimate-then-correct of the ``depth`` reconstruction: the first
-#: estimate comes from the focal neighbours; the second from the corrected,
-#: occlusion-free ones.
-DEPTH_ITERATIONS = 2
-
 #: What the compiled neighbour search reads about a reconstruction: ``mode``
 #: (0 thesis, 1 focal, 2 depth), the packed planes, the uv sample frame
 #: (corner, step along a, step along b), the focal depth and the st step
 #: (world), the uv->st distance, and per sample the distance to the uv
-#: plane and emptiness (depth only; one-element dummies otherwise).
-Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z empty")
+#: plane (NaN: empty) and whether a surface is within one st sample
+#: (depth only, :func:`_depth_arrays`; one-element dummies otherwise).
+Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near")
 
 
 @numba.njit(cache=True)
@@ -82,13 +78,17 @@ def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """Neighbours whose st coordinates are, per uv neighbour, where the line
     from its centre through ``F`` meets st (the ray's own ``(s, t)`` for the
     thesis); fills ``stc[a]`` with them; returns M."""
+    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
+    return _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+
+
+@numba.njit(cache=True, inline="always")
+def _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc):
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
-    m_st = 4 if st_bil else 1
     f = rc.uv_frame
-    j = 0
     for a in range(4 if uv_bil else 1):
-        iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
+        iu, iv, _wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
         s = c[2]
         t = c[3]
         if rc.mode != 0:
@@ -108,10 +108,21 @@ def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
                     t = t1
         stc[a, 0] = s
         stc[a, 1] = t
-        s0, s1_, fs = bilinear_axis(s, ns, st_bil)
-        t0, t1_, ft = bilinear_axis(t, nt, st_bil)
+
+
+@numba.njit(cache=True, inline="always")
+def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
+    """The filter's samples around ``stc[a]`` of each uv neighbour ``a``."""
+    u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
+    v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
+    m_st = 4 if st_bil else 1
+    j = 0
+    for a in range(4 if uv_bil else 1):
+        iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
+        s0, s1, fs = bilinear_axis(stc[a, 0], ns, st_bil)
+        t0, t1, ft = bilinear_axis(stc[a, 1], nt, st_bil)
         for b in range(m_st):
-            is_, it, wst = bilinear_corner(b, s0, s1_, fs, t0, t1_, ft, st_bil)
+            is_, it, wst = bilinear_corner(b, s0, s1, fs, t0, t1, ft, st_bil)
             idx[j] = ((iu * nv + iv) * ns + is_) * nt + it
             w[j] = wuv * wst
             j += 1
@@ -128,30 +139,43 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     pk = rc.planes[0]
     qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
     fx, fy, fz = _point_at_depth(rc, o, q, qn, rc.z_focal)
-    M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
     if rc.mode == 1:
-        return M
-    for _it in range(DEPTH_ITERATIONS):
+        return _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    # The estimate reads the nearest st sample of each uv neighbour only (a
+    # quarter of the full filter's reads); the correction reads the full
+    # filter once.
+    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
+    M = _taps(c, stc, nu, nv, ns, nt, uv_bil, False, idx, w)
+    zp = _depth_mode(rc, idx, w, M)
+    if math.isnan(zp):
+        near = False
+        for j in range(M):
+            near = near or rc.near[idx[j]]
+        M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+        if not near:
+            return M  # background: no surface within the filter's reach
+        # Beside a silhouette no nearest sample is on the surface: the full
+        # filter's samples decide.
         zp = _depth_mode(rc, idx, w, M)
         if math.isnan(zp):
-            return M  # background: no depth to correct with
-        fx, fy, fz = _point_at_depth(rc, o, q, qn, zp)
-        M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
-        tol = _reject_tolerance(rc, zp)
-        kept = 0.0
+            return M
+    fx, fy, fz = _point_at_depth(rc, o, q, qn, zp)
+    M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    tol = _reject_tolerance(rc, zp)
+    kept = 0.0
+    for j in range(M):
+        zj = rc.z[idx[j]]
+        # (NaN, empty, is never rejected: the coverage needs it.)
+        if abs(zj - zp) > tol:
+            w[j] = 0.0
+        kept += w[j]
+    if kept > 0.0:
         for j in range(M):
-            r = idx[j]
-            if not rc.empty[r] and abs(rc.z[r] - zp) > tol:
-                w[j] = 0.0
-            kept += w[j]
-        if kept > 0.0:
-            for j in range(M):
-                w[j] /= kept
-        else:
-            # Every corrected neighbour disagrees: the estimate was on the
-            # wrong surface (behind a silhouette, in front of an edge); keep
-            # them all, and the next round estimates from them.
-            M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+            w[j] /= kept
+    else:
+        # Every corrected neighbour disagrees (the estimate was on the wrong
+        # surface, behind a silhouette or in front of an edge): keep them all.
+        M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
     return M
 
 
@@ -171,18 +195,17 @@ def _depth_mode(rc, idx, w, M):
     best = -1.0
     zbest = math.nan
     for j in range(M):
-        rj = idx[j]
-        if not (w[j] > 0.0) or rc.empty[rj]:
+        zj = rc.z[idx[j]]
+        if not (w[j] > 0.0) or math.isnan(zj):
             continue
-        zj = rc.z[rj]
         tol = _reject_tolerance(rc, zj)
         sup = 0.0
         acc = 0.0
         for k in range(M):
-            rk = idx[k]
-            if w[k] > 0.0 and not rc.empty[rk] and abs(rc.z[rk] - zj) <= tol:
+            zk = rc.z[idx[k]]
+            if w[k] > 0.0 and abs(zk - zj) <= tol:  # false for NaN (empty)
                 sup += w[k]
-                acc += w[k] * rc.z[rk]
+                acc += w[k] * zk
         if sup > best * (1.0 + 1e-12) or (sup >= best * (1.0 - 1e-12)
                                             and abs(acc / sup) < abs(zbest)):
             best = sup
@@ -190,12 +213,12 @@ def _depth_mode(rc, idx, w, M):
     return zbest
 
 
-_DUMMY_Z = np.zeros(1)
-_DUMMY_EMPTY = np.zeros(1, np.bool_)
+_DUMMY_Z = np.zeros(1, np.float32)
+_DUMMY_NEAR = np.zeros(1, np.bool_)
 
 #: The thesis's reconstruction, for resampling without a light field.
 THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1.0, _DUMMY_Z,
-               _DUMMY_EMPTY)
+               _DUMMY_NEAR)
 
 
 def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
@@ -236,8 +259,28 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
     depth = name == "depth"
     return Recon(mode, pack_twoplane(tp), frame, z_f, DEPTH_REJECT,
                  float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300),
-                 lf.plane_distance() if depth else _DUMMY_Z,
-                 lf.empty() if depth else _DUMMY_EMPTY)
+                 *(_depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)))
+
+
+def _depth_arrays(lf: LightField):
+    """What the depth reconstruction reads per sample: the distance to the
+    uv plane as float32, NaN for an empty sample (one read, not two), and
+    whether the sample or one of its 3x3 st neighbours (same uv) is on a
+    surface (a ray whose nearest samples all have no such neighbour has
+    only empty samples in its filter: background, nothing to estimate)."""
+    def make():
+        z = lf.plane_distance().astype(np.float32)
+        empty = lf.empty()
+        z[empty] = np.nan
+        full = ~empty.reshape(lf.shape)
+        pad = np.pad(full, ((0, 0), (0, 0), (1, 1), (1, 1)))
+        ns, nt = lf.shape[2:]
+        near = np.zeros_like(full)
+        for a in range(3):
+            for b in range(3):
+                near |= pad[:, :, a:a + ns, b:b + nt]
+        return z, near.reshape(-1)
+    return lf._cached("depth_reconstruction", make)
 
 
 #: Pixels per parallel chunk of the fused kernels (each chunk owns one row
