@@ -15,6 +15,7 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
                               view_of)
+from vizlf.lightfield.surface import silhouette_alpha
 from vizlf.relighting import (Illumination, RelightOptions, compare_to_reference,
                               reference_lights, reference_render, relight)
 from vizlf.shading import Light, Material
@@ -179,6 +180,33 @@ def test_depth_correction_converges_at_least_as_fast_as_quadrilinear(capsys):
     assert all(e[2] < e[0] for e in errs.values()), errs
     assert slope["depth"] >= slope["thesis"] - 0.1, (slope, errs)
     assert errs["depth"][2] <= errs["thesis"][2], errs
+
+
+def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
+    # Lines from a uv sample's centre through random st points near the
+    # sphere's outline: whether one meets the unit sphere is known exactly
+    # (its distance to the centre).  Bilinear interpolation of the
+    # silhouette coverage at >= 1/2 must say so far more often than that of
+    # the 0/1 coverage, which puts every edge half-way between samples.
+    m = [sphere(radius=1.0, resolution=128)]
+    tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(3, 3), st_resolution=(24, 24))
+    lf = build(m, [RED], tp, methods=("A0", "A2.2"))
+    sil = silhouette_alpha(lf)
+    assert np.array_equal(sil >= 0.5, ~lf.empty())  # every sample keeps its class
+    rng = np.random.default_rng(5)
+    n = 40000
+    c = np.column_stack([rng.integers(0, 3, (n, 2)) + 0.5, rng.uniform(0.5, 23.5, (n, 2))])
+    o, d = tp.coords_to_lines(c)
+    dist = np.linalg.norm(np.cross(o, d), axis=1) / np.linalg.norm(d, axis=1)
+    near = np.abs(dist - 1.0) < 0.1  # within about one st footprint of the outline
+    hit = dist[near] < 1.0
+    idx, w = neighbours(c[near], lf.shape, "st")
+    wrong = {}
+    for name, alpha in (("silhouette", sil), ("0/1", lf.alpha())):
+        wrong[name] = float(np.mean(((w * alpha[idx]).sum(axis=1) >= 0.5) != hit))
+    assert near.sum() > 3000
+    assert wrong["silhouette"] < 0.5 * wrong["0/1"], wrong
 
 
 def test_reconstruction_arguments_are_checked():
