@@ -228,7 +228,11 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
     from zarr.storage import LocalStore
 
     def write(tmp: Path) -> None:
-        group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3)
+        # The root metadata in one write (setting the attributes one by one
+        # rewrites zarr.json each time: most of a small field's save time).
+        # Written first is no risk: readers only ever see a complete
+        # directory, swapped in after the arrays.
+        group = zarr.open_group(LocalStore(tmp), mode="w", zarr_format=3, attributes=attrs)
         # zarr writes chunks on its own event-loop thread: a KeyboardInterrupt
         # raised while the main thread waits would not stop them, and they
         # could recreate files after the temporary was removed.  So signals
@@ -237,7 +241,6 @@ def save_field(path, arrays: dict[str, np.ndarray], *, kind: str, params: dict,
             for name, a in data.items():
                 _write_array(group, name, a, chunk_shapes[name], meta[name]["shuffle"])
                 checkpoint()
-            group.attrs.update(attrs)
         # Measured before the swap: another writer may replace ``path`` at once.
         sizes.append(_report(path, kind, "write", 0.0, meta, root=tmp))
 
@@ -282,8 +285,7 @@ def load_field(path, *, kind: str, scene_hash: str | None = None
     """
     path = Path(path)
     if not path.exists() and path.parent.is_dir():
-        with directory_lock(path.parent, shared=False):
-            _recover(path)
+        _recover_if_needed(path)
     with directory_lock(path.parent, shared=True):
         return _load_field(path, kind, scene_hash)
 
@@ -465,23 +467,34 @@ def _hidden_old(path: Path, tag: str) -> Path:
     return path.with_name(f"{_io.temporary_prefix(path)}{tag}.old")
 
 
-def _recover(path: Path) -> None:
-    """Under the exclusive lock: restore a field hidden by a writer killed
-    mid-swap (when nothing is under its name) and remove the temporaries of
-    dead writers."""
+def _stale_entries(path: Path) -> list[str]:
+    """The entries beside ``path`` left by dead writers of it."""
     prefix = _io.temporary_prefix(path)
     try:
         entries = os.listdir(path.parent)
     except OSError:
-        return
-    for entry in sorted(entries):
-        tag = _io.owner_of(entry, prefix)
-        if tag is None or not _io.is_stale(tag):
-            continue
-        if entry.endswith(".old") and not os.path.lexists(path):
+        return []
+    return sorted(e for e in entries if _io.is_stale_entry(path.parent, e, prefix))
+
+
+def _recover(path: Path) -> None:
+    """Under the exclusive lock: restore a field hidden by a writer killed
+    mid-swap (when nothing is under its name) and remove the temporaries of
+    dead writers."""
+    for entry in _stale_entries(path):
+        if _io.is_hidden_old(entry) and not os.path.lexists(path):
             os.rename(path.parent / entry, path)
         else:
             _io.remove_tree(path.parent / entry)
+
+
+def _recover_if_needed(path: Path) -> None:
+    """:func:`_recover`, taking the exclusive lock only when a dead writer
+    left something (the common case takes no lock: concurrent savers and
+    readers of one path would otherwise queue on it)."""
+    if _stale_entries(path):
+        with directory_lock(path.parent, shared=False):
+            _recover(path)
 
 
 def replace_directory(path, write: Callable[[Path], None]) -> None:
@@ -496,8 +509,7 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     tag = _io.owner_tag()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with directory_lock(path.parent, shared=False):
-            _recover(path)
+        _recover_if_needed(path)
         tmp = Path(tempfile.mkdtemp(prefix=f"{_io.temporary_prefix(path)}{tag}.",
                                     suffix=".tmp", dir=path.parent))
     except OSError as exc:
@@ -506,16 +518,18 @@ def replace_directory(path, write: Callable[[Path], None]) -> None:
     try:
         os.chmod(tmp, 0o777 & ~_io._umask())
         write(tmp)
+        old = None
         with deferred(), directory_lock(path.parent, shared=False):
             _recover(path)
             _refuse_foreign(path)  # something may have appeared meanwhile
             if os.path.lexists(path):
                 old = _hidden_old(path, tag)
                 os.rename(path, old)
-                os.rename(tmp, path)
-                _io.remove_tree(old)
-            else:
-                os.rename(tmp, path)
+            os.rename(tmp, path)
+        if old is not None:
+            # Outside the lock: a live writer's tagged entry is never touched
+            # by the others, and a killed one's is removed by the next run.
+            _io.remove_tree(old)
     except OSError as exc:
         if exc.filename is not None and not str(exc.filename).startswith(str(path.parent)):
             raise
@@ -593,23 +607,54 @@ class CacheEntry:
     mtime: float
 
 
-_TEMPORARY = re.compile(r"^\.(?P<name>[^./]+\.[a-z]+)\.(?P<tag>[A-Za-z0-9-]+@[0-9]+)\.")
+# A temporary beside an entry: tagged with its writer, or of the previous
+# naming scheme (an old copy with the PID, or tempfile's random characters).
+_TEMPORARY = re.compile(r"^\.(?P<name>[^./]+\.[a-z]+)\."
+                        r"(?:[A-Za-z0-9-]+@[0-9]+\.|old-[0-9]+$|[a-z0-9_]{8}\.tmp)")
+#: Folders of the cache layout before entries were named by content hash:
+#: ``fields/<scene name>-*.zarr`` and ``meshes/<sha256>.npz``.  This vizlf
+#: never reads them; ``vizlf cache prune`` removes from them what vizlf
+#: wrote (checked by content: a vizlf field's metadata, a mesh's two
+#: arrays), then each folder if nothing else is left in it.
+LEGACY_FOLDERS = {"fields": ".zarr", "meshes": ".npz"}
+
+
+def _is_legacy_entry(path: Path) -> bool:
+    if path.parent.name == "fields":
+        if path.name.startswith(".") or not is_field_directory(path):
+            return False
+        try:
+            meta = json.loads((path / "zarr.json").read_text())
+            return meta.get("attributes", {}).get("format") == FORMAT
+        except (OSError, ValueError, AttributeError):
+            return False
+    if not re.fullmatch(r"[0-9a-f]{64}\.npz", path.name) or not path.is_file():
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return set(data.files) == {"vertices", "faces"}
+    except Exception:  # noqa: BLE001 - unreadable: not provably ours
+        return False
 
 
 def cache_entries() -> list[CacheEntry]:
     """Every entry under :func:`cache_root` (only names :func:`cache_entry`
-    gives, in the kind folders), oldest first."""
+    gives, in the kind folders, and what vizlf wrote in the
+    :data:`LEGACY_FOLDERS`, of kind ``"legacy fields"`` / ``"legacy
+    meshes"``), oldest first."""
     out = []
-    for kind in CACHE_KINDS:
+    for kind in [*CACHE_KINDS, *LEGACY_FOLDERS]:
         folder = cache_root() / kind
         if not folder.is_dir():
             continue
+        legacy = kind in LEGACY_FOLDERS
         for path in folder.iterdir():
-            if not is_cache_entry(path):
+            if not (_is_legacy_entry(path) if legacy else is_cache_entry(path)):
                 continue
+            kind_name = f"legacy {kind}" if legacy else kind
             try:
                 size = _tree_size(path) if path.is_dir() else path.stat().st_size
-                out.append(CacheEntry(kind, path, size, path.stat().st_mtime))
+                out.append(CacheEntry(kind_name, path, size, path.stat().st_mtime))
             except OSError:  # removed meanwhile
                 continue
     return sorted(out, key=lambda e: (e.mtime, str(e.path)))
@@ -617,7 +662,8 @@ def cache_entries() -> list[CacheEntry]:
 
 def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None,
                 dry_run: bool = False, now: float | None = None) -> list[CacheEntry]:
-    """Remove cache entries: those not modified for ``older_than`` seconds,
+    """Remove cache entries: those of the legacy layout
+    (:data:`LEGACY_FOLDERS`), those not modified for ``older_than`` seconds,
     then the oldest until the rest take at most ``max_bytes``; and the
     temporaries of dead writers.  Returns the entries removed (or, with
     ``dry_run``, that would be).  Each removal holds the exclusive lock of
@@ -630,7 +676,8 @@ def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None
         raise VizlfError(f"older_than: expected a non-negative age, got {older_than!r}")
     now = time.time() if now is None else now
     entries = cache_entries()
-    doomed = [e for e in entries if older_than is not None and now - e.mtime > older_than]
+    doomed = [e for e in entries if e.kind.startswith("legacy ")
+              or (older_than is not None and now - e.mtime > older_than)]
     if max_bytes is not None:
         kept = [e for e in entries if e not in doomed]
         total = sum(e.bytes for e in kept)
@@ -644,7 +691,7 @@ def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None
     for e in doomed:
         with directory_lock(e.path.parent, shared=False):
             _io.remove_tree(e.path)
-    for kind in CACHE_KINDS:
+    for kind in [*CACHE_KINDS, *LEGACY_FOLDERS]:
         folder = cache_root() / kind
         if folder.is_dir():
             with directory_lock(folder, shared=False):
@@ -652,6 +699,12 @@ def prune_cache(*, max_bytes: int | None = None, older_than: float | None = None
                          if m}
                 for name in names:
                     _recover(folder / name)
+                    if kind in LEGACY_FOLDERS and (folder / name).exists() \
+                            and _is_legacy_entry(folder / name):
+                        _io.remove_tree(folder / name)  # a restored old copy
+            if kind in LEGACY_FOLDERS:
+                with contextlib.suppress(OSError):
+                    folder.rmdir()  # only if nothing else is in it
     return doomed
 
 
@@ -682,8 +735,10 @@ def _write_array(group, name: str, a: np.ndarray, chunks: tuple[int, ...],
     from zarr.codecs import BloscCodec, Crc32cCodec
 
     chunk_bytes = a.dtype.itemsize * int(np.prod(chunks, dtype=np.int64))
-    z = group.create_array(
-        name, shape=a.shape, dtype=a.dtype, chunks=chunks,
+    # The data given at creation: one round trip to zarr's event loop
+    # thread instead of two (what a small field's save time is made of).
+    group.create_array(
+        name, data=a, chunks=chunks,
         compressors=[BloscCodec(cname=BLOSC_CNAME, clevel=BLOSC_CLEVEL, shuffle=shuffle,
                                 typesize=a.dtype.itemsize,
                                 blocksize=_blocksize(chunk_bytes)),
@@ -694,7 +749,6 @@ def _write_array(group, name: str, a: np.ndarray, chunks: tuple[int, ...],
         chunk_key_encoding={"name": "default", "separator": "."},
         # Every chunk gets a file, so a missing file always means damage.
         config={"write_empty_chunks": True})
-    z[...] = a
 
 
 def _read_array(path: Path, group, name: str, m) -> np.ndarray:
