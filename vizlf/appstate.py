@@ -3,28 +3,30 @@
 One :class:`AppState` holds everything the linked views show: the scene, the
 current camera, which parameterization is active, the fixed slice indices
 ``(u, v, s, t)``, the selected sample, the render mode and the method options.
-Views *observe* it (``state.events.<name>.connect(callback)``) and write back
-through it (``state.camera = ...``); a view never talks to another view.  The
-design follows napari's evented models (``napari/components/dims.py``): plain
+Views *observe* it (``state.events.<name>.connect(callback)``: psygnal
+signals, the event library of napari) and write back through it
+(``state.camera = ...``); a view never talks to another view.  The design
+follows napari's evented models (``napari/components/dims.py``): plain
 attributes, validated on assignment, one event per attribute, emitted only
-when the value actually changes, so that two views writing the same value to
-each other do not loop.
+when the value actually changes (and after a whole :meth:`AppState.update`
+is stored), so that two views writing the same value to each other do not
+loop.
 
-Only numpy and the core geometry are used here: the model is tested without
-Qt, and the Qt widgets are thin adapters around it.
+Only numpy, psygnal and the core geometry are used here: the model is tested
+without Qt, and the Qt widgets are thin adapters around it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+from psygnal import EmitLoopError, SignalInstance
 
 from vizlf.errors import VizlfError
 from vizlf._validation import check_int
 from vizlf.geometry.camera import Camera
-from vizlf.vocabulary import FILTERS, METHOD_CHANNELS, METHODS, VIEWER_MODES
+from vizlf.vocabulary import FILTERS, METHOD_CHANNELS, METHODS, VIEWER_MODES, check_choice
 
 #: Render modes of the render view (issue 5): full geometry, visibility-culled,
 #: visibility tracing, a light-field channel, a relit image, and the two error
@@ -112,6 +114,15 @@ class Offer:
                     f"[fields.lightfield] methods)")
         return None
 
+    def first_view(self, param_index: int = 0) -> dict:
+        """The ``mode`` and ``slice_channel`` of a first look that shows every
+        field the scene builds: the visibility-culled render when it builds
+        a visibility field (else the full geometry), and slices of the light
+        field's radiance when it builds one for ``param_index`` (else the
+        visibility field's cells; None when neither)."""
+        return {"mode": self.first("mode", ("culled", "full"), param_index),
+                "slice_channel": self.first("slice_channel", SLICE_CHANNELS, param_index)}
+
     def first(self, kind: str, values, param_index: int = 0, prefer=None):
         """``prefer`` if it can be shown, else the first of ``values`` that can
         (None when none can)."""
@@ -121,41 +132,20 @@ class Offer:
         return None
 
 
-class Signal:
-    """A list of callbacks called with the new value."""
-
-    def __init__(self, name: str):
-        self.name = name
-        self._callbacks: list[Callable] = []
-
-    def connect(self, callback: Callable) -> Callable:
-        """Call ``callback(value)`` on every change; returns the callback so
-        that it can be used as a decorator."""
-        if callback not in self._callbacks:
-            self._callbacks.append(callback)
-        return callback
-
-    def disconnect(self, callback: Callable) -> None:
-        if callback in self._callbacks:
-            self._callbacks.remove(callback)
-
-    def emit(self, value) -> None:
-        # Iterate over a copy: a callback may connect or disconnect others.
-        for callback in list(self._callbacks):
-            callback(value)
-
-    def __len__(self) -> int:
-        return len(self._callbacks)
-
-
 class Events:
-    """One :class:`Signal` per field, plus ``changed`` emitted with the name
-    of every field that changed (for views that redraw on anything)."""
+    """One psygnal signal per field, emitted with the new value, plus
+    ``changed`` emitted with the name of every field that changed (for views
+    that redraw on anything).
+
+    psygnal (napari's event library) holds bound methods weakly, so a view
+    that is dropped stops receiving events; a callback may connect or
+    disconnect others while an event is emitted.
+    """
 
     def __init__(self, names):
-        self.changed = Signal("changed")
+        self.changed = SignalInstance((str,), name="changed")
         for name in names:
-            setattr(self, name, Signal(name))
+            setattr(self, name, SignalInstance((object,), name=name))
 
 
 @dataclass(frozen=True)
@@ -182,23 +172,17 @@ class Options:
     highlights_only: bool = False
 
 
-def _choice(name, value, allowed):
-    if value not in allowed:
-        raise VizlfError(f"{name}: expected one of {', '.join(allowed)}, got {value!r}")
-    return value
-
-
 def _positive_int(name, value):
     return check_int(name, value, error=VizlfError)
 
 
 def check_options(options: Options, n_lights: int | None = None) -> Options:
     """Validate every field of an :class:`Options`."""
-    _choice("filter", options.filter, FILTERS)
-    _choice("channel", options.channel, RENDER_CHANNELS)
+    check_choice("filter", options.filter, FILTERS)
+    check_choice("channel", options.channel, RENDER_CHANNELS)
     # Unavailable channels and methods are refused by AppState (it knows the
     # scene's offer); this checks the spelling only.
-    _choice("method", options.method, METHODS)
+    check_choice("method", options.method, METHODS)
     for key in ("ratio", "n_max", "temporal"):
         _positive_int(key, getattr(options, key))
     thr = options.depth_threshold
@@ -318,10 +302,15 @@ class AppState:
         except BaseException:
             self._values = old
             raise
-        for name in changed:
-            getattr(self.events, name).emit(self._values[name])
-        for name in changed:
-            self.events.changed.emit(name)
+        try:
+            for name in changed:
+                getattr(self.events, name).emit(self._values[name])
+            for name in changed:
+                self.events.changed.emit(name)
+        except EmitLoopError as exc:
+            # The callback's own error (a VizlfError a caller catches), not
+            # psygnal's wrapper around it.
+            raise exc.__cause__ from None
 
     # -- validators -------------------------------------------------------
     def _check_camera(self, camera):
@@ -368,7 +357,7 @@ class AppState:
         return value
 
     def _check_mode(self, value):
-        return self._offered("mode", _choice("mode", value, MODES))
+        return self._offered("mode", check_choice("mode", value, MODES))
 
     def _check_options(self, value):
         if not isinstance(value, Options):
@@ -391,11 +380,11 @@ class AppState:
                     "slice_channel", SLICE_CHANNELS, self.param_index) is not None:
                 raise VizlfError("slice_channel: None only when the scene builds no field")
             return None
-        return self._offered("slice_channel", _choice("slice_channel", value,
+        return self._offered("slice_channel", check_choice("slice_channel", value,
                                                       SLICE_CHANNELS))
 
     def _check_slice_layout(self, value):
-        return _choice("slice_layout", value, SLICE_LAYOUTS)
+        return check_choice("slice_layout", value, SLICE_LAYOUTS)
 
     def _check_show_cells(self, value):
         return bool(value)

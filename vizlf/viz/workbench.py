@@ -224,7 +224,7 @@ class Workbench:
         return RenderResult(image, None, None, dict(base), message)
 
     def _render_lightfield(self, state, base) -> RenderResult:
-        from vizlf.lightfield import resample_channel, scatter, view_of
+        from vizlf.lightfield import channel_values, scatter, view_of
         from vizlf.lightfield.plan import scene_recon
 
         cam, opt = state.camera, state.options
@@ -233,17 +233,19 @@ class Workbench:
             return self._empty(cam, base, "light field not built yet")
         t0 = time.perf_counter()
         view = view_of(lf.twoplane, cam)
-        stored = opt.channel.split("_")[0]
         try:
-            # The scene's reconstruction, as the relit view and the CLI.
-            values, valid = resample_channel(lf, view, stored, opt.filter,
-                                             scene_recon(self.scene, lf))
+            # The values `vizlf render --channel` shows (depth: from the
+            # camera to the estimated surface point), from the scene's
+            # reconstruction as the relit view's, in the viewer's colours.
+            values, valid = channel_values(lf, view, opt.channel, opt.filter,
+                                           scene_recon(self.scene, lf))
         except VizlfError as exc:  # a channel this field was not built with
             return self._empty(cam, base, str(exc))
         rgb = resampled_rgb(opt.channel, values, valid)
         image = scatter(view, rgb, self.background).astype(np.uint8)
         ms = 1e3 * (time.perf_counter() - t0)
-        legend = channel_legend(opt.channel, values[:, 0], valid)
+        legend = channel_legend(opt.channel, values[:, 0], valid,
+                                depth="distance from the camera")
         return RenderResult(image, None, None, {**base, "ms_lookup": ms, "ms_total": ms},
                             legend=legend)
 
@@ -251,8 +253,7 @@ class Workbench:
         """``relit``: a relighting method of Table 4.1 with the selected new
         lights; ``deltae``: its CIEDE2000 map against the Embree-traced
         reference of the same view (same lights, materials, equations)."""
-        from vizlf.evaluation.frames import error_mask, relight_frame
-        from vizlf.evaluation.metrics import delta_e_2000
+        from vizlf.evaluation.frames import relight_frame
         from vizlf.lightfield.plan import (depth_threshold_of, scene_focal_depth,
                                            scene_reconstruction, scene_size)
         from vizlf.relighting import Illumination, RelightOptions
@@ -272,19 +273,18 @@ class Workbench:
                                   reconstruction=recon,
                                   focal_depth=scene_focal_depth(self.scene, lf, recon))
         try:
-            # The numbers the CLI and the benchmarks report, over the whole image.
+            # The numbers the CLI and the benchmarks report, over the whole
+            # image; the ΔE map is the one they are computed from.
             fr = relight_frame(lf, cam, opt.method, lights, self._illum, caster=self.caster,
                                scene_size=scene_size(self.scene), filter=opt.filter,
-                               options=variants)
+                               options=variants, per_pixel=state.mode == "deltae")
         except VizlfError as exc:  # a method the scene's light field was not built for
             return self._empty(cam, base, str(exc))
         rr, ref, err = fr.result, fr.reference, fr.errors
         legend = None
         if state.mode == "deltae":
-            mask = error_mask(rr, ref)
-            de = delta_e_2000(rr.image, ref.image, mask)
-            hi = max(10.0, de.p95)
-            image = heat_rgb(de.per_pixel, mask, hi=hi)
+            hi = max(10.0, err["deltaE_p95"] or 0.0)
+            image = heat_rgb(err["deltaE_map"], err["error_mask"], hi=hi)
             legend = heat_legend(hi)
         else:
             image = encode_srgb8(np.clip(rr.image, 0.0, 1.0))
