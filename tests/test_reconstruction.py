@@ -281,3 +281,13 @@ def test_channel_images_use_the_reconstruction(channel):
     assert err["depth"] < err["thesis"], err
     if channel in ("radiance", "kd"):  # the focal plane is on the surface
         assert err["focal"] < err["thesis"], err
+
+
+def test_box_distance_range_by_hand():
+    from vizlf.lightfield.display import box_distance_range
+
+    box = (np.full(3, -1.0), np.full(3, 1.0))
+    assert box_distance_range((0, 0, 5.0), box) == pytest.approx((4.0, math.sqrt(38.0)))
+    assert box_distance_range((0, 0, 0.0), box) == pytest.approx((0.0, math.sqrt(3.0)))
+    assert box_distance_range((3.0, 3.0, 0.5), box) == pytest.approx(
+        (math.sqrt(8.0), math.sqrt(16 + 16 + 1.5**2)))
