@@ -1,5 +1,9 @@
-"""Clipped capture highlights under A1.3 (8-bit vs hdr radiance), sphere scene,
-and ΔE by distance from the silhouette, thesis vs depth reconstruction."""
+"""A1.3 on the sphere scene with its own capture light (8-bit radiance), and
+with the capture light 3x brighter, so that 8-bit storage clips the captured
+highlight (8-bit vs hdr radiance): ΔE at the clipped pixels, over the whole
+image, by distance from the silhouette, and the clamped (negative) pixels,
+thesis vs depth reconstruction.  Writes the JSON file named on the command
+line; make_figures.py turns it into the page's table."""
 import json, sys
 import numpy as np
 from vizlf.scene import load_scene
@@ -11,13 +15,13 @@ from vizlf.evaluation.metrics import delta_e_2000
 from vizlf.geometry.raycast import RayCaster
 from vizlf.cli._relight import lights_for
 out = {}
-for hdr in (False, True):
+for scale, hdr in ((1.0, False), (3.0, False), (3.0, True)):
     scene = load_scene(resolve_scene("sphere"), {"fields.lightfield.hdr": hdr, "fields.lightfield.methods": ["A0", "A1.3"]})
     import dataclasses
     from vizlf.lightfield import plan_lightfield
     base = plan_from_scene(scene)
     # Capture lights 3x brighter: the highlight exceeds 1 and 8-bit storage clips it.
-    cap = [dataclasses.replace(lt, color=3.0 * np.asarray(lt.color)) for lt in base.capture_lights]
+    cap = [dataclasses.replace(lt, color=scale * np.asarray(lt.color)) for lt in base.capture_lights]
     plan = plan_lightfield(base.twoplane, list(base.materials), cap, methods=list(base.methods),
                            hdr=hdr, ambient=base.ambient, background=base.background)
     lf = build_lightfield(plan, scene.meshes)
@@ -40,7 +44,7 @@ for hdr in (False, True):
             if clip.any():
                 des.append(float(de.per_pixel[clip].mean())); clipped += int(clip.sum())
             allde.append(e["deltaE_mean"]); bands.append(e["deltaE_by_distance"]); cl += e["clamped_pixels"]
-        key = f"{'hdr' if hdr else '8bit'}-{rec}"
+        key = f"x{scale:g}-{'hdr' if hdr else '8bit'}-{rec}"
         out[key] = {"clipped_pixels": clipped, "deltaE_clipped": float(np.mean(des)) if des else None,
                     "deltaE_mean": float(np.mean(allde)), "clamped_pixels": cl,
                     "by_distance": {k: float(np.mean([b[k] for b in bands if b[k] is not None])) for k in bands[0]}}

@@ -290,13 +290,19 @@ def clipped_table():
     data = _load("sphere-a13-clipped")
     if data is None:
         return None
-    lines = ["| radiance storage | reconstruction | clipped pixels | ΔE at the clipped pixels "
-             "| ΔE mean (whole image) | clamped pixels |", "|---|---|--:|--:|--:|--:|"]
+    bands = next(iter(data.values()))["by_distance"]
+    lines = ["| capture light | radiance storage | reconstruction | clipped pixels "
+             "| ΔE at the clipped pixels | ΔE mean (whole image) | "
+             + " | ".join(f"ΔE {b} px" for b in bands) + " | clamped pixels |",
+             "|---|---|---|" + "--:|" * (4 + len(bands))]
     for key, v in data.items():
-        store, recon = key.split("-")
-        lines.append(f"| {'8-bit sRGB' if store == '8bit' else 'float16 (`hdr = true`)'} | "
+        scale, store, recon = key.split("-")
+        lines.append(f"| {scale[1:]}× | "
+                     f"{'8-bit sRGB' if store == '8bit' else 'float16 (`hdr = true`)'} | "
                      f"{recon} | {v['clipped_pixels']:,} | {_cell(v['deltaE_clipped'], '.2f')} | "
-                     f"{v['deltaE_mean']:.2f} | {v['clamped_pixels']:,} |")
+                     f"{v['deltaE_mean']:.2f} | "
+                     + " | ".join(_cell(x, ".2f") for x in v["by_distance"].values())
+                     + f" | {v['clamped_pixels']:,} |")
     return "\n".join(lines)
 
 
