@@ -297,8 +297,25 @@ def exit_now(code: int) -> None:
     for pid in descendants():
         with contextlib.suppress(OSError):
             os.kill(pid, signal.SIGTERM)
+    _unlink_semaphores()
     trace(f"exit {code}")
     os._exit(code)
+
+
+def _unlink_semaphores() -> None:
+    """Run multiprocessing's finalizers of named semaphores (a local Dask
+    cluster's), which the interpreter's exit would run and ``os._exit``
+    skips: else its resource tracker unlinks them after us and prints a
+    warning about "leaked semaphore objects" below "vizlf: interrupted"."""
+    util = sys.modules.get("multiprocessing.util")
+    if util is None:
+        return
+    from multiprocessing.synchronize import SemLock
+
+    for finalizer in list(getattr(util, "_finalizer_registry", {}).values()):
+        if getattr(finalizer, "_callback", None) is SemLock._cleanup:
+            with contextlib.suppress(Exception):
+                finalizer()
 
 
 def descendants(pid: int | None = None) -> list[int]:

@@ -100,6 +100,9 @@ def test_a_signal_ends_a_build_within_a_second(tmp_path, workers, stage, sig):
     check(result, CODES[sig])
     if workers > 1 and stage == "building":
         assert len(result.descendants) >= workers
+    # multiprocessing's resource tracker outlives us: it would say this if
+    # exit_now skipped the cluster's semaphores.
+    assert "leaked semaphore" not in result.stderr
     assert not out.exists()
     no_litter(tmp_path, pid=result.pid)
 
