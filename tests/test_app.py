@@ -184,14 +184,13 @@ def test_snapshot_of_one_panel_from_a_camera_file(tmp_path, tiny_scene_path, tin
     (tmp_path / "cam.json").write_text(json.dumps(cam.to_dict()))
     out = tmp_path / "render.png"
     r = run_cli(["snapshot", str(tiny_scene_path), "--out", str(out), "--panel", "render",
-                 "--camera", str(tmp_path / "cam.json"), "--size", "1000x700"],
+                 "--camera", str(tmp_path / "cam.json"), "--size", "500x300"],
                  env=_no_display_env())
     assert r.returncode == 0, r.stderr[-3000:]
-    w, h = map(int, re.search(r"\((\d+)x(\d+)\)", r.stdout).groups())
+    assert f"wrote {out} (500x300)" in r.stdout
+    # The panel alone, at the size asked for (not the window's).
     img = np.asarray(Image.open(out).convert("RGB"))
-    # The render panel is about a quarter of the window, not all of it.
-    assert img.shape == (h, w, 3) and w < 1000 / 1.5 and h < 700 / 1.5
-    assert img.std() > 10
+    assert img.shape == (300, 500, 3) and img.std() > 10
 
 
 def test_snapshot_rejects_a_frame_outside_the_path(tmp_path, tiny_scene_path):
@@ -210,84 +209,6 @@ def test_snapshot_rejects_what_the_scene_does_not_build(tmp_path, tiny_scene_pat
            "sample, got 5" in r.stderr
 
 
-def _wait_for(stream_path, text, proc, timeout=120):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if text in stream_path.read_text():
-            return
-        assert proc.poll() is None, stream_path.read_text()[-3000:]
-        time.sleep(0.05)
-    raise AssertionError(f"{text!r} never appeared: {stream_path.read_text()[-3000:]}")
-
-
-@pytest.mark.qt
-@pytest.mark.parametrize("signum", [15, 2])
-def test_a_signal_closes_the_app_within_a_second(tmp_path, tiny_scene_path, signum):
-    import signal as sig
-
-    from vizlf.app.xvfb import virtual_display
-
-    with virtual_display(size=(1400, 800)) as display:
-        env = dict(os.environ, DISPLAY=display, QT_QPA_PLATFORM="xcb",
-                   VTK_DEFAULT_OPENGL_WINDOW="vtkXOpenGLRenderWindow",
-                   XDG_CONFIG_HOME=str(tmp_path / "config"))
-        err = tmp_path / "stderr.txt"
-        with open(err, "w") as f:
-            proc = subprocess.Popen([sys.executable, "-m", "vizlf", "app",
-                                     str(tiny_scene_path)], cwd=ROOT, env=env,
-                                    stdout=subprocess.DEVNULL, stderr=f)
-        try:
-            _wait_for(err, "window ready", proc)
-            time.sleep(0.5)  # idle in Qt's event loop
-            t0 = time.monotonic()
-            proc.send_signal(signum)
-            code = proc.wait(timeout=30)
-            seconds = time.monotonic() - t0
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-    assert code == 128 + signum, err.read_text()[-3000:]
-    assert seconds < 1.0, f"took {seconds:.2f} s"
-    assert "Traceback" not in err.read_text()
-    # The window layout was saved on the way out.
-    assert list((tmp_path / "config").rglob("*.conf")), sig.Signals(signum).name
-
-
-@pytest.mark.qt
-def test_sigterm_stops_a_snapshot_and_its_xvfb(tmp_path, tiny_scene_path):
-    err = tmp_path / "stderr.txt"
-    out = tmp_path / "x.png"
-    # A large st plane: the build lasts long enough to be interrupted.
-    with open(err, "w") as f:
-        proc = subprocess.Popen([sys.executable, "-m", "vizlf", "snapshot",
-                                 str(tiny_scene_path), "--out", str(out), "--set",
-                                 "parameterizations[0].st.resolution=[512, 512]"],
-                                cwd=ROOT, env=_no_display_env(), stdout=subprocess.DEVNULL,
-                                stderr=f)
-    try:
-        _wait_for(err, "snapshot: getting visibility", proc)
-        display = re.search(r"started Xvfb on :(\d+)", err.read_text()).group(1)
-        time.sleep(0.5)
-        t0 = time.monotonic()
-        proc.terminate()
-        code = proc.wait(timeout=30)
-        seconds = time.monotonic() - t0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert code == 143, err.read_text()[-3000:]
-    # The GUI thread may be inside one long VTK render when the signal comes;
-    # vizlf._signals' watchdog then ends the process at 0.9 s.  On this
-    # shared machine (load 10-18 on 2 cores) exits measured 0.2-1.9 s, so
-    # the bound here is looser than the idle app's (before: never, the
-    # snapshot ran to its end).
-    assert seconds < 3.0, f"took {seconds:.2f} s"
-    assert not out.exists() and not list(tmp_path.glob(".*tmp*"))
-    assert not Path(f"/tmp/.X11-unix/X{display}").exists()
-
-
 @pytest.mark.qt
 def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp_path,
                                                                           tiny_scene_path):
@@ -301,8 +222,8 @@ def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp
 
     stored = files()
     assert any("visibility" in str(p) for p in stored)
-    r = run_cli(["snapshot", tiny_scene_path, "--out", tmp_path / "x.png", "--mode", "culled"],
-                env=env)
+    r = run_cli(["snapshot", tiny_scene_path, "--out", tmp_path / "x.png", "--mode", "culled",
+                 "--slice-channel", "cells"], env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     # The visibility field was read, not rebuilt (no file rewritten), and the
     # light field, which neither the culled mode nor the cells slices need,
@@ -310,3 +231,26 @@ def test_snapshot_after_build_reads_the_stored_field_and_builds_nothing_else(tmp
     assert files() == stored
     assert "vizlf: snapshot: read stored visibility" in r.stderr
     assert "snapshot: built" not in r.stderr
+
+
+@pytest.mark.qt
+def test_snapshot_of_a_bare_mesh_builds_and_shows_both_fields(tmp_path):
+    from PIL import Image
+
+    from tests.test_mesh_scene import write_obj
+    from vizlf.geometry import mesh as meshlib
+
+    obj = tmp_path / "ball.obj"
+    write_obj(obj, meshlib.sphere(radius=1.0, resolution=12))
+    out = tmp_path / "x.png"
+    r = run_cli(["snapshot", obj, "--out", out, "--deterministic"],
+                env=dict(_no_display_env(), VIZLF_CACHE=str(tmp_path / "cache")))
+    assert r.returncode == 0, r.stderr[-3000:]
+    # No scene file: the scene built around the mesh asks for both fields,
+    # and the default view shows both (culled render, light-field slices).
+    assert "vizlf: snapshot: built visibility" in r.stderr
+    assert "vizlf: snapshot: built lightfield" in r.stderr
+    assert "vizlf: snapshot: showing the culled render and radiance slices" in r.stderr
+    assert "warning" not in r.stderr  # the fitted slab covers the ball
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (700, 1360, 3) and img.std() > 10

@@ -218,7 +218,8 @@ def error_mask(res, ref):
     return drawn_mask(res, ref) | ref.mask
 
 
-def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2) -> dict:
+def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
+                         per_pixel: bool = False) -> dict:
     """Image-space errors of a rendered view against its ray-traced reference,
     over the whole image.
 
@@ -240,12 +241,17 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2) -> di
     An error over no pixel is undefined (None), never a perfect 0: with no
     object pixel in either image (an object too small to cover a pixel, or
     out of view) every error is None and ``object_pixels`` is 0.
+
+    With ``per_pixel`` the result also holds the maps the numbers come from
+    (arrays, so not JSON): ``deltaE_map`` (rows, cols) CIEDE2000 and
+    ``error_mask`` (rows, cols) bool, the pixels it is taken over (the
+    viewer's ΔE map shows them without computing CIEDE2000 again).
     """
     if res.image.shape != ref.image.shape:
         raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
                          f"{ref.image.shape}")
     mine = drawn_mask(res, ref)
-    union = mine | ref.mask
+    union = error_mask(res, ref)
     both = mine & ref.mask
     band, interior = silhouette_band(ref.mask, band_px)
     n_obj = int(ref.mask.sum())
@@ -279,6 +285,8 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2) -> di
     out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj,
                clamped_pixels=res.clamped,
                clamped_pct=100.0 * res.clamped / max(int(mine.sum()), 1))
+    if per_pixel:
+        out.update(deltaE_map=de.per_pixel, error_mask=union)
     return out
 
 
@@ -309,7 +317,8 @@ class RelightFrame:
         out["ms_reference"] = 1e3 * rt["total"]
         out["cpu_ms_total"] = 1e3 * t.get("cpu", 0.0)
         out["cpu_ms_reference"] = 1e3 * rt.get("cpu", 0.0)
-        return out | {k: v for k, v in self.errors.items() if v is not None}
+        return out | {k: v for k, v in self.errors.items()
+                      if v is not None and not isinstance(v, np.ndarray)}
 
 
 def _timed(render, repeats: int):
@@ -344,7 +353,8 @@ def relight_reference(caster, camera, method: str, illum, lights, options=None, 
 
 def relight_frame(lf, camera, method: str, lights, illum, *, caster, scene_size: float,
                   filter: str = "none", options=None, repeats: int = 1,
-                  warm_up: bool = False, reference=None) -> RelightFrame:
+                  warm_up: bool = False, reference=None,
+                  per_pixel: bool = False) -> RelightFrame:
     """Render a view by a relighting method and measure it.
 
     Parameters
@@ -360,6 +370,8 @@ def relight_frame(lf, camera, method: str, lights, illum, *, caster, scene_size:
     warm_up : render once untimed first (compiled kernels, field caches).
     reference : the view's reference when the caller already has it
         (:func:`relight_reference`, e.g. shared by several methods).
+    per_pixel : keep the per-pixel ΔE map in ``errors``
+        (:func:`compare_to_reference`).
     """
     from vizlf.relighting import RelightOptions, relight
 
@@ -373,4 +385,5 @@ def relight_frame(lf, camera, method: str, lights, illum, *, caster, scene_size:
     res = _timed(render, repeats)
     ref = relight_reference(caster, camera, method, illum, lights, options,
                             repeats=repeats) if reference is None else reference
-    return RelightFrame(res, ref, compare_to_reference(res, ref, scene_size))
+    return RelightFrame(res, ref, compare_to_reference(res, ref, scene_size,
+                                                       per_pixel=per_pixel))

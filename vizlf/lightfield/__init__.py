@@ -23,14 +23,14 @@ from vizlf.lightfield.build import (CHANNEL_BUILDERS, build_lightfield, channel_
 from vizlf.lightfield.cache import (default_lightfield_path, lightfield_key,
                                     load_or_build_lightfield, scene_lightfield,
                                     scene_memory_limit)
-from vizlf.lightfield.display import channel_image, display_image
+from vizlf.lightfield.display import channel_image, channel_values, display_image
 from vizlf.lightfield.field import (DEPTH_EMPTY, LightField, dequantize_normals,
                                     quantize_normals, st_distances, twoplane_from_dict,
                                     twoplane_to_dict)
 from vizlf.lightfield.plan import (BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB, NEUTRAL,
                                    LightFieldPlan, plan_from_scene, plan_lightfield,
                                    scene_bounds, scene_size, select_parameterization)
-from vizlf.lightfield.resampling import (CHUNK, DEPTH_ITERATIONS, DEPTH_REJECT, THESIS, Recon,
+from vizlf.lightfield.resampling import (CHUNK, DEPTH_REJECT, THESIS, Recon,
                                          View, blend, neighbours, ray_neighbours,
                                          reconstruction, render_samples, resample,
                                          resample_channel, scatter, view_of)
