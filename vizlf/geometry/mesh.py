@@ -96,10 +96,10 @@ class Mesh:
         """``[[xmin, ymin, zmin], [xmax, ymax, zmax]]``, shape ``(2, 3)``."""
         return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
 
-    @functools.cached_property
     def _face_cross(self) -> np.ndarray:
         # In chunks of faces: the (F, 3, 3) corners of a 3.4M-triangle mesh
-        # and their differences would be 500 MB at once.
+        # and their differences would be 500 MB at once.  Not cached: only
+        # the normals made from it are (83 MB less on that mesh).
         v, out = self.vertices, np.empty((len(self.faces), 3))
         for a in range(0, len(self.faces), _FACE_CHUNK):
             f = self.faces[a:a + _FACE_CHUNK]
@@ -110,13 +110,13 @@ class Mesh:
     @functools.cached_property
     def face_normals(self) -> np.ndarray:
         """Unit face normals, (F, 3); zero for degenerate triangles."""
-        return _safe_unit(self._face_cross)
+        return _safe_unit(self._face_cross())
 
     @functools.cached_property
     def vertex_normals(self) -> np.ndarray:
         """Area-weighted unit vertex normals, (V, 3); zero where the weighted
         sum vanishes (unreferenced vertex, cancelling faces)."""
-        c = self._face_cross  # |c| = 2 * area: area weighting for free
+        c = self._face_cross()  # |c| = 2 * area: area weighting for free
         idx = self.faces.ravel()
         acc = np.stack([np.bincount(idx, weights=np.repeat(c[:, k], 3),
                                     minlength=self.n_vertices) for k in range(3)], axis=1)
