@@ -195,14 +195,16 @@ class MainWindow(QtWidgets.QMainWindow):
         self.coverage_banner.setStyleSheet(
             "QLabel { background: #fff3b0; color: #4a3800; border: 1px solid #c9a400; "
             "padding: 3px; }")
-        # Its room is kept when hidden and its height fixed (two lines; the
-        # tooltip has it all): the views never move when it comes and goes,
-        # so a click lands where the user aimed.
+        # Its room is kept when hidden and its height fixed (three lines, the
+        # advice's length at the default width; the tooltip has it all): the
+        # views never move when it comes and goes, so a click lands where
+        # the user aimed.
         policy = self.coverage_banner.sizePolicy()
         policy.setRetainSizeWhenHidden(True)
         self.coverage_banner.setSizePolicy(policy)
+        self.coverage_banner.setAlignment(QtCore.Qt.AlignLeft | QtCore.Qt.AlignTop)
         self.coverage_banner.setFixedHeight(
-            2 * self.coverage_banner.fontMetrics().lineSpacing() + 10)
+            3 * self.coverage_banner.fontMetrics().lineSpacing() + 10)
         self.coverage_banner.setVisible(False)
         self._coverage_key = None
         grid.addWidget(self.coverage_banner, 0, 0, 1, 2)
