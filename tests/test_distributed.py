@@ -342,11 +342,11 @@ def test_interrupted_distributed_build_resumes_from_finished_blocks(client, occl
     assert _tree(path) == _tree(tmp_path / "local.zarr")
 
 
-@pytest.mark.parametrize("variant, on_cluster, st_res, nmax", [("thesis", True, 16, 16),
-                                                           ("complete", False, 32, 1)])
+@pytest.mark.parametrize("variant, on_cluster, nu, st_res, nmax", [
+    ("thesis", True, 4, 16, 32), ("complete", False, 8, 32, 1)])
 def test_client_memory_of_a_build_is_a_block_not_the_field(client, occluder, tmp_path,
                                                            monkeypatch, variant, on_cluster,
-                                                           st_res, nmax):
+                                                           nu, st_res, nmax):
     """The peak Python/NumPy memory (tracemalloc) of the process that writes
     a block build and publishes it: a field 4 times longer (same blocks)
     raises the field by MiBs and the peak by far less than a quarter of
@@ -364,8 +364,8 @@ def test_client_memory_of_a_build_is_a_block_not_the_field(client, occluder, tmp
     # are many chunks long, so that only the field's length differs.
     monkeypatch.setattr(store, "TARGET_CHUNK_BYTES", 128 << 10)
     peaks, sizes = [], []
-    for nu in (8, 8, 32):
-        over = {**BLOCKY, "parameterizations[0].uv.resolution": [nu, 16],
+    for rows in (nu, nu, 4 * nu):
+        over = {**BLOCKY, "parameterizations[0].uv.resolution": [rows, 16],
                 "parameterizations[0].st.resolution": [st_res, st_res],
                 "fields.visibility.nmax": nmax, "fields.visibility.variant": variant,
                 "fields.visibility.adaptive.enabled": False}
