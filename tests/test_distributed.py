@@ -636,6 +636,9 @@ def test_bench_distributed_table_and_json(occluder, tmp_path):
     assert all(b["identical"] and b["median_s"] > 0 and b["rays"] == 4 * 4 * 8 * 8 * 16
                for b in builds.values())
     assert builds["1 worker"]["speedup"] == 1.0 and 0 < builds["1 worker"]["efficiency"] <= 1
+    # Rays per CPU second of the worker: at least its rays per wall second.
+    assert builds["1 worker"]["rays_per_cpu_s"] >= 0.9 * builds["1 worker"]["rays_per_s"]
+    assert builds["in process"]["rays_per_cpu_s"] is None
     sweeps = {s["setting"]: s for s in data["sweep"]}
     assert sweeps["1 worker"]["points"] == 2 and sweeps["1 worker"]["identical"]
     assert sweeps["in process"]["workers_used"] == 1

@@ -513,20 +513,23 @@ def finished_blocks(field_path) -> int:
 class BlockBuild:
     """What a block build did: blocks in all, reused from an interrupted
     build, computed now; ``seconds`` the client's wall time,
-    ``busy_seconds`` the sum of the blocks' times inside their workers."""
+    ``busy_seconds`` the sum of the blocks' times inside their workers,
+    ``cpu_seconds`` the CPU time their processes spent on them (what the
+    machine's other load does not inflate, when a worker has one thread)."""
 
     blocks: int = 0
     reused: int = 0
     computed: int = 0
     seconds: float = 0.0
     busy_seconds: float = 0.0
+    cpu_seconds: float = 0.0
 
 
-def _timed(fn: Callable, item) -> tuple[dict, float]:
-    """``fn(item)`` and its wall time in the process that ran it."""
-    t0 = time.perf_counter()
+def _timed(fn: Callable, item) -> tuple[dict, float, float]:
+    """``fn(item)``, its wall time and the CPU time of the process that ran it."""
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn(item)
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, time.process_time() - c0
 
 
 def run_blocks(client, fn: Callable, items: Sequence, todo: Sequence[int],
@@ -536,8 +539,9 @@ def run_blocks(client, fn: Callable, items: Sequence, todo: Sequence[int],
     arrives (it writes the block, so the client holds one block at a time)."""
 
     def done(j: int, result: tuple[dict, float]) -> None:
-        values, seconds = result
+        values, seconds, cpu = result
         stats.busy_seconds += seconds
+        stats.cpu_seconds += cpu
         place(todo[j], values)
         stats.computed += 1
 

@@ -115,7 +115,7 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
     rows = []
     base = None
     for n in [None, *counts]:
-        times, busy, same, startup = [], [], True, None
+        times, busy, cpu, same, startup = [], [], [], True, None
         t0 = time.perf_counter()
         with D.connect(_spec(n)) as c:
             if c is not None:
@@ -138,9 +138,10 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                 if builder is not None:
                     builder.finish()
                     busy.append(builder.stats.busy_seconds)
+                    cpu.append(builder.stats.cpu_seconds)
                 if r < 0:
                     cold = times.pop()
-                    busy = []
+                    busy, cpu = [], []
                 got = _arrays(scene, field, path)
                 if base is None:
                     base = got
@@ -156,6 +157,10 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                      # other load kept them waiting.
                      "busy_s": statistics.median(busy) if busy else None,
                      "efficiency": statistics.median(busy) / (med * n) if busy else None,
+                     # Rays per CPU second of the workers: with one thread per
+                     # worker, the rate of one core however loaded the machine.
+                     "rays_per_cpu_s": rays / statistics.median(cpu)
+                     if cpu and statistics.median(cpu) > 0 else None,
                      "identical": bool(same), "field": held})
     one = next((r for r in rows if r["workers"] == 1), None)
     for r in rows:
@@ -211,14 +216,17 @@ def run(args) -> int:
         if rows:
             print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
                   f"median of {args.repeats} after a cold build (cold s); start s = cluster "
-                  f"start; busy = workers' casting time / (build s x workers); speed-up "
-                  f"against 1 worker", file=out)
+                  f"start; Mrays/cpu s = rays per CPU second of the workers (one core's "
+                  f"rate with one thread each); busy = workers' casting time / (build s x "
+                  f"workers); speed-up against 1 worker", file=out)
             print(format_table([
                 ("setting", lambda r: r["setting"], ""),
                 ("build s", lambda r: r["median_s"], ".2f"),
                 ("cold s", lambda r: r["first_s"], ".2f"),
                 ("start s", lambda r: r["startup_s"], ".2f"),
                 ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
+                ("Mrays/cpu s", lambda r: r["rays_per_cpu_s"] and r["rays_per_cpu_s"] / 1e6,
+                 ".3f"),
                 ("busy", lambda r: r["efficiency"], ".2f"),
                 ("speed-up", lambda r: r["speedup"], ".2f"),
                 ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows),
