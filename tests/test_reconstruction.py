@@ -20,6 +20,7 @@ from vizlf.evaluation.frames import compare_to_reference
 from vizlf.relighting import (Illumination, RelightOptions,
                               reference_lights, reference_render, relight)
 from vizlf.shading import Light, Material
+from vizlf.vocabulary import NORMAL_FITS
 
 from tests._support import quad
 
@@ -169,18 +170,27 @@ def sphere_interior_error(res_scale, name):
     return delta_e_2000(res.image, ref.image, interior).mean
 
 
-def test_depth_correction_converges_at_least_as_fast_as_quadrilinear(capsys):
-    # The sample spacing h halves twice (uv and st together); the interior
-    # error's slope log(e(h)) / log(h) over the three is reported and
-    # compared.
+def test_depth_correction_converges_at_second_order_like_quadrilinear(capsys):
+    # The sample spacing h halves twice (uv and st together).  Quadrilinear
+    # interpolation's interior error has two O(h^2) terms: the st bilinear
+    # interpolation of the surface's radiance and the uv interpolation
+    # between views that see different points (disparity).  Depth
+    # correction removes the second (this sphere is diffuse: every view of a
+    # point has its radiance) and keeps the first, so both converge at the
+    # order of bilinear interpolation, 2, and depth's error is a constant
+    # factor lower, not of a higher order.  Measured: thesis 0.552 / 0.112 /
+    # 0.0286, depth 0.429 / 0.094 / 0.0243; per halving 2.30, 1.97 (thesis)
+    # and 2.19, 1.95 (depth).  Storage is not what limits the slopes:
+    # float32 radiance instead of float16 changes the errors by < 1e-7.
     errs = {name: [sphere_interior_error(k, name) for k in (1, 2, 4)]
             for name in ("thesis", "depth")}
-    slope = {name: math.log(e[0] / e[2]) / math.log(4.0) for name, e in errs.items()}
+    order = {name: [math.log2(e[i] / e[i + 1]) for i in range(2)] for name, e in errs.items()}
     with capsys.disabled():
-        print(f"\ninterior dE by h, h/2, h/4: {errs}; slopes {slope}")
-    assert all(e[2] < e[0] for e in errs.values()), errs
-    assert slope["depth"] >= slope["thesis"] - 0.1, (slope, errs)
-    assert errs["depth"][2] <= errs["thesis"][2], errs
+        print(f"\ninterior dE by h, h/2, h/4: {errs}; order per halving {order}")
+    for name in errs:
+        assert all(o > 1.8 for o in order[name]), (name, order)
+    assert abs(order["depth"][1] - order["thesis"][1]) < 0.1, order
+    assert all(d < 0.9 * t for d, t in zip(errs["depth"], errs["thesis"])), errs
 
 
 def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
@@ -210,6 +220,40 @@ def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
     assert wrong["silhouette"] < 0.5 * wrong["0/1"], wrong
 
 
+def test_quadratic_normals_follow_a_spheres_curvature():
+    # A2.2's approximated normals against the unit sphere's exact ones (the
+    # hit point itself), away from the silhouette: the chords of the
+    # diagonals and the least-squares plane give the normal half-way
+    # between samples; the quadratic's derivative at the point follows the
+    # surface.  On a plane every fit is exact.
+    m = [sphere(radius=1.0, resolution=128)]
+    tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(4, 4), st_resolution=(12, 12))
+    mat = Material(np.array([0.8, 0.6, 0.4]), ka=0.1, kd=0.7, ks=0.0)
+    lf = build(m, [mat], tp)
+    il = Illumination((mat,), AMBIENT, CAPTURE, BG)
+    cam = Camera.create((0.6, 0.5, 5.0), (0, 0, 0), size=(64, 64), view_angle=30)
+    ref = reference_render(RayCaster(m), cam, il, list(CAPTURE))
+    _, interior = silhouette_band(ref.mask, 4)
+    err = {}
+    for fit in NORMAL_FITS:
+        res = relight("A2.2", lf, cam, list(CAPTURE), il, filter="uvst",
+                      options=RelightOptions(reconstruction="depth", normal_fit=fit))
+        sel = interior & res.mask
+        p = res.point[sel]
+        cos = np.einsum("ij,ij->i", res.normal[sel], p / np.linalg.norm(p, axis=1)[:, None])
+        err[fit] = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean())
+    assert err["quadratic"] < 0.5 * min(err["diagonal"], err["plane"]), err
+    meshes, mats = checkerboard(-2.0)
+    flat = build(meshes, mats, slab())
+    il = Illumination(tuple(mats), AMBIENT, CAPTURE, BG)
+    cam = Camera.create((0.3, -0.2, 9.0), (0, 0, -2), size=(32, 32), view_angle=20)
+    res = relight("A2.2", flat, cam, list(CAPTURE), il, filter="uvst",
+                  options=RelightOptions(reconstruction="depth", normal_fit="quadratic"))
+    np.testing.assert_allclose(res.normal[res.mask], np.broadcast_to([0, 0, 1.0], (
+        int(res.mask.sum()), 3)), atol=1e-5)
+
+
 def test_reconstruction_arguments_are_checked():
     meshes, mats = checkerboard(-2.0, n=2)
     tp = slab((2, 2), (4, 4))
@@ -230,7 +274,7 @@ def test_reconstruction_arguments_are_checked():
                                          r"reconstructions need the rays"):
         neighbours(np.ones((3, 4)), tp.shape, "uvst", rc)
     with pytest.raises(VizlfError, match=r"normal_fit: expected one of diagonal, plane, "
-                                         r"got 'cubic'"):
+                                         r"quadratic, got 'cubic'"):
         RelightOptions(normal_fit="cubic")
     with pytest.raises(VizlfError, match=r"reconstruction: expected one of thesis, focal, "
                                          r"depth, got 'x'"):

@@ -81,9 +81,11 @@ Reconstruction = Literal["thesis", "focal", "depth"]
 RECONSTRUCTIONS: tuple[str, ...] = get_args(Reconstruction)
 
 #: How A2.x approximates normals from the estimated points: the thesis's
-#: cross product of the 2x2 st neighbours' diagonals (§4.2.7), or a
-#: least-squares plane through the 3x3 st neighbourhood.
-NormalFit = Literal["diagonal", "plane"]
+#: cross product of the 2x2 st neighbours' diagonals (§4.2.7), a
+#: least-squares plane through the 3x3 st neighbourhood, or the derivative
+#: of the quadratic through the nearest sample and its four st neighbours at
+#: the point.
+NormalFit = Literal["diagonal", "plane", "quadratic"]
 NORMAL_FITS: tuple[str, ...] = get_args(NormalFit)
 
 #: The two precomputed fields a scene can ask for.

@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     p.add_argument("--options", default="none", metavar="O1,O2",
                    help="option sets: 'none', 'thr=REL' (depth threshold, times the "
                         "scene diagonal), 'after' (interpolate after lighting), "
-                        "'highlights', 'plane' (A2.x least-squares plane normals); "
+                        "'highlights', 'plane' / 'quadratic' (A2.x normals from a "
+                        "least-squares plane / the quadratic's derivative); "
                         "combine with '+', e.g. none,thr=0.02+after")
     p.add_argument("--reconstructions", default="thesis", metavar="R1,R2",
                    help="light-field reconstructions: thesis (quadrilinear), focal (focal "
@@ -84,6 +85,7 @@ def _list(text, name, convert=str):
 def parse_options(text: str, scene_size: float):
     """``'-'``, ``'thr=0.02+after'``... -> (label, RelightOptions)."""
     from vizlf.relighting import RelightOptions
+    from vizlf.vocabulary import NORMAL_FITS
 
     out = []
     for item in _list(text, "options"):
@@ -102,11 +104,11 @@ def parse_options(text: str, scene_size: float):
                 after = True
             elif part == "highlights":
                 hl = True
-            elif part == "plane":
-                fit = "plane"
+            elif part in NORMAL_FITS[1:]:
+                fit = part
             else:
                 raise VizlfError(f"--options: unknown option {part!r} (expected -, thr=REL, "
-                                 f"after, highlights, plane)")
+                                 f"after, highlights, {', '.join(NORMAL_FITS[1:])})")
         out.append((item, RelightOptions(thr, after, hl, normal_fit=fit)))
     return out
 

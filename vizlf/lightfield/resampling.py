@@ -17,16 +17,21 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
 ``depth``
     per-pixel depth correction (Gortler, Grzeszczuk, Szeliski & Cohen 1996,
     *The Lumigraph*, §3.5): the surface point is estimated from the stored
-    depths of the focal neighbours (the depth most of their weight agrees
-    with, so that an edge's pixel is put on one of its surfaces, not between
-    them), then each uv neighbour reads the st
-    samples where the line from it through that point meets st; a neighbour
-    whose stored depth differs from the estimate by more than
-    :data:`DEPTH_REJECT` st footprints sees another surface (occluded, or
-    the estimate is behind a silhouette) and is rejected, the others
-    renormalized.  Estimate and correction are repeated
-    :data:`DEPTH_ITERATIONS` times.  Colour, depth, normal and kd are all
-    read from the corrected samples.
+    depths of the nearest st sample of each uv neighbour through the focal
+    point (the depth most of their weight agrees with, so that an edge's
+    pixel is put on one of its surfaces, not between them; the full
+    filter's samples when none of those is on a surface, beside a
+    silhouette), then each uv neighbour reads the st samples where the line
+    from it through that point meets st; a neighbour whose stored depth
+    differs from the estimate by more than :data:`DEPTH_REJECT` st
+    footprints sees another surface (occluded, or the estimate is behind a
+    silhouette) and is rejected, the others renormalized.  One estimate and
+    one correction: a second round, from the corrected samples, changed the
+    knot's errors by less than 0.01 ΔE at about 1.8x the time.  Colour, depth,
+    normal and kd are all read from the corrected samples, and the coverage
+    is the silhouette coverage (:func:`vizlf.lightfield.surface.silhouette_alpha`),
+    which puts an edge where the surface turns away rather than half-way
+    between samples.
 """
 
 from __future__ import annotations
@@ -221,6 +226,15 @@ THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1
                _DUMMY_NEAR)
 
 
+def uv_sample_frame(tp: TwoPlane) -> np.ndarray:
+    """(3, 3): the uv rectangle's corner and its steps of one sample along
+    ``a`` and ``b`` (sample ``(i, j)``'s centre is ``corner + (i + 1/2) a +
+    (j + 1/2) b``)."""
+    uv = tp.uv
+    return np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
+                     uv.axis_b * (uv.height / uv.resolution[1])])
+
+
 def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
                    ) -> Recon:
     """The :class:`Recon` of reconstruction ``name`` for ``lf``.
@@ -240,9 +254,7 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
 
     check_choice("reconstruction", name, RECONSTRUCTIONS)
     tp = lf.twoplane
-    uv = tp.uv
-    frame = np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
-                      uv.axis_b * (uv.height / uv.resolution[1])])
+    frame = uv_sample_frame(tp)
     mode = RECONSTRUCTIONS.index(name)
     z_f = 0.0
     if mode:
@@ -685,7 +697,9 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
                         view.direction), ones
     idx, w = view.neighbours(lf.shape, filter, recon)
     empty = lf.empty()
-    occ = blend(lf.alpha()[:, None], idx, w)[:, 0]
+    from vizlf.lightfield.surface import coverage_for  # surface builds on this module
+
+    occ = blend(coverage_for(lf, recon)[:, None], idx, w)[:, 0]
     wn = np.where(empty[idx], 0.0, w)
     s = wn.sum(axis=1, keepdims=True)
     valid = (occ >= 0.5) & (s[:, 0] > 0)

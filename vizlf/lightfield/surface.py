@@ -21,9 +21,9 @@ from vizlf._validation import check_positive
 from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis, bilinear_corner
 from vizlf.lightfield.field import LightField
-from vizlf.lightfield.resampling import View
+from vizlf.lightfield.resampling import View, uv_sample_frame
 from vizlf.tolerances import COLLINEAR_EPS
-from vizlf.vocabulary import NORMAL_FITS, check_choice, filter_axes
+from vizlf.vocabulary import NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
 
 
 def check_depth_threshold(value) -> float | None:
@@ -232,12 +232,67 @@ def _plane_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy
     return cx / cn, cy / cn, cz / cn, True
 
 
+@numba.njit(cache=True)
+def _quadratic_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy, qz):
+    """Normal of the quadratic through the hit points of the nearest sample
+    ``(i, j)`` to ``(sc, tc)`` and its four st neighbours, at ``(sc, tc)``
+    itself: ``dP/dx = (P[i+1] - P[i-1]) / 2 + x (P[i+1] - 2 P[i] + P[i-1])``
+    with ``x`` the offset from the sample's centre (likewise along t).  A
+    chord's normal (the diagonals' cross product) is the normal half-way
+    between samples, off by up to half a sample's turn of the surface; the
+    derivative at the point follows the curvature.  ``ok = False`` (use
+    the chords) when a point is missing, rejected or too far off the
+    others (a second difference above the first: another surface)."""
+    i = min(max(math.floor(sc), 1), ns - 2)
+    j = min(max(math.floor(tc), 1), nt - 2)
+    if i < 1 or j < 1:
+        return -qx, -qy, -qz, False
+    x = min(max(sc - (i + 0.5), -0.5), 0.5)
+    y = min(max(tc - (j + 0.5), -0.5), 0.5)
+    r0 = (base + i) * nt + j
+    rs = (r0 - nt, r0 + nt, r0 - 1, r0 + 1, r0)
+    for r in rs:
+        if empty[r] or (thr >= 0.0 and abs(z[r] / qn - delta) > thr):
+            return -qx, -qy, -qz, False
+    ds = np.empty(3)
+    dt = np.empty(3)
+    s1 = 0.0
+    s2 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for k in range(3):
+        a = points[r0 + nt, k] - points[r0 - nt, k]
+        b = points[r0 + nt, k] - 2.0 * points[r0, k] + points[r0 - nt, k]
+        c = points[r0 + 1, k] - points[r0 - 1, k]
+        e = points[r0 + 1, k] - 2.0 * points[r0, k] + points[r0 - 1, k]
+        s1 += a * a
+        s2 += b * b
+        t1 += c * c
+        t2 += e * e
+        ds[k] = 0.5 * a + x * b
+        dt[k] = 0.5 * c + y * e
+    if not (s2 <= s1 and t2 <= t1):
+        return -qx, -qy, -qz, False
+    cx = ds[1] * dt[2] - ds[2] * dt[1]
+    cy = ds[2] * dt[0] - ds[0] * dt[2]
+    cz = ds[0] * dt[1] - ds[1] * dt[0]
+    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = math.sqrt((ds @ ds) * (dt @ dt))
+    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
+        return -qx, -qy, -qz, False
+    if cx * qx + cy * qy + cz * qz > 0.0:
+        cn = -cn
+    return cx / cn, cy / cn, cz / cn, True
+
+
 @numba.njit(cache=True, inline="always")
 def _pixel_approx_normal(c, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, qn, delta,
                          thr, px, py, pz, qx, qy, qz):
     """One ray's stage 3 for A2.x (see the module docstring): per uv
     neighbour, at the st coordinates it was read at (``stc``), the diagonal
-    cross product (``fit`` 0) or the least-squares plane (``fit`` 1)."""
+    cross product (``fit`` 0), the least-squares plane (``fit`` 1) or the
+    quadratic's derivative at the point (``fit`` 2; the plane where it is
+    undefined, e.g. beside a silhouette)."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
     ax = 0.0
@@ -248,7 +303,15 @@ def _pixel_approx_normal(c, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, 
         if wuv == 0.0:
             continue
         base = (iu * nv + iv) * ns
-        if fit == 1:
+        if fit == 2:
+            nx, ny, nz, ok = _quadratic_normal(base, ns, nt, stc[a, 0], stc[a, 1], points,
+                                               empty, z, qn, delta, thr, qx, qy, qz)
+            if ok:
+                ax += wuv * nx
+                ay += wuv * ny
+                az += wuv * nz
+                continue
+        if fit >= 1:
             nx, ny, nz, ok = _plane_normal(base, ns, nt, stc[a, 0], stc[a, 1], points, empty,
                                            z, qn, delta, thr, qx, qy, qz)
             if ok:
@@ -335,7 +398,7 @@ def _unit_max(d: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(parallel=True, cache=True)
-def _sample_plane_normals_kernel(nu, nv, ns, nt, points, empty, z, thr, out):
+def _sample_fit_normals_kernel(nu, nv, ns, nt, fit, points, empty, z, thr, out):
     for a in numba.prange(nu * nv):
         base = a * ns
         for i in range(ns):
@@ -349,8 +412,13 @@ def _sample_plane_normals_kernel(nu, nv, ns, nt, points, empty, z, thr, out):
                 # qn = 1, delta = the sample's own distance: the depth test
                 # compares the neighbours' distances to the uv plane with
                 # the sample's; q = 0 leaves the normal unoriented.
-                x, y, w, ok = _plane_normal(base, ns, nt, i + 0.5, j + 0.5, points, empty, z,
-                                            1.0, z[r], thr, 0.0, 0.0, 0.0)
+                ok = False
+                if fit == 2:
+                    x, y, w, ok = _quadratic_normal(base, ns, nt, i + 0.5, j + 0.5, points,
+                                                    empty, z, 1.0, z[r], thr, 0.0, 0.0, 0.0)
+                if not ok:
+                    x, y, w, ok = _plane_normal(base, ns, nt, i + 0.5, j + 0.5, points, empty,
+                                                z, 1.0, z[r], thr, 0.0, 0.0, 0.0)
                 if ok:
                     out[r, 0] = x
                     out[r, 1] = y
@@ -369,7 +437,9 @@ def sample_normals_approx(lf: LightField, depth_threshold=None,
     sample's own point.  ``fit = "plane"``: the least-squares plane through
     the hit points of the sample's 3x3 st neighbourhood at the same uv
     (:func:`_plane_normal`, the per-pixel fit), empty and rejected points
-    left out.  Where no normal is defined (a vanishing product, fewer than
+    left out.  ``fit = "quadratic"``: the central differences of the
+    sample's four st neighbours (:func:`_quadratic_normal` at the sample's
+    centre), the plane where one is missing.  Where no normal is defined (a vanishing product, fewer than
     three non-collinear points, an empty sample) the normal is 0, which
     shading treats as facing the viewer.  Cached per threshold and fit.
 
@@ -380,15 +450,15 @@ def sample_normals_approx(lf: LightField, depth_threshold=None,
     depth_threshold = check_depth_threshold(depth_threshold)
     check_choice("normal_fit", fit, NORMAL_FITS)
 
-    def make_plane():
+    def make_fit():
         out = np.empty((int(np.prod(lf.shape)), 3))
-        _sample_plane_normals_kernel(*lf.shape, lf.hit_points(), lf.empty(),
-                                     lf.plane_distance(),
-                                     -1.0 if depth_threshold is None else depth_threshold, out)
+        _sample_fit_normals_kernel(*lf.shape, NORMAL_FITS.index(fit), lf.hit_points(),
+                                   lf.empty(), lf.plane_distance(),
+                                   -1.0 if depth_threshold is None else depth_threshold, out)
         return out.astype(np.float32)
 
-    if fit == "plane":
-        return lf._cached(("approx_normals", depth_threshold, fit), make_plane)
+    if fit != "diagonal":
+        return lf._cached(("approx_normals", depth_threshold, fit), make_fit)
 
     def make():
         nu, nv, ns, nt = lf.shape
@@ -653,12 +723,9 @@ def silhouette_alpha(lf: LightField) -> np.ndarray:
     is unchanged.  Empty samples keep their meaning (no surface point).
     """
     def make():
-        tp = lf.twoplane
-        uv = tp.uv
-        frame = np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
-                          uv.axis_b * (uv.height / uv.resolution[1])])
         out = np.empty(int(np.prod(lf.shape)), np.float32)
-        _edge_alpha_kernel(*[int(x) for x in lf.shape], frame, lf.hit_points(),
+        _edge_alpha_kernel(*[int(x) for x in lf.shape], uv_sample_frame(lf.twoplane),
+                           lf.hit_points(),
                            np.ascontiguousarray(lf.centre_lines()[1]), lf.empty(),
                            lf.objects() if lf.has("object") else np.zeros(len(out), np.int16),
                            out)
@@ -669,4 +736,5 @@ def silhouette_alpha(lf: LightField) -> np.ndarray:
 def coverage_for(lf: LightField, recon) -> np.ndarray:
     """The per-sample coverage a reconstruction interpolates: the
     silhouette coverage for ``depth``, the stored one otherwise."""
-    return silhouette_alpha(lf) if recon is not None and recon.mode == 2 else lf.alpha()
+    depth = recon is not None and recon.mode == RECONSTRUCTIONS.index("depth")
+    return silhouette_alpha(lf) if depth else lf.alpha()

@@ -64,8 +64,7 @@ from vizlf.lightfield.resampling import ray_neighbours, reconstruction
 from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
                                       _pixel_stored_normal, approximated_normals,
                                       check_depth_threshold, intersect, point_error_bound,
-                                      coverage_for, sample_normals_approx, silhouette_alpha,
-                                      stored_normals)
+                                      coverage_for, sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade
 from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
 
@@ -319,7 +318,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     if method == "A0":
         lf.require("radiance", method=method)
         t1 = time.perf_counter()
-        rgba = resample(rgba_for(lf, recon), view.coords, lf.shape, filter, recon,
+        rgba = resample(_rgba_for(lf, recon), view.coords, lf.shape, filter, recon,
                         view.origin[0] if len(view.sel) else None, view.direction)
         timings["resample"] = time.perf_counter() - t1
         mask = (scatter(view, rgba[:, 3] >= 0.5, False)
@@ -384,7 +383,7 @@ def _a0_image(lf, camera, filter, t0, recon):
     """A0 from a camera: one compiled pass per pixel (no ray arrays)."""
     lf.require("radiance", method="A0")
     with_mask = bool({"depth", "object", "coverage"} & set(lf.channels))
-    values = rgba_for(lf, recon) if with_mask else lf.colour_linear("radiance")
+    values = _rgba_for(lf, recon) if with_mask else lf.colour_linear("radiance")
     bg = np.concatenate([lf.background, [0.0]])
     img, inside = render_samples(lf.twoplane, camera, values, filter, bg, recon)
     mask = img[..., 3] >= 0.5 if with_mask else None
@@ -408,12 +407,15 @@ _DUMMY3 = {np.float32: np.zeros((1, 3), np.float32), np.float64: np.zeros((1, 3)
 _FieldArrays = namedtuple("_FieldArrays", "z empty alpha normals points kd rad objects")
 
 
-def rgba_for(lf, recon):
-    if recon.mode != 2:
+def _rgba_for(lf, recon):
+    """A0's radiance and coverage rows, with the coverage the reconstruction
+    interpolates (:func:`~vizlf.lightfield.surface.coverage_for`)."""
+    if recon.mode != RECONSTRUCTIONS.index("depth"):
         return lf.radiance_alpha()
+
     def make():
         out = lf.radiance_alpha().copy()
-        out[:, 3] = silhouette_alpha(lf)
+        out[:, 3] = coverage_for(lf, recon)
         return out
     return lf._cached("radiance_silhouette_alpha", make)
 
