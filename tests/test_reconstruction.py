@@ -15,10 +15,10 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
                               view_of)
-from vizlf.lightfield.surface import silhouette_alpha
+from vizlf.lightfield.silhouette import silhouette_alpha
 from vizlf.evaluation.frames import compare_to_reference
 from vizlf.relighting import (Illumination, RelightOptions,
-                              reference_lights, reference_render, relight)
+                              reference_render, relight)
 from vizlf.shading import Light, Material
 from vizlf.vocabulary import NORMAL_FITS
 

@@ -29,7 +29,7 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
     one correction: a second round, from the corrected samples, changed the
     knot's errors by less than 0.01 ΔE at about 1.8x the time.  Colour, depth,
     normal and kd are all read from the corrected samples, and the coverage
-    is the silhouette coverage (:func:`vizlf.lightfield.surface.silhouette_alpha`),
+    is the silhouette coverage (:func:`vizlf.lightfield.silhouette.silhouette_alpha`),
     which puts an edge where the surface turns away rather than half-way
     between samples.
 """
@@ -51,6 +51,7 @@ from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, pack_twoplan
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
+from vizlf.lightfield.silhouette import coverage_for, uv_sample_frame
 from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, check_choice, filter_axes
 
 #: A depth-corrected neighbour is rejected when its stored depth differs from
@@ -224,15 +225,6 @@ _DUMMY_NEAR = np.zeros(1, np.bool_)
 #: The thesis's reconstruction, for resampling without a light field.
 THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1.0, _DUMMY_Z,
                _DUMMY_NEAR)
-
-
-def uv_sample_frame(tp: TwoPlane) -> np.ndarray:
-    """(3, 3): the uv rectangle's corner and its steps of one sample along
-    ``a`` and ``b`` (sample ``(i, j)``'s centre is ``corner + (i + 1/2) a +
-    (j + 1/2) b``)."""
-    uv = tp.uv
-    return np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
-                     uv.axis_b * (uv.height / uv.resolution[1])])
 
 
 def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
@@ -697,8 +689,6 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
                         view.direction), ones
     idx, w = view.neighbours(lf.shape, filter, recon)
     empty = lf.empty()
-    from vizlf.lightfield.surface import coverage_for  # surface builds on this module
-
     occ = blend(coverage_for(lf, recon)[:, None], idx, w)[:, 0]
     wn = np.where(empty[idx], 0.0, w)
     s = wn.sum(axis=1, keepdims=True)

@@ -21,9 +21,10 @@ from vizlf._validation import check_positive
 from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis, bilinear_corner
 from vizlf.lightfield.field import LightField
-from vizlf.lightfield.resampling import View, uv_sample_frame
+from vizlf.lightfield.resampling import View
+from vizlf.lightfield.silhouette import coverage_for
 from vizlf.tolerances import COLLINEAR_EPS
-from vizlf.vocabulary import NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
+from vizlf.vocabulary import NORMAL_FITS, check_choice, filter_axes
 
 
 def check_depth_threshold(value) -> float | None:
@@ -57,7 +58,8 @@ def _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc):
         wacc[j] = 0.0
         r = idx[j]
         # Empty samples count too: a silhouette coverage
-        # (:func:`silhouette_alpha`) gives them values up to 1/2.
+        # (:func:`~vizlf.lightfield.silhouette.silhouette_alpha`) gives them
+        # values up to 1/2.
         occ += w[j] * alpha[r]
         if not empty[r]:
             if w[j] > bw:
@@ -513,8 +515,8 @@ def intersect(lf: LightField, view: View, filter: str, depth_threshold=None, rec
     depth_threshold = check_depth_threshold(depth_threshold)
     thr = -1.0 if depth_threshold is None else depth_threshold
     if m:
-        _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), coverage_for(lf, recon), thr,
-                          wacc, delta, occ, ref)
+        _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), coverage_for(lf, recon),
+                          thr, wacc, delta, occ, ref)
     # Rays crossing both rectangles have |q . n| above twoplane.PARALLEL_EPS,
     # so these divisions are finite.
     # Every ray starts at the camera: one numerator for all.
@@ -577,164 +579,3 @@ def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
                               np.ascontiguousarray(point), np.ascontiguousarray(q), out)
     return out
 
-
-#: Where an edge sample's silhouette cannot be located (no three hit
-#: samples of one surface in a row), it is put half-way to the empty
-#: neighbour: what bilinear interpolation of a 0/1 coverage does.
-EDGE_FALLBACK = 0.5
-
-
-@numba.njit(cache=True)
-def _edge_fraction(H, step, lo_ok, points, dirs, empty, objects, ox, oy, oz, E):
-    """How far from sample ``H`` toward its empty st neighbour ``E`` (as a
-    fraction of the step) the silhouette lies, seen from the uv sample
-    centre ``O``: the circle through the hit points of ``H`` and of the two
-    samples behind it (``H - step``, ``H - 2 step``; the lines from ``O``
-    through one st row lie in one plane, so the three points and ``E``'s
-    line share it) and the tangent to it from ``O`` on ``E``'s side."""
-    if not lo_ok:
-        return EDGE_FALLBACK
-    H1 = H - step
-    H2 = H - 2 * step
-    if empty[H1] or empty[H2] or objects[H1] != objects[H] or objects[H2] != objects[H]:
-        return EDGE_FALLBACK
-    # 2-D frame of the plane: x along H's line, y toward E's line.
-    xx, xy, xz = dirs[H, 0], dirs[H, 1], dirs[H, 2]
-    ex, ey, ez = dirs[E, 0], dirs[E, 1], dirs[E, 2]
-    dot = ex * xx + ey * xy + ez * xz
-    yx, yy, yz = ex - dot * xx, ey - dot * xy, ez - dot * xz
-    yn = math.sqrt(yx * yx + yy * yy + yz * yz)
-    if not yn > 0.0:
-        return EDGE_FALLBACK
-    yx /= yn
-    yy /= yn
-    yz /= yn
-    phi_e = math.atan2(yn, dot)
-    # The three points in that frame, relative to H's.
-    px, py, pz = points[H, 0], points[H, 1], points[H, 2]
-    a1 = (points[H1, 0] - px) * xx + (points[H1, 1] - py) * xy + (points[H1, 2] - pz) * xz
-    b1 = (points[H1, 0] - px) * yx + (points[H1, 1] - py) * yy + (points[H1, 2] - pz) * yz
-    a2 = (points[H2, 0] - px) * xx + (points[H2, 1] - py) * xy + (points[H2, 2] - pz) * xz
-    b2 = (points[H2, 0] - px) * yx + (points[H2, 1] - py) * yy + (points[H2, 2] - pz) * yz
-    den = 2.0 * (a1 * b2 - b1 * a2)
-    r1 = a1 * a1 + b1 * b1
-    r2 = a2 * a2 + b2 * b2
-    if not abs(den) > 1e-12 * (r1 + r2):  # collinear: a flat strip, no curvature
-        return EDGE_FALLBACK
-    ca = (b2 * r1 - b1 * r2) / den
-    cb = (a1 * r2 - a2 * r1) / den
-    rho = math.sqrt(ca * ca + cb * cb)
-    # The centre seen from O (H's point is at distance t_h along x).
-    t_h = (px - ox) * xx + (py - oy) * xy + (pz - oz) * xz
-    cx = t_h + ca
-    cy = cb
-    L = math.sqrt(cx * cx + cy * cy)
-    if not L > rho:
-        return EDGE_FALLBACK
-    phi = math.atan2(cy, cx) + math.asin(rho / L)
-    f = phi / phi_e
-    return f if 0.05 <= f <= 0.95 else EDGE_FALLBACK
-
-
-@numba.njit(parallel=True, cache=True)
-def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, out):
-    for p in numba.prange(nu * nv):
-        iu = p // nv
-        iv = p % nv
-        f = uv_frame
-        ox = f[0, 0] + (iu + 0.5) * f[1, 0] + (iv + 0.5) * f[2, 0]
-        oy = f[0, 1] + (iu + 0.5) * f[1, 1] + (iv + 0.5) * f[2, 1]
-        oz = f[0, 2] + (iu + 0.5) * f[1, 2] + (iv + 0.5) * f[2, 2]
-        base = p * ns * nt
-        # frac[s, t, k]: edge fraction from hit sample (s, t) toward its
-        # empty neighbour in direction k (+s, -s, +t, -t); -1 none.
-        frac = np.full((ns, nt, 4), -1.0)
-        for s in range(ns):
-            for t in range(nt):
-                H = base + s * nt + t
-                if empty[H]:
-                    continue
-                for k in range(4):
-                    ds = 1 if k == 0 else (-1 if k == 1 else 0)
-                    dt = 1 if k == 2 else (-1 if k == 3 else 0)
-                    s2 = s + ds
-                    t2 = t + dt
-                    if s2 < 0 or s2 >= ns or t2 < 0 or t2 >= nt:
-                        continue
-                    E = H + ds * nt + dt
-                    if not empty[E]:
-                        continue
-                    lo_ok = 0 <= s - 2 * ds < ns and 0 <= t - 2 * dt < nt
-                    frac[s, t, k] = _edge_fraction(H, ds * nt + dt, lo_ok, points, dirs, empty,
-                                                   objects, ox, oy, oz, E)
-        for s in range(ns):
-            for t in range(nt):
-                H = base + s * nt + t
-                ds_ = 2.0
-                dt_ = 2.0
-                if empty[H]:
-                    # Distance to the edge of each hit neighbour facing it.
-                    for k in range(4):
-                        ds = 1 if k == 0 else (-1 if k == 1 else 0)
-                        dt = 1 if k == 2 else (-1 if k == 3 else 0)
-                        s2 = s + ds
-                        t2 = t + dt
-                        if s2 < 0 or s2 >= ns or t2 < 0 or t2 >= nt:
-                            continue
-                        g = frac[s2, t2, k ^ 1]
-                        if g >= 0.0:
-                            if k < 2:
-                                ds_ = min(ds_, 1.0 - g)
-                            else:
-                                dt_ = min(dt_, 1.0 - g)
-                else:
-                    for k in range(4):
-                        g = frac[s, t, k]
-                        if g >= 0.0:
-                            if k < 2:
-                                ds_ = min(ds_, g)
-                            else:
-                                dt_ = min(dt_, g)
-                if ds_ < 2.0 and dt_ < 2.0:
-                    d = ds_ * dt_ / math.sqrt(ds_ * ds_ + dt_ * dt_)
-                else:
-                    d = min(ds_, dt_, 1.0)
-                out[H] = 0.5 + 0.5 * (-d if empty[H] else d)
-
-
-def silhouette_alpha(lf: LightField) -> np.ndarray:
-    """(N,) float32 per-sample coverage whose interpolation puts a
-    silhouette where the surface turns away, not half-way between the last
-    hit sample and the first empty one.
-
-    The stored coverage of a one-line sample is 0 or 1, so its bilinear
-    interpolation crosses 1/2 in the middle of the step: the silhouette is
-    off by up to half an st footprint.  Instead each sample carries a signed
-    distance to its uv view's silhouette, as in alpha-tested magnification
-    of distance fields (Green 2007, *Improved Alpha-Tested Magnification for
-    Vector Textures and Special Effects*): interpolated, it crosses 0 at the
-    edge.  The edge between a hit sample and an empty st neighbour is
-    located from the circle through the hit points of three samples in a
-    row (the curvature of the surface across the silhouette) and the
-    tangent to it from the uv sample centre; per axis the fractions ``a``,
-    ``b`` combine to the distance ``ab / sqrt(a^2 + b^2)`` of a straight
-    edge; samples one step or more from any edge are at distance 1.  Stored
-    as ``1/2 + d/2`` in [0, 1], so the kernels' coverage test (at least 1/2)
-    is unchanged.  Empty samples keep their meaning (no surface point).
-    """
-    def make():
-        out = np.empty(int(np.prod(lf.shape)), np.float32)
-        _edge_alpha_kernel(*[int(x) for x in lf.shape], uv_sample_frame(lf.twoplane),
-                           lf.hit_points(),
-                           np.ascontiguousarray(lf.centre_lines()[1]), lf.empty(),
-                           lf.objects() if lf.has("object") else np.zeros(len(out), np.int16),
-                           out)
-        return out
-    return lf._cached("silhouette_alpha", make)
-
-
-def coverage_for(lf: LightField, recon) -> np.ndarray:
-    """The per-sample coverage a reconstruction interpolates: the
-    silhouette coverage for ``depth``, the stored one otherwise."""
-    depth = recon is not None and recon.mode == RECONSTRUCTIONS.index("depth")
-    return silhouette_alpha(lf) if depth else lf.alpha()

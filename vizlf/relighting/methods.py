@@ -61,10 +61,11 @@ from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
 from vizlf.lightfield.resampling import ray_neighbours, reconstruction
+from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
                                       _pixel_stored_normal, approximated_normals,
                                       check_depth_threshold, intersect, point_error_bound,
-                                      coverage_for, sample_normals_approx, stored_normals)
+                                      sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade
 from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
 
@@ -409,7 +410,7 @@ _FieldArrays = namedtuple("_FieldArrays", "z empty alpha normals points kd rad o
 
 def _rgba_for(lf, recon):
     """A0's radiance and coverage rows, with the coverage the reconstruction
-    interpolates (:func:`~vizlf.lightfield.surface.coverage_for`)."""
+    interpolates (:func:`~vizlf.lightfield.silhouette.coverage_for`)."""
     if recon.mode != RECONSTRUCTIONS.index("depth"):
         return lf.radiance_alpha()
 
