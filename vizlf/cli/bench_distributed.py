@@ -13,8 +13,8 @@ import numpy as np
 
 from vizlf._io import atomic_write_json
 from vizlf.cli._common import (
-    add_scene_argument, format_table, load_scene_args, parse_overrides, resolve_scene,
-    size_arg)
+    add_scene_argument, format_table, load_scene_args, parse_overrides, report_stream,
+    resolve_scene, size_arg)
 
 #: The sweep's accuracy columns, which must not depend on where a point ran.
 SWEEP_ACCURACY = ("holes_pct", "missed_cells", "overdraw_cells", "cells", "triangles",
@@ -80,15 +80,16 @@ def _arrays(scene, field: str, path):
     return arrays
 
 
-def _build(scene, field: str, path, builder=None) -> tuple[float, int, dict]:
+def _build(scene, field: str, path, builder=None, here=None) -> tuple[float, int, dict]:
     """Build (rebuild) the field at ``path``: seconds, rays cast (the
-    complete variant's adaptive lines counted) and what the field holds."""
+    complete variant's adaptive lines counted) and what the field holds.
+    ``here``: the in-process ``(caster, cells)``, made once per setting as
+    each worker makes its own once (a large scene's BVH takes seconds)."""
     if field == "visibility":
         from vizlf import visibility as V
-        from vizlf.geometry.raycast import RayCaster
 
-        caster = RayCaster(scene.meshes) if builder is None else None
-        sf = V.scene_visibility(scene, caster, scene.build_cells(), path=path, rebuild=True,
+        caster, cells = here if builder is None else (None, None)
+        sf = V.scene_visibility(scene, caster, cells, path=path, rebuild=True,
                                 builder=builder)
         if sf.stats is None:
             return sf.build_seconds, sf.estimate.rays, {"variant": "thesis"}
@@ -119,6 +120,10 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
         with D.connect(_spec(n)) as c:
             if c is not None:
                 startup = time.perf_counter() - t0
+            here = None
+            if c is None and field == "visibility":
+                from vizlf.geometry.raycast import RayCaster
+                here = RayCaster(scene.meshes), scene.build_cells()
             # Round -1 is the cold one (each worker loads the scene, builds its
             # caster and cells, compiles its kernels): reported, not in the median.
             for r in range(-1, repeats):
@@ -128,7 +133,7 @@ def bench_builds(scene, overrides, field: str, counts, repeats: int, work: Path)
                     maker = D.visibility_builder if field == "visibility" \
                         else D.lightfield_builder
                     builder = maker(c, ref, path)
-                seconds, rays, held = _build(scene, field, path, builder)
+                seconds, rays, held = _build(scene, field, path, builder, here)
                 times.append(seconds)
                 if builder is not None:
                     builder.finish()
@@ -196,9 +201,10 @@ def run(args) -> int:
     counts = _counts(args.workers)
     scene = load_scene_args(args)
     overrides = parse_overrides(args.overrides)
+    out = report_stream(args)  # --json -: stdout is the JSON alone
     load = os.getloadavg()
     print(f"load average before: {load[0]:.1f} on {os.cpu_count()} cores (parallel "
-          f"speed-ups need idle cores)")
+          f"speed-ups need idle cores)", file=out)
     with tempfile.TemporaryDirectory(prefix="vizlf-bench-distributed-") as tmp:
         rows = [] if args.no_build else bench_builds(scene, overrides, args.field, counts,
                                                      args.repeats, Path(tmp))
@@ -206,7 +212,7 @@ def run(args) -> int:
             print(f"scene {scene.name}: {args.field} build, {rows[0]['rays']:,} rays, "
                   f"median of {args.repeats} after a cold build (cold s); start s = cluster "
                   f"start; busy = workers' casting time / (build s x workers); speed-up "
-                  f"against 1 worker")
+                  f"against 1 worker", file=out)
             print(format_table([
                 ("setting", lambda r: r["setting"], ""),
                 ("build s", lambda r: r["median_s"], ".2f"),
@@ -215,7 +221,8 @@ def run(args) -> int:
                 ("Mrays/s", lambda r: r["rays_per_s"] / 1e6, ".3f"),
                 ("busy", lambda r: r["efficiency"], ".2f"),
                 ("speed-up", lambda r: r["speedup"], ".2f"),
-                ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows))
+                ("bit-identical", lambda r: "yes" if r["identical"] else "NO", "")], rows),
+                file=out)
         sweep_rows = []
         if args.sweep_param:
             sweep_rows = bench_sweep(resolve_scene(args.scene), overrides, args.sweep_param,
@@ -224,7 +231,7 @@ def run(args) -> int:
                   f"frames each; wall s includes the cluster start and each worker's "
                   f"first scene load; points s = sum of the points' times in their "
                   f"processes; busy = points s / (wall s x workers); speed-up against "
-                  f"1 worker")
+                  f"1 worker", file=out)
             print(format_table([
                 ("setting", lambda r: r["setting"], ""),
                 ("wall s", lambda r: r["wall_s"], ".1f"),
@@ -233,7 +240,7 @@ def run(args) -> int:
                 ("busy", lambda r: r["efficiency"], ".2f"),
                 ("speed-up", lambda r: r["speedup"], ".2f"),
                 ("same accuracy", lambda r: "yes" if r["identical"] else "NO", "")],
-                sweep_rows))
+                sweep_rows), file=out)
     if args.json:
         atomic_write_json(args.json, {"scene": scene.name, "field": args.field,
                                       "cores": os.cpu_count(), "load_before": load[0],
