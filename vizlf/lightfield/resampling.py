@@ -17,16 +17,21 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
 ``depth``
     per-pixel depth correction (Gortler, Grzeszczuk, Szeliski & Cohen 1996,
     *The Lumigraph*, §3.5): the surface point is estimated from the stored
-    depths of the focal neighbours (the depth most of their weight agrees
-    with, so that an edge's pixel is put on one of its surfaces, not between
-    them), then each uv neighbour reads the st
-    samples where the line from it through that point meets st; a neighbour
-    whose stored depth differs from the estimate by more than
-    :data:`DEPTH_REJECT` st footprints sees another surface (occluded, or
-    the estimate is behind a silhouette) and is rejected, the others
-    renormalized.  Estimate and correction are repeated
-    :data:`DEPTH_ITERATIONS` times.  Colour, depth, normal and kd are all
-    read from the corrected samples.
+    depths of the nearest st sample of each uv neighbour through the focal
+    point (the depth most of their weight agrees with, so that an edge's
+    pixel is put on one of its surfaces, not between them; the full
+    filter's samples when none of those is on a surface, beside a
+    silhouette), then each uv neighbour reads the st samples where the line
+    from it through that point meets st; a neighbour whose stored depth
+    differs from the estimate by more than :data:`DEPTH_REJECT` st
+    footprints sees another surface (occluded, or the estimate is behind a
+    silhouette) and is rejected, the others renormalized.  One estimate and
+    one correction: a second round, from the corrected samples, changed the
+    knot's errors by less than 0.01 ΔE at about 1.8x the time.  Colour, depth,
+    normal and kd are all read from the corrected samples, and the coverage
+    is the silhouette coverage (:func:`vizlf.lightfield.silhouette.silhouette_alpha`),
+    which puts an edge where the surface turns away rather than half-way
+    between samples.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, pack_twoplan
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
+from vizlf.lightfield.silhouette import coverage_for, uv_sample_frame
 from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, check_choice, filter_axes
 
 #: A depth-corrected neighbour is rejected when its stored depth differs from
@@ -240,9 +246,7 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
 
     check_choice("reconstruction", name, RECONSTRUCTIONS)
     tp = lf.twoplane
-    uv = tp.uv
-    frame = np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
-                      uv.axis_b * (uv.height / uv.resolution[1])])
+    frame = uv_sample_frame(tp)
     mode = RECONSTRUCTIONS.index(name)
     z_f = 0.0
     if mode:
@@ -685,7 +689,7 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
                         view.direction), ones
     idx, w = view.neighbours(lf.shape, filter, recon)
     empty = lf.empty()
-    occ = blend(lf.alpha()[:, None], idx, w)[:, 0]
+    occ = blend(coverage_for(lf, recon)[:, None], idx, w)[:, 0]
     wn = np.where(empty[idx], 0.0, w)
     s = wn.sum(axis=1, keepdims=True)
     valid = (occ >= 0.5) & (s[:, 0] > 0)
