@@ -16,6 +16,7 @@ from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
                               view_of)
 from vizlf.lightfield.silhouette import silhouette_alpha
+from vizlf.lightfield.surface import sample_normals_approx
 from vizlf.evaluation.frames import compare_to_reference
 from vizlf.relighting import (Illumination, RelightOptions,
                               reference_render, relight)
@@ -244,6 +245,14 @@ def test_quadratic_normals_follow_a_spheres_curvature():
         cos = np.einsum("ij,ij->i", res.normal[sel], p / np.linalg.norm(p, axis=1)[:, None])
         err[fit] = float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).mean())
     assert err["quadratic"] < 0.5 * min(err["diagonal"], err["plane"]), err
+    # Per sample (interpolation after lighting), at the samples' centres.
+    P = lf.hit_points()[~lf.empty()]
+    per_sample = {}
+    for fit in NORMAL_FITS:
+        n = sample_normals_approx(lf, None, fit)[~lf.empty()].astype(float)
+        cos = np.abs(np.einsum("ij,ij->i", n, P / np.linalg.norm(P, axis=1)[:, None]))
+        per_sample[fit] = float(np.degrees(np.arccos(np.clip(cos, 0.0, 1.0))).mean())
+    assert per_sample["quadratic"] < per_sample["plane"] < per_sample["diagonal"], per_sample
     meshes, mats = checkerboard(-2.0)
     flat = build(meshes, mats, slab())
     il = Illumination(tuple(mats), AMBIENT, CAPTURE, BG)
