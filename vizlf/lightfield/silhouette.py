@@ -82,6 +82,14 @@ def _edge_fraction(H, step, lo_ok, points, dirs, empty, objects, ox, oy, oz, E):
     return f if 0.05 <= f <= 0.95 else EDGE_FALLBACK
 
 
+@numba.njit(cache=True, inline="always")
+def _step(s, t, k, ns, nt):
+    """Step ``k`` (+s, -s, +t, -t) from ``(s, t)``: ``(inside, ds, dt)``."""
+    ds = 1 if k == 0 else (-1 if k == 1 else 0)
+    dt = 1 if k == 2 else (-1 if k == 3 else 0)
+    return 0 <= s + ds < ns and 0 <= t + dt < nt, ds, dt
+
+
 @numba.njit(parallel=True, cache=True)
 def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, out):
     for p in numba.prange(nu * nv):
@@ -101,11 +109,8 @@ def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, o
                 if empty[H]:
                     continue
                 for k in range(4):
-                    ds = 1 if k == 0 else (-1 if k == 1 else 0)
-                    dt = 1 if k == 2 else (-1 if k == 3 else 0)
-                    s2 = s + ds
-                    t2 = t + dt
-                    if s2 < 0 or s2 >= ns or t2 < 0 or t2 >= nt:
+                    ok, ds, dt = _step(s, t, k, ns, nt)
+                    if not ok:
                         continue
                     E = H + ds * nt + dt
                     if not empty[E]:
@@ -121,13 +126,10 @@ def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, o
                 if empty[H]:
                     # Distance to the edge of each hit neighbour facing it.
                     for k in range(4):
-                        ds = 1 if k == 0 else (-1 if k == 1 else 0)
-                        dt = 1 if k == 2 else (-1 if k == 3 else 0)
-                        s2 = s + ds
-                        t2 = t + dt
-                        if s2 < 0 or s2 >= ns or t2 < 0 or t2 >= nt:
+                        ok, ds, dt = _step(s, t, k, ns, nt)
+                        if not ok:
                             continue
-                        g = frac[s2, t2, k ^ 1]
+                        g = frac[s + ds, t + dt, k ^ 1]
                         if g >= 0.0:
                             if k < 2:
                                 ds_ = min(ds_, 1.0 - g)

@@ -170,6 +170,22 @@ def diagonal_normals(p00, p01, p10, p11, q) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
+@numba.njit(cache=True, inline="always")
+def _tangent_normal(A, B, qx, qy, qz):
+    """``A x B`` (two tangents, (3,) arrays) normalized and turned to face
+    ``-q``; ``ok = False`` (and ``-q``) when they are (nearly) parallel."""
+    cx = A[1] * B[2] - A[2] * B[1]
+    cy = A[2] * B[0] - A[0] * B[2]
+    cz = A[0] * B[1] - A[1] * B[0]
+    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = math.sqrt((A @ A) * (B @ B))
+    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
+        return -qx, -qy, -qz, False
+    if cx * qx + cy * qy + cz * qz > 0.0:
+        cn = -cn
+    return cx / cn, cy / cn, cz / cn, True
+
+
 @numba.njit(cache=True)
 def _plane_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy, qz):
     """Least-squares plane through the accepted points of the 3x3 st
@@ -222,16 +238,7 @@ def _plane_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy
     c33 = n * sii - si * si
     A = (c12 * p0 + c22 * pi + c23 * pj) / det
     B = (c13 * p0 + c23 * pi + c33 * pj) / det
-    cx = A[1] * B[2] - A[2] * B[1]
-    cy = A[2] * B[0] - A[0] * B[2]
-    cz = A[0] * B[1] - A[1] * B[0]
-    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
-    scale = math.sqrt((A @ A) * (B @ B))
-    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
-        return -qx, -qy, -qz, False
-    if cx * qx + cy * qy + cz * qz > 0.0:
-        cn = -cn
-    return cx / cn, cy / cn, cz / cn, True
+    return _tangent_normal(A, B, qx, qy, qz)
 
 
 @numba.njit(cache=True)
@@ -275,16 +282,7 @@ def _quadratic_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx
         dt[k] = 0.5 * c + y * e
     if not (s2 <= s1 and t2 <= t1):
         return -qx, -qy, -qz, False
-    cx = ds[1] * dt[2] - ds[2] * dt[1]
-    cy = ds[2] * dt[0] - ds[0] * dt[2]
-    cz = ds[0] * dt[1] - ds[1] * dt[0]
-    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
-    scale = math.sqrt((ds @ ds) * (dt @ dt))
-    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
-        return -qx, -qy, -qz, False
-    if cx * qx + cy * qy + cz * qz > 0.0:
-        cn = -cn
-    return cx / cn, cy / cn, cz / cn, True
+    return _tangent_normal(ds, dt, qx, qy, qz)
 
 
 @numba.njit(cache=True, inline="always")
