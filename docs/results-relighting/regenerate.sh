@@ -20,6 +20,6 @@ bench knot-lights knot --methods A1.2,A2.2 --filters none,uvst --lights 1,2,4,8 
 bench knot-aims-1thread knot --methods A0,A2.2 --filters uvst --lights 4 --frames 6 --threads 1
 bench knot-aims knot --methods A0,A2.2 --filters uvst --lights 4 --frames 6
 bench knot-reconstructions knot --methods A0,A1.2,A2.2 --filters uvst --lights 1,4 --size 512x512 --frames 4 --reconstructions thesis,focal,depth
-bench knot-plane-normals knot --methods A2.2 --filters uvst --lights 4 --size 512x512 --frames 4 --reconstructions thesis,depth --options none,plane
+bench knot-plane-normals knot --methods A2.2 --filters uvst --lights 4 --size 512x512 --frames 4 --reconstructions thesis,depth --options none,plane,quadratic
 "$PY" $D/clipped_highlights.py $D/sphere-a13-clipped.json
 "$PY" $D/make_figures.py sphere knot options timing page sizes
