@@ -162,9 +162,11 @@ def measured(run) -> Result:
 
 def check(result: Result, code: int) -> None:
     """The contract: exit ``code``, ``vizlf: interrupted`` and no traceback,
-    no descendant left, and within :data:`LIMIT_S` of the kill; on a machine
-    still busy after the retry, the process's own part (the signal's arrival
-    to its exit, as it logged them) is held to the limit instead."""
+    no descendant left, ``exit_now`` reached, and within :data:`LIMIT_S` of
+    the kill; on a busy machine (load above :data:`BUSY_LOAD` at the kill,
+    after :func:`measured`'s retry) the process's own part (the signal's
+    arrival to its exit, as it logged them) is held to the limit instead,
+    and the wall time to :data:`BUSY_LIMIT_S`."""
     log = os.environ.get("VIZLF_LATENCY_LOG")
     if log:
         with open(log, "a") as fh:
