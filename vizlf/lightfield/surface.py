@@ -22,6 +22,7 @@ from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis, bilinear_corner
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.resampling import View
+from vizlf.lightfield.silhouette import coverage_for
 from vizlf.tolerances import COLLINEAR_EPS
 from vizlf.vocabulary import NORMAL_FITS, check_choice, filter_axes
 
@@ -57,7 +58,8 @@ def _pixel_intersect(qn, idx, w, M, z, empty, alpha, thr, wacc):
         wacc[j] = 0.0
         r = idx[j]
         # Empty samples count too: a silhouette coverage
-        # (:func:`silhouette_alpha`) gives them values up to 1/2.
+        # (:func:`~vizlf.lightfield.silhouette.silhouette_alpha`) gives them
+        # values up to 1/2.
         occ += w[j] * alpha[r]
         if not empty[r]:
             if w[j] > bw:
@@ -168,6 +170,22 @@ def diagonal_normals(p00, p01, p10, p11, q) -> tuple[np.ndarray, np.ndarray]:
     return out, ok
 
 
+@numba.njit(cache=True, inline="always")
+def _tangent_normal(A, B, qx, qy, qz):
+    """``A x B`` (two tangents, (3,) arrays) normalized and turned to face
+    ``-q``; ``ok = False`` (and ``-q``) when they are (nearly) parallel."""
+    cx = A[1] * B[2] - A[2] * B[1]
+    cy = A[2] * B[0] - A[0] * B[2]
+    cz = A[0] * B[1] - A[1] * B[0]
+    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+    scale = math.sqrt((A @ A) * (B @ B))
+    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
+        return -qx, -qy, -qz, False
+    if cx * qx + cy * qy + cz * qz > 0.0:
+        cn = -cn
+    return cx / cn, cy / cn, cz / cn, True
+
+
 @numba.njit(cache=True)
 def _plane_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy, qz):
     """Least-squares plane through the accepted points of the 3x3 st
@@ -220,16 +238,51 @@ def _plane_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy
     c33 = n * sii - si * si
     A = (c12 * p0 + c22 * pi + c23 * pj) / det
     B = (c13 * p0 + c23 * pi + c33 * pj) / det
-    cx = A[1] * B[2] - A[2] * B[1]
-    cy = A[2] * B[0] - A[0] * B[2]
-    cz = A[0] * B[1] - A[1] * B[0]
-    cn = math.sqrt(cx * cx + cy * cy + cz * cz)
-    scale = math.sqrt((A @ A) * (B @ B))
-    if not (cn > COLLINEAR_EPS * scale and cn > 0.0):
+    return _tangent_normal(A, B, qx, qy, qz)
+
+
+@numba.njit(cache=True)
+def _quadratic_normal(base, ns, nt, sc, tc, points, empty, z, qn, delta, thr, qx, qy, qz):
+    """Normal of the quadratic through the hit points of the nearest sample
+    ``(i, j)`` to ``(sc, tc)`` and its four st neighbours, at ``(sc, tc)``
+    itself: ``dP/dx = (P[i+1] - P[i-1]) / 2 + x (P[i+1] - 2 P[i] + P[i-1])``
+    with ``x`` the offset from the sample's centre (likewise along t).  A
+    chord's normal (the diagonals' cross product) is the normal half-way
+    between samples, off by up to half a sample's turn of the surface; the
+    derivative at the point follows the curvature.  ``ok = False`` (use
+    the chords) when a point is missing, rejected or too far off the
+    others (a second difference above the first: another surface)."""
+    i = min(max(math.floor(sc), 1), ns - 2)
+    j = min(max(math.floor(tc), 1), nt - 2)
+    if i < 1 or j < 1:
         return -qx, -qy, -qz, False
-    if cx * qx + cy * qy + cz * qz > 0.0:
-        cn = -cn
-    return cx / cn, cy / cn, cz / cn, True
+    x = min(max(sc - (i + 0.5), -0.5), 0.5)
+    y = min(max(tc - (j + 0.5), -0.5), 0.5)
+    r0 = (base + i) * nt + j
+    rs = (r0 - nt, r0 + nt, r0 - 1, r0 + 1, r0)
+    for r in rs:
+        if empty[r] or (thr >= 0.0 and abs(z[r] / qn - delta) > thr):
+            return -qx, -qy, -qz, False
+    ds = np.empty(3)
+    dt = np.empty(3)
+    s1 = 0.0
+    s2 = 0.0
+    t1 = 0.0
+    t2 = 0.0
+    for k in range(3):
+        a = points[r0 + nt, k] - points[r0 - nt, k]
+        b = points[r0 + nt, k] - 2.0 * points[r0, k] + points[r0 - nt, k]
+        c = points[r0 + 1, k] - points[r0 - 1, k]
+        e = points[r0 + 1, k] - 2.0 * points[r0, k] + points[r0 - 1, k]
+        s1 += a * a
+        s2 += b * b
+        t1 += c * c
+        t2 += e * e
+        ds[k] = 0.5 * a + x * b
+        dt[k] = 0.5 * c + y * e
+    if not (s2 <= s1 and t2 <= t1):
+        return -qx, -qy, -qz, False
+    return _tangent_normal(ds, dt, qx, qy, qz)
 
 
 @numba.njit(cache=True, inline="always")
@@ -237,7 +290,9 @@ def _pixel_approx_normal(c, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, 
                          thr, px, py, pz, qx, qy, qz):
     """One ray's stage 3 for A2.x (see the module docstring): per uv
     neighbour, at the st coordinates it was read at (``stc``), the diagonal
-    cross product (``fit`` 0) or the least-squares plane (``fit`` 1)."""
+    cross product (``fit`` 0), the least-squares plane (``fit`` 1) or the
+    quadratic's derivative at the point (``fit`` 2; the plane where it is
+    undefined, e.g. beside a silhouette)."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
     ax = 0.0
@@ -248,7 +303,15 @@ def _pixel_approx_normal(c, stc, fit, nu, nv, ns, nt, uv_bil, points, empty, z, 
         if wuv == 0.0:
             continue
         base = (iu * nv + iv) * ns
-        if fit == 1:
+        if fit == 2:
+            nx, ny, nz, ok = _quadratic_normal(base, ns, nt, stc[a, 0], stc[a, 1], points,
+                                               empty, z, qn, delta, thr, qx, qy, qz)
+            if ok:
+                ax += wuv * nx
+                ay += wuv * ny
+                az += wuv * nz
+                continue
+        if fit >= 1:
             nx, ny, nz, ok = _plane_normal(base, ns, nt, stc[a, 0], stc[a, 1], points, empty,
                                            z, qn, delta, thr, qx, qy, qz)
             if ok:
@@ -335,7 +398,7 @@ def _unit_max(d: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(parallel=True, cache=True)
-def _sample_plane_normals_kernel(nu, nv, ns, nt, points, empty, z, thr, out):
+def _sample_fit_normals_kernel(nu, nv, ns, nt, fit, points, empty, z, thr, out):
     for a in numba.prange(nu * nv):
         base = a * ns
         for i in range(ns):
@@ -349,8 +412,13 @@ def _sample_plane_normals_kernel(nu, nv, ns, nt, points, empty, z, thr, out):
                 # qn = 1, delta = the sample's own distance: the depth test
                 # compares the neighbours' distances to the uv plane with
                 # the sample's; q = 0 leaves the normal unoriented.
-                x, y, w, ok = _plane_normal(base, ns, nt, i + 0.5, j + 0.5, points, empty, z,
-                                            1.0, z[r], thr, 0.0, 0.0, 0.0)
+                ok = False
+                if fit == 2:
+                    x, y, w, ok = _quadratic_normal(base, ns, nt, i + 0.5, j + 0.5, points,
+                                                    empty, z, 1.0, z[r], thr, 0.0, 0.0, 0.0)
+                if not ok:
+                    x, y, w, ok = _plane_normal(base, ns, nt, i + 0.5, j + 0.5, points, empty,
+                                                z, 1.0, z[r], thr, 0.0, 0.0, 0.0)
                 if ok:
                     out[r, 0] = x
                     out[r, 1] = y
@@ -369,7 +437,9 @@ def sample_normals_approx(lf: LightField, depth_threshold=None,
     sample's own point.  ``fit = "plane"``: the least-squares plane through
     the hit points of the sample's 3x3 st neighbourhood at the same uv
     (:func:`_plane_normal`, the per-pixel fit), empty and rejected points
-    left out.  Where no normal is defined (a vanishing product, fewer than
+    left out.  ``fit = "quadratic"``: the central differences of the
+    sample's four st neighbours (:func:`_quadratic_normal` at the sample's
+    centre), the plane where one is missing.  Where no normal is defined (a vanishing product, fewer than
     three non-collinear points, an empty sample) the normal is 0, which
     shading treats as facing the viewer.  Cached per threshold and fit.
 
@@ -380,15 +450,15 @@ def sample_normals_approx(lf: LightField, depth_threshold=None,
     depth_threshold = check_depth_threshold(depth_threshold)
     check_choice("normal_fit", fit, NORMAL_FITS)
 
-    def make_plane():
+    def make_fit():
         out = np.empty((int(np.prod(lf.shape)), 3))
-        _sample_plane_normals_kernel(*lf.shape, lf.hit_points(), lf.empty(),
-                                     lf.plane_distance(),
-                                     -1.0 if depth_threshold is None else depth_threshold, out)
+        _sample_fit_normals_kernel(*lf.shape, NORMAL_FITS.index(fit), lf.hit_points(),
+                                   lf.empty(), lf.plane_distance(),
+                                   -1.0 if depth_threshold is None else depth_threshold, out)
         return out.astype(np.float32)
 
-    if fit == "plane":
-        return lf._cached(("approx_normals", depth_threshold, fit), make_plane)
+    if fit != "diagonal":
+        return lf._cached(("approx_normals", depth_threshold, fit), make_fit)
 
     def make():
         nu, nv, ns, nt = lf.shape
@@ -443,8 +513,8 @@ def intersect(lf: LightField, view: View, filter: str, depth_threshold=None, rec
     depth_threshold = check_depth_threshold(depth_threshold)
     thr = -1.0 if depth_threshold is None else depth_threshold
     if m:
-        _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), coverage_for(lf, recon), thr,
-                          wacc, delta, occ, ref)
+        _intersect_kernel(qn, idx, w, lf.plane_distance(), lf.empty(), coverage_for(lf, recon),
+                          thr, wacc, delta, occ, ref)
     # Rays crossing both rectangles have |q . n| above twoplane.PARALLEL_EPS,
     # so these divisions are finite.
     # Every ray starts at the camera: one numerator for all.
@@ -507,166 +577,3 @@ def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
                               np.ascontiguousarray(point), np.ascontiguousarray(q), out)
     return out
 
-
-#: Where an edge sample's silhouette cannot be located (no three hit
-#: samples of one surface in a row), it is put half-way to the empty
-#: neighbour: what bilinear interpolation of a 0/1 coverage does.
-EDGE_FALLBACK = 0.5
-
-
-@numba.njit(cache=True)
-def _edge_fraction(H, step, lo_ok, points, dirs, empty, objects, ox, oy, oz, E):
-    """How far from sample ``H`` toward its empty st neighbour ``E`` (as a
-    fraction of the step) the silhouette lies, seen from the uv sample
-    centre ``O``: the circle through the hit points of ``H`` and of the two
-    samples behind it (``H - step``, ``H - 2 step``; the lines from ``O``
-    through one st row lie in one plane, so the three points and ``E``'s
-    line share it) and the tangent to it from ``O`` on ``E``'s side."""
-    if not lo_ok:
-        return EDGE_FALLBACK
-    H1 = H - step
-    H2 = H - 2 * step
-    if empty[H1] or empty[H2] or objects[H1] != objects[H] or objects[H2] != objects[H]:
-        return EDGE_FALLBACK
-    # 2-D frame of the plane: x along H's line, y toward E's line.
-    xx, xy, xz = dirs[H, 0], dirs[H, 1], dirs[H, 2]
-    ex, ey, ez = dirs[E, 0], dirs[E, 1], dirs[E, 2]
-    dot = ex * xx + ey * xy + ez * xz
-    yx, yy, yz = ex - dot * xx, ey - dot * xy, ez - dot * xz
-    yn = math.sqrt(yx * yx + yy * yy + yz * yz)
-    if not yn > 0.0:
-        return EDGE_FALLBACK
-    yx /= yn
-    yy /= yn
-    yz /= yn
-    phi_e = math.atan2(yn, dot)
-    # The three points in that frame, relative to H's.
-    px, py, pz = points[H, 0], points[H, 1], points[H, 2]
-    a1 = (points[H1, 0] - px) * xx + (points[H1, 1] - py) * xy + (points[H1, 2] - pz) * xz
-    b1 = (points[H1, 0] - px) * yx + (points[H1, 1] - py) * yy + (points[H1, 2] - pz) * yz
-    a2 = (points[H2, 0] - px) * xx + (points[H2, 1] - py) * xy + (points[H2, 2] - pz) * xz
-    b2 = (points[H2, 0] - px) * yx + (points[H2, 1] - py) * yy + (points[H2, 2] - pz) * yz
-    den = 2.0 * (a1 * b2 - b1 * a2)
-    r1 = a1 * a1 + b1 * b1
-    r2 = a2 * a2 + b2 * b2
-    if not abs(den) > 1e-12 * (r1 + r2):  # collinear: a flat strip, no curvature
-        return EDGE_FALLBACK
-    ca = (b2 * r1 - b1 * r2) / den
-    cb = (a1 * r2 - a2 * r1) / den
-    rho = math.sqrt(ca * ca + cb * cb)
-    # The centre seen from O (H's point is at distance t_h along x).
-    t_h = (px - ox) * xx + (py - oy) * xy + (pz - oz) * xz
-    cx = t_h + ca
-    cy = cb
-    L = math.sqrt(cx * cx + cy * cy)
-    if not L > rho:
-        return EDGE_FALLBACK
-    phi = math.atan2(cy, cx) + math.asin(rho / L)
-    f = phi / phi_e
-    return f if 0.05 <= f <= 0.95 else EDGE_FALLBACK
-
-
-@numba.njit(parallel=True, cache=True)
-def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, out):
-    for p in numba.prange(nu * nv):
-        iu = p // nv
-        iv = p % nv
-        f = uv_frame
-        ox = f[0, 0] + (iu + 0.5) * f[1, 0] + (iv + 0.5) * f[2, 0]
-        oy = f[0, 1] + (iu + 0.5) * f[1, 1] + (iv + 0.5) * f[2, 1]
-        oz = f[0, 2] + (iu + 0.5) * f[1, 2] + (iv + 0.5) * f[2, 2]
-        base = p * ns * nt
-        # frac[s, t, k]: edge fraction from hit sample (s, t) toward its
-        # empty neighbour in direction k (+s, -s, +t, -t); -1 none.
-        frac = np.full((ns, nt, 4), -1.0)
-        for s in range(ns):
-            for t in range(nt):
-                H = base + s * nt + t
-                if empty[H]:
-                    continue
-                for k in range(4):
-                    ds = 1 if k == 0 else (-1 if k == 1 else 0)
-                    dt = 1 if k == 2 else (-1 if k == 3 else 0)
-                    s2 = s + ds
-                    t2 = t + dt
-                    if s2 < 0 or s2 >= ns or t2 < 0 or t2 >= nt:
-                        continue
-                    E = H + ds * nt + dt
-                    if not empty[E]:
-                        continue
-                    lo_ok = 0 <= s - 2 * ds < ns and 0 <= t - 2 * dt < nt
-                    frac[s, t, k] = _edge_fraction(H, ds * nt + dt, lo_ok, points, dirs, empty,
-                                                   objects, ox, oy, oz, E)
-        for s in range(ns):
-            for t in range(nt):
-                H = base + s * nt + t
-                ds_ = 2.0
-                dt_ = 2.0
-                if empty[H]:
-                    # Distance to the edge of each hit neighbour facing it.
-                    for k in range(4):
-                        ds = 1 if k == 0 else (-1 if k == 1 else 0)
-                        dt = 1 if k == 2 else (-1 if k == 3 else 0)
-                        s2 = s + ds
-                        t2 = t + dt
-                        if s2 < 0 or s2 >= ns or t2 < 0 or t2 >= nt:
-                            continue
-                        g = frac[s2, t2, k ^ 1]
-                        if g >= 0.0:
-                            if k < 2:
-                                ds_ = min(ds_, 1.0 - g)
-                            else:
-                                dt_ = min(dt_, 1.0 - g)
-                else:
-                    for k in range(4):
-                        g = frac[s, t, k]
-                        if g >= 0.0:
-                            if k < 2:
-                                ds_ = min(ds_, g)
-                            else:
-                                dt_ = min(dt_, g)
-                if ds_ < 2.0 and dt_ < 2.0:
-                    d = ds_ * dt_ / math.sqrt(ds_ * ds_ + dt_ * dt_)
-                else:
-                    d = min(ds_, dt_, 1.0)
-                out[H] = 0.5 + 0.5 * (-d if empty[H] else d)
-
-
-def silhouette_alpha(lf: LightField) -> np.ndarray:
-    """(N,) float32 per-sample coverage whose interpolation puts a
-    silhouette where the surface turns away, not half-way between the last
-    hit sample and the first empty one.
-
-    The stored coverage of a one-line sample is 0 or 1, so its bilinear
-    interpolation crosses 1/2 in the middle of the step: the silhouette is
-    off by up to half an st footprint.  Instead each sample carries a signed
-    distance to its uv view's silhouette, as in alpha-tested magnification
-    of distance fields (Green 2007, *Improved Alpha-Tested Magnification for
-    Vector Textures and Special Effects*): interpolated, it crosses 0 at the
-    edge.  The edge between a hit sample and an empty st neighbour is
-    located from the circle through the hit points of three samples in a
-    row (the curvature of the surface across the silhouette) and the
-    tangent to it from the uv sample centre; per axis the fractions ``a``,
-    ``b`` combine to the distance ``ab / sqrt(a^2 + b^2)`` of a straight
-    edge; samples one step or more from any edge are at distance 1.  Stored
-    as ``1/2 + d/2`` in [0, 1], so the kernels' coverage test (at least 1/2)
-    is unchanged.  Empty samples keep their meaning (no surface point).
-    """
-    def make():
-        tp = lf.twoplane
-        uv = tp.uv
-        frame = np.stack([uv.corner, uv.axis_a * (uv.width / uv.resolution[0]),
-                          uv.axis_b * (uv.height / uv.resolution[1])])
-        out = np.empty(int(np.prod(lf.shape)), np.float32)
-        _edge_alpha_kernel(*[int(x) for x in lf.shape], frame, lf.hit_points(),
-                           np.ascontiguousarray(lf.centre_lines()[1]), lf.empty(),
-                           lf.objects() if lf.has("object") else np.zeros(len(out), np.int16),
-                           out)
-        return out
-    return lf._cached("silhouette_alpha", make)
-
-
-def coverage_for(lf: LightField, recon) -> np.ndarray:
-    """The per-sample coverage a reconstruction interpolates: the
-    silhouette coverage for ``depth``, the stored one otherwise."""
-    return silhouette_alpha(lf) if recon is not None and recon.mode == 2 else lf.alpha()
