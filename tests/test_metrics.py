@@ -33,7 +33,10 @@ SHARMA = [
 EXTREME = st.sampled_from([0.0, 1.0, -1.0, 5e-324, -5e-324, 2.2e-308, 6e-8, 6.1e-5,
                            65504.0, -65504.0, 1e300, -1e300, 1.7976931348623157e308,
                            np.inf, -np.inf, np.nan])
-FLOAT16 = st.one_of(st.floats(width=16), st.sampled_from([65504.0, -65504.0, 2.0**-24, 2.0**-14]))
+# Every float16 bit pattern (NaN, inf, subnormals included).  Drawn as bits:
+# Hypothesis draws float16 values by rejection, and 18 of them per array made it
+# discard most inputs (FailedHealthCheck filter_too_much under some seeds).
+FLOAT16_ARRAY = hnp.arrays(np.uint16, (2, 3, 3)).map(lambda bits: bits.view(np.float16))
 ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True), EXTREME)
 
 
@@ -385,10 +388,8 @@ def test_bad_input_messages():
 
 
 @settings(max_examples=40, deadline=None)
-@given(hnp.arrays(np.float64, (2, 3, 3), elements=FLOAT16),
-       hnp.arrays(np.float64, (2, 3, 3), elements=FLOAT16))
+@given(FLOAT16_ARRAY, FLOAT16_ARRAY)
 def test_every_metric_is_finite_on_float16_inputs(a, b):
-    a, b = a.astype(np.float16), b.astype(np.float16)  # exact: values are float16
     for stats in (delta_e_2000(a, b), angular_error_deg(a, b),
                   relative_point_error(a, b, 1.0)):
         assert np.all(np.isfinite(stats.per_pixel))
