@@ -83,32 +83,29 @@ frames = 1
 
 # -- 1. outputs ------------------------------------------------------------
 
-@case("notes.txt deleted")
-def build_out_dir_rebuild(c):
+def _rebuild_over_notes(c, *args):
+    """``args`` with ``--rebuild`` over a directory holding a user's notes."""
     (c.dir / "d").mkdir()
     (c.dir / "d" / "notes.txt").write_text("keep")
-    r = c.vizlf("build", "default", "--out", "d", "--rebuild")
+    r = c.vizlf(*args, "--rebuild")
     kept = (c.dir / "d" / "notes.txt").read_text() == "keep"
     return one_line_error(r, "not a vizlf field") and kept, f"{r.returncode} {last(r)}; notes kept {kept}"
+
+
+@case("notes.txt deleted")
+def build_out_dir_rebuild(c):
+    return _rebuild_over_notes(c, "build", "default", "--out", "d")
 
 
 @case("notes.txt deleted")
 def build_lightfield_out_dir(c):
-    (c.dir / "d").mkdir()
-    (c.dir / "d" / "notes.txt").write_text("keep")
-    r = c.vizlf("build", "default", "--field", "lightfield", "--out", "d", "--rebuild")
-    kept = (c.dir / "d" / "notes.txt").read_text() == "keep"
-    return one_line_error(r, "not a vizlf field") and kept, f"{r.returncode} {last(r)}; notes kept {kept}"
+    return _rebuild_over_notes(c, "build", "default", "--field", "lightfield", "--out", "d")
 
 
 @case("notes.txt deleted")
 def relight_lf_field_dir_rebuild(c):
-    (c.dir / "d").mkdir()
-    (c.dir / "d" / "notes.txt").write_text("keep")
-    r = c.vizlf("render", "default", "--mode", "relight", "--size", "16x16", "--lf-field", "d",
-                "--rebuild", "--out", "x.png")
-    kept = (c.dir / "d" / "notes.txt").read_text() == "keep"
-    return one_line_error(r, "not a vizlf field") and kept, f"{r.returncode} {last(r)}; notes kept {kept}"
+    return _rebuild_over_notes(c, "render", "default", "--mode", "relight", "--size", "16x16",
+                               "--lf-field", "d", "--out", "x.png")
 
 
 @case("f.txt turned into a field, original hidden as .f.txt.old-PID")
