@@ -47,6 +47,7 @@ parent killed with SIGKILL (Linux ``PR_SET_PDEATHSIG``).
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import os
 import signal
@@ -100,6 +101,34 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
+def _deliver_when_released(lock, signum: int) -> None:
+    with lock:
+        _thread.interrupt_main(signum)
+
+
+def _unraisable(hook):
+    """``sys.unraisablehook`` for an :class:`Interrupted` raised where Python
+    can only print and drop it (a garbage-collector callback such as Dask's
+    ``GCDiagnosis``, a ``__del__``): the interruption is delivered again to
+    the main thread, where the handler raises it in the command's own code,
+    instead of a traceback under "Exception ignored" and a command running on
+    until the watchdog."""
+
+    def unraisable(info):
+        if isinstance(info.exc_value, Interrupted):
+            # Delivered from another thread once this hook has returned: in
+            # the main thread the handler would run, and be dropped, inside it.
+            returned = _thread.allocate_lock()
+            returned.acquire()
+            _thread.start_new_thread(_deliver_when_released, (returned, info.exc_value.signum))
+            returned.release()
+            return
+        hook(info)
+
+    unraisable.previous = hook
+    return unraisable
+
+
 def install(*, watchdog: bool = True) -> dict:
     """Give SIGINT and SIGTERM vizlf's handler and start the watcher of the
     wakeup fd (main thread only; elsewhere nothing happens).  With
@@ -119,6 +148,7 @@ def install(*, watchdog: bool = True) -> dict:
     os.set_blocking(write_end, False)
     old = signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
     _S.wakeup = (read_end, write_end, old, previous)
+    sys.unraisablehook = _unraisable(sys.unraisablehook)
     threading.Thread(target=_watch, args=(read_end, _S.finished, watchdog),
                      name="vizlf-signal-watchdog", daemon=True).start()
     return previous
@@ -135,6 +165,7 @@ def uninstall(previous: dict) -> None:
         _S.installed = False
         _S.finished.set()
         signal.set_wakeup_fd(old)
+        sys.unraisablehook = getattr(sys.unraisablehook, "previous", sys.unraisablehook)
         os.close(write_end)  # the watcher's read returns: it ends
 
 

@@ -44,6 +44,10 @@ CASES = {
                        "the mesh has no triangles"),
     "index-out-of-range-off": ("i.off", b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n",
                                "face index out of range [0, 3): found 7"),
+    # The reader drops such a face or keeps it from one run to the next: the
+    # file itself is checked (counts on the OFF line, a comment before them).
+    "index-out-of-range-off-inline": ("j.off", b"OFF 3 1 0 # counts\n0 0 0\n1 0 0\n0 1 0\n"
+                                      b"3 0 1 5\n", "face index out of range [0, 3): found 5"),
     "negative-index-ply": ("n.ply", (PLY_HEAD + "0 0 0\n1 0 0\n0 1 0\n3 0 1 -5\n").encode(),
                            "cannot read mesh: Bad vertex index in face"),
     # The reader drops faces touching NaN/inf vertices or bad OBJ indices;

@@ -237,3 +237,27 @@ def test_deferred_sections_act_at_their_checkpoints():
     finally:
         _signals.uninstall(previous)
     assert reached == ["after the signal"] and info.value.signum == signal.SIGINT
+
+
+def test_an_interruption_python_would_drop_is_delivered_again():
+    # Python hands an exception raised in a __del__ or a garbage-collector
+    # callback (Dask's GCDiagnosis) to sys.unraisablehook and drops it: the
+    # command printed "Exception ignored ... Interrupted" and ran on.
+    hook = sys.unraisablehook
+    previous = _signals.install(watchdog=False)
+
+    class Dropped:
+        def __del__(self):
+            raise _signals.Interrupted(signal.SIGTERM)
+
+    reached = []
+    try:
+        with pytest.raises(_signals.Interrupted) as info:
+            Dropped()
+            for _ in range(1000):
+                time.sleep(0.001)
+            reached.append("never")
+    finally:
+        _signals.uninstall(previous)
+    assert info.value.signum == signal.SIGTERM and not reached
+    assert sys.unraisablehook is hook

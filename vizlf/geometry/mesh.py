@@ -508,12 +508,44 @@ def _dropped_reason(source: str, n_vertices: int, n_faces: int) -> str | None:
     the faces using them and (OBJ) faces with out-of-range indices without a
     word; the checks on its result can then only see a smaller mesh."""
     suffix = Path(source).suffix.lower()
-    if suffix not in (".obj", ".ply"):
+    if suffix not in (".obj", ".ply", ".off"):
         return None
     data = Path(source).read_bytes()
     if suffix == ".obj":
         return _obj_reason(data, n_vertices, n_faces)
+    if suffix == ".off":
+        return _off_reason(data, n_faces)
     return _ply_reason(data, n_vertices)
+
+
+def _off_reason(data: bytes, n_faces: int) -> str | None:
+    """An ASCII OFF's out-of-range face index, when the reader returned fewer
+    faces than the file holds: it drops such a face or keeps it, from one run
+    to the next (seen in the hard-case suite)."""
+    try:
+        text = data.decode("ascii")
+    except UnicodeDecodeError:
+        return None  # binary OFF: the checks on the reader's result serve
+    lines = [words for ln in text.splitlines() if (words := ln.split("#")[0].split())]
+    if not lines or not lines[0][0].endswith("OFF"):
+        return None
+    # The counts follow "OFF" on its line or on the next one.
+    start = 1 if len(lines[0]) > 1 else 2
+    counts = lines[0][1:] if start == 1 else (lines[1] if len(lines) > 1 else [])
+    try:
+        nv, nf = int(counts[0]), int(counts[1])
+    except (ValueError, IndexError):
+        return None
+    if nf <= n_faces:
+        return None
+    for words in lines[start + nv:start + nv + nf]:
+        try:
+            bad = [k for k in map(int, words[1:1 + int(words[0])]) if not 0 <= k < nv]
+        except ValueError:
+            continue
+        if bad:
+            return f"face index out of range [0, {nv}): found {bad[0]}"
+    return None
 
 
 def _obj_reason(data: bytes, n_vertices: int, n_faces: int) -> str | None:
