@@ -15,6 +15,7 @@ from vizlf.evaluation.metrics import (PSNR_CAP_DB, RELATIVE_ERROR_CAP, ZERO_VECT
                            angular_error_deg, coverage_mismatch, delta_e_2000,
                            hole_pixels, psnr, relative_point_error, set_metrics,
                            mean_by_silhouette_distance, silhouette_band,
+                           split_by_silhouette_distance,
                            silhouette_distance)
 
 # Sharma, Wu & Dalal (2005), "The CIEDE2000 color-difference formula:
@@ -314,6 +315,22 @@ def test_mean_by_silhouette_distance_by_hand():
     assert got[">20"] is None  # no object pixel is 21 px inside a 30-px square
     bg = mean_by_silhouette_distance(err, ~m, m)
     assert bg[">20"] is not None and bg[">20"] > 20
+
+
+def test_split_by_silhouette_distance_parts_add_up_to_the_mean():
+    # The 30-px square of the test above, error 1 in the 2-px band and 0
+    # inside: the band holds all of the mean, in proportion to its pixels.
+    m = np.zeros((80, 80), bool)
+    m[25:55, 25:55] = True
+    d = silhouette_distance(m)
+    err = (d <= 2).astype(float)
+    means, parts = split_by_silhouette_distance(err, m, m)
+    assert means == mean_by_silhouette_distance(err, m, m)
+    assert parts["0-2"] == pytest.approx((30 * 30 - 26 * 26) / (30 * 30))
+    assert parts["2-5"] == parts[">20"] == 0.0  # an empty band adds nothing
+    assert sum(parts.values()) == pytest.approx(err[m].mean())
+    empty_means, empty_parts = split_by_silhouette_distance(err, np.zeros_like(m), m)
+    assert set(empty_parts.values()) == set(empty_means.values()) == {None}
 
 
 def test_coverage_mismatch():

@@ -135,6 +135,12 @@ def test_bench_relight_reconstructions(tmp_path, capsys):
     for r in rows:
         assert 0.0 <= r["uncovered_pct"] <= 100.0 and r["clamped_pixels"] >= 0
         assert set(r["deltaE_by_distance"]) == {"0-2", "2-5", "5-10", "10-20", ">20"}
+        # The bands' parts of the mean (what a results page splits a missed
+        # aim by) add up to it.
+        assert sum(r["deltaE_part_by_distance"].values()) == pytest.approx(r["deltaE_mean"])
+    m = data["machine"]  # what the page prints as the machine and its load
+    assert m["cores"] >= 1 and m["cpu"] and m["seconds"] > 0
+    assert len(m["load_before"]) == len(m["load_after"]) == 3
     assert "recon" in capsys.readouterr().out
     assert main(["bench", "relight", "sphere", *SMALL, "--size", "8x8",
                  "--reconstructions", "sharp"]) == 2

@@ -152,6 +152,7 @@ def run(args) -> int:
     if args.size is not None:
         cams = [c.with_size(args.size) for c in cams]
 
+    machine = _machine()
     field_methods = sorted(set(methods) | set(scene.fields.get("lightfield", {})
                                               .get("methods", [])))
     t0 = time.perf_counter()
@@ -212,12 +213,31 @@ def run(args) -> int:
         atomic_write_json(args.json, {
             "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),
             "threads": args.threads,
+            "machine": machine | {"load_after": list(os.getloadavg()),
+                                  "seconds": time.perf_counter() - t0},
             "field": {"channels": list(plan.channels), "shape": list(plan.shape),
                       "raw_mb": report.raw_bytes / 1e6, "stored_mb": report.stored_bytes / 1e6,
                       "ratio": report.ratio, "built": built,
                       "build_s": lf.build_seconds if built else None},
             "rows": rows})
     return 0
+
+
+def _machine() -> dict:
+    """What the timings were measured on: cores, CPU model and the load
+    average (1, 5, 15 min) when the bench started (``run`` adds it at the
+    end and the bench's duration), so a results page can say how busy the
+    machine was."""
+    import os
+    import platform
+
+    model = platform.processor() or platform.machine()
+    with contextlib.suppress(OSError):
+        with open("/proc/cpuinfo") as f:
+            model = next((line.split(":", 1)[1].strip() for line in f
+                          if line.startswith("model name")), model)
+    return {"cores": os.cpu_count(), "cpu": model, "platform": platform.platform(),
+            "load_before": list(os.getloadavg())}
 
 
 def _row(method, filt, recon, n, label, per) -> dict:
@@ -228,11 +248,13 @@ def _row(method, filt, recon, n, label, per) -> dict:
     for name in ERRORS:
         vals = [e[name] for _, _, e in per if e.get(name) is not None]
         row[name] = float(np.mean(vals)) if vals else None
-    row["deltaE_by_distance"] = {}
-    for band in per[0][2]["deltaE_by_distance"]:
-        vals = [e["deltaE_by_distance"][band] for _, _, e in per
-                if e["deltaE_by_distance"][band] is not None]
-        row["deltaE_by_distance"][band] = float(np.mean(vals)) if vals else None
+    # A band's part of the mean is averaged like the mean itself (over the
+    # frames that have one), so the parts still add up to deltaE_mean.
+    for key in ("deltaE_by_distance", "deltaE_part_by_distance"):
+        row[key] = {}
+        for band in per[0][2][key]:
+            vals = [e[key][band] for _, _, e in per if e[key][band] is not None]
+            row[key][band] = float(np.mean(vals)) if vals else None
     row["ms_total"] = med(1e3 * t["total"] for t, _, _ in per)
     row["ms_reference"] = med(ms for _, ms, _ in per)
     for s in STAGES:

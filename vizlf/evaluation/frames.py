@@ -28,7 +28,7 @@ import numpy as np
 
 from vizlf.errors import VizlfError
 from vizlf.evaluation.metrics import (angular_error_deg, coverage_mismatch, delta_e_2000,
-                                      hole_pixels, mean_by_silhouette_distance, psnr,
+                                      hole_pixels, psnr, split_by_silhouette_distance,
                                       relative_point_error, set_metrics, silhouette_band)
 from vizlf.shading import encode_srgb8
 
@@ -233,7 +233,9 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
     ``_band``/``_interior`` variants split them by the reference's silhouette
     band (``band_px`` pixels each side); ``deltaE_by_distance`` gives the
     colour error by distance from the silhouette
-    (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`).  Coverage mismatch
+    (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`) and
+    ``deltaE_part_by_distance`` each band's part of ``deltaE_mean`` (the
+    parts add up to it).  Coverage mismatch
     counts pixels that are object in one image only; ``clamped_pixels`` /
     ``clamped_pct`` the rendered object pixels whose negative value was
     clamped to 0 (:attr:`vizlf.relighting.RelightResult.clamped`).
@@ -260,7 +262,8 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
     out.update(deltaE_mean=de.mean, deltaE_p95=de.p95)
     for name, m in (("band", band & union), ("interior", interior & union)):
         out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else None
-    out["deltaE_by_distance"] = mean_by_silhouette_distance(de.per_pixel, union, ref.mask)
+    out["deltaE_by_distance"], out["deltaE_part_by_distance"] = split_by_silhouette_distance(
+        de.per_pixel, union, ref.mask)
     a = encode_srgb8(res.image) / 255.0
     b = encode_srgb8(ref.image) / 255.0
     out["psnr"] = psnr(a, b, union)
@@ -276,8 +279,8 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
         out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
                    point_err_p95=None)
     if not union.any():
-        out = {k: None for k in out} | {"deltaE_by_distance": {
-            band: None for band in out["deltaE_by_distance"]}}
+        out = {k: None for k in out} | {key: dict.fromkeys(out[key]) for key in (
+            "deltaE_by_distance", "deltaE_part_by_distance")}
     if not both.any():
         out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
                    point_err_p95=None)

@@ -269,15 +269,28 @@ def mean_by_silhouette_distance(per_pixel, mask, object_mask) -> dict[str, float
     """Mean of ``per_pixel`` over ``mask`` in each :data:`SILHOUETTE_BANDS`
     band of ``object_mask``'s silhouette (``None`` for an empty band: no
     pixel is not a perfect score)."""
+    return split_by_silhouette_distance(per_pixel, mask, object_mask)[0]
+
+
+def split_by_silhouette_distance(per_pixel, mask, object_mask) -> tuple[dict, dict]:
+    """``per_pixel``'s mean over ``mask`` in each :data:`SILHOUETTE_BANDS`
+    band (as :func:`mean_by_silhouette_distance`), and each band's part of
+    the mean over all of ``mask``: the band's sum over ``mask``'s pixel
+    count, so the parts add up to that mean and say which pixels hold it
+    up (0 for an empty band, which adds nothing; all None for an empty
+    ``mask``, whose mean is undefined).
+    """
     v = _finite_array("per_pixel", per_pixel)
     m = _mask(mask, v.shape[:2])
     d = silhouette_distance(object_mask)
     _same_shape("per_pixel", v, "object_mask", d)
-    out = {}
+    n = int(np.count_nonzero(m))
+    means, parts = {}, {}
     for label, lo, hi in SILHOUETTE_BANDS:
         sel = m & (d > lo) & (d <= hi)
-        out[label] = float(v[sel].mean()) if sel.any() else None
-    return out
+        means[label] = float(v[sel].mean()) if sel.any() else None
+        parts[label] = float(v[sel].sum()) / n if n else None
+    return means, parts
 
 
 def coverage_mismatch(mask_a, mask_b) -> tuple[int, float]:
