@@ -4,9 +4,10 @@ repository root; ``regenerate.sh`` beside it runs the benchmarks first).
     .venv/bin/python docs/results-relighting/make_figures.py [sphere knot options timing page sizes]
 
 Reads the bench JSON files written beside this script (see the page for the
-commands) for the timing plot and the tables (``page`` rewrites every
-generated table of the page; ``sizes`` also rebuilds the fields of the setup
-table); renders every figure itself: each light-field image beside the same
+commands) for the timing plot and the page (``page`` writes
+results-relighting.md from page.md.in, every table and every number of its
+text from those files; ``sizes`` rebuilds the fields of the setup table into
+sizes.json); renders every figure itself: each light-field image beside the same
 view ray-traced through Embree with the same lights, materials and shading
 function (:func:`vizlf.evaluation.frames.relight_frame`), and the per-pixel
 CIEDE2000 map between them.
@@ -23,10 +24,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from vizlf._io import atomic_write_json, atomic_write_text  # noqa: E402
 from vizlf.cli._common import resolve_scene  # noqa: E402
 from vizlf.cli._relight import load_lightfield  # noqa: E402
 from vizlf.evaluation.frames import error_mask, relight_frame  # noqa: E402
 from vizlf.evaluation.metrics import delta_e_2000  # noqa: E402
+from vizlf.evaluation.pages import PageError, aims, machine, render  # noqa: E402
 from vizlf.lightfield import channel_image, scene_bounds, scene_size, view_of  # noqa: E402
 from vizlf.lightfield.display import box_distance_range  # noqa: E402
 from vizlf.relighting import Illumination, RelightOptions, reference_render  # noqa: E402
@@ -36,6 +39,7 @@ from vizlf.shading import encode_srgb8  # noqa: E402
 
 OUT = Path(__file__).resolve().parent
 PAGE = OUT.parent / "results-relighting.md"
+TEMPLATE = OUT / "page.md.in"
 DE_MAX = 20.0
 
 
@@ -150,6 +154,16 @@ def options_figure():
     grid(rows, OUT / "knot-options.png", "Knot: the silhouette options the thesis proposed")
 
 
+def _series(data, method, filt, key):
+    rows = sorted((r for r in data["rows"] if r["method"] == method and r["filter"] == filt),
+                  key=lambda r: r["lights"])
+    return [r["lights"] for r in rows], [r[key] for r in rows]
+
+
+def _slope(x, y):
+    return float(np.polyfit(x, y, 1)[0]) if len(x) > 1 else 0.0
+
+
 def timing_plot():
     data = json.loads((OUT / "knot-lights.json").read_text())
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.0))
@@ -158,21 +172,13 @@ def timing_plot():
                                    (axes[1], "ms_total", "ms_reference", "wall ms")):
         for method in ("A1.2", "A2.2"):
             for filt, alpha in (("none", 0.55), ("uvst", 1.0)):
-                rows = sorted((r for r in data["rows"] if r["method"] == method
-                               and r["filter"] == filt), key=lambda r: r["lights"])
-                if not rows:
-                    continue
-                x = [r["lights"] for r in rows]
-                y = [r[key] for r in rows]
-                slope = np.polyfit(x, y, 1)[0] if len(x) > 1 else 0.0
-                ax.plot(x, y, styles[method], alpha=alpha,
-                        label=f"{method} {filt} (+{slope:.1f} ms/light)")
-        ref = sorted({(r["lights"], r[ref_key]) for r in data["rows"]
-                      if r["method"] == "A2.2" and r["filter"] == "uvst"})
-        if ref:
-            slope = np.polyfit([a for a, _ in ref], [b for _, b in ref], 1)[0]
-            ax.plot([a for a, _ in ref], [b for _, b in ref], "k--",
-                    label=f"Embree reference (+{slope:.1f} ms/light)")
+                x, y = _series(data, method, filt, key)
+                if x:
+                    ax.plot(x, y, styles[method], alpha=alpha,
+                            label=f"{method} {filt} (+{_slope(x, y):.1f} ms/light)")
+        x, y = _series(data, "A2.2", "uvst", ref_key)
+        if x:
+            ax.plot(x, y, "k--", label=f"Embree reference (+{_slope(x, y):.1f} ms/light)")
         ax.set_xlabel("number of new lights")
         ax.set_ylabel(f"{what} per frame (median over frames)")
         ax.set_ylim(bottom=0)
@@ -186,19 +192,44 @@ def timing_plot():
     print(f"wrote {OUT / 'knot-time-vs-lights.png'}")
 
 
-SIZES = (("sphere", ["A1.1"], "sphere, A1.1 only"), ("sphere", None, None),
-         ("knot", None, None), ("knot", ["A2.2"], "knot, A2.2 only"))
+def light_slopes(data):
+    """The page's sentence on the lights sweep: CPU ms per added light of
+    each method and filter, the reference's, and what approximating the
+    normals (A2.2) costs over reading them (A1.2) at each light count."""
+    d = data.get("knot-lights")
+    if d is None:
+        raise PageError("knot-lights.json: missing")
+    parts = []
+    for method in ("A1.2", "A2.2"):
+        parts.append(f"{method} " + ", ".join(
+            f"{filt} +{_slope(*_series(d, method, filt, 'cpu_ms_total')):.1f}"
+            for filt in ("none", "uvst")))
+    ref = _slope(*_series(d, "A2.2", "uvst", "cpu_ms_reference"))
+    text = "; ".join(parts) + f" ms per light (the Embree reference +{ref:.1f})"
+    for filt in ("uvst", "none"):
+        (x, a), (_, b) = (_series(d, m, filt, "cpu_ms_total") for m in ("A1.2", "A2.2"))
+        extra = [q - p for p, q in zip(a, b)]
+        if extra:
+            text += (f"; approximating the normals (A2.2) costs {min(extra):+.0f} to "
+                     f"{max(extra):+.0f} ms CPU per frame over reading them (A1.2) with "
+                     f"{filt} over {x[0]}–{x[-1]} lights")
+    return text
+
+
+SIZES = (("sphere", ["A1.1"], "sphere-A1.1", "sphere, A1.1 only"),
+         ("sphere", None, "sphere", None), ("knot", None, "knot", None),
+         ("knot", ["A2.2"], "knot-A2.2", "knot, A2.2 only"))
 
 
 def sizes():
-    """The setup table: each field built and stored in a temporary file."""
+    """The setup table's fields, each built and stored in a temporary file:
+    their sizes (per array too) into sizes.json, which the page reads."""
     import tempfile
 
     from vizlf.lightfield import build_lightfield, plan_from_scene
 
-    lines = ["| scene | field (uv × st) | prefilter | channels built | raw | stored | ratio "
-             "| build |", "|---|---|---|---|--:|--:|--:|--:|"]
-    for name, methods, label in SIZES:
+    rows = []
+    for name, methods, key, label in SIZES:
         scene = load_scene(resolve_scene(name))
         plan = plan_from_scene(scene, methods)
         lf = build_lightfield(plan, scene.meshes)
@@ -206,13 +237,28 @@ def sizes():
             rep = lf.save(Path(d) / "f.zarr", scene.hash)
         print(rep.summary())
         tp = plan.twoplane
-        label = label or f"{name} ({', '.join(plan.methods)})"
-        uv, st = ("×".join(map(str, r.resolution)) for r in (tp.uv, tp.st))
+        info = rep.to_dict()
+        rows.append({"options": key, "label": label or f"{name} ({', '.join(plan.methods)})",
+                     "uv": list(tp.uv.resolution), "st": list(tp.st.resolution),
+                     "prefilter": plan.prefilter, "channels": list(plan.channels),
+                     "raw_mb": rep.raw_bytes / 1e6, "stored_mb": rep.stored_bytes / 1e6,
+                     "ratio": rep.ratio, "build_s": lf.build_seconds, "rays": plan.n_rays,
+                     "arrays": info["arrays"]})
+    atomic_write_json(OUT / "sizes.json", {"rows": rows})
+
+
+def sizes_table(data):
+    d = data.get("sizes")
+    if d is None:
+        raise PageError("sizes.json: missing (run make_figures.py sizes)")
+    lines = ["| scene | field (uv × st) | prefilter | channels built | raw | stored | ratio "
+             "| build |", "|---|---|---|---|--:|--:|--:|--:|"]
+    for r in d["rows"]:
         lines.append(
-            f"| {label} | {uv} × {st} "
-            f"| {plan.prefilter} | {', '.join(plan.channels)} | {rep.raw_bytes / 1e6:.3f} MB | "
-            f"{rep.stored_bytes / 1e6:.3f} MB | {rep.ratio:.1f}:1 | {lf.build_seconds:.1f} s "
-            f"({plan.n_rays:,} rays) |")
+            f"| {r['label']} | {'×'.join(map(str, r['uv']))} × {'×'.join(map(str, r['st']))} "
+            f"| {r['prefilter']} | {', '.join(r['channels'])} | {r['raw_mb']:.3f} MB | "
+            f"{r['stored_mb']:.3f} MB | {r['ratio']:.1f}:1 | {r['build_s']:.1f} s "
+            f"({r['rays']:,} rays) |")
     return "\n".join(lines)
 
 
@@ -225,17 +271,21 @@ def _load(name):
     return json.loads(path.read_text()) if path.exists() else None
 
 
+def _need(data, name):
+    if data.get(name) is None:
+        raise PageError(f"{name}.json: missing (run its bench first)")
+    return data[name]
+
+
 def _caption(name, data):
     return (f"**{name}** ({data['scene']}, {data['frames']} frames, {data['size'][0]}×"
             f"{data['size'][1]}, threads {data.get('threads') or 'all'}; "
             f"[{name}.json](results-relighting/{name}.json))")
 
 
-def bench_table(name):
+def bench_table(data, name):
     """One bench JSON as the page's standard table."""
-    data = _load(name)
-    if data is None:
-        return None
+    data = _need(data, name)
     lines = [_caption(name, data), "",
              "| method | filter | lights | options | ΔE mean | ΔE p95 | ΔE band | ΔE interior "
              "| PSNR | normal° mean | normal° p95 | point err % | coverage mismatch % "
@@ -256,17 +306,11 @@ def bench_table(name):
     return "\n".join(lines)
 
 
-def reconstruction_tables():
+def reconstruction_tables(data):
     """The reconstructions (and plane-normal) runs: errors and CPU, then ΔE
     by distance from the silhouette."""
-    rows = []
-    for name in ("knot-reconstructions", "knot-plane-normals"):
-        data = _load(name)
-        if data is not None:
-            rows += [r for r in data["rows"] if name == "knot-reconstructions"
-                     or r["options"] != "none"]
-    if not rows:
-        return None, None
+    rows = [r for name in ("knot-reconstructions", "knot-plane-normals")
+            for r in _need(data, name)["rows"]]
     head = ("| method, lights | reconstruction | options | ΔE mean | ΔE p95 | PSNR "
             "| normal° mean | cov. mismatch % | CPU ms | ray-traced CPU ms |")
     main = [head, "|---|---|---|" + "--:|" * 7]
@@ -286,10 +330,8 @@ def reconstruction_tables():
     return "\n".join(main), "\n".join(bands)
 
 
-def clipped_table():
-    data = _load("sphere-a13-clipped")
-    if data is None:
-        return None
+def clipped_table(data):
+    data = _need(data, "sphere-a13-clipped")["by_key"]
     bands = next(iter(data.values()))["by_distance"]
     lines = ["| capture light | radiance storage | reconstruction | clipped pixels "
              "| ΔE at the clipped pixels | ΔE mean (whole image) | "
@@ -306,30 +348,65 @@ def clipped_table():
     return "\n".join(lines)
 
 
-def page(with_sizes: bool):
-    """Rewrite every generated table of results-relighting.md (between
-    ``<!-- table: NAME -->`` and ``<!-- end table -->``) from the JSON files
-    beside this script (and, with ``with_sizes``, the fields' sizes)."""
-    import re
+BENCHES = ("knot-reconstructions", "knot-plane-normals", "knot-methods", "sphere-methods",
+           "knot-options", "knot-lights")
 
-    recon, bands = reconstruction_tables()
-    tables = {name: bench_table(name) for name in (
-        "knot-methods", "sphere-methods", "knot-options", "knot-lights", "knot-aims-1thread",
-        "knot-aims")}
-    tables.update({"knot-reconstructions": recon, "knot-reconstructions-bands": bands,
-                   "sphere-a13-clipped": clipped_table()})
-    if with_sizes:
-        tables["sizes"] = sizes()
-    text = PAGE.read_text()
-    for name, table in tables.items():
-        if table is None:
-            continue
-        pattern = re.compile(rf"(<!-- table: {re.escape(name)} -->\n).*?(\n<!-- end table -->)",
-                             re.S)
-        if not pattern.search(text):
-            raise SystemExit(f"{PAGE}: no marker for table {name}")
-        text = pattern.sub(lambda m: m.group(1) + table + m.group(2), text)
-    PAGE.write_text(text)
+
+def load_all():
+    """Every JSON file the page reads, by name; the A1.3 clipping run also
+    as rows (its keys ``x1-8bit-thesis``... as reconstruction and option
+    ``x1-8bit``), so the page's references reach it like a bench's."""
+    data = {name: _load(name) for name in (*BENCHES, "sizes")}
+    clipped = _load("sphere-a13-clipped")
+    if clipped is not None:
+        data["sphere-a13-clipped"] = {"by_key": clipped, "rows": [
+            {"method": "A1.3", "filter": "uvst", "reconstruction": key.rsplit("-", 1)[1],
+             "options": key.rsplit("-", 1)[0], **v} for key, v in clipped.items()]}
+    return data
+
+
+def commands(data):
+    """The bench commands of regenerate.sh, as the page lists them."""
+    import shlex
+
+    lines = []
+    for line in (OUT / "regenerate.sh").read_text().splitlines():
+        if line.startswith("bench "):
+            name, *args = shlex.split(line)[1:]
+            lines.append(f"vizlf bench relight {' '.join(args)} --json "
+                         f"docs/results-relighting/{name}.json")
+    return "\n".join(lines)
+
+
+def field(data, name):
+    f = _need(data, name)["field"]
+    return (f"{'×'.join(map(str, f['shape'][:2]))} × {'×'.join(map(str, f['shape'][2:]))}, "
+            f"{', '.join(f['channels'])}: {f['raw_mb']:.3f} MB raw, {f['stored_mb']:.3f} MB "
+            f"stored ({f['ratio']:.1f}:1)")
+
+
+def table(data, name):
+    if name == "sizes":
+        return sizes_table(data)
+    if name == "sphere-a13-clipped":
+        return clipped_table(data)
+    if name.startswith("knot-reconstructions"):
+        return reconstruction_tables(data)[name.endswith("-bands")]
+    return bench_table(data, name)
+
+
+SNIPPETS = {"table": table, "aims": aims, "machine": machine, "light_slopes": light_slopes,
+            "commands": commands, "field": field}
+
+
+def page():
+    """Write results-relighting.md from page.md.in: every ``{{ ... }}`` of
+    the template replaced from the JSON files beside this script
+    (:mod:`vizlf.evaluation.pages`); a reference to anything they do not
+    hold stops with its message and leaves the page as it was."""
+    text = render(TEMPLATE.read_text(), load_all(), SNIPPETS)
+    atomic_write_text(PAGE, "<!-- Written by docs/results-relighting/make_figures.py page from "
+                            "docs/results-relighting/page.md.in: edit that file. -->\n" + text)
     print(f"wrote {PAGE}")
 
 
@@ -349,5 +426,10 @@ if __name__ == "__main__":
         options_figure()
     if "timing" in which:
         timing_plot()
-    if "page" in which or "sizes" in which:
-        page(with_sizes="sizes" in which)
+    if "sizes" in which:
+        sizes()
+    if "page" in which:
+        try:
+            page()
+        except PageError as e:
+            raise SystemExit(f"{TEMPLATE}: {e}") from None
