@@ -33,6 +33,12 @@ os.environ.setdefault("NUMBA_THREADING_LAYER", "threadsafe")
 if "numba" in sys.modules:  # imported before vizlf: its config is already read
     sys.modules["numba"].config.THREADING_LAYER = os.environ["NUMBA_THREADING_LAYER"]
 
+# Compiled kernels inline functions of other modules, which numba's cache does
+# not re-check: the cache folder is keyed by all of their sources.
+from vizlf._kernel_cache import configure as _configure_kernel_cache  # noqa: E402
+
+_configure_kernel_cache(os.path.dirname(os.path.abspath(__file__)))
+
 #: Public name -> module that defines it.
 _API = {
     "Session": "vizlf.session",
