@@ -138,6 +138,7 @@ def test_bench_relight_reconstructions(tmp_path, capsys):
         # The bands' parts of the mean (what a results page splits a missed
         # aim by) add up to it.
         assert sum(r["deltaE_part_by_distance"].values()) == pytest.approx(r["deltaE_mean"])
+    assert data["repeats"] == 1
     m = data["machine"]  # what the page prints as the machine and its load
     assert m["cores"] >= 1 and m["cpu"] and m["seconds"] > 0
     assert len(m["load_before"]) == len(m["load_after"]) == 3

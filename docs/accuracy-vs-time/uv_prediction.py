@@ -90,12 +90,14 @@ def section(sweep: dict, plan: dict, load: dict | None) -> str:
                  f"lies above the predicted {need}")
         reading.append(
             f"with `{r}` ΔE falls from {err[lo]:.2f} (uv {lo}) to {err[hi]:.2f} (uv {hi}); "
-            f"it is within {100 * KNEE_TOLERANCE:.0f} % of the finest from uv **{k}** on, "
+            f"it is within {100 * KNEE_TOLERANCE:.0f} % of the finest from uv **{k}** on "
+            f"(a further {100 * (1 - err[hi] / err[k]):.0f} % from uv {k} to {hi}), "
             f"which {where} (" + (f"the first measured uv at or above {need} is "
                                   f"{min(u for u in err if u >= need)}" if max(err) >= need
                                   else f"no uv at or above {need} was measured") + ")")
     text = "Reading (from the numbers above): " + "; ".join(reading) + "."
-    if "depth" in recons and "thesis" in recons:
+    if "depth" in recons and knee({p["params"]["uv"][0]: p["values"]["deltaE_mean"]
+                                   for p in pts if p["params"]["reconstruction"] == "depth"}) < need:
         text += ("  A knee below the prediction with `depth` is what depth correction is "
                  "for: each neighbour is read through the estimated surface point, which "
                  "removes the uv aliasing the prediction is about; what remains there is "

@@ -175,10 +175,10 @@ def timing_plot():
                 x, y = _series(data, method, filt, key)
                 if x:
                     ax.plot(x, y, styles[method], alpha=alpha,
-                            label=f"{method} {filt} (+{_slope(x, y):.1f} ms/light)")
+                            label=f"{method} {filt} ({_slope(x, y):+.1f} ms/light)")
         x, y = _series(data, "A2.2", "uvst", ref_key)
         if x:
-            ax.plot(x, y, "k--", label=f"Embree reference (+{_slope(x, y):.1f} ms/light)")
+            ax.plot(x, y, "k--", label=f"Embree reference ({_slope(x, y):+.1f} ms/light)")
         ax.set_xlabel("number of new lights")
         ax.set_ylabel(f"{what} per frame (median over frames)")
         ax.set_ylim(bottom=0)
@@ -202,10 +202,10 @@ def light_slopes(data):
     parts = []
     for method in ("A1.2", "A2.2"):
         parts.append(f"{method} " + ", ".join(
-            f"{filt} +{_slope(*_series(d, method, filt, 'cpu_ms_total')):.1f}"
+            f"{filt} {_slope(*_series(d, method, filt, 'cpu_ms_total')):+.1f}"
             for filt in ("none", "uvst")))
     ref = _slope(*_series(d, "A2.2", "uvst", "cpu_ms_reference"))
-    text = "; ".join(parts) + f" ms per light (the Embree reference +{ref:.1f})"
+    text = "; ".join(parts) + f" ms per light (the Embree reference {ref:+.1f})"
     for filt in ("uvst", "none"):
         (x, a), (_, b) = (_series(d, m, filt, "cpu_ms_total") for m in ("A1.2", "A2.2"))
         extra = [q - p for p, q in zip(a, b)]
@@ -278,8 +278,12 @@ def _need(data, name):
 
 
 def _caption(name, data):
+    if "repeats" not in data:
+        raise PageError(f"{name}.json: written before the bench recorded its repeats (run "
+                        f"its bench again)")
     return (f"**{name}** ({data['scene']}, {data['frames']} frames, {data['size'][0]}×"
-            f"{data['size'][1]}, threads {data.get('threads') or 'all'}; "
+            f"{data['size'][1]}, threads {data.get('threads') or 'all'}, "
+            f"{data['repeats']} timed render{'s' if data['repeats'] > 1 else ''} per frame; "
             f"[{name}.json](results-relighting/{name}.json))")
 
 
@@ -365,14 +369,17 @@ def load_all():
     return data
 
 
-def commands(data):
-    """The bench commands of regenerate.sh, as the page lists them."""
+def commands(data, names=""):
+    """The bench commands of regenerate.sh (those writing ``names``, a
+    space-separated list, when given), as the page lists them."""
     import shlex
 
     lines = []
     for line in (OUT / "regenerate.sh").read_text().splitlines():
         if line.startswith("bench "):
             name, *args = shlex.split(line)[1:]
+            if names and name not in names.split():
+                continue
             lines.append(f"vizlf bench relight {' '.join(args)} --json "
                          f"docs/results-relighting/{name}.json")
     return "\n".join(lines)

@@ -32,7 +32,7 @@ bench sphere-methods sphere --methods A0,A1.1,A1.2,A2.1,A2.2 --filters none,uvst
 bench knot-options knot --methods A1.1,A1.2,A2.2 --filters uvst --options none,thr=0.02,after,highlights,plane,after+plane,thr=0.02+after --size 256x256 --frames 4 --repeats 1
 # Time against the number of lights on one thread (Fig. 4.15; also the
 # one-thread performance aims, A0 and A2.2 with 4 lights).
-bench knot-lights knot --methods A0,A1.2,A2.2 --filters none,uvst --lights 1,2,4,8 --frames 4 --threads 1
+bench knot-lights knot --methods A0,A1.2,A2.2 --filters none,uvst --lights 1,2,4,8 --frames 4 --repeats 5 --threads 1
 step "A1.3 clipped highlights"
 "$PY" $D/clipped_highlights.py $D/sphere-a13-clipped.json > $D/sphere-a13-clipped.txt
 step "figures and the page"

@@ -212,7 +212,7 @@ def run(args) -> int:
     if args.json:
         atomic_write_json(args.json, {
             "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),
-            "threads": args.threads,
+            "threads": args.threads, "repeats": args.repeats,
             "machine": machine | {"load_after": list(os.getloadavg()),
                                   "seconds": time.perf_counter() - t0},
             "field": {"channels": list(plan.channels), "shape": list(plan.shape),
