@@ -193,19 +193,24 @@ def timing_plot():
 
 
 def light_slopes(data):
-    """The page's sentence on the lights sweep: CPU ms per added light of
-    each method and filter, the reference's, and what approximating the
-    normals (A2.2) costs over reading them (A1.2) at each light count."""
+    """The page's sentences on the lights sweep: CPU ms per added light of
+    each method and filter (whether every one grows, as in the thesis), the
+    reference's, and what approximating the normals (A2.2) costs over
+    reading them (A1.2) at each light count."""
     d = data.get("knot-lights")
     if d is None:
         raise PageError("knot-lights.json: missing")
-    parts = []
-    for method in ("A1.2", "A2.2"):
-        parts.append(f"{method} " + ", ".join(
-            f"{filt} {_slope(*_series(d, method, filt, 'cpu_ms_total')):+.1f}"
-            for filt in ("none", "uvst")))
-    ref = _slope(*_series(d, "A2.2", "uvst", "cpu_ms_reference"))
-    text = "; ".join(parts) + f" ms per light (the Embree reference {ref:+.1f})"
+    slopes = {(m, f): _slope(*_series(d, m, f, "cpu_ms_total"))
+              for m in ("A1.2", "A2.2") for f in ("none", "uvst")}
+    flat = [f"{m} {f}" for (m, f), v in slopes.items() if v <= 0]
+    text = ("Time grows with the number of lights for every method and filter, as in the "
+            "thesis" if not flat else
+            f"Time does not grow with the number of lights for {', '.join(flat)}")
+    text += (": linear fits of the CPU time (one thread; the figure's legend) give "
+             + "; ".join(f"{m} " + ", ".join(f"{f} {slopes[m, f]:+.1f}" for f in
+                                             ("none", "uvst")) for m in ("A1.2", "A2.2"))
+             + " ms per light (the Embree reference "
+             + f"{_slope(*_series(d, 'A2.2', 'uvst', 'cpu_ms_reference')):+.1f})")
     for filt in ("uvst", "none"):
         (x, a), (_, b) = (_series(d, m, filt, "cpu_ms_total") for m in ("A1.2", "A2.2"))
         extra = [q - p for p, q in zip(a, b)]
