@@ -42,12 +42,12 @@ def test_the_key_changes_when_only_an_inlined_module_changes(tmp_path):
 
 
 def test_numba_caches_the_kernels_in_the_keyed_folder():
-    from vizlf.relighting.methods import _relight_kernel
+    from vizlf.relighting.methods import _relight_image_kernel
 
     folder = numba.config.CACHE_DIR
     assert os.path.basename(folder) == PREFIX + kernel_sources_key(str(PACKAGE))
     assert os.environ["NUMBA_CACHE_DIR"] == folder  # child processes inherit it
-    assert _relight_kernel._cache._cache_path.startswith(folder + os.sep)
+    assert _relight_image_kernel._cache._cache_path.startswith(folder + os.sep)
 
 
 def test_a_users_numba_cache_dir_is_the_base_and_an_inherited_key_is_replaced(tmp_path):

@@ -6,6 +6,7 @@ Colours are linear RGB floats; encoding to sRGB happens only at output.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass
 
 import numba
@@ -116,6 +117,14 @@ class ShadingTerms:
             and bool(np.any(np.asarray(global_ambient) != 0)),
         )
 
+    def flags(self) -> int:
+        """The terms as the compiled shading reads them: bit 0 ambient, 1
+        diffuse, 2 specular, 3 attenuation, 4 spot, 5 global ambient (an
+        int: numba's parallel loops take no tuples from outside)."""
+        return sum(1 << i for i, on in enumerate((self.ambient, self.diffuse, self.specular,
+                                                  self.attenuation, self.spot,
+                                                  self.global_ambient)) if on)
+
     def describe(self) -> str:
         names = ("global_ambient", "ambient", "diffuse", "specular", "attenuation", "spot")
         on = [n for n in names if getattr(self, n)]
@@ -123,7 +132,12 @@ class ShadingTerms:
         return (", ".join(on) or "nothing") + (f" (skipped: {', '.join(off)})" if off else "")
 
 
-def _pack_lights(lights, terms: ShadingTerms):
+#: Lights as the compiled shading reads them (one row per light).
+PackedLights = namedtuple("PackedLights", "kind colour pos direc amb att cos_cut spot_exp")
+
+
+def pack_lights(lights, terms: ShadingTerms) -> PackedLights:
+    """The lights as the compiled shading reads them (:func:`shade_point`)."""
     lights = list(lights)
     n = len(lights)
     kind = np.zeros(n, np.int64)
@@ -152,7 +166,7 @@ def _pack_lights(lights, terms: ShadingTerms):
         if lt.kind == "spot" and lt.cutoff < 180.0:
             cos_cut[i] = math.cos(math.radians(lt.cutoff))
         spot_exp[i] = lt.spot_exponent
-    return kind, colour, pos, direc, amb, att, cos_cut, spot_exp
+    return PackedLights(kind, colour, pos, direc, amb, att, cos_cut, spot_exp)
 
 
 @numba.njit(cache=True, inline="always")
@@ -188,17 +202,131 @@ def _finite(x):
     return x
 
 
-@numba.njit(parallel=True, cache=True, fastmath=False)
-def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, direc,
-                  amb, att, cos_cut, spot_exp, gamb, t_amb, t_diff, t_spec, t_att,
-                  t_spot, t_gamb, out):
-    n = P.shape[0]
+@numba.njit(cache=True, inline="always")
+def shade_point(px, py, pz, nx, ny, nz, vx, vy, vz, ka0, ka1, ka2, kd0, kd1, kd2, ks, ex,
+                lights, gamb, terms, bound):
+    """Eq. 4.1 at one point (compiled; :func:`shade` per point, for kernels
+    that shade as they go): ``lights`` is :func:`pack_lights`' tuple,
+    ``terms`` :meth:`ShadingTerms.flags`.  ``bound`` > 0 is the
+    relighting's near-light policy: a positional light nearer than ``bound``
+    lights the point as if ``bound`` away in the same direction (a light on
+    the point along the normal); 0 leaves every light where it is.
+    Returns the finite ``(r, g, b)``."""
+    kind, colour, pos, direc, amb, att, cos_cut, spot_exp = lights
+    t_amb = terms & 1
+    t_diff = terms & 2
+    t_spec = terms & 4
+    t_att = terms & 8
+    t_spot = terms & 16
+    t_gamb = terms & 32
     nl = kind.shape[0]
-    for i in numba.prange(n):
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if nn > 0.0:
+        nx /= nn
+        ny /= nn
+        nz /= nn
+    else:
+        # An undefined normal faces the viewer.
+        nx = vx
+        ny = vy
+        nz = vz
+    r = 0.0
+    g = 0.0
+    b = 0.0
+    if t_gamb:
+        r += gamb[0]
+        g += gamb[1]
+        b += gamb[2]
+    scale = 1.0 + abs(px) + abs(py) + abs(pz)
+    for l in range(nl):
+        if t_amb:
+            r += ka0 * amb[l, 0]
+            g += ka1 * amb[l, 1]
+            b += ka2 * amb[l, 2]
+        if not (t_diff or t_spec):
+            continue
+        f = 1.0
+        if kind[l] == 1:
+            lx = -direc[l, 0]
+            ly = -direc[l, 1]
+            lz = -direc[l, 2]
+        else:
+            lx = pos[l, 0] - px
+            ly = pos[l, 1] - py
+            lz = pos[l, 2] - pz
+            d = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if d < bound:
+                if d > 0.0:
+                    lx /= d
+                    ly /= d
+                    lz /= d
+                else:
+                    lx = nx
+                    ly = ny
+                    lz = nz
+                d = bound
+            elif d <= COINCIDENT_EPS * scale:
+                lx = nx
+                ly = ny
+                lz = nz
+                d = 0.0
+            else:
+                lx /= d
+                ly /= d
+                lz /= d
+            if t_att:
+                den = att[l, 0] + att[l, 1] * d + att[l, 2] * d * d
+                if den < ATTENUATION_FLOOR:
+                    den = ATTENUATION_FLOOR
+                f = 1.0 / den
+            if t_spot and kind[l] == 2:
+                ca = -(lx * direc[l, 0] + ly * direc[l, 1] + lz * direc[l, 2])
+                if ca < cos_cut[l]:
+                    continue
+                if spot_exp[l] != 0.0:
+                    f *= _power(max(ca, 0.0), spot_exp[l])
+        ndl = nx * lx + ny * ly + nz * lz
+        if ndl <= 0.0:
+            continue
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        if t_diff:
+            s0 = kd0 * ndl
+            s1 = kd1 * ndl
+            s2 = kd2 * ndl
+        if t_spec and ks != 0.0:
+            if ex == 0.0:
+                # (N.H)^0 = 1 whatever H, even undefined (L + V = 0).
+                s0 += ks
+                s1 += ks
+                s2 += ks
+            else:
+                hx = lx + vx
+                hy = ly + vy
+                hz = lz + vz
+                hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+                if hn > 1e-12:
+                    ndh = (nx * hx + ny * hy + nz * hz) / hn
+                    if ndh > 0.0:
+                        sp = ks * _power(ndh, ex)
+                        s0 += sp
+                        s1 += sp
+                        s2 += sp
+        if f == 0.0:
+            continue
+        # colour * s first: f is finite and non-zero here, so a product
+        # that overflows gives inf, never 0 * inf = NaN.
+        r += f * (colour[l, 0] * s0)
+        g += f * (colour[l, 1] * s1)
+        b += f * (colour[l, 2] * s2)
+    return _finite(r), _finite(g), _finite(b)
+
+
+@numba.njit(parallel=True, cache=True, fastmath=False)
+def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, lights, gamb, terms, bound, out):
+    for i in numba.prange(P.shape[0]):
         m = mat_idx[i]
-        ka0 = mtab[m, 0]
-        ka1 = mtab[m, 1]
-        ka2 = mtab[m, 2]
         if has_kd:
             kd0 = kd_pt[i, 0]
             kd1 = kd_pt[i, 1]
@@ -207,107 +335,10 @@ def _shade_kernel(P, N, V, mat_idx, mtab, kd_pt, has_kd, kind, colour, pos, dire
             kd0 = mtab[m, 3]
             kd1 = mtab[m, 4]
             kd2 = mtab[m, 5]
-        ks = mtab[m, 6]
-        ex = mtab[m, 7]
-        nx = N[i, 0]
-        ny = N[i, 1]
-        nz = N[i, 2]
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if nn > 0.0:
-            nx /= nn
-            ny /= nn
-            nz /= nn
-        else:
-            # An undefined normal faces the viewer.
-            nx = V[i, 0]
-            ny = V[i, 1]
-            nz = V[i, 2]
-        r = 0.0
-        g = 0.0
-        b = 0.0
-        if t_gamb:
-            r += gamb[0]
-            g += gamb[1]
-            b += gamb[2]
-        px = P[i, 0]
-        py = P[i, 1]
-        pz = P[i, 2]
-        scale = 1.0 + abs(px) + abs(py) + abs(pz)
-        for l in range(nl):
-            if t_amb:
-                r += ka0 * amb[l, 0]
-                g += ka1 * amb[l, 1]
-                b += ka2 * amb[l, 2]
-            if not (t_diff or t_spec):
-                continue
-            f = 1.0
-            if kind[l] == 1:
-                lx = -direc[l, 0]
-                ly = -direc[l, 1]
-                lz = -direc[l, 2]
-            else:
-                lx = pos[l, 0] - px
-                ly = pos[l, 1] - py
-                lz = pos[l, 2] - pz
-                d = math.sqrt(lx * lx + ly * ly + lz * lz)
-                if d <= COINCIDENT_EPS * scale:
-                    lx = nx
-                    ly = ny
-                    lz = nz
-                    d = 0.0
-                else:
-                    lx /= d
-                    ly /= d
-                    lz /= d
-                if t_att:
-                    den = att[l, 0] + att[l, 1] * d + att[l, 2] * d * d
-                    if den < ATTENUATION_FLOOR:
-                        den = ATTENUATION_FLOOR
-                    f = 1.0 / den
-                if t_spot and kind[l] == 2:
-                    ca = -(lx * direc[l, 0] + ly * direc[l, 1] + lz * direc[l, 2])
-                    if ca < cos_cut[l]:
-                        continue
-                    if spot_exp[l] != 0.0:
-                        f *= _power(max(ca, 0.0), spot_exp[l])
-            ndl = nx * lx + ny * ly + nz * lz
-            if ndl <= 0.0:
-                continue
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            if t_diff:
-                s0 = kd0 * ndl
-                s1 = kd1 * ndl
-                s2 = kd2 * ndl
-            if t_spec and ks != 0.0:
-                if ex == 0.0:
-                    # (N.H)^0 = 1 whatever H, even undefined (L + V = 0).
-                    s0 += ks
-                    s1 += ks
-                    s2 += ks
-                else:
-                    hx = lx + V[i, 0]
-                    hy = ly + V[i, 1]
-                    hz = lz + V[i, 2]
-                    hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-                    if hn > 1e-12:
-                        ndh = (nx * hx + ny * hy + nz * hz) / hn
-                        if ndh > 0.0:
-                            sp = ks * _power(ndh, ex)
-                            s0 += sp
-                            s1 += sp
-                            s2 += sp
-            if f == 0.0:
-                continue
-            # colour * s first: f is finite and non-zero here, so a product
-            # that overflows gives inf, never 0 * inf = NaN.
-            r += f * (colour[l, 0] * s0)
-            g += f * (colour[l, 1] * s1)
-            b += f * (colour[l, 2] * s2)
-        out[i, 0] = _finite(r)
-        out[i, 1] = _finite(g)
-        out[i, 2] = _finite(b)
+        out[i, 0], out[i, 1], out[i, 2] = shade_point(
+            P[i, 0], P[i, 1], P[i, 2], N[i, 0], N[i, 1], N[i, 2], V[i, 0], V[i, 1], V[i, 2],
+            mtab[m, 0], mtab[m, 1], mtab[m, 2], kd0, kd1, kd2, mtab[m, 6], mtab[m, 7],
+            lights, gamb, terms, bound[i] if bound.shape[0] > 1 else bound[0])
 
 
 def material_table(materials) -> np.ndarray:
@@ -324,7 +355,7 @@ def material_table(materials) -> np.ndarray:
 
 def shade(points, normals, view, materials, material_index, lights,
           global_ambient=(0.0, 0.0, 0.0), *, kd=None,
-          terms: ShadingTerms | None = None) -> np.ndarray:
+          terms: ShadingTerms | None = None, near_bound=None) -> np.ndarray:
     """Evaluate eq. 4.1 at surface points, per RGB channel, in linear RGB.
 
     ``I = I_a + sum_l ( k_a I_a,l + f_att,l I_l ( k_d (N.L_l) + k_s (N.H_l)^e ) )``
@@ -361,6 +392,10 @@ def shade(points, normals, view, materials, material_index, lights,
     kd : (n, 3) float array, optional per-point diffuse coefficient (stored
         ``kd`` of a light field) replacing ``kd * color`` of the material.
     terms : which terms to evaluate; default :meth:`ShadingTerms.needed`.
+    near_bound : (n,) or scalar float >= 0, optional: relighting's near-light
+        policy, a positional light nearer than this to a point lights it as
+        if that far away in the same direction (the estimate's error bound,
+        :func:`vizlf.lightfield.surface.point_error_bound`).
 
     Returns
     -------
@@ -382,13 +417,16 @@ def shade(points, normals, view, materials, material_index, lights,
     has_kd = kd is not None
     kd_pt = (np.ascontiguousarray(np.asarray(kd, dtype=np.float64).reshape(n, 3))
              if has_kd else np.zeros((1, 3)))
+    bound = np.zeros(1) if near_bound is None else \
+        np.ascontiguousarray(np.asarray(near_bound, dtype=np.float64).reshape(-1))
+    if near_bound is not None and not (len(bound) in (1, n) and np.isfinite(bound).all()
+                                       and (bound >= 0).all()):
+        raise VizlfError(f"near_bound: expected one or {n} finite non-negative distances")
     out = np.empty((n, 3))
     if n == 0:
         return out
-    packed = _pack_lights(lights, terms)
     _shade_kernel(np.ascontiguousarray(P), N, V, idx, material_table(materials), kd_pt,
-                  has_kd, *packed, gamb, terms.ambient, terms.diffuse, terms.specular,
-                  terms.attenuation, terms.spot, terms.global_ambient, out)
+                  has_kd, pack_lights(lights, terms), gamb, terms.flags(), bound, out)
     return out
 
 

@@ -60,13 +60,14 @@ import numpy as np
 from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
-from vizlf.lightfield.resampling import ray_neighbours, reconstruction
+from vizlf.geometry.kernels import pack_twoplane
+from vizlf.lightfield.resampling import _camera_planes, _pixel_ray, ray_neighbours, reconstruction
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
                                       _pixel_stored_normal, approximated_normals,
                                       check_depth_threshold, intersect, point_error_bound,
                                       sample_normals_approx, stored_normals)
-from vizlf.shading import Light, Material, ShadingTerms, shade
+from vizlf.shading import Light, Material, ShadingTerms, shade, shade_point
 from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
 
 
@@ -204,73 +205,145 @@ class RelightResult:
         return self._normal
 
 
+@numba.njit(cache=True, inline="always")
+def _relight_ray(rc, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, f, thr, c_uv, n_uv, normal_mode,
+                 want_kd, want_rad, rad_accepted, want_obj, idx, w, wacc, stc, out):
+    """Stages 1-3 of one ray (the staged path's per-ray functions): fills
+    ``out`` with point (0-2), normal (3-5), kd (6-8), radiance (9-11) and
+    object id (12); returns whether the ray sees the object.  ``f``: the
+    field's arrays (_FieldArrays); normal_mode 1 stored, 2 + the fit."""
+    M = ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    qx = q[0]
+    qy = q[1]
+    qz = q[2]
+    qn = qx * n_uv[0] + qy * n_uv[1] + qz * n_uv[2]
+    ref, delta, occ = _pixel_intersect(qn, idx, w, M, f.z, f.empty, f.alpha, thr, wacc)
+    if not (occ >= 0.5 and ref >= 0):
+        return False
+    t = ((c_uv[0] - o[0]) * n_uv[0] + (c_uv[1] - o[1]) * n_uv[1]
+         + (c_uv[2] - o[2]) * n_uv[2]) / qn + delta
+    px = o[0] + t * qx
+    py = o[1] + t * qy
+    pz = o[2] + t * qz
+    out[0] = px
+    out[1] = py
+    out[2] = pz
+    if normal_mode == 1:
+        out[3], out[4], out[5] = _pixel_stored_normal(idx, wacc, M, ref, f.normals, qx, qy, qz)
+    else:
+        out[3], out[4], out[5] = _pixel_approx_normal(c, stc, normal_mode - 2, nu, nv, ns, nt,
+                                                      uv_bil, f.points, f.empty, f.z, qn, delta,
+                                                      thr, px, py, pz, qx, qy, qz)
+    if want_kd:
+        for k in range(3):
+            acc = 0.0
+            for j in range(M):
+                if wacc[j] != 0.0:
+                    acc += wacc[j] * f.kd[idx[j], k]
+            out[6 + k] = acc
+    if want_rad:
+        for k in range(3):
+            acc = 0.0
+            for j in range(M):
+                wj = wacc[j] if rad_accepted else w[j]
+                if wj != 0.0:
+                    acc += wj * f.rad[idx[j], k]
+            out[9 + k] = acc
+    out[12] = f.objects[ref] if want_obj else 0
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _shade_ray(sh, new, capture, g, qx, qy, qz):
+    """Stage 4 of one ray from its stages 1-3 (``g``, :func:`_relight_ray`):
+    the colour :func:`_shade_pixels` gives, with the near-light bound of
+    :func:`~vizlf.lightfield.surface.point_error_bound`."""
+    px = g[0]
+    py = g[1]
+    pz = g[2]
+    c_uv = sh.c_uv
+    n_uv = sh.n_uv
+    z = abs((px - c_uv[0]) * n_uv[0] + (py - c_uv[1]) * n_uv[1] + (pz - c_uv[2]) * n_uv[2])
+    bound = sh.step * max(z / sh.slab, 1.0)
+    m = int(g[12]) if sh.combine != _ADD else 0
+    t = sh.mtab
+    if sh.combine == _SPEC:
+        kd0, kd1, kd2 = g[6], g[7], g[8]
+    else:
+        kd0, kd1, kd2 = t[m, 3], t[m, 4], t[m, 5]
+    r, gg, b = shade_point(px, py, pz, g[3], g[4], g[5], -qx, -qy, -qz, t[m, 0], t[m, 1],
+                           t[m, 2], kd0, kd1, kd2, t[m, 6], t[m, 7], new, sh.gamb,
+                           sh.new_terms, bound)
+    if sh.combine == _SPEC:
+        return r, gg, b
+    if sh.combine == _ADD:
+        return g[9] + r, g[10] + gg, g[11] + b
+    cr, cg, cb = shade_point(px, py, pz, g[3], g[4], g[5], -qx, -qy, -qz, t[m, 0], t[m, 1],
+                             t[m, 2], kd0, kd1, kd2, t[m, 6], t[m, 7], capture, sh.gamb,
+                             sh.capture_terms, bound)
+    return g[9] - cr + r, g[10] - cg + gg, g[11] - cb + b
+
+
 @numba.njit(parallel=True, cache=True)
-def _relight_kernel(rc, coords, q, pos, nu, nv, ns, nt, uv_bil, st_bil, f, thr, c_uv, n_uv,
-                    normal_mode, want_kd, want_rad, rad_accepted, want_obj, obj_out,
-                    point_out, normal_out, kd_out, rad_out, objid_out):
-    # The fused stages 1-3 of one ray per iteration, on per-chunk scratch
-    # rows (no (n, 16) arrays); same per-ray functions as the staged path.
-    # f: the field's arrays (_FieldArrays); normal_mode 1 stored, 2 diagonal,
-    # 3 least-squares plane.
-    z = f.z
-    empty = f.empty
-    n = coords.shape[0]
-    n_chunks = (n + CHUNK - 1) // CHUNK
-    sidx = np.empty((n_chunks, 16), np.int64)
-    sw = np.empty((n_chunks, 16))
-    swacc = np.empty((n_chunks, 16))
-    sst = np.empty((n_chunks, 4, 2))
-    for ch in numba.prange(n_chunks):
-        idx = sidx[ch]
-        w = sw[ch]
-        wacc = swacc[ch]
-        stc = sst[ch]
-        for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
-            M = ray_neighbours(rc, coords[i], pos, q[i], nu, nv, ns, nt, uv_bil, st_bil, idx,
-                               w, stc)
-            qx = q[i, 0]
-            qy = q[i, 1]
-            qz = q[i, 2]
-            qn = qx * n_uv[0] + qy * n_uv[1] + qz * n_uv[2]
-            ref, delta, occ = _pixel_intersect(qn, idx, w, M, z, empty, f.alpha, thr, wacc)
-            ok = occ >= 0.5 and ref >= 0
-            obj_out[i] = ok
-            if not ok:
-                continue
-            t = ((c_uv[0] - pos[0]) * n_uv[0] + (c_uv[1] - pos[1]) * n_uv[1]
-                 + (c_uv[2] - pos[2]) * n_uv[2]) / qn + delta
-            px = pos[0] + t * qx
-            py = pos[1] + t * qy
-            pz = pos[2] + t * qz
-            point_out[i, 0] = px
-            point_out[i, 1] = py
-            point_out[i, 2] = pz
-            if normal_mode == 1:
-                a, b, c = _pixel_stored_normal(idx, wacc, M, ref, f.normals, qx, qy, qz)
+def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr, normal_mode,
+                          want_kd, want_rad, rad_accepted, want_obj, sh, new, capture, bg, image,
+                          mask, inside, points, normals, clamped):
+    # A relit image in one pass per pixel: ray (generated from the camera,
+    # or read from a View), stages 1-3, shading of every light, the clamp
+    # of negative colours, the image; nothing per ray is stored but what
+    # the result holds.  A block is an image row (camera) or CHUNK rays.
+    W, H, cpos, fwd, right, up, hx, hy, planes = cam
+    m = rays.coords.shape[0]
+    n_blocks = H if rays.from_camera else (m + CHUNK - 1) // CHUNK
+    for bl in numba.prange(n_blocks):
+        idx = np.empty(16, np.int64)
+        w = np.empty(16)
+        wacc = np.empty(16)
+        stc = np.empty((4, 2))
+        q = np.empty(3)
+        c = np.empty(4)
+        g = np.empty(13)
+        o = cpos if rays.from_camera else rays.origin
+        n_clamped = 0
+        for k in range(W if rays.from_camera else min(CHUNK, m - bl * CHUNK)):
+            if rays.from_camera:
+                p = bl * W + k
+                ok, c[0], c[1], c[2], c[3], q[0], q[1], q[2] = _pixel_ray(
+                    bl, k, W, H, cpos, fwd, right, up, hx, hy, planes)
+                inside[p] = ok
             else:
-                a, b, c = _pixel_approx_normal(coords[i], stc, normal_mode - 2, nu, nv, ns, nt,
-                                               uv_bil, f.points, empty, z, qn, delta, thr,
-                                               px, py, pz, qx, qy, qz)
-            normal_out[i, 0] = a
-            normal_out[i, 1] = b
-            normal_out[i, 2] = c
-            if want_kd:
-                for k in range(3):
-                    acc = 0.0
-                    for j in range(M):
-                        if wacc[j] != 0.0:
-                            acc += wacc[j] * f.kd[idx[j], k]
-                    kd_out[i, k] = acc
-            if want_rad:
-                for k in range(3):
-                    acc = 0.0
-                    for j in range(M):
-                        wj = wacc[j] if rad_accepted else w[j]
-                        if wj != 0.0:
-                            acc += wj * f.rad[idx[j], k]
-                    rad_out[i, k] = acc
-            if want_obj:
-                objid_out[i] = f.objects[ref]
+                r = bl * CHUNK + k
+                p = rays.pix[r]
+                for e in range(4):
+                    c[e] = rays.coords[r, e]
+                for e in range(3):
+                    q[e] = rays.dirs[r, e]
+                ok = True
+            if ok:
+                ok = _relight_ray(rc, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, f, thr, sh.c_uv,
+                                  sh.n_uv, normal_mode, want_kd, want_rad, rad_accepted,
+                                  want_obj, idx, w, wacc, stc, g)
+            mask[p] = ok
+            if not ok:
+                for e in range(3):
+                    image[p, e] = bg[e]
+                continue
+            cr, cg, cb = _shade_ray(sh, new, capture, g, q[0], q[1], q[2])
+            # Negative results (A1.3/A2.3: more capture light removed than
+            # the radiance holds, e.g. a highlight clipped by 8-bit storage)
+            # are clamped to 0, and counted: the metrics report them.
+            if cr < 0.0 or cg < 0.0 or cb < 0.0:
+                n_clamped += 1
+                cr = max(cr, 0.0)
+                cg = max(cg, 0.0)
+                cb = max(cb, 0.0)
+            image[p, 0] = cr
+            image[p, 1] = cg
+            image[p, 2] = cb
+            for e in range(3):
+                points[p, e] = g[e]
+                normals[p, e] = g[3 + e]
+        clamped[bl] = n_clamped
 
 
 def _check_method(method: str) -> None:
@@ -310,23 +383,20 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     recon = reconstruction(lf, options.reconstruction, options.focal_depth)
     if method == "A0" and not isinstance(camera, View):
         return _a0_image(lf, camera, filter, t0, recon)
-    view = _view(lf, camera)
-    timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
     bg = lf.background
-    rows, cols = view.shape
-    inside = view.inside.reshape(rows, cols)
-
-    if method == "A0":
+    if method == "A0":  # on a View (from a camera: _a0_image above)
         lf.require("radiance", method=method)
+        view = camera
         t1 = time.perf_counter()
         rgba = resample(_rgba_for(lf, recon), view.coords, lf.shape, filter, recon,
                         view.origin[0] if len(view.sel) else None, view.direction)
-        timings["resample"] = time.perf_counter() - t1
+        timings = {"rays": 0.0, "resample": time.perf_counter() - t1}
         mask = (scatter(view, rgba[:, 3] >= 0.5, False)
                 if {"depth", "object", "coverage"} & set(lf.channels) else None)
         image = scatter(view, rgba[:, :3], bg)
         timings["total"] = time.perf_counter() - t0
-        return RelightResult(image, mask, None, None, inside, timings)
+        return RelightResult(image, mask, None, None, view.inside.reshape(view.shape),
+                             timings)
 
     need = {"A1.1": ("radiance", "depth", "normal"), "A1.2": ("kd", "depth", "normal", "object"),
             "A1.3": ("radiance", "depth", "normal", "object"), "A2.1": ("radiance", "depth"),
@@ -342,13 +412,14 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
                          f"{len(illum.materials)} materials given")
 
     lights = list(lights)
-    if staged or options.after_lighting:
-        sel, P, N, kd, rad, objid, extra = _staged(method, lf, view, filter, options, recon,
-                                                   timings)
-    else:
-        t1 = time.perf_counter()
-        sel, P, N, kd, rad, objid = _fused(method, lf, view, filter, options, recon)
-        timings["geometry"] = time.perf_counter() - t1
+    if not (staged or options.after_lighting):
+        return _fused(method, lf, camera, lights, illum, filter, options, recon, t0)
+    view = _view(lf, camera)
+    timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
+    rows, cols = view.shape
+    inside = view.inside.reshape(rows, cols)
+    sel, P, N, kd, rad, objid, extra = _staged(method, lf, view, filter, options, recon,
+                                               timings)
     q = view.direction[sel]
 
     t1 = time.perf_counter()
@@ -421,40 +492,114 @@ def _rgba_for(lf, recon):
     return lf._cached("radiance_silhouette_alpha", make)
 
 
-def _fused(method, lf, view, filter, options, recon):
-    """Stages 1-3 in one compiled pass; returns the object rays' data."""
+#: How a relit pixel's colour is made (the fused kernel's ``combine``):
+#: eq. 4.1 with the stored kd (A1.2/A2.2), radiance plus the new lights
+#: (A1.1/A2.1), radiance minus the capture lights plus the new ones (A1.3/A2.3).
+_SPEC, _ADD, _REMOVE = 0, 1, 2
+
+#: The shading the fused kernel applies (:func:`_shade_ray`): material
+#: table, global ambient, the terms of the new and the capture lights (the
+#: packed lights are arguments of their own: numba's parallel loops take no
+#: tuple of arrays inside a tuple), and the near-light bound's st step, uv centre and normal, slab distance.
+_Shading = namedtuple("_Shading", "combine mtab gamb new_terms capture_terms step c_uv n_uv slab")
+
+#: The rays of the fused kernel: generated from the camera, or a View's.
+_Rays = namedtuple("_Rays", "from_camera coords dirs pix origin")
+
+
+def _shading_for(method, lf, illum, lights, options):
+    """What :func:`_shade_pixels` evaluates, packed for the fused kernel:
+    the :class:`_Shading` and the new and capture lights."""
+    from vizlf.lightfield.sampling import slab_distance
+    from vizlf.shading import material_table, pack_lights
+
+    tp = lf.twoplane
+    zero = np.zeros(3)
+    mats = [illum.neutral] if method in _ADDITIVE else list(illum.materials)
+    if method in _SPECIFIED:
+        combine, gamb = _SPEC, np.asarray(illum.ambient, dtype=np.float64).reshape(3)
+        terms = _terms(mats, lights, illum.ambient, options)
+    else:
+        combine, gamb = (_ADD if method in _ADDITIVE else _REMOVE), zero
+        terms = _terms(mats, lights, None, options)
+    capture = illum.capture_lights if method in _REMOVING else ()
+    cterms = _terms(mats, capture, None, RelightOptions())
+    return (_Shading(combine, material_table(mats), gamb, terms.flags(), cterms.flags(),
+                     float(max(tp.st.sample_size)), np.asarray(tp.uv.centre, np.float64),
+                     np.asarray(tp.uv.normal, np.float64), max(slab_distance(tp), 1e-300)),
+            pack_lights(lights, terms), pack_lights(capture, cterms))
+
+
+def _fused(method, lf, camera, lights, illum, filter, options, recon, t0):
+    """Stages 1-4 and the image in one compiled pass per pixel
+    (:func:`_relight_image_kernel`), from a camera (its rays generated in the
+    pass) or a :class:`~vizlf.lightfield.View`."""
     uv_bil, st_bil = filter_axes(filter)
     thr = options.depth_threshold
-    m = len(view.sel)
     normal_mode = 1 if method in _STORED_NORMAL else 2 + NORMAL_FITS.index(options.normal_fit)
     want_kd = method in _SPECIFIED
     want_rad = not want_kd
     want_obj = method not in _ADDITIVE
-    obj = np.empty(m, np.bool_)
-    point = np.empty((m, 3))
-    normal = np.empty((m, 3))
-    kd = np.empty((m if want_kd else 1, 3))
-    rad = np.empty((m if want_rad else 1, 3))
-    objid = np.empty(m if want_obj else 1, np.int16)
-    if m:
-        tp = lf.twoplane
-        arrays = _FieldArrays(
-            lf.plane_distance(), lf.empty(), coverage_for(lf, recon),
-            lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
-            lf.hit_points() if normal_mode >= 2 else _DUMMY3[np.float64],
-            lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
-            lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
-            lf.objects() if want_obj else np.zeros(1, np.int16))
-        _relight_kernel(
-            recon, view.coords, np.ascontiguousarray(view.direction),
-            np.asarray(view.origin[0]), *lf.shape, uv_bil, st_bil, arrays,
-            -1.0 if thr is None else float(thr), tp.uv.centre, tp.uv.normal, normal_mode,
-            want_kd, want_rad, method in _REMOVING, want_obj, obj, point, normal, kd, rad,
-            objid)
-    sel = np.flatnonzero(obj)
-    return (sel, point[sel], normal[sel], kd[sel] if want_kd else None,
-            rad[sel] if want_rad else None,
-            objid[sel].astype(np.int64) if want_obj else np.zeros(len(sel), np.int64))
+    tp = lf.twoplane
+    if isinstance(camera, View):
+        # The rays are the View's: the camera's planes are not read.
+        H, W = camera.shape
+        z3 = np.zeros(3)
+        cam = (int(W), int(H), z3, z3, z3, z3, 0.0, 0.0, pack_twoplane(tp))
+    else:
+        cam = _camera_planes(tp, camera)
+        W, H = cam[0], cam[1]
+    n = W * H
+    bg = np.asarray(lf.background, dtype=np.float64).reshape(3)
+    image = np.empty((n, 3))
+    mask = np.empty(n, np.bool_)
+    if isinstance(camera, View):
+        rays = _Rays(False, camera.coords, np.ascontiguousarray(camera.direction),
+                     camera.sel.astype(np.int64),
+                     np.ascontiguousarray(camera.origin[0] if len(camera.sel) else np.zeros(3),
+                                          dtype=np.float64))
+        inside = camera.inside.copy()
+        image[:] = bg
+        mask[:] = False
+    else:
+        rays = _Rays(True, np.empty((0, 4)), np.empty((0, 3)), np.empty(0, np.int64),
+                     np.zeros(3))
+        inside = np.empty(n, np.bool_)
+    arrays = _FieldArrays(
+        lf.plane_distance(), lf.empty(), coverage_for(lf, recon),
+        lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
+        lf.hit_points() if normal_mode >= 2 else _DUMMY3[np.float64],
+        lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
+        lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
+        lf.objects() if want_obj else np.zeros(1, np.int16))
+    sh, new, capture = _shading_for(method, lf, illum, lights, options)
+    points = np.empty((n, 3))
+    normals = np.empty((n, 3))
+    n_blocks = H if rays.from_camera else -(-len(rays.coords) // CHUNK)
+    clamped = np.zeros(max(n_blocks, 1), np.int64)
+    t1 = time.perf_counter()
+    # Object pixels are unevenly spread over the rows: blocks are handed out
+    # a few at a time, not split in one contiguous range per thread.
+    with numba.parallel_chunksize(4):
+        _relight_image_kernel(
+            cam, rays, recon, *lf.shape, uv_bil, st_bil, arrays, -1.0 if thr is None
+            else float(thr), normal_mode, want_kd, want_rad, method in _REMOVING, want_obj,
+            sh, new, capture, bg, image, mask, inside, points, normals, clamped)
+    elapsed = time.perf_counter() - t1
+    shape = (H, W)
+    mask2 = mask.reshape(shape)
+    timings = {"rays": 0.0, "geometry": elapsed, "total": time.perf_counter() - t0}
+    return RelightResult(image.reshape(H, W, 3), mask2, _masked(points, mask2),
+                         _masked(normals, mask2), inside.reshape(shape), timings,
+                         int(clamped.sum()))
+
+
+def _masked(values, mask):
+    """Lazy (rows, cols, 3) image of ``values`` at ``mask``, zeros elsewhere
+    (the fused kernel leaves the other rows unwritten)."""
+    def make():
+        return np.where(mask[..., None], values.reshape(mask.shape + (3,)), 0.0)
+    return make
 
 
 def _staged(method, lf, view, filter, options, recon, timings):
@@ -502,24 +647,7 @@ def _shade_bounded(P, N, V, mats, objid, lights, ambient, terms, bound, kd=None)
     light on the point lights it along its normal).  An estimated point in
     front of a light that the true surface hides cannot then be brighter
     than ``f_att(bound)`` allows (docs/reliability.md)."""
-    col = shade(P, N, V, mats, objid, lights, ambient, kd=kd, terms=terms)
-    zero = np.zeros(3)
-    for lt in lights:
-        if lt.kind == "directional":
-            continue
-        d = np.linalg.norm(P - lt.position, axis=1)
-        near = np.flatnonzero(d < bound)
-        if not len(near):
-            continue
-        toward = np.where((d[near] > 0)[:, None], (P[near] - lt.position)
-                          / np.where(d[near] > 0, d[near], 1.0)[:, None], -N[near])
-        moved = lt.position + bound[near, None] * toward
-        k = None if kd is None else kd[near]
-        col[near] += (shade(moved, N[near], V[near], mats, objid[near], [lt], zero, kd=k,
-                            terms=terms)
-                      - shade(P[near], N[near], V[near], mats, objid[near], [lt], zero, kd=k,
-                              terms=terms))
-    return col
+    return shade(P, N, V, mats, objid, lights, ambient, kd=kd, terms=terms, near_bound=bound)
 
 
 def _shade_pixels(method, illum, lights, options, P, N, q, kd, rad, objid, bound):
