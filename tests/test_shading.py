@@ -136,6 +136,23 @@ def test_zero_normal_faces_the_viewer():
     np.testing.assert_allclose(one(m, [light()], N=np.zeros((1, 3))), one(m, [light()]))
 
 
+def test_a_light_nearer_than_the_near_bound_lights_as_if_that_far():
+    # Diffuse only, f_att = 1/d^2, light straight above the point.
+    m = mat(ka=0.0, kd=1.0)
+    kd = np.array([1.0, 0.5, 0.25])
+    for d, bound, expect in ((0.5, 2.0, 1 / 4), (0.5, 0.25, 1 / 0.25), (0.0, 2.0, 1 / 4)):
+        lt = light(position=(0, 0, d), attenuation=(0.0, 0.0, 1.0))
+        np.testing.assert_allclose(one(m, [lt], near_bound=bound), kd * expect, rtol=1e-12)
+    # The bound only moves positional lights; per-point bounds.
+    P = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.5]])
+    lt = light(position=(0, 0, 2), attenuation=(0.0, 0.0, 1.0))
+    out = shade(P, np.tile(UP, (2, 1)), np.tile(UP, (2, 1)), [m], [0, 0], [lt],
+                near_bound=[1.0, 1.0])
+    np.testing.assert_allclose(out, [kd / 4, kd / 1.0], rtol=1e-12)
+    sun = light(kind="directional")
+    np.testing.assert_allclose(one(m, [sun], near_bound=5.0), one(m, [sun]))
+
+
 def test_bad_inputs_are_rejected():
     with pytest.raises(VizlfError, match="unknown kind 'area'"):
         one(mat(), [light(kind="area")])
@@ -143,6 +160,10 @@ def test_bad_inputs_are_rejected():
         shade(ORIGIN, UP, UP, [mat()], [3], [light()])
     with pytest.raises(ValueError, match="points: contains NaN or inf"):
         shade(np.full((1, 3), np.nan), UP, UP, [mat()], [0], [light()])
+    for bad in (-1.0, np.nan, [1.0, 2.0]):
+        with pytest.raises(VizlfError, match="near_bound: expected one or 1 finite "
+                                             "non-negative distances"):
+            shade(ORIGIN, UP, UP, [mat()], [0], [light()], near_bound=bad)
 
 
 unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: np.linalg.norm(v) > 1e-3)

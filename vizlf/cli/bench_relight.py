@@ -275,4 +275,4 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
         ("ms", key("ms_total"), ".1f"), ("ref ms", key("ms_reference"), ".1f"),
         ("x ref", key("speedup"), ".2f"), ("cpu", key("cpu_ms_total"), ".1f"),
         ("refcpu", key("cpu_ms_reference"), ".1f"),
-        ("staged rays/resample/isect/normal/shade | fused geometry ms", stages, "")], rows))
+        ("staged rays/resample/isect/normal/shade | fused pass ms", stages, "")], rows))

@@ -129,10 +129,15 @@ def field_depth_range(lf: LightField) -> tuple[float, float]:
         No depth channel, or every sample empty.
     """
     lf.require("depth")
-    z = lf.plane_distance()[~lf.empty()] * _toward_st(lf.twoplane)
-    if not z.size:
+
+    # Once per field: every relit frame's reconstruction asks for it.
+    def make():
+        z = lf.plane_distance()[~lf.empty()] * _toward_st(lf.twoplane)
+        return (float(z.min()), float(z.max())) if z.size else None
+    rng = lf._cached("depth_range", make)
+    if rng is None:
         raise VizlfError("depth: every sample of the light field is empty (no depth range)")
-    return float(z.min()), float(z.max())
+    return rng
 
 
 def optimal_focal_depth(z_min: float, z_max: float) -> float:
