@@ -283,7 +283,7 @@ def test_reconstruction_arguments_are_checked():
                                          r"reconstructions need the rays"):
         neighbours(np.ones((3, 4)), tp.shape, "uvst", rc)
     with pytest.raises(VizlfError, match=r"normal_fit: expected one of diagonal, plane, "
-                                         r"quadratic, got 'cubic'"):
+                                         r"quadratic, cloud, got 'cubic'"):
         RelightOptions(normal_fit="cubic")
     with pytest.raises(VizlfError, match=r"reconstruction: expected one of thesis, focal, "
                                          r"depth, got 'x'"):

@@ -142,11 +142,27 @@ def test_bench_relight_reconstructions(tmp_path, capsys):
         capsys.readouterr().err
 
 
+def test_bench_relight_times_the_cloud_normals_apart(tmp_path, capsys):
+    # normal_fit = "cloud" is fitted once per field: its seconds are a row
+    # key and a line of their own, not part of the per-frame times.
+    js = tmp_path / "r.json"
+    assert main(["bench", "relight", "sphere", *SMALL, "--methods", "A1.2,A2.2",
+                 "--filters", "uvst", "--lights", "1", "--reconstructions", "depth",
+                 "--options", "none,cloud", "--frames", "1", "--size", "32x32",
+                 "--repeats", "1", "--json", str(js)]) == 0
+    rows = {(r["method"], r["options"]): r for r in json.loads(js.read_text())["rows"]}
+    assert rows["A2.2", "cloud"]["precompute_s"] > 0
+    assert rows["A2.2", "none"]["precompute_s"] is None
+    assert rows["A1.2", "cloud"]["precompute_s"] is None  # stored normals: nothing to fit
+    assert "per-field precomputation (not in the per-frame times): cloud normals" in \
+        capsys.readouterr().out
+
+
 def test_render_with_a_reconstruction(tmp_path, capsys):
     out = tmp_path / "r.png"
     js = tmp_path / "r.json"
     assert main(["render", "sphere", *SMALL, "--mode", "relight", "--method", "A2.2",
-                 "--reconstruction", "depth", "--normal-fit", "plane", "--size", "32x32",
+                 "--reconstruction", "depth", "--normal-fit", "cloud", "--size", "32x32",
                  "--out", str(out), "--json", str(js)]) == 0
     stats = json.loads(js.read_text())
     assert stats["reconstruction"] == "depth" and "uncovered_pct" in stats

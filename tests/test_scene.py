@@ -145,6 +145,15 @@ def test_depth_reconstruction_plans_the_depth_channel(tmp_path):
     assert plan_from_scene(s, reconstruction="thesis").channels == ("radiance",)
 
 
+def test_the_scene_names_its_a2_normal_fit(tmp_path):
+    from vizlf.lightfield.plan import scene_normal_fit
+
+    s = load_text(tmp_path, MINIMAL, {"fields.lightfield": {"methods": ["A2.2"],
+                                                            "normal_fit": "cloud"}})
+    assert s.fields["lightfield"]["normal_fit"] == "cloud" and scene_normal_fit(s) == "cloud"
+    assert scene_normal_fit(load_text(tmp_path, MINIMAL)) == "diagonal"
+
+
 def test_kelvin_follows_the_planckian_locus():
     d65 = kelvin_to_rgb(6504)
     assert np.allclose(d65, 1.0, atol=0.06)  # close to the sRGB white point
@@ -305,6 +314,8 @@ ERRORS = [
     ({"fields.lightfield.hdr": "yes"}, r"fields\.lightfield\.hdr: expected true or false"),
     ({"fields.lightfield.reconstruction": "sharp"}, r"fields\.lightfield\.reconstruction: "
                                                     r"expected one of thesis, focal, depth"),
+    ({"fields.lightfield.normal_fit": "cubic"}, r"fields\.lightfield\.normal_fit: expected "
+                                                r"one of diagonal, plane, quadratic, cloud"),
     ({"camera_path.orbit.elevation": 10}, r"camera_path\.orbit\.elevation: expected "
                                           r"\[min, max\], got 10"),
     # out of range

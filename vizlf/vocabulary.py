@@ -82,10 +82,12 @@ RECONSTRUCTIONS: tuple[str, ...] = get_args(Reconstruction)
 
 #: How A2.x approximates normals from the estimated points: the thesis's
 #: cross product of the 2x2 st neighbours' diagonals (§4.2.7), a
-#: least-squares plane through the 3x3 st neighbourhood, or the derivative
+#: least-squares plane through the 3x3 st neighbourhood, the derivative
 #: of the quadratic through the nearest sample and its four st neighbours at
-#: the point.
-NormalFit = Literal["diagonal", "plane", "quadratic"]
+#: the point, or per-sample normals fitted to the multi-view point cloud of
+#: every uv view's hit points (plane + MLS quadric, Hoppe et al. 1992, Alexa
+#: et al. 2003), computed once per field and blended like stored normals.
+NormalFit = Literal["diagonal", "plane", "quadratic", "cloud"]
 NORMAL_FITS: tuple[str, ...] = get_args(NormalFit)
 
 #: The two precomputed fields a scene can ask for.

@@ -32,9 +32,11 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
                    help="lightfield/relight: which samples a ray reads: the thesis's "
                         "quadrilinear filter, a focal plane at the optimal depth, or "
                         "per-pixel depth correction (default: the scene's, else thesis)")
-    p.add_argument("--normal-fit", default="diagonal", choices=NORMAL_FITS,
-                   help="relight A2.x: normals from the diagonals' cross product or a "
-                        "least-squares plane (default %(default)s)")
+    p.add_argument("--normal-fit", default=None, choices=NORMAL_FITS,
+                   help="relight A2.x: normals from the diagonals' cross product, a "
+                        "least-squares plane, the quadratic's derivative, or fitted once "
+                        "per field to the multi-view point cloud (default: the scene's, "
+                        "else diagonal)")
     p.add_argument("--lf-field", default=None, metavar="PATH",
                    help="light field file (default: in the vizlf cache)")
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
@@ -73,13 +75,13 @@ def lights_for(scene, n=None):
 
 
 def options_of(args, scene):
-    from vizlf.lightfield.plan import depth_threshold_of, scene_reconstruction
+    from vizlf.lightfield.plan import depth_threshold_of, scene_normal_fit, scene_reconstruction
     from vizlf.relighting import RelightOptions
 
     rel = positive_float("--depth-threshold", args.depth_threshold)
     return RelightOptions(depth_threshold_of(scene, rel), bool(args.after_lighting), bool(args.highlights_only),
                           args.reconstruction or scene_reconstruction(scene),
-                          normal_fit=args.normal_fit)
+                          normal_fit=args.normal_fit or scene_normal_fit(scene))
 
 
 def with_focal_depth(scene, lf, options):

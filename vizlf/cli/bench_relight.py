@@ -47,8 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("--options", default="none", metavar="O1,O2",
                    help="option sets: 'none', 'thr=REL' (depth threshold, times the "
                         "scene diagonal), 'after' (interpolate after lighting), "
-                        "'highlights', 'plane' / 'quadratic' (A2.x normals from a "
-                        "least-squares plane / the quadratic's derivative); "
+                        "'highlights', 'plane' / 'quadratic' / 'cloud' (A2.x normals from a "
+                        "least-squares plane / the quadratic's derivative / fitted once per "
+                        "field to the multi-view point cloud, timed apart); "
                         "combine with '+', e.g. none,thr=0.02+after")
     p.add_argument("--reconstructions", default="thesis", metavar="R1,R2",
                    help="light-field reconstructions: thesis (quadrilinear), focal (focal "
@@ -169,6 +170,7 @@ def run(args) -> int:
         numba.set_num_threads(args.threads)
     caster = session.caster
     refs = {}  # (frame, lights): the reference, shared by the methods that use it
+    precomputed = {}  # per-field work (normals fitted once per field): seconds
 
     import dataclasses
 
@@ -181,6 +183,7 @@ def run(args) -> int:
                     opts, reconstruction=recon))
                 L, H = reference_lights(method, illum, lights, opts)
                 key = (tuple(id(x) for x in L), tuple(id(x) for x in H))
+                pre = _precompute(method, lf, opts, precomputed)
                 # Warm-up: compiled kernels, field caches, Embree, page faults.
                 relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
                         staged=True)
@@ -205,9 +208,12 @@ def run(args) -> int:
                                  "cpu": 1e3 * t["cpu"],
                                  "cpu_reference": 1e3 * fr.reference.timings["cpu"]},
                                 1e3 * fr.reference.timings["total"], fr.errors))
-                rows.append(_row(method, filt, recon, n, label, per))
+                rows.append({**_row(method, filt, recon, n, label, per),
+                             "precompute_s": pre})
     with contextlib.redirect_stdout(report_stream(args)):  # --json -: stdout is the JSON
         _print(scene, lf, plan, report, built, load_s, cams, rows)
+        for what, s in precomputed.items():
+            print(f"per-field precomputation (not in the per-frame times): {what} {s:.2f} s")
     if args.json:
         atomic_write_json(args.json, {
             "scene": scene.name, "frames": len(cams), "size": list(cams[0].size),
@@ -218,6 +224,22 @@ def run(args) -> int:
                       "build_s": lf.build_seconds if built else None},
             "rows": rows})
     return 0
+
+
+def _precompute(method, lf, opts, done: dict) -> float | None:
+    """Seconds of the per-field work the method's frames reuse (A2.x
+    normals fitted once per field), measured on its first use; None when
+    the method has none."""
+    from vizlf.lightfield.surface import PIXEL_FITS, sample_normals_approx
+
+    if not method.startswith("A2") or opts.normal_fit in PIXEL_FITS:
+        return None
+    what = f"{opts.normal_fit} normals"
+    if what not in done:
+        t0 = time.perf_counter()
+        sample_normals_approx(lf, opts.depth_threshold, opts.normal_fit)
+        done[what] = time.perf_counter() - t0
+    return done[what]
 
 
 def _row(method, filt, recon, n, label, per) -> dict:

@@ -274,6 +274,12 @@ def scene_reconstruction(scene) -> str:
                                                                            "thesis")
 
 
+def scene_normal_fit(scene) -> str:
+    """The scene's ``fields.lightfield.normal_fit`` (default ``diagonal``)."""
+    return (getattr(scene, "fields", {}).get("lightfield", {}) or {}).get("normal_fit",
+                                                                           "diagonal")
+
+
 def scene_focal_depth(scene, lf, reconstruction: str, focal_depth=None) -> float | None:
     """The focal depth reconstruction ``reconstruction`` of ``lf`` uses:
     ``focal_depth`` when given; else, for ``focal``/``depth`` on a field

@@ -21,10 +21,16 @@ from vizlf._validation import check_positive
 from vizlf.errors import VizlfError
 from vizlf.geometry.kernels import bilinear_axis, bilinear_corner
 from vizlf.lightfield.field import LightField
+from vizlf.lightfield.pointcloud import cloud_normals
 from vizlf.lightfield.resampling import View
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.tolerances import COLLINEAR_EPS
 from vizlf.vocabulary import NORMAL_FITS, check_choice, filter_axes
+
+
+#: The A2.x fits made per pixel from one uv view's st neighbourhood (the
+#: others are per-sample normals, blended like stored ones).
+PIXEL_FITS = tuple(f for f in NORMAL_FITS if f != "cloud")
 
 
 def check_depth_threshold(value) -> float | None:
@@ -439,7 +445,11 @@ def sample_normals_approx(lf: LightField, depth_threshold=None,
     (:func:`_plane_normal`, the per-pixel fit), empty and rejected points
     left out.  ``fit = "quadratic"``: the central differences of the
     sample's four st neighbours (:func:`_quadratic_normal` at the sample's
-    centre), the plane where one is missing.  Where no normal is defined (a vanishing product, fewer than
+    centre), the plane where one is missing.  ``fit = "cloud"``: fitted to
+    the nearest points of several uv views
+    (:func:`~vizlf.lightfield.pointcloud.cloud_normals`; its residual
+    reweighting rejects other surfaces, so ``depth_threshold`` does not
+    apply).  Where no normal is defined (a vanishing product, fewer than
     three non-collinear points, an empty sample) the normal is 0, which
     shading treats as facing the viewer.  Cached per threshold and fit.
 
@@ -457,6 +467,8 @@ def sample_normals_approx(lf: LightField, depth_threshold=None,
                                    -1.0 if depth_threshold is None else depth_threshold, out)
         return out.astype(np.float32)
 
+    if fit == "cloud":
+        return cloud_normals(lf)
     if fit != "diagonal":
         return lf._cached(("approx_normals", depth_threshold, fit), make_fit)
 
@@ -545,12 +557,15 @@ def _orient(n: np.ndarray, q: np.ndarray) -> np.ndarray:
     return np.where(flip[:, None], -n, n)
 
 
-def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
+def stored_normals(lf: LightField, idx, wacc, ref, q, normals=None) -> np.ndarray:
     """Stage 3 for A1.x: weighted mean of the accepted stored normals, facing
-    the viewer; fallbacks as in the module docstring."""
+    the viewer; fallbacks as in the module docstring.  ``normals`` (N, 3)
+    replaces the stored ones (A2.x with per-sample normals fitted once per
+    field, ``normal_fit = "cloud"``)."""
     out = np.empty((len(idx), 3))
     if len(idx):
-        _stored_normal_kernel(idx, wacc, np.maximum(ref, 0), lf.normals(),
+        _stored_normal_kernel(idx, wacc, np.maximum(ref, 0),
+                              lf.normals() if normals is None else normals,
                               np.ascontiguousarray(q), out)
     return out
 
@@ -558,11 +573,14 @@ def stored_normals(lf: LightField, idx, wacc, ref, q) -> np.ndarray:
 def approximated_normals(lf: LightField, coords, filter, qn, delta, point, q,
                          depth_threshold=None, stc=None, fit: str = "diagonal") -> np.ndarray:
     """Stage 3 for A2.x: normals from the diagonals' cross product (``fit =
-    "diagonal"``, the thesis) or a least-squares plane (``"plane"``), at the
-    st coordinates each uv neighbour was read at (``stc`` (n, 4, 2) from
-    :func:`~vizlf.lightfield.resampling.neighbours`; default the rays' own)."""
+    "diagonal"``, the thesis), a least-squares plane (``"plane"``) or the
+    quadratic (``"quadratic"``), at the st coordinates each uv neighbour was
+    read at (``stc`` (n, 4, 2) from
+    :func:`~vizlf.lightfield.resampling.neighbours`; default the rays' own).
+    ``"cloud"`` normals are per sample: blend them with
+    :func:`stored_normals`."""
     uv_bil, _st_bil = filter_axes(filter)
-    check_choice("normal_fit", fit, NORMAL_FITS)
+    check_choice("normal_fit", fit, PIXEL_FITS)
     out = np.empty((len(coords), 3))
     depth_threshold = check_depth_threshold(depth_threshold)
     thr = -1.0 if depth_threshold is None else depth_threshold

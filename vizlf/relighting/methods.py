@@ -62,8 +62,9 @@ from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_sa
                               scatter, view_of)
 from vizlf.lightfield.resampling import ray_neighbours, reconstruction
 from vizlf.lightfield.silhouette import coverage_for
-from vizlf.lightfield.surface import (_orient, _pixel_approx_normal, _pixel_intersect,
-                                      _pixel_stored_normal, approximated_normals,
+from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
+                                      _pixel_intersect, _pixel_stored_normal,
+                                      approximated_normals,
                                       check_depth_threshold, intersect, point_error_bound,
                                       sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade
@@ -99,9 +100,12 @@ class RelightOptions:
     focal_depth : float or None
         ``focal``/``depth``: the focal plane's distance from uv toward st
         (default Chai et al. 2000's optimal depth of the stored depths).
-    normal_fit : ``diagonal`` | ``plane``
-        A2.x: the thesis's diagonal cross product or a least-squares plane
-        through the 3x3 st neighbourhood.
+    normal_fit : ``diagonal`` | ``plane`` | ``quadratic`` | ``cloud``
+        A2.x: the thesis's diagonal cross product, a least-squares plane
+        through the 3x3 st neighbourhood, the quadratic's derivative at the
+        point, or per-sample normals fitted once per field to the
+        multi-view point cloud (:mod:`vizlf.lightfield.pointcloud`) and
+        blended like stored normals.
     """
 
     depth_threshold: float | None = None
@@ -421,12 +425,24 @@ def _rgba_for(lf, recon):
     return lf._cached("radiance_silhouette_alpha", make)
 
 
+def _sample_normals(method, lf, options):
+    """The per-sample normals the method blends per pixel: stored (A1.x),
+    fitted once per field (A2.x with ``normal_fit = "cloud"``), else None
+    (A2.x fits each pixel's from its neighbours' points)."""
+    if method in _STORED_NORMAL:
+        return lf.normals()
+    if options.normal_fit not in PIXEL_FITS:
+        return sample_normals_approx(lf, options.depth_threshold, options.normal_fit)
+    return None
+
+
 def _fused(method, lf, view, filter, options, recon):
     """Stages 1-3 in one compiled pass; returns the object rays' data."""
     uv_bil, st_bil = filter_axes(filter)
     thr = options.depth_threshold
     m = len(view.sel)
-    normal_mode = 1 if method in _STORED_NORMAL else 2 + NORMAL_FITS.index(options.normal_fit)
+    normals = _sample_normals(method, lf, options)
+    normal_mode = 1 if normals is not None else 2 + NORMAL_FITS.index(options.normal_fit)
     want_kd = method in _SPECIFIED
     want_rad = not want_kd
     want_obj = method not in _ADDITIVE
@@ -440,7 +456,7 @@ def _fused(method, lf, view, filter, options, recon):
         tp = lf.twoplane
         arrays = _FieldArrays(
             lf.plane_distance(), lf.empty(), coverage_for(lf, recon),
-            lf.normals() if normal_mode == 1 else _DUMMY3[np.float32],
+            normals if normal_mode == 1 else _DUMMY3[np.float32],
             lf.hit_points() if normal_mode >= 2 else _DUMMY3[np.float64],
             lf.colour_linear("kd") if want_kd else _DUMMY3[np.float32],
             lf.colour_linear("radiance") if want_rad else _DUMMY3[np.float32],
@@ -471,8 +487,9 @@ def _staged(method, lf, view, filter, options, recon, timings):
     idx_o, wacc_o, ref_o = idx[sel], wacc[sel], ref[sel]
     timings["intersection"] = time.perf_counter() - t1
     t1 = time.perf_counter()
-    if method in _STORED_NORMAL:
-        N = stored_normals(lf, idx_o, wacc_o, ref_o, q)
+    normals = _sample_normals(method, lf, options)
+    if normals is not None:
+        N = stored_normals(lf, idx_o, wacc_o, ref_o, q, normals)
     else:
         N = approximated_normals(lf, view.coords[sel], filter, qn[sel], delta[sel], P, q, thr,
                                  stc[sel], options.normal_fit)
