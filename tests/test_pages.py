@@ -3,7 +3,7 @@ the issue-15 aims and the uv-sweep knee, on small hand-made bench JSON."""
 
 import pytest
 
-from vizlf.evaluation.pages import (PageError, aims, band_split, expression, find_row, knee,
+from vizlf.evaluation.pages import (PageError, aims, aims_with_options, band_split, expression, find_row, knee,
                                     knee_matches, machine, render)
 
 
@@ -122,3 +122,19 @@ def test_knee_is_where_refining_stops_paying():
     assert not knee_matches(48, 64, [6, 12, 24, 48])
     with pytest.raises(PageError, match="at least two"):
         knee({24: 1.0})
+
+
+def test_aims_with_other_normal_fits_are_judged_against_the_thesis_rows():
+    data = _bench()
+    fit = _row("A2.2", "depth", 4, 3.5, 20.0, 150.0, 400.0, _bands(1.0, 2.5), _bands(10, 2.8))
+    data["knot-plane-normals"] = {"rows": [
+        dict(fit, options="cloud", precompute_s=32.0),
+        dict(fit, reconstruction="thesis", options="cloud")]}
+    (line,) = aims_with_options(data, "knot-plane-normals knot-reconstructions").splitlines()
+    assert line.startswith("- A2.2 with 4 lights, `cloud`, ΔE mean ≤ 4: **met**, 3.50 "
+                           "(thesis 8.00)")
+    assert "1.50×" in line and "p95 at least halved: **met**, 50.0 → 20.0" in line
+    assert "32.0 s of per-field precomputation" in line
+    data["knot-plane-normals"]["rows"] = [dict(fit, reconstruction="thesis")]
+    with pytest.raises(PageError, match="no depth row for any aim's method"):
+        aims_with_options(data, "knot-plane-normals knot-reconstructions")

@@ -29,7 +29,8 @@ from vizlf.cli._common import resolve_scene  # noqa: E402
 from vizlf.cli._relight import load_lightfield  # noqa: E402
 from vizlf.evaluation.frames import error_mask, relight_frame  # noqa: E402
 from vizlf.evaluation.metrics import delta_e_2000  # noqa: E402
-from vizlf.evaluation.pages import PageError, aims, machine, render  # noqa: E402
+from vizlf.evaluation.pages import (PageError, aims, aims_with_options, machine,  # noqa: E402
+                                    render)
 from vizlf.lightfield import channel_image, scene_bounds, scene_size, view_of  # noqa: E402
 from vizlf.lightfield.display import box_distance_range  # noqa: E402
 from vizlf.relighting import Illumination, RelightOptions, reference_render  # noqa: E402
@@ -407,8 +408,9 @@ def table(data, name):
     return bench_table(data, name)
 
 
-SNIPPETS = {"table": table, "aims": aims, "machine": machine, "light_slopes": light_slopes,
-            "commands": commands, "field": field}
+SNIPPETS = {"table": table, "aims": aims, "aims_with_options": aims_with_options,
+            "machine": machine, "light_slopes": light_slopes, "commands": commands,
+            "field": field}
 
 
 def page():

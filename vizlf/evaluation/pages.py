@@ -69,10 +69,8 @@ def find_row(data: Mapping[str, dict], name: str, words: str) -> dict:
     """The one row of bench JSON ``name`` that ``words`` pick (see the
     module docstring); an error if the file is missing or the words pick no
     row or several."""
-    if data.get(name) is None:
-        raise PageError(f"{name}.json: missing (run its bench first)")
     want = _row_filter(words)
-    rows = [r for r in data[name]["rows"]
+    rows = [r for r in _need_rows(data, name)
             if all(r.get(k, "thesis" if k == "reconstruction" else None) == v
                    for k, v in want.items())]
     if not rows:
@@ -247,35 +245,76 @@ def band_split(row: dict, target: float | None = None) -> str:
     return text
 
 
+def _aim_line(aim: Aim, depth: dict, thesis: dict, label: str) -> str:
+    de, p95, p95_t = depth["deltaE_mean"], depth["deltaE_p95"], thesis["deltaE_p95"]
+    line = (f"- {label}, ΔE mean ≤ {aim.deltaE:g}: {_verdict(de <= aim.deltaE)}, "
+            f"{de:.2f} (thesis {thesis['deltaE_mean']:.2f})")
+    if de > aim.deltaE:
+        line += f"; {band_split(depth, aim.deltaE)}"
+    ratio = p95 / p95_t
+    line += (f".  p95 at least halved: {_verdict(ratio <= P95_RATIO)}, {p95_t:.1f} → "
+             f"{p95:.1f} ({ratio:.2f}×).")
+    t = depth["cpu_ms_total"] / thesis["cpu_ms_total"]
+    ref = depth["cpu_ms_total"] / depth["cpu_ms_reference"]
+    line += (f"  Time ≤ {TIME_RATIO:g}× the thesis reconstruction's: "
+             f"{_verdict(t <= TIME_RATIO)}, {t:.2f}× (CPU {depth['cpu_ms_total']:.0f} "
+             f"against {thesis['cpu_ms_total']:.0f} ms; wall "
+             f"{depth['ms_total'] / thesis['ms_total']:.2f}×).  Faster than the Embree "
+             f"reference of the same run: {_verdict(ref < 1.0)}, {ref:.2f}× of its "
+             f"{depth['cpu_ms_reference']:.0f} ms CPU; ≤ {REFERENCE_RATIO:g}× of it: "
+             f"{_verdict(ref <= REFERENCE_RATIO)}.")
+    if depth.get("normal_err_mean") is not None:
+        far = list(depth["deltaE_by_distance"])[-1]
+        line += (f"  Normal error {depth['normal_err_mean']:.1f}°; ΔE {far} px from the "
+                 f"silhouette {_need_value(depth, 'deltaE_by_distance', far):.2f}.")
+    if depth.get("precompute_s"):
+        line += (f"  Plus {depth['precompute_s']:.1f} s of per-field precomputation, "
+                 f"not in the frame times.")
+    return line
+
+
 def aims(data: Mapping[str, dict], name: str = "knot-reconstructions") -> str:
     """The issue-15 aims as a Markdown list, each evaluated from the rows of
     bench JSON ``name`` (depth against thesis, uvst): met or missed, the
     measured value and ratio, and for a missed ΔE aim its split by distance
     from the silhouette (:func:`band_split`).  Times are process CPU ms (all
     threads), the measure that a loaded machine disturbs least."""
+    return "\n".join(
+        _aim_line(aim, find_row(data, name, f"{aim.words} uvst depth"),
+                  find_row(data, name, f"{aim.words} uvst thesis"), aim.label)
+        for aim in ISSUE_15_AIMS)
+
+
+def aims_with_options(data: Mapping[str, dict], names: str) -> str:
+    """The same aims for every option set of a second bench (``names``:
+    that bench's JSON name, then the one :func:`aims` reads): each of its
+    depth rows (A2.x normal fits...) against the thesis reconstruction of
+    the first bench, the baseline the aims are stated against."""
+    name, base = names.split()
     lines = []
     for aim in ISSUE_15_AIMS:
-        depth = find_row(data, name, f"{aim.words} uvst depth")
-        thesis = find_row(data, name, f"{aim.words} uvst thesis")
-        de, p95, p95_t = depth["deltaE_mean"], depth["deltaE_p95"], thesis["deltaE_p95"]
-        line = (f"- {aim.label}, ΔE mean ≤ {aim.deltaE:g}: {_verdict(de <= aim.deltaE)}, "
-                f"{de:.2f} (thesis {thesis['deltaE_mean']:.2f})")
-        if de > aim.deltaE:
-            line += f"; {band_split(depth, aim.deltaE)}"
-        ratio = p95 / p95_t
-        line += (f".  p95 at least halved: {_verdict(ratio <= P95_RATIO)}, {p95_t:.1f} → "
-                 f"{p95:.1f} ({ratio:.2f}×).")
-        t = depth["cpu_ms_total"] / thesis["cpu_ms_total"]
-        ref = depth["cpu_ms_total"] / depth["cpu_ms_reference"]
-        line += (f"  Time ≤ {TIME_RATIO:g}× the thesis reconstruction's: "
-                 f"{_verdict(t <= TIME_RATIO)}, {t:.2f}× (CPU {depth['cpu_ms_total']:.0f} "
-                 f"against {thesis['cpu_ms_total']:.0f} ms; wall "
-                 f"{depth['ms_total'] / thesis['ms_total']:.2f}×).  Faster than the Embree "
-                 f"reference of the same run: {_verdict(ref < 1.0)}, {ref:.2f}× of its "
-                 f"{depth['cpu_ms_reference']:.0f} ms CPU; ≤ {REFERENCE_RATIO:g}× of it: "
-                 f"{_verdict(ref <= REFERENCE_RATIO)}.")
-        lines.append(line)
+        rows = [r for r in _need_rows(data, name) if r["method"] == aim.method
+                and r["lights"] == aim.lights and r.get("reconstruction") == "depth"]
+        if rows:
+            thesis = find_row(data, base, f"{aim.words} uvst thesis")
+            lines += [_aim_line(aim, r, thesis, f"{aim.label}, `{r['options']}`")
+                      for r in rows]
+    if not lines:
+        raise PageError(f"{name}.json: no depth row for any aim's method")
     return "\n".join(lines)
+
+
+def _need_value(row, key, band):
+    v = row[key][band]
+    if v is None:
+        raise PageError(f"row {row['method']} {row.get('reconstruction')}: no {key} {band}")
+    return v
+
+
+def _need_rows(data, name):
+    if data.get(name) is None:
+        raise PageError(f"{name}.json: missing (run its bench first)")
+    return data[name]["rows"]
 
 
 # --- the uv sweep against the plenoptic-sampling prediction -------------------
