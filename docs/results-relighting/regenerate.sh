@@ -23,7 +23,7 @@ bench() {
 # The whole-image reconstructions at 512x512 (the issue-15 aims, and the
 # all-threads performance aims: A0 frame rate, A2.2 against Embree).
 bench knot-reconstructions knot --methods A0,A1.2,A2.2 --filters uvst --lights 1,4 --size 512x512 --frames 4 --reconstructions thesis,focal,depth
-bench knot-plane-normals knot --methods A2.2 --filters uvst --lights 4 --size 512x512 --frames 4 --reconstructions thesis,depth --options plane,quadratic
+bench knot-plane-normals knot --methods A2.2 --filters uvst --lights 4 --size 512x512 --frames 4 --reconstructions thesis,depth --options plane,quadratic,cloud
 # Every method, without and with interpolation (errors; all threads).
 bench knot-methods knot --methods A0,A1.1,A1.2,A1.3,A2.1,A2.2,A2.3 --filters none,uvst --frames 4
 bench sphere-methods sphere --methods A0,A1.1,A1.2,A2.1,A2.2 --filters none,uvst --frames 4
