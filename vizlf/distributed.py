@@ -895,12 +895,14 @@ class visibility_builder(_Builder):
 
 def _lightfield_block(task) -> dict:
     """Worker side: the channels of one tile of a light-field plan."""
-    from vizlf.lightfield import lightfield_samples
+    from vizlf.lightfield import lightfield_samples, silhouette_samples
 
     ref, plan, tile = task
     ctx = scene_context(ref)
     idx = tile_indices(plan.shape, tile)
     values = lightfield_samples(plan, ctx["caster"], idx)
+    if "silhouette" in plan.channels:  # a tile holds whole st images
+        values["silhouette"] = silhouette_samples(plan, ctx["caster"], idx, values["depth"])
     head = (tile[1] - tile[0], tile[3] - tile[2]) + plan.shape[2:]
     return {c: v.reshape(head + v.shape[1:]) for c, v in values.items()}
 

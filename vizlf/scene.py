@@ -787,7 +787,7 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         k = "fields.lightfield"
         v = r.table(f["lightfield"], k, ("methods", "prefilter", "hdr", "parameterization",
                                          "extra_channels", "depth_tolerance", "neutral",
-                                         "memory_limit_mib", "reconstruction"))
+                                         "memory_limit_mib", "reconstruction", "silhouette"))
         lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
                                    METHODS),
               "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
@@ -802,6 +802,8 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         if "reconstruction" in v:
             lf["reconstruction"] = r.string(v["reconstruction"], f"{k}.reconstruction",
                                             RECONSTRUCTIONS)
+        if "silhouette" in v:
+            lf["silhouette"] = r.boolean(v["silhouette"], f"{k}.silhouette")
         if "depth_tolerance" in v:
             lf["depth_tolerance"] = r.positive(v["depth_tolerance"], f"{k}.depth_tolerance")
         if "neutral" in v:

@@ -27,8 +27,10 @@ FILTERS: tuple[str, ...] = get_args(Filter)
 Method = Literal["A0", "A1.1", "A1.2", "A1.3", "A2.1", "A2.2", "A2.3"]
 METHODS: tuple[str, ...] = get_args(Method)
 
-#: Channels a light field can store per sample.
-Channel = Literal["radiance", "kd", "depth", "normal", "coverage", "object"]
+#: Channels a light field can store per sample.  ``silhouette`` (each
+#: sample's signed distance to its uv view's silhouette, located at build
+#: time) is added by the plan to every field with depth.
+Channel = Literal["radiance", "kd", "depth", "normal", "coverage", "object", "silhouette"]
 CHANNELS: tuple[str, ...] = get_args(Channel)
 
 #: Channels each relighting method reads (Table 4.1).  ``coverage`` is added

@@ -19,7 +19,8 @@ Everything public is re-exported here (and documented in its own module).
 """
 
 from vizlf.lightfield.build import (CHANNEL_BUILDERS, build_lightfield, channel_layout,
-                                    check_build_memory, lightfield_samples)
+                                    check_build_memory, lightfield_samples,
+                                    silhouette_samples)
 from vizlf.lightfield.cache import (default_lightfield_path, lightfield_key,
                                     load_or_build_lightfield, scene_lightfield,
                                     scene_memory_limit)

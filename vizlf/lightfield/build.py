@@ -13,6 +13,7 @@ from vizlf.errors import MemoryLimitError, VizlfError
 from vizlf.lightfield.field import DEPTH_EMPTY, LightField, quantize_normals, st_distances
 from vizlf.lightfield.plan import (_BUILD_CHUNK_RAYS, BUILD_BYTES_PER_RAY, DEFAULT_MEMORY_LIMIT_MIB,
                                   LightFieldPlan)
+from vizlf.lightfield.silhouette import edge_distances
 from vizlf.shading import encode_srgb8, shade, to_float16
 
 
@@ -181,13 +182,25 @@ def build_lightfield(plan: LightFieldPlan, meshes, *, caster=None, progress=None
         caster = RayCaster(meshes)
     chunk = max(1, _BUILD_CHUNK_RAYS // K)
     index = tp.sample_index_grid()
+    view = shape[2] * shape[3]
+    views = max(1, chunk // view)
+    total = plan.n_samples + (plan.n_samples if "silhouette" in arrays else 0)
     try:
         for a in range(0, plan.n_samples, chunk):
             b = min(a + chunk, plan.n_samples)
             for c, v in lightfield_samples(plan, caster, index[a:b]).items():
                 arrays[c][a:b] = v
             if progress is not None:
-                progress(b, plan.n_samples)
+                progress(b, total)
+        if "silhouette" in arrays:
+            # A second pass: it needs whole st images, which chunks of
+            # samples need not be.
+            for a in range(0, plan.n_samples, views * view):
+                b = min(a + views * view, plan.n_samples)
+                arrays["silhouette"][a:b] = silhouette_samples(
+                    plan, caster, index[a:b], arrays["depth"][a:b]).reshape(-1)
+                if progress is not None:
+                    progress(plan.n_samples + b, total)
     finally:
         if own:
             caster.close()
@@ -204,7 +217,8 @@ def channel_layout(plan: LightFieldPlan) -> dict[str, tuple[tuple[int, ...], np.
         extra = (3,) if c in ("radiance", "kd", "normal") else ()
         dtype = {"radiance": np.float16 if plan.hdr else np.uint8,
                  "kd": np.float16 if plan.hdr else np.uint8, "depth": np.float32,
-                 "normal": np.int8, "coverage": np.uint8, "object": np.int16}[c]
+                 "normal": np.int8, "coverage": np.uint8, "object": np.int16,
+                 "silhouette": np.float16}[c]
         out[c] = (extra, np.dtype(dtype))
     return out
 
@@ -241,7 +255,36 @@ def lightfield_samples(plan: LightFieldPlan, caster, idx: np.ndarray) -> dict:
         oc, dc = tp.coords_to_lines(idx + 0.5)
         ctx["centre_dn"] = dc @ n_uv
         ctx["centre_st"] = st_distances(tp, oc, dc)
-    return {c: CHANNEL_BUILDERS[c](plan, bundle, ctx) for c in plan.channels}
+    return {c: CHANNEL_BUILDERS[c](plan, bundle, ctx) for c in plan.channels
+            if c in CHANNEL_BUILDERS}
+
+
+def silhouette_samples(plan: LightFieldPlan, caster, idx: np.ndarray, depth: np.ndarray
+                       ) -> np.ndarray:
+    """The ``silhouette`` channel ((m,) float16,
+    :func:`vizlf.lightfield.silhouette.edge_distances`) of the samples
+    ``idx``, whole st images of their uv samples in C order, from their
+    stored ``depth`` (m,): unlike the other channels a sample's value
+    depends on its st neighbours, so a block of a build must hold whole
+    views.  The crossings are cast as the build's lines are, so a line
+    counts as a hit exactly as a sample's does.  Each view is computed
+    alone: any partition into blocks of views gives the same bits.
+    """
+    ns, nt = plan.shape[2:]
+    view = ns * nt
+    uv = idx[::view, :2]
+    st = np.indices((ns, nt)).reshape(2, -1).T
+    if len(idx) % view or not np.array_equal(
+            idx, np.hstack([np.repeat(uv, view, axis=0), np.tile(st, (len(uv), 1))])):
+        raise VizlfError(f"silhouette: expected whole st images ({ns}x{nt} samples each, "
+                         f"in C order), got {len(idx)} samples that are not")
+
+    def hit_lines(o, d):
+        return caster.cast(o - _line_back(o, d, caster)[:, None] * d, d).hit
+
+    return edge_distances(plan.twoplane, uv,
+                          np.asarray(depth).reshape(-1, ns, nt) >= DEPTH_EMPTY,
+                          hit_lines).reshape(-1)
 
 
 def _line_back(o, d, caster) -> np.ndarray:

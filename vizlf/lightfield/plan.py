@@ -40,7 +40,7 @@ DEFAULT_MEMORY_LIMIT_MIB = 2048.0
 
 def _bytes_per_sample(channel: str, hdr: bool) -> int:
     return {"radiance": 6 if hdr else 3, "kd": 6 if hdr else 3, "depth": 4,
-            "normal": 3, "coverage": 1, "object": 2}[channel]
+            "normal": 3, "coverage": 1, "object": 2, "silhouette": 2}[channel]
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,13 +167,14 @@ def _channel_format(c: str, hdr: bool) -> str:
     return {"radiance": "RGB float16 linear" if hdr else "RGB uint8 sRGB",
             "kd": "RGB float16 linear" if hdr else "RGB uint8 sRGB",
             "depth": "float32", "normal": "int8 x3", "coverage": "uint8 (/255)",
-            "object": "int16 (-1 empty)"}[c]
+            "object": "int16 (-1 empty)", "silhouette": "float16 (st samples)"}[c]
 
 
 def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
                     prefilter: int = 1, hdr: bool = False, ambient=(0.0, 0.0, 0.0),
                     background=(0.0, 0.0, 0.0), extra_channels=(), depth_tolerance=None,
-                    scene_size: float = 1.0, neutral: Material = NEUTRAL) -> LightFieldPlan:
+                    scene_size: float = 1.0, neutral: Material = NEUTRAL,
+                    silhouette: bool = True) -> LightFieldPlan:
     """Derive the channels and shading terms a set of methods needs.
 
     Parameters
@@ -188,6 +189,9 @@ def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
     depth_tolerance : world distance for the front-surface rule (default
         1% of ``scene_size``).
     scene_size : the scene's bounding-box diagonal.
+    silhouette : with depth, also store the ``silhouette`` channel (the
+        ``depth`` reconstruction's coverage; without it, it is estimated at
+        render time).
 
     Raises
     ------
@@ -214,6 +218,10 @@ def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
         want.update(METHOD_CHANNELS[m])
     if prefilter > 1 and "depth" in want:
         want.add("coverage")
+    if silhouette and "depth" in want:
+        want.add("silhouette")
+    if "silhouette" in want:  # distances to the edges of the depth channel's surface
+        want.add("depth")
     channels = tuple(c for c in CHANNELS if c in want)
     materials = tuple(materials)
     capture_lights = tuple(capture_lights)
@@ -237,8 +245,9 @@ def plan_from_scene(scene, methods=None, *, parameterization=None, reconstructio
     (k), ``hdr`` (bool), ``parameterization`` (index or name),
     ``extra_channels`` (list), ``depth_tolerance`` (relative to the scene's
     diagonal), ``neutral`` (a table with ``color``, ``ka``, ``kd``, ``ks``,
-    ``e``) and ``reconstruction`` (the ``depth`` reconstruction adds the
-    depth channel).  ``methods`` and ``reconstruction`` given here replace
+    ``e``), ``reconstruction`` (the ``depth`` reconstruction adds the
+    depth channel) and ``silhouette`` (bool, default true: store the
+    silhouette channel with depth).  ``methods`` and ``reconstruction`` given here replace
     the scene's.
     """
     cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
@@ -265,7 +274,7 @@ def plan_from_scene(scene, methods=None, *, parameterization=None, reconstructio
         extra_channels=tuple(cfg.get("extra_channels", ()))
         + (("depth",) if (reconstruction or scene_reconstruction(scene)) == "depth" else ()),
         depth_tolerance=None if rel_tol is None else float(rel_tol) * size,
-        scene_size=size, neutral=neutral)
+        scene_size=size, neutral=neutral, silhouette=bool(cfg.get("silhouette", True)))
 
 
 def scene_reconstruction(scene) -> str:

@@ -150,6 +150,77 @@ def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, o
                 out[H] = 0.5 + 0.5 * (-d if empty[H] else d)
 
 
+#: Halvings of the bisection that locates the silhouette between a hit
+#: sample and its empty st neighbour at build time: 2^-12 of a sample, far
+#: below the float16 step of the stored distance near 1 (2^-11).
+SILHOUETTE_HALVINGS = 12
+
+
+def edge_crossings(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the silhouette crosses each st row and column of the uv views
+    ``uv`` ((n, 2) int indices; ``empty`` (n, ns, nt) bool): for every pair
+    of st neighbours, one hit and one empty, the fraction of the step from
+    the hit sample's centre to the empty one's at which the line from the
+    uv sample's centre leaves the surface, bisected with
+    :data:`SILHOUETTE_HALVINGS` casts of ``hit_lines(origins, directions)``
+    (-> (m,) bool) per pair.
+
+    Returns ``(hit, step, g)``: (m, 3) int ``(view, s, t)`` of each pair's
+    hit sample, (m, 2) int its step ``(ds, dt)`` to the empty one, (m,)
+    float64 the fraction.
+    """
+    pairs = []
+    for axis, (ds, dt) in ((1, (1, 0)), (2, (0, 1))):
+        lo = empty[:, :-1, :] if axis == 1 else empty[:, :, :-1]
+        hi = empty[:, 1:, :] if axis == 1 else empty[:, :, 1:]
+        for sign, mask in ((1, ~lo & hi), (-1, lo & ~hi)):
+            p = np.argwhere(mask)
+            if sign < 0:  # the hit sample is the upper one, stepping down
+                p[:, axis] += 1
+            pairs.append((p, np.broadcast_to(np.array([sign * ds, sign * dt]), (len(p), 2))))
+    hit = np.concatenate([p for p, _ in pairs])
+    step = np.concatenate([s for _, s in pairs])
+    lo = np.zeros(len(hit))
+    hi = np.ones(len(hit))
+    if len(hit):
+        coords = np.empty((len(hit), 4))
+        coords[:, :2] = uv[hit[:, 0]] + 0.5
+        for _ in range(SILHOUETTE_HALVINGS):
+            mid = 0.5 * (lo + hi)
+            coords[:, 2:] = hit[:, 1:] + 0.5 + mid[:, None] * step
+            inside = hit_lines(*tp.coords_to_lines(coords))
+            lo = np.where(inside, mid, lo)
+            hi = np.where(inside, hi, mid)
+    return hit, step, 0.5 * (lo + hi)
+
+
+def edge_distances(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines) -> np.ndarray:
+    """(n, ns, nt) float16 signed distance, in st samples and clipped to
+    [-1, 1], of every sample of the uv views ``uv`` to its view's
+    silhouette (positive on the surface): the stored ``silhouette``
+    channel, the distance field that Green 2007 computes offline from a
+    high-resolution source, here from the edge crossings of
+    :func:`edge_crossings`.  Per axis the nearest crossing ``a`` (along
+    s), ``b`` (along t) combine to the distance ``ab / sqrt(a^2 + b^2)``
+    of the straight edge through both; samples with no crossing beside
+    them are at distance 1."""
+    n, ns, nt = empty.shape
+    hit, step, g = edge_crossings(tp, uv, empty, hit_lines)
+    # along[axis][view, s, t]: distance to the nearest crossing of that axis.
+    along = np.full((2, n, ns, nt), 2.0)
+    axis = (step[:, 1] != 0).astype(np.intp)
+    far = hit.copy()
+    far[:, 1:] += step
+    np.minimum.at(along, (axis, hit[:, 0], hit[:, 1], hit[:, 2]), g)
+    np.minimum.at(along, (axis, far[:, 0], far[:, 1], far[:, 2]), 1.0 - g)
+    a, b = along
+    both = (a < 2.0) & (b < 2.0)
+    d = np.where(both, a * b / np.sqrt(np.where(both, a * a + b * b, 1.0)),
+                 np.minimum(np.minimum(a, b), 1.0))
+    return np.where(empty, -d, d).astype(np.float16)
+
+
 def silhouette_alpha(lf: LightField) -> np.ndarray:
     """(N,) float32 per-sample coverage whose interpolation puts a
     silhouette where the surface turns away, not half-way between the last
@@ -171,6 +242,8 @@ def silhouette_alpha(lf: LightField) -> np.ndarray:
     is unchanged.  Empty samples keep their meaning (no surface point).
     """
     def make():
+        if lf.has("silhouette"):
+            return (0.5 + 0.5 * lf.channels["silhouette"].reshape(-1).astype(np.float32))
         out = np.empty(int(np.prod(lf.shape)), np.float32)
         _edge_alpha_kernel(*[int(x) for x in lf.shape], uv_sample_frame(lf.twoplane),
                            lf.hit_points(),
