@@ -195,30 +195,106 @@ def edge_crossings(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines
     return hit, step, 0.5 * (lo + hi)
 
 
+#: Largest stored distance, in st samples: every corner of an st cell that
+#: the silhouette crosses is within sqrt(2) of it, so clipping there leaves
+#: every crossing of the interpolated distances where it was.
+SILHOUETTE_RANGE = 1.5
+
+
+@numba.njit(cache=True, inline="always")
+def _segment_distance(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    den = ex * ex + ey * ey
+    f = 0.0 if den <= 0.0 else min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / den))
+    dx = ax + f * ex - px
+    dy = ay + f * ey - py
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@numba.njit(parallel=True, cache=True)
+def _contour_distance_kernel(xs, xt, empty, dmax, out):
+    """Per view ``p``, the marching-squares contour through the crossings
+    (``xs[p, s, t]``: the silhouette between samples ``(s, t)`` and
+    ``(s + 1, t)`` at ``s + xs``, NaN if none; ``xt`` along t), and every
+    sample's distance to it (at most ``dmax``)."""
+    n, ns, nt = empty.shape
+    for p in numba.prange(n):
+        # seg[cs, ct, k]: segment k (x0, y0, x1, y1) of cell (cs, ct).
+        seg = np.zeros((max(ns - 1, 1), max(nt - 1, 1), 2, 4))
+        count = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), np.int64)
+        for cs in range(ns - 1):
+            for ct in range(nt - 1):
+                # The crossings on the cell's sides, counter-clockwise from
+                # the bottom: (x, y) in sample units, NaN x where none.
+                pts = np.full((4, 2), np.nan)
+                if not math.isnan(xs[p, cs, ct]):
+                    pts[0, 0], pts[0, 1] = cs + xs[p, cs, ct], ct
+                if not math.isnan(xt[p, cs + 1, ct]):
+                    pts[1, 0], pts[1, 1] = cs + 1, ct + xt[p, cs + 1, ct]
+                if not math.isnan(xs[p, cs, ct + 1]):
+                    pts[2, 0], pts[2, 1] = cs + xs[p, cs, ct + 1], ct + 1
+                if not math.isnan(xt[p, cs, ct]):
+                    pts[3, 0], pts[3, 1] = cs, ct + xt[p, cs, ct]
+                have = 0
+                for k in range(4):
+                    if not math.isnan(pts[k, 0]):
+                        have += 1
+                if have == 2:
+                    j = 0
+                    for k in range(4):
+                        if not math.isnan(pts[k, 0]):
+                            seg[cs, ct, 0, 2 * j] = pts[k, 0]
+                            seg[cs, ct, 0, 2 * j + 1] = pts[k, 1]
+                            j += 1
+                    count[cs, ct] = 1
+                elif have == 4:
+                    # A saddle: cut off the empty corners, so that the hit
+                    # ones stay joined (a thin strand stays one piece).
+                    first = 3 if empty[p, cs, ct] else 1
+                    for j in range(2):
+                        k0 = 0 if j == 0 else 2
+                        k1 = first if j == 0 else (first + 2) % 4
+                        seg[cs, ct, j, 0] = pts[k0, 0]
+                        seg[cs, ct, j, 1] = pts[k0, 1]
+                        seg[cs, ct, j, 2] = pts[k1, 0]
+                        seg[cs, ct, j, 3] = pts[k1, 1]
+                    count[cs, ct] = 2
+        for s in range(ns):
+            for t in range(nt):
+                d = dmax
+                for cs in range(max(0, s - 2), min(ns - 1, s + 2)):
+                    for ct in range(max(0, t - 2), min(nt - 1, t + 2)):
+                        for j in range(count[cs, ct]):
+                            g = seg[cs, ct, j]
+                            d = min(d, _segment_distance(s, t, g[0], g[1], g[2], g[3]))
+                out[p, s, t] = -d if empty[p, s, t] else d
+
+
 def edge_distances(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines) -> np.ndarray:
     """(n, ns, nt) float16 signed distance, in st samples and clipped to
-    [-1, 1], of every sample of the uv views ``uv`` to its view's
-    silhouette (positive on the surface): the stored ``silhouette``
+    ±:data:`SILHOUETTE_RANGE`, of every sample of the uv views ``uv`` to its
+    view's silhouette (positive on the surface): the stored ``silhouette``
     channel, the distance field that Green 2007 computes offline from a
-    high-resolution source, here from the edge crossings of
-    :func:`edge_crossings`.  Per axis the nearest crossing ``a`` (along
-    s), ``b`` (along t) combine to the distance ``ab / sqrt(a^2 + b^2)``
-    of the straight edge through both; samples with no crossing beside
-    them are at distance 1."""
+    high-resolution source.  Here the source is the scene itself: the
+    crossings of :func:`edge_crossings`, joined in each st cell into the
+    marching-squares contour (Lorensen & Cline 1987, *Marching Cubes*, in
+    2-D), to which each sample's Euclidean distance is taken.  A straight
+    edge's distances are exact, so their bilinear interpolation crosses 0
+    exactly on it, diagonal neighbours of an edge included."""
     n, ns, nt = empty.shape
     hit, step, g = edge_crossings(tp, uv, empty, hit_lines)
-    # along[axis][view, s, t]: distance to the nearest crossing of that axis.
-    along = np.full((2, n, ns, nt), 2.0)
-    axis = (step[:, 1] != 0).astype(np.intp)
-    far = hit.copy()
-    far[:, 1:] += step
-    np.minimum.at(along, (axis, hit[:, 0], hit[:, 1], hit[:, 2]), g)
-    np.minimum.at(along, (axis, far[:, 0], far[:, 1], far[:, 2]), 1.0 - g)
-    a, b = along
-    both = (a < 2.0) & (b < 2.0)
-    d = np.where(both, a * b / np.sqrt(np.where(both, a * a + b * b, 1.0)),
-                 np.minimum(np.minimum(a, b), 1.0))
-    return np.where(empty, -d, d).astype(np.float16)
+    xs = np.full((n, max(ns - 1, 0), nt), np.nan)
+    xt = np.full((n, ns, max(nt - 1, 0)), np.nan)
+    for axis, x in ((0, xs), (1, xt)):
+        sel = step[:, axis] != 0
+        h, st, f = hit[sel], step[sel, axis], g[sel]
+        low = h.copy()
+        low[:, 1 + axis] += np.minimum(st, 0)  # the pair's lower sample
+        x[low[:, 0], low[:, 1], low[:, 2]] = np.where(st > 0, f, 1.0 - f)
+    out = np.empty((n, ns, nt))
+    _contour_distance_kernel(xs, xt, empty, SILHOUETTE_RANGE, out)
+    return out.astype(np.float16)
 
 
 def silhouette_alpha(lf: LightField) -> np.ndarray:
@@ -243,7 +319,8 @@ def silhouette_alpha(lf: LightField) -> np.ndarray:
     """
     def make():
         if lf.has("silhouette"):
-            return (0.5 + 0.5 * lf.channels["silhouette"].reshape(-1).astype(np.float32))
+            d = lf.channels["silhouette"].reshape(-1).astype(np.float32)
+            return 0.5 + d / np.float32(2.0 * SILHOUETTE_RANGE)
         out = np.empty(int(np.prod(lf.shape)), np.float32)
         _edge_alpha_kernel(*[int(x) for x in lf.shape], uv_sample_frame(lf.twoplane),
                            lf.hit_points(),
