@@ -289,7 +289,10 @@ def test_distributed_light_field_build_is_bit_identical(client, occluder, tmp_pa
     dist, _, built = scene_lightfield(scene, plan, path=tmp_path / "dist.zarr",
                                       builder=builder)
     assert built and builder.stats.computed == builder.stats.blocks > 1
-    assert set(local.channels) == set(dist.channels) >= {"radiance", "depth", "normal"}
+    # The silhouette channel too: it reads whole st images, which a block holds.
+    assert set(local.channels) == set(dist.channels) >= {"radiance", "depth", "normal",
+                                                          "silhouette"}
+    assert (np.abs(local.channels["silhouette"]) < 1).any()  # edges were located
     for c in local.channels:
         np.testing.assert_array_equal(local.channels[c], dist.channels[c])
     assert (local.channels["depth"] != 0).any()  # the lines hit something

@@ -44,7 +44,11 @@ def plan(methods, tp=None, materials=(MAT,), lights=(SUN,), **kw):
     (["A0", "A2.2"], ("radiance", "kd", "depth", "object")),
 ])
 def test_plan_builds_only_the_channels_the_methods_read(methods, channels):
-    assert plan(methods).channels == channels
+    # Every field with depth also stores its silhouette distances, unless
+    # the scene turns them off.
+    with_silhouette = channels + (("silhouette",) if "depth" in channels else ())
+    assert plan(methods).channels == with_silhouette
+    assert plan(methods, silhouette=False).channels == channels
 
 
 def test_plan_adds_coverage_only_when_the_prefilter_has_several_lines():
@@ -71,8 +75,10 @@ def test_plan_shading_terms_follow_materials_and_lights():
 
 def test_plan_memory_of_the_thesis_sphere():
     tp = parameterization(uv_res=(15, 15), st_res=(30, 30))
-    p = plan(["A1.1"], tp)
+    p = plan(["A1.1"], tp, silhouette=False)
     assert p.total_bytes == 2_025_000  # the thesis's 2.025 MB: rgb + depth + normal
+    # The silhouette channel: 2 bytes (float16) per sample.
+    assert plan(["A1.1"], tp).total_bytes == 2_025_000 + 2 * 15 * 15 * 30 * 30
     assert p.n_rays == 15 * 15 * 30 * 30
     assert plan(["A1.1"], tp, prefilter=3).n_rays == 15 * 15 * 30 * 30 * 81
     assert "2.025 MB" in p.describe()
@@ -178,10 +184,10 @@ def test_unrequested_channels_are_neither_computed_nor_stored(monkeypatch, tmp_p
     monkeypatch.setattr(lfm.build, "shade", forbidden("shade"))
     lf = build_lightfield(p, [quad(-3, 3, -3, 3, 0.0)])
     assert not called
-    assert set(lf.channels) == {"kd", "depth", "object"}
+    assert set(lf.channels) == {"kd", "depth", "object", "silhouette"}
     lf.save(tmp_path / "f.zarr", "h")
     back = LightField.load(tmp_path / "f.zarr", "h")
-    assert set(back.channels) == {"kd", "depth", "object"}
+    assert set(back.channels) == {"kd", "depth", "object", "silhouette"}
     assert not (tmp_path / "f.zarr" / "normal").exists()
     assert not (tmp_path / "f.zarr" / "radiance").exists()
 
@@ -277,8 +283,8 @@ def test_plan_from_the_bundled_sphere_scene():
     p = plan_from_scene(scene)
     assert p.methods == ("A0", "A1.1", "A1.2", "A2.1", "A2.2")
     assert p.shape == (15, 15, 30, 30)
-    assert p.channels == ("radiance", "kd", "depth", "normal", "object")
-    assert plan_from_scene(scene, "A2.2").channels == ("kd", "depth", "object")
+    assert p.channels == ("radiance", "kd", "depth", "normal", "object", "silhouette")
+    assert plan_from_scene(scene, "A2.2").channels == ("kd", "depth", "object", "silhouette")
 
 
 @pytest.mark.parametrize("eye, target", [((0, 0, 3.0), (0, 0, 6.0)),  # from between, at uv

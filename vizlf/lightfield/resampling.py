@@ -669,7 +669,8 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
     ``radiance``/``kd`` are interpolated in linear RGB; ``depth`` and
     ``normal`` only over non-empty neighbours (weights renormalized) and
     a pixel is valid where the interpolated coverage is at least 1/2;
-    ``coverage`` and ``object`` (nearest of the filter's neighbours by
+    ``coverage``, ``silhouette`` (the stored signed distance, in st samples)
+    and ``object`` (nearest of the filter's neighbours by
     weight) as is.
 
     Returns
@@ -683,9 +684,11 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
     if channel in ("radiance", "kd"):
         return resample(lf.colour_linear(channel), view.coords, lf.shape, filter, recon,
                         origin, view.direction), ones
-    if channel == "coverage":
-        lf.require("coverage")
-        return resample(lf.alpha()[:, None], view.coords, lf.shape, filter, recon, origin,
+    if channel in ("coverage", "silhouette"):
+        lf.require(channel)
+        rows = (lf.alpha() if channel == "coverage"
+                else lf.channels["silhouette"].reshape(-1).astype(np.float32))
+        return resample(rows[:, None], view.coords, lf.shape, filter, recon, origin,
                         view.direction), ones
     idx, w = view.neighbours(lf.shape, filter, recon)
     empty = lf.empty()

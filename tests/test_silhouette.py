@@ -1,0 +1,216 @@
+"""The stored silhouette channel (each sample's signed distance to its uv
+view's silhouette, located at build time with Embree rays) against closed
+forms: a straight edge's projection and a sphere's outline cone, and
+against the render-time estimate it replaces."""
+
+import numpy as np
+import pytest
+
+from vizlf.errors import VizlfError
+from vizlf.geometry.mesh import sphere
+from vizlf.geometry.raycast import RayCaster
+from vizlf.geometry.twoplane import Rectangle, TwoPlane
+from vizlf.lightfield import (LightField, build_lightfield, plan_from_scene, plan_lightfield,
+                              silhouette_samples)
+from vizlf.lightfield.silhouette import SILHOUETTE_RANGE, silhouette_alpha, uv_sample_frame
+from vizlf.shading import Light, Material
+
+from tests._support import quad
+
+RED = Material(np.array([0.9, 0.2, 0.1]), ka=0.1, kd=0.8, ks=0.0)
+CAPTURE = (Light("point", np.array([0.9, 0.9, 0.9]), np.array([1.0, 2.0, 8.0]), np.zeros(3),
+                 np.zeros(3), role="capture"),)
+
+
+def build(meshes, tp, **kw):
+    return build_lightfield(plan_lightfield(tp, [RED] * len(meshes), CAPTURE,
+                                            methods=["A2.2"], **kw), meshes)
+
+
+def render_time(lf) -> np.ndarray:
+    """The render-time estimate's distances (Green 2007 from three hit
+    points), for the same field without its stored channel."""
+    bare = LightField(lf.twoplane, {c: v for c, v in lf.channels.items() if c != "silhouette"},
+                      lf.params)
+    return (silhouette_alpha(bare).reshape(lf.shape) - 0.5) * 2.0
+
+
+def st_centres(tp) -> np.ndarray:
+    """(ns, nt, 3) world positions of the st sample centres."""
+    st = tp.st
+    s, t = np.meshgrid(np.arange(st.resolution[0]) + 0.5, np.arange(st.resolution[1]) + 0.5,
+                       indexing="ij")
+    return (st.corner + s[..., None] * st.axis_a * st.sample_size[0]
+            + t[..., None] * st.axis_b * st.sample_size[1])
+
+
+def uv_centre(tp, iu, iv) -> np.ndarray:
+    f = uv_sample_frame(tp)
+    return f[0] + (iu + 0.5) * f[1] + (iv + 0.5) * f[2]
+
+
+def inner(d, border=2):
+    """Samples within 1.4 of the outline and ``border`` samples inside the
+    st grid (the stored contour ends at the grid's last sample centres)."""
+    sel = np.abs(d) < 1.4
+    sel[:border] = sel[-border:] = False
+    sel[:, :border] = sel[:, -border:] = False
+    return sel
+
+
+def test_stored_distances_are_exact_at_a_straight_edge():
+    # A plane at z = 0 covering x <= 0.3, the st grid turned 25 degrees so
+    # the edge is oblique to its rows.  Seen from a uv centre O, the edge
+    # projects onto st (z = 0.5) as the line x = O_x + (0.3 - O_x) 5.5 / 6:
+    # every sample's signed distance to it is known in closed form.
+    c, s = np.cos(np.radians(25.0)), np.sin(np.radians(25.0))
+    uv = Rectangle.create((0, 0, 6.0), (0, 0, 1), (s, c, 0), 8.0, 8.0, (3, 3))
+    st = Rectangle.create((0, 0, 0.5), (0, 0, 1), (s, c, 0), 3.0, 3.0, (16, 16))
+    tp = TwoPlane(uv, st, "oblique")
+    lf = build([quad(-10, 0.3, -10, 10, 0.0)], tp)
+    X = st_centres(tp)
+    estimate = render_time(lf)
+    stored_err, estimate_err = [], []
+    for iu in range(3):
+        for iv in range(3):
+            O = uv_centre(tp, iu, iv)
+            x_edge = O[0] + (0.3 - O[0]) * (O[2] - 0.5) / O[2]
+            d = (x_edge - X[..., 0]) / st.sample_size[0]
+            sel = inner(d)
+            stored_err.append(np.abs(lf.channels["silhouette"][iu, iv] - d)[sel])
+            estimate_err.append(np.abs(estimate[iu, iv] - np.clip(d, -1, 1))[sel])
+    stored, estimate = np.concatenate(stored_err), np.concatenate(estimate_err)
+    assert stored.size > 200
+    # Bisection to 2^-12, float16 storage: exact to 0.002 of a sample; the
+    # circle through three collinear points does not exist, so the
+    # estimate falls back half-way (off by up to half a sample).
+    assert stored.max() < 0.002, stored.max()
+    assert estimate.max() > 0.3, estimate.max()
+
+
+def test_stored_distances_follow_a_spheres_outline():
+    # The unit sphere seen from a uv centre O at distance L: its outline is
+    # the circle of tangency points (centre O / L^2, radius sqrt(1 - 1/L^2),
+    # perpendicular to O), projected from O onto st.  Distances to a dense
+    # polyline of it; sign from whether the sample's centre line meets the
+    # sphere (distance of the line to the centre below 1).
+    m = [sphere(radius=1.0, resolution=128)]
+    tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(3, 3), st_resolution=(24, 24))
+    lf = build(m, tp)
+    st = tp.st
+    X = st_centres(tp)
+    estimate = render_time(lf)
+    stored_err, estimate_err = [], []
+    for iu in range(3):
+        for iv in range(3):
+            O = uv_centre(tp, iu, iv)
+            L = np.linalg.norm(O)
+            w = O / L
+            a = np.cross(w, [0.0, 1.0, 0.0])
+            a /= np.linalg.norm(a)
+            b = np.cross(w, a)
+
+            def outline(theta):
+                T = w / L + np.sqrt(1 - 1 / L**2) * (np.cos(theta)[..., None] * a
+                                                      + np.sin(theta)[..., None] * b)
+                k = ((st.centre - O) @ st.normal) / ((T - O) @ st.normal)
+                return O + k[..., None] * (T - O)
+
+            # Nearest of 2,000 outline points, then refined to 1/100 of
+            # their spacing around it.
+            P = X.reshape(-1, 1, 3)
+            coarse = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+            near = coarse[np.linalg.norm(P - outline(coarse)[None], axis=-1).argmin(axis=1)]
+            fine = near[:, None] + np.linspace(-1, 1, 201)[None] * (2 * np.pi / 2000)
+            D = np.linalg.norm(P - outline(fine), axis=-1).min(axis=1)
+            D = D.reshape(X.shape[:2]) / st.sample_size[0]
+            u = (X - O) / np.linalg.norm(X - O, axis=-1, keepdims=True)
+            meets = np.linalg.norm(np.cross(-O, u), axis=-1) < 1.0
+            d = np.where(meets, D, -D)
+            sel = inner(d)
+            assert np.array_equal(lf.channels["silhouette"][iu, iv][sel] > 0, meets[sel])
+            stored_err.append(np.abs(lf.channels["silhouette"][iu, iv] - d)[sel])
+            estimate_err.append(np.abs(estimate[iu, iv] - np.clip(d, -1, 1))[sel])
+    stored, estimate = np.concatenate(stored_err), np.concatenate(estimate_err)
+    rms = {"stored": float(np.sqrt(np.mean(stored**2))),
+           "estimate": float(np.sqrt(np.mean(estimate**2)))}
+    assert stored.size > 500
+    # Measured: stored max 0.027, rms 0.012 (the contour's chords across a
+    # curved outline); the render-time estimate's rms 0.115, max 0.42.
+    assert stored.max() < 0.04 and rms["stored"] < 0.02, (stored.max(), rms)
+    assert rms["estimate"] > 5 * rms["stored"], rms
+
+
+def test_stored_silhouette_lowers_the_knots_coverage_mismatch():
+    # A0 with the depth reconstruction on the knot's thin tube (12 x 12 uv,
+    # 48 x 48 st), three frames at 128 x 128: pixels that are object in one
+    # image only (the light field's mask against Embree's hits).
+    from vizlf.relighting import RelightOptions, relight
+    from vizlf.scene import load_scene
+
+    scene = load_scene("knot", {"parameterizations[0].uv.resolution": [12, 12]})
+    plan = plan_from_scene(scene, ["A0"], reconstruction="depth")
+    assert "silhouette" in plan.channels
+    caster = RayCaster(scene.meshes)
+    lf = build_lightfield(plan, scene.meshes, caster=caster)
+    bare = LightField(lf.twoplane, {c: v for c, v in lf.channels.items() if c != "silhouette"},
+                      lf.params)
+    mismatch = {"stored": [], "estimate": []}
+    cams = scene.cameras()
+    for cam in (cams[0], cams[18], cams[35]):
+        cam = cam.with_size((128, 128))
+        o, d, _ = cam.rays(1)
+        truth = caster.cast(o, d).hit.reshape(128, 128)
+        for name, f in (("stored", lf), ("estimate", bare)):
+            res = relight("A0", f, cam, [], None, filter="uvst",
+                          options=RelightOptions(reconstruction="depth"))
+            # Inside the planes' overlap (outside it both miss the same).
+            inside = res.inside
+            mismatch[name].append(((res.mask != truth) & inside).sum()
+                                  / ((res.mask | truth) & inside).sum())
+    caster.close()
+    # Measured 3.5 / 3.1 / 2.6 % against 4.0 / 3.7 / 3.8 %.
+    assert np.mean(mismatch["stored"]) < 0.9 * np.mean(mismatch["estimate"]), mismatch
+    assert all(s < e for s, e in zip(mismatch["stored"], mismatch["estimate"])), mismatch
+
+
+def test_a_field_without_the_channel_keeps_the_render_time_estimate(tmp_path):
+    m = [sphere(radius=1.0, resolution=64)]
+    tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(2, 2), st_resolution=(12, 12))
+    off = build(m, tp, silhouette=False)
+    on = build(m, tp)
+    assert "silhouette" not in off.channels and "silhouette" in on.channels
+    np.testing.assert_array_equal(off.channels["depth"], on.channels["depth"])
+    np.testing.assert_allclose(silhouette_alpha(off), render_time(on).reshape(-1) / 2 + 0.5,
+                               atol=1e-6)
+    # The stored one: every sample keeps its class, values within the range.
+    sil = on.channels["silhouette"]
+    assert np.array_equal(sil.reshape(-1) > 0, ~on.empty())
+    assert np.abs(sil).max() <= SILHOUETTE_RANGE
+    np.testing.assert_allclose(silhouette_alpha(on),
+                               0.5 + sil.reshape(-1).astype(np.float32) / (2 * SILHOUETTE_RANGE),
+                               atol=1e-7)
+    on.save(tmp_path / "f.zarr", "h")
+    np.testing.assert_array_equal(LightField.load(tmp_path / "f.zarr", "h")
+                                  .channels["silhouette"], sil)
+
+
+def test_the_silhouette_pass_needs_whole_st_images():
+    m = [sphere(radius=1.0, resolution=32)]
+    tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
+                         uv_resolution=(2, 2), st_resolution=(6, 6))
+    plan = plan_lightfield(tp, [RED], CAPTURE, methods=["A2.2"])
+    idx = tp.sample_index_grid()
+    depth = np.zeros(len(idx), np.float32)
+    caster = RayCaster(m)
+    try:
+        with pytest.raises(VizlfError, match=r"silhouette: expected whole st images \(6x6 "
+                                             r"samples each, in C order\), got 35 samples"):
+            silhouette_samples(plan, caster, idx[1:36], depth[1:36])
+        with pytest.raises(VizlfError, match=r"got 36 samples that are not"):
+            silhouette_samples(plan, caster, idx[::-1][:36], depth[:36])
+        assert silhouette_samples(plan, caster, idx[36:72], depth[36:72]).shape == (36,)
+    finally:
+        caster.close()
