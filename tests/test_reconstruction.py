@@ -13,8 +13,8 @@ from vizlf.geometry.camera import Camera
 from vizlf.geometry.mesh import sphere
 from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
-from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
-                              view_of)
+from vizlf.lightfield import (LightField, build_lightfield, neighbours, plan_lightfield,
+                              reconstruction, view_of)
 from vizlf.lightfield.silhouette import silhouette_alpha
 from vizlf.lightfield.surface import sample_normals_approx
 from vizlf.evaluation.frames import compare_to_reference
@@ -204,8 +204,13 @@ def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
     tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
                          uv_resolution=(3, 3), st_resolution=(24, 24))
     lf = build(m, [RED], tp, methods=("A0", "A2.2"))
-    sil = silhouette_alpha(lf)
-    assert np.array_equal(sil >= 0.5, ~lf.empty())  # every sample keeps its class
+    sil = silhouette_alpha(lf)  # the stored channel's
+    # The render-time estimate (a field without the channel).
+    bare = LightField(lf.twoplane, {c: v for c, v in lf.channels.items() if c != "silhouette"},
+                      lf.params)
+    estimate = silhouette_alpha(bare)
+    for alpha in (sil, estimate):
+        assert np.array_equal(alpha >= 0.5, ~lf.empty())  # every sample keeps its class
     rng = np.random.default_rng(5)
     n = 40000
     c = np.column_stack([rng.integers(0, 3, (n, 2)) + 0.5, rng.uniform(0.5, 23.5, (n, 2))])
@@ -215,10 +220,12 @@ def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
     hit = dist[near] < 1.0
     idx, w = neighbours(c[near], lf.shape, "st")
     wrong = {}
-    for name, alpha in (("silhouette", sil), ("0/1", lf.alpha())):
+    for name, alpha in (("stored", sil), ("estimate", estimate), ("0/1", lf.alpha())):
         wrong[name] = float(np.mean(((w * alpha[idx]).sum(axis=1) >= 0.5) != hit))
     assert near.sum() > 3000
-    assert wrong["silhouette"] < 0.5 * wrong["0/1"], wrong
+    # Measured: stored 0.8 %, estimate 2.9 %, 0/1 7.7 % misclassified.
+    assert wrong["estimate"] < 0.5 * wrong["0/1"], wrong
+    assert wrong["stored"] < 0.5 * wrong["estimate"], wrong
 
 
 def test_quadratic_normals_follow_a_spheres_curvature():

@@ -141,8 +141,14 @@ def test_depth_reconstruction_plans_the_depth_channel(tmp_path):
     s = load_text(tmp_path, MINIMAL, {"fields.lightfield": {"methods": ["A0"],
                                                             "reconstruction": "depth"}})
     assert s.fields["lightfield"]["reconstruction"] == "depth"
-    assert plan_from_scene(s).channels == ("radiance", "depth")
+    assert plan_from_scene(s).channels == ("radiance", "depth", "silhouette")
     assert plan_from_scene(s, reconstruction="thesis").channels == ("radiance",)
+    # The silhouette distances can be turned off (the render-time estimate).
+    off = load_text(tmp_path, MINIMAL, {"fields.lightfield": {
+        "methods": ["A0"], "reconstruction": "depth", "silhouette": False}})
+    assert plan_from_scene(off).channels == ("radiance", "depth")
+    with pytest.raises(SceneError, match=r"fields\.lightfield\.silhouette: expected true or false, got 1"):
+        load_text(tmp_path, MINIMAL, {"fields.lightfield": {"silhouette": 1}})
 
 
 def test_kelvin_follows_the_planckian_locus():

@@ -81,7 +81,7 @@ def test_stored_distances_are_exact_at_a_straight_edge():
             estimate_err.append(np.abs(estimate[iu, iv] - np.clip(d, -1, 1))[sel])
     stored, estimate = np.concatenate(stored_err), np.concatenate(estimate_err)
     assert stored.size > 200
-    # Bisection to 2^-12, float16 storage: exact to 0.002 of a sample; the
+    # Bisection to 2^-11, float16 storage: exact to 0.002 of a sample; the
     # circle through three collinear points does not exist, so the
     # estimate falls back half-way (off by up to half a sample).
     assert stored.max() < 0.002, stored.max()

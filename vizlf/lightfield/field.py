@@ -26,6 +26,13 @@ A light field over a two-plane parameterization holds, per sample
     (…) uint8, 255 × the fraction of the sample's lines that hit.
 ``object``
     (…) int16, object index, -1 for an empty sample.
+``silhouette``
+    (…) float16, the sample's signed distance, in st samples (positive on
+    the surface, clipped to ±1.5), to its uv view's silhouette: the
+    contour through the crossings that the build bisects with extra lines
+    between each hit sample and its empty st neighbours
+    (:mod:`vizlf.lightfield.silhouette`).  Planned with ``depth``; the
+    ``depth`` reconstruction interpolates it as its coverage.
 
 Samples whose lines hit different surfaces
 ------------------------------------------

@@ -11,6 +11,7 @@ from vizlf._validation import check_positive
 from vizlf.errors import SceneError, VizlfError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import twoplane_to_dict
+from vizlf.lightfield.silhouette import SILHOUETTE_HALVINGS
 from vizlf.shading import Light, Material, ShadingTerms
 from vizlf.vocabulary import CHANNELS, METHOD_CHANNELS, METHODS
 
@@ -108,6 +109,18 @@ class LightFieldPlan:
         return min(self.n_samples, max(1, _BUILD_CHUNK_RAYS // K)) * K
 
     @property
+    def silhouette_rays_max(self) -> int:
+        """Bound of the lines the silhouette pass casts: each st pair of
+        neighbours (fewer than 2 per sample) bisected
+        :data:`~vizlf.lightfield.silhouette.SILHOUETTE_HALVINGS` times;
+        only pairs of a hit and an empty sample are, so a build casts a
+        small part of it."""
+        if "silhouette" not in self.channels:
+            return 0
+        nu, nv, ns, nt = self.shape
+        return nu * nv * ((ns - 1) * nt + ns * (nt - 1)) * SILHOUETTE_HALVINGS
+
+    @property
     def build_bytes(self) -> int:
         """Memory a build needs: the channels plus one chunk's working set."""
         return self.total_bytes + self.chunk_rays * BUILD_BYTES_PER_RAY
@@ -145,10 +158,14 @@ class LightFieldPlan:
                  f"rays to cast: {self.n_rays}",
                  "channels:"]
         for c, b in self.channel_bytes().items():
-            lines.append(f"  {c:<9} {_channel_format(c, self.hdr):<22} {b * mb:10.3f} MB")
-        lines.append(f"  total     {'':<22} {self.total_bytes * mb:10.3f} MB (uncompressed)")
+            lines.append(f"  {c:<10} {_channel_format(c, self.hdr):<22} {b * mb:10.3f} MB")
+        lines.append(f"  total      {'':<22} {self.total_bytes * mb:10.3f} MB (uncompressed)")
         lines.append(f"build memory: about {self.build_bytes * mb:.3f} MB "
                      f"(channels + {self.chunk_rays} lines per chunk)")
+        if "silhouette" in self.channels:
+            lines.append(f"silhouette: {SILHOUETTE_HALVINGS} more lines per st pair of a hit "
+                         f"and an empty sample (at most {self.silhouette_rays_max:,}; "
+                         f"edges only, typically a few % of that)")
         if self.capture_terms is not None:
             lines.append(f"capture shading ({len(self.capture_lights)} lights): "
                          f"{self.capture_terms.describe()}")

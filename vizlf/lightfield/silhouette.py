@@ -151,9 +151,11 @@ def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, o
 
 
 #: Halvings of the bisection that locates the silhouette between a hit
-#: sample and its empty st neighbour at build time: 2^-12 of a sample, far
-#: below the float16 step of the stored distance near 1 (2^-11).
-SILHOUETTE_HALVINGS = 12
+#: sample and its empty st neighbour at build time: the crossing is known
+#: to 2^-11 of a sample (the interval's middle), as fine as the float16
+#: rounding of the stored distances between 1 and 1.5 (a tenth of a pixel
+#: even where one st sample covers 100).
+SILHOUETTE_HALVINGS = 10
 
 
 def edge_crossings(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines
