@@ -214,3 +214,33 @@ def test_the_silhouette_pass_needs_whole_st_images():
         assert silhouette_samples(plan, caster, idx[36:72], depth[36:72]).shape == (36,)
     finally:
         caster.close()
+
+
+def test_a0_object_pixels_take_the_colour_of_their_covered_neighbours():
+    # A uniformly coloured square (ambient only: every line that meets it
+    # has the same radiance) on a dark background.  With the depth
+    # reconstruction, a pixel A0 calls object shows that colour even at the
+    # outline, where half its neighbours are empty samples holding the
+    # background; the mean over all of them (what the other
+    # reconstructions draw) is darker there.
+    from vizlf.geometry.camera import Camera
+    from vizlf.relighting import RelightOptions, relight
+
+    flat = Material(np.array([0.8, 0.6, 0.2]), ka=1.0, kd=0.0, ks=0.0)
+    tp = TwoPlane(Rectangle.create((0, 0, 6.0), (0, 0, 1), (0, 1, 0), 8.0, 8.0, (4, 4)),
+                  Rectangle.create((0, 0, 0.5), (0, 0, 1), (0, 1, 0), 3.0, 3.0, (16, 16)),
+                  "slab")
+    plan = plan_lightfield(tp, [flat], CAPTURE, methods=["A0"], ambient=(0.5, 0.5, 0.5),
+                           background=(0.05, 0.05, 0.1), extra_channels=["depth"])
+    lf = build_lightfield(plan, [quad(-0.7, 0.6, -0.5, 0.8, 0.0)])
+    colour = lf.colour_linear("radiance")[~lf.empty()]
+    assert np.ptp(colour, axis=0).max() < 1e-6  # one colour on the square
+    cam = Camera.create((0.3, -0.2, 5.0), (0, 0, 0), size=(96, 96), view_angle=30)
+    res = relight("A0", lf, cam, [], None, filter="uvst",
+                  options=RelightOptions(reconstruction="depth"))
+    assert res.mask.sum() > 500
+    np.testing.assert_allclose(res.image[res.mask], np.broadcast_to(colour[0], (int(res.mask.sum()), 3)),
+                               atol=1e-6)
+    # The thesis reconstruction's mean over every neighbour: darker at the edge.
+    thesis = relight("A0", lf, cam, [], None, filter="uvst")
+    assert (np.abs(thesis.image[thesis.mask] - colour[0]).max(axis=1) > 0.05).sum() > 20

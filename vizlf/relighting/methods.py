@@ -319,8 +319,9 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     if method == "A0":
         lf.require("radiance", method=method)
         t1 = time.perf_counter()
-        rgba = resample(_rgba_for(lf, recon), view.coords, lf.shape, filter, recon,
-                        view.origin[0] if len(view.sel) else None, view.direction)
+        rgba = _covered_colour(resample(_rgba_for(lf, recon), view.coords, lf.shape, filter,
+                                        recon, view.origin[0] if len(view.sel) else None,
+                                        view.direction), lf)
         timings["resample"] = time.perf_counter() - t1
         mask = (scatter(view, rgba[:, 3] >= 0.5, False)
                 if {"depth", "object", "coverage"} & set(lf.channels) else None)
@@ -385,8 +386,10 @@ def _a0_image(lf, camera, filter, t0, recon):
     lf.require("radiance", method="A0")
     with_mask = bool({"depth", "object", "coverage"} & set(lf.channels))
     values = _rgba_for(lf, recon) if with_mask else lf.colour_linear("radiance")
-    bg = np.concatenate([lf.background, [0.0]])
+    bg = np.concatenate([lf.background, [0.0, 0.0]])
     img, inside = render_samples(lf.twoplane, camera, values, filter, bg, recon)
+    if with_mask:
+        img = _covered_colour(img, lf)
     mask = img[..., 3] >= 0.5 if with_mask else None
     elapsed = time.perf_counter() - t0
     return RelightResult(img[..., :3], mask, None, None, inside,
@@ -410,15 +413,41 @@ _FieldArrays = namedtuple("_FieldArrays", "z empty alpha normals points kd rad o
 
 def _rgba_for(lf, recon):
     """A0's radiance and coverage rows, with the coverage the reconstruction
-    interpolates (:func:`~vizlf.lightfield.silhouette.coverage_for`)."""
+    interpolates (:func:`~vizlf.lightfield.silhouette.coverage_for`).
+
+    For ``depth`` two more columns: the radiance of the samples on a
+    surface alone and their weight (1, 0 for an empty sample), so that an
+    object pixel takes the colour of its covered neighbours
+    (:func:`_covered_colour`), not one mixed with the background that the
+    empty ones hold."""
     if recon.mode != RECONSTRUCTIONS.index("depth"):
         return lf.radiance_alpha()
 
     def make():
-        out = lf.radiance_alpha().copy()
+        out = np.empty((len(lf.empty()), 5), np.float32)
+        out[:, :4] = lf.radiance_alpha()
         out[:, 3] = coverage_for(lf, recon)
+        out[:, 4] = ~lf.empty()
+        out[:, :3] *= out[:, 4:]
         return out
     return lf._cached("radiance_silhouette_alpha", make)
+
+
+def _covered_colour(rgba: np.ndarray, lf) -> np.ndarray:
+    """(..., 4) radiance and coverage of :func:`_rgba_for`'s resampled rows:
+    with its two extra columns, an object pixel's radiance is the weighted
+    mean over its covered neighbours; every other pixel keeps the mean over
+    all of them (background included), as A0 draws it everywhere with the
+    other reconstructions."""
+    if rgba.shape[-1] == 4:
+        return rgba
+    w = rgba[..., 4:]
+    out = rgba[..., :4].copy()
+    obj = (rgba[..., 3] >= 0.5) & (w[..., 0] > 0)
+    mixed = rgba[..., :3] + (1.0 - w) * lf.background  # empty samples hold the background
+    out[..., :3] = np.where(obj[..., None], rgba[..., :3] / np.where(obj[..., None], w, 1.0),
+                            mixed)
+    return out
 
 
 def _fused(method, lf, view, filter, options, recon):
