@@ -28,11 +28,18 @@ def test_plan_prints_channels_rays_memory_and_terms(capsys):
     out = capsys.readouterr().out
     assert "15x15 uv x 30x30 st = 202500 samples" in out
     assert "rays to cast: 202500" in out
-    assert "normal    int8 x3" in out
+    assert "normal     int8 x3" in out
+    assert "silhouette float16 (st samples)        0.405 MB" in out
+    assert "silhouette: 10 more lines per st pair of a hit and an empty sample (at most " \
+           f"{15 * 15 * 2 * 29 * 30 * 10:,};" in out
     assert "skipped: ambient, attenuation, spot" in out  # the capture light
     assert main(["plan", "sphere", "--methods", "A1.1"]) == 0
     out = capsys.readouterr().out
-    assert "total" in out and "2.025 MB" in out
+    assert "total" in out and "2.430 MB" in out  # the thesis's 2.025 + silhouette 0.405
+    assert main(["plan", "sphere", "--methods", "A1.1", "--set",
+                 "fields.lightfield.silhouette=false"]) == 0
+    out = capsys.readouterr().out
+    assert "2.025 MB" in out and "silhouette" not in out
     assert main(["plan", "sphere", "--methods", "A2.2"]) == 0
     assert "normal" not in capsys.readouterr().out.split("channels:")[1].split("capture")[0]
 
