@@ -104,6 +104,31 @@ def test_a_plane_at_constant_depth_is_seen_at_one_point(position):
     assert spread["thesis"] > 0.3, spread
 
 
+
+def test_parallel_planes_take_one_crossing_for_all_uv_corners():
+    # Parallel planes: the four uv corners' st points come from one plane
+    # crossing (Recon.uv_st); the per-corner crossing, forced by NaN steps,
+    # gives the same samples and weights to rounding.
+    meshes, mats = checkerboard(-2.0)
+    tp = slab()
+    lf = build(meshes, mats, tp)
+    cam = Camera.create((1.0, 0.5, 9.0), (0, 0, -2), size=(40, 40), view_angle=25)
+    view = view_of(tp, cam)
+    for name, focal in (("focal", 8.0), ("depth", None)):
+        rc = reconstruction(lf, name, focal)
+        np.testing.assert_allclose(rc.uv_st, 2.0 * np.eye(2) * 16 / 3.0)  # uv step 2, 16/3 per unit
+        slow = rc._replace(uv_st=np.full((2, 2), np.nan))
+        a = neighbours(view.coords, lf.shape, "uvst", rc, cam.position, view.direction,
+                       with_st=True)
+        b = neighbours(view.coords, lf.shape, "uvst", slow, cam.position, view.direction,
+                       with_st=True)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+        np.testing.assert_allclose(a[2], b[2], atol=1e-12)
+    tilted = TwoPlane(tp.uv, Rectangle.create((0, 0, 0.5), (0, 0.2, 1), (0, 1, 0), 3.0, 3.0,
+                                              (16, 16)), "tilted")
+    assert np.isnan(reconstruction(build(meshes, mats, tilted), "focal", 8.0).uv_st).all()
+
 def test_focal_and_depth_colours_beat_quadrilinear_on_a_textured_plane():
     meshes, mats = checkerboard(-2.0)
     tp = slab()

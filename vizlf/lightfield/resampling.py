@@ -66,8 +66,12 @@ DEPTH_REJECT = 2.5
 #: (corner, step along a, step along b), the focal depth and the st step
 #: (world), the uv->st distance, and per sample the distance to the uv
 #: plane (NaN: empty) and whether a surface is within one st sample
-#: (depth only, :func:`_depth_arrays`; one-element dummies otherwise).
-Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near")
+#: (depth only, :func:`_depth_arrays`; one-element dummies otherwise);
+#: ``uv_st``: for parallel planes, the st coordinates' change per uv sample
+#: step along a (row 0) and b (row 1) of the point where a line from a uv
+#: sample through a fixed point meets st, per unit of ``1 - t`` (``t`` that
+#: crossing's line parameter); NaN for planes that are not parallel.
+Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near uv_st")
 
 
 @numba.njit(cache=True)
@@ -93,6 +97,29 @@ def _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc):
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
     f = rc.uv_frame
+    if rc.mode != 0 and uv_bil and not math.isnan(rc.uv_st[0, 0]):
+        # Parallel planes: every uv corner's line through F has the same
+        # parameter t at st, so its crossing is the first corner's moved by
+        # (1 - t) times the corner's uv offset mapped to st (one plane
+        # crossing instead of four; equal up to rounding).
+        ux = f[0, 0] + (u0 + 0.5) * f[1, 0] + (v0 + 0.5) * f[2, 0]
+        uy = f[0, 1] + (u0 + 0.5) * f[1, 1] + (v0 + 0.5) * f[2, 1]
+        uz = f[0, 2] + (u0 + 0.5) * f[1, 2] + (v0 + 0.5) * f[2, 2]
+        ex = fx - ux
+        ey = fy - uy
+        ez = fz - uz
+        en = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if en > 0.0:
+            ok, tt, s1, t1 = plane_crossing(rc.planes[1], ux, uy, uz, ex, ey, ez, en)
+            if ok:
+                k = 1.0 - tt
+                g = rc.uv_st
+                for a in range(4):
+                    da = (u1 - u0) if a >= 2 else 0
+                    db = (v1 - v0) if a % 2 == 1 else 0
+                    stc[a, 0] = s1 + k * (da * g[0, 0] + db * g[1, 0])
+                    stc[a, 1] = t1 + k * (da * g[0, 1] + db * g[1, 1])
+                return
     for a in range(4 if uv_bil else 1):
         iu, iv, _wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
         s = c[2]
@@ -224,7 +251,7 @@ _DUMMY_NEAR = np.zeros(1, np.bool_)
 
 #: The thesis's reconstruction, for resampling without a light field.
 THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1.0, _DUMMY_Z,
-               _DUMMY_NEAR)
+               _DUMMY_NEAR, np.full((2, 2), np.nan))
 
 
 def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
@@ -261,9 +288,22 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
             raise VizlfError(f"focal_depth: expected a finite number, got {focal_depth!r}")
         z_f = float(focal_depth) * _toward_st(tp)
     depth = name == "depth"
-    return Recon(mode, pack_twoplane(tp), frame, z_f, DEPTH_REJECT,
+    planes = pack_twoplane(tp)
+    return Recon(mode, planes, frame, z_f, DEPTH_REJECT,
                  float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300),
-                 *(_depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)))
+                 *(_depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)),
+                 _uv_steps_at_st(planes, frame))
+
+
+def _uv_steps_at_st(planes, frame) -> np.ndarray:
+    """:class:`Recon`'s ``uv_st``: the st coordinates of one uv sample step
+    (rows: steps along a, b; columns: s, t); NaN unless both steps lie in
+    the st plane's direction (parallel planes)."""
+    n = planes[1, 3:6]
+    steps = frame[1:3]
+    if np.any(np.abs(steps @ n) > 1e-12 * np.linalg.norm(steps, axis=1)):
+        return np.full((2, 2), np.nan)
+    return steps @ np.stack([planes[1, 9:12], planes[1, 12:15]], axis=1)
 
 
 def _depth_arrays(lf: LightField):
