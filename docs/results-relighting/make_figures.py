@@ -29,7 +29,8 @@ from vizlf.cli._common import resolve_scene  # noqa: E402
 from vizlf.cli._relight import load_lightfield  # noqa: E402
 from vizlf.evaluation.frames import error_mask, relight_frame  # noqa: E402
 from vizlf.evaluation.metrics import delta_e_2000  # noqa: E402
-from vizlf.evaluation.pages import PageError, aims, machine, render  # noqa: E402
+from vizlf.evaluation.pages import (PageError, aims, aims_with_options, machine,  # noqa: E402
+                                    render)
 from vizlf.lightfield import channel_image, scene_bounds, scene_size, view_of  # noqa: E402
 from vizlf.lightfield.display import box_distance_range  # noqa: E402
 from vizlf.relighting import Illumination, RelightOptions, reference_render  # noqa: E402
@@ -175,10 +176,10 @@ def timing_plot():
                 x, y = _series(data, method, filt, key)
                 if x:
                     ax.plot(x, y, styles[method], alpha=alpha,
-                            label=f"{method} {filt} (+{_slope(x, y):.1f} ms/light)")
+                            label=f"{method} {filt} ({_slope(x, y):+.1f} ms/light)")
         x, y = _series(data, "A2.2", "uvst", ref_key)
         if x:
-            ax.plot(x, y, "k--", label=f"Embree reference (+{_slope(x, y):.1f} ms/light)")
+            ax.plot(x, y, "k--", label=f"Embree reference ({_slope(x, y):+.1f} ms/light)")
         ax.set_xlabel("number of new lights")
         ax.set_ylabel(f"{what} per frame (median over frames)")
         ax.set_ylim(bottom=0)
@@ -193,19 +194,24 @@ def timing_plot():
 
 
 def light_slopes(data):
-    """The page's sentence on the lights sweep: CPU ms per added light of
-    each method and filter, the reference's, and what approximating the
-    normals (A2.2) costs over reading them (A1.2) at each light count."""
+    """The page's sentences on the lights sweep: CPU ms per added light of
+    each method and filter (whether every one grows, as in the thesis), the
+    reference's, and what approximating the normals (A2.2) costs over
+    reading them (A1.2) at each light count."""
     d = data.get("knot-lights")
     if d is None:
         raise PageError("knot-lights.json: missing")
-    parts = []
-    for method in ("A1.2", "A2.2"):
-        parts.append(f"{method} " + ", ".join(
-            f"{filt} +{_slope(*_series(d, method, filt, 'cpu_ms_total')):.1f}"
-            for filt in ("none", "uvst")))
-    ref = _slope(*_series(d, "A2.2", "uvst", "cpu_ms_reference"))
-    text = "; ".join(parts) + f" ms per light (the Embree reference +{ref:.1f})"
+    slopes = {(m, f): _slope(*_series(d, m, f, "cpu_ms_total"))
+              for m in ("A1.2", "A2.2") for f in ("none", "uvst")}
+    flat = [f"{m} {f}" for (m, f), v in slopes.items() if v <= 0]
+    text = ("Time grows with the number of lights for every method and filter, as in the "
+            "thesis" if not flat else
+            f"Time does not grow with the number of lights for {', '.join(flat)}")
+    text += (": linear fits of the CPU time (one thread; the figure's legend) give "
+             + "; ".join(f"{m} " + ", ".join(f"{f} {slopes[m, f]:+.1f}" for f in
+                                             ("none", "uvst")) for m in ("A1.2", "A2.2"))
+             + " ms per light (the Embree reference "
+             + f"{_slope(*_series(d, 'A2.2', 'uvst', 'cpu_ms_reference')):+.1f})")
     for filt in ("uvst", "none"):
         (x, a), (_, b) = (_series(d, m, filt, "cpu_ms_total") for m in ("A1.2", "A2.2"))
         extra = [q - p for p, q in zip(a, b)]
@@ -278,8 +284,12 @@ def _need(data, name):
 
 
 def _caption(name, data):
+    if "repeats" not in data:
+        raise PageError(f"{name}.json: written before the bench recorded its repeats (run "
+                        f"its bench again)")
     return (f"**{name}** ({data['scene']}, {data['frames']} frames, {data['size'][0]}×"
-            f"{data['size'][1]}, threads {data.get('threads') or 'all'}; "
+            f"{data['size'][1]}, threads {data.get('threads') or 'all'}, "
+            f"{data['repeats']} timed render{'s' if data['repeats'] > 1 else ''} per frame; "
             f"[{name}.json](results-relighting/{name}.json))")
 
 
@@ -365,14 +375,17 @@ def load_all():
     return data
 
 
-def commands(data):
-    """The bench commands of regenerate.sh, as the page lists them."""
+def commands(data, names=""):
+    """The bench commands of regenerate.sh (those writing ``names``, a
+    space-separated list, when given), as the page lists them."""
     import shlex
 
     lines = []
     for line in (OUT / "regenerate.sh").read_text().splitlines():
         if line.startswith("bench "):
             name, *args = shlex.split(line)[1:]
+            if names and name not in names.split():
+                continue
             lines.append(f"vizlf bench relight {' '.join(args)} --json "
                          f"docs/results-relighting/{name}.json")
     return "\n".join(lines)
@@ -395,8 +408,9 @@ def table(data, name):
     return bench_table(data, name)
 
 
-SNIPPETS = {"table": table, "aims": aims, "machine": machine, "light_slopes": light_slopes,
-            "commands": commands, "field": field}
+SNIPPETS = {"table": table, "aims": aims, "aims_with_options": aims_with_options,
+            "machine": machine, "light_slopes": light_slopes, "commands": commands,
+            "field": field}
 
 
 def page():

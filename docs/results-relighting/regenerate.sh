@@ -23,7 +23,7 @@ bench() {
 # The whole-image reconstructions at 512x512 (the issue-15 aims, and the
 # all-threads performance aims: A0 frame rate, A2.2 against Embree).
 bench knot-reconstructions knot --methods A0,A1.2,A2.2 --filters uvst --lights 1,4 --size 512x512 --frames 4 --reconstructions thesis,focal,depth
-bench knot-plane-normals knot --methods A2.2 --filters uvst --lights 4 --size 512x512 --frames 4 --reconstructions thesis,depth --options plane,quadratic
+bench knot-plane-normals knot --methods A2.2 --filters uvst --lights 4 --size 512x512 --frames 4 --reconstructions thesis,depth --options plane,quadratic,cloud
 # Every method, without and with interpolation (errors; all threads).
 bench knot-methods knot --methods A0,A1.1,A1.2,A1.3,A2.1,A2.2,A2.3 --filters none,uvst --frames 4
 bench sphere-methods sphere --methods A0,A1.1,A1.2,A2.1,A2.2 --filters none,uvst --frames 4
@@ -32,7 +32,7 @@ bench sphere-methods sphere --methods A0,A1.1,A1.2,A2.1,A2.2 --filters none,uvst
 bench knot-options knot --methods A1.1,A1.2,A2.2 --filters uvst --options none,thr=0.02,after,highlights,plane,after+plane,thr=0.02+after --size 256x256 --frames 4 --repeats 1
 # Time against the number of lights on one thread (Fig. 4.15; also the
 # one-thread performance aims, A0 and A2.2 with 4 lights).
-bench knot-lights knot --methods A0,A1.2,A2.2 --filters none,uvst --lights 1,2,4,8 --frames 4 --threads 1
+bench knot-lights knot --methods A0,A1.2,A2.2 --filters none,uvst --lights 1,2,4,8 --frames 4 --repeats 5 --threads 1
 step "A1.3 clipped highlights"
 "$PY" $D/clipped_highlights.py $D/sphere-a13-clipped.json > $D/sphere-a13-clipped.txt
 step "figures and the page"
