@@ -788,7 +788,7 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         v = r.table(f["lightfield"], k, ("methods", "prefilter", "hdr", "parameterization",
                                          "extra_channels", "depth_tolerance", "neutral",
                                          "memory_limit_mib", "reconstruction",
-                                         "normal_fit"))
+                                         "normal_fit", "silhouette"))
         lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
                                    METHODS),
               "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
@@ -803,6 +803,8 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         if "reconstruction" in v:
             lf["reconstruction"] = r.string(v["reconstruction"], f"{k}.reconstruction",
                                             RECONSTRUCTIONS)
+        if "silhouette" in v:
+            lf["silhouette"] = r.boolean(v["silhouette"], f"{k}.silhouette")
         if "normal_fit" in v:
             lf["normal_fit"] = r.string(v["normal_fit"], f"{k}.normal_fit", NORMAL_FITS)
         if "depth_tolerance" in v:
