@@ -65,8 +65,10 @@ _MIN_SUPPORT = 8
 #: Reweighting rounds of the plane, then of the quadric.
 _ROUNDS = 2
 
-#: Queries per k-d tree call: Python checks for signals between calls.
-_QUERY_CHUNK = 1 << 16
+#: Samples per k-d tree query and fit call: Python checks for signals
+#: between calls (measured on the knot at load 4-5 on 2 cores: 2.1 s per
+#: 65,536 samples, so about 0.5 s per call).
+_QUERY_CHUNK = 1 << 14
 
 
 @numba.njit(cache=True)
