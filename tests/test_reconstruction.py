@@ -13,8 +13,8 @@ from vizlf.geometry.camera import Camera
 from vizlf.geometry.mesh import sphere
 from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
-from vizlf.lightfield import (build_lightfield, neighbours, plan_lightfield, reconstruction,
-                              view_of)
+from vizlf.lightfield import (LightField, build_lightfield, neighbours, plan_lightfield,
+                              reconstruction, view_of)
 from vizlf.lightfield.silhouette import silhouette_alpha
 from vizlf.lightfield.surface import sample_normals_approx
 from vizlf.evaluation.frames import compare_to_reference
@@ -103,6 +103,31 @@ def test_a_plane_at_constant_depth_is_seen_at_one_point(position):
     assert spread["focal"] < 1e-5 and spread["depth"] < 1e-5, spread
     assert spread["thesis"] > 0.3, spread
 
+
+
+def test_parallel_planes_take_one_crossing_for_all_uv_corners():
+    # Parallel planes: the four uv corners' st points come from one plane
+    # crossing (Recon.uv_st); the per-corner crossing, forced by NaN steps,
+    # gives the same samples and weights to rounding.
+    meshes, mats = checkerboard(-2.0)
+    tp = slab()
+    lf = build(meshes, mats, tp)
+    cam = Camera.create((1.0, 0.5, 9.0), (0, 0, -2), size=(40, 40), view_angle=25)
+    view = view_of(tp, cam)
+    for name, focal in (("focal", 8.0), ("depth", None)):
+        rc = reconstruction(lf, name, focal)
+        np.testing.assert_allclose(rc.uv_st, 2.0 * np.eye(2) * 16 / 3.0)  # uv step 2, 16/3 per unit
+        slow = rc._replace(uv_st=np.full((2, 2), np.nan))
+        a = neighbours(view.coords, lf.shape, "uvst", rc, cam.position, view.direction,
+                       with_st=True)
+        b = neighbours(view.coords, lf.shape, "uvst", slow, cam.position, view.direction,
+                       with_st=True)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_allclose(a[1], b[1], atol=1e-12)
+        np.testing.assert_allclose(a[2], b[2], atol=1e-12)
+    tilted = TwoPlane(tp.uv, Rectangle.create((0, 0, 0.5), (0, 0.2, 1), (0, 1, 0), 3.0, 3.0,
+                                              (16, 16)), "tilted")
+    assert np.isnan(reconstruction(build(meshes, mats, tilted), "focal", 8.0).uv_st).all()
 
 def test_focal_and_depth_colours_beat_quadrilinear_on_a_textured_plane():
     meshes, mats = checkerboard(-2.0)
@@ -204,8 +229,13 @@ def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
     tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
                          uv_resolution=(3, 3), st_resolution=(24, 24))
     lf = build(m, [RED], tp, methods=("A0", "A2.2"))
-    sil = silhouette_alpha(lf)
-    assert np.array_equal(sil >= 0.5, ~lf.empty())  # every sample keeps its class
+    sil = silhouette_alpha(lf)  # the stored channel's
+    # The render-time estimate (a field without the channel).
+    bare = LightField(lf.twoplane, {c: v for c, v in lf.channels.items() if c != "silhouette"},
+                      lf.params)
+    estimate = silhouette_alpha(bare)
+    for alpha in (sil, estimate):
+        assert np.array_equal(alpha >= 0.5, ~lf.empty())  # every sample keeps its class
     rng = np.random.default_rng(5)
     n = 40000
     c = np.column_stack([rng.integers(0, 3, (n, 2)) + 0.5, rng.uniform(0.5, 23.5, (n, 2))])
@@ -215,10 +245,12 @@ def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
     hit = dist[near] < 1.0
     idx, w = neighbours(c[near], lf.shape, "st")
     wrong = {}
-    for name, alpha in (("silhouette", sil), ("0/1", lf.alpha())):
+    for name, alpha in (("stored", sil), ("estimate", estimate), ("0/1", lf.alpha())):
         wrong[name] = float(np.mean(((w * alpha[idx]).sum(axis=1) >= 0.5) != hit))
     assert near.sum() > 3000
-    assert wrong["silhouette"] < 0.5 * wrong["0/1"], wrong
+    # Measured: stored 0.8 %, estimate 2.9 %, 0/1 7.7 % misclassified.
+    assert wrong["estimate"] < 0.5 * wrong["0/1"], wrong
+    assert wrong["stored"] < 0.5 * wrong["estimate"], wrong
 
 
 def test_quadratic_normals_follow_a_spheres_curvature():

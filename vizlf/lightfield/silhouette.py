@@ -150,6 +150,155 @@ def _edge_alpha_kernel(nu, nv, ns, nt, uv_frame, points, dirs, empty, objects, o
                 out[H] = 0.5 + 0.5 * (-d if empty[H] else d)
 
 
+#: Halvings of the bisection that locates the silhouette between a hit
+#: sample and its empty st neighbour at build time: the crossing is known
+#: to 2^-11 of a sample (the interval's middle), as fine as the float16
+#: rounding of the stored distances between 1 and 1.5 (a tenth of a pixel
+#: even where one st sample covers 100).
+SILHOUETTE_HALVINGS = 10
+
+
+def edge_crossings(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the silhouette crosses each st row and column of the uv views
+    ``uv`` ((n, 2) int indices; ``empty`` (n, ns, nt) bool): for every pair
+    of st neighbours, one hit and one empty, the fraction of the step from
+    the hit sample's centre to the empty one's at which the line from the
+    uv sample's centre leaves the surface, bisected with
+    :data:`SILHOUETTE_HALVINGS` casts of ``hit_lines(origins, directions)``
+    (-> (m,) bool) per pair.
+
+    Returns ``(hit, step, g)``: (m, 3) int ``(view, s, t)`` of each pair's
+    hit sample, (m, 2) int its step ``(ds, dt)`` to the empty one, (m,)
+    float64 the fraction.
+    """
+    pairs = []
+    for axis, (ds, dt) in ((1, (1, 0)), (2, (0, 1))):
+        lo = empty[:, :-1, :] if axis == 1 else empty[:, :, :-1]
+        hi = empty[:, 1:, :] if axis == 1 else empty[:, :, 1:]
+        for sign, mask in ((1, ~lo & hi), (-1, lo & ~hi)):
+            p = np.argwhere(mask)
+            if sign < 0:  # the hit sample is the upper one, stepping down
+                p[:, axis] += 1
+            pairs.append((p, np.broadcast_to(np.array([sign * ds, sign * dt]), (len(p), 2))))
+    hit = np.concatenate([p for p, _ in pairs])
+    step = np.concatenate([s for _, s in pairs])
+    lo = np.zeros(len(hit))
+    hi = np.ones(len(hit))
+    if len(hit):
+        coords = np.empty((len(hit), 4))
+        coords[:, :2] = uv[hit[:, 0]] + 0.5
+        for _ in range(SILHOUETTE_HALVINGS):
+            mid = 0.5 * (lo + hi)
+            coords[:, 2:] = hit[:, 1:] + 0.5 + mid[:, None] * step
+            inside = hit_lines(*tp.coords_to_lines(coords))
+            lo = np.where(inside, mid, lo)
+            hi = np.where(inside, hi, mid)
+    return hit, step, 0.5 * (lo + hi)
+
+
+#: Largest stored distance, in st samples: every corner of an st cell that
+#: the silhouette crosses is within sqrt(2) of it, so clipping there leaves
+#: every crossing of the interpolated distances where it was.
+SILHOUETTE_RANGE = 1.5
+
+
+@numba.njit(cache=True, inline="always")
+def _segment_distance(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    den = ex * ex + ey * ey
+    f = 0.0 if den <= 0.0 else min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / den))
+    dx = ax + f * ex - px
+    dy = ay + f * ey - py
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@numba.njit(parallel=True, cache=True)
+def _contour_distance_kernel(xs, xt, empty, dmax, out):
+    """Per view ``p``, the marching-squares contour through the crossings
+    (``xs[p, s, t]``: the silhouette between samples ``(s, t)`` and
+    ``(s + 1, t)`` at ``s + xs``, NaN if none; ``xt`` along t), and every
+    sample's distance to it (at most ``dmax``)."""
+    n, ns, nt = empty.shape
+    for p in numba.prange(n):
+        # seg[cs, ct, k]: segment k (x0, y0, x1, y1) of cell (cs, ct).
+        seg = np.zeros((max(ns - 1, 1), max(nt - 1, 1), 2, 4))
+        count = np.zeros((max(ns - 1, 1), max(nt - 1, 1)), np.int64)
+        for cs in range(ns - 1):
+            for ct in range(nt - 1):
+                # The crossings on the cell's sides, counter-clockwise from
+                # the bottom: (x, y) in sample units, NaN x where none.
+                pts = np.full((4, 2), np.nan)
+                if not math.isnan(xs[p, cs, ct]):
+                    pts[0, 0], pts[0, 1] = cs + xs[p, cs, ct], ct
+                if not math.isnan(xt[p, cs + 1, ct]):
+                    pts[1, 0], pts[1, 1] = cs + 1, ct + xt[p, cs + 1, ct]
+                if not math.isnan(xs[p, cs, ct + 1]):
+                    pts[2, 0], pts[2, 1] = cs + xs[p, cs, ct + 1], ct + 1
+                if not math.isnan(xt[p, cs, ct]):
+                    pts[3, 0], pts[3, 1] = cs, ct + xt[p, cs, ct]
+                have = 0
+                for k in range(4):
+                    if not math.isnan(pts[k, 0]):
+                        have += 1
+                if have == 2:
+                    j = 0
+                    for k in range(4):
+                        if not math.isnan(pts[k, 0]):
+                            seg[cs, ct, 0, 2 * j] = pts[k, 0]
+                            seg[cs, ct, 0, 2 * j + 1] = pts[k, 1]
+                            j += 1
+                    count[cs, ct] = 1
+                elif have == 4:
+                    # A saddle: cut off the empty corners, so that the hit
+                    # ones stay joined (a thin strand stays one piece).
+                    first = 3 if empty[p, cs, ct] else 1
+                    for j in range(2):
+                        k0 = 0 if j == 0 else 2
+                        k1 = first if j == 0 else (first + 2) % 4
+                        seg[cs, ct, j, 0] = pts[k0, 0]
+                        seg[cs, ct, j, 1] = pts[k0, 1]
+                        seg[cs, ct, j, 2] = pts[k1, 0]
+                        seg[cs, ct, j, 3] = pts[k1, 1]
+                    count[cs, ct] = 2
+        for s in range(ns):
+            for t in range(nt):
+                d = dmax
+                for cs in range(max(0, s - 2), min(ns - 1, s + 2)):
+                    for ct in range(max(0, t - 2), min(nt - 1, t + 2)):
+                        for j in range(count[cs, ct]):
+                            g = seg[cs, ct, j]
+                            d = min(d, _segment_distance(s, t, g[0], g[1], g[2], g[3]))
+                out[p, s, t] = -d if empty[p, s, t] else d
+
+
+def edge_distances(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines) -> np.ndarray:
+    """(n, ns, nt) float16 signed distance, in st samples and clipped to
+    ±:data:`SILHOUETTE_RANGE`, of every sample of the uv views ``uv`` to its
+    view's silhouette (positive on the surface): the stored ``silhouette``
+    channel, the distance field that Green 2007 computes offline from a
+    high-resolution source.  Here the source is the scene itself: the
+    crossings of :func:`edge_crossings`, joined in each st cell into the
+    marching-squares contour (Lorensen & Cline 1987, *Marching Cubes*, in
+    2-D), to which each sample's Euclidean distance is taken.  A straight
+    edge's distances are exact, so their bilinear interpolation crosses 0
+    exactly on it, diagonal neighbours of an edge included."""
+    n, ns, nt = empty.shape
+    hit, step, g = edge_crossings(tp, uv, empty, hit_lines)
+    xs = np.full((n, max(ns - 1, 0), nt), np.nan)
+    xt = np.full((n, ns, max(nt - 1, 0)), np.nan)
+    for axis, x in ((0, xs), (1, xt)):
+        sel = step[:, axis] != 0
+        h, st, f = hit[sel], step[sel, axis], g[sel]
+        low = h.copy()
+        low[:, 1 + axis] += np.minimum(st, 0)  # the pair's lower sample
+        x[low[:, 0], low[:, 1], low[:, 2]] = np.where(st > 0, f, 1.0 - f)
+    out = np.empty((n, ns, nt))
+    _contour_distance_kernel(xs, xt, empty, SILHOUETTE_RANGE, out)
+    return out.astype(np.float16)
+
+
 def silhouette_alpha(lf: LightField) -> np.ndarray:
     """(N,) float32 per-sample coverage whose interpolation puts a
     silhouette where the surface turns away, not half-way between the last
@@ -171,6 +320,9 @@ def silhouette_alpha(lf: LightField) -> np.ndarray:
     is unchanged.  Empty samples keep their meaning (no surface point).
     """
     def make():
+        if lf.has("silhouette"):
+            d = lf.channels["silhouette"].reshape(-1).astype(np.float32)
+            return 0.5 + d / np.float32(2.0 * SILHOUETTE_RANGE)
         out = np.empty(int(np.prod(lf.shape)), np.float32)
         _edge_alpha_kernel(*[int(x) for x in lf.shape], uv_sample_frame(lf.twoplane),
                            lf.hit_points(),
