@@ -58,6 +58,24 @@ def inner(d, border=2):
     return sel
 
 
+def errors_against(lf, exact):
+    """|stored - exact| and |estimate - exact| (the estimate's distances
+    stop at 1) over every uv view's :func:`inner` samples, where
+    ``exact(iu, iv, O, X)`` is the (ns, nt) closed-form signed distance of
+    view ``(iu, iv)`` (uv centre ``O``, st centres ``X``)."""
+    X = st_centres(lf.twoplane)
+    estimate = render_time(lf)
+    stored_err, estimate_err = [], []
+    for iu in range(lf.shape[0]):
+        for iv in range(lf.shape[1]):
+            d = exact(iu, iv, uv_centre(lf.twoplane, iu, iv), X)
+            sel = inner(d)
+            assert np.array_equal(lf.channels["silhouette"][iu, iv][sel] > 0, d[sel] > 0)
+            stored_err.append(np.abs(lf.channels["silhouette"][iu, iv] - d)[sel])
+            estimate_err.append(np.abs(estimate[iu, iv] - np.clip(d, -1, 1))[sel])
+    return np.concatenate(stored_err), np.concatenate(estimate_err)
+
+
 def test_stored_distances_are_exact_at_a_straight_edge():
     # A plane at z = 0 covering x <= 0.3, the st grid turned 25 degrees so
     # the edge is oblique to its rows.  Seen from a uv centre O, the edge
@@ -68,18 +86,12 @@ def test_stored_distances_are_exact_at_a_straight_edge():
     st = Rectangle.create((0, 0, 0.5), (0, 0, 1), (s, c, 0), 3.0, 3.0, (16, 16))
     tp = TwoPlane(uv, st, "oblique")
     lf = build([quad(-10, 0.3, -10, 10, 0.0)], tp)
-    X = st_centres(tp)
-    estimate = render_time(lf)
-    stored_err, estimate_err = [], []
-    for iu in range(3):
-        for iv in range(3):
-            O = uv_centre(tp, iu, iv)
-            x_edge = O[0] + (0.3 - O[0]) * (O[2] - 0.5) / O[2]
-            d = (x_edge - X[..., 0]) / st.sample_size[0]
-            sel = inner(d)
-            stored_err.append(np.abs(lf.channels["silhouette"][iu, iv] - d)[sel])
-            estimate_err.append(np.abs(estimate[iu, iv] - np.clip(d, -1, 1))[sel])
-    stored, estimate = np.concatenate(stored_err), np.concatenate(estimate_err)
+
+    def exact(iu, iv, O, X):
+        x_edge = O[0] + (0.3 - O[0]) * (O[2] - 0.5) / O[2]
+        return (x_edge - X[..., 0]) / st.sample_size[0]
+
+    stored, estimate = errors_against(lf, exact)
     assert stored.size > 200
     # Bisection to 2^-11, float16 storage: exact to 0.002 of a sample; the
     # circle through three collinear points does not exist, so the
@@ -99,40 +111,33 @@ def test_stored_distances_follow_a_spheres_outline():
                          uv_resolution=(3, 3), st_resolution=(24, 24))
     lf = build(m, tp)
     st = tp.st
-    X = st_centres(tp)
-    estimate = render_time(lf)
-    stored_err, estimate_err = [], []
-    for iu in range(3):
-        for iv in range(3):
-            O = uv_centre(tp, iu, iv)
-            L = np.linalg.norm(O)
-            w = O / L
-            a = np.cross(w, [0.0, 1.0, 0.0])
-            a /= np.linalg.norm(a)
-            b = np.cross(w, a)
 
-            def outline(theta):
-                T = w / L + np.sqrt(1 - 1 / L**2) * (np.cos(theta)[..., None] * a
-                                                      + np.sin(theta)[..., None] * b)
-                k = ((st.centre - O) @ st.normal) / ((T - O) @ st.normal)
-                return O + k[..., None] * (T - O)
+    def exact(iu, iv, O, X):
+        L = np.linalg.norm(O)
+        w = O / L
+        a = np.cross(w, [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(w, a)
 
-            # Nearest of 2,000 outline points, then refined to 1/100 of
-            # their spacing around it.
-            P = X.reshape(-1, 1, 3)
-            coarse = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
-            near = coarse[np.linalg.norm(P - outline(coarse)[None], axis=-1).argmin(axis=1)]
-            fine = near[:, None] + np.linspace(-1, 1, 201)[None] * (2 * np.pi / 2000)
-            D = np.linalg.norm(P - outline(fine), axis=-1).min(axis=1)
-            D = D.reshape(X.shape[:2]) / st.sample_size[0]
-            u = (X - O) / np.linalg.norm(X - O, axis=-1, keepdims=True)
-            meets = np.linalg.norm(np.cross(-O, u), axis=-1) < 1.0
-            d = np.where(meets, D, -D)
-            sel = inner(d)
-            assert np.array_equal(lf.channels["silhouette"][iu, iv][sel] > 0, meets[sel])
-            stored_err.append(np.abs(lf.channels["silhouette"][iu, iv] - d)[sel])
-            estimate_err.append(np.abs(estimate[iu, iv] - np.clip(d, -1, 1))[sel])
-    stored, estimate = np.concatenate(stored_err), np.concatenate(estimate_err)
+        def outline(theta):
+            T = w / L + np.sqrt(1 - 1 / L**2) * (np.cos(theta)[..., None] * a
+                                                  + np.sin(theta)[..., None] * b)
+            k = ((st.centre - O) @ st.normal) / ((T - O) @ st.normal)
+            return O + k[..., None] * (T - O)
+
+        # Nearest of 2,000 outline points, then refined to 1/100 of their
+        # spacing around it.
+        P = X.reshape(-1, 1, 3)
+        coarse = np.linspace(0, 2 * np.pi, 2000, endpoint=False)
+        near = coarse[np.linalg.norm(P - outline(coarse)[None], axis=-1).argmin(axis=1)]
+        fine = near[:, None] + np.linspace(-1, 1, 201)[None] * (2 * np.pi / 2000)
+        D = np.linalg.norm(P - outline(fine), axis=-1).min(axis=1)
+        D = D.reshape(X.shape[:2]) / st.sample_size[0]
+        u = (X - O) / np.linalg.norm(X - O, axis=-1, keepdims=True)
+        meets = np.linalg.norm(np.cross(-O, u), axis=-1) < 1.0
+        return np.where(meets, D, -D)
+
+    stored, estimate = errors_against(lf, exact)
     rms = {"stored": float(np.sqrt(np.mean(stored**2))),
            "estimate": float(np.sqrt(np.mean(estimate**2)))}
     assert stored.size > 500
