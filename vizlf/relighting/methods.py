@@ -508,6 +508,17 @@ def _rgba_for(lf, recon):
     return lf._cached("radiance_silhouette_alpha", make)
 
 
+@numba.njit(parallel=True, cache=True)
+def _covered_colour_kernel(rgba, bg, out):
+    for p in numba.prange(rgba.shape[0]):
+        w = rgba[p, 4]
+        obj = rgba[p, 3] >= 0.5 and w > 0.0
+        for c in range(3):
+            # Empty samples hold the background: the mean over all of them.
+            out[p, c] = rgba[p, c] / w if obj else rgba[p, c] + (1.0 - w) * bg[c]
+        out[p, 3] = rgba[p, 3]
+
+
 def _covered_colour(rgba: np.ndarray, lf) -> np.ndarray:
     """(..., 4) radiance and coverage of :func:`_rgba_for`'s resampled rows:
     with its two extra columns, an object pixel's radiance is the weighted
@@ -516,13 +527,10 @@ def _covered_colour(rgba: np.ndarray, lf) -> np.ndarray:
     other reconstructions."""
     if rgba.shape[-1] == 4:
         return rgba
-    w = rgba[..., 4:]
-    out = rgba[..., :4].copy()
-    obj = (rgba[..., 3] >= 0.5) & (w[..., 0] > 0)
-    mixed = rgba[..., :3] + (1.0 - w) * lf.background  # empty samples hold the background
-    out[..., :3] = np.where(obj[..., None], rgba[..., :3] / np.where(obj[..., None], w, 1.0),
-                            mixed)
-    return out
+    flat = np.ascontiguousarray(rgba.reshape(-1, 5), dtype=np.float64)
+    out = np.empty((len(flat), 4))
+    _covered_colour_kernel(flat, np.asarray(lf.background, np.float64).reshape(3), out)
+    return out.reshape(rgba.shape[:-1] + (4,))
 
 
 def _sample_normals(method, lf, options):
