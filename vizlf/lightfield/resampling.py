@@ -93,52 +93,53 @@ def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
 
 
 @numba.njit(cache=True, inline="always")
+def _corner_crossing(rc, iu, iv, fx, fy, fz):
+    """Where the line from uv sample ``(iu, iv)``'s centre through ``F``
+    meets st: ``(ok, t, s, t_coord)``; not ok for F on the uv plane or at
+    the sample's centre (no line) or a line parallel to st."""
+    f = rc.uv_frame
+    ux = f[0, 0] + (iu + 0.5) * f[1, 0] + (iv + 0.5) * f[2, 0]
+    uy = f[0, 1] + (iu + 0.5) * f[1, 1] + (iv + 0.5) * f[2, 1]
+    uz = f[0, 2] + (iu + 0.5) * f[1, 2] + (iv + 0.5) * f[2, 2]
+    ex = fx - ux
+    ey = fy - uy
+    ez = fz - uz
+    en = math.sqrt(ex * ex + ey * ey + ez * ez)
+    if not en > 0.0:
+        return False, 0.0, 0.0, 0.0
+    return plane_crossing(rc.planes[1], ux, uy, uz, ex, ey, ez, en)
+
+
+@numba.njit(cache=True, inline="always")
 def _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc):
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
-    f = rc.uv_frame
     if rc.mode != 0 and uv_bil and not math.isnan(rc.uv_st[0, 0]):
         # Parallel planes: every uv corner's line through F has the same
         # parameter t at st, so its crossing is the first corner's moved by
         # (1 - t) times the corner's uv offset mapped to st (one plane
         # crossing instead of four; equal up to rounding).
-        ux = f[0, 0] + (u0 + 0.5) * f[1, 0] + (v0 + 0.5) * f[2, 0]
-        uy = f[0, 1] + (u0 + 0.5) * f[1, 1] + (v0 + 0.5) * f[2, 1]
-        uz = f[0, 2] + (u0 + 0.5) * f[1, 2] + (v0 + 0.5) * f[2, 2]
-        ex = fx - ux
-        ey = fy - uy
-        ez = fz - uz
-        en = math.sqrt(ex * ex + ey * ey + ez * ez)
-        if en > 0.0:
-            ok, tt, s1, t1 = plane_crossing(rc.planes[1], ux, uy, uz, ex, ey, ez, en)
-            if ok:
-                k = 1.0 - tt
-                g = rc.uv_st
-                for a in range(4):
-                    da = (u1 - u0) if a >= 2 else 0
-                    db = (v1 - v0) if a % 2 == 1 else 0
-                    stc[a, 0] = s1 + k * (da * g[0, 0] + db * g[1, 0])
-                    stc[a, 1] = t1 + k * (da * g[0, 1] + db * g[1, 1])
-                return
+        ok, tt, s1, t1 = _corner_crossing(rc, u0, v0, fx, fy, fz)
+        if ok:
+            k = 1.0 - tt
+            g = rc.uv_st
+            for a in range(4):
+                da = (u1 - u0) if a >= 2 else 0
+                db = (v1 - v0) if a % 2 == 1 else 0
+                stc[a, 0] = s1 + k * (da * g[0, 0] + db * g[1, 0])
+                stc[a, 1] = t1 + k * (da * g[0, 1] + db * g[1, 1])
+            return
     for a in range(4 if uv_bil else 1):
         iu, iv, _wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
         s = c[2]
         t = c[3]
         if rc.mode != 0:
-            ux = f[0, 0] + (iu + 0.5) * f[1, 0] + (iv + 0.5) * f[2, 0]
-            uy = f[0, 1] + (iu + 0.5) * f[1, 1] + (iv + 0.5) * f[2, 1]
-            uz = f[0, 2] + (iu + 0.5) * f[1, 2] + (iv + 0.5) * f[2, 2]
-            ex = fx - ux
-            ey = fy - uy
-            ez = fz - uz
-            en = math.sqrt(ex * ex + ey * ey + ez * ez)
-            # F on the uv plane (or at the sample's centre) names no line:
-            # keep the ray's own st coordinates.
-            if en > 0.0:
-                ok, _tt, s1, t1 = plane_crossing(rc.planes[1], ux, uy, uz, ex, ey, ez, en)
-                if ok:
-                    s = s1
-                    t = t1
+            # No line (F on the uv plane or at the sample's centre): the
+            # ray's own st coordinates.
+            ok, _tt, s1, t1 = _corner_crossing(rc, iu, iv, fx, fy, fz)
+            if ok:
+                s = s1
+                t = t1
         stc[a, 0] = s
         stc[a, 1] = t
 
