@@ -11,6 +11,7 @@ from vizlf._validation import check_positive
 from vizlf.errors import SceneError, VizlfError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import twoplane_to_dict
+from vizlf.lightfield.silhouette import SILHOUETTE_HALVINGS
 from vizlf.shading import Light, Material, ShadingTerms
 from vizlf.vocabulary import CHANNELS, METHOD_CHANNELS, METHODS
 
@@ -40,7 +41,7 @@ DEFAULT_MEMORY_LIMIT_MIB = 2048.0
 
 def _bytes_per_sample(channel: str, hdr: bool) -> int:
     return {"radiance": 6 if hdr else 3, "kd": 6 if hdr else 3, "depth": 4,
-            "normal": 3, "coverage": 1, "object": 2}[channel]
+            "normal": 3, "coverage": 1, "object": 2, "silhouette": 2}[channel]
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,6 +109,18 @@ class LightFieldPlan:
         return min(self.n_samples, max(1, _BUILD_CHUNK_RAYS // K)) * K
 
     @property
+    def silhouette_rays_max(self) -> int:
+        """Bound of the lines the silhouette pass casts: each st pair of
+        neighbours (fewer than 2 per sample) bisected
+        :data:`~vizlf.lightfield.silhouette.SILHOUETTE_HALVINGS` times;
+        only pairs of a hit and an empty sample are, so a build casts a
+        small part of it."""
+        if "silhouette" not in self.channels:
+            return 0
+        nu, nv, ns, nt = self.shape
+        return nu * nv * ((ns - 1) * nt + ns * (nt - 1)) * SILHOUETTE_HALVINGS
+
+    @property
     def build_bytes(self) -> int:
         """Memory a build needs: the channels plus one chunk's working set."""
         return self.total_bytes + self.chunk_rays * BUILD_BYTES_PER_RAY
@@ -145,10 +158,14 @@ class LightFieldPlan:
                  f"rays to cast: {self.n_rays}",
                  "channels:"]
         for c, b in self.channel_bytes().items():
-            lines.append(f"  {c:<9} {_channel_format(c, self.hdr):<22} {b * mb:10.3f} MB")
-        lines.append(f"  total     {'':<22} {self.total_bytes * mb:10.3f} MB (uncompressed)")
+            lines.append(f"  {c:<10} {_channel_format(c, self.hdr):<22} {b * mb:10.3f} MB")
+        lines.append(f"  total      {'':<22} {self.total_bytes * mb:10.3f} MB (uncompressed)")
         lines.append(f"build memory: about {self.build_bytes * mb:.3f} MB "
                      f"(channels + {self.chunk_rays} lines per chunk)")
+        if "silhouette" in self.channels:
+            lines.append(f"silhouette: {SILHOUETTE_HALVINGS} more lines per st pair of a hit "
+                         f"and an empty sample (at most {self.silhouette_rays_max:,}; "
+                         f"edges only, typically a few % of that)")
         if self.capture_terms is not None:
             lines.append(f"capture shading ({len(self.capture_lights)} lights): "
                          f"{self.capture_terms.describe()}")
@@ -167,13 +184,14 @@ def _channel_format(c: str, hdr: bool) -> str:
     return {"radiance": "RGB float16 linear" if hdr else "RGB uint8 sRGB",
             "kd": "RGB float16 linear" if hdr else "RGB uint8 sRGB",
             "depth": "float32", "normal": "int8 x3", "coverage": "uint8 (/255)",
-            "object": "int16 (-1 empty)"}[c]
+            "object": "int16 (-1 empty)", "silhouette": "float16 (st samples)"}[c]
 
 
 def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
                     prefilter: int = 1, hdr: bool = False, ambient=(0.0, 0.0, 0.0),
                     background=(0.0, 0.0, 0.0), extra_channels=(), depth_tolerance=None,
-                    scene_size: float = 1.0, neutral: Material = NEUTRAL) -> LightFieldPlan:
+                    scene_size: float = 1.0, neutral: Material = NEUTRAL,
+                    silhouette: bool = True) -> LightFieldPlan:
     """Derive the channels and shading terms a set of methods needs.
 
     Parameters
@@ -188,6 +206,9 @@ def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
     depth_tolerance : world distance for the front-surface rule (default
         1% of ``scene_size``).
     scene_size : the scene's bounding-box diagonal.
+    silhouette : with depth, also store the ``silhouette`` channel (the
+        ``depth`` reconstruction's coverage; without it, it is estimated at
+        render time).
 
     Raises
     ------
@@ -214,6 +235,10 @@ def plan_lightfield(twoplane: TwoPlane, materials, capture_lights, *, methods,
         want.update(METHOD_CHANNELS[m])
     if prefilter > 1 and "depth" in want:
         want.add("coverage")
+    if silhouette and "depth" in want:
+        want.add("silhouette")
+    if "silhouette" in want:  # distances to the edges of the depth channel's surface
+        want.add("depth")
     channels = tuple(c for c in CHANNELS if c in want)
     materials = tuple(materials)
     capture_lights = tuple(capture_lights)
@@ -237,8 +262,9 @@ def plan_from_scene(scene, methods=None, *, parameterization=None, reconstructio
     (k), ``hdr`` (bool), ``parameterization`` (index or name),
     ``extra_channels`` (list), ``depth_tolerance`` (relative to the scene's
     diagonal), ``neutral`` (a table with ``color``, ``ka``, ``kd``, ``ks``,
-    ``e``) and ``reconstruction`` (the ``depth`` reconstruction adds the
-    depth channel).  ``methods`` and ``reconstruction`` given here replace
+    ``e``), ``reconstruction`` (the ``depth`` reconstruction adds the
+    depth channel) and ``silhouette`` (bool, default true: store the
+    silhouette channel with depth).  ``methods`` and ``reconstruction`` given here replace
     the scene's.
     """
     cfg = dict(getattr(scene, "fields", {}).get("lightfield", {}) or {})
@@ -265,7 +291,7 @@ def plan_from_scene(scene, methods=None, *, parameterization=None, reconstructio
         extra_channels=tuple(cfg.get("extra_channels", ()))
         + (("depth",) if (reconstruction or scene_reconstruction(scene)) == "depth" else ()),
         depth_tolerance=None if rel_tol is None else float(rel_tol) * size,
-        scene_size=size, neutral=neutral)
+        scene_size=size, neutral=neutral, silhouette=bool(cfg.get("silhouette", True)))
 
 
 def scene_reconstruction(scene) -> str:
