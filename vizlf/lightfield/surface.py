@@ -544,12 +544,24 @@ def point_error_bound(lf: LightField, points) -> np.ndarray:
     the depths of lines that far apart, so it can be off by that much
     where the surface bends between them (the sphere's estimated points lie
     up to about that inside it)."""
-    from vizlf.lightfield.sampling import slab_distance
-
     tp = lf.twoplane
     z = np.abs((np.asarray(points, float).reshape(-1, 3) - tp.uv.centre) @ tp.uv.normal)
-    D = max(slab_distance(tp), 1e-300)
-    return max(tp.st.sample_size) * np.maximum(z / D, 1.0)
+    return error_bound_at(z, *error_bound_scales(tp))
+
+
+def error_bound_scales(tp) -> tuple[float, float]:
+    """The two lengths of :func:`point_error_bound`: the st sample size and
+    the uv->st distance ``D`` (floored so that ``z / D`` stays finite)."""
+    from vizlf.lightfield.sampling import slab_distance
+
+    return float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300)
+
+
+@numba.njit(cache=True, inline="always")
+def error_bound_at(z, step, slab):
+    """:func:`point_error_bound` at distance ``z`` from uv (scalar or
+    array; the fused relight kernel calls it per pixel)."""
+    return step * np.maximum(z / slab, 1.0)
 
 
 def _orient(n: np.ndarray, q: np.ndarray) -> np.ndarray:

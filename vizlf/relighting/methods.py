@@ -66,7 +66,8 @@ from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       _pixel_intersect, _pixel_stored_normal,
                                       approximated_normals,
-                                      check_depth_threshold, intersect, point_error_bound,
+                                      check_depth_threshold, error_bound_at, error_bound_scales,
+                                      intersect, point_error_bound,
                                       sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade, shade_point
 from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
@@ -268,7 +269,7 @@ def _shade_ray(sh, new, capture, g, qx, qy, qz):
     c_uv = sh.c_uv
     n_uv = sh.n_uv
     z = abs((px - c_uv[0]) * n_uv[0] + (py - c_uv[1]) * n_uv[1] + (pz - c_uv[2]) * n_uv[2])
-    bound = sh.step * max(z / sh.slab, 1.0)
+    bound = error_bound_at(z, sh.step, sh.slab)
     m = int(g[12]) if sh.combine != _ADD else 0
     t = sh.mtab
     if sh.combine == _SPEC:
@@ -562,10 +563,10 @@ _Rays = namedtuple("_Rays", "from_camera coords dirs pix origin")
 def _shading_for(method, lf, illum, lights, options):
     """What :func:`_shade_pixels` evaluates, packed for the fused kernel:
     the :class:`_Shading` and the new and capture lights."""
-    from vizlf.lightfield.sampling import slab_distance
     from vizlf.shading import material_table, pack_lights
 
     tp = lf.twoplane
+    step, slab = error_bound_scales(tp)
     zero = np.zeros(3)
     mats = [illum.neutral] if method in _ADDITIVE else list(illum.materials)
     if method in _SPECIFIED:
@@ -577,8 +578,8 @@ def _shading_for(method, lf, illum, lights, options):
     capture = illum.capture_lights if method in _REMOVING else ()
     cterms = _terms(mats, capture, None, RelightOptions())
     return (_Shading(combine, material_table(mats), gamb, terms.flags(), cterms.flags(),
-                     float(max(tp.st.sample_size)), np.asarray(tp.uv.centre, np.float64),
-                     np.asarray(tp.uv.normal, np.float64), max(slab_distance(tp), 1e-300)),
+                     step, np.asarray(tp.uv.centre, np.float64),
+                     np.asarray(tp.uv.normal, np.float64), slab),
             pack_lights(lights, terms), pack_lights(capture, cterms))
 
 
