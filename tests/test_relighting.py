@@ -214,6 +214,33 @@ def test_errors_are_counted_over_the_whole_ray_traced_image(plane):
     assert "deltaE_map" not in b  # JSON-able without the flag
 
 
+def test_a_halo_around_the_object_counts_as_error(plane):
+    # Pixels both images call background still count where the displayed
+    # colours differ: a view of the whole quad drawn right, then with a ring of
+    # object colour blended into the background around its mask (what A0's
+    # quadrilinear filter leaves), scores worse in every colour error.
+    from scipy import ndimage
+
+    from vizlf.evaluation.frames import compare_to_reference
+    from vizlf.relighting import RelightResult
+
+    lf, caster = plane
+    cam = Camera.create((0.2, 0.1, 9.0), (0, 0, 0), size=(40, 40), view_angle=70)
+    res, ref = compare(lf, caster, "A1.2", "uvst", cam=cam)
+    assert 0 < ref.mask.sum() < 0.5 * ref.mask.size
+    exact = RelightResult(ref.image.copy(), ref.mask.copy(), None, None, res.inside)
+    ring = ndimage.binary_dilation(ref.mask, iterations=2) & ~ref.mask
+    halo = exact.image.copy()
+    halo[ring] = 0.5 * halo[ring] + 0.5 * ref.image[ref.mask].mean(axis=0)
+    haloed = RelightResult(halo, ref.mask.copy(), None, None, res.inside)
+    e, h = (compare_to_reference(r, ref, 8.0, per_pixel=True) for r in (exact, haloed))
+    assert e["deltaE_mean"] == pytest.approx(0.0, abs=1e-9) and e["psnr"] > 90
+    np.testing.assert_array_equal(e["error_mask"], ref.mask)
+    np.testing.assert_array_equal(h["error_mask"], ref.mask | ring)
+    assert h["deltaE_mean"] > 1.0 and h["psnr"] < 40
+    assert h["coverage_mismatch"] == e["coverage_mismatch"] == 0  # the masks agree
+
+
 def test_depth_threshold_keeps_points_on_their_surface():
     near = quad(-4, 0.0, -4, 4, 0.0, "near")
     far = quad(-9, 9, -9, 9, -2.0, "far")

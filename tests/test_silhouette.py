@@ -227,7 +227,8 @@ def test_a0_object_pixels_take_the_colour_of_their_covered_neighbours():
     # reconstruction, a pixel A0 calls object shows that colour even at the
     # outline, where half its neighbours are empty samples holding the
     # background; the mean over all of them (what the other
-    # reconstructions draw) is darker there.
+    # reconstructions draw) is darker there.  Every pixel it does not call
+    # object is background.
     from vizlf.geometry.camera import Camera
     from vizlf.relighting import RelightOptions, relight
 
@@ -236,7 +237,7 @@ def test_a0_object_pixels_take_the_colour_of_their_covered_neighbours():
                   Rectangle.create((0, 0, 0.5), (0, 0, 1), (0, 1, 0), 3.0, 3.0, (16, 16)),
                   "slab")
     plan = plan_lightfield(tp, [flat], CAPTURE, methods=["A0"], ambient=(0.5, 0.5, 0.5),
-                           background=(0.05, 0.05, 0.1), extra_channels=["depth"])
+                           background=tuple(BG_A0), extra_channels=["depth"])
     lf = build_lightfield(plan, [quad(-0.7, 0.6, -0.5, 0.8, 0.0)])
     colour = lf.colour_linear("radiance")[~lf.empty()]
     assert np.ptp(colour, axis=0).max() < 1e-6  # one colour on the square
@@ -246,6 +247,15 @@ def test_a0_object_pixels_take_the_colour_of_their_covered_neighbours():
     assert res.mask.sum() > 500
     np.testing.assert_allclose(res.image[res.mask], np.broadcast_to(colour[0], (int(res.mask.sum()), 3)),
                                atol=1e-6)
-    # The thesis reconstruction's mean over every neighbour: darker at the edge.
+    # Every other pixel is background, as a relit view draws it outside its
+    # mask (the exact image has no halo of square blended with background).
+    np.testing.assert_allclose(res.image[~res.mask], np.broadcast_to(BG_A0, (int((~res.mask).sum()), 3)),
+                               atol=1e-12)
+    # The thesis reconstruction's mean over every neighbour: darker at the
+    # edge, and a halo outside it.
     thesis = relight("A0", lf, cam, [], None, filter="uvst")
     assert (np.abs(thesis.image[thesis.mask] - colour[0]).max(axis=1) > 0.05).sum() > 20
+    assert (np.abs(thesis.image[~thesis.mask] - BG_A0).max(axis=1) > 0.05).sum() > 20
+
+
+BG_A0 = np.array([0.05, 0.05, 0.1])

@@ -211,11 +211,17 @@ def drawn_mask(res, ref):
     return ref.mask & res.inside if res.mask is None else res.mask
 
 
-def error_mask(res, ref):
+def error_mask(res, ref, shown=None):
     """The pixels a view's colour errors are taken over: the object pixels of
     either image, so an object pixel the light field leaves empty counts
-    with the background the method drew there."""
-    return drawn_mask(res, ref) | ref.mask
+    with the background the method drew there, and the pixels both call
+    background whose displayed colours differ (a background blended with the
+    object, as A0's quadrilinear filter leaves around a silhouette): a
+    visible difference is an error wherever it is.  ``shown``: the two
+    images' displayed sRGB values (:func:`~vizlf.shading.encode_srgb8`),
+    when the caller has them."""
+    a, b = shown if shown is not None else (encode_srgb8(res.image), encode_srgb8(ref.image))
+    return drawn_mask(res, ref) | ref.mask | np.any(a != b, axis=-1)
 
 
 def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
@@ -224,12 +230,14 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
     over the whole image.
 
     Colour errors (CIEDE2000, PSNR on the displayed sRGB values) are taken
-    over the object pixels of either image, so an object pixel the light
-    field leaves empty (outside the projected overlap of its two rectangles,
-    or a hole) counts with the background the method drew there: a blank
-    image never scores better than a partial one.  ``uncovered_pct`` is the
-    percentage of the reference's object pixels outside the overlap.  Normal
-    and point errors are over the pixels that are object in both.
+    over :func:`error_mask`: the object pixels of either image, so an object
+    pixel the light field leaves empty (outside the projected overlap of its
+    two rectangles, or a hole) counts with the background the method drew
+    there (a blank image never scores better than a partial one), and every
+    other pixel whose displayed colour differs from the reference's.
+    ``uncovered_pct`` is the percentage of the reference's object pixels
+    outside the overlap.  Normal and point errors are over the pixels that
+    are object in both.
     ``_band``/``_interior`` variants split them by the reference's silhouette
     band (``band_px`` pixels each side); ``deltaE_by_distance`` gives the
     colour error by distance from the silhouette
@@ -253,7 +261,9 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
         raise VizlfError(f"res and ref: image shapes differ, {res.image.shape} vs "
                          f"{ref.image.shape}")
     mine = drawn_mask(res, ref)
-    union = error_mask(res, ref)
+    a = encode_srgb8(res.image)
+    b = encode_srgb8(ref.image)
+    union = error_mask(res, ref, (a, b))
     both = mine & ref.mask
     band, interior = silhouette_band(ref.mask, band_px)
     n_obj = int(ref.mask.sum())
@@ -264,9 +274,7 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
         out[f"deltaE_mean_{name}"] = float(de.per_pixel[m].mean()) if m.any() else None
     out["deltaE_by_distance"], out["deltaE_part_by_distance"] = split_by_silhouette_distance(
         de.per_pixel, union, ref.mask)
-    a = encode_srgb8(res.image) / 255.0
-    b = encode_srgb8(ref.image) / 255.0
-    out["psnr"] = psnr(a, b, union)
+    out["psnr"] = psnr(a / 255.0, b / 255.0, union)
     if res.normal is not None:
         ne = angular_error_deg(res.normal, ref.normal, both)
         pe = relative_point_error(res.point, ref.point, scene_size, both)

@@ -515,8 +515,7 @@ def _covered_colour_kernel(rgba, bg, out):
         w = rgba[p, 4]
         obj = rgba[p, 3] >= 0.5 and w > 0.0
         for c in range(3):
-            # Empty samples hold the background: the mean over all of them.
-            out[p, c] = rgba[p, c] / w if obj else rgba[p, c] + (1.0 - w) * bg[c]
+            out[p, c] = rgba[p, c] / w if obj else bg[c]
         out[p, 3] = rgba[p, 3]
 
 
