@@ -522,9 +522,10 @@ def _covered_colour_kernel(rgba, bg, out):
 def _covered_colour(rgba: np.ndarray, lf) -> np.ndarray:
     """(..., 4) radiance and coverage of :func:`_rgba_for`'s resampled rows:
     with its two extra columns, an object pixel's radiance is the weighted
-    mean over its covered neighbours; every other pixel keeps the mean over
-    all of them (background included), as A0 draws it everywhere with the
-    other reconstructions."""
+    mean over its covered neighbours; every other pixel is background, as a
+    relit view draws it outside its mask (the other reconstructions draw
+    the mean over all neighbours everywhere, which leaves a halo of object
+    colour around the silhouette)."""
     if rgba.shape[-1] == 4:
         return rgba
     flat = np.ascontiguousarray(rgba.reshape(-1, 5), dtype=np.float64)
