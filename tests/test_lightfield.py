@@ -466,3 +466,5 @@ def test_indices_outside_the_values_are_refused_before_the_kernels():
     cam = Camera.create((0.3, -0.2, 8.0), (0, 0, 0), size=(8, 8))
     with pytest.raises(VizlfError, match="values: expected 1024 rows"):
         render_samples(tp, cam, v, "none", (0, 0, 0))
+    with pytest.raises(VizlfError, match="values: expected 3, 4 or 5 columns, got 2"):
+        render_samples(tp, cam, np.ones((1024, 2)), "none", (0, 0, 0))

@@ -595,12 +595,88 @@ def test_per_sample_approximated_normals_of_a_plane_and_a_sphere(plane, ball):
 def test_a0_from_a_camera_equals_a0_from_its_view(ball):
     lf, _ = ball
     cam = Camera.create((0.6, 0.2, 4.5), (0, 0, 0), size=(40, 30), view_angle=35)
-    for filt in ("none", "uv", "st", "uvst"):
-        fast = relight_a0(lf, cam, filter=filt)
-        staged = relight_a0(lf, view_of(lf.twoplane, cam), filter=filt)
-        np.testing.assert_array_equal(fast.inside, staged.inside)
-        np.testing.assert_allclose(fast.image, staged.image, atol=1e-6)
-        np.testing.assert_array_equal(fast.mask, staged.mask)
+    for recon in ("thesis", "depth"):
+        o = RelightOptions(reconstruction=recon)
+        for filt in ("none", "uv", "st", "uvst"):
+            fast = relight("A0", lf, cam, filter=filt, options=o)
+            staged = relight("A0", lf, view_of(lf.twoplane, cam), filter=filt, options=o)
+            # The camera pass sums the columns in the View's order: identical.
+            np.testing.assert_array_equal(fast.inside, staged.inside)
+            np.testing.assert_array_equal(fast.image, staged.image)
+            np.testing.assert_array_equal(fast.mask, staged.mask)
+
+
+# A0 on the ball from main at 8d8d919 (before the one-pass colour, mask and
+# background early-out): (reconstruction, filter): image sum, mask pixels,
+# inside pixels, pixels (20, 24) (object) and (9, 14) (silhouette).
+PINNED_A0 = {
+    ("thesis", "none"): (799.62285288721318, 658, 1391,
+                         (0.6653872728347778, 0.5520114302635193, 0.44520118832588196),
+                         (0.09305896610021591, 0.07818742096424103, 0.09989872574806213)),
+    ("thesis", "uvst"): (799.13948038182821, 636, 1391,
+                         (0.6477852425053904, 0.5350895183824683, 0.43152094330461743),
+                         (0.1221242067708437, 0.09874250657980665, 0.10532827875988769)),
+    ("depth", "none"): (792.60994232594976, 718, 1391,
+                        (0.6653872728347778, 0.5520114302635193, 0.44520118832588196),
+                        (0.09305896610021591, 0.07818742096424103, 0.09989872574806213)),
+    ("depth", "uvst"): (795.91069009013609, 663, 1391,
+                        (0.6477857852162738, 0.5350905497639512, 0.43152264578848787),
+                        (0.12670384131050216, 0.1018187814366084, 0.10498326305015822)),
+}
+
+
+def _a0_as_before(lf, cam, filt, recon):
+    """A0 as main drew it at 8d8d919, kept here only: the (n, C) rows
+    resampled along the View's rays, then (depth) the mean over the covered
+    neighbours inside the mask, background elsewhere, in numpy."""
+    from vizlf.lightfield import resample, scatter
+    from vizlf.lightfield.silhouette import coverage_for
+
+    view = view_of(lf.twoplane, cam)
+    if recon.mode == 2:
+        rows = np.empty((len(lf.empty()), 5), np.float32)
+        rows[:, :3] = lf.radiance_alpha()[:, :3] * ~lf.empty()[:, None]
+        rows[:, 3] = coverage_for(lf, recon)
+        rows[:, 4] = ~lf.empty()
+    else:
+        rows = lf.radiance_alpha()
+    out = resample(rows, view.coords, lf.shape, filt, recon, view.origin[0], view.direction)
+    mask = out[:, 3] >= 0.5
+    rgb = out[:, :3]
+    if recon.mode == 2:
+        obj = mask & (out[:, 4] > 0)
+        rgb = np.where(obj[:, None], rgb / np.where(obj, out[:, 4], 1.0)[:, None], lf.background)
+    return scatter(view, rgb, lf.background), scatter(view, mask, False), view.inside
+
+
+def test_a0_one_pass_keeps_the_previous_results(ball):
+    from vizlf.lightfield import reconstruction
+    from vizlf.lightfield.silhouette import coverage_for
+
+    lf, _ = ball
+    cam = Camera.create((0.6, 0.2, 4.5), (0, 0, 0), size=(48, 40), view_angle=35)
+    rc = reconstruction(lf, "depth")
+    # The early-out draws background without reading the samples: exact
+    # because a sample with no surface within one st sample has coverage
+    # below 1/2 (and no covered weight).
+    assert (~rc.near).sum() > 0.3 * len(rc.near)
+    assert coverage_for(lf, rc)[~rc.near].max() < 0.5
+    for (recon, filt), (total, n_mask, n_inside, obj, edge) in PINNED_A0.items():
+        o = RelightOptions(reconstruction=recon)
+        image, mask, inside = _a0_as_before(lf, cam, filt, reconstruction(lf, recon))
+        for camera in (cam, view_of(lf.twoplane, cam)):
+            r = relight("A0", lf, camera, filter=filt, options=o)
+            assert r.image.shape == (40, 48, 3) and r.image.dtype == np.float64
+            np.testing.assert_allclose(r.image, image, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(r.mask, mask)
+            np.testing.assert_array_equal(r.inside, inside.reshape(40, 48))
+            assert abs(r.image.sum() - total) < 1e-9
+            assert (int(r.mask.sum()), int(r.inside.sum())) == (n_mask, n_inside)
+            np.testing.assert_allclose(r.image[20, 24], obj, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(r.image[9, 14], edge, rtol=0, atol=1e-12)
+        # Background inside the overlap, not only outside it: the early-out
+        # and the outside branch are both exercised.
+        assert (inside & ~mask).sum() > 500 and (~inside).sum() > 500
 
 
 def test_highlights_only_is_compared_with_the_same_equations(plane):

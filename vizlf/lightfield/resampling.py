@@ -74,7 +74,7 @@ DEPTH_REJECT = 2.5
 Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near uv_st")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _point_at_depth(rc, o, q, qn, z):
     """The point of ray ``o + t q`` at distance ``z`` from the uv plane
     (along its normal, the sign of the stored depths)."""
@@ -83,7 +83,7 @@ def _point_at_depth(rc, o, q, qn, z):
     return o[0] + t * q[0], o[1] + t * q[1], o[2] + t * q[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """Neighbours whose st coordinates are, per uv neighbour, where the line
     from its centre through ``F`` meets st (the ray's own ``(s, t)`` for the
@@ -163,7 +163,10 @@ def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     return j
 
 
-@numba.njit(cache=True)
+# Inlined, like every function of the search: a call that passes the Recon
+# tuple by value took about half of the search's time (knot A0, 512x512, one
+# thread: thesis 48 -> 21 ms, depth 82 -> 43 ms per frame).
+@numba.njit(cache=True, inline="always")
 def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """One ray's neighbours under reconstruction ``rc`` (module docstring):
     fills ``idx``/``w`` (length >= 16) and ``stc`` ((4, 2), the st
@@ -213,12 +216,12 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     return M
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _reject_tolerance(rc, z):
     return rc.reject * rc.st_step * max(abs(z) / rc.slab, 1.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _depth_mode(rc, idx, w, M):
     """The depth most of the neighbours' weight agrees with: each non-empty
     neighbour's depth is a candidate, supported by the weights of the
@@ -591,37 +594,82 @@ def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, valid, star
             k += 1
 
 
+@numba.njit(cache=True, inline="always")
+def covered_pixel(r, g, b, alpha, covered, C, bg):
+    """A0's pixel from its blended columns (:func:`render_samples`):
+    ``(r, g, b, in the mask)``.  With 5 columns an object pixel (coverage at
+    least 1/2, some covered weight) is the mean over its covered neighbours
+    and any other pixel is background; with 4 the blend as is; with 3 the
+    blend and no mask."""
+    if C == 5:
+        if alpha >= 0.5 and covered > 0.0:
+            return r / covered, g / covered, b / covered, True
+        return bg[0], bg[1], bg[2], False
+    return r, g, b, C == 4 and alpha >= 0.5
+
+
+@numba.njit(cache=True, inline="always")
+def _surface_out_of_reach(rc, c, o, q, nu, nv, ns, nt, uv_bil, idx, w, stc):
+    """Depth reconstruction: no nearest st sample of any uv neighbour through
+    the focal point has a surface within one st sample (``rc.near``), the
+    case :func:`ray_neighbours` calls background.  Its full filter then
+    reads only empty samples (all within those samples' 3x3): no covered
+    weight, so A0 draws background without reading them."""
+    pk = rc.planes[0]
+    qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
+    fx, fy, fz = _point_at_depth(rc, o, q, qn, rc.z_focal)
+    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
+    M = _taps(c, stc, nu, nv, ns, nt, uv_bil, False, idx, w)
+    for j in range(M):
+        if rc.near[idx[j]]:
+            return False
+    return True
+
+
 @numba.njit(parallel=True, cache=True)
 def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
-                  st_bil, rc, values, bg, image, valid):
+                  st_bil, rc, values, bg, image, mask, inside):
     # A0 in one pass per pixel: ray, coordinates, neighbours, weighted sum,
-    # background outside the overlap; nothing but the image is stored.
+    # the pixel's colour and mask (covered_pixel); nothing else is stored.
+    # Columns are summed one by one in the neighbours' order, as resample
+    # does, so a View gives the same image.
     C = values.shape[1]
+    early = rc.mode == 2 and C == 5
     for i in numba.prange(H):
         idx = np.empty(16, np.int64)
         w = np.empty(16)
         stc = np.empty((4, 2))
         q = np.empty(3)
         for j in range(W):
-            p = i * W + j
-            ok, a0, b0, a1, b1, dx, dy, dz = _pixel_ray(i, j, W, H, pos, fwd, right, up,
-                                                        hx, hy, planes)
-            q[0] = dx
-            q[1] = dy
-            q[2] = dz
-            valid[p] = ok
-            if not ok:
-                for c in range(C):
-                    image[p, c] = bg[c]
+            ok, a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(i, j, W, H, pos, fwd, right, up,
+                                                              hx, hy, planes)
+            inside[i, j] = ok
+            c = (a0, b0, a1, b1)
+            if not ok or (early and _surface_out_of_reach(rc, c, pos, q, nu, nv, ns, nt,
+                                                          uv_bil, idx, w, stc)):
+                for e in range(3):
+                    image[i, j, e] = bg[e]
+                mask[i, j] = False
                 continue
-            M = ray_neighbours(rc, (a0, b0, a1, b1), pos, q, nu, nv, ns, nt, uv_bil, st_bil,
-                               idx, w, stc)
-            for c in range(C):
-                acc = 0.0
-                for k in range(M):
-                    if w[k] != 0.0:
-                        acc += w[k] * values[idx[k], c]
-                image[p, c] = acc
+            M = ray_neighbours(rc, c, pos, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+            r = 0.0
+            g = 0.0
+            b = 0.0
+            alpha = 0.0
+            covered = 0.0
+            for k in range(M):
+                wk = w[k]
+                if wk != 0.0:
+                    n = idx[k]
+                    r += wk * values[n, 0]
+                    g += wk * values[n, 1]
+                    b += wk * values[n, 2]
+                    if C > 3:
+                        alpha += wk * values[n, 3]
+                    if C > 4:
+                        covered += wk * values[n, 4]
+            image[i, j, 0], image[i, j, 1], image[i, j, 2], mask[i, j] = covered_pixel(
+                r, g, b, alpha, covered, C, bg)
 
 
 def _camera_planes(twoplane: TwoPlane, camera):
@@ -632,33 +680,44 @@ def _camera_planes(twoplane: TwoPlane, camera):
 
 
 def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, background,
-                   recon=None) -> tuple[np.ndarray, np.ndarray]:
-    """Resample per-sample rows along every pixel ray of ``camera`` in one
-    compiled pass (A0's fast path: the same rays as :func:`view_of`, the
-    same weights as :func:`resample`).
+                   recon=None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """A0's image of ``camera`` in one compiled pass per pixel (the same
+    rays as :func:`view_of`, the same weights and sums as :func:`resample`).
 
     Parameters
     ----------
-    values : (N, C) float array, one row per sample.
-    background : (C,) value outside the projected overlap.
+    values : (N, C) float array, one row per sample: C = 3 radiance; 4
+        radiance and coverage (the mask: coverage at least 1/2); 5 radiance
+        times the covered weight, coverage, covered weight (1 for a sample
+        on a surface, 0 for an empty one): an object pixel is the mean over
+        its covered neighbours, any other pixel background
+        (:func:`covered_pixel`).
+    background : (3,) colour outside the projected overlap (and, C = 5,
+        outside the mask).
     recon : :class:`Recon` (default the thesis's).
 
     Returns
     -------
-    image : (rows, cols, C) float64.
+    image : (rows, cols, 3) float64.
+    mask : (rows, cols) bool, or None for C = 3.
     inside : (rows, cols) bool, the projected overlap.
     """
     uv_bil, st_bil = filter_axes(filter)
     _check_rows(values, twoplane.shape)
-    W, H = camera.size
     C = values.shape[1]
-    image = np.empty((W * H, C))
-    valid = np.empty(W * H, np.bool_)
-    bg = np.zeros(C)
-    bg[:] = np.asarray(background, float).reshape(-1)[:C]
-    _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, uv_bil, st_bil,
-                  THESIS if recon is None else recon, values, bg, image, valid)
-    return image.reshape(H, W, C), valid.reshape(H, W)
+    if C not in (3, 4, 5):
+        raise VizlfError(f"values: expected 3, 4 or 5 columns, got {C}")
+    W, H = camera.size
+    image = np.empty((H, W, 3))
+    mask = np.empty((H, W), np.bool_)
+    inside = np.empty((H, W), np.bool_)
+    bg = np.asarray(background, np.float64).reshape(3)
+    # Object pixels cost more than background ones: rows are handed out a
+    # few at a time, not split in one block per thread.
+    with numba.parallel_chunksize(4):
+        _image_kernel(*_camera_planes(twoplane, camera), *twoplane.shape, uv_bil, st_bil,
+                      THESIS if recon is None else recon, values, bg, image, mask, inside)
+    return image, (mask if C > 3 else None), inside
 
 
 def view_of(twoplane: TwoPlane, camera) -> View:

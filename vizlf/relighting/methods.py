@@ -61,7 +61,8 @@ from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
 from vizlf.geometry.kernels import pack_twoplane
-from vizlf.lightfield.resampling import _camera_planes, _pixel_ray, ray_neighbours, reconstruction
+from vizlf.lightfield.resampling import (_camera_planes, _pixel_ray, covered_pixel, ray_neighbours,
+                                        reconstruction)
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       _pixel_intersect, _pixel_stored_normal,
@@ -458,17 +459,15 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
 
 
 def _a0_image(lf, camera, filter, t0, recon):
-    """A0 from a camera: one compiled pass per pixel (no ray arrays)."""
+    """A0 from a camera: one compiled pass per pixel writes the image and
+    its mask (:func:`~vizlf.lightfield.render_samples`; no ray arrays)."""
     lf.require("radiance", method="A0")
     with_mask = bool({"depth", "object", "coverage"} & set(lf.channels))
     values = _rgba_for(lf, recon) if with_mask else lf.colour_linear("radiance")
-    bg = np.concatenate([lf.background, [0.0, 0.0]])
-    img, inside = render_samples(lf.twoplane, camera, values, filter, bg, recon)
-    if with_mask:
-        img = _covered_colour(img, lf)
-    mask = img[..., 3] >= 0.5 if with_mask else None
+    img, mask, inside = render_samples(lf.twoplane, camera, values, filter, lf.background,
+                                       recon)
     elapsed = time.perf_counter() - t0
-    return RelightResult(img[..., :3], mask, None, None, inside,
+    return RelightResult(img, mask, None, None, inside,
                          {"rays": 0.0, "resample": elapsed, "total": elapsed})
 
 
@@ -512,26 +511,25 @@ def _rgba_for(lf, recon):
 @numba.njit(parallel=True, cache=True)
 def _covered_colour_kernel(rgba, bg, out):
     for p in numba.prange(rgba.shape[0]):
-        w = rgba[p, 4]
-        obj = rgba[p, 3] >= 0.5 and w > 0.0
-        for c in range(3):
-            out[p, c] = rgba[p, c] / w if obj else bg[c]
+        out[p, 0], out[p, 1], out[p, 2], _obj = covered_pixel(
+            rgba[p, 0], rgba[p, 1], rgba[p, 2], rgba[p, 3], rgba[p, 4], 5, bg)
         out[p, 3] = rgba[p, 3]
 
 
 def _covered_colour(rgba: np.ndarray, lf) -> np.ndarray:
-    """(..., 4) radiance and coverage of :func:`_rgba_for`'s resampled rows:
-    with its two extra columns, an object pixel's radiance is the weighted
-    mean over its covered neighbours; every other pixel is background, as a
-    relit view draws it outside its mask (the other reconstructions draw
-    the mean over all neighbours everywhere, which leaves a halo of object
-    colour around the silhouette)."""
+    """(n, 4) radiance and coverage of :func:`_rgba_for`'s rows resampled
+    along a View's rays, drawn as the camera pass draws them
+    (:func:`~vizlf.lightfield.resampling.covered_pixel`): with its two extra
+    columns, an object pixel's radiance is the weighted mean over its
+    covered neighbours; every other pixel is background, as a relit view
+    draws it outside its mask (the other reconstructions draw the mean over
+    all neighbours everywhere, which leaves a halo of object colour around
+    the silhouette)."""
     if rgba.shape[-1] == 4:
         return rgba
-    flat = np.ascontiguousarray(rgba.reshape(-1, 5), dtype=np.float64)
-    out = np.empty((len(flat), 4))
-    _covered_colour_kernel(flat, np.asarray(lf.background, np.float64).reshape(3), out)
-    return out.reshape(rgba.shape[:-1] + (4,))
+    out = np.empty((len(rgba), 4))
+    _covered_colour_kernel(rgba, np.asarray(lf.background, np.float64).reshape(3), out)
+    return out
 
 
 def _sample_normals(method, lf, options):
