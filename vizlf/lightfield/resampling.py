@@ -74,7 +74,7 @@ DEPTH_REJECT = 2.5
 Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near uv_st")
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _point_at_depth(rc, o, q, qn, z):
     """The point of ray ``o + t q`` at distance ``z`` from the uv plane
     (along its normal, the sign of the stored depths)."""
@@ -83,7 +83,7 @@ def _point_at_depth(rc, o, q, qn, z):
     return o[0] + t * q[0], o[1] + t * q[1], o[2] + t * q[2]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """Neighbours whose st coordinates are, per uv neighbour, where the line
     from its centre through ``F`` meets st (the ray's own ``(s, t)`` for the
@@ -163,10 +163,7 @@ def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     return j
 
 
-# Inlined, like every function of the search: a call that passes the Recon
-# tuple by value took about half of the search's time (knot A0, 512x512, one
-# thread: thesis 48 -> 21 ms, depth 82 -> 43 ms per frame).
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """One ray's neighbours under reconstruction ``rc`` (module docstring):
     fills ``idx``/``w`` (length >= 16) and ``stc`` ((4, 2), the st
@@ -216,12 +213,12 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     return M
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _reject_tolerance(rc, z):
     return rc.reject * rc.st_step * max(abs(z) / rc.slab, 1.0)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _depth_mode(rc, idx, w, M):
     """The depth most of the neighbours' weight agrees with: each non-empty
     neighbour's depth is a candidate, supported by the weights of the
@@ -626,50 +623,66 @@ def _surface_out_of_reach(rc, c, o, q, nu, nv, ns, nt, uv_bil, idx, w, stc):
     return True
 
 
-@numba.njit(parallel=True, cache=True)
-def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
-                  st_bil, rc, values, bg, image, mask, inside):
+#: :func:`ray_neighbours` inlined into A0's serial row loop: a call per
+#: pixel, which passes the Recon tuple by value, took a third of the search's
+#: time (knot A0, 512x512, one thread: thesis 48 -> 32 ms, depth 82 -> 61
+#: ms).  Not in the parallel kernels: inlined into a prange body it made
+#: numba's parfor passes run for tens of minutes on the fused relight kernel.
+_ray_neighbours_inlined = numba.njit(inline="always")(ray_neighbours.py_func)
+
+
+@numba.njit(cache=True)
+def _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
+               st_bil, rc, values, bg, image, mask, inside):
     # A0 in one pass per pixel: ray, coordinates, neighbours, weighted sum,
     # the pixel's colour and mask (covered_pixel); nothing else is stored.
     # Columns are summed one by one in the neighbours' order, as resample
     # does, so a View gives the same image.
     C = values.shape[1]
     early = rc.mode == 2 and C == 5
+    idx = np.empty(16, np.int64)
+    w = np.empty(16)
+    stc = np.empty((4, 2))
+    q = np.empty(3)
+    for j in range(W):
+        ok, a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(i, j, W, H, pos, fwd, right, up,
+                                                          hx, hy, planes)
+        inside[i, j] = ok
+        c = (a0, b0, a1, b1)
+        if not ok or (early and _surface_out_of_reach(rc, c, pos, q, nu, nv, ns, nt,
+                                                      uv_bil, idx, w, stc)):
+            for e in range(3):
+                image[i, j, e] = bg[e]
+            mask[i, j] = False
+            continue
+        M = _ray_neighbours_inlined(rc, c, pos, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w,
+                                    stc)
+        r = 0.0
+        g = 0.0
+        b = 0.0
+        alpha = 0.0
+        covered = 0.0
+        for k in range(M):
+            wk = w[k]
+            if wk != 0.0:
+                n = idx[k]
+                r += wk * values[n, 0]
+                g += wk * values[n, 1]
+                b += wk * values[n, 2]
+                if C > 3:
+                    alpha += wk * values[n, 3]
+                if C > 4:
+                    covered += wk * values[n, 4]
+        image[i, j, 0], image[i, j, 1], image[i, j, 2], mask[i, j] = covered_pixel(
+            r, g, b, alpha, covered, C, bg)
+
+
+@numba.njit(parallel=True, cache=True)
+def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
+                  st_bil, rc, values, bg, image, mask, inside):
     for i in numba.prange(H):
-        idx = np.empty(16, np.int64)
-        w = np.empty(16)
-        stc = np.empty((4, 2))
-        q = np.empty(3)
-        for j in range(W):
-            ok, a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(i, j, W, H, pos, fwd, right, up,
-                                                              hx, hy, planes)
-            inside[i, j] = ok
-            c = (a0, b0, a1, b1)
-            if not ok or (early and _surface_out_of_reach(rc, c, pos, q, nu, nv, ns, nt,
-                                                          uv_bil, idx, w, stc)):
-                for e in range(3):
-                    image[i, j, e] = bg[e]
-                mask[i, j] = False
-                continue
-            M = ray_neighbours(rc, c, pos, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
-            r = 0.0
-            g = 0.0
-            b = 0.0
-            alpha = 0.0
-            covered = 0.0
-            for k in range(M):
-                wk = w[k]
-                if wk != 0.0:
-                    n = idx[k]
-                    r += wk * values[n, 0]
-                    g += wk * values[n, 1]
-                    b += wk * values[n, 2]
-                    if C > 3:
-                        alpha += wk * values[n, 3]
-                    if C > 4:
-                        covered += wk * values[n, 4]
-            image[i, j, 0], image[i, j, 1], image[i, j, 2], mask[i, j] = covered_pixel(
-                r, g, b, alpha, covered, C, bg)
+        _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
+                   st_bil, rc, values, bg, image, mask, inside)
 
 
 def _camera_planes(twoplane: TwoPlane, camera):
