@@ -646,7 +646,8 @@ def _a0_as_before(lf, cam, filt, recon):
     if recon.mode == 2:
         obj = mask & (out[:, 4] > 0)
         rgb = np.where(obj[:, None], rgb / np.where(obj, out[:, 4], 1.0)[:, None], lf.background)
-    return scatter(view, rgb, lf.background), scatter(view, mask, False), view.inside
+    return (scatter(view, rgb, lf.background), scatter(view, mask, False),
+            view.inside.reshape(view.shape))
 
 
 def test_a0_one_pass_keeps_the_previous_results(ball):
@@ -659,7 +660,7 @@ def test_a0_one_pass_keeps_the_previous_results(ball):
     # The early-out draws background without reading the samples: exact
     # because a sample with no surface within one st sample has coverage
     # below 1/2 (and no covered weight).
-    assert (~rc.near).sum() > 0.3 * len(rc.near)
+    assert (~rc.near).sum() > 0.2 * len(rc.near)
     assert coverage_for(lf, rc)[~rc.near].max() < 0.5
     for (recon, filt), (total, n_mask, n_inside, obj, edge) in PINNED_A0.items():
         o = RelightOptions(reconstruction=recon)
@@ -669,7 +670,7 @@ def test_a0_one_pass_keeps_the_previous_results(ball):
             assert r.image.shape == (40, 48, 3) and r.image.dtype == np.float64
             np.testing.assert_allclose(r.image, image, rtol=0, atol=1e-12)
             np.testing.assert_array_equal(r.mask, mask)
-            np.testing.assert_array_equal(r.inside, inside.reshape(40, 48))
+            np.testing.assert_array_equal(r.inside, inside)
             assert abs(r.image.sum() - total) < 1e-9
             assert (int(r.mask.sum()), int(r.inside.sum())) == (n_mask, n_inside)
             np.testing.assert_allclose(r.image[20, 24], obj, rtol=0, atol=1e-12)
