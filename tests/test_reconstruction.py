@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vizlf.errors import VizlfError
 from vizlf.evaluation.metrics import delta_e_2000, silhouette_band
@@ -15,6 +17,7 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (LightField, build_lightfield, neighbours, plan_lightfield,
                               reconstruction, view_of)
+from vizlf.lightfield.resampling import _keys_axis
 from vizlf.lightfield.silhouette import silhouette_alpha
 from vizlf.lightfield.surface import sample_normals_approx
 from vizlf.evaluation.frames import compare_to_reference
@@ -58,21 +61,33 @@ def build(meshes, mats, tp, methods=("A0", "A2.2"), hdr=False):
     return build_lightfield(p, meshes)
 
 
-def group_points(lf, idx, w, m_st):
-    """Per uv neighbour, the weighted mean of its st samples' stored hit
-    points: (n, groups, 3), and which groups carry weight."""
+def group_points(lf, idx, w):
+    """Per uv neighbour (the taps of one uv sample: 4 bilinear or 16 cubic
+    st taps each), the weighted mean of its st samples' stored hit points:
+    (n, 4, 3), and which groups carry weight."""
     P = lf.hit_points()
-    n, M = idx.shape
-    g = M // m_st
-    pts = np.zeros((n, g, 3))
-    used = np.zeros((n, g), bool)
-    for a in range(g):
-        ww = w[:, a * m_st:(a + 1) * m_st]
-        s = ww.sum(axis=1)
-        used[:, a] = s > 0
-        pts[:, a] = np.einsum("nk,nkc->nc", ww, P[idx[:, a * m_st:(a + 1) * m_st]]) \
-            / np.where(s > 0, s, 1)[:, None]
+    per_uv = lf.shape[2] * lf.shape[3]
+    uv = idx // per_uv
+    n = len(idx)
+    pts = np.zeros((n, 4, 3))
+    used = np.zeros((n, 4), bool)
+    for i in range(n):
+        keys = list(dict.fromkeys(uv[i][w[i] != 0]))
+        for a, key in enumerate(keys):
+            sel = (uv[i] == key) & (w[i] != 0)
+            s = w[i, sel].sum()
+            used[i, a] = s > 0
+            pts[i, a] = w[i, sel] @ P[idx[i, sel]] / (s if s > 0 else 1)
     return pts, used
+
+
+def same_uv_group(lf, idx, flag):
+    """(n, M) bool: the taps of a uv sample that has a flagged tap."""
+    uv = idx // (lf.shape[2] * lf.shape[3])
+    out = np.zeros(idx.shape, bool)
+    for i, j in zip(*np.nonzero(flag)):
+        out[i] |= uv[i] == uv[i, j]
+    return out
 
 
 @pytest.mark.parametrize("position", [(0.3, -0.2, 9.0), (1.5, 1.0, 3.0), (-0.7, 0.4, 1.2)])
@@ -97,7 +112,7 @@ def test_a_plane_at_constant_depth_is_seen_at_one_point(position):
         idx, w, stc = neighbours(view.coords, lf.shape, "uvst", rc, o, q, with_st=True)
         inner = np.all((stc >= 0.5) & (stc <= np.array(tp.st.resolution) - 0.5),
                        axis=(1, 2))  # st bilinear unclamped
-        pts, used = group_points(lf, idx, w, 4)
+        pts, used = group_points(lf, idx, w)
         err = np.linalg.norm(pts - hit[:, None], axis=2)[inner][used[inner]]
         spread[name] = err.max()
     assert spread["focal"] < 1e-5 and spread["depth"] < 1e-5, spread
@@ -170,15 +185,25 @@ def test_occluded_neighbours_are_rejected_at_a_depth_discontinuity():
     read_near = {}
     for name in ("focal", "depth"):
         idx, w = neighbours(view.coords, lf.shape, "uvst", reconstruction(lf, name, 8.5), o, q)
-        kept = (w > 0) & ~lf.empty()[idx]
+        assert np.isfinite(w).all()
+        np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-9)
+        kept = (w != 0) & ~lf.empty()[idx]  # (Keys's taps have negative lobes)
         read_near[name] = int(((kept & (np.abs(z[idx] - z_near) < 0.1)).any(axis=1)
                                & judged).sum())
         if name == "depth":  # what is kept is the far plane
             assert np.all(np.abs(z[idx] - z_far)[kept & judged[:, None]] < 0.1)
+            # Anywhere in the image, a cubic stencil (a uv sample with a
+            # negative weight) reads one plane and no background.
+            cubic = same_uv_group(lf, idx, w < 0) & (w != 0)
+            assert cubic.any()
+            assert not (cubic & lf.empty()[idx]).any()
+            on_far = np.abs(z[idx] - z_far) < 0.1
+            for i in np.flatnonzero(cubic.any(axis=1)):
+                assert on_far[i][cubic[i]].all() or not on_far[i][cubic[i]].any()
     assert read_near["focal"] > 20 and read_near["depth"] == 0, read_near
 
 
-def sphere_interior_error(res_scale, name):
+def sphere_interior_error(res_scale, name, monkeypatch):
     m = [sphere(radius=1.0, resolution=64)]
     tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
                          uv_resolution=(4 * res_scale, 4 * res_scale),
@@ -191,32 +216,46 @@ def sphere_interior_error(res_scale, name):
     il = Illumination((mat,), AMBIENT, CAPTURE, BG)
     cam = Camera.create((0.6, 0.5, 5.0), (0, 0, 0), size=(72, 72), view_angle=30)
     ref = reference_render(RayCaster(m), cam, il, list(CAPTURE))
-    res = relight("A0", lf, cam, filter="uvst", options=RelightOptions(reconstruction=name))
+    with monkeypatch.context() as mp:
+        if name == "depth, bilinear st":
+            from vizlf.relighting import methods
+            mp.setattr(methods, "reconstruction",
+                       lambda *a: reconstruction(*a)._replace(cubic=False))
+        res = relight("A0", lf, cam, filter="uvst",
+                      options=RelightOptions(reconstruction=name.split(",")[0]))
     _, interior = silhouette_band(ref.mask, 3)
     return delta_e_2000(res.image, ref.image, interior).mean
 
 
-def test_depth_correction_converges_at_second_order_like_quadrilinear(capsys):
+def test_depth_correction_converges_at_second_order_and_keys_lowers_it(capsys, monkeypatch):
     # The sample spacing h halves twice (uv and st together).  Quadrilinear
     # interpolation's interior error has two O(h^2) terms: the st bilinear
     # interpolation of the surface's radiance and the uv interpolation
     # between views that see different points (disparity).  Depth
     # correction removes the second (this sphere is diffuse: every view of a
-    # point has its radiance) and keeps the first, so both converge at the
-    # order of bilinear interpolation, 2, and depth's error is a constant
-    # factor lower, not of a higher order.  Measured: thesis 0.552 / 0.112 /
-    # 0.0286, depth 0.429 / 0.094 / 0.0243; per halving 2.30, 1.97 (thesis)
-    # and 2.19, 1.95 (depth).  Storage is not what limits the slopes:
-    # float32 radiance instead of float16 changes the errors by < 1e-7.
-    errs = {name: [sphere_interior_error(k, name) for k in (1, 2, 4)]
-            for name in ("thesis", "depth")}
+    # point has its radiance); with bilinear st taps it keeps the first, so
+    # both converge at the order of bilinear interpolation, 2, and depth's
+    # error is a constant factor lower.  Keys's cubic st taps (the default)
+    # remove most of the first: at h and h/2 the error is 4.6x and 5.7x
+    # lower than bilinear's, the first halving's order is higher (2.27
+    # against 1.97); at h/4 it flattens at about 0.01 dE, a floor of
+    # something else (not identified; float16 radiance steps are 5e-4
+    # relative).  Measured at 8d8d919 + the cubic taps: thesis 0.552 /
+    # 0.112 / 0.0286, depth bilinear 0.368 / 0.094 / 0.0243, depth cubic
+    # 0.0798 / 0.0165 / 0.0105; per halving 2.30, 1.97 (thesis), 1.97, 1.95
+    # (bilinear), 2.27, 0.65 (cubic).
+    names = ("thesis", "depth, bilinear st", "depth")
+    errs = {name: [sphere_interior_error(k, name, monkeypatch) for k in (1, 2, 4)]
+            for name in names}
     order = {name: [math.log2(e[i] / e[i + 1]) for i in range(2)] for name, e in errs.items()}
     with capsys.disabled():
         print(f"\ninterior dE by h, h/2, h/4: {errs}; order per halving {order}")
-    for name in errs:
+    for name in ("thesis", "depth, bilinear st"):
         assert all(o > 1.8 for o in order[name]), (name, order)
-    assert abs(order["depth"][1] - order["thesis"][1]) < 0.1, order
-    assert all(d < 0.9 * t for d, t in zip(errs["depth"], errs["thesis"])), errs
+    assert abs(order["depth, bilinear st"][1] - order["thesis"][1]) < 0.1, order
+    assert all(d < 0.9 * t for d, t in zip(errs["depth, bilinear st"], errs["thesis"])), errs
+    assert order["depth"][0] > order["depth, bilinear st"][0] + 0.15, order
+    assert all(c < 0.5 * d for c, d in zip(errs["depth"], errs["depth, bilinear st"])), errs
 
 
 def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
@@ -404,3 +443,96 @@ def test_box_distance_range_by_hand():
     assert box_distance_range((0, 0, 0.0), box) == pytest.approx((0.0, math.sqrt(3.0)))
     assert box_distance_range((3.0, 3.0, 0.5), box) == pytest.approx(
         (math.sqrt(8.0), math.sqrt(16 + 16 + 1.5**2)))
+
+
+def test_keys_kernel_reproduces_a_quadratic_on_a_plane_where_bilinear_is_off_by_h2f2_over_8(
+        capsys):
+    # A plane at constant depth (z = -2) whose per-sample values are a
+    # quadratic of the hit point, f = (x - 0.3)^2 + (y + 0.1)^2 / 2.  Every
+    # uv neighbour's st samples see that plane through an affine map, so
+    # Keys's cubic convolution (which reproduces quadratics, also with its
+    # boundary condition) gives f at the ray's point; bilinear
+    # interpolation adds, per uv neighbour at fractions (fs, ft) of its st
+    # cell, fs (1 - fs) k^2 + ft (1 - ft) k^2 / 2 with k the st spacing on
+    # the plane (3/16 * 8 / 5.5): h^2 f''/8 per axis at a cell's centre.
+    meshes, mats = checkerboard(-2.0, size=40.0)
+    tp = slab()
+    lf = build(meshes, mats, tp)
+    assert not lf.empty().any()
+    P = lf.hit_points()
+    f = lambda p: (p[..., 0] - 0.3) ** 2 + 0.5 * (p[..., 1] + 0.1) ** 2  # noqa: E731
+    cam = Camera.create((0.3, -0.2, 9.0), (0, 0, -2), size=(48, 48), view_angle=25)
+    view = view_of(tp, cam)
+    o, q = cam.position, view.direction
+    exact = f(o + ((-2.0 - o[2]) / q[:, 2])[:, None] * q)
+    rc = reconstruction(lf, "depth")
+    k = 3 / 16 * 8 / 5.5
+    err = {}
+    for name, r in (("cubic", rc), ("bilinear", rc._replace(cubic=False))):
+        idx, w, stc = neighbours(view.coords, lf.shape, "uvst", r, o, q, with_st=True)
+        inner = np.all((stc >= 0.5) & (stc <= 15.5), axis=(1, 2))
+        err[name] = (np.einsum("nk,nk->n", w, f(P[idx])) - exact)[inner]
+    assert inner.sum() > 1000
+    # The bilinear error predicted from the st fractions and uv weights.
+    fr = stc - 0.5 - np.floor(stc - 0.5)
+    per_uv = fr[..., 0] * (1 - fr[..., 0]) * k ** 2 + fr[..., 1] * (1 - fr[..., 1]) * k ** 2 / 2
+    c = view.coords
+    fu, fv = [x - 0.5 - np.floor(x - 0.5) for x in (c[:, 0], c[:, 1])]
+    wuv = np.stack([(1 - fu) * (1 - fv), (1 - fu) * fv, fu * (1 - fv), fu * fv], axis=1)
+    predicted = np.einsum("na,na->n", wuv, per_uv)[inner]
+    with capsys.disabled():
+        print(f"\nquadratic on a plane: cubic max |err| {np.abs(err['cubic']).max():.2e}, "
+              f"bilinear {np.abs(err['bilinear']).max():.4f} (h^2 f''/8 sum "
+              f"{3 * k ** 2 / 8:.4f})")
+    assert np.abs(err["cubic"]).max() < 1e-5
+    np.testing.assert_allclose(err["bilinear"], predicted, atol=1e-5)
+    assert np.abs(err["bilinear"]).max() > 0.5 * 3 * k ** 2 / 8
+
+
+@settings(max_examples=60, deadline=None)
+@given(f=st.floats(0.0, 1.0, exclude_max=True), lo=st.booleans(), hi=st.booleans(),
+       coef=st.tuples(*[st.floats(-1e3, 1e3)] * 3))
+def test_keys_weights_sum_to_one_and_reproduce_quadratics(f, lo, hi, coef):
+    w = np.array(_keys_axis(f, lo, hi))
+    assert np.isfinite(w).all() and abs(w.sum() - 1.0) < 1e-12
+    assert (w[0] == 0 or lo) and (w[3] == 0 or hi)
+    a, b, c = coef if (lo or hi) else (coef[0], coef[1], 0.0)  # linear without both
+    x = np.arange(-1.0, 3.0)
+    assert abs(w @ (a + b * x + c * x * x) - (a + b * f + c * f * f)) \
+        <= 1e-9 * (1 + abs(a) + abs(b) + abs(c))
+
+
+@pytest.fixture(scope="module")
+def two_depth_plane():
+    meshes, mats = checkerboard(-2.0, size=40.0)
+    tp = slab()
+    return build(meshes, mats, tp), tp
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2 ** 31 - 1), empty=st.floats(0.0, 0.9), far=st.floats(0.0, 0.9),
+       pos=st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(7.0, 12.0)))
+def test_depth_weights_are_finite_sum_to_one_and_cubic_taps_see_one_surface(
+        two_depth_plane, seed, empty, far, pos):
+    # Arbitrary masks of empty samples and of samples on a second surface
+    # (2 units further), arbitrary rays: the weights are finite and sum to 1,
+    # and a cubic stencil (a uv sample with a negative weight) reads only
+    # samples on the surface its pixel's estimate is on.
+    lf, tp = two_depth_plane
+    rng = np.random.default_rng(seed)
+    rc = reconstruction(lf, "depth")
+    z = rc.z.copy()
+    z[rng.random(len(z)) < far] -= 2.0
+    z[rng.random(len(z)) < empty] = np.nan
+    rc = rc._replace(z=z, near=np.ones(len(z), bool))
+    cam = Camera.create(pos, (0, 0, -2), size=(12, 12), view_angle=30)
+    view = view_of(tp, cam)
+    if not len(view.sel):
+        return
+    idx, w = neighbours(view.coords, lf.shape, "uvst", rc, cam.position, view.direction)
+    assert np.isfinite(w).all()
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-9)
+    cubic = same_uv_group(lf, idx, w < 0)
+    for i in np.flatnonzero(cubic.any(axis=1)):
+        zs = z[idx[i][cubic[i] & (w[i] != 0)]]
+        assert np.isfinite(zs).all() and np.ptp(zs) < 1e-3, zs

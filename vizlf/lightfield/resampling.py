@@ -61,6 +61,10 @@ from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, check_choice, filter_axe
 #: does not.
 DEPTH_REJECT = 2.5
 
+#: The most taps :func:`ray_neighbours` writes (4 uv neighbours times Keys's
+#: 4x4 st taps): the length of the ``idx``/``w`` buffers its callers allocate.
+MAX_TAPS = 64
+
 #: What the compiled neighbour search reads about a reconstruction: ``mode``
 #: (0 thesis, 1 focal, 2 depth), the packed planes, the uv sample frame
 #: (corner, step along a, step along b), the focal depth and the st step
@@ -71,7 +75,8 @@ DEPTH_REJECT = 2.5
 #: step along a (row 0) and b (row 1) of the point where a line from a uv
 #: sample through a fixed point meets st, per unit of ``1 - t`` (``t`` that
 #: crossing's line parameter); NaN for planes that are not parallel.
-Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near uv_st")
+Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near uv_st "
+                   "cubic")
 
 
 @numba.njit(cache=True)
@@ -166,7 +171,7 @@ def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
 @numba.njit(cache=True)
 def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """One ray's neighbours under reconstruction ``rc`` (module docstring):
-    fills ``idx``/``w`` (length >= 16) and ``stc`` ((4, 2), the st
+    fills ``idx``/``w`` (length >= :data:`MAX_TAPS`) and ``stc`` ((4, 2), the st
     coordinates read per uv neighbour); returns M."""
     if rc.mode == 0:
         return _through(rc, c, 0.0, 0.0, 0.0, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
@@ -194,15 +199,9 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
         if math.isnan(zp):
             return M
     fx, fy, fz = _point_at_depth(rc, o, q, qn, zp)
-    M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
     tol = _reject_tolerance(rc, zp)
-    kept = 0.0
-    for j in range(M):
-        zj = rc.z[idx[j]]
-        # (NaN, empty, is never rejected: the coverage needs it.)
-        if abs(zj - zp) > tol:
-            w[j] = 0.0
-        kept += w[j]
+    M, kept = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
     if kept > 0.0:
         for j in range(M):
             w[j] /= kept
@@ -211,6 +210,115 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
         # surface, behind a silhouette or in front of an edge): keep them all.
         M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
     return M
+
+
+@numba.njit(cache=True, inline="always")
+def _keys_axis(f, lo, hi):
+    """Keys 1981's cubic convolution weights (a = -1/2, Catmull-Rom) of
+    samples -1, 0, 1, 2 at fraction ``f`` of the way from 0 to 1.  Without
+    sample -1 (``lo`` false) or 2 (``hi``), Keys's boundary condition puts
+    the quadratic through the other three in its place
+    (``f(-1) = 3 f(0) - 3 f(1) + f(2)``), so the weights still reproduce
+    quadratics; without both, linear interpolation.  They sum to 1."""
+    if not (lo or hi):
+        return 0.0, 1.0 - f, f, 0.0
+    f2 = f * f
+    f3 = f2 * f
+    wm = 0.5 * (-f3 + 2.0 * f2 - f)
+    w0 = 0.5 * (3.0 * f3 - 5.0 * f2 + 2.0)
+    w1 = 0.5 * (-3.0 * f3 + 4.0 * f2 + f)
+    w2 = 0.5 * (f3 - f2)
+    if not lo:
+        return 0.0, w0 + 3.0 * wm, w1 - 3.0 * wm, w2 + wm
+    if not hi:
+        return wm + w2, w0 - 3.0 * w2, w1 + 3.0 * w2, 0.0
+    return wm, w0, w1, w2
+
+
+@numba.njit(cache=True, inline="always")
+def _sees(rc, base, nt, ns, s, t, zp, tol):
+    """Whether st sample ``(s, t)`` of the uv view starting at ``base`` is
+    in the field and on the estimated surface (an empty one is not)."""
+    if not (0 <= s < ns and 0 <= t < nt):
+        return False
+    return abs(rc.z[(base + s) * nt + t] - zp) <= tol  # false for NaN (empty)
+
+
+@numba.njit(cache=True, inline="always")
+def _cubic_taps(rc, base, s0, fs, t0, ft, ns, nt, wuv, zp, tol, idx, w, j):
+    """One uv neighbour's Keys taps around the bilinear cell ``(s0, t0)``
+    (all four of which see the surface), from ``j``: an outer row or column
+    of the 4x4 stencil is used only if its samples beside the cell see the
+    estimated surface too, else Keys's boundary condition replaces it (a
+    tap that is empty or on another strand would pull the background or
+    that strand into the colour through the kernel's negative lobes; a
+    corner whose row and column are both used must see it as well).
+    Returns the next ``j``."""
+    lo_s = _sees(rc, base, nt, ns, s0 - 1, t0, zp, tol) and _sees(rc, base, nt, ns, s0 - 1,
+                                                                  t0 + 1, zp, tol)
+    hi_s = _sees(rc, base, nt, ns, s0 + 2, t0, zp, tol) and _sees(rc, base, nt, ns, s0 + 2,
+                                                                  t0 + 1, zp, tol)
+    lo_t = _sees(rc, base, nt, ns, s0, t0 - 1, zp, tol) and _sees(rc, base, nt, ns, s0 + 1,
+                                                                  t0 - 1, zp, tol)
+    hi_t = _sees(rc, base, nt, ns, s0, t0 + 2, zp, tol) and _sees(rc, base, nt, ns, s0 + 1,
+                                                                  t0 + 2, zp, tol)
+    # A corner that does not see the surface drops its t row.
+    if lo_t and lo_s and not _sees(rc, base, nt, ns, s0 - 1, t0 - 1, zp, tol):
+        lo_t = False
+    if lo_t and hi_s and not _sees(rc, base, nt, ns, s0 + 2, t0 - 1, zp, tol):
+        lo_t = False
+    if hi_t and lo_s and not _sees(rc, base, nt, ns, s0 - 1, t0 + 2, zp, tol):
+        hi_t = False
+    if hi_t and hi_s and not _sees(rc, base, nt, ns, s0 + 2, t0 + 2, zp, tol):
+        hi_t = False
+    ws = _keys_axis(fs, lo_s, hi_s)
+    wt = _keys_axis(ft, lo_t, hi_t)
+    for p in range(4):
+        wp = wuv * ws[p]
+        if wp == 0.0:
+            continue
+        r = (base + s0 - 1 + p) * nt + t0 - 1
+        for k in range(4):
+            if wt[k] != 0.0:
+                idx[j] = r + k
+                w[j] = wp * wt[k]
+                j += 1
+    return j
+
+
+@numba.njit(cache=True, inline="always")
+def _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
+    """The depth reconstruction's taps at the corrected st coordinates
+    ``stc``: per uv neighbour, Keys's cubic taps (:func:`_cubic_taps`) where
+    the four bilinear ones all see the estimated surface, else the bilinear
+    ones with those on another surface rejected (weight 0; an empty one is
+    kept, the coverage needs it).  Returns (M, kept weight) unnormalized."""
+    u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
+    v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
+    j = 0
+    kept = 0.0
+    for a in range(4 if uv_bil else 1):
+        iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
+        base = (iu * nv + iv) * ns
+        s0, s1, fs = bilinear_axis(stc[a, 0], ns, st_bil)
+        t0, t1, ft = bilinear_axis(stc[a, 1], nt, st_bil)
+        if (rc.cubic and st_bil and wuv > 0.0 and s1 == s0 + 1 and t1 == t0 + 1
+                and _sees(rc, base, nt, ns, s0, t0, zp, tol)
+                and _sees(rc, base, nt, ns, s0, t1, zp, tol)
+                and _sees(rc, base, nt, ns, s1, t0, zp, tol)
+                and _sees(rc, base, nt, ns, s1, t1, zp, tol)):
+            j = _cubic_taps(rc, base, s0, fs, t0, ft, ns, nt, wuv, zp, tol, idx, w, j)
+            kept += wuv
+            continue
+        for b in range(4 if st_bil else 1):
+            is_, it, wst = bilinear_corner(b, s0, s1, fs, t0, t1, ft, st_bil)
+            r = (base + is_) * nt + it
+            idx[j] = r
+            # (NaN, empty, is never rejected: the coverage needs it.)
+            w[j] = 0.0 if abs(rc.z[r] - zp) > tol else wuv * wst
+            kept += w[j]
+            j += 1
+    return j, kept
 
 
 @numba.njit(cache=True)
@@ -252,7 +360,7 @@ _DUMMY_NEAR = np.zeros(1, np.bool_)
 
 #: The thesis's reconstruction, for resampling without a light field.
 THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1.0, _DUMMY_Z,
-               _DUMMY_NEAR, np.full((2, 2), np.nan))
+               _DUMMY_NEAR, np.full((2, 2), np.nan), False)
 
 
 def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
@@ -293,7 +401,7 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
     return Recon(mode, planes, frame, z_f, DEPTH_REJECT,
                  float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300),
                  *(_depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)),
-                 _uv_steps_at_st(planes, frame))
+                 _uv_steps_at_st(planes, frame), depth)
 
 
 def _uv_steps_at_st(planes, frame) -> np.ndarray:
@@ -337,8 +445,13 @@ CHUNK = 64
 def _neighbours_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     n = coords.shape[0]
     for i in numba.prange(n):
-        ray_neighbours(rc, coords[i], origin, dirs[i], nu, nv, ns, nt, uv_bil, st_bil,
-                       idx[i], w[i], stc[i])
+        M = ray_neighbours(rc, coords[i], origin, dirs[i], nu, nv, ns, nt, uv_bil, st_bil,
+                           idx[i], w[i], stc[i])
+        # Fewer taps than the columns (bilinear uv neighbours of the cubic
+        # depth reconstruction): weight 0 on a real sample.
+        for j in range(M, idx.shape[1]):
+            idx[i, j] = idx[i, 0]
+            w[i, j] = 0.0
 
 
 @numba.njit(parallel=True, cache=True)
@@ -346,8 +459,8 @@ def _resample_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, v
     n = coords.shape[0]
     C = values.shape[1]
     n_chunks = (n + CHUNK - 1) // CHUNK
-    sidx = np.empty((n_chunks, 16), np.int64)
-    sw = np.empty((n_chunks, 16))
+    sidx = np.empty((n_chunks, MAX_TAPS), np.int64)
+    sw = np.empty((n_chunks, MAX_TAPS))
     sst = np.empty((n_chunks, 4, 2))
     for ch in numba.prange(n_chunks):
         idx = sidx[ch]
@@ -445,8 +558,8 @@ def neighbours(coords: np.ndarray, shape, filter: str, recon=None, origin=None,
         NaN or inf coordinates.
     """
     uv_bil, st_bil = filter_axes(filter)
-    M = (4 if uv_bil else 1) * (4 if st_bil else 1)
     c, recon, o, d = _rays(coords, recon, origin, directions)
+    M = (4 if uv_bil else 1) * ((16 if recon.cubic else 4) if st_bil else 1)
     idx = np.empty((len(c), M), np.int64)
     w = np.empty((len(c), M), np.float64)
     stc = np.empty((len(c), 4, 2))
@@ -598,8 +711,8 @@ def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_
     # background outside the overlap; nothing but the image is stored.
     C = values.shape[1]
     for i in numba.prange(H):
-        idx = np.empty(16, np.int64)
-        w = np.empty(16)
+        idx = np.empty(MAX_TAPS, np.int64)
+        w = np.empty(MAX_TAPS)
         stc = np.empty((4, 2))
         q = np.empty(3)
         for j in range(W):

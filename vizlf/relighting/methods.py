@@ -61,7 +61,8 @@ from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
 from vizlf.geometry.kernels import pack_twoplane
-from vizlf.lightfield.resampling import _camera_planes, _pixel_ray, ray_neighbours, reconstruction
+from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray, ray_neighbours,
+                                        reconstruction)
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       _pixel_intersect, _pixel_stored_normal,
@@ -301,9 +302,9 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
     m = rays.coords.shape[0]
     n_blocks = H if rays.from_camera else (m + CHUNK - 1) // CHUNK
     for bl in numba.prange(n_blocks):
-        idx = np.empty(16, np.int64)
-        w = np.empty(16)
-        wacc = np.empty(16)
+        idx = np.empty(MAX_TAPS, np.int64)
+        w = np.empty(MAX_TAPS)
+        wacc = np.empty(MAX_TAPS)
         stc = np.empty((4, 2))
         q = np.empty(3)
         c = np.empty(4)
