@@ -27,7 +27,17 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
     footprints sees another surface (occluded, or the estimate is behind a
     silhouette) and is rejected, the others renormalized.  One estimate and
     one correction: a second round, from the corrected samples, changed the
-    knot's errors by less than 0.01 ΔE at about 1.8x the time.  Colour, depth,
+    knot's errors by less than 0.01 ΔE at about 1.8x the time.  Each uv
+    neighbour reads its st samples with Keys's cubic convolution (Keys 1981,
+    *Cubic Convolution Interpolation for Digital Image Processing*,
+    a = -1/2: Catmull-Rom, 4x4 taps, which reproduces quadratics; the
+    surface's shading across a tube a few samples wide is strongly curved,
+    which bilinear taps leave as a ripple along the st grid) where the
+    bilinear cell's four samples all see the estimated surface; an outer
+    row or column that does not (empty, or another surface: the negative
+    lobes would pull the background or another strand in) is replaced by
+    Keys's boundary condition, the quadratic through the other three; a
+    cell that does not keeps the bilinear taps.  Colour, depth,
     normal and kd are all read from the corrected samples, and the coverage
     is the silhouette coverage (:func:`vizlf.lightfield.silhouette.silhouette_alpha`),
     which puts an edge where the surface turns away rather than half-way
