@@ -48,6 +48,14 @@ def test_two_planes_at_known_depths_match_the_formula():
     deep = plenoptic_sampling(tp, 3.0, 12.0)
     assert not deep.sufficient and "below the prediction" in deep.describe()
     assert pred.to_dict()["sufficient"] is True
+    # st: 0.2-wide samples against a 0.01 pixel footprint, 20 pixels per
+    # sample (magnified); a 0.5 footprint is coarser than the samples.
+    assert pred.st_magnification == pytest.approx(20.0)
+    assert pred.to_dict()["st_magnification"] == pytest.approx(20.0)
+    assert "st 20x20: one sample spans 20 pixels, the image is magnified" in pred.describe()
+    assert coarse.st_magnification == pytest.approx(0.4)
+    assert "st interpolation adds no visible blur" in coarse.describe()
+    assert deep.st_magnification is None and "magnification unknown" in deep.describe()
 
 
 def test_bounding_box_range_and_a_single_depth():

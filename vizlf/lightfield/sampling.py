@@ -20,7 +20,11 @@ with ``Δst`` the larger of the st sample spacing and the output pixel's
 footprint on st (Chai et al.'s ``K = min(1/(2Δv), 1/(2δv))``).  This answers
 the analyst's question "is this artefact sampling, or a bug?": below the
 prediction's uv resolution, doubled and blurred detail away from the focal
-depth is expected.
+depth is expected.  The same bound on st: an st sample wider than the
+output pixel's footprint (``Δst / δv > 1``) magnifies the image, so detail
+finer than two st samples is lost and what the reconstruction interpolates
+between samples (blur, shading that ripples along the st grid, an outline
+placed between samples) is st sampling, expected at any uv resolution.
 """
 
 from __future__ import annotations
@@ -52,6 +56,8 @@ class SamplingPrediction:
     uv_spacing_max : largest alias-free uv spacing (``inf`` for a single
         depth).
     uv_resolution_needed : ``(nu, nv)`` that reach ``uv_spacing_max``.
+    uv_resolution : the parameterization's ``(nu, nv)``.
+    st_resolution : the parameterization's ``(ns, nt)``.
     """
 
     z_min: float
@@ -65,18 +71,27 @@ class SamplingPrediction:
     uv_spacing_max: float
     uv_resolution_needed: tuple[int, int]
     uv_resolution: tuple[int, int]
+    st_resolution: tuple[int, int]
 
     @property
     def sufficient(self) -> bool:
         """The parameterization's uv spacing is within the prediction."""
         return self.uv_spacing <= self.uv_spacing_max
 
+    @property
+    def st_magnification(self) -> float | None:
+        """Output pixels per st sample (``Δst / δv``; None without a pixel
+        footprint): above 1 the image is magnified."""
+        return self.st_spacing / self.pixel_spacing if self.pixel_spacing > 0 else None
+
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in self.__dataclass_fields__}
         d["uv_resolution_needed"] = list(self.uv_resolution_needed)
         d["uv_resolution"] = list(self.uv_resolution)
         d["uv_spacing_max"] = None if math.isinf(self.uv_spacing_max) else self.uv_spacing_max
+        d["st_resolution"] = list(self.st_resolution)
         d["sufficient"] = self.sufficient
+        d["st_magnification"] = self.st_magnification
         return d
 
     def describe(self) -> str:
@@ -87,6 +102,18 @@ class SamplingPrediction:
                    if self.sufficient else
                    f"below the prediction by {self.uv_spacing / self.uv_spacing_max:.2f}x: "
                    f"doubled/blurred detail away from z_opt is uv aliasing, expected")
+        mag = self.st_magnification
+        if mag is None:
+            st_line = "  st: no image size given, st magnification unknown"
+        elif mag > 1.0:
+            st_line = (f"  st {self.st_resolution[0]}x{self.st_resolution[1]}: one sample "
+                       f"spans {mag:.3g} pixels, the image is magnified: blur, shading "
+                       f"rippling along the st grid and outlines placed between samples "
+                       f"are st sampling, expected")
+        else:
+            st_line = (f"  st {self.st_resolution[0]}x{self.st_resolution[1]}: a sample "
+                       f"spans {mag:.3g} pixels, at or finer than the image: st "
+                       f"interpolation adds no visible blur")
         return "\n".join([
             f"plenoptic sampling (Chai et al. 2000), depths from the {self.source}:",
             f"  depth range from uv: {self.z_min:.4g} .. {self.z_max:.4g} "
@@ -96,7 +123,7 @@ class SamplingPrediction:
             f"{self.pixel_spacing:.4g}",
             f"  largest alias-free uv spacing {lim} -> uv resolution {nu}x{nv}",
             f"  this parameterization: uv {self.uv_resolution[0]}x{self.uv_resolution[1]} "
-            f"(spacing {self.uv_spacing:.4g}), {verdict}"])
+            f"(spacing {self.uv_spacing:.4g}), {verdict}", st_line])
 
 
 def slab_distance(twoplane: TwoPlane) -> float:
@@ -173,7 +200,7 @@ def plenoptic_sampling(twoplane: TwoPlane, z_min: float, z_max: float, *,
             (max(1, math.ceil(uv.width / uv_max)), max(1, math.ceil(uv.height / uv_max))))
     return SamplingPrediction(z_min, z_max, source, D, optimal_focal_depth(z_min, z_max),
                               st_step, pixel_spacing, max(uv.sample_size), uv_max, need,
-                              tuple(uv.resolution))
+                              tuple(uv.resolution), tuple(twoplane.st.resolution))
 
 
 def pixel_footprint(twoplane: TwoPlane, camera) -> float:
