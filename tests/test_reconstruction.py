@@ -183,15 +183,17 @@ def test_occluded_neighbours_are_rejected_at_a_depth_discontinuity():
     z = lf.plane_distance()
     z_near, z_far = -7.0, -9.0  # distances from uv (z = 6) along its normal
     read_near = {}
-    for name in ("focal", "depth"):
-        idx, w = neighbours(view.coords, lf.shape, "uvst", reconstruction(lf, name, 8.5), o, q)
+    for name, kernel in (("focal", "bilinear"), ("depth", "bilinear"), ("depth", "cubic")):
+        idx, w = neighbours(view.coords, lf.shape, "uvst",
+                            reconstruction(lf, name, 8.5, kernel), o, q)
         assert np.isfinite(w).all()
         np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-9)
         kept = (w != 0) & ~lf.empty()[idx]  # (Keys's taps have negative lobes)
-        read_near[name] = int(((kept & (np.abs(z[idx] - z_near) < 0.1)).any(axis=1)
+        read_near[name, kernel] = int(((kept & (np.abs(z[idx] - z_near) < 0.1)).any(axis=1)
                                & judged).sum())
         if name == "depth":  # what is kept is the far plane
             assert np.all(np.abs(z[idx] - z_far)[kept & judged[:, None]] < 0.1)
+        if kernel == "cubic":
             # Anywhere in the image, a cubic stencil (a uv sample with a
             # negative weight) reads one plane and no background.
             cubic = same_uv_group(lf, idx, w < 0) & (w != 0)
@@ -200,10 +202,11 @@ def test_occluded_neighbours_are_rejected_at_a_depth_discontinuity():
             on_far = np.abs(z[idx] - z_far) < 0.1
             for i in np.flatnonzero(cubic.any(axis=1)):
                 assert on_far[i][cubic[i]].all() or not on_far[i][cubic[i]].any()
-    assert read_near["focal"] > 20 and read_near["depth"] == 0, read_near
+    assert read_near["focal", "bilinear"] > 20, read_near
+    assert read_near["depth", "bilinear"] == read_near["depth", "cubic"] == 0, read_near
 
 
-def sphere_interior_error(res_scale, name, monkeypatch):
+def sphere_interior_error(res_scale, name):
     m = [sphere(radius=1.0, resolution=64)]
     tp = TwoPlane.facing(m[0].bounds, (0, 0, 1), uv_distance=8, uv_scale=3.0,
                          uv_resolution=(4 * res_scale, 4 * res_scale),
@@ -216,18 +219,13 @@ def sphere_interior_error(res_scale, name, monkeypatch):
     il = Illumination((mat,), AMBIENT, CAPTURE, BG)
     cam = Camera.create((0.6, 0.5, 5.0), (0, 0, 0), size=(72, 72), view_angle=30)
     ref = reference_render(RayCaster(m), cam, il, list(CAPTURE))
-    with monkeypatch.context() as mp:
-        if name == "depth, bilinear st":
-            from vizlf.relighting import methods
-            mp.setattr(methods, "reconstruction",
-                       lambda *a: reconstruction(*a)._replace(cubic=False))
-        res = relight("A0", lf, cam, filter="uvst",
-                      options=RelightOptions(reconstruction=name.split(",")[0]))
+    res = relight("A0", lf, cam, filter="uvst", options=RelightOptions(
+        reconstruction=name.split(",")[0], st_kernel="cubic" if "cubic" in name else "bilinear"))
     _, interior = silhouette_band(ref.mask, 3)
     return delta_e_2000(res.image, ref.image, interior).mean
 
 
-def test_depth_correction_converges_at_second_order_and_keys_lowers_it(capsys, monkeypatch):
+def test_depth_correction_converges_at_second_order_and_keys_lowers_it(capsys):
     # The sample spacing h halves twice (uv and st together).  Quadrilinear
     # interpolation's interior error has two O(h^2) terms: the st bilinear
     # interpolation of the surface's radiance and the uv interpolation
@@ -235,8 +233,8 @@ def test_depth_correction_converges_at_second_order_and_keys_lowers_it(capsys, m
     # correction removes the second (this sphere is diffuse: every view of a
     # point has its radiance); with bilinear st taps it keeps the first, so
     # both converge at the order of bilinear interpolation, 2, and depth's
-    # error is a constant factor lower.  Keys's cubic st taps (the default)
-    # remove most of the first: at h and h/2 the error is 4.6x and 5.7x
+    # error is a constant factor lower.  Keys's cubic st taps
+    # (``st_kernel = "cubic"``) remove most of the first: at h and h/2 the error is 4.6x and 5.7x
     # lower than bilinear's, the first halving's order is higher (2.27
     # against 1.97); at h/4 it flattens at about 0.01 dE, a floor of
     # something else (not identified; float16 radiance steps are 5e-4
@@ -244,18 +242,18 @@ def test_depth_correction_converges_at_second_order_and_keys_lowers_it(capsys, m
     # 0.112 / 0.0286, depth bilinear 0.368 / 0.094 / 0.0243, depth cubic
     # 0.0798 / 0.0165 / 0.0105; per halving 2.30, 1.97 (thesis), 1.97, 1.95
     # (bilinear), 2.27, 0.65 (cubic).
-    names = ("thesis", "depth, bilinear st", "depth")
-    errs = {name: [sphere_interior_error(k, name, monkeypatch) for k in (1, 2, 4)]
+    names = ("thesis", "depth", "depth, cubic st")
+    errs = {name: [sphere_interior_error(k, name) for k in (1, 2, 4)]
             for name in names}
     order = {name: [math.log2(e[i] / e[i + 1]) for i in range(2)] for name, e in errs.items()}
     with capsys.disabled():
         print(f"\ninterior dE by h, h/2, h/4: {errs}; order per halving {order}")
-    for name in ("thesis", "depth, bilinear st"):
+    for name in ("thesis", "depth"):
         assert all(o > 1.8 for o in order[name]), (name, order)
-    assert abs(order["depth, bilinear st"][1] - order["thesis"][1]) < 0.1, order
-    assert all(d < 0.9 * t for d, t in zip(errs["depth, bilinear st"], errs["thesis"])), errs
-    assert order["depth"][0] > order["depth, bilinear st"][0] + 0.15, order
-    assert all(c < 0.5 * d for c, d in zip(errs["depth"], errs["depth, bilinear st"])), errs
+    assert abs(order["depth"][1] - order["thesis"][1]) < 0.1, order
+    assert all(d < 0.9 * t for d, t in zip(errs["depth"], errs["thesis"])), errs
+    assert order["depth, cubic st"][0] > order["depth"][0] + 0.15, order
+    assert all(c < 0.5 * d for c, d in zip(errs["depth, cubic st"], errs["depth"])), errs
 
 
 def test_silhouette_coverage_puts_a_spheres_edge_where_the_lines_graze_it():
@@ -359,6 +357,14 @@ def test_reconstruction_arguments_are_checked():
     with pytest.raises(VizlfError, match=r"reconstruction: expected one of thesis, focal, "
                                          r"depth, got 'x'"):
         RelightOptions(reconstruction="x")
+    with pytest.raises(VizlfError, match=r"st_kernel: expected one of bilinear, cubic, "
+                                         r"got 'lanczos'"):
+        reconstruction(radiance_only, "focal", 8.0, "lanczos")
+    with pytest.raises(VizlfError, match=r"st_kernel: expected one of bilinear, cubic, "
+                                         r"got 'lanczos'"):
+        RelightOptions(st_kernel="lanczos")
+    # Only the depth reconstruction has cubic taps.
+    assert not reconstruction(radiance_only, "focal", 8.0, "cubic").cubic
 
 
 def exact_channel_image(caster, cam, mats, channel, bounds):
@@ -465,10 +471,10 @@ def test_keys_kernel_reproduces_a_quadratic_on_a_plane_where_bilinear_is_off_by_
     view = view_of(tp, cam)
     o, q = cam.position, view.direction
     exact = f(o + ((-2.0 - o[2]) / q[:, 2])[:, None] * q)
-    rc = reconstruction(lf, "depth")
     k = 3 / 16 * 8 / 5.5
     err = {}
-    for name, r in (("cubic", rc), ("bilinear", rc._replace(cubic=False))):
+    for name in ("cubic", "bilinear"):
+        r = reconstruction(lf, "depth", st_kernel=name)
         idx, w, stc = neighbours(view.coords, lf.shape, "uvst", r, o, q, with_st=True)
         inner = np.all((stc >= 0.5) & (stc <= 15.5), axis=(1, 2))
         err[name] = (np.einsum("nk,nk->n", w, f(P[idx])) - exact)[inner]
@@ -520,7 +526,7 @@ def test_depth_weights_are_finite_sum_to_one_and_cubic_taps_see_one_surface(
     # samples on the surface its pixel's estimate is on.
     lf, tp = two_depth_plane
     rng = np.random.default_rng(seed)
-    rc = reconstruction(lf, "depth")
+    rc = reconstruction(lf, "depth", st_kernel="cubic")
     z = rc.z.copy()
     z[rng.random(len(z)) < far] -= 2.0
     z[rng.random(len(z)) < empty] = np.nan

@@ -133,12 +133,18 @@ def test_bench_relight_reconstructions(tmp_path, capsys):
     assert main(["bench", "relight", "sphere", *SMALL, "--methods", "A0,A2.2",
                  "--filters", "uvst", "--lights", "1", "--reconstructions",
                  "thesis,focal,depth", "--frames", "1", "--size", "32x32", "--repeats", "1",
-                 "--json", str(js)]) == 0
+                 "--options", "none,cubic", "--json", str(js)]) == 0
     data = json.loads(js.read_text())
     assert "depth" in data["field"]["channels"]
     rows = data["rows"]
-    assert [(r["method"], r["reconstruction"]) for r in rows] == [
-        (m, rc) for m in ("A0", "A2.2") for rc in ("thesis", "focal", "depth")]
+    # Every option set for every method (A0 too: it reads the st kernel).
+    assert [(r["method"], r["reconstruction"], r["options"]) for r in rows] == [
+        (m, rc, o) for m in ("A0", "A2.2") for rc in ("thesis", "focal", "depth")
+        for o in ("none", "cubic")]
+    by = {(r["method"], r["reconstruction"], r["options"]): r for r in rows}
+    for m in ("A0", "A2.2"):  # the cubic taps are the depth reconstruction's only
+        assert by[m, "thesis", "cubic"]["deltaE_mean"] == by[m, "thesis", "none"]["deltaE_mean"]
+        assert by[m, "depth", "cubic"]["deltaE_mean"] != by[m, "depth", "none"]["deltaE_mean"]
     for r in rows:
         assert 0.0 <= r["uncovered_pct"] <= 100.0 and r["clamped_pixels"] >= 0
         assert set(r["deltaE_by_distance"]) == {"0-2", "2-5", "5-10", "10-20", ">20"}
@@ -180,6 +186,19 @@ def test_render_with_a_reconstruction(tmp_path, capsys):
                  "--out", str(out), "--json", str(js)]) == 0
     stats = json.loads(js.read_text())
     assert stats["reconstruction"] == "depth" and "uncovered_pct" in stats
+    assert stats["st_kernel"] == "bilinear"
+    # Keys's cubic st taps: another image of the same view.
+    cubic, js2 = tmp_path / "c.png", tmp_path / "c.json"
+    assert main(["render", "sphere", *SMALL, "--mode", "relight", "--method", "A1.2",
+                 "--reconstruction", "depth", "--st-kernel", "cubic", "--filter", "uvst",
+                 "--size", "32x32",
+                 "--out", str(cubic), "--json", str(js2)]) == 0
+    assert main(["render", "sphere", *SMALL, "--mode", "relight", "--method", "A1.2",
+                 "--reconstruction", "depth", "--filter", "uvst", "--size", "32x32",
+                 "--out", str(out)]) == 0
+    assert json.loads(js2.read_text())["st_kernel"] == "cubic"
+    from PIL import Image
+    assert not np.array_equal(np.asarray(Image.open(cubic)), np.asarray(Image.open(out)))
 
 
 @pytest.mark.parametrize("channel", ["radiance", "depth", "normal_z", "kd"])

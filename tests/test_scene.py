@@ -160,6 +160,14 @@ def test_the_scene_names_its_a2_normal_fit(tmp_path):
     assert scene_normal_fit(load_text(tmp_path, MINIMAL)) == "diagonal"
 
 
+def test_the_scene_names_its_st_kernel(tmp_path):
+    from vizlf.lightfield.plan import scene_st_kernel
+
+    s = load_text(tmp_path, MINIMAL, {"fields.lightfield": {"st_kernel": "cubic"}})
+    assert scene_st_kernel(s) == "cubic"
+    assert scene_st_kernel(load_text(tmp_path, MINIMAL)) == "bilinear"
+
+
 def test_kelvin_follows_the_planckian_locus():
     d65 = kelvin_to_rgb(6504)
     assert np.allclose(d65, 1.0, atol=0.06)  # close to the sRGB white point
@@ -322,6 +330,8 @@ ERRORS = [
                                                     r"expected one of thesis, focal, depth"),
     ({"fields.lightfield.normal_fit": "cubic"}, r"fields\.lightfield\.normal_fit: expected "
                                                 r"one of diagonal, plane, quadratic, cloud"),
+    ({"fields.lightfield.st_kernel": "lanczos"}, r"fields\.lightfield\.st_kernel: expected "
+                                                 r"one of bilinear, cubic"),
     ({"camera_path.orbit.elevation": 10}, r"camera_path\.orbit\.elevation: expected "
                                           r"\[min, max\], got 10"),
     # out of range

@@ -33,7 +33,8 @@ from vizlf.errors import GeometryError, MeshError, SceneError
 from vizlf.geometry.camera import Camera
 from vizlf.shading import Light, Material
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
-from vizlf.vocabulary import CHANNELS, FILTERS, METHODS, NORMAL_FITS, RECONSTRUCTIONS, VARIANTS
+from vizlf.vocabulary import (CHANNELS, FILTERS, METHODS, NORMAL_FITS, RECONSTRUCTIONS,
+                              ST_KERNELS, VARIANTS)
 
 # fields.visibility.adaptive: (minimum, maximum) of each integer setting of
 # vizlf.visibility.build.Adaptive; the maxima bound the build's work.
@@ -788,7 +789,7 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
         v = r.table(f["lightfield"], k, ("methods", "prefilter", "hdr", "parameterization",
                                          "extra_channels", "depth_tolerance", "neutral",
                                          "memory_limit_mib", "reconstruction",
-                                         "normal_fit", "silhouette"))
+                                         "normal_fit", "silhouette", "st_kernel"))
         lf = {"methods": r.strings(v.get("methods", ["A0"]), f"{k}.methods",
                                    METHODS),
               "prefilter": r.integer(v.get("prefilter", 1), f"{k}.prefilter"),
@@ -807,6 +808,8 @@ def _read_fields(r: _Reader, data, parameterizations) -> Mapping[str, Mapping]:
             lf["silhouette"] = r.boolean(v["silhouette"], f"{k}.silhouette")
         if "normal_fit" in v:
             lf["normal_fit"] = r.string(v["normal_fit"], f"{k}.normal_fit", NORMAL_FITS)
+        if "st_kernel" in v:
+            lf["st_kernel"] = r.string(v["st_kernel"], f"{k}.st_kernel", ST_KERNELS)
         if "depth_tolerance" in v:
             lf["depth_tolerance"] = r.positive(v["depth_tolerance"], f"{k}.depth_tolerance")
         if "neutral" in v:

@@ -92,6 +92,14 @@ RECONSTRUCTIONS: tuple[str, ...] = get_args(Reconstruction)
 NormalFit = Literal["diagonal", "plane", "quadratic", "cloud"]
 NORMAL_FITS: tuple[str, ...] = get_args(NormalFit)
 
+#: How the depth reconstruction reads each uv neighbour's st samples: the
+#: thesis's bilinear taps, or Keys 1981's cubic convolution (4x4 taps,
+#: Catmull-Rom) where they see the estimated surface
+#: (:mod:`vizlf.lightfield.resampling`); the other reconstructions keep
+#: the bilinear taps.
+StKernel = Literal["bilinear", "cubic"]
+ST_KERNELS: tuple[str, ...] = get_args(StKernel)
+
 #: The two precomputed fields a scene can ask for.
 FieldKind = Literal["visibility", "lightfield"]
 FIELD_KINDS: tuple[str, ...] = get_args(FieldKind)

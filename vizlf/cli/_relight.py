@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 
 from vizlf.cli._common import RenderOutput, positive_float, positive_int, warn
-from vizlf.vocabulary import CHANNEL_IMAGES, METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice
+from vizlf.vocabulary import (CHANNEL_IMAGES, METHODS, NORMAL_FITS, RECONSTRUCTIONS, ST_KERNELS,
+                              check_choice)
 
 
 def add_relight_options(p, *, method_default="A1.2") -> None:
@@ -37,6 +38,10 @@ def add_relight_options(p, *, method_default="A1.2") -> None:
                         "least-squares plane, the quadratic's derivative, or fitted once "
                         "per field to the multi-view point cloud (default: the scene's, "
                         "else diagonal)")
+    p.add_argument("--st-kernel", default=None, choices=ST_KERNELS,
+                   help="lightfield/relight, depth reconstruction: each uv neighbour's st "
+                        "taps, bilinear or Keys's cubic convolution (default: the scene's, "
+                        "else bilinear)")
     p.add_argument("--lf-field", default=None, metavar="PATH",
                    help="light field file (default: in the vizlf cache)")
     p.add_argument("--rebuild", action="store_true", help="rebuild the light field")
@@ -75,13 +80,15 @@ def lights_for(scene, n=None):
 
 
 def options_of(args, scene):
-    from vizlf.lightfield.plan import depth_threshold_of, scene_normal_fit, scene_reconstruction
+    from vizlf.lightfield.plan import (depth_threshold_of, scene_normal_fit, scene_reconstruction,
+                                       scene_st_kernel)
     from vizlf.relighting import RelightOptions
 
     rel = positive_float("--depth-threshold", args.depth_threshold)
     return RelightOptions(depth_threshold_of(scene, rel), bool(args.after_lighting), bool(args.highlights_only),
                           args.reconstruction or scene_reconstruction(scene),
-                          normal_fit=args.normal_fit or scene_normal_fit(scene))
+                          normal_fit=args.normal_fit or scene_normal_fit(scene),
+                          st_kernel=args.st_kernel or scene_st_kernel(scene))
 
 
 def with_focal_depth(scene, lf, options):
@@ -130,11 +137,11 @@ def _render(job, *, relight: bool):
     opts = with_focal_depth(scene, lf, opts)
     bounds = scene_bounds(scene)
     stats = {"method": method, "filter": filt, "channel": args.channel,
-             "reconstruction": opts.reconstruction,
+             "reconstruction": opts.reconstruction, "st_kernel": opts.st_kernel,
              "field_built": built, "field_mb": report.stored_bytes / 1e6,
              "field_ratio": report.ratio}
     view = view_of(lf.twoplane, camera)
-    recon = scene_recon(scene, lf, opts.reconstruction, opts.focal_depth)
+    recon = scene_recon(scene, lf, opts.reconstruction, opts.focal_depth, opts.st_kernel)
     if not relight:
         t0 = time.perf_counter()
         img = channel_image(lf, view, args.channel, filt, bounds, recon)

@@ -49,8 +49,10 @@ def register(subparsers) -> None:
                         "scene diagonal), 'after' (interpolate after lighting), "
                         "'highlights', 'plane' / 'quadratic' / 'cloud' (A2.x normals from a "
                         "least-squares plane / the quadratic's derivative / fitted once per "
-                        "field to the multi-view point cloud, timed apart); "
-                        "combine with '+', e.g. none,thr=0.02+after")
+                        "field to the multi-view point cloud, timed apart), 'cubic' (the "
+                        "depth reconstruction's st taps by Keys's cubic convolution; A0 "
+                        "runs once per st kernel); combine with '+', e.g. "
+                        "none,thr=0.02+after")
     p.add_argument("--reconstructions", default="thesis", metavar="R1,R2",
                    help="light-field reconstructions: thesis (quadrilinear), focal (focal "
                         "plane at the optimal depth), depth (per-pixel depth correction) "
@@ -90,7 +92,7 @@ def parse_options(text: str, scene_size: float):
 
     out = []
     for item in _list(text, "options"):
-        thr, after, hl, fit = None, False, False, "diagonal"
+        thr, after, hl, fit, kernel = None, False, False, "diagonal", "bilinear"
         for part in item.split("+"):
             if part in ("-", "none"):
                 continue
@@ -107,10 +109,12 @@ def parse_options(text: str, scene_size: float):
                 hl = True
             elif part in NORMAL_FITS[1:]:
                 fit = part
+            elif part == "cubic":
+                kernel = part
             else:
                 raise VizlfError(f"--options: unknown option {part!r} (expected -, thr=REL, "
-                                 f"after, highlights, {', '.join(NORMAL_FITS[1:])})")
-        out.append((item, RelightOptions(thr, after, hl, normal_fit=fit)))
+                                 f"after, highlights, {', '.join(NORMAL_FITS[1:])}, cubic)")
+        out.append((item, RelightOptions(thr, after, hl, normal_fit=fit, st_kernel=kernel)))
     return out
 
 
@@ -179,7 +183,7 @@ def run(args) -> int:
     for method, filt, recon in itertools.product(methods, filters, recons):
         for n in ([0] if method == "A0" else counts):
             lights = lights_for(scene, n) if method != "A0" else []
-            for label, opts in (option_sets[:1] if method == "A0" else option_sets):
+            for label, opts in (_a0_sets(option_sets) if method == "A0" else option_sets):
                 opts = with_focal_depth(scene, lf, dataclasses.replace(
                     opts, reconstruction=recon))
                 L, H = reference_lights(method, illum, lights, opts)
@@ -227,6 +231,15 @@ def run(args) -> int:
                       "build_s": lf.build_seconds if built else None},
             "rows": rows})
     return 0
+
+
+def _a0_sets(option_sets):
+    """The option sets A0 runs: the first of each st kernel (A0 reads no
+    other option)."""
+    seen = {}
+    for label, opts in option_sets:
+        seen.setdefault(opts.st_kernel, (label, opts))
+    return list(seen.values())
 
 
 def _precompute(method, lf, opts, done: dict) -> float | None:

@@ -306,6 +306,12 @@ def scene_normal_fit(scene) -> str:
                                                                            "diagonal")
 
 
+def scene_st_kernel(scene) -> str:
+    """The scene's ``fields.lightfield.st_kernel`` (default ``bilinear``)."""
+    return (getattr(scene, "fields", {}).get("lightfield", {}) or {}).get("st_kernel",
+                                                                           "bilinear")
+
+
 def scene_focal_depth(scene, lf, reconstruction: str, focal_depth=None) -> float | None:
     """The focal depth reconstruction ``reconstruction`` of ``lf`` uses:
     ``focal_depth`` when given; else, for ``focal``/``depth`` on a field
@@ -322,14 +328,15 @@ def scene_focal_depth(scene, lf, reconstruction: str, focal_depth=None) -> float
     return optimal_focal_depth(z0, z1) if z0 > 0 else slab_distance(lf.twoplane)
 
 
-def scene_recon(scene, lf, name: str | None = None, focal_depth=None):
+def scene_recon(scene, lf, name: str | None = None, focal_depth=None, st_kernel=None):
     """The :class:`~vizlf.lightfield.resampling.Recon` of reconstruction
-    ``name`` (default the scene's) for ``lf``, with
+    ``name`` and ``st_kernel`` (default the scene's) for ``lf``, with
     :func:`scene_focal_depth`."""
     from vizlf.lightfield.resampling import reconstruction
 
     name = name or scene_reconstruction(scene)
-    return reconstruction(lf, name, scene_focal_depth(scene, lf, name, focal_depth))
+    return reconstruction(lf, name, scene_focal_depth(scene, lf, name, focal_depth),
+                          st_kernel or scene_st_kernel(scene))
 
 
 def select_parameterization(scene, which) -> TwoPlane:

@@ -37,7 +37,10 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
     row or column that does not (empty, or another surface: the negative
     lobes would pull the background or another strand in) is replaced by
     Keys's boundary condition, the quadratic through the other three; a
-    cell that does not keeps the bilinear taps.  Colour, depth,
+    cell that does not keeps the bilinear taps.  It is an option
+    (``st_kernel = "cubic"``), not the default: on the knot it lowers A0's
+    and A1.2's ΔE by 0.05 and 0.08 at about twice the depth reconstruction's
+    time (docs/results-relighting.md).  Colour, depth,
     normal and kd are all read from the corrected samples, and the coverage
     is the silhouette coverage (:func:`vizlf.lightfield.silhouette.silhouette_alpha`),
     which puts an edge where the surface turns away rather than half-way
@@ -62,7 +65,7 @@ from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
 from vizlf.lightfield.silhouette import coverage_for, uv_sample_frame
-from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, check_choice, filter_axes
+from vizlf.vocabulary import CHANNELS, RECONSTRUCTIONS, ST_KERNELS, check_choice, filter_axes
 
 #: A depth-corrected neighbour is rejected when its stored depth differs from
 #: the estimated point's by more than this many st sample footprints at that
@@ -373,24 +376,27 @@ THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1
                _DUMMY_NEAR, np.full((2, 2), np.nan), False)
 
 
-def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None
-                   ) -> Recon:
+def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None,
+                   st_kernel: str = "bilinear") -> Recon:
     """The :class:`Recon` of reconstruction ``name`` for ``lf``.
 
     ``focal_depth`` is the focal plane's distance from uv, positive toward st
     (:mod:`vizlf.lightfield.sampling`'s convention); by default Chai et al.'s
-    ``z_opt`` of the depths the field stores.
+    ``z_opt`` of the depths the field stores.  ``st_kernel``: ``cubic`` reads
+    the depth reconstruction's st samples with Keys's cubic taps (module
+    docstring); the other reconstructions' taps are bilinear either way.
 
     Raises
     ------
     VizlfError
-        An unknown name; ``focal`` without ``focal_depth`` on a field with no
+        An unknown name or st kernel; ``focal`` without ``focal_depth`` on a field with no
         depth channel; ``depth`` without a depth channel; a non-finite focal
         depth.
     """
     from vizlf.lightfield.sampling import _toward_st, slab_distance
 
     check_choice("reconstruction", name, RECONSTRUCTIONS)
+    check_choice("st_kernel", st_kernel, ST_KERNELS)
     tp = lf.twoplane
     frame = uv_sample_frame(tp)
     mode = RECONSTRUCTIONS.index(name)
@@ -411,7 +417,8 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
     return Recon(mode, planes, frame, z_f, DEPTH_REJECT,
                  float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300),
                  *(_depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)),
-                 _uv_steps_at_st(planes, frame), depth)
+                 _uv_steps_at_st(planes, frame),
+                 depth and st_kernel == "cubic")
 
 
 def _uv_steps_at_st(planes, frame) -> np.ndarray:

@@ -71,7 +71,8 @@ from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       intersect, point_error_bound,
                                       sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade, shade_point
-from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
+from vizlf.vocabulary import (METHODS, NORMAL_FITS, RECONSTRUCTIONS, ST_KERNELS, check_choice,
+                              filter_axes)
 
 
 _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
@@ -109,6 +110,10 @@ class RelightOptions:
         point, or per-sample normals fitted once per field to the
         multi-view point cloud (:mod:`vizlf.lightfield.pointcloud`) and
         blended like stored normals.
+    st_kernel : ``bilinear`` | ``cubic``
+        ``depth``: each uv neighbour's st taps, bilinear or Keys's cubic
+        convolution (:mod:`vizlf.lightfield.resampling`); the other
+        reconstructions' are bilinear either way.
     """
 
     depth_threshold: float | None = None
@@ -117,12 +122,14 @@ class RelightOptions:
     reconstruction: str = "thesis"
     focal_depth: float | None = None
     normal_fit: str = "diagonal"
+    st_kernel: str = "bilinear"
 
     def __post_init__(self):
         object.__setattr__(self, "depth_threshold",
                            check_depth_threshold(self.depth_threshold))
         check_choice("reconstruction", self.reconstruction, RECONSTRUCTIONS)
         check_choice("normal_fit", self.normal_fit, NORMAL_FITS)
+        check_choice("st_kernel", self.st_kernel, ST_KERNELS)
 
     def label(self) -> str:
         parts = []
@@ -130,6 +137,8 @@ class RelightOptions:
             parts.append(self.reconstruction)
         if self.normal_fit != "diagonal":
             parts.append(self.normal_fit)
+        if self.st_kernel != "bilinear":
+            parts.append(self.st_kernel)
         if self.depth_threshold is not None:
             parts.append(f"thr={self.depth_threshold:g}")
         if self.after_lighting:
@@ -386,7 +395,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     _check_method(method)
     filter_axes(filter)
     t0 = time.perf_counter()
-    recon = reconstruction(lf, options.reconstruction, options.focal_depth)
+    recon = reconstruction(lf, options.reconstruction, options.focal_depth, options.st_kernel)
     if method == "A0" and not isinstance(camera, View):
         return _a0_image(lf, camera, filter, t0, recon)
     bg = lf.background

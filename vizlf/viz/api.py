@@ -120,7 +120,7 @@ def _geometry_image(session, mode, camera, filter, ratio, nmax) -> np.ndarray:
 def _lightfield_image(session, mode, camera, filter, method, channel) -> np.ndarray:
     from vizlf.lightfield import display_image, scene_bounds, view_of
     from vizlf.lightfield.plan import (scene_focal_depth, scene_normal_fit, scene_reconstruction,
-                                       scene_recon)
+                                       scene_recon, scene_st_kernel)
     from vizlf.relighting import Illumination, RelightOptions, channel_image, relight
 
     scene = session.scene
@@ -138,7 +138,7 @@ def _lightfield_image(session, mode, camera, filter, method, channel) -> np.ndar
                   filter=filter, options=RelightOptions(
                       reconstruction=scene_reconstruction(scene),
                       focal_depth=scene_focal_depth(scene, lf, scene_reconstruction(scene)),
-                      normal_fit=scene_normal_fit(scene)))
+                      normal_fit=scene_normal_fit(scene), st_kernel=scene_st_kernel(scene)))
     if channel == "radiance":
         values = res.image.reshape(-1, 3)[view.sel]
         return _as_image(display_image("radiance", values, np.ones(len(values), bool), view,

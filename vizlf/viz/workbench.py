@@ -255,7 +255,8 @@ class Workbench:
         reference of the same view (same lights, materials, equations)."""
         from vizlf.evaluation.frames import relight_frame
         from vizlf.lightfield.plan import (depth_threshold_of, scene_focal_depth,
-                                           scene_normal_fit, scene_reconstruction, scene_size)
+                                           scene_normal_fit, scene_reconstruction, scene_size,
+                                           scene_st_kernel)
         from vizlf.relighting import Illumination, RelightOptions
         cam, opt = state.camera, state.options
         lf = self.lightfield(state.param_index)
@@ -272,7 +273,8 @@ class Workbench:
                                   highlights_only=opt.highlights_only,
                                   reconstruction=recon,
                                   focal_depth=scene_focal_depth(self.scene, lf, recon),
-                                  normal_fit=scene_normal_fit(self.scene))
+                                  normal_fit=scene_normal_fit(self.scene),
+                                  st_kernel=scene_st_kernel(self.scene))
         try:
             # The numbers the CLI and the benchmarks report, over the whole
             # image; the ΔE map is the one they are computed from.
