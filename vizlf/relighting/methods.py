@@ -61,7 +61,8 @@ from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
 from vizlf.geometry.kernels import pack_twoplane
-from vizlf.lightfield.resampling import (_camera_planes, _pixel_ray, covered_pixel, ray_neighbours,
+from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray, covered_pixel,
+                                        ray_neighbours,
                                         reconstruction)
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
@@ -71,7 +72,8 @@ from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       intersect, point_error_bound,
                                       sample_normals_approx, stored_normals)
 from vizlf.shading import Light, Material, ShadingTerms, shade, shade_point
-from vizlf.vocabulary import METHODS, NORMAL_FITS, RECONSTRUCTIONS, check_choice, filter_axes
+from vizlf.vocabulary import (METHODS, NORMAL_FITS, RECONSTRUCTIONS, ST_KERNELS, check_choice,
+                              filter_axes)
 
 
 _ADDITIVE = ("A1.1", "A2.1")          # keep radiance, add lights (eq. 4.2)
@@ -109,6 +111,10 @@ class RelightOptions:
         point, or per-sample normals fitted once per field to the
         multi-view point cloud (:mod:`vizlf.lightfield.pointcloud`) and
         blended like stored normals.
+    st_kernel : ``bilinear`` | ``cubic``
+        ``depth``: each uv neighbour's st taps, bilinear or Keys's cubic
+        convolution (:mod:`vizlf.lightfield.resampling`); the other
+        reconstructions' are bilinear either way.
     """
 
     depth_threshold: float | None = None
@@ -117,12 +123,14 @@ class RelightOptions:
     reconstruction: str = "thesis"
     focal_depth: float | None = None
     normal_fit: str = "diagonal"
+    st_kernel: str = "bilinear"
 
     def __post_init__(self):
         object.__setattr__(self, "depth_threshold",
                            check_depth_threshold(self.depth_threshold))
         check_choice("reconstruction", self.reconstruction, RECONSTRUCTIONS)
         check_choice("normal_fit", self.normal_fit, NORMAL_FITS)
+        check_choice("st_kernel", self.st_kernel, ST_KERNELS)
 
     def label(self) -> str:
         parts = []
@@ -130,6 +138,8 @@ class RelightOptions:
             parts.append(self.reconstruction)
         if self.normal_fit != "diagonal":
             parts.append(self.normal_fit)
+        if self.st_kernel != "bilinear":
+            parts.append(self.st_kernel)
         if self.depth_threshold is not None:
             parts.append(f"thr={self.depth_threshold:g}")
         if self.after_lighting:
@@ -302,9 +312,9 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
     m = rays.coords.shape[0]
     n_blocks = H if rays.from_camera else (m + CHUNK - 1) // CHUNK
     for bl in numba.prange(n_blocks):
-        idx = np.empty(16, np.int64)
-        w = np.empty(16)
-        wacc = np.empty(16)
+        idx = np.empty(MAX_TAPS, np.int64)
+        w = np.empty(MAX_TAPS)
+        wacc = np.empty(MAX_TAPS)
         stc = np.empty((4, 2))
         q = np.empty(3)
         c = np.empty(4)
@@ -386,7 +396,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     _check_method(method)
     filter_axes(filter)
     t0 = time.perf_counter()
-    recon = reconstruction(lf, options.reconstruction, options.focal_depth)
+    recon = reconstruction(lf, options.reconstruction, options.focal_depth, options.st_kernel)
     if method == "A0" and not isinstance(camera, View):
         return _a0_image(lf, camera, filter, t0, recon)
     bg = lf.background
