@@ -621,8 +621,8 @@ def test_per_sample_approximated_normals_of_a_plane_and_a_sphere(plane, ball):
 def test_a0_from_a_camera_equals_a0_from_its_view(ball):
     lf, _ = ball
     cam = Camera.create((0.6, 0.2, 4.5), (0, 0, 0), size=(40, 30), view_angle=35)
-    for recon in ("thesis", "depth"):
-        o = RelightOptions(reconstruction=recon)
+    for o in (RelightOptions(), RelightOptions(reconstruction="depth"),
+              RelightOptions(reconstruction="depth", st_kernel="cubic")):
         for filt in ("none", "uv", "st", "uvst"):
             fast = relight("A0", lf, cam, filter=filt, options=o)
             staged = relight("A0", lf, view_of(lf.twoplane, cam), filter=filt, options=o)
