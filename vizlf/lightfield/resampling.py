@@ -92,7 +92,9 @@ Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z 
                    "cubic")
 
 
-@numba.njit(cache=True)
+# The search's helpers are inlined into ray_neighbours: a call per ray that
+# passes the Recon tuple by value cost more than the helper's own work.
+@numba.njit(cache=True, inline="always")
 def _point_at_depth(rc, o, q, qn, z):
     """The point of ray ``o + t q`` at distance ``z`` from the uv plane
     (along its normal, the sign of the stored depths)."""
@@ -101,7 +103,7 @@ def _point_at_depth(rc, o, q, qn, z):
     return o[0] + t * q[0], o[1] + t * q[1], o[2] + t * q[2]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     """Neighbours whose st coordinates are, per uv neighbour, where the line
     from its centre through ``F`` meets st (the ray's own ``(s, t)`` for the
@@ -334,12 +336,12 @@ def _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
     return j, kept
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _reject_tolerance(rc, z):
     return rc.reject * rc.st_step * max(abs(z) / rc.slab, 1.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _depth_mode(rc, idx, w, M):
     """The depth most of the neighbours' weight agrees with: each non-empty
     neighbour's depth is a candidate, supported by the weights of the
@@ -755,9 +757,10 @@ def _surface_out_of_reach(rc, c, o, q, nu, nv, ns, nt, uv_bil, idx, w, stc):
 
 #: :func:`ray_neighbours` inlined into A0's serial row loop: a call per
 #: pixel, which passes the Recon tuple by value, took a third of the search's
-#: time (knot A0, 512x512, one thread: thesis 48 -> 32 ms, depth 82 -> 61
-#: ms).  Not in the parallel kernels: inlined into a prange body it made
-#: numba's parfor passes run for tens of minutes on the fused relight kernel.
+#: time; with its helpers inlined too, half (knot A0, 512x512, one thread:
+#: thesis 48 -> 21 ms, depth 82 -> 43 ms).  Not in the parallel kernels:
+#: inlined into a prange body it made numba's parfor passes run for over 20
+#: minutes on the fused relight kernel.
 _ray_neighbours_inlined = numba.njit(inline="always")(ray_neighbours.py_func)
 
 
