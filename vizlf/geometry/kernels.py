@@ -14,6 +14,9 @@ import math
 
 import numba
 import numpy as np
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from vizlf.tolerances import PARALLEL_EPS
 
@@ -127,3 +130,45 @@ def bilinear_corner(k, i0, i1, f, j0, j1, g, bilinear):
     if not bilinear:
         return i, j, 1.0
     return i, j, (f if k >= 2 else 1.0 - f) * (g if k % 2 == 1 else 1.0 - g)
+
+
+def _without_meminfo(context, builder, ty, value):
+    if isinstance(ty, types.Array):
+        ary = context.make_array(ty)(context, builder, value=value)
+        ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+        return ary._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        for k, member in enumerate(ty):
+            value = builder.insert_value(
+                value, _without_meminfo(context, builder, member,
+                                        builder.extract_value(value, k)), k)
+        return value
+    return value
+
+
+def _borrowable(ty) -> bool:
+    if isinstance(ty, types.BaseTuple):
+        return all(_borrowable(member) for member in ty)
+    return isinstance(ty, (types.Array, types.Number, types.Boolean, types.NoneType))
+
+
+@intrinsic
+def borrow(typingctx, x):
+    """``x`` (an array, or a tuple of arrays and numbers) with every array's
+    reference count detached: the same data, shape and strides, no meminfo.
+
+    A compiled call increfs and decrefs each array it is passed, with an
+    atomic instruction on the array's shared counter; per ray, over the
+    dozen arrays a neighbour search takes, that was about 30 % of the fused
+    relight kernel's time (perf, knot A1.2), and the counters' cache lines
+    move between the cores.  numba's NRT_incref returns at once on a null
+    meminfo, so borrowed arrays cost nothing to pass.  The caller must keep
+    the owner alive while the borrowed view is used (a kernel's own
+    argument always is) and must not return or store the view."""
+    if not _borrowable(x):
+        return None
+
+    def codegen(context, builder, sig, args):
+        return _without_meminfo(context, builder, sig.args[0], args[0])
+
+    return x(x), codegen

@@ -59,8 +59,8 @@ import numpy as np
 from vizlf.errors import VizlfError
 from collections import namedtuple
 
-from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, pack_twoplane, pixel_direction,
-                                    plane_crossing, ray_coords)
+from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, borrow, pack_twoplane,
+                                    pixel_direction, plane_crossing, ray_coords)
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
@@ -464,8 +464,12 @@ CHUNK = 64
 def _neighbours_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
     n = coords.shape[0]
     for i in numba.prange(n):
-        M = ray_neighbours(rc, coords[i], origin, dirs[i], nu, nv, ns, nt, uv_bil, st_bil,
-                           idx[i], w[i], stc[i])
+        # Borrowed (kernels.borrow): the per-ray call and the row views cost
+        # no atomic reference counting.  (Inside the loop: numba's parfor
+        # lowering cannot pass a borrowed named tuple made outside it.)
+        rcb, cb, ob, db, ib, wb, sb = borrow((rc, coords, origin, dirs, idx, w, stc))
+        M = ray_neighbours(rcb, cb[i], ob, db[i], nu, nv, ns, nt, uv_bil, st_bil, ib[i], wb[i],
+                           sb[i])
         # Fewer taps than the columns (bilinear uv neighbours of the cubic
         # depth reconstruction): weight 0 on a real sample.
         for j in range(M, idx.shape[1]):
@@ -482,11 +486,15 @@ def _resample_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, v
     sw = np.empty((n_chunks, MAX_TAPS))
     sst = np.empty((n_chunks, 4, 2))
     for ch in numba.prange(n_chunks):
-        idx = sidx[ch]
-        w = sw[ch]
+        # Borrowed as in _neighbours_kernel; the scratch's owners outlive
+        # the loop.
+        rcb, cb, ob, db = borrow((rc, coords, origin, dirs))
+        idx = borrow(sidx[ch])
+        w = borrow(sw[ch])
+        stc = borrow(sst[ch])
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
-            M = ray_neighbours(rc, coords[i], origin, dirs[i], nu, nv, ns, nt, uv_bil, st_bil,
-                               idx, w, sst[ch])
+            M = ray_neighbours(rcb, cb[i], ob, db[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w,
+                               stc)
             for c in range(C):
                 out[i, c] = 0.0
             for j in range(M):

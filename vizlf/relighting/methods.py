@@ -60,9 +60,9 @@ import numpy as np
 from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
-from vizlf.geometry.kernels import pack_twoplane
-from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray, covered_pixel,
-                                        ray_neighbours,
+from vizlf.geometry.kernels import borrow, pack_twoplane
+from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray,
+                                        _surface_out_of_reach, covered_pixel, ray_neighbours,
                                         reconstruction)
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
@@ -311,15 +311,25 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
     W, H, cpos, fwd, right, up, hx, hy, planes = cam
     m = rays.coords.shape[0]
     n_blocks = H if rays.from_camera else (m + CHUNK - 1) // CHUNK
+    # Every array the per-ray calls take is borrowed (no atomic reference
+    # counting per call); the scratch is made here, outside the blocks, so
+    # that its owner outlives the borrowed rows.
+    early = rc.mode == 2
+    s_idx = np.empty((n_blocks, MAX_TAPS), np.int64)
+    s_w = np.empty((n_blocks, 2, MAX_TAPS))
+    s_stc = np.empty((n_blocks, 4, 2))
+    s_q = np.empty((n_blocks, 3))
+    s_c = np.empty((n_blocks, 4))
+    s_g = np.empty((n_blocks, 13))
     for bl in numba.prange(n_blocks):
-        idx = np.empty(MAX_TAPS, np.int64)
-        w = np.empty(MAX_TAPS)
-        wacc = np.empty(MAX_TAPS)
-        stc = np.empty((4, 2))
-        q = np.empty(3)
-        c = np.empty(4)
-        g = np.empty(13)
-        o = cpos if rays.from_camera else rays.origin
+        rcb, fb, o = borrow((rc, f, cpos if rays.from_camera else rays.origin))
+        idx = borrow(s_idx[bl])
+        w = borrow(s_w[bl, 0])
+        wacc = borrow(s_w[bl, 1])
+        stc = borrow(s_stc[bl])
+        q = borrow(s_q[bl])
+        c = borrow(s_c[bl])
+        g = borrow(s_g[bl])
         n_clamped = 0
         for k in range(W if rays.from_camera else min(CHUNK, m - bl * CHUNK)):
             if rays.from_camera:
@@ -335,8 +345,14 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
                 for e in range(3):
                     q[e] = rays.dirs[r, e]
                 ok = True
+            # Depth reconstruction: no surface within the search's reach
+            # means background (A0's pre-check; the search would read only
+            # empty samples).
+            if ok and early and _surface_out_of_reach(rcb, c, o, q, nu, nv, ns, nt, uv_bil, idx,
+                                                      w, stc):
+                ok = False
             if ok:
-                ok = _relight_ray(rc, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, f, thr, sh.c_uv,
+                ok = _relight_ray(rcb, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, fb, thr, sh.c_uv,
                                   sh.n_uv, normal_mode, want_kd, want_rad, rad_accepted,
                                   want_obj, idx, w, wacc, stc, g)
             mask[p] = ok
