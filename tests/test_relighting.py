@@ -241,6 +241,30 @@ def test_a_halo_around_the_object_counts_as_error(plane):
     assert h["coverage_mismatch"] == e["coverage_mismatch"] == 0  # the masks agree
 
 
+def test_a_fat_or_thin_mask_counts_as_outward_or_inward(plane):
+    # The exact image with its mask grown by two pixels (object colour
+    # drawn around it) leans outward by exactly the ring; shrunk by two,
+    # inward by the ring it lost; neither counts the other way.
+    from scipy import ndimage
+
+    from vizlf.evaluation.frames import compare_to_reference
+    from vizlf.relighting import RelightResult
+
+    lf, caster = plane
+    cam = Camera.create((0.2, 0.1, 9.0), (0, 0, 0), size=(40, 40), view_angle=70)
+    res, ref = compare(lf, caster, "A1.2", "uvst", cam=cam)
+    grown = ndimage.binary_dilation(ref.mask, iterations=2) & res.inside
+    shrunk = ndimage.binary_erosion(ref.mask, iterations=2)
+    colour = ref.image[ref.mask].mean(axis=0)
+    for mask, outward, inward in ((grown, (grown & ~ref.mask).sum(), 0),
+                                  (shrunk, 0, (ref.mask & ~shrunk & res.inside).sum())):
+        image = np.where(mask[..., None], colour, ref.image)
+        e = compare_to_reference(RelightResult(image, mask, None, None, res.inside), ref, 8.0)
+        assert outward + inward > 20
+        assert (e["coverage_outward"], e["coverage_inward"]) == (outward, inward)
+        assert e["coverage_mismatch"] >= outward + inward
+
+
 def test_depth_threshold_keeps_points_on_their_surface():
     near = quad(-4, 0.0, -4, 4, 0.0, "near")
     far = quad(-9, 9, -9, 9, -2.0, "far")

@@ -5,6 +5,8 @@ against the render-time estimate it replaces."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hst
 
 from vizlf.errors import VizlfError
 from vizlf.geometry.mesh import sphere
@@ -259,3 +261,145 @@ def test_a0_object_pixels_take_the_colour_of_their_covered_neighbours():
 
 
 BG_A0 = np.array([0.05, 0.05, 0.1])
+
+
+def _bilinear_sign(channel_view, a, b):
+    """Whether the bilinear interpolation of one view's stored values at
+    continuous st coordinates ``(a, b)`` (sample centres at +1/2) is at
+    least 0: the coverage test (at least 1/2)."""
+    x, y = a - 0.5, b - 0.5
+    i, j = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - i, y - j
+    v = channel_view.astype(np.float64)
+    return ((1 - fx) * (1 - fy) * v[i, j] + fx * (1 - fy) * v[i + 1, j]
+            + (1 - fx) * fy * v[i, j + 1] + fx * fy * v[i + 1, j + 1]) >= 0
+
+
+def test_fitted_values_put_a_concave_corner_where_the_scene_has_it(monkeypatch):
+    # Two squares at z = 0 that leave the quadrant x > 0.3, y > 0.3 empty: a
+    # concave corner of the object (the notch where one strand of a knot
+    # crosses another).  The exact distances to the contour have a kink
+    # along the notch's bisector, which bilinear interpolation rounds off:
+    # it fills the notch (draws object where the lines miss).  Fitted to
+    # the scene's signs, the interpolated edge cuts through the corner
+    # instead, as much inside as outside.  Truth in
+    # closed form: the line from O through an st point X meets z = 0 at
+    # O + (X - O) O_z / (O_z - 0.5).
+    from vizlf.lightfield import silhouette
+
+    c, s = np.cos(np.radians(25.0)), np.sin(np.radians(25.0))
+    uv = Rectangle.create((0, 0, 6.0), (0, 0, 1), (s, c, 0), 8.0, 8.0, (3, 3))
+    st = Rectangle.create((0, 0, 0.5), (0, 0, 1), (s, c, 0), 3.0, 3.0, (16, 16))
+    tp = TwoPlane(uv, st, "oblique")
+    meshes = [quad(-10, 0.3, -10, 10, 0.0), quad(0.3, 10, -10, 0.3, 0.0)]
+    fitted = build(meshes, tp)
+    monkeypatch.setattr(silhouette, "SILHOUETTE_FIT_ROUNDS", 0)
+    exact = build(meshes, tp)
+    assert not np.array_equal(fitted.channels["silhouette"], exact.channels["silhouette"])
+    rng = np.random.default_rng(1)
+    counts = {"fitted": np.zeros(2, int), "exact": np.zeros(2, int)}
+    for iu in range(3):
+        for iv in range(3):
+            O = uv_centre(tp, iu, iv)
+            # The corner (0.3, 0.3, 0) projected from O onto st, in st
+            # sample coordinates; points within 2 samples of it.
+            k = (O[2] - 0.5) / O[2]
+            corner = O + (np.array([0.3, 0.3, 0.0]) - O) * k
+            ab = st.to_coords(corner[None])[0]
+            pts = ab + rng.uniform(-2, 2, (4000, 2))
+            ok = (pts >= 1).all(axis=1) & (pts < 15).all(axis=1)
+            pts = pts[ok]
+            X = (st.corner + pts[:, :1] * st.axis_a * st.sample_size[0]
+                 + pts[:, 1:] * st.axis_b * st.sample_size[1])
+            P = O + (X - O) * (O[2] / (O[2] - 0.5))
+            truth = (P[:, 0] <= 0.3) | (P[:, 1] <= 0.3)
+            for name, f in (("fitted", fitted), ("exact", exact)):
+                drawn = _bilinear_sign(f.channels["silhouette"][iu, iv], pts[:, 0], pts[:, 1])
+                counts[name] += [(drawn & ~truth).sum(), (~drawn & truth).sum()]
+    out_e, in_e = counts["exact"]
+    out_f, in_f = counts["fitted"]
+    # Measured (points drawn object that miss, background that hit): exact
+    # 506 / 0, all outward; fitted 278 / 184.  Four values per cell cannot
+    # make a corner inside it: the fit balances the error, it cannot remove it.
+    assert out_e > 4 * max(in_e, 1), counts
+    assert out_f < 2 * in_f and in_f < 2 * out_f, counts
+    assert out_f + in_f < 0.95 * (out_e + in_e), counts
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=hst.integers(0, 2 ** 31 - 1), discs=hst.integers(1, 6),
+       radius=hst.floats(0.3, 4.0), ns=hst.integers(2, 9))
+def test_edge_distances_are_bounded_keep_each_samples_side_and_fit_each_view_alone(
+        seed, discs, radius, ns):
+    # Random scenes in st (discs of st samples, seen the same from every
+    # uv sample): any pattern of empty samples, lines that graze a disc,
+    # discs smaller than a sample, views with no edge.  The stored values
+    # are finite, within the range, on their sample's side, and a view's
+    # values do not depend on the other views it is computed with (the
+    # build's blocks of views give the same bits).
+    from vizlf.lightfield.silhouette import edge_distances
+
+    rng = np.random.default_rng(seed)
+    uv = Rectangle.create((0, 0, 6.0), (0, 0, 1), (0, 1, 0), 4.0, 4.0, (2, 2))
+    st_ = Rectangle.create((0, 0, 0.5), (0, 0, 1), (0, 1, 0), 3.0, 3.0, (ns, ns + 1))
+    tp = TwoPlane(uv, st_, "slab")
+    centres = rng.uniform(0, ns + 1, (discs, 2))
+    r = rng.uniform(0.05, radius, discs)
+
+    def hit_lines(o, d):
+        k = (st_.centre - o) @ st_.normal / (d @ st_.normal)
+        ab = st_.to_coords(o + k[:, None] * d)
+        return (np.linalg.norm(ab[:, None] - centres[None], axis=-1) < r).any(axis=1)
+
+    views = np.indices((2, 2)).reshape(2, -1).T
+    idx = np.column_stack([np.repeat(views, ns * (ns + 1), axis=0),
+                           np.tile(np.indices((ns, ns + 1)).reshape(2, -1).T, (4, 1))])
+    empty = ~hit_lines(*tp.coords_to_lines(idx + 0.5)).reshape(4, ns, ns + 1)
+    d = edge_distances(tp, views, empty, hit_lines).astype(np.float64)
+    assert np.isfinite(d).all() and np.abs(d).max() <= SILHOUETTE_RANGE
+    assert np.array_equal(d > 0, ~empty)
+    for v in range(4):
+        alone = edge_distances(tp, views[v:v + 1], empty[v:v + 1], hit_lines)
+        np.testing.assert_array_equal(alone[0], d[v].astype(np.float16))
+    alpha = 0.5 + d / (2 * SILHOUETTE_RANGE)
+    assert ((alpha >= 0) & (alpha <= 1)).all()
+
+
+def test_fitted_values_lower_the_knots_misclassified_pixels_and_their_outward_lean(
+        monkeypatch):
+    # A0 with the depth reconstruction on the knot (its 24 x 24 uv, 48 x 48
+    # st), three frames at 128 x 128, against Embree's hits inside the planes'
+    # overlap: pixels drawn object where the lines miss (outward) and
+    # background where they hit (inward), with the fitted values and with
+    # the exact distances (no fit rounds).
+    from vizlf.lightfield import silhouette
+    from vizlf.relighting import RelightOptions, relight
+    from vizlf.scene import load_scene
+
+    scene = load_scene("knot", {})
+    plan = plan_from_scene(scene, ["A0"], reconstruction="depth")
+    caster = RayCaster(scene.meshes)
+    fitted = build_lightfield(plan, scene.meshes, caster=caster)
+    monkeypatch.setattr(silhouette, "SILHOUETTE_FIT_ROUNDS", 0)
+    sil = silhouette_samples(plan, caster, plan.twoplane.sample_index_grid(),
+                             fitted.channels["depth"].reshape(-1))
+    exact = LightField(fitted.twoplane, {**fitted.channels,
+                                         "silhouette": sil.reshape(fitted.shape)}, fitted.params)
+    counts = {"fitted": np.zeros(2, int), "exact": np.zeros(2, int)}
+    cams = scene.cameras()
+    for cam in (cams[0], cams[18], cams[35]):
+        cam = cam.with_size((128, 128))
+        o, d, _ = cam.rays(1)
+        truth = caster.cast(o, d).hit.reshape(128, 128)
+        for name, f in (("fitted", fitted), ("exact", exact)):
+            res = relight("A0", f, cam, [], None, filter="uvst",
+                          options=RelightOptions(reconstruction="depth"))
+            inside = res.inside
+            counts[name] += [(res.mask & ~truth & inside).sum(),
+                             (~res.mask & truth & inside).sum()]
+    caster.close()
+    (out_e, in_e), (out_f, in_f) = counts["exact"], counts["fitted"]
+    # Measured (outward, inward): exact MEAS_E, fitted MEAS_F.
+    print(counts)
+    assert out_e + in_e > out_f + in_f, counts
+    assert out_f / in_f < 0.8 * out_e / in_e, counts

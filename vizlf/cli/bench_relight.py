@@ -29,7 +29,8 @@ STAGES = ("rays", "resample", "intersection", "normal", "shading", "geometry")
 ERRORS = ("deltaE_mean", "deltaE_p95", "psnr", "normal_err_mean", "normal_err_p95",
           "point_err_mean", "point_err_p95", "deltaE_mean_band", "deltaE_mean_interior",
           "normal_err_mean_band", "normal_err_mean_interior", "point_err_mean_band",
-          "point_err_mean_interior", "coverage_mismatch_frac", "uncovered_pct")
+          "point_err_mean_interior", "coverage_mismatch_frac", "coverage_outward",
+          "coverage_inward", "uncovered_pct")
 
 
 def register(subparsers) -> None:
@@ -328,6 +329,8 @@ def _print(scene, lf, plan, report, built, load_s, cams, rows) -> None:
         ("dE95", key("deltaE_p95"), ".2f"), ("PSNR", key("psnr"), ".2f"),
         ("nErr", key("normal_err_mean"), ".2f"), ("nErr95", key("normal_err_p95"), ".2f"),
         ("ptErr%", point_err, ".3f"), ("cov%", key("coverage_mismatch_frac", 100.0), ".2f"),
+        ("out/in", lambda r: None if r["coverage_outward"] is None else
+         f"{r['coverage_outward']:.0f}/{r['coverage_inward']:.0f}", ""),
         ("unc%", key("uncovered_pct"), ".1f"),
         ("ms", key("ms_total"), ".1f"), ("ref ms", key("ms_reference"), ".1f"),
         ("x ref", key("speedup"), ".2f"), ("cpu", key("cpu_ms_total"), ".1f"),

@@ -244,7 +244,11 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
     (:data:`~vizlf.evaluation.metrics.SILHOUETTE_BANDS`) and
     ``deltaE_part_by_distance`` each band's part of ``deltaE_mean`` (the
     parts add up to it).  Coverage mismatch
-    counts pixels that are object in one image only; ``clamped_pixels`` /
+    counts pixels that are object in one image only, ``coverage_outward``
+    those drawn object where the reference is background and
+    ``coverage_inward`` the reverse inside the projected overlap (outside
+    it: ``uncovered_pct``), whose balance shows a coverage that leans
+    outward or inward; ``clamped_pixels`` /
     ``clamped_pct`` the rendered object pixels whose negative value was
     clamped to 0 (:attr:`vizlf.relighting.RelightResult.clamped`).
 
@@ -293,7 +297,9 @@ def compare_to_reference(res, ref, scene_size: float, *, band_px: int = 2,
         out.update(normal_err_mean=None, normal_err_p95=None, point_err_mean=None,
                    point_err_p95=None)
     count, frac = coverage_mismatch(mine, ref.mask)
-    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac, object_pixels=n_obj,
+    out.update(coverage_mismatch=count, coverage_mismatch_frac=frac,
+               coverage_outward=int((mine & ~ref.mask).sum()),
+               coverage_inward=int((~mine & ref.mask & res.inside).sum()), object_pixels=n_obj,
                clamped_pixels=res.clamped,
                clamped_pct=100.0 * res.clamped / max(int(mine.sum()), 1))
     if per_pixel:

@@ -11,7 +11,7 @@ from vizlf._validation import check_positive
 from vizlf.errors import SceneError, VizlfError
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import twoplane_to_dict
-from vizlf.lightfield.silhouette import SILHOUETTE_HALVINGS
+from vizlf.lightfield.silhouette import SILHOUETTE_FIT_POINTS, SILHOUETTE_HALVINGS
 from vizlf.shading import Light, Material, ShadingTerms
 from vizlf.vocabulary import CHANNELS, METHOD_CHANNELS, METHODS
 
@@ -112,13 +112,15 @@ class LightFieldPlan:
     def silhouette_rays_max(self) -> int:
         """Bound of the lines the silhouette pass casts: each st pair of
         neighbours (fewer than 2 per sample) bisected
-        :data:`~vizlf.lightfield.silhouette.SILHOUETTE_HALVINGS` times;
-        only pairs of a hit and an empty sample are, so a build casts a
-        small part of it."""
+        :data:`~vizlf.lightfield.silhouette.SILHOUETTE_HALVINGS` times, and
+        :data:`~vizlf.lightfield.silhouette.SILHOUETTE_FIT_POINTS` squared
+        per st cell (the fit); only pairs of a hit and an empty sample and
+        the cells between them are, so a build casts a small part of it."""
         if "silhouette" not in self.channels:
             return 0
         nu, nv, ns, nt = self.shape
-        return nu * nv * ((ns - 1) * nt + ns * (nt - 1)) * SILHOUETTE_HALVINGS
+        return nu * nv * (((ns - 1) * nt + ns * (nt - 1)) * SILHOUETTE_HALVINGS
+                          + (ns - 1) * (nt - 1) * SILHOUETTE_FIT_POINTS ** 2)
 
     @property
     def build_bytes(self) -> int:
@@ -142,6 +144,10 @@ class LightFieldPlan:
                 # Bumped when the stored depth's meaning changes: old files
                 # then differ from the plan and are rebuilt.
                 "depth_origin": "st",
+                # Likewise the silhouette values' (fitted to the scene's
+                # signs since issue 15's a0edge): old files are rebuilt.
+                **({"silhouette_fit": SILHOUETTE_FIT_POINTS} if "silhouette" in self.channels
+                   else {}),
                 "capture_terms": (self.capture_terms.describe()
                                   if self.capture_terms else None),
                 "capture_lights": [lt.name for lt in self.capture_lights]}
@@ -164,7 +170,8 @@ class LightFieldPlan:
                      f"(channels + {self.chunk_rays} lines per chunk)")
         if "silhouette" in self.channels:
             lines.append(f"silhouette: {SILHOUETTE_HALVINGS} more lines per st pair of a hit "
-                         f"and an empty sample (at most {self.silhouette_rays_max:,}; "
+                         f"and an empty sample, {SILHOUETTE_FIT_POINTS ** 2} per st cell "
+                         f"between them (at most {self.silhouette_rays_max:,}; "
                          f"edges only, typically a few % of that)")
         if self.capture_terms is not None:
             lines.append(f"capture shading ({len(self.capture_lights)} lights): "

@@ -296,7 +296,118 @@ def edge_distances(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines) -
         x[low[:, 0], low[:, 1], low[:, 2]] = np.where(st > 0, f, 1.0 - f)
     out = np.empty((n, ns, nt))
     _contour_distance_kernel(xs, xt, empty, SILHOUETTE_RANGE, out)
+    fit_to_hits(tp, uv, empty, hit_lines, out)
     return out.astype(np.float16)
+
+
+#: Points per side of an st cell (K x K, stratified) at which
+#: :func:`fit_to_hits` checks the interpolated sign against the scene.
+SILHOUETTE_FIT_POINTS = 4
+
+#: Rounds of :func:`fit_to_hits`' corrections, and the step of each
+#: (st samples per unit of misclassified bilinear weight, times 4/K^2).
+SILHOUETTE_FIT_ROUNDS = 60
+SILHOUETTE_FIT_STEP = 0.05
+
+#: A fit point closer to the interpolated edge than the crossings'
+#: precision (2^-(SILHOUETTE_HALVINGS + 1) of a sample) is no evidence
+#: either way: a straight edge's exact distances stay as they are.
+_FIT_SLACK = 2.0 ** -SILHOUETTE_HALVINGS
+
+
+def _fit_cells(empty: np.ndarray) -> np.ndarray:
+    """(m, 3) ``(view, cs, ct)`` of the st cells whose four samples are
+    neither all hit nor all empty, in view order."""
+    c4 = np.stack([empty[:, :-1, :-1], empty[:, 1:, :-1], empty[:, :-1, 1:], empty[:, 1:, 1:]])
+    return np.argwhere(c4.any(0) & ~c4.all(0))
+
+
+#: Smallest magnitude a fitted value keeps (its sample's side of the edge).
+_SIGN_FLOOR = 1e-3
+
+
+@numba.njit(parallel=True, cache=True)
+def _fit_kernel(cells, start, inside, K, empty, rounds, step, slack, vals):
+    n, ns, nt = empty.shape
+    for p in numba.prange(n):
+        if start[p] == start[p + 1]:
+            continue
+        g = np.zeros((ns, nt))
+        for _r in range(rounds):
+            g[:] = 0.0
+            bad = 0
+            for c in range(start[p], start[p + 1]):
+                cs = cells[c, 1]
+                ct = cells[c, 2]
+                for i in range(K):
+                    fx = (i + 0.5) / K
+                    for j in range(K):
+                        fy = (j + 0.5) / K
+                        y = 1.0 if inside[c * K * K + i * K + j] else -1.0
+                        d = ((1 - fx) * (1 - fy) * vals[p, cs, ct] + fx * (1 - fy) * vals[p, cs + 1, ct]
+                             + (1 - fx) * fy * vals[p, cs, ct + 1] + fx * fy * vals[p, cs + 1, ct + 1])
+                        if y * d < -slack:
+                            bad += 1
+                            g[cs, ct] += y * (1 - fx) * (1 - fy)
+                            g[cs + 1, ct] += y * fx * (1 - fy)
+                            g[cs, ct + 1] += y * (1 - fx) * fy
+                            g[cs + 1, ct + 1] += y * fx * fy
+            if bad == 0:
+                break
+            k = step * 4.0 / (K * K)
+            for s in range(ns):
+                for t in range(nt):
+                    if g[s, t] != 0.0:
+                        # A sample keeps its side: only the edge between
+                        # samples moves.
+                        v = vals[p, s, t] + k * g[s, t]
+                        vals[p, s, t] = min(v, -_SIGN_FLOOR) if empty[p, s, t] else max(v, _SIGN_FLOOR)
+
+
+def fit_to_hits(tp: TwoPlane, uv: np.ndarray, empty: np.ndarray, hit_lines,
+                dist: np.ndarray) -> None:
+    """Adjust the distances ``dist`` ((n, ns, nt), in place) of the samples
+    around each view's silhouette so that their bilinear interpolation has
+    the sign of the scene: at K x K points of every st cell the silhouette
+    crosses (:data:`SILHOUETTE_FIT_POINTS`), a line from the uv sample's
+    centre is cast (``hit_lines``) and, where the interpolated sign is
+    wrong, the cell's four values are moved toward the right one by their
+    bilinear weights (Rosenblatt 1958's perceptron rule, one round over all
+    points at a time; :data:`SILHOUETTE_FIT_ROUNDS` rounds at most).
+
+    Why: the exact distance to a curved contour interpolates to a wrong
+    edge wherever the contour bends within a cell (Green 2007's distance
+    fields assume it is straight across one): at the concave corners where
+    one strand of a knot crosses another, the interpolation fills the
+    corner.  Of random lines through the knot's edge cells (24x24 uv,
+    48x48 st), the exact distances drew 1.31 % as object that miss it and
+    0.39 % as background that hit it (an outward lean); fitted, 0.58 % and
+    0.61 %.  Samples keep their side (sign); a straight edge's values do
+    not move (its interpolation is already exact, to the crossings'
+    precision).  Each view is fitted alone, so any partition of a build
+    into blocks of views gives the same bits."""
+    n, ns, nt = empty.shape
+    cells = _fit_cells(empty)
+    if not len(cells):
+        return
+    K = SILHOUETTE_FIT_POINTS
+    off = (np.arange(K) + 0.5) / K
+    fs, ft = (a.ravel() for a in np.meshgrid(off, off, indexing="ij"))
+    inside = np.empty(len(cells) * K * K, np.bool_)
+    # Cast in blocks: the lines' arrays of every cell at once would be the
+    # largest allocation of a build.
+    per = max(1, (1 << 20) // (K * K))
+    for a in range(0, len(cells), per):
+        c = cells[a:a + per]
+        coords = np.empty((len(c) * K * K, 4))
+        coords[:, :2] = np.repeat(uv[c[:, 0]] + 0.5, K * K, axis=0)
+        coords[:, 2] = (np.repeat(c[:, 1], K * K) + 0.5 + np.tile(fs, len(c)))
+        coords[:, 3] = (np.repeat(c[:, 2], K * K) + 0.5 + np.tile(ft, len(c)))
+        inside[a * K * K:(a + len(c)) * K * K] = hit_lines(*tp.coords_to_lines(coords))
+    start = np.searchsorted(cells[:, 0], np.arange(n + 1))
+    _fit_kernel(cells, start, inside, K, empty, SILHOUETTE_FIT_ROUNDS, SILHOUETTE_FIT_STEP,
+                _FIT_SLACK, dist)
+    np.clip(dist, -SILHOUETTE_RANGE, SILHOUETTE_RANGE, out=dist)
 
 
 def silhouette_alpha(lf: LightField) -> np.ndarray:
