@@ -30,8 +30,8 @@ def test_plan_prints_channels_rays_memory_and_terms(capsys):
     assert "rays to cast: 202500" in out
     assert "normal     int8 x3" in out
     assert "silhouette float16 (st samples)        0.405 MB" in out
-    assert "silhouette: 10 more lines per st pair of a hit and an empty sample (at most " \
-           f"{15 * 15 * 2 * 29 * 30 * 10:,};" in out
+    assert "silhouette: 10 more lines per st pair of a hit and an empty sample, 16 per st " \
+           f"cell between them (at most {15 * 15 * (2 * 29 * 30 * 10 + 29 * 29 * 16):,};" in out
     assert "skipped: ambient, attenuation, spot" in out  # the capture light
     assert main(["plan", "sphere", "--methods", "A1.1"]) == 0
     out = capsys.readouterr().out

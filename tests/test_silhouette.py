@@ -368,7 +368,9 @@ def test_edge_distances_are_bounded_keep_each_samples_side_and_fit_each_view_alo
 def test_fitted_values_lower_the_knots_misclassified_pixels_and_their_outward_lean(
         monkeypatch):
     # A0 with the depth reconstruction on the knot (its 24 x 24 uv, 48 x 48
-    # st), three frames at 128 x 128, against Embree's hits inside the planes'
+    # st: at 12 x 12 the uv spacing's own error hides the change, 569 / 92
+    # against 536 / 102; its build makes this test take ~10 s), three
+    # frames at 128 x 128, against Embree's hits inside the planes'
     # overlap: pixels drawn object where the lines miss (outward) and
     # background where they hit (inward), with the fitted values and with
     # the exact distances (no fit rounds).
@@ -399,7 +401,7 @@ def test_fitted_values_lower_the_knots_misclassified_pixels_and_their_outward_le
                              (~res.mask & truth & inside).sum()]
     caster.close()
     (out_e, in_e), (out_f, in_f) = counts["exact"], counts["fitted"]
-    # Measured (outward, inward): exact MEAS_E, fitted MEAS_F.
-    print(counts)
-    assert out_e + in_e > out_f + in_f, counts
+    # Measured (outward, inward): exact 234 / 34, fitted 177 / 43.  The
+    # remaining lean is not the st interpolation's (balanced per view).
+    assert out_e + in_e > 1.1 * (out_f + in_f), counts
     assert out_f / in_f < 0.8 * out_e / in_e, counts
