@@ -149,11 +149,27 @@ def test_stored_distances_follow_a_spheres_outline():
     assert rms["estimate"] > 5 * rms["stored"], rms
 
 
+def knot_a0_masks(scene, caster, fields):
+    """A0's masks with the depth reconstruction, uvst, of each field of
+    ``fields`` (name -> LightField) in three of the knot's frames at
+    128 x 128: ``(name, mask, Embree's hits, the planes' overlap)``."""
+    from vizlf.relighting import RelightOptions, relight
+
+    cams = scene.cameras()
+    for cam in (cams[0], cams[18], cams[35]):
+        cam = cam.with_size((128, 128))
+        o, d, _ = cam.rays(1)
+        truth = caster.cast(o, d).hit.reshape(128, 128)
+        for name, f in fields.items():
+            res = relight("A0", f, cam, [], None, filter="uvst",
+                          options=RelightOptions(reconstruction="depth"))
+            yield name, res.mask, truth, res.inside
+
+
 def test_stored_silhouette_lowers_the_knots_coverage_mismatch():
     # A0 with the depth reconstruction on the knot's thin tube (12 x 12 uv,
     # 48 x 48 st), three frames at 128 x 128: pixels that are object in one
     # image only (the light field's mask against Embree's hits).
-    from vizlf.relighting import RelightOptions, relight
     from vizlf.scene import load_scene
 
     scene = load_scene("knot", {"parameterizations[0].uv.resolution": [12, 12]})
@@ -164,18 +180,10 @@ def test_stored_silhouette_lowers_the_knots_coverage_mismatch():
     bare = LightField(lf.twoplane, {c: v for c, v in lf.channels.items() if c != "silhouette"},
                       lf.params)
     mismatch = {"stored": [], "estimate": []}
-    cams = scene.cameras()
-    for cam in (cams[0], cams[18], cams[35]):
-        cam = cam.with_size((128, 128))
-        o, d, _ = cam.rays(1)
-        truth = caster.cast(o, d).hit.reshape(128, 128)
-        for name, f in (("stored", lf), ("estimate", bare)):
-            res = relight("A0", f, cam, [], None, filter="uvst",
-                          options=RelightOptions(reconstruction="depth"))
-            # Inside the planes' overlap (outside it both miss the same).
-            inside = res.inside
-            mismatch[name].append(((res.mask != truth) & inside).sum()
-                                  / ((res.mask | truth) & inside).sum())
+    # Inside the planes' overlap (outside it both miss the same).
+    for name, mask, truth, inside in knot_a0_masks(scene, caster, {"stored": lf,
+                                                                   "estimate": bare}):
+        mismatch[name].append(((mask != truth) & inside).sum() / ((mask | truth) & inside).sum())
     caster.close()
     # Measured 3.5 / 3.1 / 2.6 % against 4.0 / 3.7 / 3.8 %.
     assert np.mean(mismatch["stored"]) < 0.9 * np.mean(mismatch["estimate"]), mismatch
@@ -375,7 +383,6 @@ def test_fitted_values_lower_the_knots_misclassified_pixels_and_their_outward_le
     # background where they hit (inward), with the fitted values and with
     # the exact distances (no fit rounds).
     from vizlf.lightfield import silhouette
-    from vizlf.relighting import RelightOptions, relight
     from vizlf.scene import load_scene
 
     scene = load_scene("knot", {})
@@ -388,17 +395,9 @@ def test_fitted_values_lower_the_knots_misclassified_pixels_and_their_outward_le
     exact = LightField(fitted.twoplane, {**fitted.channels,
                                          "silhouette": sil.reshape(fitted.shape)}, fitted.params)
     counts = {"fitted": np.zeros(2, int), "exact": np.zeros(2, int)}
-    cams = scene.cameras()
-    for cam in (cams[0], cams[18], cams[35]):
-        cam = cam.with_size((128, 128))
-        o, d, _ = cam.rays(1)
-        truth = caster.cast(o, d).hit.reshape(128, 128)
-        for name, f in (("fitted", fitted), ("exact", exact)):
-            res = relight("A0", f, cam, [], None, filter="uvst",
-                          options=RelightOptions(reconstruction="depth"))
-            inside = res.inside
-            counts[name] += [(res.mask & ~truth & inside).sum(),
-                             (~res.mask & truth & inside).sum()]
+    for name, mask, truth, inside in knot_a0_masks(scene, caster, {"fitted": fitted,
+                                                                   "exact": exact}):
+        counts[name] += [(mask & ~truth & inside).sum(), (~mask & truth & inside).sum()]
     caster.close()
     (out_e, in_e), (out_f, in_f) = counts["exact"], counts["fitted"]
     # Measured (outward, inward): exact 234 / 34, fitted 177 / 43.  The
