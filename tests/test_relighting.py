@@ -573,7 +573,7 @@ def test_fused_and_staged_paths_agree(ball):
 #: had been inside a comment and checked nothing, and the depth
 #: reconstruction had changed since 9817af2: the stored silhouette
 #: coverage); the thesis rows still hold from 9817af2.  The depth rows
-#: again from branch a0edge (issue 15): the stored silhouette
+#: again from a0edge at 9a426e3 (issue 15): the stored silhouette
 #: values are fitted to the scene's signs at build time, which moves the
 #: interpolated edge (masks 958 -> 947), by design.
 PINNED_PIXELS = ((24, 24), (14, 30), (33, 17), (20, 9), (40, 26))
@@ -663,7 +663,7 @@ def test_a0_from_a_camera_equals_a0_from_its_view(ball):
 # A0 on the ball from main at 8d8d919 (before the one-pass colour, mask and
 # background early-out): (reconstruction, filter): image sum, mask pixels,
 # inside pixels, pixels (20, 24) (object) and (9, 14) (silhouette).  The
-# depth rows from branch a0edge (issue 15: the silhouette values fitted to
+# depth rows from a0edge at 9a426e3 (issue 15: the silhouette values fitted to
 # the scene's signs move the interpolated edge by design; uvst mask 663 ->
 # 656; with the filter none a sample's sign alone decides, unchanged).
 PINNED_A0 = {
