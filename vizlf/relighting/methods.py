@@ -313,23 +313,25 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
     n_blocks = H if rays.from_camera else (m + CHUNK - 1) // CHUNK
     # Every array the per-ray calls take is borrowed (no atomic reference
     # counting per call); the scratch is made here, outside the blocks, so
-    # that its owner outlives the borrowed rows.
+    # that its owner outlives the borrowed rows, and each row is a cache
+    # line longer than what it holds, so that two threads' blocks never
+    # write to one line.
     early = rc.mode == 2
-    s_idx = np.empty((n_blocks, MAX_TAPS), np.int64)
-    s_w = np.empty((n_blocks, 2, MAX_TAPS))
-    s_stc = np.empty((n_blocks, 4, 2))
-    s_q = np.empty((n_blocks, 3))
-    s_c = np.empty((n_blocks, 4))
-    s_g = np.empty((n_blocks, 13))
+    s_idx = np.empty((n_blocks, MAX_TAPS + 8), np.int64)
+    s_w = np.empty((n_blocks, 2 * MAX_TAPS + 8))
+    s_stc = np.empty((n_blocks, 8, 2))
+    s_ray = np.empty((n_blocks, 28))
     for bl in numba.prange(n_blocks):
         rcb, fb, o = borrow((rc, f, cpos if rays.from_camera else rays.origin))
-        idx = borrow(s_idx[bl])
-        w = borrow(s_w[bl, 0])
-        wacc = borrow(s_w[bl, 1])
-        stc = borrow(s_stc[bl])
-        q = borrow(s_q[bl])
-        c = borrow(s_c[bl])
-        g = borrow(s_g[bl])
+        idx = borrow(s_idx[bl])[:MAX_TAPS]
+        ws = borrow(s_w[bl])
+        w = ws[:MAX_TAPS]
+        wacc = ws[MAX_TAPS:2 * MAX_TAPS]
+        stc = borrow(s_stc[bl])[:4]
+        ray = borrow(s_ray[bl])
+        q = ray[:3]
+        c = ray[3:7]
+        g = ray[7:20]
         n_clamped = 0
         for k in range(W if rays.from_camera else min(CHUNK, m - bl * CHUNK)):
             if rays.from_camera:
