@@ -303,3 +303,28 @@ def test_render_and_bench_report_the_same_relight_frame(tmp_path):
     for k in ("deltaE_mean", "deltaE_p95", "psnr", "uncovered_pct", "normal_err_mean"):
         assert stats[k] == pytest.approx(row[k], rel=1e-12), k
     assert stats["cpu_ms_total"] > 0 and stats["ms_reference"] > 0
+
+
+def test_bench_relight_times_its_rows_in_rounds(tmp_path, monkeypatch):
+    # On a shared machine a ratio is only fair between renders of the same
+    # moment: per frame, every round renders each row once (here thesis,
+    # depth, thesis, depth), not one row's repeats back to back.
+    import vizlf.relighting as R
+
+    calls = []
+    real = R.relight
+
+    def recording(method, lf, camera, *args, staged=False, options=None, **kw):
+        if not staged:
+            calls.append((options.reconstruction, camera.position.tobytes()))
+        return real(method, lf, camera, *args, staged=staged, options=options, **kw)
+
+    monkeypatch.setattr(R, "relight", recording)
+    assert main(["bench", "relight", "sphere", *SMALL, "--methods", "A1.2", "--filters",
+                 "uvst", "--lights", "1", "--reconstructions", "thesis,depth", "--frames",
+                 "2", "--size", "16x16", "--repeats", "2", "--threads", "1", "--json",
+                 str(tmp_path / "b.json")]) == 0
+    timed = calls[-8:]
+    assert [r for r, _ in timed] == ["thesis", "depth"] * 4
+    frames = [f for _, f in timed]
+    assert len(set(frames[:4])) == 1 and len(set(frames[4:])) == 1 and frames[0] != frames[4]

@@ -5,7 +5,10 @@ spaced), every method, filter, light count and option set: render the view
 from the light field, ray-trace the same view through Embree with the same
 lights, materials and shading function, and compare.  Times are medians
 over frames of per-frame medians over ``--repeats`` renders (after one
-warm-up render per configuration); errors are means over frames, taken
+warm-up render per configuration), timed in rounds: per frame, each round
+renders every configuration once and ray-traces every light set's
+reference once, so the ratios compare renders of the same moment on a
+shared machine; errors are means over frames, taken
 over the whole ray-traced image (object pixels outside the light field's
 projected overlap count as errors; ``uncovered_pct`` says how many).  The
 reference time includes its own ray generation, as the light-field render's.
@@ -180,7 +183,8 @@ def run(args) -> int:
 
     import dataclasses
 
-    rows = []
+    configs = []
+    warm = set()  # light sets whose reference has run once
     for method, filt, recon in itertools.product(methods, filters, recons):
         for n in ([0] if method == "A0" else counts):
             lights = lights_for(scene, n) if method != "A0" else []
@@ -193,29 +197,51 @@ def run(args) -> int:
                 # Warm-up: compiled kernels, field caches, Embree, page faults.
                 relight(method, lf, cams[0], lights, illum, filter=filt, options=opts,
                         staged=True)
-                if (0, key) not in refs:
+                if key not in warm:
+                    warm.add(key)
                     relight_reference(caster, cams[0], method, illum, lights, opts)
-                per = []
-                for k, cam in enumerate(cams):
-                    if (k, key) not in refs:
-                        refs[k, key] = relight_reference(caster, cam, method, illum, lights,
-                                                         opts, repeats=args.repeats)
-                    fr = relight_frame(lf, cam, method, lights, illum, caster=caster,
-                                       scene_size=size, filter=filt, options=opts,
-                                       repeats=args.repeats, warm_up=k == 0,
-                                       reference=refs[k, key])
-                    t = fr.result.timings
-                    # The stage profile comes from the staged path (same
-                    # result, each stage over all rays before the next).
-                    prof = t if method == "A0" else relight(
-                        method, lf, cam, lights, illum, filter=filt, options=opts,
-                        staged=True).timings
-                    per.append(({**prof, "total": t["total"], "geometry": t.get("geometry", 0.0),
-                                 "cpu": 1e3 * t["cpu"],
-                                 "cpu_reference": 1e3 * fr.reference.timings["cpu"]},
-                                1e3 * fr.reference.timings["total"], fr.errors))
-                rows.append({**_row(method, filt, recon, n, label, per),
-                             "precompute_s": pre})
+                configs.append((method, filt, recon, n, label, opts, lights, key, pre))
+    # Errors and the stage profile: one render per configuration and frame.
+    per = [[] for _ in configs]
+    for k, cam in enumerate(cams):
+        for c, (method, filt, recon, n, label, opts, lights, key, pre) in enumerate(configs):
+            if (k, key) not in refs:
+                refs[k, key] = relight_reference(caster, cam, method, illum, lights, opts)
+            fr = relight_frame(lf, cam, method, lights, illum, caster=caster,
+                               scene_size=size, filter=filt, options=opts,
+                               reference=refs[k, key])
+            # The stage profile comes from the staged path (same result,
+            # each stage over all rays before the next).
+            prof = fr.result.timings if method == "A0" else relight(
+                method, lf, cam, lights, illum, filter=filt, options=opts,
+                staged=True).timings
+            per[c].append(({**prof, "geometry": fr.result.timings.get("geometry", 0.0)},
+                           fr.errors))
+    # Times: per frame, rounds of one render of every configuration and one
+    # reference render of every light set, so that every ratio compares
+    # renders of the same moment on a machine others share.
+    for k, cam in enumerate(cams):
+        times = [[] for _ in configs]
+        ref_times = {}
+        for _ in range(args.repeats):
+            timed = set()
+            for c, (method, filt, recon, n, label, opts, lights, key, pre) in \
+                    enumerate(configs):
+                if key not in timed:
+                    timed.add(key)
+                    ref_times.setdefault(key, []).append(_time_once(
+                        lambda: relight_reference(caster, cam, method, illum, lights, opts)))
+                times[c].append(_time_once(
+                    lambda: relight(method, lf, cam, lights, illum, filter=filt,
+                                    options=opts)))
+        for c, (method, filt, recon, n, label, opts, lights, key, pre) in enumerate(configs):
+            prof, errors = per[c][k]
+            wall, cpu = _medians(times[c])
+            ref_wall, ref_cpu = _medians(ref_times[key])
+            per[c][k] = ({**prof, "total": wall, "cpu": 1e3 * cpu,
+                          "cpu_reference": 1e3 * ref_cpu}, 1e3 * ref_wall, errors)
+    rows = [{**_row(*cfg[:5], per[c]), "precompute_s": cfg[8]}
+            for c, cfg in enumerate(configs)]
     with contextlib.redirect_stdout(report_stream(args)):  # --json -: stdout is the JSON
         _print(scene, lf, plan, report, built, load_s, cams, rows)
         for what, s in precomputed.items():
@@ -232,6 +258,18 @@ def run(args) -> int:
                       "build_s": lf.build_seconds if built else None},
             "rows": rows})
     return 0
+
+
+def _time_once(render) -> tuple[float, float]:
+    """One ``render()``: its own wall time (``timings["total"]``, seconds) and
+    the process CPU time around it."""
+    c0 = time.process_time()
+    res = render()
+    return res.timings["total"], time.process_time() - c0
+
+
+def _medians(times) -> tuple[float, float]:
+    return (statistics.median(w for w, _ in times), statistics.median(u for _, u in times))
 
 
 def _a0_sets(option_sets):
