@@ -57,3 +57,44 @@ def test_a_users_numba_cache_dir_is_the_base_and_an_inherited_key_is_replaced(tm
     stale = os.path.join(user, PREFIX + "0123456789abcdef")
     assert cache_dir(str(PACKAGE), {"NUMBA_CACHE_DIR": stale}) == os.path.join(user, key)
     assert cache_dir(str(PACKAGE), {}) == str(PACKAGE / "__pycache__" / key)
+
+
+def test_cache_prune_removes_stale_kernel_folders_and_nothing_else(tmp_path):
+    import json
+
+    from tests._support import run_cli
+
+    base = tmp_path / "numba"
+    current = Path(cache_dir(str(PACKAGE), {"NUMBA_CACHE_DIR": str(base)}))
+    (current / "lightfield_0a").mkdir(parents=True)
+    (current / "lightfield_0a" / "resampling.f-1.py311.nbi").write_bytes(b"i")
+
+    def numba_folder(name, extra=None):
+        sub = base / name / "lightfield_0b"
+        sub.mkdir(parents=True)
+        for f in ("resampling.f-1.py311.nbi", "resampling.f-1.py311.1.nbc",
+                  "resampling.f-1.py311.nbi.tmp.0123abcd"):  # a killed numba write
+            (sub / f).write_bytes(b"x" * 10)
+        if extra:
+            (base / name / extra).write_text("keep")
+        return base / name
+
+    stale = numba_folder(PREFIX + "0123456789abcdef")
+    foreign = numba_folder(PREFIX + "fedcba9876543210", extra="README")
+    other_name = numba_folder(PREFIX + "old")
+    (base / (PREFIX + "00000000000000aa")).symlink_to(stale)
+    env = {"VIZLF_CACHE": str(tmp_path / "cache"), "NUMBA_CACHE_DIR": str(base)}
+    r = run_cli(["cache", "list", "--json", tmp_path / "list.json"], env_extra=env)
+    assert r.returncode == 0, r.stderr
+    listed = json.loads((tmp_path / "list.json").read_text())["entries"]
+    assert [(e["kind"], e["path"], e["bytes"]) for e in listed] == [
+        ("stale kernels", str(stale), 30)]
+    r = run_cli(["cache", "prune", "--older-than", "30d", "--dry-run"], env_extra=env)
+    assert r.returncode == 0, r.stderr
+    assert stale.name in r.stdout and stale.exists()
+    r = run_cli(["cache", "prune", "--older-than", "30d"], env_extra=env)
+    assert r.returncode == 0, r.stderr
+    assert stale.name in r.stdout and "1 entries, 30 B" in r.stdout
+    assert sorted(p.name for p in base.iterdir()) == sorted(
+        [current.name, foreign.name, other_name.name, PREFIX + "00000000000000aa"])
+    assert (current / "lightfield_0a" / "resampling.f-1.py311.nbi").exists()

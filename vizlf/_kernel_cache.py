@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import sys
 
 #: Name prefix of the keyed folders (a set ``NUMBA_CACHE_DIR`` that already
@@ -30,6 +31,11 @@ PREFIX = "kernels-"
 #: A module whose source contains this defines compiled functions, which
 #: any kernel may inline.
 _MARKER = b"njit"
+
+#: A keyed folder's name, and what numba writes in it: index and data files
+#: (``.nbi``, ``.nbc``), or their temporaries, one folder per source folder.
+_FOLDER = re.compile(re.escape(PREFIX) + r"[0-9a-f]{16}")
+_NUMBA_FILE = re.compile(r".+\.(nbi|nbc)(\.tmp\.[0-9a-f]+)?")
 
 
 def kernel_sources_key(package_dir: str) -> str:
@@ -68,3 +74,36 @@ def configure(package_dir: str) -> str:
     if "numba" in sys.modules:  # imported before vizlf: its config is already read
         sys.modules["numba"].config.CACHE_DIR = path
     return path
+
+
+def stale_folders(package_dir: str, environ=os.environ) -> list[str]:
+    """The keyed folders beside :func:`cache_dir` compiled from other
+    sources (an older version, another checkout of the tree): this one never
+    reads them.  Only folders holding nothing but numba's cache files (in
+    its per-source subfolders) are listed, so anything else someone put
+    beside them is never touched."""
+    current = cache_dir(package_dir, environ)
+    base = os.path.dirname(current)
+    try:
+        names = sorted(os.listdir(base))
+    except OSError:
+        return []
+    out = []
+    for name in names:
+        path = os.path.join(base, name)
+        if name == os.path.basename(current) or not _FOLDER.fullmatch(name) \
+                or os.path.islink(path) or not os.path.isdir(path):
+            continue
+        if all(_only_numba_files(os.path.join(path, sub)) for sub in os.listdir(path)):
+            out.append(path)
+    return out
+
+
+def _only_numba_files(sub: str) -> bool:
+    if os.path.islink(sub) or not os.path.isdir(sub):
+        return False
+    for name in os.listdir(sub):
+        f = os.path.join(sub, name)
+        if os.path.islink(f) or not os.path.isfile(f) or not _NUMBA_FILE.fullmatch(name):
+            return False
+    return True

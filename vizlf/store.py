@@ -827,7 +827,7 @@ def cache_entries() -> list[CacheEntry]:
                 continue
             kind_name = f"legacy {kind}" if legacy else kind
             try:
-                size = _tree_size(path) if path.is_dir() else path.stat().st_size
+                size = tree_size(path) if path.is_dir() else path.stat().st_size
                 out.append(CacheEntry(kind_name, path, size, path.stat().st_mtime))
             except OSError:  # removed meanwhile
                 continue
@@ -1034,12 +1034,13 @@ def _report(path: Path, kind: str, operation: str, seconds: float, meta: dict,
             shape=shape, dtype=m["dtype"], chunks=tuple(m["chunks"]),
             shuffle=str(m.get("shuffle", "")),
             raw_bytes=int(np.prod(shape, dtype=np.int64)) * np.dtype(m["dtype"]).itemsize,
-            stored_bytes=_tree_size(root / name))
+            stored_bytes=tree_size(root / name))
     return StoreReport(path=str(path), kind=kind, operation=operation, seconds=seconds,
-                       arrays=arrays, stored_bytes=_tree_size(root))
+                       arrays=arrays, stored_bytes=tree_size(root))
 
 
-def _tree_size(root: Path) -> int:
+def tree_size(root: Path) -> int:
+    """Bytes of the files under ``root``."""
     return sum(os.path.getsize(os.path.join(d, f))
                for d, _, files in os.walk(root) for f in files)
 

@@ -141,6 +141,8 @@ def test_cache_command(capsys, tmp_path, monkeypatch):
     import json
 
     monkeypatch.setenv("VIZLF_CACHE", str(tmp_path))
+    # (Not the tree's compiled kernels: prune would also remove stale ones.)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
     fill_cache(tmp_path, [(100, 10 * 86400), (300, 60)])
     assert main(["cache", "list", "--json", str(tmp_path / "l.json")]) == 0
     out = capsys.readouterr().out

@@ -120,7 +120,7 @@ def _legacy_cache(root) -> dict:
 def test_cache_prune_removes_the_old_layout_but_nothing_else(tmp_path):
     root = tmp_path / "cache"
     foreign = _legacy_cache(root)
-    env = {"VIZLF_CACHE": str(root)}
+    env = {"VIZLF_CACHE": str(root), "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
     r = run_cli(["cache", "list", "--json", tmp_path / "list.json"], env_extra=env)
     assert r.returncode == 0, r.stderr
     listed = json.loads((tmp_path / "list.json").read_text())["entries"]

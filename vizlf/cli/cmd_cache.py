@@ -34,7 +34,9 @@ def register(subparsers) -> None:
                                     "the oldest until the rest take at most --max-size; "
                                     "and the temporaries of killed vizlf processes, and "
                                     "what vizlf wrote in the cache folders of older "
-                                    "versions (fields/, meshes/), which it never reads.")
+                                    "versions (fields/, meshes/), which it never reads, "
+                                    "and numba's kernels compiled from other vizlf "
+                                    "sources (stale kernels-<key> folders).")
     pr.add_argument("--older-than", default=None, metavar="AGE",
                     help="e.g. 30d, 12h, 90m, 3600 (seconds)")
     pr.add_argument("--max-size", default=None, metavar="SIZE",
@@ -82,12 +84,33 @@ def _age(seconds: float) -> str:
     return f"{max(seconds, 0):.0f} s"
 
 
+def _stale_kernels() -> list:
+    """The stale compiled-kernel folders (vizlf._kernel_cache.stale_folders)
+    as cache entries of kind ``"stale kernels"``."""
+    import os
+    from pathlib import Path
+
+    import vizlf
+    from vizlf import store
+    from vizlf._kernel_cache import stale_folders
+
+    out = []
+    for path in stale_folders(os.path.dirname(os.path.abspath(vizlf.__file__))):
+        p = Path(path)
+        try:
+            out.append(store.CacheEntry("stale kernels", p, store.tree_size(p),
+                                        p.stat().st_mtime))
+        except OSError:  # removed meanwhile
+            continue
+    return out
+
+
 def run_list(args) -> int:
     from vizlf import store
     from vizlf._io import atomic_write_json
 
     now = time.time()
-    entries = store.cache_entries()
+    entries = store.cache_entries() + _stale_kernels()
     _print(entries, now, f"cache {store.cache_root()}")
     if args.json:
         atomic_write_json(args.json, {"root": str(store.cache_root()),
@@ -96,7 +119,7 @@ def run_list(args) -> int:
 
 
 def run_prune(args) -> int:
-    from vizlf import store
+    from vizlf import _io, store
     from vizlf._io import atomic_write_json
 
     older = parse_amount("--older-than", args.older_than, _AGE_UNITS | {"": 1})
@@ -106,6 +129,11 @@ def run_prune(args) -> int:
     now = time.time()
     removed = store.prune_cache(max_bytes=None if size is None else int(size),
                                 older_than=older, dry_run=args.dry_run, now=now)
+    stale = _stale_kernels()
+    if not args.dry_run:
+        for e in stale:
+            _io.remove_tree(e.path)
+    removed += stale
     _print(removed, now, f"{'would remove' if args.dry_run else 'removed'} from "
                          f"{store.cache_root()}:")
     if args.json:
