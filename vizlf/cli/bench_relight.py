@@ -261,11 +261,12 @@ def run(args) -> int:
 
 
 def _time_once(render) -> tuple[float, float]:
-    """One ``render()``: its own wall time (``timings["total"]``, seconds) and
-    the process CPU time around it."""
-    c0 = time.process_time()
-    res = render()
-    return res.timings["total"], time.process_time() - c0
+    """One ``render()``: its own wall time and the process CPU time around
+    it (seconds, :func:`vizlf.evaluation.frames.timed`)."""
+    from vizlf.evaluation.frames import timed
+
+    t = timed(render, 1).timings
+    return t["total"], t["cpu"]
 
 
 def _medians(times) -> tuple[float, float]:

@@ -338,7 +338,7 @@ class RelightFrame:
                       if v is not None and not isinstance(v, np.ndarray)}
 
 
-def _timed(render, repeats: int):
+def timed(render, repeats: int):
     """``render()`` ``repeats`` times; the last result, with ``total`` the
     median wall time and ``cpu`` the median process CPU time (seconds)."""
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
@@ -364,7 +364,7 @@ def relight_reference(caster, camera, method: str, illum, lights, options=None, 
 
     full, highlights = reference_lights(method, illum, lights,
                                         RelightOptions() if options is None else options)
-    return _timed(lambda: reference_render(caster, camera, illum, full,
+    return timed(lambda: reference_render(caster, camera, illum, full,
                                            highlights=highlights), repeats)
 
 
@@ -399,7 +399,7 @@ def relight_frame(lf, camera, method: str, lights, illum, *, caster, scene_size:
 
     if warm_up:
         render()
-    res = _timed(render, repeats)
+    res = timed(render, repeats)
     ref = relight_reference(caster, camera, method, illum, lights, options,
                             repeats=repeats) if reference is None else reference
     return RelightFrame(res, ref, compare_to_reference(res, ref, scene_size,
