@@ -17,7 +17,7 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (LightField, build_lightfield, neighbours, plan_lightfield,
                               reconstruction, view_of)
-from vizlf.lightfield.resampling import _keys_axis
+from vizlf.lightfield.resampling import MAX_TAPS, _depth_mode, _keys_axis, ray_neighbours
 from vizlf.lightfield.silhouette import silhouette_alpha
 from vizlf.lightfield.surface import sample_normals_approx
 from vizlf.evaluation.frames import compare_to_reference
@@ -542,3 +542,113 @@ def test_depth_weights_are_finite_sum_to_one_and_cubic_taps_see_one_surface(
     for i in np.flatnonzero(cubic.any(axis=1)):
         zs = z[idx[i][cubic[i] & (w[i] != 0)]]
         assert np.isfinite(zs).all() and np.ptp(zs) < 1e-3, zs
+
+
+def test_reach_drops_only_rays_whose_filter_reads_no_surface(two_depth_plane):
+    # With ``reach`` the depth search gives a ray with no surface in reach no
+    # neighbours (M = 0): its full filter (without ``reach``) must read only
+    # empty samples, and every other ray gets exactly the neighbours it gets
+    # without it.  Random masks of empty samples (``near`` recomputed from
+    # its definition: the sample or one of its 3x3 st neighbours is on a
+    # surface) and random cameras.
+    lf, tp = two_depth_plane
+    ns, nt = lf.shape[2:]
+    rng = np.random.default_rng(7)
+    dropped = kept = 0
+    for empty in (0.5, 0.9, 0.97, 0.99):
+        rc = reconstruction(lf, "depth")
+        z = rc.z.copy()
+        z[rng.random(len(z)) < empty] = np.nan
+        full = np.pad(~np.isnan(z).reshape(lf.shape), ((0, 0), (0, 0), (1, 1), (1, 1)))
+        near = np.zeros(lf.shape, bool)
+        for a in range(3):
+            for b in range(3):
+                near |= full[:, :, a:a + ns, b:b + nt]
+        rc = rc._replace(z=z, near=near.reshape(-1))
+        cam = Camera.create((rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(7, 11)),
+                            (0, 0, -2), size=(10, 10), view_angle=30)
+        view = view_of(tp, cam)
+        for c, q in zip(view.coords, view.direction):
+            got = []
+            for reach in (True, False):
+                idx = np.zeros(MAX_TAPS, np.int64)
+                w = np.zeros(MAX_TAPS)
+                M = ray_neighbours(rc, c, cam.position, q, *lf.shape, True, True, idx, w,
+                                   np.zeros((4, 2)), reach)
+                got.append((M, idx[:M], w[:M]))
+            (m1, i1, w1), (m2, i2, w2) = got
+            if m1 == 0:
+                dropped += 1
+                assert m2 > 0 and np.isnan(z[i2]).all()
+            else:
+                kept += 1
+                assert m1 == m2 and (i1 == i2).all() and (w1 == w2).all()
+    assert dropped > 20 and kept > 20, (dropped, kept)
+
+
+def test_the_per_ray_kernels_are_saved_to_numbas_cache(two_depth_plane):
+    # A kernel that reads a dynamic global (numba.get_thread_id or
+    # get_num_threads inside it: ctypes pointers) cannot be cached, and every
+    # process compiles it again (minutes each for the fused relight kernel).
+    # After one use of each path, every per-ray kernel has its index in the
+    # cache folder.
+    import os
+
+    from vizlf.lightfield import resample_channel
+    from vizlf.lightfield.resampling import _image_kernel, _neighbours_kernel, _resample_kernel
+    from vizlf.relighting.methods import _relight_image_kernel
+
+    lf, tp = two_depth_plane
+    mats = checkerboard(-2.0, size=40.0)[1]
+    il = Illumination(tuple(mats), AMBIENT, CAPTURE, BG)
+    cam = Camera.create((0.3, -0.2, 9.0), (0, 0, -2), size=(8, 8), view_angle=30)
+    opts = RelightOptions(reconstruction="depth")
+    relight("A0", lf, cam, filter="uvst", options=opts)
+    relight("A2.2", lf, cam, list(CAPTURE), il, filter="uvst", options=opts)
+    relight("A2.2", lf, view_of(tp, cam), list(CAPTURE), il, filter="uvst", options=opts)
+    relight("A2.2", lf, cam, list(CAPTURE), il, filter="uvst", options=opts, staged=True)
+    resample_channel(lf, view_of(tp, cam), "radiance", "uvst", reconstruction(lf, "depth"))
+    for kernel in (_image_kernel, _neighbours_kernel, _resample_kernel, _relight_image_kernel):
+        assert os.path.exists(kernel._cache._cache_file._index_path), kernel.__name__
+
+
+def _depth_mode_by_definition(z, w, reject, st_step, slab):
+    # _depth_mode's docstring, literally: every non-empty neighbour with a
+    # positive weight is a candidate, supported by the weights within the
+    # rejection tolerance of it; the best supported, the nearest on a tie.
+    best, zbest = -1.0, math.nan
+    for zj, wj in zip(z, w):
+        if not wj > 0 or math.isnan(zj):
+            continue
+        tol = reject * st_step * max(abs(zj) / slab, 1.0)
+        sup = sum(wk for zk, wk in zip(z, w) if wk > 0 and abs(zk - zj) <= tol)
+        acc = sum(wk * zk for zk, wk in zip(z, w) if wk > 0 and abs(zk - zj) <= tol)
+        if sup > best * (1 + 1e-12) or (sup >= best * (1 - 1e-12) and abs(acc / sup) < abs(zbest)):
+            best, zbest = sup, acc / sup
+    return zbest
+
+
+@settings(max_examples=300, deadline=None)
+@given(M=st.integers(1, MAX_TAPS), seed=st.integers(0, 2 ** 31 - 1),
+       spread=st.sampled_from([0.0, 0.1, 0.45, 0.55, 1.0, 3.0]),
+       gap=st.sampled_from([0.0, 0.5, 2.0, 40.0]), empty=st.floats(0.0, 1.0),
+       zero=st.floats(0.0, 0.5))
+def test_the_depth_mode_is_its_definition(two_depth_plane, M, seed, spread, gap, empty, zero):
+    # One surface (depths spread by a fraction of the tolerance: the one-pass
+    # fast path, and past its bound) or two (a gap of some tolerances), with
+    # empty and zero-weight neighbours: the mode's value is its definition's.
+    lf, _ = two_depth_plane
+    rc = reconstruction(lf, "depth")
+    tol = rc.reject * rc.st_step
+    rng = np.random.default_rng(seed)
+    z = (-2.0 + spread * tol * rng.random(M) + gap * tol * (rng.random(M) < 0.4)
+         ).astype(np.float32)
+    z[rng.random(M) < empty] = np.nan
+    w = rng.random(M) * (rng.random(M) >= zero)
+    rc = rc._replace(z=z)
+    got = _depth_mode(rc, np.arange(M), w, M)
+    want = _depth_mode_by_definition(z.astype(float), w, rc.reject, rc.st_step, rc.slab)
+    if math.isnan(want):
+        assert math.isnan(got)
+    else:
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12)

@@ -184,10 +184,16 @@ def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
 
 
 @numba.njit(cache=True)
-def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
+def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, reach):
     """One ray's neighbours under reconstruction ``rc`` (module docstring):
     fills ``idx``/``w`` (length >= :data:`MAX_TAPS`) and ``stc`` ((4, 2), the st
-    coordinates read per uv neighbour); returns M."""
+    coordinates read per uv neighbour); returns M.
+
+    ``reach``: the depth reconstruction gives a ray with no surface within
+    the search's reach (no nearest sample of its uv neighbours has one
+    within one st sample, ``rc.near``) no neighbours (M = 0) rather than
+    its filter's samples, all empty: a caller that draws such a ray as
+    background (A0's mask, relighting) need not read them."""
     if rc.mode == 0:
         return _through(rc, c, 0.0, 0.0, 0.0, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
     pk = rc.planes[0]
@@ -205,6 +211,8 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
         near = False
         for j in range(M):
             near = near or rc.near[idx[j]]
+        if reach and not near:
+            return 0
         M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
         if not near:
             return M  # background: no surface within the filter's reach
@@ -349,6 +357,26 @@ def _depth_mode(rc, idx, w, M):
     (the nearest on a tie) gives the weighted mean of its supporters.  A mean
     over all neighbours would put an edge's pixels between the two surfaces,
     where neither is.  NaN when every neighbour is empty."""
+    # Most pixels see one surface: when the non-empty depths span well under
+    # the smallest tolerance, every candidate is supported by all of them,
+    # and the answer is their weighted mean, summed in the same order (same
+    # bits) without the M^2 comparisons.  (Half the tolerance: no rounding
+    # of a difference near it can decide otherwise.)
+    lo = math.inf
+    hi = -math.inf
+    sup = 0.0
+    acc = 0.0
+    for k in range(M):
+        zk = rc.z[idx[k]]
+        if w[k] > 0.0 and not math.isnan(zk):
+            lo = min(lo, zk)
+            hi = max(hi, zk)
+            sup += w[k]
+            acc += w[k] * zk
+    if sup == 0.0:
+        return math.nan
+    if hi - lo <= 0.5 * rc.reject * rc.st_step:
+        return acc / sup
     best = -1.0
     zbest = math.nan
     for j in range(M):
@@ -469,7 +497,7 @@ def _neighbours_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil,
         # lowering cannot pass a borrowed named tuple made outside it.)
         rcb, cb, ob, db, ib, wb, sb = borrow((rc, coords, origin, dirs, idx, w, stc))
         M = ray_neighbours(rcb, cb[i], ob, db[i], nu, nv, ns, nt, uv_bil, st_bil, ib[i], wb[i],
-                           sb[i])
+                           sb[i], False)
         # Fewer taps than the columns (bilinear uv neighbours of the cubic
         # depth reconstruction): weight 0 on a real sample.
         for j in range(M, idx.shape[1]):
@@ -494,7 +522,7 @@ def _resample_kernel(rc, coords, origin, dirs, nu, nv, ns, nt, uv_bil, st_bil, v
         stc = borrow(sst[ch])
         for i in range(ch * CHUNK, min(n, (ch + 1) * CHUNK)):
             M = ray_neighbours(rcb, cb[i], ob, db[i], nu, nv, ns, nt, uv_bil, st_bil, idx, w,
-                               stc)
+                               stc, False)
             for c in range(C):
                 out[i, c] = 0.0
             for j in range(M):
@@ -745,24 +773,6 @@ def covered_pixel(r, g, b, alpha, covered, C, bg):
     return r, g, b, C == 4 and alpha >= 0.5
 
 
-@numba.njit(cache=True, inline="always")
-def _surface_out_of_reach(rc, c, o, q, nu, nv, ns, nt, uv_bil, idx, w, stc):
-    """Depth reconstruction: no nearest st sample of any uv neighbour through
-    the focal point has a surface within one st sample (``rc.near``), the
-    case :func:`ray_neighbours` calls background.  Its full filter then
-    reads only empty samples (all within those samples' 3x3): no covered
-    weight, so A0 draws background without reading them."""
-    pk = rc.planes[0]
-    qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
-    fx, fy, fz = _point_at_depth(rc, o, q, qn, rc.z_focal)
-    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
-    M = _taps(c, stc, nu, nv, ns, nt, uv_bil, False, idx, w)
-    for j in range(M):
-        if rc.near[idx[j]]:
-            return False
-    return True
-
-
 #: :func:`ray_neighbours` inlined into A0's serial row loop: a call per
 #: pixel, which passes the Recon tuple by value, took a third of the search's
 #: time; with its helpers inlined too, half (knot A0, 512x512, one thread:
@@ -789,15 +799,15 @@ def _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_
         ok, a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(i, j, W, H, pos, fwd, right, up,
                                                           hx, hy, planes)
         inside[i, j] = ok
-        c = (a0, b0, a1, b1)
-        if not ok or (early and _surface_out_of_reach(rc, c, pos, q, nu, nv, ns, nt,
-                                                      uv_bil, idx, w, stc)):
+        if not ok:
             for e in range(3):
                 image[i, j, e] = bg[e]
             mask[i, j] = False
             continue
-        M = _ray_neighbours_inlined(rc, c, pos, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w,
-                                    stc)
+        # A ray with no surface in reach gets no neighbours: no covered
+        # weight, background.
+        M = _ray_neighbours_inlined(rc, (a0, b0, a1, b1), pos, q, nu, nv, ns, nt, uv_bil,
+                                    st_bil, idx, w, stc, early)
         r = 0.0
         g = 0.0
         b = 0.0

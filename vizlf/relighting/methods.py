@@ -61,9 +61,8 @@ from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
 from vizlf.geometry.kernels import borrow, pack_twoplane
-from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray,
-                                        _surface_out_of_reach, covered_pixel, ray_neighbours,
-                                        reconstruction)
+from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray, covered_pixel,
+                                        ray_neighbours, reconstruction)
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       _pixel_intersect, _pixel_stored_normal,
@@ -222,13 +221,17 @@ class RelightResult:
 
 
 @numba.njit(cache=True, inline="always")
-def _relight_ray(rc, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, f, thr, c_uv, n_uv, normal_mode,
-                 want_kd, want_rad, rad_accepted, want_obj, idx, w, wacc, stc, out):
+def _relight_ray(rc, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, reach, f, thr, c_uv, n_uv,
+                 normal_mode, want_kd, want_rad, rad_accepted, want_obj, idx, w, wacc, stc, out):
     """Stages 1-3 of one ray (the staged path's per-ray functions): fills
     ``out`` with point (0-2), normal (3-5), kd (6-8), radiance (9-11) and
     object id (12); returns whether the ray sees the object.  ``f``: the
-    field's arrays (_FieldArrays); normal_mode 1 stored, 2 + the fit."""
-    M = ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    field's arrays (_FieldArrays); normal_mode 1 stored, 2 + the fit;
+    ``reach``: :func:`~vizlf.lightfield.resampling.ray_neighbours`' (the
+    depth search's rays with no surface within its reach are background)."""
+    M = ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, reach)
+    if M == 0:
+        return False
     qx = q[0]
     qy = q[1]
     qz = q[2]
@@ -316,7 +319,7 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
     # that its owner outlives the borrowed rows, and each row is a cache
     # line longer than what it holds, so that two threads' blocks never
     # write to one line.
-    early = rc.mode == 2
+    reach = rc.mode == 2
     s_idx = np.empty((n_blocks, MAX_TAPS + 8), np.int64)
     s_w = np.empty((n_blocks, 2 * MAX_TAPS + 8))
     s_stc = np.empty((n_blocks, 8, 2))
@@ -347,15 +350,9 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
                 for e in range(3):
                     q[e] = rays.dirs[r, e]
                 ok = True
-            # Depth reconstruction: no surface within the search's reach
-            # means background (A0's pre-check; the search would read only
-            # empty samples).
-            if ok and early and _surface_out_of_reach(rcb, c, o, q, nu, nv, ns, nt, uv_bil, idx,
-                                                      w, stc):
-                ok = False
             if ok:
-                ok = _relight_ray(rcb, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, fb, thr, sh.c_uv,
-                                  sh.n_uv, normal_mode, want_kd, want_rad, rad_accepted,
+                ok = _relight_ray(rcb, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, reach, fb, thr,
+                                  sh.c_uv, sh.n_uv, normal_mode, want_kd, want_rad, rad_accepted,
                                   want_obj, idx, w, wacc, stc, g)
             mask[p] = ok
             if not ok:
