@@ -136,6 +136,7 @@ def connect(spec: ClusterSpec) -> Iterator:
                 # one killed by SIGKILL or ended by vizlf's signal watchdog.
                 client.register_plugin(_die_with_client(os.getpid()))
     except BaseException:
+        _silence_dask_logs()  # (a cluster interrupted while it starts, too)
         if cluster is not None:
             _kill_workers(cluster)
             cluster.close()
@@ -170,15 +171,22 @@ def _die_with_client(pid: int):
     return DieWithClient()
 
 
-def _kill_workers(cluster) -> None:
-    """SIGKILL the worker processes of a local cluster (ours, and they write
-    no file: results only reach files through the client).  The scheduler
-    and nannies of this process would log each closed connection with a
-    traceback; the user asked for the stop, so they are silenced."""
+def _silence_dask_logs() -> None:
+    """After an interruption the scheduler and nannies of this process
+    would log each closed connection with a traceback (through asyncio's
+    handler, too: "Future exception was never retrieved"); the user asked
+    for the stop, so they are silenced."""
     import logging
 
-    for name in ("distributed", "tornado"):
+    for name in ("distributed", "tornado", "asyncio"):
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _kill_workers(cluster) -> None:
+    """SIGKILL the worker processes of a local cluster (ours, and they write
+    no file: results only reach files through the client), silencing the
+    connections' tracebacks (:func:`_silence_dask_logs`)."""
+    _silence_dask_logs()
     for nanny in list(getattr(cluster, "workers", {}).values()):
         nanny.auto_restart = False  # else the nanny starts them again
         proc = getattr(getattr(nanny, "process", None), "process", None)
