@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from vizlf.errors import VizlfError
 from vizlf.evaluation.metrics import delta_e_2000, silhouette_band
 from vizlf.geometry.camera import Camera
-from vizlf.geometry.mesh import sphere
+from vizlf.geometry.mesh import Mesh, sphere
 from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (LightField, build_lightfield, neighbours, plan_lightfield,
@@ -205,6 +205,39 @@ def test_occluded_neighbours_are_rejected_at_a_depth_discontinuity():
     assert read_near["focal", "bilinear"] > 20, read_near
     assert read_near["depth", "bilinear"] == read_near["depth", "cubic"] == 0, read_near
 
+
+
+@pytest.mark.parametrize("degrees", [30, 60, 75])
+def test_an_occlusion_edge_is_a_line_not_a_staircase_of_st_samples(degrees):
+    # A near half-plane at z = -1 whose edge is a line at an angle to the st
+    # axes, over a far plane at z = -3, seen from above.  A pixel is drawn
+    # on the near plane where most of its kept weight is; against Embree's
+    # hits, the misdrawn pixels per pixel of edge length are the edge's mean
+    # offset.  An estimate decided by each uv neighbour's nearest st sample
+    # puts the edge half-way between st samples, a staircase of st
+    # footprints (9.3 px here) whose mean offset is about a quarter of one
+    # (measured 2.2-2.7 px); the full filter's weights draw a line (0.75-0.85).
+    a = math.radians(degrees)
+    turn = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+    half = quad(-20, 0, -20, 20, -1.0)
+    near = Mesh(half.vertices @ turn.T, half.faces, "near")
+    far = quad(-20, 20, -20, 20, -3.0, "far")
+    tp = slab()
+    lf = build([near, far], [RED, TEAL], tp)
+    size = 96
+    cam = Camera.create((0.1, 0.05, 9.0), (0.1, 0.05, -3), size=(size, size), view_angle=14)
+    view = view_of(tp, cam)
+    assert len(view.sel) == size * size  # the whole image sees the field
+    o, q = cam.position, view.direction
+    truth = RayCaster([near, far]).cast(np.broadcast_to(o, q.shape), q).object_id == 0
+    idx, w = neighbours(view.coords, lf.shape, "uvst", reconstruction(lf, "depth"), o, q)
+    on_near = (w * (np.abs(lf.plane_distance()[idx] + 7.0) < 0.1)).sum(axis=1) > 0.5
+    truth, on_near = truth.reshape(size, size), on_near.reshape(size, size)
+    crossed = [sum(0 < r.sum() < size for r in m) for m in (truth, truth.T)]
+    length = math.hypot(*crossed)  # the edge is a straight line across the image
+    footprint = 3 / 16 * 7 / 5.5 / (2 * 10 * math.tan(math.radians(7)) / size)  # px
+    offset = (on_near != truth).sum() / length
+    assert length > size and offset < 0.15 * footprint, (offset, footprint)
 
 def sphere_interior_error(res_scale, name):
     m = [sphere(radius=1.0, resolution=64)]

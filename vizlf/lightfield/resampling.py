@@ -21,7 +21,9 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
     point (the depth most of their weight agrees with, so that an edge's
     pixel is put on one of its surfaces, not between them; the full
     filter's samples when none of those is on a surface, beside a
-    silhouette), then each uv neighbour reads the st samples where the line
+    silhouette, and where the correction through it meets an edge, so that
+    an occlusion edge is a line, not a staircase of st samples), then each
+    uv neighbour reads the st samples where the line
     from it through that point meets st; a neighbour whose stored depth
     differs from the estimate by more than :data:`DEPTH_REJECT` st
     footprints sees another surface (occluded, or the estimate is behind a
@@ -207,7 +209,8 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
     _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
     M = _taps(c, stc, nu, nv, ns, nt, uv_bil, False, idx, w)
     zp = _depth_mode(rc, idx, w, M)
-    if math.isnan(zp):
+    nearest = not math.isnan(zp)
+    if not nearest:
         near = False
         for j in range(M):
             near = near or rc.near[idx[j]]
@@ -221,17 +224,38 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
         zp = _depth_mode(rc, idx, w, M)
         if math.isnan(zp):
             return M
-    fx, fy, fz = _point_at_depth(rc, o, q, qn, zp)
-    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
+    gx, gy, gz = _point_at_depth(rc, o, q, qn, zp)
+    _crossings(rc, c, gx, gy, gz, nu, nv, uv_bil, stc)
     tol = _reject_tolerance(rc, zp)
-    M, kept = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+    M, kept, edge = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx,
+                                    w)
+    if edge and nearest and st_bil:
+        # The nearest samples decide an edge's pixel half-way between st
+        # samples: an occlusion edge would be drawn as a staircase of st
+        # footprints.  Where the correction meets one (a tap on another
+        # surface), the full filter's samples at the focal point choose the
+        # surface, which puts the decision where the two surfaces' weights
+        # cross: a line.  A pixel they put on the same surface keeps its
+        # estimate (and its taps, computed again: the full filter's
+        # overwrote them).  (Beside a silhouette, with empty taps only, the
+        # full filter would choose the same surface.)
+        _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
+        M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
+        zf = _depth_mode(rc, idx, w, M)
+        if abs(zf - zp) > tol:
+            zp = zf
+            tol = _reject_tolerance(rc, zp)
+        gx, gy, gz = _point_at_depth(rc, o, q, qn, zp)
+        _crossings(rc, c, gx, gy, gz, nu, nv, uv_bil, stc)
+        M, kept, edge = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil,
+                                        idx, w)
     if kept > 0.0:
         for j in range(M):
             w[j] /= kept
     else:
         # Every corrected neighbour disagrees (the estimate was on the wrong
         # surface, behind a silhouette or in front of an edge): keep them all.
-        M = _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+        M = _through(rc, c, gx, gy, gz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
     return M
 
 
@@ -315,11 +339,13 @@ def _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
     ``stc``: per uv neighbour, Keys's cubic taps (:func:`_cubic_taps`) where
     the four bilinear ones all see the estimated surface, else the bilinear
     ones with those on another surface rejected (weight 0; an empty one is
-    kept, the coverage needs it).  Returns (M, kept weight) unnormalized."""
+    kept, the coverage needs it).  Returns (M, kept weight) unnormalized and
+    whether a tap of positive weight was rejected (an occlusion edge)."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
     j = 0
     kept = 0.0
+    edge = False
     for a in range(4 if uv_bil else 1):
         iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
         base = (iu * nv + iv) * ns
@@ -337,11 +363,15 @@ def _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
             is_, it, wst = bilinear_corner(b, s0, s1, fs, t0, t1, ft, st_bil)
             r = (base + is_) * nt + it
             idx[j] = r
-            # (NaN, empty, is never rejected: the coverage needs it.)
-            w[j] = 0.0 if abs(rc.z[r] - zp) > tol else wuv * wst
-            kept += w[j]
+            wj = wuv * wst
+            # (An empty sample, NaN, is never rejected: the coverage needs it.)
+            if abs(rc.z[r] - zp) > tol:
+                edge = edge or wj > 0.0
+                wj = 0.0
+            w[j] = wj
+            kept += wj
             j += 1
-    return j, kept
+    return j, kept, edge
 
 
 @numba.njit(cache=True, inline="always")
