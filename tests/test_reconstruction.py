@@ -206,7 +206,6 @@ def test_occluded_neighbours_are_rejected_at_a_depth_discontinuity():
     assert read_near["depth", "bilinear"] == read_near["depth", "cubic"] == 0, read_near
 
 
-
 @pytest.mark.parametrize("degrees", [30, 60, 75])
 def test_an_occlusion_edge_is_a_line_not_a_staircase_of_st_samples(degrees):
     # A near half-plane at z = -1 whose edge is a line at an angle to the st
@@ -238,6 +237,7 @@ def test_an_occlusion_edge_is_a_line_not_a_staircase_of_st_samples(degrees):
     footprint = 3 / 16 * 7 / 5.5 / (2 * 10 * math.tan(math.radians(7)) / size)  # px
     offset = (on_near != truth).sum() / length
     assert length > size and offset < 0.15 * footprint, (offset, footprint)
+
 
 def sphere_interior_error(res_scale, name):
     m = [sphere(radius=1.0, resolution=64)]
