@@ -106,15 +106,6 @@ def _point_at_depth(rc, o, q, qn, z):
 
 
 @numba.njit(cache=True, inline="always")
-def _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc):
-    """Neighbours whose st coordinates are, per uv neighbour, where the line
-    from its centre through ``F`` meets st (the ray's own ``(s, t)`` for the
-    thesis); fills ``stc[a]`` with them; returns M."""
-    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
-    return _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
-
-
-@numba.njit(cache=True, inline="always")
 def _corner_crossing(rc, iu, iv, fx, fy, fz):
     """Where the line from uv sample ``(iu, iv)``'s centre through ``F``
     meets st: ``(ok, t, s, t_coord)``; not ok for F on the uv plane or at
@@ -185,6 +176,14 @@ def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
     return j
 
 
+# The stages of ray_neighbours' search (a loop over them inlines each helper
+# once: every copy is compiled into each per-ray kernel).
+_ESTIMATE = 0  # the nearest st sample of each uv neighbour at the focal point
+_FULL = 1      # the full filter's samples there
+_CORRECT = 2   # the corrected taps through the estimated point
+_THROUGH = 3   # the filter's samples around the crossings, all kept
+
+
 @numba.njit(cache=True)
 def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, reach):
     """One ray's neighbours under reconstruction ``rc`` (module docstring):
@@ -196,67 +195,77 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
     within one st sample, ``rc.near``) no neighbours (M = 0) rather than
     its filter's samples, all empty: a caller that draws such a ray as
     background (A0's mask, relighting) need not read them."""
-    if rc.mode == 0:
-        return _through(rc, c, 0.0, 0.0, 0.0, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
-    pk = rc.planes[0]
-    qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
-    fx, fy, fz = _point_at_depth(rc, o, q, qn, rc.z_focal)
-    if rc.mode == 1:
-        return _through(rc, c, fx, fy, fz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
+    x = y = z = 0.0  # the point the lines from the uv samples go through
+    qn = 0.0
+    if rc.mode != 0:
+        pk = rc.planes[0]
+        qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
+        x, y, z = _point_at_depth(rc, o, q, qn, rc.z_focal)
+    fx, fy, fz = x, y, z
     # The estimate reads the nearest st sample of each uv neighbour only (a
     # quarter of the full filter's reads); the correction reads the full
     # filter once.
-    _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
-    M = _taps(c, stc, nu, nv, ns, nt, uv_bil, False, idx, w)
-    zp = _depth_mode(rc, idx, w, M)
-    nearest = not math.isnan(zp)
-    if not nearest:
-        near = False
-        for j in range(M):
-            near = near or rc.near[idx[j]]
-        if reach and not near:
-            return 0
-        M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
-        if not near:
-            return M  # background: no surface within the filter's reach
-        # Beside a silhouette no nearest sample is on the surface: the full
-        # filter's samples decide.
-        zp = _depth_mode(rc, idx, w, M)
+    stage = _ESTIMATE if rc.mode == 2 else _THROUGH
+    cross = True
+    near = True
+    # The nearest samples decide an edge's pixel half-way between st
+    # samples: an occlusion edge would be drawn as a staircase of st
+    # footprints.  Where the correction meets one (a tap on another surface),
+    # the full filter's samples at the focal point choose the surface, which
+    # puts the decision where the two surfaces' weights cross: a line.  (Not
+    # beside a silhouette, with empty taps only: the full filter would
+    # choose the same surface.)
+    redo = st_bil
+    zp = math.nan
+    tol = 0.0
+    while True:
+        if cross:
+            _crossings(rc, c, x, y, z, nu, nv, uv_bil, stc)
+        if stage == _CORRECT:
+            M, kept, edge = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil,
+                                            st_bil, idx, w)
+            if edge and redo:
+                redo = False
+                stage = _FULL
+                x, y, z = fx, fy, fz
+                continue
+            if kept > 0.0:
+                for j in range(M):
+                    w[j] /= kept
+                return M
+            # Every corrected neighbour disagrees (the estimate was on the
+            # wrong surface, behind a silhouette or in front of an edge):
+            # keep them all.
+            stage = _THROUGH
+            cross = False
+            continue
+        M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil and stage != _ESTIMATE, idx, w)
+        if stage == _THROUGH or not near:
+            return M  # (not near: background, no surface within the filter's reach)
+        zm = _depth_mode(rc, idx, w, M)
+        if stage == _ESTIMATE and math.isnan(zm):
+            near = False
+            for j in range(M):
+                near = near or rc.near[idx[j]]
+            if reach and not near:
+                return 0
+            # Beside a silhouette no nearest sample is on the surface: the
+            # full filter's samples decide.
+            stage = _FULL
+            cross = False
+            redo = False
+            continue
+        # A redone pixel that the full filter puts on the same surface keeps
+        # its estimate (its taps are computed again: the full filter's
+        # overwrote them).
+        if math.isnan(zp) or abs(zm - zp) > tol:
+            zp = zm
         if math.isnan(zp):
             return M
-    gx, gy, gz = _point_at_depth(rc, o, q, qn, zp)
-    _crossings(rc, c, gx, gy, gz, nu, nv, uv_bil, stc)
-    tol = _reject_tolerance(rc, zp)
-    M, kept, edge = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx,
-                                    w)
-    if edge and nearest and st_bil:
-        # The nearest samples decide an edge's pixel half-way between st
-        # samples: an occlusion edge would be drawn as a staircase of st
-        # footprints.  Where the correction meets one (a tap on another
-        # surface), the full filter's samples at the focal point choose the
-        # surface, which puts the decision where the two surfaces' weights
-        # cross: a line.  A pixel they put on the same surface keeps its
-        # estimate (and its taps, computed again: the full filter's
-        # overwrote them).  (Beside a silhouette, with empty taps only, the
-        # full filter would choose the same surface.)
-        _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc)
-        M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
-        zf = _depth_mode(rc, idx, w, M)
-        if abs(zf - zp) > tol:
-            zp = zf
-            tol = _reject_tolerance(rc, zp)
-        gx, gy, gz = _point_at_depth(rc, o, q, qn, zp)
-        _crossings(rc, c, gx, gy, gz, nu, nv, uv_bil, stc)
-        M, kept, edge = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil,
-                                        idx, w)
-    if kept > 0.0:
-        for j in range(M):
-            w[j] /= kept
-    else:
-        # Every corrected neighbour disagrees (the estimate was on the wrong
-        # surface, behind a silhouette or in front of an edge): keep them all.
-        M = _through(rc, c, gx, gy, gz, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc)
-    return M
+        tol = _reject_tolerance(rc, zp)
+        x, y, z = _point_at_depth(rc, o, q, qn, zp)
+        stage = _CORRECT
+        cross = True
 
 
 @numba.njit(cache=True, inline="always")
