@@ -823,17 +823,20 @@ _ray_neighbours_inlined = numba.njit(inline="always")(ray_neighbours.py_func)
 
 @numba.njit(cache=True)
 def _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
-               st_bil, rc, values, bg, image, mask, inside):
+               st_bil, rc, values, bg, image, mask, inside, idx, w, stc, q):
     # A0 in one pass per pixel: ray, coordinates, neighbours, weighted sum,
     # the pixel's colour and mask (covered_pixel); nothing else is stored.
     # Columns are summed one by one in the neighbours' order, as resample
     # does, so a View gives the same image.
+    # Borrowed (kernels.borrow; the caller owns them): not borrowed, the
+    # arrays the search reads through the Recon tuple cost an atomic incref
+    # and decref per access (knot A0 depth, 512x512, one thread: 83 -> 58
+    # ms; the thesis's 43 -> 30 ms).
+    rc, values, bg, image, mask, inside, planes, pos, fwd, right, up = borrow(
+        (rc, values, bg, image, mask, inside, planes, pos, fwd, right, up))
+    idx, w, stc, q = borrow((idx, w, stc, q))
     C = values.shape[1]
     early = rc.mode == 2 and C == 5
-    idx = np.empty(MAX_TAPS, np.int64)
-    w = np.empty(MAX_TAPS)
-    stc = np.empty((4, 2))
-    q = np.empty(3)
     for j in range(W):
         ok, a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(i, j, W, H, pos, fwd, right, up,
                                                           hx, hy, planes)
@@ -870,9 +873,14 @@ def _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_
 @numba.njit(parallel=True, cache=True)
 def _image_kernel(W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
                   st_bil, rc, values, bg, image, mask, inside):
+    s_idx = np.empty((H, MAX_TAPS), np.int64)
+    s_w = np.empty((H, MAX_TAPS))
+    s_stc = np.empty((H, 4, 2))
+    s_q = np.empty((H, 3))
     for i in numba.prange(H):
         _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_bil,
-                   st_bil, rc, values, bg, image, mask, inside)
+                   st_bil, rc, values, bg, image, mask, inside, s_idx[i], s_w[i], s_stc[i],
+                   s_q[i])
 
 
 def _camera_planes(twoplane: TwoPlane, camera):
