@@ -815,9 +815,11 @@ def covered_pixel(r, g, b, alpha, covered, C, bg):
 #: :func:`ray_neighbours` inlined into A0's serial row loop: a call per
 #: pixel, which passes the Recon tuple by value, took a third of the search's
 #: time; with its helpers inlined too, half (knot A0, 512x512, one thread:
-#: thesis 48 -> 21 ms, depth 82 -> 43 ms).  Not in the parallel kernels:
-#: inlined into a prange body it made numba's parfor passes run for over 20
-#: minutes on the fused relight kernel.
+#: thesis 48 -> 21 ms, depth 82 -> 43 ms).  The fused relight kernel
+#: inlines it too (knot A1.2 depth, 4 lights, one thread: 118 -> 87 ms; the
+#: thesis's unchanged), since its stages became one loop: before, its
+#: copies of the helpers made numba's parfor passes run for over 20
+#: minutes there.
 _ray_neighbours_inlined = numba.njit(inline="always")(ray_neighbours.py_func)
 
 

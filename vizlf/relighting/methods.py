@@ -61,8 +61,8 @@ from vizlf.errors import VizlfError
 from vizlf.lightfield import (CHUNK, NEUTRAL, LightField, View, blend, render_samples, resample,
                               scatter, view_of)
 from vizlf.geometry.kernels import borrow, pack_twoplane
-from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray, covered_pixel,
-                                        ray_neighbours, reconstruction)
+from vizlf.lightfield.resampling import (MAX_TAPS, _camera_planes, _pixel_ray,
+                                        _ray_neighbours_inlined, covered_pixel, reconstruction)
 from vizlf.lightfield.silhouette import coverage_for
 from vizlf.lightfield.surface import (PIXEL_FITS, _orient, _pixel_approx_normal,
                                       _pixel_intersect, _pixel_stored_normal,
@@ -229,7 +229,8 @@ def _relight_ray(rc, c, q, o, nu, nv, ns, nt, uv_bil, st_bil, reach, f, thr, c_u
     field's arrays (_FieldArrays); normal_mode 1 stored, 2 + the fit;
     ``reach``: :func:`~vizlf.lightfield.resampling.ray_neighbours`' (the
     depth search's rays with no surface within its reach are background)."""
-    M = ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, reach)
+    M = _ray_neighbours_inlined(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc,
+                                reach)
     if M == 0:
         return False
     qx = q[0]
