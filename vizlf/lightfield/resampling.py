@@ -124,24 +124,26 @@ def _corner_crossing(rc, iu, iv, fx, fy, fz):
 
 
 @numba.njit(cache=True, inline="always")
-def _crossings(rc, c, fx, fy, fz, nu, nv, uv_bil, stc):
+def _crossings(rc, c, fx, fy, fz, zf, nu, nv, uv_bil, stc):
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
-    if rc.mode != 0 and uv_bil and not math.isnan(rc.uv_st[0, 0]):
-        # Parallel planes: every uv corner's line through F has the same
-        # parameter t at st, so its crossing is the first corner's moved by
-        # (1 - t) times the corner's uv offset mapped to st (one plane
-        # crossing instead of four; equal up to rounding).
-        ok, tt, s1, t1 = _corner_crossing(rc, u0, v0, fx, fy, fz)
-        if ok:
-            k = 1.0 - tt
-            g = rc.uv_st
-            for a in range(4):
-                da = (u1 - u0) if a >= 2 else 0
-                db = (v1 - v0) if a % 2 == 1 else 0
-                stc[a, 0] = s1 + k * (da * g[0, 0] + db * g[1, 0])
-                stc[a, 1] = t1 + k * (da * g[0, 1] + db * g[1, 1])
-            return
+    if rc.mode != 0 and uv_bil and not math.isnan(rc.uv_st[0, 0]) and zf != 0.0:
+        # Parallel planes: the line from uv sample centre U through the
+        # ray's point F at distance zf from uv meets st at the ray's own
+        # (s, t) moved by (1 - D / zf) times U's offset from the ray's uv
+        # point mapped to st (D the st plane's distance from uv, signed as
+        # zf): no plane crossing (equal up to rounding).
+        pu = rc.planes[0]
+        ps = rc.planes[1]
+        d = (ps[0] - pu[0]) * pu[3] + (ps[1] - pu[1]) * pu[4] + (ps[2] - pu[2]) * pu[5]
+        k = 1.0 - d / zf
+        g = rc.uv_st
+        for a in range(4):
+            du = (u1 if a >= 2 else u0) + 0.5 - c[0]
+            dv = (v1 if a % 2 == 1 else v0) + 0.5 - c[1]
+            stc[a, 0] = c[2] + k * (du * g[0, 0] + dv * g[1, 0])
+            stc[a, 1] = c[3] + k * (du * g[0, 1] + dv * g[1, 1])
+        return
     for a in range(4 if uv_bil else 1):
         iu, iv, _wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
         s = c[2]
@@ -202,6 +204,7 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
         qn = q[0] * pk[3] + q[1] * pk[4] + q[2] * pk[5]
         x, y, z = _point_at_depth(rc, o, q, qn, rc.z_focal)
     fx, fy, fz = x, y, z
+    zf = rc.z_focal  # the point's distance from the uv plane
     # The estimate reads the nearest st sample of each uv neighbour only (a
     # quarter of the full filter's reads); the correction reads the full
     # filter once.
@@ -220,7 +223,7 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
     tol = 0.0
     while True:
         if cross:
-            _crossings(rc, c, x, y, z, nu, nv, uv_bil, stc)
+            _crossings(rc, c, x, y, z, zf, nu, nv, uv_bil, stc)
         if stage == _CORRECT:
             M, kept, edge = _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil,
                                             st_bil, idx, w)
@@ -228,6 +231,7 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
                 redo = False
                 stage = _FULL
                 x, y, z = fx, fy, fz
+                zf = rc.z_focal
                 continue
             if kept > 0.0:
                 for j in range(M):
@@ -264,6 +268,7 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
             return M
         tol = _reject_tolerance(rc, zp)
         x, y, z = _point_at_depth(rc, o, q, qn, zp)
+        zf = zp
         stage = _CORRECT
         cross = True
 
