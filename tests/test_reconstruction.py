@@ -2,6 +2,7 @@
 depth correction) on analytic scenes whose answers are known without the
 implementation: planes at known depths, a sphere, a depth discontinuity."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,10 +18,12 @@ from vizlf.geometry.raycast import RayCaster
 from vizlf.geometry.twoplane import Rectangle, TwoPlane
 from vizlf.lightfield import (LightField, build_lightfield, neighbours, plan_lightfield,
                               reconstruction, view_of)
-from vizlf.lightfield.resampling import MAX_TAPS, _depth_mode, _keys_axis, ray_neighbours
+from vizlf.lightfield.resampling import (MAX_TAPS, _depth_mode, _keys_axis, ray_neighbours,
+                                        render_samples)
 from vizlf.lightfield.silhouette import silhouette_alpha
 from vizlf.lightfield.surface import sample_normals_approx
 from vizlf.evaluation.frames import compare_to_reference
+from vizlf.relighting.methods import _rgba_for
 from vizlf.relighting import (Illumination, RelightOptions,
                               reference_render, relight)
 from vizlf.shading import Light, Material
@@ -685,3 +688,56 @@ def test_the_depth_mode_is_its_definition(two_depth_plane, M, seed, spread, gap,
         assert math.isnan(got)
     else:
         assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+def test_depth_draws_object_pixels_outside_the_overlap_from_the_lines_that_reach_st():
+    # A plane at z = 0 (6 from uv, 0.5 beyond st) much wider than the st
+    # rectangle, seen from between the planes with a wide lens: the rays near
+    # the picture's edges cross st outside its rectangle.  The line from a
+    # uv neighbour one step (10.67 st samples) away through the plane's point
+    # meets st (1 - 5.5 / 6) * 10.67 = 0.89 samples from the ray's own
+    # crossing (Recon.st_reach), so the depth reconstruction draws rays up to
+    # that far outside from the samples those lines read, with the plane's
+    # colours; the thesis's, with no sample there, draws none of them.
+    meshes, mats = checkerboard(0.0)
+    tp = slab()
+    lf = build(meshes, mats, tp)
+    rc = reconstruction(lf, "depth")
+    np.testing.assert_allclose(rc.st_reach, (1 - 5.5 / 6) * 32 / 3, rtol=1e-6)
+    assert (reconstruction(lf, "thesis").st_reach == 0).all()
+    il = Illumination(tuple(mats), AMBIENT, CAPTURE, BG)
+    cam = Camera.create((0.2, 0.1, 3.0), (0, 0, 0), size=(96, 96), view_angle=70)
+    ref = reference_render(RayCaster(meshes), cam, il, list(CAPTURE))
+    res = {name: relight("A0", lf, cam, filter="uvst",
+                         options=RelightOptions(reconstruction=name))
+           for name in ("thesis", "depth")}
+    outside = ref.mask & ~res["depth"].inside
+    assert outside.sum() > 1000
+    assert not (res["thesis"].mask & ~res["thesis"].inside).any()
+    drawn = res["depth"].mask & outside
+    assert drawn.sum() > 300, drawn.sum()
+    assert delta_e_2000(res["depth"].image, ref.image, drawn).mean < 2.0
+    # Beyond the reach no line meets st inside: a larger reach draws the same.
+    values = _rgba_for(lf, rc)
+    a = render_samples(tp, cam, values, "uvst", lf.background, rc)
+    b = render_samples(tp, cam, values, "uvst", lf.background,
+                       rc._replace(st_reach=3 * rc.st_reach))
+    np.testing.assert_array_equal(a[0], res["depth"].image)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    # Without the reach those pixels are background: the whole image's error
+    # falls with them drawn, and every relit method draws the same pixels,
+    # from a camera or from the reconstruction's View.
+    none = render_samples(tp, cam, values, "uvst", lf.background,
+                          rc._replace(st_reach=np.zeros(2)))
+    assert not (none[1] & ~none[2]).any()
+    errs = [compare_to_reference(dataclasses.replace(res["depth"], image=img, mask=m), ref,
+                                 20.0)["deltaE_mean"] for img, m in ((a[0], a[1]), none[:2])]
+    assert errs[0] < errs[1], errs
+    opts = RelightOptions(reconstruction="depth")
+    fused = relight("A2.2", lf, cam, list(CAPTURE), il, filter="uvst", options=opts)
+    viewed = relight("A2.2", lf, view_of(tp, cam, rc), list(CAPTURE), il, filter="uvst",
+                     options=opts)
+    np.testing.assert_array_equal(fused.mask, res["depth"].mask)
+    np.testing.assert_array_equal(fused.mask, viewed.mask)
+    np.testing.assert_allclose(fused.image, viewed.image, atol=1e-12)

@@ -140,8 +140,8 @@ def _render(job, *, relight: bool):
              "reconstruction": opts.reconstruction, "st_kernel": opts.st_kernel,
              "field_built": built, "field_mb": report.stored_bytes / 1e6,
              "field_ratio": report.ratio}
-    view = view_of(lf.twoplane, camera)
     recon = scene_recon(scene, lf, opts.reconstruction, opts.focal_depth, opts.st_kernel)
+    view = view_of(lf.twoplane, camera, recon)
     if not relight:
         t0 = time.perf_counter()
         img = channel_image(lf, view, args.channel, filt, bounds, recon)

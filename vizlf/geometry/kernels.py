@@ -71,14 +71,31 @@ def ray_coords(planes, o0, o1, o2, d0, d1, d2, dnorm):
     uv to st), inside both rectangles; otherwise a camera looking away from
     the field would get the field of the opposite direction.
     """
+    _reach, ok, u, v, s, t = ray_coords_reach(planes, o0, o1, o2, d0, d1, d2, dnorm, 0.0, 0.0)
+    return ok, u, v, s, t
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def ray_coords_reach(planes, o0, o1, o2, d0, d1, d2, dnorm, reach_s, reach_t):
+    """:func:`ray_coords` of a ray that may cross st up to ``reach_s``,
+    ``reach_t`` samples outside its rectangle (the depth reconstruction's
+    reach, :attr:`vizlf.lightfield.resampling.Recon`'s ``reach``).
+
+    Returns ``(reaches, inside, u, v, s, t)``: ``reaches`` a ray crossing uv
+    inside its rectangle and st within the reach, ``inside`` one crossing
+    both rectangles (:func:`ray_coords`'s ``ok``).
+    """
     ok0, t0, u, v = plane_crossing(planes[0], o0, o1, o2, d0, d1, d2, dnorm)
     if not ok0:
-        return False, 0.0, 0.0, 0.0, 0.0
+        return False, False, 0.0, 0.0, 0.0, 0.0
     ok1, t1, s, t = plane_crossing(planes[1], o0, o1, o2, d0, d1, d2, dnorm)
-    ok = (ok1 and t1 > 0.0 and t1 > t0
-          and 0.0 <= u < planes[0, 15] and 0.0 <= v < planes[0, 16]
-          and 0.0 <= s < planes[1, 15] and 0.0 <= t < planes[1, 16])
-    return ok, u, v, s, t
+    ns = planes[1, 15]
+    nt = planes[1, 16]
+    reaches = (ok1 and t1 > 0.0 and t1 > t0
+               and 0.0 <= u < planes[0, 15] and 0.0 <= v < planes[0, 16]
+               and -reach_s <= s < ns + reach_s and -reach_t <= t < nt + reach_t)
+    inside = reaches and 0.0 <= s < ns and 0.0 <= t < nt
+    return reaches, inside, u, v, s, t
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

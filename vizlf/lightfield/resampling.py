@@ -46,7 +46,14 @@ Three reconstructions choose the neighbours of a ray (``thesis``, ``focal``,
     normal and kd are all read from the corrected samples, and the coverage
     is the silhouette coverage (:func:`vizlf.lightfield.silhouette.silhouette_alpha`),
     which puts an edge where the surface turns away rather than half-way
-    between samples.
+    between samples.  A uv neighbour whose corrected line meets st outside
+    its rectangle has no sample of the point (the border sample, which the
+    other filters clamp to, sees another one) and is left out, so a ray
+    that crosses st outside the rectangle (outside the projected overlap)
+    but within the reach of those lines (``st_reach``, :func:`_st_reach`)
+    is drawn from the neighbours whose lines do meet it: object pixels the
+    other reconstructions leave as background (on the knot's bench frames,
+    a fifth of those outside the overlap).
 """
 
 from __future__ import annotations
@@ -62,7 +69,8 @@ from vizlf.errors import VizlfError
 from collections import namedtuple
 
 from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, borrow, pack_twoplane,
-                                    pixel_direction, plane_crossing, ray_coords)
+                                    pixel_direction, plane_crossing,
+                                    ray_coords_reach)
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
@@ -89,9 +97,13 @@ MAX_TAPS = 64
 #: ``uv_st``: for parallel planes, the st coordinates' change per uv sample
 #: step along a (row 0) and b (row 1) of the point where a line from a uv
 #: sample through a fixed point meets st, per unit of ``1 - t`` (``t`` that
-#: crossing's line parameter); NaN for planes that are not parallel.
+#: crossing's line parameter); NaN for planes that are not parallel;
+#: ``st_reach``: how many st samples outside the st rectangle a ray may
+#: cross st and still have a uv neighbour whose line through a point at a
+#: stored depth meets st inside it (:func:`_st_reach`; (0, 0) but for the
+#: depth reconstruction with parallel planes).
 Recon = namedtuple("Recon", "mode planes uv_frame z_focal reject st_step slab z near uv_st "
-                   "cubic")
+                   "cubic st_reach")
 
 
 # The search's helpers are inlined into ray_neighbours: a call per ray that
@@ -160,14 +172,43 @@ def _crossings(rc, c, fx, fy, fz, zf, nu, nv, uv_bil, stc):
 
 
 @numba.njit(cache=True, inline="always")
-def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
-    """The filter's samples around ``stc[a]`` of each uv neighbour ``a``."""
+def _on_st(stc, a, ns, nt):
+    """Whether uv neighbour ``a``'s st coordinates are inside the st
+    rectangle: outside it, no stored sample sees the point its line goes
+    through (the border sample, clamped to, sees another)."""
+    return 0.0 <= stc[a, 0] < ns and 0.0 <= stc[a, 1] < nt
+
+
+# How _taps treats a uv neighbour whose st coordinates are outside the st
+# rectangle (:func:`_on_st`).
+_CLAMP = 0   # reads the border samples
+_DROP = 1    # weight 0
+_GUESS = 2   # weight 0, unless every neighbour's are outside: then the border samples
+
+
+@numba.njit(cache=True, inline="always")
+def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, drop, idx, w):
+    """The filter's samples around ``stc[a]`` of each uv neighbour ``a``,
+    those outside the st rectangle treated as ``drop`` says (``_CLAMP``,
+    ``_DROP``, ``_GUESS``).  Returns (M, whether one of positive weight was
+    dropped)."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
+    n_uv = 4 if uv_bil else 1
+    if drop == _GUESS:
+        drop = _CLAMP
+        for a in range(n_uv):
+            if bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)[2] > 0.0 and _on_st(
+                    stc, a, ns, nt):
+                drop = _DROP
     m_st = 4 if st_bil else 1
     j = 0
-    for a in range(4 if uv_bil else 1):
+    lost = False
+    for a in range(n_uv):
         iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
+        if drop == _DROP and wuv > 0.0 and not _on_st(stc, a, ns, nt):
+            wuv = 0.0
+            lost = True
         s0, s1, fs = bilinear_axis(stc[a, 0], ns, st_bil)
         t0, t1, ft = bilinear_axis(stc[a, 1], nt, st_bil)
         for b in range(m_st):
@@ -175,7 +216,24 @@ def _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil, idx, w):
             idx[j] = ((iu * nv + iv) * ns + is_) * nt + it
             w[j] = wuv * wst
             j += 1
-    return j
+    return j, lost
+
+
+@numba.njit(cache=True, inline="always")
+def _renormalized(w, M, lost):
+    """``M`` with the weights renormalized after :func:`_taps` dropped a
+    neighbour (0 when it dropped them all: no stored sample sees the ray's
+    point)."""
+    if not lost:
+        return M
+    total = 0.0
+    for j in range(M):
+        total += w[j]
+    if not total > 0.0:
+        return 0
+    for j in range(M):
+        w[j] /= total
+    return M
 
 
 # The stages of ray_neighbours' search (a loop over them inlines each helper
@@ -243,9 +301,15 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
             stage = _THROUGH
             cross = False
             continue
-        M = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil and stage != _ESTIMATE, idx, w)
+        # The estimate leaves out the neighbours whose lines leave st, but
+        # when all do it reads the border samples (a guess the correction
+        # checks); the taps kept never do.
+        M, lost = _taps(c, stc, nu, nv, ns, nt, uv_bil, st_bil and stage != _ESTIMATE,
+                        _CLAMP if rc.mode != 2 else (_DROP if stage == _THROUGH else _GUESS),
+                        idx, w)
         if stage == _THROUGH or not near:
-            return M  # (not near: background, no surface within the filter's reach)
+            # (not near: background, no surface within the filter's reach)
+            return _renormalized(w, M, lost)
         zm = _depth_mode(rc, idx, w, M)
         if stage == _ESTIMATE and math.isnan(zm):
             near = False
@@ -265,7 +329,7 @@ def ray_neighbours(rc, c, o, q, nu, nv, ns, nt, uv_bil, st_bil, idx, w, stc, rea
         if math.isnan(zp) or abs(zm - zp) > tol:
             zp = zm
         if math.isnan(zp):
-            return M
+            return _renormalized(w, M, lost)
         tol = _reject_tolerance(rc, zp)
         x, y, z = _point_at_depth(rc, o, q, qn, zp)
         zf = zp
@@ -353,8 +417,10 @@ def _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
     ``stc``: per uv neighbour, Keys's cubic taps (:func:`_cubic_taps`) where
     the four bilinear ones all see the estimated surface, else the bilinear
     ones with those on another surface rejected (weight 0; an empty one is
-    kept, the coverage needs it).  Returns (M, kept weight) unnormalized and
-    whether a tap of positive weight was rejected (an occlusion edge)."""
+    kept, the coverage needs it); a neighbour whose ``stc`` is outside the st
+    rectangle has no tap (:func:`_on_st`).  Returns (M, kept weight)
+    unnormalized and whether a tap of positive weight was rejected (an
+    occlusion edge)."""
     u0, u1, fu = bilinear_axis(c[0], nu, uv_bil)
     v0, v1, fv = bilinear_axis(c[1], nv, uv_bil)
     j = 0
@@ -362,6 +428,8 @@ def _corrected_taps(rc, c, stc, zp, tol, nu, nv, ns, nt, uv_bil, st_bil, idx, w)
     edge = False
     for a in range(4 if uv_bil else 1):
         iu, iv, wuv = bilinear_corner(a, u0, u1, fu, v0, v1, fv, uv_bil)
+        if not _on_st(stc, a, ns, nt):
+            continue
         base = (iu * nv + iv) * ns
         s0, s1, fs = bilinear_axis(stc[a, 0], ns, st_bil)
         t0, t1, ft = bilinear_axis(stc[a, 1], nt, st_bil)
@@ -447,7 +515,7 @@ _DUMMY_NEAR = np.zeros(1, np.bool_)
 
 #: The thesis's reconstruction, for resampling without a light field.
 THESIS = Recon(0, np.zeros((2, 17)), np.zeros((3, 3)), 0.0, DEPTH_REJECT, 1.0, 1.0, _DUMMY_Z,
-               _DUMMY_NEAR, np.full((2, 2), np.nan), False)
+               _DUMMY_NEAR, np.full((2, 2), np.nan), False, np.zeros(2))
 
 
 def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | None = None,
@@ -488,11 +556,40 @@ def reconstruction(lf: LightField, name: str = "thesis", focal_depth: float | No
         z_f = float(focal_depth) * _toward_st(tp)
     depth = name == "depth"
     planes = pack_twoplane(tp)
+    z, near = _depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)
+    uv_st = _uv_steps_at_st(planes, frame)
     return Recon(mode, planes, frame, z_f, DEPTH_REJECT,
-                 float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300),
-                 *(_depth_arrays(lf) if depth else (_DUMMY_Z, _DUMMY_NEAR)),
-                 _uv_steps_at_st(planes, frame),
-                 depth and st_kernel == "cubic")
+                 float(max(tp.st.sample_size)), max(slab_distance(tp), 1e-300), z, near,
+                 uv_st, depth and st_kernel == "cubic",
+                 lf._cached("depth_st_reach", lambda: _st_reach(planes, uv_st, z)) if depth
+                 else np.zeros(2))
+
+
+def _st_reach(planes, uv_st, z) -> np.ndarray:
+    """:class:`Recon`'s ``st_reach`` (st samples along s, t): a ray whose st
+    crossing is farther outside the st rectangle has no uv neighbour whose
+    line through a point at a stored depth (the points the kept taps are
+    read through, :func:`ray_neighbours`) meets st inside it.  With
+    parallel planes the line from a uv neighbour at most one sample step
+    away (``du``, ``dv``) through a point at distance ``z`` from uv meets
+    st at the ray's own ``(s, t)`` moved by ``(1 - D / z) (du uv_st[0] +
+    dv uv_st[1])`` (:func:`_crossings`), so the reach is ``max |1 - D / z|``
+    over the stored depths times the steps' sizes; capped at the
+    rectangle's own size (depths on both sides of the uv plane have no
+    bound), and 0 for planes that are not parallel or a field with no
+    surface (a ray outside the rectangle is not searched)."""
+    stored = z[np.isfinite(z)]
+    if np.isnan(uv_st).any() or not stored.size:
+        return np.zeros(2)
+    depths = np.array([stored.min(), stored.max()], np.float64)
+    d = float(np.dot(planes[1, 0:3] - planes[0, 0:3], planes[0, 3:6]))
+    size = planes[1, 15:17]
+    if not (np.all(depths > 0.0) or np.all(depths < 0.0)):
+        return size.copy()
+    k = float(np.max(np.abs(1.0 - d / depths)))
+    # (A relative margin: the bound is exact, its rounding is not.)
+    reach = k * np.abs(uv_st).sum(axis=0) * (1.0 + 1e-9) + 1e-9
+    return np.minimum(reach, size)
 
 
 def _uv_steps_at_st(planes, frame) -> np.ndarray:
@@ -732,8 +829,12 @@ class View:
     Attributes
     ----------
     shape : ``(rows, cols)``.
-    inside : (rows * cols,) bool, the ray crosses both rectangles.
-    sel : flat pixel indices of the inside rays.
+    inside : (rows * cols,) bool, the ray crosses both rectangles (the
+        projected overlap).
+    sel : flat pixel indices of the rays: the inside ones, and for the
+        depth reconstruction those that cross st within its reach outside
+        the rectangle (:class:`Recon`'s ``st_reach``), whose surface point
+        the corrected lines of some uv neighbours may still find.
     coords : (m, 4) their continuous coordinates.
     origin, direction : (m, 3) camera position and unit directions.
     """
@@ -760,39 +861,44 @@ class View:
 
 
 @numba.njit(cache=True, inline="always")
-def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes):
+def _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, reach):
     """Camera.pixel_rays + TwoPlane.ray_coords of pixel (i, j), scalar:
-    ``(ok, u, v, s, t, unit direction)``."""
+    ``(reaches, inside, u, v, s, t, unit direction)``
+    (:func:`~vizlf.geometry.kernels.ray_coords_reach`, ``reach`` a Recon's
+    ``st_reach``)."""
     dx, dy, dz = pixel_direction(i, j, W, H, hx, hy, fwd, right, up)
     nd = math.sqrt(dx * dx + dy * dy + dz * dz)
     dx /= nd
     dy /= nd
     dz /= nd
-    ok, u, v, s, t = ray_coords(planes, pos[0], pos[1], pos[2], dx, dy, dz, 1.0)
-    return ok, u, v, s, t, dx, dy, dz
+    ok, inside, u, v, s, t = ray_coords_reach(planes, pos[0], pos[1], pos[2], dx, dy, dz, 1.0,
+                                              reach[0], reach[1])
+    return ok, inside, u, v, s, t, dx, dy, dz
 
 
 @numba.njit(parallel=True, cache=True)
-def _camera_count_kernel(W, H, pos, fwd, right, up, hx, hy, planes, valid, counts):
+def _camera_count_kernel(W, H, pos, fwd, right, up, hx, hy, planes, reach, valid, inside,
+                         counts):
     for i in numba.prange(H):
         cnt = 0
         for j in range(W):
-            ok = _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes)[0]
+            ok, ins = _pixel_ray(i, j, W, H, pos, fwd, right, up, hx, hy, planes, reach)[:2]
             valid[i * W + j] = ok
+            inside[i * W + j] = ins
             cnt += ok
         counts[i] = cnt
 
 
 @numba.njit(parallel=True, cache=True)
-def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, valid, start,
+def _camera_coords_kernel(W, H, pos, fwd, right, up, hx, hy, planes, reach, valid, start,
                           coords, dirs):
     for i in numba.prange(H):
         k = start[i]
         for j in range(W):
             if not valid[i * W + j]:
                 continue
-            _ok, a0, b0, a1, b1, dx, dy, dz = _pixel_ray(i, j, W, H, pos, fwd, right, up,
-                                                          hx, hy, planes)
+            _ok, _in, a0, b0, a1, b1, dx, dy, dz = _pixel_ray(i, j, W, H, pos, fwd, right, up,
+                                                               hx, hy, planes, reach)
             coords[k, 0] = a0
             coords[k, 1] = b0
             coords[k, 2] = a1
@@ -845,9 +951,8 @@ def _image_row(i, W, H, pos, fwd, right, up, hx, hy, planes, nu, nv, ns, nt, uv_
     C = values.shape[1]
     early = rc.mode == 2 and C == 5
     for j in range(W):
-        ok, a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(i, j, W, H, pos, fwd, right, up,
-                                                          hx, hy, planes)
-        inside[i, j] = ok
+        ok, inside[i, j], a0, b0, a1, b1, q[0], q[1], q[2] = _pixel_ray(
+            i, j, W, H, pos, fwd, right, up, hx, hy, planes, rc.st_reach)
         if not ok:
             for e in range(3):
                 image[i, j, e] = bg[e]
@@ -910,8 +1015,9 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
         on a surface, 0 for an empty one): an object pixel is the mean over
         its covered neighbours, any other pixel background
         (:func:`covered_pixel`).
-    background : (3,) colour outside the projected overlap (and, C = 5,
-        outside the mask).
+    background : (3,) colour of the pixels without a ray (outside the
+        projected overlap and the reconstruction's reach) and, C = 5,
+        outside the mask.
     recon : :class:`Recon` (default the thesis's).
 
     Returns
@@ -938,9 +1044,10 @@ def render_samples(twoplane: TwoPlane, camera, values: np.ndarray, filter: str, 
     return image, (mask if C > 3 else None), inside
 
 
-def view_of(twoplane: TwoPlane, camera) -> View:
+def view_of(twoplane: TwoPlane, camera, recon=None) -> View:
     """Resampling rays of ``camera`` inside the projected overlap of the
-    two rectangles.
+    two rectangles, and those within the reach of reconstruction ``recon``
+    (a :class:`Recon`, default the thesis's: none) outside st.
 
     The same rays and coordinates as :meth:`TwoPlane.ray_coords` on
     ``Camera.rays(1)`` (a test checks it), computed in one compiled pass:
@@ -953,23 +1060,25 @@ def view_of(twoplane: TwoPlane, camera) -> View:
     # Two passes (count, then write compacted) instead of full-image arrays
     # and a gather: only the rays inside the overlap are ever stored.
     cam = _camera_planes(twoplane, camera)
+    reach = (THESIS if recon is None else recon).st_reach
     valid = np.empty(W * H, np.bool_)
+    inside = np.empty(W * H, np.bool_)
     counts = np.empty(H, np.int64)
-    _camera_count_kernel(*cam, valid, counts)
+    _camera_count_kernel(*cam, reach, valid, inside, counts)
     start = np.zeros(H, np.int64)
     np.cumsum(counts[:-1], out=start[1:])
     m = int(counts.sum())
     coords = np.empty((m, 4))
     dirs = np.empty((m, 3))
-    _camera_coords_kernel(*cam, valid, start, coords, dirs)
+    _camera_coords_kernel(*cam, reach, valid, start, coords, dirs)
     sel = np.flatnonzero(valid)
-    return View((H, W), valid, sel, coords, np.broadcast_to(camera.position, (m, 3)), dirs,
+    return View((H, W), inside, sel, coords, np.broadcast_to(camera.position, (m, 3)), dirs,
                 time.perf_counter() - t0, time.process_time() - c0)
 
 
 def scatter(view: View, values: np.ndarray, fill) -> np.ndarray:
-    """Image ``(rows, cols, C)`` with ``values`` at the inside pixels and
-    ``fill`` elsewhere."""
+    """Image ``(rows, cols, C)`` with ``values`` at the view's rays' pixels
+    (``sel``) and ``fill`` elsewhere."""
     values = np.asarray(values)
     C = values.shape[1] if values.ndim == 2 else 1
     img = np.empty((view.shape[0] * view.shape[1], C), dtype=values.dtype
@@ -993,7 +1102,7 @@ def resample_channel(lf: LightField, view: View, channel: str, filter: str = "no
 
     Returns
     -------
-    values : (m, C) float64 at the view's inside rays.
+    values : (m, C) float64 at the view's rays.
     valid : (m,) bool.
     """
     ones = np.ones(len(view.sel), bool)

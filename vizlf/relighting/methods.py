@@ -187,7 +187,8 @@ class RelightResult:
     ----------
     image : (rows, cols, 3) float64 linear RGB (not clipped).
     mask : (rows, cols) bool, object pixels (None for A0 without a coverage,
-        depth or object channel).
+        depth or object channel); with the depth reconstruction some may lie
+        outside ``inside`` (:mod:`vizlf.lightfield.resampling`).
     point, normal : (rows, cols, 3) float64 estimated intersection and unit
         normal (zeros off the object; None when not computed).
     inside : (rows, cols) bool, the projected overlap.
@@ -340,9 +341,8 @@ def _relight_image_kernel(cam, rays, rc, nu, nv, ns, nt, uv_bil, st_bil, f, thr,
         for k in range(W if rays.from_camera else min(CHUNK, m - bl * CHUNK)):
             if rays.from_camera:
                 p = bl * W + k
-                ok, c[0], c[1], c[2], c[3], q[0], q[1], q[2] = _pixel_ray(
-                    bl, k, W, H, cpos, fwd, right, up, hx, hy, planes)
-                inside[p] = ok
+                ok, inside[p], c[0], c[1], c[2], c[3], q[0], q[1], q[2] = _pixel_ray(
+                    bl, k, W, H, cpos, fwd, right, up, hx, hy, planes, rcb.st_reach)
             else:
                 r = bl * CHUNK + k
                 p = rays.pix[r]
@@ -382,10 +382,10 @@ def _check_method(method: str) -> None:
     check_choice("method", method, METHODS)
 
 
-def _view(lf, camera_or_view):
+def _view(lf, camera_or_view, recon):
     if isinstance(camera_or_view, View):
         return camera_or_view
-    return view_of(lf.twoplane, camera_or_view)
+    return view_of(lf.twoplane, camera_or_view, recon)
 
 
 def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination | None = None,
@@ -447,7 +447,7 @@ def relight(method: str, lf: LightField, camera, lights=(), illum: Illumination 
     lights = list(lights)
     if not (staged or options.after_lighting):
         return _fused(method, lf, camera, lights, illum, filter, options, recon, t0)
-    view = _view(lf, camera)
+    view = _view(lf, camera, recon)
     timings = {"rays": view.seconds if not isinstance(camera, View) else 0.0}
     rows, cols = view.shape
     inside = view.inside.reshape(rows, cols)

@@ -128,12 +128,12 @@ def _lightfield_image(session, mode, camera, filter, method, channel) -> np.ndar
     method = requested[-1] if method is None else method
     methods = sorted({method, *requested}) if mode == "relight" else None
     lf, _, _ = session.lightfield(methods)
-    view = view_of(lf.twoplane, camera)
+    recon = scene_recon(scene, lf)
+    view = view_of(lf.twoplane, camera, recon)
     bounds = scene_bounds(scene)
     if mode == "lightfield" or channel not in ("radiance", "normal_x", "normal_y",
                                                "normal_z", "point_x", "point_y", "point_z"):
-        return _as_image(channel_image(lf, view, channel, filter, bounds,
-                                       scene_recon(scene, lf)))
+        return _as_image(channel_image(lf, view, channel, filter, bounds, recon))
     res = relight(method, lf, camera, scene.new_lights(), Illumination.from_scene(scene),
                   filter=filter, options=RelightOptions(
                       reconstruction=scene_reconstruction(scene),

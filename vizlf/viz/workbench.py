@@ -232,13 +232,13 @@ class Workbench:
         if lf is None:
             return self._empty(cam, base, "light field not built yet")
         t0 = time.perf_counter()
-        view = view_of(lf.twoplane, cam)
         try:
             # The values `vizlf render --channel` shows (depth: from the
             # camera to the estimated surface point), from the scene's
             # reconstruction as the relit view's, in the viewer's colours.
-            values, valid = channel_values(lf, view, opt.channel, opt.filter,
-                                           scene_recon(self.scene, lf))
+            recon = scene_recon(self.scene, lf)
+            view = view_of(lf.twoplane, cam, recon)
+            values, valid = channel_values(lf, view, opt.channel, opt.filter, recon)
         except VizlfError as exc:  # a channel this field was not built with
             return self._empty(cam, base, str(exc))
         rgb = resampled_rgb(opt.channel, values, valid)
