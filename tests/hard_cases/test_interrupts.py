@@ -204,7 +204,11 @@ def test_interrupted_light_field_build_leaves_nothing_under_the_final_name(
     assert proc.returncode == EXIT[sig], proc.stderr
     assert not lf.exists() and not (tmp_path / "o.png").exists()
     assert list(tmp_path.iterdir()) == []
-    again = run_cli(args)
+    # This child may be the suite's first to relight: with a cold kernel
+    # cache it compiles the fused relight kernel (the neighbour search
+    # inlined: several minutes on a loaded 2-core machine, 300 s was
+    # exceeded once), which is not what this test is about.
+    again = run_cli(args, timeout=1200)
     assert again.returncode == 0, again.stderr
     store.load_field(lf, kind="lightfield")
 
