@@ -91,10 +91,13 @@ def test_cache_prune_removes_stale_kernel_folders_and_nothing_else(tmp_path):
         ("stale kernels", str(stale), 30)]
     r = run_cli(["cache", "prune", "--older-than", "30d", "--dry-run"], env_extra=env)
     assert r.returncode == 0, r.stderr
-    assert stale.name in r.stdout and stale.exists()
+    # Outside the cache root: shown by its whole path, under a header that
+    # does not say it was under the root.
+    assert str(stale) in r.stdout and stale.exists()
+    assert "would remove" in r.stdout and "would remove from" not in r.stdout
     r = run_cli(["cache", "prune", "--older-than", "30d"], env_extra=env)
     assert r.returncode == 0, r.stderr
-    assert stale.name in r.stdout and "1 entries, 30 B" in r.stdout
+    assert str(stale) in r.stdout and "1 entries, 30 B" in r.stdout
     assert sorted(p.name for p in base.iterdir()) == sorted(
         [current.name, foreign.name, other_name.name, PREFIX + "00000000000000aa"])
     assert (current / "lightfield_0a" / "resampling.f-1.py311.nbi").exists()

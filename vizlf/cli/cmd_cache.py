@@ -65,15 +65,23 @@ def _rows(entries, now):
 
 
 def _print(entries, now, header: str) -> None:
+    from vizlf import store
     from vizlf._validation import format_bytes
     from vizlf.cli._common import format_table
+
+    root = store.cache_root()
+
+    def shown(path):
+        # The stale kernel folders live beside numba's cache, not under the
+        # cache root: their whole path.
+        return path.name if root in path.parents else str(path)
 
     print(header)
     if entries:
         print(format_table([("kind", lambda e: e.kind, ""),
                             ("size", lambda e: format_bytes(e.bytes), ""),
                             ("age", lambda e: _age(now - e.mtime), ""),
-                            ("entry", lambda e: e.path.name, "")], entries))
+                            ("entry", lambda e: shown(e.path), "")], entries))
     print(f"{len(entries)} entries, {format_bytes(sum(e.bytes for e in entries))}")
 
 
@@ -134,8 +142,8 @@ def run_prune(args) -> int:
         for e in stale:
             _io.remove_tree(e.path)
     removed += stale
-    _print(removed, now, f"{'would remove' if args.dry_run else 'removed'} from "
-                         f"{store.cache_root()}:")
+    _print(removed, now, f"cache {store.cache_root()}: "
+                         f"{'would remove' if args.dry_run else 'removed'}")
     if args.json:
         atomic_write_json(args.json, {"root": str(store.cache_root()),
                                       "dry_run": bool(args.dry_run),
