@@ -470,6 +470,15 @@ def test_shuffle_is_the_best_of_three_on_the_first_chunk(tmp_path):
 
 _SIGINT_SCRIPT = """
 import os, signal, sys
+# A SIGINT blocked or ignored in the process that started this one is
+# inherited (the mask and SIG_IGN survive exec): the interrupt would never
+# arrive and the save would complete.  Said on stderr, then undone, so the
+# test checks the save, not the state it was started in.
+blocked = signal.SIGINT in signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+if blocked or signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+    print("inherited: SIGINT", "blocked" if blocked else "", signal.getsignal(signal.SIGINT),
+          file=sys.stderr)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 from zarr.codecs import blosc
 from vizlf import store
