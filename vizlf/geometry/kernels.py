@@ -62,6 +62,16 @@ def plane_crossing(pk, o0, o1, o2, d0, d1, d2, dnorm):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def st_distance(planes):
+    """The st plane's signed distance from the uv plane, along uv's normal
+    (packed 2PP ``planes``, :func:`pack_twoplane`; the sign of the depths a
+    field stores)."""
+    pu = planes[0]
+    ps = planes[1]
+    return (ps[0] - pu[0]) * pu[3] + (ps[1] - pu[1]) * pu[4] + (ps[2] - pu[2]) * pu[5]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def ray_coords(planes, o0, o1, o2, d0, d1, d2, dnorm):
     """Continuous ``(u, v, s, t)`` of a *ray* in the 2PP ``planes``
     (:func:`pack_twoplane`).

@@ -70,7 +70,7 @@ from collections import namedtuple
 
 from vizlf.geometry.kernels import (bilinear_axis, bilinear_corner, borrow, pack_twoplane,
                                     pixel_direction, plane_crossing,
-                                    ray_coords_reach)
+                                    ray_coords_reach, st_distance)
 from vizlf.geometry.twoplane import TwoPlane
 from vizlf.lightfield.field import LightField
 from vizlf.lightfield.sampling import field_depth_range, optimal_focal_depth
@@ -145,10 +145,7 @@ def _crossings(rc, c, fx, fy, fz, zf, nu, nv, uv_bil, stc):
         # (s, t) moved by (1 - D / zf) times U's offset from the ray's uv
         # point mapped to st (D the st plane's distance from uv, signed as
         # zf): no plane crossing (equal up to rounding).
-        pu = rc.planes[0]
-        ps = rc.planes[1]
-        d = (ps[0] - pu[0]) * pu[3] + (ps[1] - pu[1]) * pu[4] + (ps[2] - pu[2]) * pu[5]
-        k = 1.0 - d / zf
+        k = 1.0 - st_distance(rc.planes) / zf
         g = rc.uv_st
         for a in range(4):
             du = (u1 if a >= 2 else u0) + 0.5 - c[0]
@@ -582,7 +579,7 @@ def _st_reach(planes, uv_st, z) -> np.ndarray:
     if np.isnan(uv_st).any() or not stored.size:
         return np.zeros(2)
     depths = np.array([stored.min(), stored.max()], np.float64)
-    d = float(np.dot(planes[1, 0:3] - planes[0, 0:3], planes[0, 3:6]))
+    d = float(st_distance(planes))
     size = planes[1, 15:17]
     if not (np.all(depths > 0.0) or np.all(depths < 0.0)):
         return size.copy()
